@@ -1,0 +1,93 @@
+"""From a validated scenario to the flat arrays of the plant and the controller's view.
+
+The only place that reads scenario fields into the plant's parameter layout
+(:mod:`amplifier.plant`), so the right-hand side never touches a Python object.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from amplifier import environment, human, plant
+from amplifier.physics import chamber, valve
+from amplifier.schema import encode_profile
+from controllers.base import PlantInfo
+
+VALVE_MODELS = {"orifice": 0, "iso6358": 1}
+
+
+def piston_area(bore: float) -> float:
+    """Cap-side piston area ``pi bore^2 / 4`` m^2 from the bore m."""
+    return math.pi * bore * bore / 4.0
+
+
+def plant_model(s, rho: float = 0.0) -> plant.PlantModel:
+    """The :class:`~amplifier.plant.PlantModel` of scenario ``s`` for supply-rate gain ``rho``."""
+    act = s.actuator
+    A1 = piston_area(act.bore)
+    P = np.zeros(plant.N_PARAMS)
+    P[plant.P_R], P[plant.P_GAMMA] = s.gas.R, s.gas.gamma
+    P[plant.P_T0], P[plant.P_PATM] = s.ambient.T, s.ambient.p
+    P[plant.P_PS], P[plant.P_TS] = s.supply.p, s.supply.T
+    P[plant.P_A1] = A1
+    P[plant.P_AP] = A1 if act.atmosphere_area is None else act.atmosphere_area
+    P[plant.P_BORE], P[plant.P_L0], P[plant.P_STROKE] = act.bore, act.dead_length, act.stroke
+    ht = act.heat_transfer
+    P[plant.P_HEAT_MODEL] = chamber.HEAT_MODELS[ht.model]
+    P[plant.P_HEAT_K] = getattr(ht, "K", getattr(ht, "h", 0.0))
+    P[plant.P_VISCOUS], P[plant.P_COULOMB] = act.friction.viscous, act.friction.coulomb
+    P[plant.P_VCOUL] = act.friction.coulomb_velocity
+    P[plant.P_STOP_K], P[plant.P_STOP_C] = act.end_stop.stiffness, act.end_stop.damping
+    vm = s.valve
+    P[plant.P_VALVE_MODEL] = VALVE_MODELS[vm.model]
+    if vm.model == "orifice":
+        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = vm.Cf, vm.area_max
+        P[plant.P_PCR] = valve.critical_ratio(s.gas.gamma) if vm.p_critical is None else vm.p_critical
+    else:
+        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = vm.C, vm.b
+        P[plant.P_PCR] = vm.b
+    P[plant.P_TAU] = vm.time_constant
+    P[plant.P_MP] = s.load.mass
+    P[plant.P_RHO] = rho
+    h = s.human
+    P[plant.P_HUMAN_MODEL] = human.MODELS[h.model]
+    if h.model == "impedance":
+        P[plant.P_HUMAN_K], P[plant.P_HUMAN_B] = h.stiffness, h.damping
+        hp = encode_profile(h.motion, s.base_dir)
+    else:
+        hp = encode_profile(h.force, s.base_dir)
+    return plant.PlantModel(params=P, human_profile=hp, environment=environment_rows(s.environment))
+
+
+def environment_rows(models) -> np.ndarray:
+    """Encode a list of environment models as rows ``[kind, a, b, c]`` (:mod:`amplifier.environment`)."""
+    rows = []
+    for e in models:
+        if e.model == "wall":
+            rows.append([environment.WALL, e.position, e.stiffness, e.damping])
+        elif e.model == "spring":
+            rows.append([environment.SPRING, e.stiffness, e.damping, e.rest])
+        elif e.model == "mass":
+            rows.append([environment.MASS, e.mass, e.gravity, 0.0])
+        else:
+            rows.append([environment.FREE, 0.0, 0.0, 0.0])
+    return np.array(rows or [[environment.FREE, 0.0, 0.0, 0.0]], dtype=float)
+
+
+def plant_info(model: plant.PlantModel, control_period: float) -> PlantInfo:
+    """The nominal plant as a controller sees it (:class:`controllers.base.PlantInfo`)."""
+    p = model.p
+    return PlantInfo(R=p(plant.P_R), gamma=p(plant.P_GAMMA), T0=p(plant.P_T0),
+                     patm=p(plant.P_PATM), ps=p(plant.P_PS), Ts=p(plant.P_TS), A1=p(plant.P_A1),
+                     Ap=p(plant.P_AP), L0=p(plant.P_L0), stroke=p(plant.P_STROKE), Mp=p(plant.P_MP),
+                     valve_model=int(p(plant.P_VALVE_MODEL)), valve_c1=p(plant.P_VALVE_C1),
+                     valve_c2=p(plant.P_VALVE_C2), pcr=p(plant.P_PCR), period=control_period)
+
+
+def initial_state(s, model: plant.PlantModel) -> np.ndarray:
+    """Initial state vector of scenario ``s`` (initial.T null means ambient)."""
+    ini = s.actuator.initial
+    T = s.ambient.T if ini.T is None else ini.T
+    return plant.initial_state(ini.x, ini.v, ini.p, T, 0.0, model.params)

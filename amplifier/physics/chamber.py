@@ -1,0 +1,67 @@
+"""Chamber mass and energy balance and heat-transfer models (PHYSICS.md §4, P2-P4).
+
+Heat-transfer model codes (used in the flat parameter vector of :mod:`amplifier.plant`):
+``ADIABATIC`` (Kh = 0), ``CONDUCTIVE`` (constant Kh W/K), ``WALL`` (h W/(m^2 K) times the
+wetted wall area, so Kh changes with x) and ``ISOTHERMAL`` (Kh -> inf: T stays at T0 and
+Q is whatever keeps it there).
+"""
+
+from __future__ import annotations
+
+import math
+
+ADIABATIC = 0
+CONDUCTIVE = 1
+WALL = 2
+ISOTHERMAL = 3
+HEAT_MODELS = {"adiabatic": ADIABATIC, "conductive": CONDUCTIVE, "wall": WALL,
+               "isothermal": ISOTHERMAL}
+
+
+def volume(x: float, A1: float, L0: float) -> float:
+    """Chamber volume ``A1 (L0 + x)`` m^3 from position x m, area A1 m^2, dead length L0 m (§1)."""
+    return A1 * (L0 + x)
+
+
+def wall_area(x: float, A1: float, bore: float, L0: float) -> float:
+    """Wetted wall area ``2 A1 + pi D (L0 + x)`` m^2 of the chamber (PHYSICS.md §4)."""
+    return 2.0 * A1 + math.pi * bore * (L0 + x)
+
+
+def conductance(model: int, k: float, x: float, A1: float, bore: float, L0: float) -> float:
+    """Heat-transfer conductance Kh W/K (PHYSICS.md §4, P4).
+
+    ``k`` is Kh W/K for ``CONDUCTIVE`` and the film coefficient h W/(m^2 K) for ``WALL``.
+    ``ISOTHERMAL`` returns ``inf``; its heat is found by :func:`balance` instead.
+    """
+    if model == CONDUCTIVE:
+        return k
+    if model == WALL:
+        return k * wall_area(x, A1, bore, L0)
+    if model == ISOTHERMAL:
+        return math.inf
+    return 0.0
+
+
+def balance(m: float, T: float, x: float, v: float, mdot_in: float, mdot_out: float,
+            T_in: float, Kh: float, isothermal: bool, T0: float, A1: float, L0: float,
+            R: float, gamma: float):
+    """Mass and energy balance of the chamber (PHYSICS.md §4, P2-P4).
+
+    Parameters are SI: mass kg, temperature K, position m, velocity m/s, flows kg/s,
+    conductance W/K. Returns ``(dm/dt kg/s, dT/dt K/s, Q W)`` with ``Q`` the heat into the
+    gas: ``Kh (T0 - T)``, or for the isothermal model the heat that holds ``dT/dt = 0``.
+
+        m cv dT/dt = mdot_in (cp Tin - cv T) - mdot_out R T - P A1 v + Q
+    """
+    cv = R / (gamma - 1.0)
+    cp = gamma * cv
+    length = max(L0 + x, 1e-12)
+    p_dV = m * R * T * v / length  # P A1 v, W
+    work = mdot_in * (cp * T_in - cv * T) - mdot_out * R * T - p_dV
+    dm = mdot_in - mdot_out
+    if isothermal:
+        return dm, 0.0, -work
+    Q = Kh * (T0 - T)
+    dT = (work + Q) / (max(m, 1e-300) * cv)
+    return dm, dT, Q

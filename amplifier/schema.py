@@ -1,0 +1,134 @@
+"""Typed building blocks shared by the scenario schema and the controllers' configs.
+
+Every model is strict (unknown keys are errors), frozen, and gives each field its unit in
+``json_schema_extra={"unit": ...}`` so error messages can name it. Profiles follow the
+profile table of CONTRACT.md.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal, Optional, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, model_validator
+
+from amplifier import profiles
+
+
+class Strict(BaseModel):
+    """Base of every scenario section: unknown keys are errors, instances are frozen."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
+                              validate_default=True)
+
+
+def unit(u: str, description: str = "", **kw):
+    """A ``Field`` whose unit (``u``) is recorded for error messages and the docs."""
+    return Field(description=description, json_schema_extra={"unit": u}, **kw)
+
+
+class Constant(Strict):
+    """``value`` at every t."""
+
+    type: Literal["constant"]
+    value: FiniteFloat
+
+
+class Sine(Strict):
+    """``offset + amplitude sin(2 pi frequency t + phase)``."""
+
+    type: Literal["sine"]
+    amplitude: FiniteFloat
+    frequency: float = unit("Hz", "frequency", ge=0.0, allow_inf_nan=False)
+    offset: FiniteFloat = 0.0
+    phase: float = unit("rad", "phase", default=0.0, allow_inf_nan=False)
+
+
+class Step(Strict):
+    """``before`` until ``time``, then ``after``."""
+
+    type: Literal["step"]
+    before: FiniteFloat = 0.0
+    after: FiniteFloat
+    time: float = unit("s", "switching time", ge=0.0, allow_inf_nan=False)
+
+
+class Ramp(Strict):
+    """Linear from ``start`` at ``t_start`` to ``end`` at ``t_end``, constant outside."""
+
+    type: Literal["ramp"]
+    start: FiniteFloat
+    end: FiniteFloat
+    t_start: float = unit("s", "ramp start", default=0.0, ge=0.0, allow_inf_nan=False)
+    t_end: float = unit("s", "ramp end", ge=0.0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.t_end <= self.t_start:
+            raise ValueError(f"t_end must be > t_start ({self.t_start} s), got {self.t_end}")
+        return self
+
+
+class Chirp(Strict):
+    """Linear-frequency sweep from ``f0`` to ``f1`` Hz over ``duration`` s, then at ``f1``."""
+
+    type: Literal["chirp"]
+    amplitude: FiniteFloat
+    f0: float = unit("Hz", "start frequency", ge=0.0, allow_inf_nan=False)
+    f1: float = unit("Hz", "end frequency", ge=0.0, allow_inf_nan=False)
+    duration: float = unit("s", "sweep duration", gt=0.0, allow_inf_nan=False)
+    offset: FiniteFloat = 0.0
+
+
+class Table(Strict):
+    """Linear interpolation of a CSV ``t,value`` file (relative to the scenario), held at the ends."""
+
+    type: Literal["table"]
+    file: str = Field(min_length=1, description="CSV file with columns t,value")
+
+
+Profile = Annotated[Union[Constant, Sine, Step, Ramp, Chirp, Table], Field(discriminator="type")]
+"""A time profile (CONTRACT.md, profile table)."""
+
+
+def read_table(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a ``t,value`` CSV (an optional header line); raise ``ValueError`` with the reason.
+
+    Times must be finite and strictly increasing, and there must be at least one row.
+    """
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ValueError(f"cannot read table file {path}: {exc.strerror or exc}") from None
+    rows = []
+    for lineno, line in enumerate(text.splitlines(), 1):
+        cells = [c.strip() for c in line.split(",")]
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        if len(cells) != 2:
+            raise ValueError(f"{path.name} line {lineno}: expected 2 columns t,value, got {len(cells)}")
+        try:
+            rows.append((float(cells[0]), float(cells[1])))
+        except ValueError:
+            if rows or lineno > 1:
+                raise ValueError(f"{path.name} line {lineno}: expected numbers, got {line.strip()!r}") from None
+    if not rows:
+        raise ValueError(f"{path.name}: the table is empty")
+    t, v = np.array(rows).T
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+        raise ValueError(f"{path.name}: non-finite numbers in the table")
+    if np.any(np.diff(t) <= 0):
+        i = int(np.argmax(np.diff(t) <= 0))
+        raise ValueError(f"{path.name}: times must be strictly increasing, row {i + 2} has t = {t[i + 1]} after {t[i]}")
+    return t, v
+
+
+def encode_profile(profile: BaseModel, base_dir: Path | None = None) -> np.ndarray:
+    """Encode a validated profile model into the flat array of :mod:`amplifier.profiles`."""
+    data = profile.model_dump()
+    kind = data.pop("type")
+    table = None
+    if kind == "table":
+        table = read_table((base_dir or Path(".")) / data["file"])
+    return profiles.encode(kind, data, table)

@@ -1,0 +1,206 @@
+"""The integrator loop: plant + controller + human + environment -> :class:`Trajectory`.
+
+The controller is sampled with sample-and-hold at ``simulation.control_rate``; the plant
+is integrated one hold interval at a time by :func:`amplifier.integrate.hold_interval`, so
+every step ends on a control or output sample (PHYSICS.md §9). A ``null`` control rate
+samples the controller every ``CONTINUOUS_PERIOD`` s, continuous for the plant's bandwidth.
+The exergy books and the supply-rate integral are quadrature states of the plant
+(:mod:`amplifier.plant`), integrated with the same steps.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from amplifier import assemble, plant, profiles
+from amplifier.integrate import IntegrationError, hold_interval
+from amplifier.physics import storage
+from amplifier.trajectory import Trajectory
+from controllers import registry
+from controllers.base import Controller, Measurement
+
+CONTINUOUS_PERIOD = 1.0e-4
+"""Hold interval s used when ``simulation.control_rate`` is null."""
+
+
+def sample_times(duration: float, output_rate: float, control_rate: float | None):
+    """Merged grid of output and control sample times, s, with a flag for each kind.
+
+    Returns ``(times, is_output, is_control)``; the grid starts at 0 and ends at
+    ``duration``.
+    """
+    n_out = int(math.floor(duration * output_rate + 1e-9))
+    t_out = np.arange(n_out + 1) / output_rate
+    if t_out[-1] < duration - 1e-12:
+        t_out = np.append(t_out, duration)
+    rate = 1.0 / CONTINUOUS_PERIOD if control_rate is None else control_rate
+    n_ctl = int(math.floor(duration * rate + 1e-9))
+    t_ctl = np.arange(n_ctl + 1) / rate
+    times = np.unique(np.round(np.concatenate([t_out, t_ctl]), 12))
+    is_out = np.isin(times, np.round(t_out, 12))
+    is_ctl = np.isin(times, np.round(t_ctl, 12))
+    return times, is_out, is_ctl
+
+
+def tolerances(model: plant.PlantModel, y0: np.ndarray, rtol: float) -> np.ndarray:
+    """Absolute tolerance per state, ``rtol`` times the state's natural scale (SI units)."""
+    P = model.params
+    A1, stroke, L0 = P[plant.P_A1], P[plant.P_STROKE], P[plant.P_L0]
+    m_ref = P[plant.P_PS] * A1 * (L0 + stroke) / (P[plant.P_R] * P[plant.P_T0])
+    e_ref = P[plant.P_PS] * A1 * stroke
+    scale = np.full(plant.N_STATES, e_ref)
+    scale[plant.X], scale[plant.V] = stroke, 1.0
+    scale[plant.M], scale[plant.TEMP], scale[plant.SPOOL] = m_ref, P[plant.P_T0], 1.0
+    scale[plant.AIR_IN] = m_ref
+    return rtol * scale
+
+
+def simulate(s, controller: Controller | None = None, progress=None) -> Trajectory:
+    """Simulate scenario ``s`` (a validated :class:`amplifier.scenario.Scenario`).
+
+    ``controller`` defaults to the scenario's. ``progress``, if given, is called with the
+    simulated time s now and then. A solver failure or a non-physical state ends the run
+    with ``status = "failed"`` and what was simulated up to then.
+    """
+    wall0 = time.perf_counter()
+    sim = s.simulation
+    period = 0.0 if sim.control_rate is None else 1.0 / sim.control_rate
+    if controller is None:
+        probe = assemble.plant_model(s)
+        controller = registry.build(s.controller, assemble.plant_info(probe, period), s.base_dir)
+    controller.reset()
+    model = assemble.plant_model(s, rho=controller.rho)
+    P, hp, env = model.params, model.human_profile, model.environment
+    y = assemble.initial_state(s, model)
+    atol = tolerances(model, y, sim.rtol)
+    times, is_out, is_ctl = sample_times(sim.duration, sim.output_rate, sim.control_rate)
+    n_out = int(np.count_nonzero(is_out))
+
+    rec_states = np.empty((n_out, plant.N_STATES))
+    rec_outputs = np.empty((n_out, plant.N_OUTPUTS))
+    rec_u = np.empty(n_out)
+    rec_ref = np.empty(n_out)
+    rec_ctrl = np.empty(n_out)
+    rec_t = np.empty(n_out)
+
+    out = np.empty(plant.N_OUTPUTS)
+    dy = np.empty(plant.N_STATES)
+    scratch = np.empty(plant.N_OUTPUTS)
+    u_box = [0.0]
+    evals = 0
+    steps = 0
+
+    def rhs(t, yy, d):
+        plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, d, scratch)
+
+    def measure(t, yy) -> Measurement:
+        plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, dy, out)
+        return Measurement(t=t, x=yy[plant.X], v=yy[plant.V], p=out[plant.O_P],
+                           T=yy[plant.TEMP], Fh=out[plant.O_FH], Fe=out[plant.O_FE])
+
+    status, reason = "ok", None
+    k = 0
+    h = min(1e-4, times[1] - times[0]) if len(times) > 1 else 1e-4
+    has_ref = False
+    last_progress = wall0
+    for i, t in enumerate(times):
+        meas = None
+        if is_ctl[i]:
+            meas = measure(t, y)
+            u_box[0] = float(controller.sample(meas))
+            if not math.isfinite(u_box[0]):
+                status, reason = "failed", f"controller returned a non-finite command at t = {t:.6g} s"
+                break
+            if P[plant.P_TAU] <= 0.0:
+                y[plant.SPOOL] = min(max(u_box[0], -1.0), 1.0)
+        if is_out[i]:
+            if meas is None:
+                meas = measure(t, y)
+            plant.evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, dy, out)
+            rec_t[k] = t
+            rec_states[k] = y
+            rec_outputs[k] = out
+            rec_u[k] = u_box[0]
+            ref = controller.force_reference
+            has_ref = has_ref or math.isfinite(ref)
+            rec_ref[k] = ref
+            rec_ctrl[k] = controller.storage(meas)
+            k += 1
+        if i + 1 == len(times):
+            break
+        try:
+            y, h, n_eval, n_step = hold_interval(rhs, t, times[i + 1], y, h, sim.rtol, atol)
+        except IntegrationError as exc:
+            status, reason = "failed", f"solver: {exc}; state {state_text(y)}"
+            break
+        evals += n_eval
+        steps += n_step
+        bad = unphysical(y, P)
+        if bad:
+            status, reason = "failed", f"non-physical state at t = {times[i + 1]:.6g} s: {bad}; state {state_text(y)}"
+            break
+        if progress is not None and time.perf_counter() - last_progress > 0.5:
+            progress(float(times[i + 1]))
+            last_progress = time.perf_counter()
+
+    n = k
+    cols = columns(s, model, controller, rec_t[:n], rec_states[:n], rec_outputs[:n],
+                   rec_u[:n], rec_ref[:n], rec_ctrl[:n])
+    solver = {"method": "dopri5 per hold interval", "rtol": sim.rtol, "rhs_evaluations": evals,
+              "steps": steps, "wall_time": time.perf_counter() - wall0}
+    return Trajectory(scenario=s.name, controller=controller.name, columns=cols,
+                      rho=controller.rho, status=status, reason=reason,
+                      has_force_reference=has_ref,
+                      has_position_reference=s.human.model == "impedance",
+                      solver=solver, diagnostics=controller.diagnostics())
+
+
+def unphysical(y: np.ndarray, P: np.ndarray) -> str:
+    """Why state ``y`` is not physical ('' if it is): non-finite, ``m, T <= 0``, ``L0 + x <= 0``."""
+    if not np.all(np.isfinite(y)):
+        return "non-finite state"
+    if y[plant.M] <= 0.0:
+        return "chamber mass <= 0"
+    if y[plant.TEMP] <= 0.0:
+        return "temperature <= 0 K"
+    if P[plant.P_L0] + y[plant.X] <= 0.0:
+        return "chamber volume <= 0 (piston through the dead volume)"
+    return ""
+
+
+def state_text(y: np.ndarray) -> str:
+    """The physical states as ``x=... m, v=... m/s, m=... kg, T=... K``."""
+    return (f"x={y[plant.X]:.6g} m, v={y[plant.V]:.6g} m/s, m={y[plant.M]:.6g} kg, "
+            f"T={y[plant.TEMP]:.6g} K")
+
+
+def columns(s, model: plant.PlantModel, controller: Controller, t, states, outputs, u, ref,
+            ctrl) -> dict[str, np.ndarray]:
+    """Time-series columns of :data:`amplifier.trajectory.COLUMNS` (but ``S``, ``margin``)."""
+    P = model.params
+    x, v, m, T = states[:, plant.X], states[:, plant.V], states[:, plant.M], states[:, plant.TEMP]
+    kw = dict(R=P[plant.P_R], F0=P[plant.P_PATM] * P[plant.P_AP], L0=P[plant.P_L0])
+    Fa = outputs[:, plant.O_FA]
+    if s.human.model == "impedance":
+        x_ref = np.array([profiles.evaluate(model.human_profile, ti)[0] for ti in t])
+    else:
+        x_ref = x.copy()
+    ML = P[plant.P_MP] + controller.virtual_mass
+    return {
+        "t": t, "x": x, "v": v, "p": outputs[:, plant.O_P], "T": T, "m": m, "u": u,
+        "spool": outputs[:, plant.O_A],
+        "mdot_in": outputs[:, plant.O_MDOT_IN], "mdot_out": outputs[:, plant.O_MDOT_OUT],
+        "Q": outputs[:, plant.O_Q], "Fh": outputs[:, plant.O_FH], "Fe": outputs[:, plant.O_FE],
+        "Fa": Fa, "Fa_ref": np.where(np.isfinite(ref), ref, Fa), "Ff": outputs[:, plant.O_FF],
+        "x_ref": x_ref, "s": outputs[:, plant.O_S], "supplied": states[:, plant.SUPPLIED],
+        "W_ex": storage.exergy(m, T, x, gamma=P[plant.P_GAMMA], T0=P[plant.P_T0], **kw),
+        "W_adb": storage.adiabatic(m, T, x, gamma=P[plant.P_GAMMA], **kw),
+        "W_iso": storage.isothermal(m, T, x, **kw),
+        "S_kinetic": 0.5 * ML * v * v, "S_controller": ctrl,
+        "mech": states[:, plant.MECH], "flow": states[:, plant.FLOW],
+        "heat": states[:, plant.HEAT], "air_in": states[:, plant.AIR_IN],
+        "friction": states[:, plant.FRICTION],
+    }

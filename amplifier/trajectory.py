@@ -1,0 +1,87 @@
+"""The simulated record that the monitor, the reports and the plots read."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+COLUMNS: dict[str, tuple[str, str]] = {
+    "t": ("s", "time"),
+    "x": ("m", "piston position"),
+    "v": ("m/s", "piston velocity"),
+    "p": ("Pa", "chamber pressure (absolute)"),
+    "T": ("K", "chamber air temperature"),
+    "m": ("kg", "chamber air mass"),
+    "u": ("1", "valve command held over the control period, -1..1"),
+    "spool": ("1", "valve opening after the spool lag, -1..1"),
+    "mdot_in": ("kg/s", "mass flow into the chamber"),
+    "mdot_out": ("kg/s", "mass flow out of the chamber"),
+    "Q": ("W", "heat into the gas"),
+    "Fh": ("N", "human force on the machine"),
+    "Fe": ("N", "environment force on the machine"),
+    "Fa": ("N", "actuator force P A1 - Patm Ap"),
+    "Fa_ref": ("N", "controller's desired actuator force (Fa where it has none)"),
+    "Ff": ("N", "friction force"),
+    "x_ref": ("m", "the human's motion target (x where the human has none)"),
+    "s": ("W", "supply rate ((rho+1) Fh + Fe) v"),
+    "supplied": ("J", "integral of s"),
+    "W_ex": ("J", "exergy of the chamber air"),
+    "W_adb": ("J", "adiabatic storage of the chamber air"),
+    "W_iso": ("J", "isothermal storage of the chamber air"),
+    "S_kinetic": ("J", "locked-system kinetic energy (Mp + Mv) v^2 / 2"),
+    "S_controller": ("J", "energy held by the controller itself"),
+    "S": ("J", "storage function of the monitor"),
+    "margin": ("J", "supplied + c2"),
+    "mech": ("J", "integral of -Fa v (mechanical exergy port)"),
+    "flow": ("J", "integral of Pi_flow (fluid exergy port)"),
+    "heat": ("J", "integral of Q (1 - T0/T) (thermal exergy port, <= 0)"),
+    "air_in": ("kg", "integral of mdot_in"),
+    "friction": ("J", "integral of -Ff v, energy dissipated by friction"),
+}
+"""Every time-series column: ``name -> (unit, meaning)``; CSV order follows this dict."""
+
+
+@dataclass
+class Trajectory:
+    """A simulated run: samples plus what is needed to judge and report it.
+
+    Attributes
+    ----------
+    scenario, controller : str
+        Names of the scenario and the controller.
+    columns : dict of str to ndarray
+        Samples at the output rate, keys and units as in :data:`COLUMNS` (``S`` and
+        ``margin`` are added by the monitor).
+    rho : float
+        The controller's supply-rate gain.
+    status : str
+        ``ok`` or ``failed``.
+    reason : str or None
+        Why the run failed, with the time and state.
+    has_force_reference, has_position_reference : bool
+        Whether ``Fa_ref`` and ``x_ref`` are real targets (tracking errors are then reported).
+    solver : dict
+        ``method``, ``rhs_evaluations``, ``steps``, ``wall_time`` s, ``rtol``.
+    diagnostics : dict
+        The controller's own numbers (:meth:`controllers.base.Controller.diagnostics`).
+    """
+
+    scenario: str
+    controller: str
+    columns: dict[str, np.ndarray]
+    rho: float = 0.0
+    status: str = "ok"
+    reason: str | None = None
+    has_force_reference: bool = False
+    has_position_reference: bool = False
+    solver: dict = field(default_factory=dict)
+    diagnostics: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return len(self.columns["t"])

@@ -1,0 +1,128 @@
+"""The controller protocol: what a controller knows, measures and returns.
+
+A controller runs at the scenario's control rate with sample-and-hold: at each sample it
+gets a :class:`Measurement` and returns the valve command ``u`` in ``[-1, 1]``. It knows the
+nominal hardware through :class:`PlantInfo` (what a designer would put in a controller),
+declares its supply-rate gain ``rho`` and virtual mass ``Mv`` (PHYSICS.md §6) and may hold
+energy of its own (:meth:`Controller.storage`), which the passivity monitor adds to ``S``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from pydantic import BaseModel
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller's sensors read at one sample (SI units).
+
+    Attributes
+    ----------
+    t : float
+        Time, s.
+    x, v : float
+        Piston position m and velocity m/s.
+    p, T : float
+        Chamber pressure Pa (absolute) and temperature K.
+    Fh, Fe : float
+        Human and environment forces on the machine, N (+x positive).
+    """
+
+    t: float
+    x: float
+    v: float
+    p: float
+    T: float
+    Fh: float
+    Fe: float
+
+
+@dataclass(frozen=True)
+class PlantInfo:
+    """The nominal plant a controller is designed for (SI units).
+
+    Attributes
+    ----------
+    R, gamma : float
+        Gas constant J/(kg K) and heat-capacity ratio.
+    T0, patm : float
+        Ambient temperature K and pressure Pa.
+    ps, Ts : float
+        Supply pressure Pa and temperature K.
+    A1, Ap : float
+        Piston area m^2 and the area the atmosphere pushes on, m^2.
+    L0, stroke : float
+        Dead length m and stroke m.
+    Mp : float
+        Moving mass kg.
+    valve_model : int
+        0 orifice, 1 ISO 6358 (:func:`amplifier.physics.valve.port_flow`).
+    valve_c1, valve_c2 : float
+        Orifice ``Cf`` and ``area_max`` m^2, or ISO ``C`` m^3/(s Pa) and ``b``.
+    pcr : float
+        Critical pressure ratio of the orifice.
+    period : float
+        Control period s (0 for continuous control).
+    """
+
+    R: float
+    gamma: float
+    T0: float
+    patm: float
+    ps: float
+    Ts: float
+    A1: float
+    Ap: float
+    L0: float
+    stroke: float
+    Mp: float
+    valve_model: int
+    valve_c1: float
+    valve_c2: float
+    pcr: float
+    period: float
+
+
+class Controller:
+    """Base class of all controllers.
+
+    Subclasses set ``name``, ``description`` and ``Config`` (a pydantic model of their
+    scenario keys, with a ``type`` literal equal to ``name``) and implement :meth:`sample`.
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    Config: ClassVar[type[BaseModel]]
+
+    rho: float = 0.0
+    """Supply-rate gain: ``s = ((rho+1) Fh + Fe) v`` (PHYSICS.md §6)."""
+    virtual_mass: float = 0.0
+    """Virtual inertia ``Mv`` kg; the monitor counts ``(Mp + Mv) v^2/2`` as kinetic storage."""
+
+    def __init__(self, config: BaseModel, plant: PlantInfo, base_dir=None):
+        self.config = config
+        self.base_dir = base_dir
+        """Folder of the scenario file, for profiles given as tables."""
+        self.plant = plant
+        self.force_reference: float = math.nan
+        """The actuator force N the controller wants at its last sample (nan: no target)."""
+
+    def reset(self) -> None:
+        """Forget all internal state (called before a run)."""
+        self.force_reference = math.nan
+
+    def sample(self, m: Measurement) -> float:
+        """Return the valve command in ``[-1, 1]`` for measurement ``m``."""
+        raise NotImplementedError
+
+    def storage(self, m: Measurement) -> float:
+        """Energy J the controller holds of its own (beyond ``Mv v^2/2``); 0 by default."""
+        return 0.0
+
+    def diagnostics(self) -> dict[str, float]:
+        """Numbers for the report (e.g. energy a wrapper spent), J or SI; empty by default."""
+        return {}

@@ -1,0 +1,34 @@
+"""The one place that lists the controllers: name -> class."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel
+
+from controllers.base import Controller, PlantInfo
+from controllers.closed import Closed
+from controllers.force_scaling import ForceScaling
+from controllers.open_loop import OpenLoop
+
+CONTROLLERS: dict[str, type[Controller]] = {
+    cls.name: cls for cls in (ForceScaling, OpenLoop, Closed)
+}
+
+
+def names() -> list[str]:
+    """Registered controller names."""
+    return list(CONTROLLERS)
+
+
+def get(name: str) -> type[Controller]:
+    """The controller class registered as ``name``; ``KeyError`` if there is none."""
+    return CONTROLLERS[name]
+
+
+def config_model(name: str) -> type[BaseModel]:
+    """The pydantic model of the scenario keys of controller ``name``."""
+    return CONTROLLERS[name].Config
+
+
+def build(config: BaseModel, plant: PlantInfo, base_dir=None) -> Controller:
+    """Instantiate the controller that ``config`` (a validated ``Config``) describes."""
+    return CONTROLLERS[config.type](config, plant, base_dir)

@@ -1,0 +1,520 @@
+"""The run folder of CONTRACT.md: ``timeseries.csv``, ``report.json``, ``report.md``,
+``scenario.yaml`` and the figures, written all at once.
+
+:func:`write_run` builds the whole folder in a hidden temporary sibling and swaps it into
+place with renames, so a reader never sees a half-written run folder. The helpers
+:func:`write_json_atomic` and :func:`write_text_atomic` do the same for single files (the
+comparison and sweep writers use them). Energies are in J, times in s, forces in N,
+masses in kg, pressures in Pa absolute.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+import uuid
+from dataclasses import asdict, is_dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from amplifier.passivity import Verdict
+from amplifier.trajectory import COLUMNS, Trajectory
+
+REPORT_KEYS = ("scenario", "controller", "status", "reason", "passive", "storage", "tolerance",
+               "c2", "min_supplied", "min_margin", "violations", "max_generation", "storages",
+               "energy_balance", "tracking", "air", "solver", "rho", "diagnostics")
+"""The keys of ``report.json``, in the order written."""
+
+MAX_VIOLATION_ROWS = 20
+"""Violation intervals listed in ``report.md`` at most (all are in ``report.json``)."""
+
+CAPTIONS = {
+    "tracking.png": ("Position and force tracking",
+                     "Top: piston position x and the human's target x_ref (m). Bottom: actuator "
+                     "force Fa against the controller's target Fa_ref, with the human's force Fh "
+                     "and the environment's force Fe (N)."),
+    "chamber.png": ("Chamber pressure, temperature and flows",
+                    "Absolute pressure (bar) with the ambient and supply levels, air temperature "
+                    "(K), and the valve's mass flows (g/s) with its command u."),
+    "storage.png": ("Storage functions and the passivity margin",
+                    "Top: the chamber's storage functions W_ex, W_adb, W_iso and the monitor's S "
+                    "(J). Middle: the supply-rate integral against -c2; red bands are the "
+                    "violation intervals. Bottom: the margin supplied + c2 (J)."),
+    "exergy_balance.png": ("Exergy books",
+                           "W_ex - W_ex(0) against the sum of the integrated mechanical, fluid "
+                           "and thermal ports (J), each port, and the closure error below."),
+    "comparison.png": ("Controllers compared",
+                       "Position, actuator force and passivity margin of each controller."),
+}
+"""``file name -> (title, caption)`` of the figures in ``report.md``."""
+
+
+# ---------------------------------------------------------------- JSON
+
+
+def to_jsonable(obj: Any) -> Any:
+    """A copy of ``obj`` made of JSON types only.
+
+    numpy scalars and arrays become Python numbers and lists, NaN and infinities become
+    ``None``, tuples and sets become lists, paths become strings, dataclasses become dicts,
+    mapping keys become strings; anything else is written as ``str(obj)``.
+
+    Parameters
+    ----------
+    obj : Any
+        Nested dicts, lists, numbers, arrays, ...
+
+    Returns
+    -------
+    Any
+        Something :func:`json.dumps` accepts with ``allow_nan=False``.
+    """
+    if obj is None or isinstance(obj, (str, bool)):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return to_jsonable(asdict(obj))
+    return str(obj)
+
+
+jsonable = to_jsonable
+"""Alias of :func:`to_jsonable`."""
+
+
+def plots_module():
+    """The :mod:`amplifier.plots` module, imported on first use (matplotlib is slow to load).
+
+    Returns
+    -------
+    module
+        :mod:`amplifier.plots`.
+    """
+    from amplifier import plots as _plots
+    return _plots
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n"
+
+
+# ---------------------------------------------------------------- atomic files
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically: a temporary file in the same directory,
+    flushed to disk, then :func:`os.replace`. Parent directories are created.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def write_json_atomic(path: Path, obj: Any) -> Path:
+    """Write ``obj`` as JSON (indent 2, JSON-safe via :func:`to_jsonable`) atomically.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    return write_text_atomic(path, _dumps(obj))
+
+
+# ---------------------------------------------------------------- report contents
+
+
+def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
+    """The contents of ``report.json`` (CONTRACT.md), JSON-safe.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The run.
+    verdict : Verdict
+        Its verdict from :func:`amplifier.passivity.judge`.
+
+    Returns
+    -------
+    dict
+        The keys of :data:`REPORT_KEYS`: energies in J (``c2``, ``min_supplied``,
+        ``min_margin``, ``max_generation``, violation ``worst``), times in s, ``tracking``
+        errors in N and m, ``air.mass_used`` in kg, ``solver.wall_time`` in s. Non-finite
+        numbers are ``None``.
+    """
+    main = verdict.main
+    failed = traj.status != "ok"
+    out = {
+        "scenario": traj.scenario,
+        "controller": traj.controller,
+        "status": "failed" if failed else "ok",
+        "reason": (traj.reason or "unknown failure") if failed else None,
+        "passive": bool(verdict.passive),
+        "storage": verdict.storage,
+        "tolerance": verdict.tolerance,
+        "c2": main.c2,
+        "min_supplied": verdict.min_supplied,
+        "min_margin": main.min_margin,
+        "violations": [{"t_start": v["t_start"], "t_end": v["t_end"], "worst": v["worst"]}
+                       for v in main.violations],
+        "max_generation": main.max_generation,
+        "storages": {name: sv.summary() for name, sv in verdict.storages.items()},
+        "energy_balance": verdict.energy_balance,
+        "tracking": verdict.tracking,
+        "air": verdict.air,
+        "solver": traj.solver,
+        "rho": traj.rho,
+        "diagnostics": traj.diagnostics,
+    }
+    return to_jsonable(out)
+
+
+def timeseries_columns(traj: Trajectory, verdict: Verdict) -> dict[str, np.ndarray]:
+    """The columns of ``timeseries.csv``: the trajectory's plus ``S`` and ``margin`` (J).
+
+    Columns come in the order of :data:`~amplifier.trajectory.COLUMNS` (those the
+    trajectory has), then any extra columns of the trajectory in their own order.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``name -> samples``, all of the same length.
+    """
+    extra = {"S": verdict.main.S, "margin": verdict.main.margin}
+    out: dict[str, np.ndarray] = {}
+    for name in COLUMNS:
+        if name in extra:
+            out[name] = np.asarray(extra[name])
+        elif name in traj.columns:
+            out[name] = np.asarray(traj.columns[name])
+    for name, values in traj.columns.items():
+        if name not in out:
+            out[name] = np.asarray(values)
+    return out
+
+
+def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
+    """Write columns as CSV: one header line of names, then one row per sample.
+
+    Numbers are written with ``%.17g`` (exact round trip of float64); NaN is ``nan``.
+    Not atomic by itself (:func:`write_run` writes into a private directory).
+
+    Parameters
+    ----------
+    path : Path
+        The file to write.
+    columns : dict of str to ndarray
+        ``name -> samples``, all 1-D of the same length.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        If the columns differ in length or a name contains a comma or a newline.
+    """
+    names = list(columns)
+    for name in names:
+        if any(c in name for c in ",\n\r\""):
+            raise ValueError(f"column name {name!r} cannot be written to CSV")
+    arrays = [np.asarray(columns[name], dtype=float).reshape(-1) for name in names]
+    lengths = {len(a) for a in arrays}
+    if len(lengths) > 1:
+        raise ValueError("columns differ in length: "
+                         + ", ".join(f"{n}={len(a)}" for n, a in zip(names, arrays)))
+    n = lengths.pop() if lengths else 0
+    data = np.column_stack(arrays) if arrays else np.empty((n, 0))
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        f.write(",".join(names) + "\n")
+        if n:
+            np.savetxt(f, data, fmt="%.17g", delimiter=",")
+    return Path(path)
+
+
+# ---------------------------------------------------------------- markdown
+
+
+def _num(value: Any, unit: str = "", digits: int = 6) -> str:
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool):
+        return str(value)
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if not math.isfinite(value):
+        return "n/a"
+    text = f"{value:.{digits}g}"
+    return f"{text} {unit}" if unit else text
+
+
+def _verdict_word(passive: bool) -> str:
+    return "PASSIVE" if passive else "NOT PASSIVE"
+
+
+def _headline(traj: Trajectory, verdict: Verdict) -> str:
+    main = verdict.main
+    numbers = (f"under the {verdict.storage} storage, c2 = {_num(main.c2, 'J')}, "
+               f"min margin = {_num(main.min_margin, 'J')}")
+    if traj.status != "ok":
+        return (f"# FAILED: simulation stopped; over the simulated part "
+                f"{_verdict_word(main.passive)} {numbers}")
+    return f"# {_verdict_word(main.passive)} {numbers}"
+
+
+def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str:
+    """``report.md``: the verdict in its first line, then tables, a reading guide, figures.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The run.
+    verdict : Verdict
+        Its verdict.
+    plots : list of str
+        File names of the figures, relative to the run folder (e.g. ``"storage.png"``).
+
+    Returns
+    -------
+    str
+        Markdown text ending with a newline.
+    """
+    main = verdict.main
+    eb = verdict.energy_balance or {}
+    tracking = verdict.tracking or {}
+    solver = traj.solver or {}
+    t = np.asarray(traj.columns.get("t", []), dtype=float)
+    span = f"t = {_num(t[0], 's')} .. {_num(t[-1], 's')}, {len(t)} samples" if len(t) else "no samples"
+    lines = [_headline(traj, verdict), ""]
+    lines.append(f"Scenario `{traj.scenario}`, controller `{traj.controller}` (rho = {_num(traj.rho)}), "
+                 f"{span}, status **{traj.status}**.")
+    if traj.status != "ok":
+        lines += ["", f"> **Simulation failed:** {traj.reason or 'unknown failure'}. "
+                      "The numbers below cover the part that was simulated."]
+    lines.append("")
+
+    n_viol = len(main.violations)
+    if n_viol:
+        first = main.violations[0]
+        worst = min(v["worst"] for v in main.violations)
+        viol_text = (f"{n_viol} (first from t = {_num(first['t_start'], 's')} to "
+                     f"{_num(first['t_end'], 's')}, worst margin overall {_num(worst, 'J')})")
+    else:
+        viol_text = "0"
+    rows = [
+        ("c2 = S(0)", _num(main.c2, "J")),
+        ("min supplied", _num(verdict.min_supplied, "J")),
+        ("min margin", f"{_num(main.min_margin, 'J')} (tolerance {_num(verdict.tolerance, 'J')})"),
+        ("max generation", _num(main.max_generation, "J")),
+        ("violations", viol_text),
+    ]
+    for name, sv in verdict.storages.items():
+        mark = " (monitor)" if name == verdict.storage else ""
+        rows.append((f"verdict under {name}{mark}",
+                     f"{_verdict_word(sv.passive)}: c2 = {_num(sv.c2, 'J')}, "
+                     f"min margin = {_num(sv.min_margin, 'J')}, "
+                     f"max generation = {_num(sv.max_generation, 'J')}"))
+    rows += [
+        ("exergy residual (relative)", _num(eb.get("exergy_residual"), digits=3)),
+        ("heat destroyed", _num(eb.get("heat_destroyed"), "J")),
+        ("flow exergy in", _num(eb.get("flow_exergy_in"), "J")),
+        ("mechanical work out", _num(eb.get("mechanical_work_out"), "J")),
+    ]
+    if "friction_dissipated" in eb:
+        rows.append(("friction dissipated", _num(eb.get("friction_dissipated"), "J")))
+    rows += [
+        ("force RMS error", _num(tracking.get("force_rms_error"), "N")),
+        ("position RMS error", _num(tracking.get("position_rms_error"), "m")),
+        ("air used", _num((verdict.air or {}).get("mass_used"), "kg")),
+        ("solver", f"{solver.get('method', 'n/a')}, "
+                   f"{_num(solver.get('rhs_evaluations'))} right-hand-side evaluations, "
+                   f"wall time {_num(solver.get('wall_time'), 's', 3)}"),
+    ]
+    lines += ["## Key numbers", "", "| quantity | value |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in rows]
+    lines.append("")
+
+    if n_viol:
+        lines += [f"## Violations ({verdict.storage} storage)", "",
+                  "| # | t_start [s] | t_end [s] | worst margin [J] |", "|---|---|---|---|"]
+        for i, v in enumerate(main.violations[:MAX_VIOLATION_ROWS], start=1):
+            lines.append(f"| {i} | {_num(v['t_start'])} | {_num(v['t_end'])} | {_num(v['worst'])} |")
+        if n_viol > MAX_VIOLATION_ROWS:
+            lines += ["", f"... and {n_viol - MAX_VIOLATION_ROWS} more (all are listed in report.json)."]
+        lines.append("")
+
+    lines += [
+        "## How to read this", "",
+        "The amplifier is passive (P11) when the energy supplied to it by the human and the "
+        "environment, `supplied(t)`, the integral of the supply rate `s = ((rho+1) Fh + Fe) v`, "
+        "never drops below `-c2`: they may take out at most what was stored at the start. "
+        "`c2 = S(0)` is the monitor's storage function at t = 0 (kinetic energy, plus the "
+        "controller's own storage, plus the chamber's available work), and "
+        "`margin(t) = supplied(t) + c2` must stay `>= -tolerance`; each interval where it does "
+        "not is a violation. `max generation` is the largest rise of `S - supplied` over any "
+        "interval, the energy the amplifier created in its worst episode (0 when `S` proves "
+        "passivity along this run). Heat transfer only ever destroys exergy (`heat <= 0`), so "
+        "the exergy books balance as `W_ex - W_ex(0) = mech + flow + heat`; the exergy residual "
+        "is their relative closure error, and a verdict is only as trustworthy as it is small.",
+        "",
+    ]
+
+    if plots:
+        lines += ["## Figures", ""]
+        for name in plots:
+            name = Path(name).name
+            title, caption = CAPTIONS.get(name, (Path(name).stem.replace("_", " "), ""))
+            lines.append(f"![{title}]({name})")
+            lines.append("")
+            lines.append(f"*{title}.* {caption}".rstrip())
+            lines.append("")
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+# ---------------------------------------------------------------- the run folder
+
+
+def _unique_sibling(folder: Path, tag: str) -> Path:
+    return folder.parent / f".{folder.name}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
+def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: str, *,
+              overwrite: bool = True, plots: bool = True, ambient_p: float | None = None,
+              supply_p: float | None = None, ambient_T: float | None = None) -> Path:
+    """Write a complete run folder atomically.
+
+    ``timeseries.csv``, ``report.json``, ``report.md``, ``scenario.yaml`` and the figures
+    are written into a fresh hidden sibling ``.<name>.tmp-<pid>-<random>``, which is then
+    renamed to ``folder``. An existing ``folder`` is first renamed aside and deleted once the
+    new one is in place, so ``folder`` is always either absent, the old run or the complete
+    new run. On any error the temporary directory is removed and the error re-raised.
+
+    Parameters
+    ----------
+    folder : Path
+        The run folder; its parents are created.
+    traj : Trajectory
+        The run.
+    verdict : Verdict
+        Its verdict.
+    scenario_yaml : str
+        The scenario as run, every default filled in, written verbatim.
+    overwrite : bool
+        Replace an existing ``folder``; if False, an existing one raises.
+    plots : bool
+        Draw the PNGs (:func:`amplifier.plots.plot_run`).
+    ambient_p, supply_p : float, optional
+        Reference pressures for the chamber figure, Pa absolute.
+    ambient_T : float, optional
+        Ambient temperature for the chamber figure, K.
+
+    Returns
+    -------
+    Path
+        ``folder``.
+
+    Raises
+    ------
+    FileExistsError
+        If ``folder`` exists and ``overwrite`` is False (``folder`` is left untouched).
+    """
+    folder = Path(folder)
+    if not overwrite and (folder.exists() or folder.is_symlink()):
+        raise FileExistsError(f"{folder}: run folder exists (not overwriting)")
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.tmp-{os.getpid()}-"))
+    try:
+        write_csv(tmp / "timeseries.csv", timeseries_columns(traj, verdict))
+        (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)), encoding="utf-8")
+        (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
+        names: list[str] = []
+        if plots:
+            drawn = plots_module().plot_run(traj, verdict, tmp, ambient_p=ambient_p,
+                                            supply_p=supply_p, ambient_T=ambient_T)
+            names = [Path(p).name for p in drawn]
+        (tmp / "report.md").write_text(report_markdown(traj, verdict, names), encoding="utf-8")
+        os.chmod(tmp, 0o777 & ~_umask())           # mkdtemp makes it 0700
+        _swap_in(tmp, folder, overwrite)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return folder
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where the OS allows (Linux)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _swap_in(tmp: Path, folder: Path, overwrite: bool) -> None:
+    """Rename the finished ``tmp`` to ``folder``, moving an existing one aside first."""
+    if not (folder.exists() or folder.is_symlink()):
+        try:
+            os.rename(tmp, folder)
+            return
+        except OSError:
+            if not (folder.exists() or folder.is_symlink()):
+                raise
+            # someone created it meanwhile: fall through
+    if not overwrite:
+        raise FileExistsError(f"{folder}: run folder exists (not overwriting)")
+    old = _unique_sibling(folder, "old")
+    os.rename(folder, old)
+    try:
+        os.rename(tmp, folder)
+    except BaseException:
+        os.rename(old, folder)
+        raise
+    if old.is_dir() and not old.is_symlink():
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        old.unlink(missing_ok=True)

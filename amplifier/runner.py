@@ -1,0 +1,55 @@
+"""One run, end to end: scenario -> simulate -> judge -> run folder.
+
+The only module that strings the pipeline together; :mod:`amplifier.cli` parses arguments
+and maps the outcome to exit codes, :mod:`amplifier.compare` runs several of these.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from amplifier import passivity, report, scenario
+from amplifier.simulate import simulate
+from amplifier.trajectory import Trajectory
+
+EXIT_PASSIVE, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_FAILED = 0, 1, 2, 3
+
+
+@dataclass
+class RunResult:
+    """What one run produced: the trajectory, the verdict and where it was written."""
+
+    trajectory: Trajectory
+    verdict: passivity.Verdict
+    folder: Path | None
+
+    @property
+    def exit_code(self) -> int:
+        """0 passive, 1 passivity violated, 3 simulation failed (CONTRACT.md)."""
+        if self.trajectory.status != "ok":
+            return EXIT_FAILED
+        return EXIT_PASSIVE if self.verdict.passive else EXIT_VIOLATED
+
+
+def default_out(s, controller: str | None = None) -> Path:
+    """``runs/<scenario name>[/<controller>]`` under the current directory (CONTRACT.md)."""
+    base = Path("runs") / s.name
+    return base / controller if controller else base
+
+
+def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
+        progress=None) -> RunResult:
+    """Simulate scenario ``s``, judge it, and write its run folder to ``out`` (if not None).
+
+    A failed simulation is still judged on the part simulated and written with
+    ``status: failed``.
+    """
+    traj = simulate(s, progress=progress)
+    verdict = passivity.judge(traj, s.monitor.storage, s.monitor.tolerance)
+    folder = None
+    if out is not None:
+        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s), overwrite=overwrite,
+                                  plots=plots, ambient_p=s.ambient.p, supply_p=s.supply.p,
+                                  ambient_T=s.ambient.T)
+    return RunResult(traj, verdict, folder)

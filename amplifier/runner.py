@@ -49,7 +49,7 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     verdict = passivity.judge(traj, s.monitor.storage, s.monitor.tolerance)
     folder = None
     if out is not None:
-        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s), overwrite=overwrite,
+        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, absolute_tables=True), overwrite=overwrite,
                                   plots=plots, ambient_p=s.ambient.p, supply_p=s.supply.p,
                                   ambient_T=s.ambient.T)
     return RunResult(traj, verdict, folder)

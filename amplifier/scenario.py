@@ -1,0 +1,1282 @@
+"""The scenario: strict typed schema, loading, ``--set`` overrides and the resolved dump.
+
+A scenario is one YAML document (CONTRACT.md, "Scenario YAML") validated into a frozen
+tree of pydantic models, one class per section, every field with its unit, default and
+bounds in one place. Nothing downstream reads a raw dict.
+
+- :func:`load` reads a file (safe YAML only: no python tags, no duplicate keys), applies
+  ``--set PATH=VALUE`` overrides and validates; :func:`loads` does the same for text and
+  :func:`from_dict` for an already-parsed mapping.
+- Every problem is reported at once in a :class:`ScenarioError`, one line each:
+  ``scenario.yaml:12: actuator.bore: must be > 0 m, got -0.04``.
+- :func:`dump` writes the scenario with every default filled in; loading that text gives
+  an equal :class:`Scenario`.
+
+Numbers follow YAML 1.2 here: ``1e6`` and ``1.5e5`` are floats (PyYAML's YAML 1.1 rules
+would read them as strings).
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import re
+import types
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Annotated, Any, Iterator, Literal, Optional, Union, get_args, get_origin
+
+import numpy as np
+import yaml
+from pydantic import (BaseModel, Field, PrivateAttr, SerializationInfo, ValidationError,
+                      ValidationInfo, field_serializer, field_validator, model_validator)
+
+from amplifier.schema import Profile, Strict, Table, read_table, unit
+
+__all__ = [
+    "ScenarioError", "Scenario", "load", "loads", "from_dict", "dump", "to_dict",
+    "apply_overrides", "controller_configs", "with_controller", "controller_by_name",
+    "Ambient", "Supply", "Gas", "ConductiveHeat", "AdiabaticHeat", "IsothermalHeat",
+    "WallHeat", "Friction", "EndStop", "Initial", "Actuator", "OrificeValve",
+    "Iso6358Valve", "Load", "ImpedanceHuman", "ForceHuman", "FreeEnvironment",
+    "WallEnvironment", "SpringEnvironment", "MassEnvironment", "Simulation", "Monitor",
+]
+
+_SKIP_CROSS = "_amplifier_skip_cross_checks"
+"""Validation-context flag: :func:`from_dict` runs the cross-field checks itself."""
+
+
+class ScenarioError(Exception):
+    """A scenario that cannot be used, with every problem found.
+
+    Parameters
+    ----------
+    problems : sequence of str
+        One line per problem: ``file[:line]: dotted.path: what was expected, what was found``.
+
+    Attributes
+    ----------
+    problems : list of str
+        The problems, in the order found.
+    """
+
+    def __init__(self, problems: Sequence[str]):
+        self.problems: list[str] = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+def _registry():
+    """The controller registry (imported lazily: controllers import the schema)."""
+    from controllers import registry
+
+    return registry
+
+
+def _num(u: str, description: str, default: Any = ..., **bounds: Any):
+    """A finite float field with unit ``u``; ints are accepted, strings and booleans are not."""
+    return unit(u, description, default=default, strict=True, allow_inf_nan=False, **bounds)
+
+
+def _default_tag(value: Any, key: str, tag: str) -> Any:
+    """Give a mapping without its discriminator ``key`` the default model ``tag``."""
+    if isinstance(value, Mapping) and key not in value:
+        return {key: tag, **value}
+    return value
+
+
+# --------------------------------------------------------------------------- sections
+
+
+class Ambient(Strict):
+    """The atmosphere around the machine: ``Patm`` and ``T0`` (PHYSICS.md §1)."""
+
+    p: float = _num("Pa", "ambient absolute pressure Patm", 101325.0, gt=0.0)
+    T: float = _num("K", "ambient temperature T0", 293.15, gt=0.0)
+
+
+class Supply(Strict):
+    """The compressed-air supply: ``Ps`` (above ambient) and ``Ts`` (PHYSICS.md §3)."""
+
+    p: float = _num("Pa", "supply absolute pressure Ps (must exceed ambient.p)", 6.0e5, gt=0.0)
+    T: float = _num("K", "supply temperature Ts", 293.15, gt=0.0)
+
+
+class Gas(Strict):
+    """Ideal-gas properties (PHYSICS.md §2); the defaults are air."""
+
+    R: float = _num("J/(kg K)", "specific gas constant", 287.05, gt=0.0)
+    gamma: float = _num("1", "heat-capacity ratio cp/cv", 1.4, gt=1.0)
+
+
+class ConductiveHeat(Strict):
+    """Heat transfer ``Q = K (T0 - T)`` with a constant conductance (PHYSICS.md §4, P4)."""
+
+    model: Literal["conductive"] = "conductive"
+    K: float = _num("W/K", "effective area times conductance Kh", 0.5, ge=0.0)
+
+
+class AdiabaticHeat(Strict):
+    """No heat transfer: ``Q = 0`` (``Kh = 0``)."""
+
+    model: Literal["adiabatic"] = "adiabatic"
+
+
+class IsothermalHeat(Strict):
+    """The gas stays at the ambient temperature (``Kh -> inf``)."""
+
+    model: Literal["isothermal"] = "isothermal"
+
+
+class WallHeat(Strict):
+    """Heat through the chamber walls: ``Kh = h (2 A1 + pi D (L0 + x))`` (PHYSICS.md §4)."""
+
+    model: Literal["wall"] = "wall"
+    h: float = _num("W/(m^2 K)", "wall heat-transfer coefficient", 10.0, ge=0.0)
+
+
+HeatTransfer = Annotated[Union[ConductiveHeat, AdiabaticHeat, IsothermalHeat, WallHeat],
+                         Field(discriminator="model")]
+"""A heat-transfer model, chosen by ``model``."""
+
+
+class Friction(Strict):
+    """Piston friction: viscous plus a smoothed Coulomb term (PHYSICS.md §5)."""
+
+    viscous: float = _num("N s/m", "viscous friction coefficient", 5.0, ge=0.0)
+    coulomb: float = _num("N", "Coulomb friction force", 0.0, ge=0.0)
+    coulomb_velocity: float = _num("m/s", "velocity over which the Coulomb term is smoothed",
+                                   1.0e-3, gt=0.0)
+
+
+class EndStop(Strict):
+    """Spring-damper end stops at ``x = 0`` and ``x = stroke``."""
+
+    stiffness: float = _num("N/m", "end-stop stiffness", 1.0e6, gt=0.0)
+    damping: float = _num("N s/m", "end-stop damping", 2000.0, ge=0.0)
+
+
+class Initial(Strict):
+    """The state at ``t = 0``: position within the stroke, velocity, chamber gas."""
+
+    x: float = _num("m", "initial piston position, 0 <= x <= stroke", 0.05)
+    v: float = _num("m/s", "initial piston velocity", 0.0)
+    p: float = _num("Pa", "initial absolute chamber pressure", 1.5e5, gt=0.0)
+    T: Optional[float] = _num("K", "initial gas temperature; null means ambient.T", None, gt=0.0)
+
+
+class Actuator(Strict):
+    """The single-acting cylinder: geometry, heat transfer, friction, end stops, initial state."""
+
+    bore: float = _num("m", "cap-side diameter D (A1 = pi D^2/4)", 0.04, gt=0.0)
+    atmosphere_area: Optional[float] = _num(
+        "m^2", "area Ap the atmosphere pushes back on; null means A1", None, gt=0.0)
+    stroke: float = _num("m", "stroke; 0 <= x <= stroke", 0.2, gt=0.0)
+    dead_length: float = _num("m", "dead length L0 (dead volume / A1)", 0.01, gt=0.0)
+    heat_transfer: HeatTransfer = Field(ConductiveHeat(), description="heat-transfer model")
+    friction: Friction = Field(Friction(), description="piston friction")
+    end_stop: EndStop = Field(EndStop(), description="end stops")
+    initial: Initial = Field(Initial(), description="initial state")
+
+    @field_validator("heat_transfer", mode="before")
+    @classmethod
+    def _heat_default_model(cls, v: Any) -> Any:
+        return _default_tag(v, "model", "conductive")
+
+    @property
+    def A1(self) -> float:
+        """Piston area ``pi bore^2 / 4``, m^2."""
+        return math.pi * self.bore ** 2 / 4.0
+
+    @property
+    def Ap(self) -> float:
+        """Area the atmosphere pushes back on, m^2 (``atmosphere_area``, or ``A1``)."""
+        return self.A1 if self.atmosphere_area is None else self.atmosphere_area
+
+
+class OrificeValve(Strict):
+    """A 3-way proportional valve as an orifice of area ``|u| area_max`` (PHYSICS.md §3, P5)."""
+
+    model: Literal["orifice"] = "orifice"
+    Cf: float = _num("1", "discharge coefficient", 0.8, gt=0.0, le=1.0)
+    area_max: float = _num("m^2", "largest opening area", 2.0e-6, gt=0.0)
+    p_critical: Optional[float] = _num(
+        "1", "critical pressure ratio; null means (2/(gamma+1))^(gamma/(gamma-1))", None,
+        gt=0.0, lt=1.0)
+    time_constant: float = _num("s", "first-order lag of the spool; 0 is instantaneous", 0.0,
+                                ge=0.0)
+
+    def critical_ratio(self, gamma: float) -> float:
+        """``p_critical``, or the ratio at which the two flow branches meet for ``gamma``."""
+        if self.p_critical is not None:
+            return self.p_critical
+        return (2.0 / (gamma + 1.0)) ** (gamma / (gamma - 1.0))
+
+
+class Iso6358Valve(Strict):
+    """A 3-way proportional valve in the ISO 6358 form: sonic conductance and critical ratio."""
+
+    model: Literal["iso6358"] = "iso6358"
+    C: float = _num("m^3/(s Pa)", "sonic conductance at full opening", 1.0e-8, gt=0.0)
+    b: float = _num("1", "critical pressure ratio", 0.3, ge=0.0, lt=1.0)
+    time_constant: float = _num("s", "first-order lag of the spool; 0 is instantaneous", 0.0,
+                                ge=0.0)
+
+
+Valve = Annotated[Union[OrificeValve, Iso6358Valve], Field(discriminator="model")]
+"""A valve model, chosen by ``model``."""
+
+
+class Load(Strict):
+    """The moving mass ``Mp`` (piston, rod, handle)."""
+
+    mass: float = _num("kg", "moving mass Mp", 2.0, gt=0.0)
+
+
+class ImpedanceHuman(Strict):
+    """A human as a stiffness and damping pulling the handle toward a motion ``x_d(t)``."""
+
+    model: Literal["impedance"] = "impedance"
+    stiffness: float = _num("N/m", "arm stiffness", 2000.0, ge=0.0)
+    damping: float = _num("N s/m", "arm damping", 50.0, ge=0.0)
+    motion: Profile = Field(description="intended motion x_d(t), m")
+
+
+class ForceHuman(Strict):
+    """A human force prescribed as a profile, whatever the motion."""
+
+    model: Literal["force"] = "force"
+    force: Profile = Field(description="human force Fh(t), N")
+
+
+Human = Annotated[Union[ImpedanceHuman, ForceHuman], Field(discriminator="model")]
+"""A human model, chosen by ``model``."""
+
+
+class FreeEnvironment(Strict):
+    """No environment: ``Fe = 0``."""
+
+    model: Literal["free"] = "free"
+
+
+class WallEnvironment(Strict):
+    """A unilateral spring-damper at ``position`` that pushes back and never pulls."""
+
+    model: Literal["wall"] = "wall"
+    position: float = _num("m", "wall position")
+    stiffness: float = _num("N/m", "wall stiffness", gt=0.0)
+    damping: float = _num("N s/m", "wall damping", 0.0, ge=0.0)
+
+
+class SpringEnvironment(Strict):
+    """A linear spring-damper about ``rest``: ``Fe = -k (x - rest) - c v``."""
+
+    model: Literal["spring"] = "spring"
+    stiffness: float = _num("N/m", "spring stiffness", ge=0.0)
+    damping: float = _num("N s/m", "spring damping", 0.0, ge=0.0)
+    rest: float = _num("m", "rest position")
+
+
+class MassEnvironment(Strict):
+    """A rigidly carried mass, optionally under gravity along ``-x``: ``Fe = -M (dv/dt + g)``."""
+
+    model: Literal["mass"] = "mass"
+    mass: float = _num("kg", "carried mass", gt=0.0)
+    gravity: float = _num("m/s^2", "gravitational acceleration along -x", 0.0)
+
+
+EnvironmentModel = Annotated[
+    Union[FreeEnvironment, WallEnvironment, SpringEnvironment, MassEnvironment],
+    Field(discriminator="model")]
+"""One environment model, chosen by ``model``."""
+
+
+class Simulation(Strict):
+    """Run length, sampling and solver tolerance."""
+
+    duration: float = _num("s", "simulated time", 10.0, gt=0.0)
+    output_rate: float = _num("Hz", "rate of the output samples", 1000.0, gt=0.0)
+    control_rate: Optional[float] = _num(
+        "Hz", "controller sample rate (sample-and-hold); null means continuous", 1000.0, gt=0.0)
+    rtol: float = _num("1", "relative tolerance of the integrator", 1.0e-8, gt=0.0, le=1.0e-2)
+
+
+class Monitor(Strict):
+    """The passivity monitor: which storage function decides the verdict, and its tolerance."""
+
+    storage: Literal["exergy", "adiabatic", "isothermal"] = Field(
+        "exergy", description="storage function of the chamber (PHYSICS.md §7)")
+    tolerance: float = _num("J", "margin below -tolerance is a violation", 1.0e-6, ge=0.0)
+
+
+def _as_controller_config(value: Any) -> BaseModel:
+    """Check (or validate) one controller config; ``ValueError`` with the reasons if bad."""
+    if isinstance(value, BaseModel):
+        name = getattr(value, "type", None)
+        reg = _registry()
+        if name in reg.names() and isinstance(value, reg.config_model(name)):
+            return value
+        raise ValueError(f"not the config of a registered controller: {type(value).__name__}")
+    config, issues = _validate_controller(value, ())
+    if config is None:
+        raise ValueError("; ".join(f"{_dotted(p) or 'controller'}: {m}" for p, m in issues))
+    return config
+
+
+class Scenario(Strict):
+    """A validated scenario (CONTRACT.md, "Scenario YAML"): one field per YAML section.
+
+    Attributes
+    ----------
+    base_dir : Path
+        Folder of the scenario file; table profiles are relative to it. Not a field: it
+        does not appear in :func:`dump` and does not take part in equality.
+    source : str
+        The file name used in messages.
+    """
+
+    name: str = Field(pattern=r"^[a-z0-9_-]+$", strict=True,
+                      description="scenario name: lower-case letters, digits, '_' and '-'")
+    description: str = Field("", strict=True, description="free text")
+    ambient: Ambient = Field(Ambient(), description="the atmosphere")
+    supply: Supply = Field(Supply(), description="the compressed-air supply")
+    gas: Gas = Field(Gas(), description="gas properties")
+    actuator: Actuator = Field(Actuator(), description="the cylinder")
+    valve: Valve = Field(OrificeValve(), description="the valve")
+    load: Load = Field(Load(), description="the moving mass")
+    human: Human = Field(description="the human model")
+    environment: tuple[EnvironmentModel, ...] = Field(
+        (FreeEnvironment(),), min_length=1,
+        description="environment models whose forces add (one mapping or a list)")
+    controller: BaseModel = Field(
+        description="the controller: a mapping with a registered 'type'")
+    controllers: Optional[tuple[BaseModel, ...]] = Field(
+        None, description="controllers for 'hpa compare'; null means [controller]")
+    simulation: Simulation = Field(Simulation(), description="run length and sampling")
+    monitor: Monitor = Field(Monitor(), description="the passivity monitor")
+
+    _base_dir: Path = PrivateAttr(default_factory=lambda: Path(".").absolute())
+    _source: str = PrivateAttr("<scenario>")
+
+    @property
+    def base_dir(self) -> Path:
+        """Folder of the scenario file, for table profiles."""
+        return self._base_dir
+
+    @property
+    def source(self) -> str:
+        """The file name used in messages."""
+        return self._source
+
+    @property
+    def initial_temperature(self) -> float:
+        """``actuator.initial.T``, or ``ambient.T`` where it is null, K."""
+        T = self.actuator.initial.T
+        return self.ambient.T if T is None else T
+
+    @field_validator("valve", mode="before")
+    @classmethod
+    def _valve_default_model(cls, v: Any) -> Any:
+        return _default_tag(v, "model", "orifice")
+
+    @field_validator("environment", mode="before")
+    @classmethod
+    def _environment_list(cls, v: Any) -> Any:
+        if isinstance(v, (Mapping, BaseModel)):
+            return (v,)
+        if isinstance(v, (list, tuple)):
+            return tuple(v)
+        raise ValueError(f"expected an environment mapping or a list of them, got {_show(v)}")
+
+    @field_validator("controller", mode="plain")
+    @classmethod
+    def _controller(cls, v: Any) -> BaseModel:
+        return _as_controller_config(v)
+
+    @field_validator("controllers", mode="plain")
+    @classmethod
+    def _controllers(cls, v: Any) -> Optional[tuple[BaseModel, ...]]:
+        if v is None:
+            return None
+        if not isinstance(v, (list, tuple)) or not v:
+            raise ValueError(f"expected a non-empty list of controller mappings, got {_show(v)}")
+        return tuple(_as_controller_config(c) for c in v)
+
+    @field_serializer("controller", "controllers")
+    def _dump_controllers(self, v: Any, info: SerializationInfo) -> Any:
+        if v is None:
+            return None
+        if isinstance(v, BaseModel):
+            return v.model_dump(mode=info.mode)
+        return [c.model_dump(mode=info.mode) for c in v]
+
+    @model_validator(mode="after")
+    def _cross(self, info: ValidationInfo) -> "Scenario":
+        if (info.context or {}).get(_SKIP_CROSS):
+            return self
+        issues = _cross_checks(self, None)
+        if issues:
+            raise ValueError("; ".join(f"{_dotted(p)}: {m}" for p, m in issues))
+        return self
+
+    def __eq__(self, other: object) -> bool:
+        """Equal fields (``base_dir`` and ``source`` are not compared)."""
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return self.__dict__ == other.__dict__
+
+    def __hash__(self) -> int:
+        return hash(tuple(self.__dict__.values()))
+
+
+# ------------------------------------------------------------------ cross-field checks
+
+
+def _walk_tables(value: Any, path: tuple) -> Iterator[tuple[tuple, Table]]:
+    """Every table profile inside ``value`` with its dotted path (tuple)."""
+    if isinstance(value, Table):
+        yield path, value
+    elif isinstance(value, BaseModel):
+        for name in type(value).model_fields:
+            yield from _walk_tables(getattr(value, name), path + (name,))
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            yield from _walk_tables(item, path + (i,))
+
+
+def _cross_checks(s: Scenario, base_dir: Path | None, tables: bool = False
+                  ) -> list[tuple[tuple, str]]:
+    """Checks that involve more than one field, as ``(path, message)`` pairs."""
+    issues: list[tuple[tuple, str]] = []
+    if not s.supply.p > s.ambient.p:
+        issues.append((("supply", "p"),
+                       f"must be > ambient.p ({_fmt(s.ambient.p)} Pa), got {_show(s.supply.p)}"))
+    act = s.actuator
+    if not 0.0 <= act.initial.x <= act.stroke:
+        issues.append((("actuator", "initial", "x"),
+                       f"must be within the stroke, 0 <= x <= actuator.stroke "
+                       f"({_fmt(act.stroke)} m), got {_show(act.initial.x)}"))
+    if (isinstance(act.heat_transfer, IsothermalHeat) and act.initial.T is not None
+            and not math.isclose(act.initial.T, s.ambient.T, rel_tol=1e-12, abs_tol=0.0)):
+        issues.append((("actuator", "initial", "T"),
+                       f"with heat_transfer isothermal must equal ambient.T "
+                       f"({_fmt(s.ambient.T)} K) or be null, got {_show(act.initial.T)}"))
+    entries: list[tuple[tuple, BaseModel]] = [(("controller",), s.controller)]
+    entries += [(("controllers", i), c) for i, c in enumerate(s.controllers or ())]
+    for prefix, cfg in entries:
+        mv = getattr(cfg, "virtual_mass", None)
+        if isinstance(mv, (int, float)) and not s.load.mass + mv > 0.0:
+            issues.append((prefix + ("virtual_mass",),
+                           f"load.mass + {_dotted(prefix)}.virtual_mass (ML = Mp + Mv) must be "
+                           f"> 0 kg, got {_show(s.load.mass)} + {_show(mv)} = "
+                           f"{_show(s.load.mass + mv)}"))
+    if s.controllers:
+        first: dict[str, int] = {}
+        for i, cfg in enumerate(s.controllers):
+            if cfg.type in first:
+                issues.append((("controllers", i, "type"),
+                               f"controller {cfg.type!r} is listed twice (also at controllers."
+                               f"{first[cfg.type]}); 'hpa compare' names run folders after it"))
+            first.setdefault(cfg.type, i)
+    if tables:
+        root = base_dir if base_dir is not None else Path(".")
+        for path, table in _walk_tables(s, ()):
+            try:
+                read_table(root / table.file)
+            except ValueError as exc:
+                issues.append((path + ("file",), str(exc)))
+    return issues
+
+
+# ------------------------------------------------------------------ error conversion
+
+
+def _dotted(path: Sequence) -> str:
+    return ".".join(str(p) for p in path)
+
+
+def _fmt(x: Any) -> str:
+    """A bound or a reference value, short: ``0``, ``0.01``, ``101325``."""
+    if isinstance(x, float) and x.is_integer() and abs(x) < 1e16:
+        return str(int(x))
+    return repr(x) if isinstance(x, (int, float)) else str(x)
+
+
+def _show(v: Any) -> str:
+    """What the user gave, in YAML-ish words."""
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        r = repr(v)
+        return r if len(r) <= 60 else r[:57] + "...'"
+    if isinstance(v, Mapping):
+        return "a mapping"
+    if isinstance(v, (list, tuple)):
+        return "a list"
+    if isinstance(v, BaseModel):
+        return type(v).__name__
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _unwrap(tp: Any) -> tuple[Any, Any]:
+    """Strip ``Annotated`` and ``Optional`` from an annotation; return it and its discriminator."""
+    disc = None
+    while True:
+        if get_origin(tp) is Annotated:
+            args = get_args(tp)
+            for meta in args[1:]:
+                d = getattr(meta, "discriminator", None)
+                if d is not None:
+                    disc = d
+            tp = args[0]
+            continue
+        if get_origin(tp) in (Union, types.UnionType):
+            args = [a for a in get_args(tp) if a is not type(None)]
+            if len(args) == 1:
+                tp = args[0]
+                continue
+        return tp, disc
+
+
+def _union_members(tp: Any) -> list[type[BaseModel]] | None:
+    if get_origin(tp) in (Union, types.UnionType):
+        members = [_unwrap(a)[0] for a in get_args(tp)]
+        if all(isinstance(m, type) and issubclass(m, BaseModel) for m in members):
+            return members
+    return None
+
+
+def _tags(members: Sequence[type[BaseModel]], disc: str) -> list[str]:
+    out = []
+    for m in members:
+        f = m.model_fields.get(disc)
+        if f is not None:
+            out += [t for t in get_args(f.annotation) if isinstance(t, str)]
+    return out
+
+
+def _resolve(root: type[BaseModel], loc: Sequence) -> tuple[list, Any, Any, Any, Any]:
+    """Follow a pydantic error location through the schema.
+
+    Returns the path without the discriminator tags pydantic inserts, the model owning the
+    last element, that element's ``FieldInfo`` and the annotation (with its discriminator)
+    at the end of the location.
+    """
+    path: list = []
+    cur, disc = root, None
+    owner = field = None
+    for elem in loc:
+        members = _union_members(cur)
+        if members is not None and isinstance(disc, str) and isinstance(elem, str):
+            hit = [m for m in members if elem in _tags([m], disc)]
+            if hit:
+                cur, disc = hit[0], None
+                continue
+        path.append(elem)
+        if isinstance(cur, type) and issubclass(cur, BaseModel):
+            owner = cur
+            field = cur.model_fields.get(elem) if isinstance(elem, str) else None
+            if field is None:
+                cur = disc = None
+            else:
+                cur, disc = _unwrap(field.annotation)
+                disc = field.discriminator if isinstance(field.discriminator, str) else disc
+        elif get_origin(cur) in (tuple, list) and isinstance(elem, int) and get_args(cur):
+            owner = field = None
+            cur, disc = _unwrap(get_args(cur)[0])
+        else:
+            owner = field = None
+            cur = disc = None
+    return path, owner, field, cur, disc
+
+
+def _unit_of(field: Any) -> str:
+    extra = getattr(field, "json_schema_extra", None)
+    u = extra.get("unit", "") if isinstance(extra, dict) else ""
+    return "" if u in ("", "1", "-") else f" {u}"
+
+
+def _suggest(word: str, choices: Sequence[str]) -> str:
+    close = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.5)
+    return f"; did you mean {close[0]!r}" if close else ""
+
+
+_BOUNDS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"),
+           "less_than": ("<", "lt"), "less_than_equal": ("<=", "le")}
+
+
+def _convert(err: Mapping[str, Any], root: type[BaseModel], prefix: tuple = ()
+             ) -> tuple[tuple, str] | None:
+    """One pydantic error as ``(clean path, message in our words)``; None to drop it."""
+    path, owner, field, cur, disc = _resolve(root, tuple(err.get("loc", ())))
+    typ = err.get("type", "")
+    ctx = err.get("ctx") or {}
+    given = err.get("input")
+    if typ == "too_short" and isinstance(given, (list, tuple)) and \
+            len(given) >= ctx.get("min_length", 1):
+        return None  # pydantic's echo of an entry that failed: already reported
+    got = _show(given)
+    if typ == "missing":
+        msg = "required field missing"
+        members = _union_members(cur)
+        if members and isinstance(disc, str):
+            msg += f" (a mapping with {disc}: " + " | ".join(_tags(members, disc)) + ")"
+    elif typ == "extra_forbidden":
+        valid = list(owner.model_fields) if owner is not None else []
+        hint = _suggest(path[-1], valid) if path else ""
+        msg = "unknown key" + (hint + "?" if hint else "")
+        if valid and not hint:
+            msg += "; valid keys are " + ", ".join(repr(k) for k in valid)
+    elif typ in _BOUNDS:
+        op, key = _BOUNDS[typ]
+        msg = f"must be {op} {_fmt(ctx.get(key))}{_unit_of(field)}, got {got}"
+    elif typ == "finite_number":
+        msg = f"must be a finite number, got {got}"
+    elif typ in ("float_type", "float_parsing", "int_type", "int_parsing", "int_from_float"):
+        msg = f"expected a number, got {got}"
+    elif typ in ("string_type", "string_sub_type", "string_unicode"):
+        msg = f"expected a string, got {got}"
+    elif typ in ("bool_type", "bool_parsing"):
+        msg = f"expected true or false, got {got}"
+    elif typ == "string_pattern_mismatch":
+        pattern = str(ctx.get("pattern", "")).strip("^$")
+        msg = f"must match {pattern}, got {got}"
+    elif typ == "string_too_short":
+        msg = f"must not be empty, got {got}"
+    elif typ == "too_short":
+        msg = f"must have at least {ctx.get('min_length', 1)} entry, got {len(given or ())}"
+    elif typ == "literal_error":
+        choices = get_args(_unwrap(field.annotation)[0]) if field is not None else ()
+        expected = ", ".join(repr(c) for c in choices) if choices else ctx.get("expected", "")
+        msg = f"must be one of {expected}, got {got}"
+    elif typ == "union_tag_invalid":
+        key = str(ctx.get("discriminator", disc or "type")).strip("'")
+        path = path + [key]
+        msg = f"must be one of {ctx.get('expected_tags', '')}, got {_show(ctx.get('tag'))}"
+    elif typ == "union_tag_not_found":
+        key = str(ctx.get("discriminator", disc or "type")).strip("'")
+        members = _union_members(cur) or []
+        path = path + [key]
+        msg = "required field missing; must be one of " + ", ".join(
+            repr(t) for t in _tags(members, key))
+        if isinstance(given, Mapping):
+            hint = _suggest(key, [k for k in given if isinstance(k, str)])
+            if hint:
+                close = hint.split("'")[1]
+                msg += f" (found {close!r}: a typo for {key!r}?)"
+    elif typ in ("model_type", "model_attributes_type", "dict_type", "mapping_type"):
+        msg = f"expected a mapping, got {got}"
+    elif typ in ("tuple_type", "list_type", "iterable_type"):
+        msg = f"expected a list, got {got}"
+    elif typ in ("value_error", "assertion_error"):
+        msg = str(ctx.get("error", "")) or str(err.get("msg", "")).removeprefix("Value error, ")
+    elif typ == "invalid_key":
+        msg = f"unknown key (keys are field names), got {got}"
+    elif typ == "recursion_loop":
+        msg = "recursive structure (an alias that contains itself)"
+    else:
+        text = str(err.get("msg", typ)) or typ
+        msg = f"{text[0].lower()}{text[1:]}, got {got}"
+    return tuple(prefix) + tuple(path), msg
+
+
+def _converted_one(err: Mapping[str, Any], root: type[BaseModel], prefix: tuple = ()
+                   ) -> list[tuple[tuple, str]]:
+    one = _convert(err, root, prefix)
+    return [] if one is None else [one]
+
+
+def _converted(exc: ValidationError, root: type[BaseModel], prefix: tuple = ()
+               ) -> list[tuple[tuple, str]]:
+    """Every error of ``exc`` in our words."""
+    return [c for e in exc.errors(include_url=False) for c in _converted_one(e, root, prefix)]
+
+
+def _validate_controller(raw: Any, prefix: tuple) -> tuple[BaseModel | None, list[tuple[tuple, str]]]:
+    """Validate one controller mapping with its registered config model."""
+    reg = _registry()
+    names = reg.names()
+    listed = ", ".join(repr(n) for n in names)
+    if not isinstance(raw, Mapping):
+        return None, [(prefix, f"expected a controller mapping with a 'type' ({listed}), "
+                               f"got {_show(raw)}")]
+    if "type" not in raw:
+        hint = _suggest("type", [k for k in raw if isinstance(k, str)])
+        extra = f" (found {hint.split(chr(39))[1]!r}: a typo for 'type'?)" if hint else ""
+        return None, [(prefix + ("type",), f"required field missing; must be one of {listed}{extra}")]
+    name = raw["type"]
+    if not isinstance(name, str):
+        return None, [(prefix + ("type",), f"expected a controller name, got {_show(name)} "
+                                           f"(registered: {listed})")]
+    if name not in names:
+        hint = _suggest(name, names)
+        return None, [(prefix + ("type",),
+                       f"unknown controller {_show(name)}{hint + '?' if hint else ''} "
+                       f"(registered: {listed})")]
+    model = reg.config_model(name)
+    try:
+        return model.model_validate(dict(raw)), []
+    except ValidationError as exc:
+        return None, _converted(exc, model, prefix)
+
+
+def _plain(value: Any) -> Any:
+    """A deep copy with numpy scalars turned into Python numbers."""
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return copy.deepcopy(value)
+
+
+def _validate(data: Mapping[str, Any], base_dir: Path | None
+              ) -> tuple[Scenario | None, list[tuple[tuple, str]]]:
+    """Validate a plain mapping; return the scenario or every ``(path, message)`` problem."""
+    data = dict(data)
+    issues: list[tuple[tuple, str]] = []
+    failed: set[str] = set()
+    if "controller" in data:
+        cfg, found = _validate_controller(data["controller"], ("controller",))
+        if cfg is None:
+            failed.add("controller")
+            del data["controller"]
+            issues += found
+        else:
+            data["controller"] = cfg
+    raw_list = data.get("controllers")
+    if raw_list is not None:
+        if not isinstance(raw_list, (list, tuple)) or not raw_list:
+            issues.append((("controllers",), f"expected a non-empty list of controller "
+                                             f"mappings, got {_show(raw_list)}"))
+            failed.add("controllers")
+            del data["controllers"]
+        else:
+            configs = []
+            for i, item in enumerate(raw_list):
+                cfg, found = _validate_controller(item, ("controllers", i))
+                issues += found
+                configs.append(cfg)
+            if any(c is None for c in configs):
+                failed.add("controllers")
+                del data["controllers"]
+            else:
+                data["controllers"] = tuple(configs)
+    scenario = None
+    try:
+        scenario = Scenario.model_validate(data, context={_SKIP_CROSS: True})
+    except ValidationError as exc:
+        for e in exc.errors(include_url=False):
+            loc = e.get("loc", ())
+            if loc and loc[0] in failed:
+                continue
+            issues += _converted_one(e, Scenario)
+    if scenario is not None and not issues:
+        issues += _cross_checks(scenario, base_dir, tables=True)
+    if isinstance(data.get("environment"), Mapping):  # written as one mapping: no index
+        issues = [(p[:1] + p[2:], m) if p[:2] == ("environment", 0) else (p, m)
+                  for p, m in issues]
+    return (scenario if not issues else None), issues
+
+
+# ------------------------------------------------------------------ YAML
+
+
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_FLOAT_RE = re.compile(r"""^(?:
+      [-+]?[0-9][0-9_]*(?:\.[0-9_]*(?:[eE][-+]?[0-9]+)?|[eE][-+]?[0-9]+)
+    | [-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+    | [-+]?\.(?:inf|Inf|INF)
+    | \.(?:nan|NaN|NAN))$""", re.X)
+
+
+_TIMESTAMP_TAG = "tag:yaml.org,2002:timestamp"
+
+
+def _yaml12_floats(cls: type, drop: Sequence[str]) -> None:
+    """Drop PyYAML's implicit resolvers ``drop``; read ``1e6`` and ``1.5e5`` as floats."""
+    cls.yaml_implicit_resolvers = {
+        k: [(tag, rx) for tag, rx in v if tag not in drop]
+        for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+    cls.add_implicit_resolver(_FLOAT_TAG, _FLOAT_RE, list("-+0123456789."))
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe loading (no python tags) with YAML 1.2 floats and no timestamps."""
+
+
+class _Dumper(yaml.SafeDumper):
+    """Safe dumping that quotes every string a YAML 1.1 or 1.2 loader would not read back."""
+
+
+_yaml12_floats(_Loader, (_FLOAT_TAG, _TIMESTAMP_TAG))
+_yaml12_floats(_Dumper, ())
+_ODD_CHARS = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029\ufeff]")
+
+
+def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+    """Double-quote strings with control or line-separator characters (PyYAML mangles NEL)."""
+    style = '"' if _ODD_CHARS.search(value) else None
+    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
+
+
+_Dumper.add_representer(str, _represent_str)
+_KNOWN_TAGS = {t for t in _Loader.yaml_constructors if t} | {"tag:yaml.org,2002:merge"}
+
+
+def _short_tag(tag: str) -> str:
+    return "!!" + tag[len("tag:yaml.org,2002:"):] if tag.startswith("tag:yaml.org,2002:") else tag
+
+
+_MAX_VALUES = 100_000
+"""Largest number of values a document may expand to through aliases."""
+
+
+def _scan(node: yaml.Node, path: tuple, lines: dict, problems: list, where, seen: dict,
+          active: set | None = None) -> int:
+    """Record the line of every key, refuse unknown tags, duplicate keys and alias loops.
+
+    Returns the number of values ``node`` expands to (aliases counted in full).
+    """
+    active = set() if active is None else active
+    line = node.start_mark.line + 1
+    if id(node) in active:
+        problems.append(f"{where(line)}{_dotted(path) + ': ' if path else ''}an alias "
+                        f"refers to the mapping or list that contains it")
+        return 1
+    if id(node) in seen:
+        return seen[id(node)]
+    seen[id(node)] = 1
+    active.add(id(node))
+    try:
+        size = 1 + _scan_children(node, path, lines, problems, where, seen, active)
+    finally:
+        active.discard(id(node))
+    seen[id(node)] = size
+    if not path and size > _MAX_VALUES:
+        problems.append(f"{where(line)}the document expands to {size} values through aliases "
+                        f"(at most {_MAX_VALUES})")
+    return size
+
+
+def _scan_children(node: yaml.Node, path: tuple, lines: dict, problems: list, where,
+                   seen: dict, active: set) -> int:
+    """The checks of :func:`_scan` on ``node`` itself and its children; their size."""
+    line = node.start_mark.line + 1
+    size = 0
+    if node.tag not in _KNOWN_TAGS:
+        if "python/" in node.tag:
+            why = "refused: a scenario is data and is never evaluated as code"
+        else:
+            why = "not a plain YAML type (numbers, strings, lists and mappings only)"
+        head = f"{_dotted(path)}: " if path else ""
+        problems.append(f"{where(line)}{head}the tag {_short_tag(node.tag)} is {why}")
+        return size
+    args = (lines, problems, where, seen, active)
+    if isinstance(node, yaml.MappingNode):
+        first: dict[str, int] = {}
+        for key, value in node.value:
+            size += _scan(key, path, *args)
+            if not isinstance(key, yaml.ScalarNode):
+                size += _scan(value, path + ("?",), *args)
+                continue
+            if key.tag == "tag:yaml.org,2002:merge":
+                size += _scan(value, path, *args)
+                continue
+            kline = key.start_mark.line + 1
+            sub = path + (key.value,)
+            if key.value in first:
+                problems.append(f"{where(kline)}{_dotted(sub)}: duplicate key (first given at "
+                                f"line {first[key.value]})")
+            first.setdefault(key.value, kline)
+            lines.setdefault(sub, kline)
+            size += _scan(value, sub, *args)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            lines.setdefault(path + (i,), item.start_mark.line + 1)
+            size += _scan(item, path + (i,), *args)
+    return size
+
+
+def _yaml_problem(exc: yaml.YAMLError, text: str, source: str) -> str:
+    """A YAML error as one line with its line number."""
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    problem = getattr(exc, "problem", None) or getattr(exc, "context", None) or str(exc)
+    problem = " ".join(str(problem).split())
+    if mark is None:
+        return f"{source}: invalid YAML: {problem}"
+    line = mark.line + 1
+    rows = text.splitlines()
+    hint = ""
+    if "\t" in problem or "\\t" in problem or (0 < line <= len(rows) and "\t" in rows[line - 1]):
+        hint = " (tabs are not allowed in YAML indentation: use spaces)"
+    context = getattr(exc, "context", None)
+    context = " ".join(str(context).split()) if context else ""
+    lead = f"{context}: " if context and context != problem else ""
+    return f"{source}:{line}: invalid YAML: {lead}{problem}{hint}"
+
+
+def _parse_yaml(text: str, source: str) -> tuple[Any, dict, list[str]]:
+    """Parse one YAML document: ``(data, {path: line}, problems)``."""
+    lines: dict[tuple, int] = {}
+    problems: list[str] = []
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None, lines, problems
+        _scan(node, (), lines, problems, lambda ln: f"{source}:{ln}: ", {})
+        if problems:
+            return None, lines, problems
+        return loader.construct_document(node), lines, problems
+    except yaml.YAMLError as exc:
+        return None, lines, [_yaml_problem(exc, text, source)]
+    except RecursionError:
+        return None, lines, [f"{source}: invalid YAML: nested too deeply"]
+    finally:
+        loader.dispose()
+
+
+def _parse_value(raw: str) -> Any:
+    """A ``--set`` value: one YAML value, safe loading, YAML 1.2 floats."""
+    loader = _Loader(raw)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        problems: list[str] = []
+        _scan(node, (), {}, problems, lambda ln: "", {})
+        if problems:
+            raise ValueError(problems[0])
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
+
+
+# ------------------------------------------------------------------ overrides
+
+
+def _set_path(data: dict, parts: Sequence[str], value: Any) -> str | None:
+    """Set ``value`` at ``parts`` inside ``data`` (creating mappings); the reason if it cannot."""
+    node: Any = data
+    trail: list[str] = []
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            if not re.fullmatch(r"[0-9]+", part):
+                return f"{_dotted(trail)} is a list: expected an integer index, got {part!r}"
+            idx = int(part)
+            if idx >= len(node):
+                return (f"{_dotted(trail + [part])}: index {idx} out of range "
+                        f"({_dotted(trail)} has {len(node)} entries)")
+            key: Any = idx
+        elif isinstance(node, dict):
+            key = part
+        else:
+            return (f"{_dotted(trail)} is {_show(node)}, not a mapping: cannot set "
+                    f"{part!r} inside it")
+        if last:
+            node[key] = value
+            return None
+        if isinstance(node, dict) and node.get(key) is None:
+            # a missing section; a list if indexed (environment.0.model=wall)
+            node[key] = [{}] if parts[i + 1] == "0" else {}
+        node = node[key]
+        trail.append(part)
+    return None
+
+
+def _apply(data: dict, overrides: Sequence[str], source: str
+           ) -> tuple[dict, list[tuple[tuple[str, ...], str]], list[str]]:
+    """Apply ``PATH=VALUE`` overrides in place: ``(data, [(path, text)], problems)``."""
+    applied: list[tuple[tuple[str, ...], str]] = []
+    problems: list[str] = []
+    for text in overrides:
+        if not isinstance(text, str) or "=" not in text:
+            problems.append(f"{source}: --set {text!r}: expected PATH=VALUE, "
+                            f"e.g. actuator.heat_transfer.K=2.0")
+            continue
+        key, _, raw = text.partition("=")
+        parts = key.strip().split(".")
+        if not key.strip() or any(not p for p in parts):
+            problems.append(f"{source}: --set {text}: the path {key.strip()!r} has an empty part")
+            continue
+        try:
+            value = _parse_value(raw)
+        except (yaml.YAMLError, ValueError) as exc:
+            reason = (_yaml_problem(exc, raw, "value").split(": ", 1)[-1]
+                      if isinstance(exc, yaml.YAMLError) else str(exc))
+            problems.append(f"{source}: --set {text}: {key.strip()}: cannot parse the value: "
+                            f"{reason}")
+            continue
+        if (len(parts) > 1 and parts[0] == "environment" and parts[1].isdigit()
+                and isinstance(data.get("environment"), Mapping)):
+            data["environment"] = [data["environment"]]
+        reason = _set_path(data, parts, value)
+        if reason:
+            problems.append(f"{source}: --set {text}: {reason}")
+        else:
+            applied.append((tuple(parts), text))
+    return data, applied, problems
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict:
+    """A copy of a raw scenario mapping with ``PATH=VALUE`` overrides applied.
+
+    Parameters
+    ----------
+    data : mapping
+        A raw (unvalidated) scenario, e.g. from :func:`to_dict`.
+    overrides : sequence of str
+        ``a.b.c=VALUE`` with the value parsed as YAML; list entries by integer index.
+
+    Returns
+    -------
+    dict
+        The new mapping; validate it with :func:`from_dict`.
+
+    Raises
+    ------
+    ScenarioError
+        If an override is malformed or its path runs through a non-mapping.
+    """
+    out, _, problems = _apply(_plain(data), overrides, "<overrides>")
+    if problems:
+        raise ScenarioError(problems)
+    return out
+
+
+# ------------------------------------------------------------------ public API
+
+
+def _format(issues: Sequence[tuple[tuple, str]], source: str, lines: Mapping[tuple, int],
+            applied: Sequence[tuple[tuple[str, ...], str]]) -> list[str]:
+    """Issues as message lines: ``source[:line]: dotted.path: message``."""
+    out = []
+    for path, msg in issues:
+        path = tuple(path)
+        strs = tuple(p if isinstance(p, str) else str(p) for p in path)  # keys like `1:`
+        depth = next((n for n in range(len(path), 0, -1)
+                      if path[:n] in lines or strs[:n] in lines), 0)
+        line = lines.get(path[:depth], lines.get(strs[:depth])) if depth else None
+        spath = tuple(str(p) for p in path)
+        # the override that replaced this value, else the one that created its mapping
+        origin = next((t for o, t in reversed(applied) if spath[:len(o)] == o), None)
+        best = depth
+        for opath, text in reversed(applied) if origin is None else ():
+            common = next((n for n in range(min(len(opath), len(spath)), 0, -1)
+                           if spath[:n] == opath[:n]), 0)
+            if common > best:
+                origin, best = text, common
+        head = _dotted(path)
+        body = f"{head}: {msg}" if head else msg
+        if origin is not None:
+            out.append(f"{source}: {body} (from --set {origin})")
+        else:
+            out.append(f"{source}:{line}: {body}" if line is not None else f"{source}: {body}")
+    return out
+
+
+def _build(data: Any, source: str, base_dir: Path | None, lines: Mapping[tuple, int],
+           overrides: Sequence[str]) -> Scenario:
+    base = Path(base_dir) if base_dir is not None else Path(".").absolute()
+    if data is None:
+        raise ScenarioError([f"{source}: the scenario is empty; expected a mapping with at "
+                             f"least name, human and controller"])
+    if not isinstance(data, Mapping):
+        raise ScenarioError([f"{source}: expected a mapping at the top level, got {_show(data)}"])
+    data = _plain(data)
+    data, applied, problems = _apply(data, overrides, source)
+    scenario, issues = _validate(data, base)
+    problems += _format(issues, source, lines, applied)
+    if problems or scenario is None:
+        raise ScenarioError(problems or [f"{source}: invalid scenario"])
+    scenario._source = source
+    scenario._base_dir = base
+    return scenario
+
+
+def from_dict(data: Mapping[str, Any], source: str = "<scenario>",
+              base_dir: Path | None = None, overrides: Sequence[str] = ()) -> Scenario:
+    """Validate an already-parsed scenario mapping.
+
+    Parameters
+    ----------
+    data : mapping
+        The scenario as plain Python data (not modified).
+    source : str
+        Name used in messages.
+    base_dir : Path, optional
+        Folder that table profiles are relative to; the current folder by default.
+    overrides : sequence of str
+        ``PATH=VALUE`` overrides applied before validation.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        With every problem found.
+    """
+    return _build(data, source, base_dir, {}, overrides)
+
+
+def loads(text: str, source: str = "<scenario>", base_dir: Path | None = None,
+          overrides: Sequence[str] = ()) -> Scenario:
+    """Parse and validate scenario YAML text (see :func:`load`)."""
+    data, lines, problems = _parse_yaml(text, source)
+    if problems:
+        raise ScenarioError(problems)
+    return _build(data, source, base_dir, lines, overrides)
+
+
+def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Read, override and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file; table profiles are relative to its folder.
+    overrides : sequence of str
+        ``a.b.c=VALUE`` overrides (``--set``), the value parsed as a YAML scalar; list
+        entries by integer index (``environment.1.stiffness=1e6``).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        With every problem found (unreadable file, YAML syntax, python tags, duplicate
+        keys, unknown keys, bad values, cross-field checks, missing table files).
+    """
+    source = str(path)
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError([f"{source}: no such file"]) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError([f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})"]) from None
+    except OSError as exc:
+        raise ScenarioError([f"{source}: cannot read: {exc.strerror or exc}"]) from None
+    return loads(text, source=source, base_dir=p.absolute().parent, overrides=overrides)
+
+
+def to_dict(s: Scenario) -> dict:
+    """The scenario as plain data with every default filled in (what :func:`dump` writes)."""
+    data = s.model_dump(mode="json")
+    if len(data["environment"]) == 1:
+        data["environment"] = data["environment"][0]
+    return data
+
+
+def dump(s: Scenario, *, absolute_tables: bool = False) -> str:
+    """YAML text of the scenario with every default filled in.
+
+    ``load`` of the text gives an equal :class:`Scenario`.
+
+    Parameters
+    ----------
+    s : Scenario
+    absolute_tables : bool
+        Write table profile files as absolute paths (resolved against ``s.base_dir``), for
+        a copy of the scenario kept in another folder.
+
+    Returns
+    -------
+    str
+    """
+    data = to_dict(s)
+    if absolute_tables:
+        for path, table in _walk_tables(s, ()):
+            if path[:1] == ("environment",) and isinstance(data["environment"], dict):
+                path = path[:1] + path[2:]
+            node: Any = data
+            for p in path:
+                node = node[p]
+            node["file"] = str((s.base_dir / table.file).resolve())
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
+                     allow_unicode=True, width=100)
+
+
+def controller_configs(s: Scenario) -> list[BaseModel]:
+    """The controllers for ``hpa compare``: ``s.controllers`` if given, else ``[s.controller]``."""
+    return list(s.controllers) if s.controllers else [s.controller]
+
+
+def with_controller(s: Scenario, config: BaseModel | Mapping[str, Any]) -> Scenario:
+    """A copy of ``s`` run by another controller.
+
+    Parameters
+    ----------
+    s : Scenario
+    config : pydantic model or mapping
+        A validated controller config, or a mapping with a registered ``type``.
+
+    Returns
+    -------
+    Scenario
+        Same ``base_dir`` and ``source``; the cross-field checks are re-run.
+
+    Raises
+    ------
+    ScenarioError
+        If the config is not valid for a registered controller or fails a cross check.
+    """
+    if isinstance(config, BaseModel):
+        try:
+            cfg = _as_controller_config(config)
+        except ValueError as exc:
+            raise ScenarioError([f"{s.source}: controller: {exc}"]) from None
+    else:
+        cfg, issues = _validate_controller(config, ("controller",))
+        if cfg is None:
+            raise ScenarioError(_format(issues, s.source, {}, ()))
+    new = s.model_copy(update={"controller": cfg})
+    issues = _cross_checks(new, s.base_dir, tables=True)
+    if issues:
+        raise ScenarioError(_format(issues, s.source, {}, ()))
+    return new
+
+
+def controller_by_name(s: Scenario, name: str) -> BaseModel:
+    """The config of controller ``name`` for ``hpa run --controller NAME``.
+
+    The entry of ``s.controllers`` (or ``s.controller``) of that type, else ``name``'s
+    defaults.
+
+    Raises
+    ------
+    ScenarioError
+        If ``name`` is not registered, or needs keys that have no default.
+    """
+    reg = _registry()
+    names = reg.names()
+    if name not in names:
+        hint = _suggest(name, names)
+        raise ScenarioError([f"{s.source}: --controller: unknown controller {name!r}"
+                             f"{hint + '?' if hint else ''} (registered: "
+                             + ", ".join(repr(n) for n in names) + ")"])
+    for cfg in controller_configs(s) + [s.controller]:
+        if cfg.type == name:
+            return cfg
+    model = reg.config_model(name)
+    try:
+        return model.model_validate({"type": name})
+    except ValidationError as exc:
+        missing = [_dotted(p) for p, _ in _converted(exc, model)]
+        raise ScenarioError([f"{s.source}: --controller {name}: controller {name!r} needs "
+                             f"{', '.join(missing)}: give it in the scenario's controllers: "
+                             f"list"]) from None

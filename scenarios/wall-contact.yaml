@@ -1,13 +1,14 @@
-# wall-contact: the human carries a 10 kg load (rho = 4) and presses it into a stiff wall.
+# wall-contact: the human carries a 10 kg load (rho = 10) and presses it into a stiff wall.
 # The motion target (0.10 m +- 5 cm at 0.5 Hz) passes the wall at x = 0.13 m, so on every
 # upstroke the load hits a 1e6 N/m wall (damping 200 N s/m) and the human keeps pushing
 # into it. Stiff contact is where sample-and-hold and servo lag let the environment draw
 # energy out of a force-scaling amplifier: the scenario for comparing controllers.
+# The initial state is the static equilibrium for rho = 10: Fa = 10/11 M g, Fh = M g / 11.
 name: wall-contact
 description: A carried load pushed into a stiff wall on every upstroke.
 actuator:
   heat_transfer: {model: conductive, K: 0.5}
-  initial: {x: 0.090190, v: 0.0, p: 163777.0}
+  initial: {x: 0.095541, v: 0.0, p: 172293.0}
 load: {mass: 2.0}
 human:
   model: impedance
@@ -17,8 +18,8 @@ human:
 environment:
   - {model: mass, mass: 10.0, gravity: 9.81}
   - {model: wall, position: 0.13, stiffness: 1.0e6, damping: 200.0}
-controller: {type: force_scaling, rho: 4.0, virtual_mass: 1.0}
+controller: {type: force_scaling, rho: 10.0, virtual_mass: 1.0}
 controllers:
-  - {type: force_scaling, rho: 4.0, virtual_mass: 1.0}
+  - {type: force_scaling, rho: 10.0, virtual_mass: 1.0}
   - {type: closed}
 simulation: {duration: 6.0}

@@ -1,6 +1,7 @@
 # wall-contact: the human carries a 10 kg load (rho = 10) and presses it into a stiff wall.
 # The motion target (0.10 m +- 5 cm at 0.5 Hz) passes the wall at x = 0.13 m, so on every
-# upstroke the load hits a 1e6 N/m wall (damping 200 N s/m) and the human keeps pushing
+# upstroke the load hits a 1e6 N/m wall (damping 200 N s/m) and the human, arm stiffened
+# to 4000 N/m, keeps pushing
 # into it. Stiff contact is where sample-and-hold and servo lag let the environment draw
 # energy out of a force-scaling amplifier: the scenario for comparing controllers.
 # The initial state is the static equilibrium for rho = 10: Fa = 10/11 M g, Fh = M g / 11.
@@ -8,11 +9,11 @@ name: wall-contact
 description: A carried load pushed into a stiff wall on every upstroke.
 actuator:
   heat_transfer: {model: conductive, K: 0.5}
-  initial: {x: 0.095541, v: 0.0, p: 172293.0}
+  initial: {x: 0.097770, v: 0.0, p: 172293.0}
 load: {mass: 2.0}
 human:
   model: impedance
-  stiffness: 2000.0
+  stiffness: 4000.0
   damping: 50.0
   motion: {type: sine, amplitude: 0.05, frequency: 0.5, offset: 0.1}
 environment:

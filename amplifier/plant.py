@@ -111,7 +111,7 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     # supply rate (§6) and exergy power flow (§8)
     s = ((P[P_RHO] + 1.0) * Fh + Fe) * v
     F0 = P[P_PATM] * P[P_AP]
-    pi_flow = storage.flow_exergy_power(mdot_in, mdot_out, T_in, m, T, x, R=R, gamma=gamma,
+    pi_flow = storage.flow_exergy_power(mdot_in, mdot_out, T_in, m, T, length - L0, R=R, gamma=gamma,
                                         T0=T0, F0=F0, L0=L0)
     heat_ex = storage.heat_exergy_power(Q, T, T0)
 

@@ -8,7 +8,7 @@ description: The lifting task with a 400 K supply; heat transfer cools the chamb
 supply: {p: 6.0e5, T: 400.0}
 actuator:
   heat_transfer: {model: conductive, K: 0.5}
-  initial: {x: 0.090190, v: 0.0, p: 163777.0}
+  initial: {x: 0.090190, v: 0.15708, p: 163777.0}
 load: {mass: 2.0}
 human:
   model: impedance

@@ -6,7 +6,8 @@
 # storage stays above the adiabatic storage, both positive (Figure 7).
 # Gravity on the load gives the bias a single-acting cylinder needs (PHYSICS.md §9): the
 # human's force stays positive, so every stroke can be amplified.
-# The initial state is the static equilibrium: Fa = rho/(rho+1) M g, Fh = M g/(rho+1).
+# The initial state is the static equilibrium, Fa = rho/(rho+1) M g and Fh = M g/(rho+1),
+# moving with the target at 0.157 m/s (amplitude times 2 pi f) so the start has no transient.
 name: paper-sinusoid
 description: >
   The paper's sinusoidal task: a human lifts a 10 kg load through a rho = 4 amplifier with
@@ -19,7 +20,7 @@ actuator:
   dead_length: 0.01
   heat_transfer: {model: conductive, K: 0.5}
   friction: {viscous: 5.0, coulomb: 0.0}
-  initial: {x: 0.090190, v: 0.0, p: 163777.0}
+  initial: {x: 0.090190, v: 0.15708, p: 163777.0}
 valve: {model: orifice, Cf: 0.8, area_max: 2.0e-6}
 load: {mass: 2.0}
 human:

@@ -1,19 +1,129 @@
-"""The ``hpa`` command line (CONTRACT.md): argument parsing and exit codes only."""
+"""The ``hpa`` command line (CONTRACT.md): argument parsing, signals and exit codes only.
+
+Subcommands are registered in one place, :data:`COMMANDS`, with :func:`register`: a name,
+a one-line help, a function that adds the subcommand's arguments to its
+``argparse`` parser, and the function that runs it and returns the exit code. A module
+that brings its own subcommand (e.g. ``amplifier.sweep`` for ``hpa sweep``) defines
+``register_commands(register)`` and is listed in :data:`COMMAND_MODULES`; modules that do
+not exist (yet) are skipped.
+
+Exit codes (CONTRACT.md): 0 passive / ran, 1 passivity violated, 2 bad input, 3 the
+simulation failed (or its results could not be written), 130 interrupted by SIGINT
+(Ctrl-C), 143 stopped by SIGTERM. SIGTERM is turned into an interrupt
+(:class:`Terminated`), so a run stops at the next sample and writes what it simulated
+as an incomplete run folder (``"status": "incomplete"``) instead of dying half-way.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import signal
 import sys
+import time
 import traceback
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from amplifier import __version__
 
 EXIT_BAD_INPUT = 2
+EXIT_FAILED = 3
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
 
 
 class UsageError(Exception):
     """Bad input found by the command line itself (exit code 2)."""
+
+
+class CommandFailed(Exception):
+    """A command that could not finish for a reason outside the input (exit code 3)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C so that a run stops cleanly.
+
+    The simulation loop stops at the next sample and the run is written as incomplete
+    (:func:`amplifier.simulate.simulate` reads :attr:`signal_name`).
+    """
+
+    signal_name = "SIGTERM"
+    exit_code = EXIT_SIGTERM
+
+
+def _raise_terminated(signum, frame):
+    # worker processes (hpa compare) stop too: forked ones the same clean way
+    try:
+        import multiprocessing
+
+        for child in multiprocessing.active_children():
+            child.terminate()
+    except Exception:  # never let the forwarding hide the stop itself
+        pass
+    raise Terminated()
+
+
+class _SigtermAsInterrupt:
+    """While active (main thread only), SIGTERM raises :class:`Terminated`."""
+
+    def __enter__(self):
+        self._old = None
+        try:
+            self._old = signal.signal(signal.SIGTERM, _raise_terminated)
+        except (ValueError, OSError, AttributeError):  # not the main thread, or no SIGTERM
+            self._old = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGTERM, self._old)
+        return False
+
+
+# ---------------------------------------------------------------- the registry
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand: ``hpa NAME ...``."""
+
+    name: str
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+COMMANDS: dict[str, Command] = {}
+"""The subcommands, in the order ``hpa --help`` lists them."""
+
+COMMAND_MODULES: tuple[str, ...] = ("amplifier.sweep",)
+"""Modules that may add subcommands through ``register_commands(register)``."""
+
+
+def register(name: str, run: Callable[[argparse.Namespace], int], help: str,
+             configure: Callable[[argparse.ArgumentParser], None] | None = None) -> Command:
+    """Add (or replace) subcommand ``name``; ``run(args)`` returns the exit code."""
+    cmd = Command(name, help, configure or (lambda p: None), run)
+    COMMANDS[name] = cmd
+    return cmd
+
+
+def _load_command_modules() -> None:
+    for module in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(module)
+            hook = getattr(mod, "register_commands", None)
+            if hook is not None:
+                hook(register)
+        except ModuleNotFoundError as exc:
+            if exc.name is not None and module.startswith(exc.name):
+                continue  # not there (yet)
+            print(f"hpa: warning: the commands of {module} are unavailable: {exc}", file=sys.stderr)
+        except Exception as exc:  # a broken add-on must not take the other commands down
+            print(f"hpa: warning: the commands of {module} are unavailable: "
+                  f"{type(exc).__name__}: {exc}", file=sys.stderr)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -22,45 +132,61 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"hpa {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    r = sub.add_parser("run", help="simulate one scenario with one controller and write its run folder")
-    r.add_argument("scenario", help="scenario YAML file")
-    r.add_argument("--out", type=Path, help="run folder (default runs/<scenario>[/<controller>])")
-    r.add_argument("--controller", help="run this controller instead of the scenario's `controller:`")
-    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
-                   help="override one field by its dotted path (value parsed as YAML), repeatable")
-    r.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
-    r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-
-    c = sub.add_parser("compare", help="run a scenario once per controller and compare them")
-    c.add_argument("scenario")
-    c.add_argument("--controllers", help="comma-separated controller names (default: the scenario's `controllers:` list)")
-    c.add_argument("--out", type=Path, help="comparison folder (default runs/<scenario>)")
-    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE")
-    c.add_argument("--jobs", type=int, default=0, help="parallel processes (default: one per core)")
-    c.add_argument("--overwrite", action="store_true", help="replace existing run folders")
-    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-
-    v = sub.add_parser("validate", help="check a scenario and print it with every default filled in")
-    v.add_argument("scenario")
-    v.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE")
-    v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-
-    ls = sub.add_parser("list", help="list controllers, human and environment models, storage functions")
-    ls.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    for cmd in COMMANDS.values():
+        c = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        cmd.configure(c)
+        c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help=argparse.SUPPRESS)
     return p
 
 
-def _progress_printer(duration: float):
-    """A progress callback for terminals (None when stderr is not a terminal)."""
-    if not sys.stderr.isatty():
+# ---------------------------------------------------------------- progress
+
+
+def _progress_printer(duration: float, force: bool = False):
+    """A progress callback: a self-overwriting line on a terminal, plain lines with
+    ``force`` (``--progress``) elsewhere, else None."""
+    tty = sys.stderr.isatty()
+    if not (tty or force):
         return None
+    start = time.perf_counter()
 
     def show(t: float) -> None:
-        print(f"\r  simulated {t:8.3f} / {duration:.3f} s", end="", file=sys.stderr, flush=True)
+        pct = 100.0 * t / duration if duration > 0 else 100.0
+        wall = time.perf_counter() - start
+        eta = f", about {wall * (duration - t) / t:.0f} s to go" if t > 0 and wall > 2 else ""
+        text = f"hpa: simulated {t:.3f} / {duration:.6g} s ({pct:.0f}%{eta})"
+        if tty:
+            print(f"\r{text}\033[K", end="", file=sys.stderr, flush=True)
+        else:
+            print(text, file=sys.stderr, flush=True)
 
+    show.tty = tty
     return show
+
+
+def _end_progress(progress) -> None:
+    if progress is not None and getattr(progress, "tty", False):
+        print(file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------- commands
+
+
+def _scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override one field by its dotted path (value parsed as YAML), repeatable")
+
+
+def _run_args(r: argparse.ArgumentParser) -> None:
+    _scenario_args(r)
+    r.add_argument("--out", type=Path, help="run folder (default runs/<scenario>[/<controller>])")
+    r.add_argument("--controller", help="run this controller instead of the scenario's `controller:`")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.add_argument("--progress", action="store_true",
+                   help="report progress on stderr even when it is not a terminal")
 
 
 def cmd_run(args) -> int:
@@ -70,27 +196,54 @@ def cmd_run(args) -> int:
     if args.controller:
         s = scenario.with_controller(s, scenario.controller_by_name(s, args.controller))
     out = args.out or runner.default_out(s, args.controller)
-    if out.exists() and not args.overwrite:
+    if (out.exists() or out.is_symlink()) and not args.overwrite:
         raise UsageError(f"{out}: run folder exists; pass --overwrite to replace it")
-    progress = _progress_printer(s.simulation.duration)
-    result = runner.run(s, out, overwrite=args.overwrite, plots=not args.no_plots, progress=progress)
-    if progress:
-        print(file=sys.stderr)
+    progress = _progress_printer(s.simulation.duration, force=getattr(args, "progress", False))
+    try:
+        result = runner.run(s, out, overwrite=args.overwrite, plots=not args.no_plots,
+                            progress=progress)
+    except OSError as exc:
+        _end_progress(progress)
+        where = f" ({exc.filename})" if exc.filename else ""
+        raise CommandFailed(f"{out}: cannot write the run folder: {exc.strerror or exc}{where}; "
+                            f"nothing was written there (a previous run folder is unchanged)"
+                            ) from exc
+    except KeyboardInterrupt:
+        _end_progress(progress)
+        raise
+    _end_progress(progress)
     print(summary_line(result))
     print(f"run folder: {result.folder}")
+    tr = result.trajectory
+    if tr.status == "incomplete":
+        print(f"hpa run: {tr.reason}; the part simulated was written to {result.folder} "
+              f"(status: incomplete)", file=sys.stderr)
+    elif tr.status != "ok":
+        print(f"hpa run: simulation failed: {tr.reason}; the part simulated was written to "
+              f"{result.folder} (status: failed)", file=sys.stderr)
     return result.exit_code
 
 
 def summary_line(result) -> str:
     """One line: scenario, controller, verdict, c2 and min margin (J)."""
     tr, v = result.trajectory, result.verdict
-    if tr.status != "ok":
+    if tr.status == "incomplete":
+        head = f"INCOMPLETE ({tr.reason})"
+    elif tr.status != "ok":
         head = f"FAILED ({tr.reason})"
     else:
         head = "PASSIVE" if v.passive else f"NOT PASSIVE ({len(v.main.violations)} violation(s))"
     return (f"{tr.scenario} / {tr.controller}: {head} under {v.storage} storage: "
             f"c2 = {v.main.c2:.6g} J, min margin = {v.main.min_margin:.6g} J, "
             f"exergy residual = {v.energy_balance['exergy_residual']:.2e}")
+
+
+def _compare_args(c: argparse.ArgumentParser) -> None:
+    _scenario_args(c)
+    c.add_argument("--controllers", help="comma-separated controller names (default: the scenario's `controllers:` list)")
+    c.add_argument("--out", type=Path, help="comparison folder (default runs/<scenario>)")
+    c.add_argument("--jobs", type=int, default=0, help="parallel processes (default: one per core)")
+    c.add_argument("--overwrite", action="store_true", help="replace existing run folders")
 
 
 def cmd_compare(args) -> int:
@@ -138,37 +291,55 @@ def cmd_list(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "compare": cmd_compare, "validate": cmd_validate, "list": cmd_list}
+register("run", cmd_run, "simulate one scenario with one controller and write its run folder",
+         _run_args)
+register("compare", cmd_compare, "run a scenario once per controller and compare them",
+         _compare_args)
+register("validate", cmd_validate, "check a scenario and print it with every default filled in",
+         _scenario_args)
+register("list", cmd_list, "list controllers, human and environment models, storage functions")
+
+
+# ---------------------------------------------------------------- entry point
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hpa``; returns the exit code of CONTRACT.md."""
+    _load_command_modules()
     args = _parser().parse_args(argv)
     from amplifier.scenario import ScenarioError
 
-    try:
-        return COMMANDS[args.command](args)
-    except ScenarioError as exc:
-        for line in exc.problems:
-            print(line, file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except UsageError as exc:
-        print(f"hpa {args.command}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("hpa: interrupted", file=sys.stderr)
-        return 130
-    except OSError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"hpa {args.command}: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
-        return 3
-    except Exception as exc:  # an internal error: one line, traceback on request
-        if args.debug:
-            traceback.print_exc()
-        print(f"hpa {args.command}: internal error: {type(exc).__name__}: {exc} (rerun with --debug)",
-              file=sys.stderr)
-        return 3
+    with _SigtermAsInterrupt():
+        try:
+            return COMMANDS[args.command].run(args)
+        except ScenarioError as exc:
+            for line in exc.problems:
+                print(line, file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except UsageError as exc:
+            print(f"hpa {args.command}: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except CommandFailed as exc:
+            if args.debug:
+                traceback.print_exc()
+            print(f"hpa {args.command}: {exc}", file=sys.stderr)
+            return EXIT_FAILED
+        except KeyboardInterrupt as exc:
+            by = getattr(exc, "signal_name", "SIGINT")
+            what = "; no run folder was written" if args.command == "run" else ""
+            print(f"hpa {args.command}: interrupted by {by}{what}", file=sys.stderr)
+            return getattr(exc, "exit_code", EXIT_SIGINT)
+        except OSError as exc:
+            if args.debug:
+                traceback.print_exc()
+            print(f"hpa {args.command}: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+            return EXIT_FAILED
+        except Exception as exc:  # an internal error: one line, traceback on request
+            if args.debug:
+                traceback.print_exc()
+            print(f"hpa {args.command}: internal error: {type(exc).__name__}: {exc} (rerun with --debug)",
+                  file=sys.stderr)
+            return EXIT_FAILED
 
 
 if __name__ == "__main__":

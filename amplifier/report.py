@@ -22,10 +22,12 @@ from typing import Any
 
 import numpy as np
 
+from amplifier import recording
 from amplifier.passivity import Verdict
 from amplifier.trajectory import COLUMNS, Trajectory
 
-REPORT_KEYS = ("scenario", "controller", "status", "reason", "passive", "storage", "tolerance",
+REPORT_KEYS = ("scenario", "controller", "status", "reason", "t_reached", "stop_state",
+               "passive", "storage", "tolerance",
                "c2", "min_supplied", "min_margin", "violations", "max_generation", "storages",
                "energy_balance", "tracking", "air", "solver", "rho", "diagnostics")
 """The keys of ``report.json``, in the order written."""
@@ -180,11 +182,20 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
     """
     main = verdict.main
     failed = traj.status != "ok"
+    status = traj.status if traj.status in ("ok", "incomplete") else "failed"
+    n = traj.n
+    t_reached = float(recording.read_block(traj.columns["t"], n - 1, n)[0]) if n else 0.0
+    stop_state = None
+    if failed and n:  # the last sample written: where the run stopped
+        stop_state = {name: float(recording.read_block(traj.columns[name], n - 1, n)[0])
+                      for name in ("t", "x", "v", "p", "T", "m") if name in traj.columns}
     out = {
         "scenario": traj.scenario,
         "controller": traj.controller,
-        "status": "failed" if failed else "ok",
+        "status": status,
         "reason": (traj.reason or "unknown failure") if failed else None,
+        "t_reached": t_reached,
+        "stop_state": stop_state,
         "passive": bool(verdict.passive),
         "storage": verdict.storage,
         "tolerance": verdict.tolerance,
@@ -220,12 +231,12 @@ def timeseries_columns(traj: Trajectory, verdict: Verdict) -> dict[str, np.ndarr
     out: dict[str, np.ndarray] = {}
     for name in COLUMNS:
         if name in extra:
-            out[name] = np.asarray(extra[name])
+            out[name] = np.asanyarray(extra[name])
         elif name in traj.columns:
-            out[name] = np.asarray(traj.columns[name])
+            out[name] = np.asanyarray(traj.columns[name])
     for name, values in traj.columns.items():
         if name not in out:
-            out[name] = np.asarray(values)
+            out[name] = np.asanyarray(values)
     return out
 
 
@@ -233,7 +244,10 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
     """Write columns as CSV: one header line of names, then one row per sample.
 
     Numbers are written with ``%.17g`` (exact round trip of float64); NaN is ``nan``.
-    Not atomic by itself (:func:`write_run` writes into a private directory).
+    Rows are streamed in blocks (columns of a long run are read from their temporary
+    store block by block, :func:`amplifier.recording.read_block`), so memory does not
+    grow with the run. Not atomic by itself (:func:`write_run` writes into a private
+    directory).
 
     Parameters
     ----------
@@ -256,17 +270,20 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
     for name in names:
         if any(c in name for c in ",\n\r\""):
             raise ValueError(f"column name {name!r} cannot be written to CSV")
-    arrays = [np.asarray(columns[name], dtype=float).reshape(-1) for name in names]
+    arrays = []
+    for name in names:
+        a = np.asanyarray(columns[name])
+        arrays.append(a if a.ndim == 1 else np.asarray(a, dtype=float).reshape(-1))
     lengths = {len(a) for a in arrays}
     if len(lengths) > 1:
         raise ValueError("columns differ in length: "
                          + ", ".join(f"{n}={len(a)}" for n, a in zip(names, arrays)))
     n = lengths.pop() if lengths else 0
-    data = np.column_stack(arrays) if arrays else np.empty((n, 0))
     with open(path, "w", encoding="utf-8", newline="") as f:
         f.write(",".join(names) + "\n")
-        if n:
-            np.savetxt(f, data, fmt="%.17g", delimiter=",")
+        for start, stop in recording.blocks(n):
+            block = np.column_stack([recording.read_block(a, start, stop) for a in arrays])
+            np.savetxt(f, block, fmt="%.17g", delimiter=",")
     return Path(path)
 
 
@@ -296,6 +313,9 @@ def _headline(traj: Trajectory, verdict: Verdict) -> str:
     main = verdict.main
     numbers = (f"under the {verdict.storage} storage, c2 = {_num(main.c2, 'J')}, "
                f"min margin = {_num(main.min_margin, 'J')}")
+    if traj.status == "incomplete":
+        return (f"# INCOMPLETE: simulation interrupted; over the simulated part "
+                f"{_verdict_word(main.passive)} {numbers}")
     if traj.status != "ok":
         return (f"# FAILED: simulation stopped; over the simulated part "
                 f"{_verdict_word(main.passive)} {numbers}")
@@ -323,12 +343,17 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
     eb = verdict.energy_balance or {}
     tracking = verdict.tracking or {}
     solver = traj.solver or {}
-    t = np.asarray(traj.columns.get("t", []), dtype=float)
-    span = f"t = {_num(t[0], 's')} .. {_num(t[-1], 's')}, {len(t)} samples" if len(t) else "no samples"
+    t = traj.columns.get("t", np.empty(0))
+    n = len(t)
+    span = (f"t = {_num(recording.read_block(t, 0, 1)[0], 's')} .. "
+            f"{_num(recording.read_block(t, n - 1, n)[0], 's')}, {n} samples" if n else "no samples")
     lines = [_headline(traj, verdict), ""]
     lines.append(f"Scenario `{traj.scenario}`, controller `{traj.controller}` (rho = {_num(traj.rho)}), "
                  f"{span}, status **{traj.status}**.")
-    if traj.status != "ok":
+    if traj.status == "incomplete":
+        lines += ["", f"> **Simulation interrupted:** {traj.reason or 'interrupted'}. "
+                      "The numbers below cover the part that was simulated."]
+    elif traj.status != "ok":
         lines += ["", f"> **Simulation failed:** {traj.reason or 'unknown failure'}. "
                       "The numbers below cover the part that was simulated."]
     lines.append("")
@@ -427,7 +452,12 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     are written into a fresh hidden sibling ``.<name>.tmp-<pid>-<random>``, which is then
     renamed to ``folder``. An existing ``folder`` is first renamed aside and deleted once the
     new one is in place, so ``folder`` is always either absent, the old run or the complete
-    new run. On any error the temporary directory is removed and the error re-raised.
+    new run. The files and the folder are flushed to disk (``fsync``) before the rename,
+    so a crash cannot leave truncated files under the final name either. On any error
+    (including an interrupt) the temporary directory is removed and the error re-raised.
+    A failed or interrupted run (``traj.status`` ``failed`` / ``incomplete``) is written
+    the same way; long runs are streamed block by block and drawn from a thinned copy
+    (:func:`amplifier.recording.for_plotting`).
 
     Parameters
     ----------
@@ -468,17 +498,44 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
         (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)), encoding="utf-8")
         (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
         names: list[str] = []
-        if plots:
-            drawn = plots_module().plot_run(traj, verdict, tmp, ambient_p=ambient_p,
+        if plots and traj.n >= 2:
+            thin_traj, thin_verdict = recording.for_plotting(traj, verdict)
+            drawn = plots_module().plot_run(thin_traj, thin_verdict, tmp, ambient_p=ambient_p,
                                             supply_p=supply_p, ambient_T=ambient_T)
             names = [Path(p).name for p in drawn]
         (tmp / "report.md").write_text(report_markdown(traj, verdict, names), encoding="utf-8")
         os.chmod(tmp, 0o777 & ~_umask())           # mkdtemp makes it 0700
+        _fsync_tree(tmp)                            # on disk before it gets its name
         _swap_in(tmp, folder, overwrite)
+        _fsync_dir(folder.parent)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return folder
+
+
+def _fsync_dir(path: Path) -> None:
+    """Flush a directory's entries to disk where the OS allows it (POSIX)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(folder: Path) -> None:
+    """Flush every file of ``folder`` and the folder itself to disk, so that a crash or a
+    power cut after the rename cannot leave truncated files under the final name."""
+    for entry in os.scandir(folder):
+        if entry.is_file(follow_symlinks=False):
+            with open(entry.path, "rb") as f:
+                os.fsync(f.fileno())
+    _fsync_dir(folder)
 
 
 def _umask() -> int:

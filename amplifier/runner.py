@@ -9,11 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from amplifier import passivity, report, scenario
+from amplifier import passivity, recording, report, scenario
 from amplifier.simulate import simulate
 from amplifier.trajectory import Trajectory
 
 EXIT_PASSIVE, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_FAILED = 0, 1, 2, 3
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+"""Exit codes of a run stopped by a signal (``status: incomplete``): 128 + the signal."""
 
 
 @dataclass
@@ -26,7 +28,10 @@ class RunResult:
 
     @property
     def exit_code(self) -> int:
-        """0 passive, 1 passivity violated, 3 simulation failed (CONTRACT.md)."""
+        """0 passive, 1 passivity violated, 3 simulation failed (CONTRACT.md); 130 or 143
+        for a run interrupted by SIGINT or SIGTERM (written as ``status: incomplete``)."""
+        if self.trajectory.status == "incomplete":
+            return EXIT_SIGNAL.get((self.trajectory.solver or {}).get("interrupted_by"), 130)
         if self.trajectory.status != "ok":
             return EXIT_FAILED
         return EXIT_PASSIVE if self.verdict.passive else EXIT_VIOLATED
@@ -43,10 +48,12 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     """Simulate scenario ``s``, judge it, and write its run folder to ``out`` (if not None).
 
     A failed simulation is still judged on the part simulated and written with
-    ``status: failed``.
+    ``status: failed``; an interrupted one (Ctrl-C, SIGTERM) likewise with
+    ``status: incomplete``. Long runs are judged and written block by block
+    (:mod:`amplifier.recording`), so memory stays bounded.
     """
     traj = simulate(s, progress=progress)
-    verdict = passivity.judge(traj, s.monitor.storage, s.monitor.tolerance)
+    verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
     folder = None
     if out is not None:
         folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, absolute_tables=True), overwrite=overwrite,

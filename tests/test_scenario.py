@@ -446,7 +446,7 @@ def scenarios(draw) -> dict:
                          "damping": draw(st.floats(0.0, 1e5, **pos))},
             "initial": {"x": stroke * draw(st.floats(0.0, 1.0, **pos)),
                         "v": draw(st.floats(-10, 10, **pos)),
-                        "p": draw(st.floats(1.0, 1e7, **pos)),
+                        "p": min(draw(st.floats(1.0, 1e7, **pos)), amb_p),  # <= supply.p
                         "T": initial_T}},
         "valve": valve,
         "load": {"mass": mass},

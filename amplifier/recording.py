@@ -1,0 +1,481 @@
+"""Bounded-memory recording of long runs, and the passes that read them back.
+
+A run of ``n`` output samples has about 45 columns of ``n`` floats: a 600 s run at 1 kHz
+would hold some 200 MB. Short runs (at most :data:`IN_MEMORY_ROWS` samples) are kept in
+memory as before. For longer ones the simulation loop writes its samples into memory
+maps of unlinked temporary files (:class:`RawRecord`), whose pages are handed back to
+the kernel now and then; the run's columns are then derived chunk by chunk into another
+unlinked file (:class:`ColumnStore`, column-major: one column is one contiguous region).
+The trajectory's ``columns`` are read-only ``numpy.memmap`` views of it
+(:class:`StoredColumns`): ``traj.columns[name]`` behaves like any array, and the file
+vanishes with the last view (it has no name, so nothing is left behind, not even after
+``kill -9``).
+
+The heavy passes read stored columns block by block with plain file reads rather than
+through the maps, so they do not pull the whole file into the process's resident set:
+
+- :func:`judge`, the passivity monitor of :mod:`amplifier.passivity` computed
+  chunk-wise (same numbers; root-mean-square errors to round-off), with each storage's
+  ``S`` and ``margin`` spilled to the store as well;
+- :func:`read_block`, used by :func:`amplifier.report.write_csv` to stream
+  ``timeseries.csv``;
+- :func:`for_plotting`, a thinned copy of a long run for the figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import mmap
+import tempfile
+import threading
+import weakref
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+
+from amplifier import passivity
+from amplifier.trajectory import Trajectory
+
+IN_MEMORY_ROWS = 20_000
+"""Runs with at most this many output samples are recorded in memory (about 7 MB)."""
+
+CHUNK_ROWS = 8192
+"""Rows per chunk of a spilled recording, and per block of the read-back passes."""
+
+RELEASE_PERIOD = 0.05
+"""Seconds between two releases of a spilled record's written pages."""
+
+PLOT_POINTS = 20_000
+"""Figures of longer runs are drawn from about this many evenly spaced samples."""
+
+_ITEM = 8  # float64
+
+
+class ColumnStore:
+    """Equal-length float64 columns in an unlinked temporary file, column-major.
+
+    Column ``j`` occupies bytes ``[j capacity 8, (j + 1) capacity 8)``; columns can be
+    added at any time. The file has no name (``tempfile.TemporaryFile``): the space is
+    given back when the store and every view of it are gone.
+
+    Parameters
+    ----------
+    capacity : int
+        Rows each column can hold.
+    directory : str or Path, optional
+        Where the file lives (``tempfile``'s default, ``$TMPDIR``, if None).
+    """
+
+    def __init__(self, capacity: int, directory: str | Path | None = None):
+        self.capacity = int(capacity)
+        self._file = tempfile.TemporaryFile(dir=directory, prefix=".hpa-columns-", buffering=0)
+        self._slots: dict[str, int] = {}
+
+    @property
+    def names(self) -> list[str]:
+        """The columns, in the order they were added."""
+        return list(self._slots)
+
+    def _offset(self, name: str, row: int) -> int:
+        return (self._slots[name] * self.capacity + row) * _ITEM
+
+    def add(self, name: str) -> None:
+        """Reserve a column (no-op if it exists)."""
+        if name not in self._slots:
+            self._slots[name] = len(self._slots)
+            self._file.truncate(len(self._slots) * self.capacity * _ITEM)
+
+    def write(self, name: str, start: int, values: np.ndarray) -> None:
+        """Write ``values`` into column ``name`` from row ``start`` on (adds the column)."""
+        self.add(name)
+        data = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+        if start < 0 or start + data.size > self.capacity:
+            raise IndexError(f"rows {start}..{start + data.size} outside the store "
+                             f"({self.capacity} rows)")
+        _write_all(self._file, self._offset(name, start), memoryview(data).cast("B"))
+
+    def read(self, name: str, start: int, stop: int) -> np.ndarray:
+        """Rows ``[start, stop)`` of column ``name`` as a fresh array (no mapping)."""
+        count = max(0, stop - start)
+        out = np.empty(count, dtype=np.float64)
+        _read_all(self._file, self._offset(name, start), memoryview(out).cast("B"))
+        return out
+
+    def view(self, name: str, n: int) -> np.memmap:
+        """The first ``n`` rows of column ``name`` as a read-only memory map.
+
+        The map carries its origin, so :func:`read_block` can read it without mapping.
+        """
+        if n == 0:
+            return np.empty(0)
+        arr = np.memmap(self._file, dtype=np.float64, mode="r",
+                        offset=self._offset(name, 0), shape=(n,))
+        arr._hpa_source = (self, name)
+        return arr
+
+
+class StoredColumns(dict):
+    """``name -> memmap`` of a spilled recording; ``store`` is the :class:`ColumnStore`.
+
+    Pickled (e.g. back from a worker process of ``hpa compare``) it becomes a plain dict
+    of in-memory arrays: the store's file cannot travel.
+    """
+
+    store: ColumnStore | None = None
+
+    def __reduce__(self):
+        return dict, ({name: np.array(values) for name, values in self.items()},)
+
+
+def stored(columns: Mapping) -> ColumnStore | None:
+    """The store behind ``columns`` (a trajectory's), or None for in-memory columns."""
+    return getattr(columns, "store", None)
+
+
+def read_block(arr, start: int, stop: int) -> np.ndarray:
+    """Rows ``[start, stop)`` of a 1-D column, read from its store where it has one."""
+    source = getattr(arr, "_hpa_source", None)
+    if source is not None:
+        store, name = source
+        return store.read(name, start, min(stop, len(arr)))
+    return np.asarray(arr[start:stop], dtype=float)
+
+
+def blocks(n: int, rows: int = CHUNK_ROWS):
+    """``(start, stop)`` of consecutive blocks covering ``range(n)``."""
+    for start in range(0, n, rows):
+        yield start, min(n, start + rows)
+
+
+# ---------------------------------------------------------------- recording
+
+
+class RawRecord:
+    """The per-sample arrays a simulation loop fills, in memory or in unlinked files.
+
+    ``arrays[name]`` has ``capacity`` rows of ``widths[name]`` values (1-D for width 1);
+    the loop (Python, or compiled: a memory map is an ordinary array to numba) writes row
+    ``k`` of each and moves on. Runs longer than ``in_memory_rows`` samples get writable
+    memory maps of temporary files instead of arrays; :meth:`release` (called now and then
+    by the loop through :meth:`ticker`) drops the pages already written from the process,
+    so the resident set stays bounded, and :meth:`columns` derives the run's columns chunk
+    by chunk into a :class:`ColumnStore`.
+
+    ``arrays["t"]`` starts as NaN, so :meth:`recorded` can tell how far a loop got even
+    when it was interrupted without returning its count.
+    """
+
+    def __init__(self, capacity: int, widths: Mapping[str, int], directory=None,
+                 in_memory_rows: int | None = None):
+        in_memory_rows = IN_MEMORY_ROWS if in_memory_rows is None else in_memory_rows
+        self.capacity = int(capacity)
+        self.spilled = self.capacity > in_memory_rows
+        self._directory = directory
+        self._files: dict[str, object] = {}
+        self._releaser: threading.Thread | None = None
+        self._stop: threading.Event | None = None
+        self.arrays: dict[str, np.ndarray] = {}
+        for name, w in widths.items():
+            shape = (self.capacity,) if w == 1 else (self.capacity, w)
+            if not self.spilled:
+                self.arrays[name] = np.full(shape, np.nan) if name == "t" else np.empty(shape)
+                continue
+            f = tempfile.TemporaryFile(dir=directory, prefix=".hpa-record-", buffering=0)
+            f.truncate(max(1, self.capacity * w) * _ITEM)
+            if name == "t":
+                nan = np.full(min(self.capacity, CHUNK_ROWS), np.nan).tobytes()
+                for a, b in blocks(self.capacity):
+                    _write_all(f, a * _ITEM, memoryview(nan)[:(b - a) * _ITEM])
+            self._files[name] = f
+            self.arrays[name] = np.memmap(f, dtype=np.float64, mode="r+", shape=shape)
+
+    def release(self) -> None:
+        """Give the pages of the maps back to the kernel (the data stays in the files)."""
+        advice = getattr(mmap, "MADV_DONTNEED", None)
+        if not self.spilled or advice is None:
+            return
+        for arr in list(self.arrays.values()):
+            m = getattr(arr, "_mmap", None)
+            if m is not None:
+                try:
+                    m.madvise(advice)
+                except (OSError, ValueError):
+                    pass
+
+    def ticker(self, progress):
+        """``progress`` wrapped so that each call also :meth:`release` s (None stays None
+        for in-memory recordings).
+
+        A spilled record also starts a thread that releases every
+        :data:`RELEASE_PERIOD` s until :meth:`close`: a compiled loop (which drops the
+        GIL) may write much more between two progress calls than is worth keeping
+        resident.
+        """
+        if not self.spilled:
+            return progress
+        if self._releaser is None:
+            self._stop = threading.Event()
+            self._releaser = threading.Thread(target=_release_loop,
+                                              args=(weakref.ref(self), self._stop),
+                                              daemon=True, name="hpa-record-release")
+            self._releaser.start()
+
+        def tick(t: float) -> None:
+            self.release()
+            if progress is not None:
+                progress(t)
+
+        return tick
+
+
+    def read(self, name: str, start: int, stop: int) -> np.ndarray:
+        """Rows ``[start, stop)`` of ``arrays[name]``, read from the file when spilled."""
+        arr = self.arrays[name]
+        if not self.spilled:
+            return arr[start:stop]
+        row = int(np.prod(arr.shape[1:], dtype=np.int64))
+        out = np.empty((max(0, stop - start),) + arr.shape[1:])
+        _read_all(self._files[name], start * row * _ITEM, memoryview(out).cast("B"))
+        return out
+
+    def recorded(self) -> int:
+        """Rows whose time was written (the loop writes the time first)."""
+        for a, b in blocks(self.capacity):
+            t = self.read("t", a, b)
+            bad = np.isnan(t)
+            if np.any(bad):
+                return a + int(np.argmax(bad))
+        return self.capacity
+
+    def columns(self, n: int, derive: Callable[..., Mapping[str, np.ndarray]]) -> dict:
+        """The columns of the first ``n`` rows: ``derive(**{field: rows})``, which must be
+        elementwise in the rows; a :class:`StoredColumns` for a spilled record."""
+        if not self.spilled or n == 0:
+            return dict(derive(**{name: arr[:n] for name, arr in self.arrays.items()}))
+        store = ColumnStore(n, self._directory)
+        for a, b in blocks(n):
+            for name, values in derive(**{f: self.read(f, a, b) for f in self.arrays}).items():
+                store.write(name, a, values)
+        out = StoredColumns((name, store.view(name, n)) for name in store.names)
+        out.store = store
+        return out
+
+    def close(self) -> None:
+        """Drop the maps and the files of a spilled record."""
+        if self._releaser is not None:
+            self._stop.set()
+            self._releaser.join()
+            self._releaser = None
+        if self.spilled:
+            self.release()
+            self.arrays.clear()
+            for f in self._files.values():
+                f.close()
+            self._files.clear()
+
+
+def _release_loop(ref, stop: threading.Event) -> None:
+    """The releasing thread: ends on :meth:`RawRecord.close`, or once the record is gone
+    (a simulation that died of an exception never closes it)."""
+    while not stop.wait(RELEASE_PERIOD):
+        record = ref()
+        if record is None:
+            return
+        record.release()
+        del record
+
+
+def _write_all(f, offset: int, view: memoryview) -> None:
+    f.seek(offset)
+    while view:
+        view = view[f.write(view):]
+
+
+def _read_all(f, offset: int, view: memoryview) -> None:
+    f.seek(offset)
+    while view:
+        done = f.readinto(view)
+        if not done:
+            raise OSError("short read from a temporary record file")
+        view = view[done:]
+
+
+# ---------------------------------------------------------------- monitor
+
+
+class _Violations:
+    """Violation intervals of one storage, found block by block."""
+
+    def __init__(self, tolerance: float):
+        self.tolerance = tolerance
+        self.found: list[dict] = []
+        self.open: dict | None = None
+
+    def add(self, t: np.ndarray, margin: np.ndarray) -> None:
+        bad = margin < -self.tolerance
+        if np.any(bad):
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(np.int8), [0]])))
+            for start, stop in zip(edges[::2], edges[1::2]):
+                worst = float(np.min(margin[start:stop]))
+                if start == 0 and self.open is not None:
+                    self.open["worst"] = min(self.open["worst"], worst)
+                else:
+                    self._close()
+                    self.open = {"t_start": float(t[start]), "t_end": math.nan, "worst": worst}
+                if stop < len(bad):
+                    self.open["t_end"] = float(t[stop - 1])
+                    self._close()
+                else:
+                    self.open["t_end"] = float(t[-1])
+        elif len(bad):
+            self._close()
+
+    def _close(self) -> None:
+        if self.open is not None:
+            self.found.append(self.open)
+            self.open = None
+
+    def result(self) -> list[dict]:
+        self._close()
+        return self.found
+
+
+def judge(traj: Trajectory, storage: str = "exergy", tolerance: float = 1e-6) -> passivity.Verdict:
+    """:func:`amplifier.passivity.judge`, block by block for a spilled trajectory.
+
+    In-memory trajectories go to :func:`amplifier.passivity.judge` unchanged. For a
+    spilled one every number is the same (minima, maxima, the running minimum of
+    ``max_generation`` and the violation intervals are exact; the root-mean-square
+    tracking errors agree to round-off), and each storage's ``S`` and ``margin`` are
+    columns of the same store.
+    """
+    n = traj.n
+    if n == 0:
+        return empty_verdict(storage, tolerance)
+    store = stored(traj.columns)
+    if store is None:
+        return passivity.judge(traj, storage, tolerance)
+    cols = traj.columns
+    read = lambda name, a, b: read_block(cols[name], a, b)  # noqa: E731
+    names = list(passivity.STORAGES)
+    c2: dict[str, float] = {}
+    min_margin = {k: math.inf for k in names}
+    run_min = {k: math.inf for k in names}
+    max_gen = {k: -math.inf for k in names}
+    viol = {k: _Violations(tolerance) for k in names}
+    min_supplied = math.inf
+    w0 = math.nan
+    max_abs = {k: 0.0 for k in ("w", "mech", "flow", "heat")}
+    max_closure = 0.0
+    sq_force = sq_pos = 0.0
+    first: dict[str, float] = {}
+    for a, b in blocks(n):
+        t = read("t", a, b)
+        supplied = read("supplied", a, b)
+        base = read("S_kinetic", a, b) + read("S_controller", a, b)
+        min_supplied = min(min_supplied, float(np.min(supplied)))
+        for k in names:
+            S = base + read(passivity.STORAGES[k][0], a, b)
+            if a == 0:
+                c2[k] = float(S[0])
+            margin = supplied + c2[k]
+            store.write(f"S:{k}", a, S)
+            store.write(f"margin:{k}", a, margin)
+            min_margin[k] = min(min_margin[k], float(np.min(margin)))
+            gap = S - supplied
+            cm = np.minimum(np.minimum.accumulate(gap), run_min[k])
+            max_gen[k] = max(max_gen[k], float(np.max(gap - cm)))
+            run_min[k] = float(cm[-1])
+            viol[k].add(t, margin)
+        w = read("W_ex", a, b)
+        mech, flow, heat = read("mech", a, b), read("flow", a, b), read("heat", a, b)
+        if a == 0:
+            w0 = w[0]
+            first["air_in"] = float(read("air_in", 0, 1)[0])
+        closure = (w - w0) - (mech + flow + heat)
+        max_closure = max(max_closure, float(np.max(np.abs(closure))))
+        for key, arr in (("w", w), ("mech", mech), ("flow", flow), ("heat", heat)):
+            max_abs[key] = max(max_abs[key], float(np.max(np.abs(arr))))
+        if traj.has_force_reference:
+            sq_force += float(np.sum((read("Fa", a, b) - read("Fa_ref", a, b)) ** 2))
+        if traj.has_position_reference:
+            sq_pos += float(np.sum((read("x", a, b) - read("x_ref", a, b)) ** 2))
+    last = {name: float(read(name, n - 1, n)[0])
+            for name in ("W_ex", "mech", "flow", "heat", "friction", "air_in")}
+    verdicts = {}
+    for k in names:
+        verdicts[k] = passivity.StorageVerdict(
+            storage=k, c2=c2[k], min_margin=min_margin[k],
+            passive=bool(min_margin[k] >= -tolerance), max_generation=max_gen[k],
+            violations=viol[k].result(), S=store.view(f"S:{k}", n),
+            margin=store.view(f"margin:{k}", n))
+    scale = max_abs["w"] + max_abs["mech"] + max_abs["flow"] + max_abs["heat"]
+    energy_balance = {
+        "exergy_residual": max_closure / scale if scale > 0 else 0.0,
+        "exergy_closure_error": max_closure,
+        "heat_destroyed": -last["heat"],
+        "flow_exergy_in": last["flow"],
+        "mechanical_work_out": -last["mech"],
+        "friction_dissipated": last["friction"],
+        "exergy_change": last["W_ex"] - float(w0),
+    }
+    tracking = {
+        "force_rms_error": math.sqrt(sq_force / n) if traj.has_force_reference else None,
+        "position_rms_error": math.sqrt(sq_pos / n) if traj.has_position_reference else None,
+    }
+    air = {"mass_used": last["air_in"] - first["air_in"]}
+    return passivity.Verdict(storage=storage, tolerance=tolerance, main=verdicts[storage],
+                             storages=verdicts, min_supplied=min_supplied,
+                             energy_balance=energy_balance, tracking=tracking, air=air)
+
+
+def empty_verdict(storage: str = "exergy", tolerance: float = 1e-6) -> passivity.Verdict:
+    """The verdict on a run that stopped before its first sample: every number NaN
+    (``null`` in ``report.json``), not passive."""
+    nan = math.nan
+    storages = {k: passivity.StorageVerdict(storage=k, c2=nan, min_margin=nan, passive=False,
+                                            max_generation=nan, violations=[],
+                                            S=np.empty(0), margin=np.empty(0))
+                for k in passivity.STORAGES}
+    balance = dict.fromkeys(("exergy_residual", "exergy_closure_error", "heat_destroyed",
+                             "flow_exergy_in", "mechanical_work_out", "friction_dissipated",
+                             "exergy_change"), nan)
+    return passivity.Verdict(storage=storage, tolerance=tolerance, main=storages[storage],
+                             storages=storages, min_supplied=nan, energy_balance=balance,
+                             tracking={"force_rms_error": None, "position_rms_error": None},
+                             air={"mass_used": nan})
+
+
+# ---------------------------------------------------------------- figures
+
+
+def _every(arr, step: int, n: int) -> np.ndarray:
+    """Samples ``0, step, 2 step, ...`` and the last one, read block by block."""
+    parts = []
+    for a, b in blocks(n, max(CHUNK_ROWS, step)):
+        first = -a % step
+        block = read_block(arr, a, b)
+        parts.append(block[first::step])
+    out = np.concatenate(parts) if parts else np.empty(0)
+    if n and (n - 1) % step:
+        out = np.append(out, read_block(arr, n - 1, n))
+    return out
+
+
+def for_plotting(traj: Trajectory, verdict: passivity.Verdict, points: int = PLOT_POINTS):
+    """``(traj, verdict)`` thinned to about ``points`` evenly spaced samples for figures.
+
+    Short runs come back unchanged. Numbers of the verdict (violation intervals, minima)
+    are kept; only the arrays are thinned.
+    """
+    n = traj.n
+    if n <= points:
+        return traj, verdict
+    step = int(math.ceil(n / points))
+    cols = {name: _every(values, step, n) for name, values in traj.columns.items()}
+    storages = {k: dataclasses.replace(sv, S=_every(sv.S, step, n), margin=_every(sv.margin, step, n))
+                for k, sv in verdict.storages.items()}
+    thin = dataclasses.replace(verdict, storages=storages, main=storages[verdict.storage])
+    return dataclasses.replace(traj, columns=cols), thin

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 
-from amplifier import assemble, plant, profiles
+from amplifier import assemble, plant, profiles, recording
+from amplifier import compiled as _compiled
 from amplifier.integrate import IntegrationError, hold_interval
 from amplifier.physics import storage
 from amplifier.trajectory import Trajectory
@@ -24,6 +26,39 @@ from controllers.base import Controller, Measurement
 
 CONTINUOUS_PERIOD = 1.0e-4
 """Hold interval s used when ``simulation.control_rate`` is null."""
+
+
+class SensorModel:
+    """The controller's view of the true measurements (the scenario's ``sensors`` section).
+
+    Delay: the controller gets the measurement taken ``round(delay / period)`` control
+    periods earlier (the first one until there is such a sample). Noise: seeded Gaussian,
+    one draw per channel per sample, whatever the standard deviations, so the same seed
+    gives the same run. Without a temperature sensor the controller gets ``T = nan``.
+    Ideal sensors (the default) return the measurement itself. The monitor never sees this.
+    """
+
+    CHANNELS = ("x", "v", "p", "T", "Fh", "Fe")
+
+    def __init__(self, cfg, period: float):
+        self.ideal = cfg is None or cfg == type(cfg)()
+        if self.ideal:
+            return
+        self.n_delay = max(0, int(round(cfg.delay / period))) if period > 0.0 else 0
+        self.std = np.array([getattr(cfg.noise, c) for c in self.CHANNELS], dtype=float)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.temperature = cfg.temperature_measured
+        self.buffer: deque = deque(maxlen=self.n_delay + 1)
+
+    def __call__(self, m: Measurement) -> Measurement:
+        if self.ideal:
+            return m
+        self.buffer.append(m)
+        src = self.buffer[0]
+        n = self.rng.standard_normal(len(self.CHANNELS)) * self.std
+        return Measurement(t=m.t, x=src.x + n[0], v=src.v + n[1], p=src.p + n[2],
+                           T=src.T + n[3] if self.temperature else math.nan,
+                           Fh=src.Fh + n[4], Fe=src.Fe + n[5])
 
 
 def sample_times(duration: float, output_rate: float, control_rate: float | None):
@@ -39,9 +74,16 @@ def sample_times(duration: float, output_rate: float, control_rate: float | None
     rate = 1.0 / CONTINUOUS_PERIOD if control_rate is None else control_rate
     n_ctl = int(math.floor(duration * rate + 1e-9))
     t_ctl = np.arange(n_ctl + 1) / rate
-    times = np.unique(np.round(np.concatenate([t_out, t_ctl]), 12))
-    is_out = np.isin(times, np.round(t_out, 12))
-    is_ctl = np.isin(times, np.round(t_ctl, 12))
+    # rounded, merged and flagged without the temporaries of np.isin (long runs: memory)
+    t_out = np.round(t_out, 12, out=t_out)
+    t_ctl = np.round(t_ctl, 12, out=t_ctl)
+    if t_out.shape == t_ctl.shape and np.array_equal(t_out, t_ctl):
+        return t_out, np.ones(len(t_out), dtype=bool), np.ones(len(t_out), dtype=bool)
+    times = np.union1d(t_out, t_ctl)
+    is_out = np.zeros(len(times), dtype=bool)
+    is_out[np.searchsorted(times, t_out)] = True
+    is_ctl = np.zeros(len(times), dtype=bool)
+    is_ctl[np.searchsorted(times, t_ctl)] = True
     return times, is_out, is_ctl
 
 
@@ -58,12 +100,14 @@ def tolerances(model: plant.PlantModel, y0: np.ndarray, rtol: float) -> np.ndarr
     return rtol * scale
 
 
-def simulate(s, controller: Controller | None = None, progress=None) -> Trajectory:
+def simulate(s, controller: Controller | None = None, progress=None, *,
+             compiled: bool | None = None) -> Trajectory:
     """Simulate scenario ``s`` (a validated :class:`amplifier.scenario.Scenario`).
 
     ``controller`` defaults to the scenario's. ``progress``, if given, is called with the
     simulated time s now and then. A solver failure or a non-physical state ends the run
-    with ``status = "failed"`` and what was simulated up to then.
+    with ``status = "failed"`` and what was simulated up to then. ``compiled``: use the numba
+    kernels of :mod:`amplifier.compiled` (None: when numba is installed; False: never).
     """
     wall0 = time.perf_counter()
     sim = s.simulation
@@ -72,6 +116,7 @@ def simulate(s, controller: Controller | None = None, progress=None) -> Trajecto
         probe = assemble.plant_model(s)
         controller = registry.build(s.controller, assemble.plant_info(probe, period), s.base_dir)
     controller.reset()
+    sense = SensorModel(getattr(s, "sensors", None), period or CONTINUOUS_PERIOD)
     model = assemble.plant_model(s, rho=controller.rho)
     P, hp, env = model.params, model.human_profile, model.environment
     y = assemble.initial_state(s, model)
@@ -79,12 +124,12 @@ def simulate(s, controller: Controller | None = None, progress=None) -> Trajecto
     times, is_out, is_ctl = sample_times(sim.duration, sim.output_rate, sim.control_rate)
     n_out = int(np.count_nonzero(is_out))
 
-    rec_states = np.empty((n_out, plant.N_STATES))
-    rec_outputs = np.empty((n_out, plant.N_OUTPUTS))
-    rec_u = np.empty(n_out)
-    rec_ref = np.empty(n_out)
-    rec_ctrl = np.empty(n_out)
-    rec_t = np.empty(n_out)
+    # the samples: arrays, or memory-mapped temporary files for long runs (bounded memory)
+    raw = recording.RawRecord(n_out, {"t": 1, "states": plant.N_STATES,
+                                      "outputs": plant.N_OUTPUTS, "u": 1, "ref": 1, "ctrl": 1})
+    rec_t, rec_states, rec_outputs = raw.arrays["t"], raw.arrays["states"], raw.arrays["outputs"]
+    rec_u, rec_ref, rec_ctrl = raw.arrays["u"], raw.arrays["ref"], raw.arrays["ctrl"]
+    progress = raw.ticker(progress)  # a long run also releases recorded pages on each tick
 
     out = np.empty(plant.N_OUTPUTS)
     dy = np.empty(plant.N_STATES)
@@ -93,11 +138,14 @@ def simulate(s, controller: Controller | None = None, progress=None) -> Trajecto
     evals = 0
     steps = 0
 
+    fast = _compiled.kernels(compiled)  # None: the pure-Python path
+    evaluate = plant.evaluate if fast is None else fast.evaluate
+
     def rhs(t, yy, d):
         plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, d, scratch)
 
     def measure(t, yy) -> Measurement:
-        plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, dy, out)
+        evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, dy, out)
         return Measurement(t=t, x=yy[plant.X], v=yy[plant.V], p=out[plant.O_P],
                            T=yy[plant.TEMP], Fh=out[plant.O_FH], Fe=out[plant.O_FE])
 
@@ -106,51 +154,82 @@ def simulate(s, controller: Controller | None = None, progress=None) -> Trajecto
     h = min(1e-4, times[1] - times[0]) if len(times) > 1 else 1e-4
     has_ref = False
     last_progress = wall0
-    for i, t in enumerate(times):
-        meas = None
-        if is_ctl[i]:
-            meas = measure(t, y)
-            u_box[0] = float(controller.sample(meas))
-            if not math.isfinite(u_box[0]):
-                status, reason = "failed", f"controller returned a non-finite command at t = {t:.6g} s"
-                break
-            if P[plant.P_TAU] <= 0.0:
-                y[plant.SPOOL] = min(max(u_box[0], -1.0), 1.0)
-        if is_out[i]:
-            if meas is None:
+    batch = None if fast is None else fast.batch(s, controller, model)
+    interrupted_by = None
+    try:  # an interrupt (Ctrl-C, or SIGTERM turned into one) ends the run as "incomplete"
+        if batch is not None:  # the loop below, compiled with the controller law
+            k, status, reason, evals, steps, has_ref, y = batch.run(
+                model, y, h, atol, sim.rtol, times, is_out, is_ctl, rec_t, rec_states,
+                rec_outputs, rec_u, rec_ref, rec_ctrl, progress)
+        for i, t in enumerate(times if batch is None else ()):
+            meas = None
+            if is_ctl[i]:
                 meas = measure(t, y)
-            plant.evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, dy, out)
-            rec_t[k] = t
-            rec_states[k] = y
-            rec_outputs[k] = out
-            rec_u[k] = u_box[0]
-            ref = controller.force_reference
-            has_ref = has_ref or math.isfinite(ref)
-            rec_ref[k] = ref
-            rec_ctrl[k] = controller.storage(meas)
-            k += 1
-        if i + 1 == len(times):
-            break
-        try:
-            y, h, n_eval, n_step = hold_interval(rhs, t, times[i + 1], y, h, sim.rtol, atol)
-        except IntegrationError as exc:
-            status, reason = "failed", f"solver: {exc}; state {state_text(y)}"
-            break
-        evals += n_eval
-        steps += n_step
-        bad = unphysical(y, P)
-        if bad:
-            status, reason = "failed", f"non-physical state at t = {times[i + 1]:.6g} s: {bad}; state {state_text(y)}"
-            break
-        if progress is not None and time.perf_counter() - last_progress > 0.5:
-            progress(float(times[i + 1]))
-            last_progress = time.perf_counter()
+                u_box[0] = float(controller.sample(sense(meas)))
+                if not math.isfinite(u_box[0]):
+                    status, reason = "failed", f"controller returned a non-finite command at t = {t:.6g} s"
+                    break
+                if P[plant.P_TAU] <= 0.0:
+                    y[plant.SPOOL] = min(max(u_box[0], -1.0), 1.0)
+            if is_out[i]:
+                if meas is None:
+                    meas = measure(t, y)
+                evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, dy, out)
+                rec_states[k] = y
+                rec_outputs[k] = out
+                rec_u[k] = u_box[0]
+                ref = controller.force_reference
+                has_ref = has_ref or math.isfinite(ref)
+                rec_ref[k] = ref
+                rec_ctrl[k] = controller.storage(meas)
+                rec_t[k] = t  # last: a row counts once its time is written
+                k += 1
+            if i + 1 == len(times):
+                break
+            try:
+                if fast is None:
+                    y, h, n_eval, n_step = hold_interval(rhs, t, times[i + 1], y, h, sim.rtol, atol)
+                else:
+                    y, h, n_eval, n_step = fast.hold_interval(t, times[i + 1], y, h, sim.rtol, atol,
+                                                              u_box[0], P, hp, env)
+            except IntegrationError as exc:
+                status, reason = "failed", f"solver: {exc}; state {state_text(y)}"
+                break
+            except (ArithmeticError, ValueError) as exc:  # e.g. a math domain error in a trial step
+                status, reason = "failed", (f"solver: {type(exc).__name__}: {exc} in the step from "
+                                            f"t = {t:.6g} s; state {state_text(y)}")
+                break
+            evals += n_eval
+            steps += n_step
+            bad = unphysical(y, P)
+            if bad:
+                status, reason = "failed", f"non-physical state at t = {times[i + 1]:.6g} s: {bad}; state {state_text(y)}"
+                break
+            if progress is not None and time.perf_counter() - last_progress > 0.5:
+                progress(float(times[i + 1]))
+                last_progress = time.perf_counter()
+    except KeyboardInterrupt as exc:
+        # rows are complete once their time is written (both loops write it last or at once)
+        k = raw.recorded()
+        if batch is not None:
+            rec_ctrl[:k] = 0.0  # what batch.run fills in when it returns
+            has_ref = bool(np.any(np.isfinite(rec_ref[:k])))
+        if k:
+            y = np.array(rec_states[k - 1])
+        by = getattr(exc, "signal_name", "SIGINT")
+        t_end = float(rec_t[k - 1]) if k else 0.0
+        status, reason = "incomplete", (f"interrupted by {by} at t = {t_end:.6g} s of "
+                                        f"{sim.duration:.6g} s; state {state_text(y)}")
+        interrupted_by = by
 
-    n = k
-    cols = columns(s, model, controller, rec_t[:n], rec_states[:n], rec_outputs[:n],
-                   rec_u[:n], rec_ref[:n], rec_ctrl[:n])
-    solver = {"method": "dopri5 per hold interval", "rtol": sim.rtol, "rhs_evaluations": evals,
+    cols = raw.columns(k, lambda t, states, outputs, u, ref, ctrl: columns(
+        s, model, controller, t, states, outputs, u, ref, ctrl, fast=fast))
+    raw.close()
+    solver = {"method": "dopri5 per hold interval" + ("" if fast is None else ", compiled")
+              + ("" if batch is None else " with the controller law"), "rtol": sim.rtol, "rhs_evaluations": evals,
               "steps": steps, "wall_time": time.perf_counter() - wall0}
+    if interrupted_by is not None:
+        solver["interrupted_by"] = interrupted_by
     return Trajectory(scenario=s.name, controller=controller.name, columns=cols,
                       rho=controller.rho, status=status, reason=reason,
                       has_force_reference=has_ref,
@@ -178,14 +257,15 @@ def state_text(y: np.ndarray) -> str:
 
 
 def columns(s, model: plant.PlantModel, controller: Controller, t, states, outputs, u, ref,
-            ctrl) -> dict[str, np.ndarray]:
+            ctrl, fast=None) -> dict[str, np.ndarray]:
     """Time-series columns of :data:`amplifier.trajectory.COLUMNS` (but ``S``, ``margin``)."""
     P = model.params
     x, v, m, T = states[:, plant.X], states[:, plant.V], states[:, plant.M], states[:, plant.TEMP]
     kw = dict(R=P[plant.P_R], F0=P[plant.P_PATM] * P[plant.P_AP], L0=P[plant.P_L0])
     Fa = outputs[:, plant.O_FA]
     if s.human.model == "impedance":
-        x_ref = np.array([profiles.evaluate(model.human_profile, ti)[0] for ti in t])
+        x_ref = (np.array([profiles.evaluate(model.human_profile, ti)[0] for ti in t])
+                 if fast is None else fast.profile_series(model.human_profile, t))
     else:
         x_ref = x.copy()
     ML = P[plant.P_MP] + controller.virtual_mass

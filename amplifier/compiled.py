@@ -1,0 +1,581 @@
+"""The compiled core: numba applied to the project's own physics, plant and integrator.
+
+There is one source of truth. This module does not restate any physics: :func:`kernels`
+takes the functions of :mod:`amplifier.physics`, :mod:`amplifier.profiles`,
+:mod:`amplifier.environment`, :mod:`amplifier.human`, :mod:`amplifier.plant` and
+:mod:`amplifier.integrate` as they are, and compiles copies of them (same code objects,
+same defaults) whose module globals point at each other's compiled copies instead of the
+Python modules. The Python modules are left untouched, so the pure-Python path is the
+same code, run by the interpreter.
+
+numba is a dependency of the project, but the pure path never needs it. Without it, or with the environment variable
+``AMPLIFIER_COMPILED=0``, :func:`kernels` returns ``None`` and :func:`amplifier.simulate.simulate`
+runs the pure-Python path unchanged.
+
+Two compiled paths serve :func:`amplifier.simulate.simulate`:
+
+- any controller (Python, sampled once per control period): the compiled
+  :func:`amplifier.plant.evaluate` for the measurement and the output samples, and
+  :meth:`Kernels.hold_interval`, one call into compiled code per hold interval (the
+  Dormand-Prince loop of :func:`amplifier.integrate.dopri_interval` with the compiled
+  right-hand side);
+- controllers whose law is expressible in compiled code (``closed``, ``open_loop``,
+  ``force_scaling``, exactly those classes): :class:`Batch` runs many control periods per
+  call, the law included (:func:`_force_scaling_law` restates the few lines of
+  :class:`controllers.force_scaling.ForceScaling` and uses the compiled valve inversion).
+  It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
+  other than its default) or the controller is a subclass.
+
+Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
+``$NUMBA_CACHE_DIR/amplifier``, or the user's cache folder when the package folder is not
+writable). numba keys its cache on one source file per function, which would keep stale
+machine code after an edit of a callee in another file; the locator below stamps every
+cached function with the hash of *all* the source files compiled here, so any edit
+recompiles everything. :func:`warmup` compiles (or loads) every signature used and
+returns the seconds it took, so a caller can report compile time separately.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import sys
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+
+from amplifier import environment, human, integrate, plant, profiles
+from amplifier.physics import chamber, gas, mechanics, storage, valve
+
+ENV_SWITCH = "AMPLIFIER_COMPILED"
+"""Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
+``interval`` to keep every controller in Python (one compiled call per hold interval)."""
+
+PREFIX = "amplifier._compiled."
+"""Module-name prefix of the compiled copies (what the cache locator recognises)."""
+
+SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
+                  plant, integrate)
+"""Modules whose functions are compiled, callees first."""
+
+KERNELS = ("_plant_rhs", "_plant_interval", "_plant_step", "_force_scaling_law", "_batch",
+           "_profile_series")
+"""The coupling kernels of this module that are compiled alongside."""
+
+INLINE = frozenset({"dopri_interval"})
+"""Functions inlined into their compiled callers (numba IR inlining): the integrator takes
+the right-hand side as an argument, and a compiled function passed as a value to a
+function that is not inlined makes numba embed its address, which disables caching."""
+
+OVERRIDES = {"amplifier.integrate": {"LOOPS": True}}
+"""Module constants that differ in the compiled copies (numba folds them at compile time)."""
+
+H_MIN, MAX_STEPS = 1e-12, 100000
+"""The defaults of :func:`amplifier.integrate.hold_interval`."""
+
+# batch status codes (0 is integrate.OK; 1, 2 are the integrator's)
+NONFINITE_COMMAND, UNPHYSICAL = 10, 11
+# compiled controller laws
+LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING = 0, 1, 2
+# controller parameter layout of the force_scaling law
+(C_MP, C_MV, C_RHO, C_PATM, C_AP, C_A1, C_PS, C_TS, C_L0, C_GAMMA, C_R, C_T0, C_VALVE,
+ C_C1, C_C2, C_PCR, C_GAIN, C_FF, C_OFFSET) = range(19)
+N_CPARAMS = 19
+# batch state layout (in/out between calls)
+S_U, S_PREF, S_TPREV, S_FREF, S_H, S_K, S_EVALS, S_STEPS, S_FAIL_T = range(9)
+N_BSTATE = 9
+
+
+# ----------------------------------------------------------------------- kernels
+# Plain Python over flat arrays: they run as they are without numba (the tests use that)
+# and are compiled by :func:`kernels` with the compiled plant and integrator.
+
+
+def _plant_rhs(t, y, dy, u, P, hp, env, scratch):
+    """``dy/dt`` of the plant in the ``f(t, y, dy, *args)`` form of the integrator."""
+    plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
+
+
+def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch):
+    """One hold interval of the plant with command ``u`` (:func:`integrate.dopri_interval`)."""
+    return integrate.dopri_interval(_plant_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS,
+                                    (u, P, hp, env, scratch))
+
+
+def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch):
+    """:func:`_plant_interval` writing ``y(t1)`` into ``y`` (left as it is on failure);
+    returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand back to Python."""
+    ynew, h, n_eval, n_step, status, t = _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp,
+                                                         env, scratch)
+    if status == 0:
+        y[:] = ynew
+    return h, n_eval, n_step, status, t
+
+
+def _profile_series(code, t, out):
+    """``out[i] = f(t[i])`` of an encoded profile (:func:`amplifier.profiles.evaluate`)."""
+    for i in range(t.shape[0]):
+        out[i] = profiles.evaluate(code, t[i])[0]
+
+
+def _force_scaling_law(cp, st, t, x, v, p, T, Fh, Fe):
+    """:meth:`controllers.force_scaling.ForceScaling.sample`, term for term (with its
+    ``force_offset`` and :meth:`controllers.base.Controller.temperature`); the tests hold
+    the two to round-off, so a change of the Python law shows there.
+
+    ``cp`` holds the plant info and the config (``C_*``), ``st`` the controller state
+    (``S_PREF``, ``S_TPREV``, ``S_FREF``), updated in place. Returns the valve command.
+    """
+    ML = cp[C_MP] + cp[C_MV]
+    drive = (cp[C_RHO] + 1.0) * Fh + Fe
+    force = cp[C_MP] / ML * drive - Fh - Fe + cp[C_OFFSET]
+    st[S_FREF] = force
+    p_ref = (force + cp[C_PATM] * cp[C_AP]) / cp[C_A1]
+    p_ref = min(max(p_ref, cp[C_PATM]), cp[C_PS])
+    dp_ref = 0.0
+    if cp[C_FF] != 0.0 and math.isfinite(st[S_PREF]) and t > st[S_TPREV]:
+        dp_ref = (p_ref - st[S_PREF]) / (t - st[S_TPREV])
+    st[S_PREF] = p_ref
+    st[S_TPREV] = t
+    dp_dt = dp_ref - cp[C_GAIN] * (p - p_ref)
+    V = cp[C_A1] * (cp[C_L0] + x)
+    need = dp_dt * V + cp[C_GAMMA] * p * cp[C_A1] * v
+    T_m = T if math.isfinite(T) else cp[C_T0]  # Controller.temperature
+    T_f = cp[C_TS] if need > 0.0 else T_m
+    mdot = need / (cp[C_GAMMA] * cp[C_R] * T_f)
+    return valve.opening_for_flow(mdot, p, T_m, cp[C_PS], cp[C_TS], cp[C_PATM], cp[C_T0],
+                                  int(cp[C_VALVE]), cp[C_C1], cp[C_C2], cp[C_GAMMA], cp[C_R],
+                                  cp[C_PCR])
+
+
+def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, P, hp, env, law, cp, cprof, st,
+           rec_t, rec_states, rec_outputs, rec_u, rec_ref, dy, out, scratch):
+    """Grid points ``i0 .. i1-1`` of the loop of :func:`amplifier.simulate.simulate`.
+
+    Same order of operations as the Python loop: at a control sample, measure (with the
+    command held so far) and apply the law; at an output sample, record; then integrate
+    the hold interval to the next grid point. ``y`` and ``st`` (``S_*``) are updated in
+    place. Returns ``(status, i)``: 0 and ``i1`` when done, else the code and the grid
+    index where the run stopped (``y`` is then the last good state).
+    """
+    n = times.shape[0]
+    u = st[S_U]
+    h = st[S_H]
+    k = int(st[S_K])
+    for i in range(i0, i1):
+        t = times[i]
+        if is_ctl[i]:
+            plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, out)
+            if law == LAW_CLOSED:
+                u = 0.0
+            elif law == LAW_OPEN_LOOP:
+                c = profiles.evaluate(cprof, t)[0]
+                u = min(max(c, -1.0), 1.0)
+            else:
+                u = _force_scaling_law(cp, st, t, y[plant.X], y[plant.V], out[plant.O_P],
+                                       y[plant.TEMP], out[plant.O_FH], out[plant.O_FE])
+            st[S_U] = u
+            if not math.isfinite(u):
+                st[S_H] = h
+                st[S_K] = k
+                return NONFINITE_COMMAND, i
+            if P[plant.P_TAU] <= 0.0:
+                y[plant.SPOOL] = min(max(u, -1.0), 1.0)
+        if is_out[i]:
+            plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, out)
+            rec_states[k, :] = y
+            rec_outputs[k, :] = out
+            rec_u[k] = u
+            rec_ref[k] = st[S_FREF]
+            rec_t[k] = t  # last, as in the Python loop: a row counts once its time is written
+            k += 1
+        if i + 1 == n:
+            break
+        ynew, h, n_eval, n_step, status, t_stop = _plant_interval(
+            t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch)
+        if status != 0:
+            st[S_H] = h
+            st[S_K] = k
+            st[S_FAIL_T] = t_stop
+            return status, i
+        y[:] = ynew
+        st[S_EVALS] += n_eval
+        st[S_STEPS] += n_step
+        bad = False
+        for j in range(y.shape[0]):
+            if not math.isfinite(y[j]):
+                bad = True
+        if bad or y[plant.M] <= 0.0 or y[plant.TEMP] <= 0.0 or P[plant.P_L0] + y[plant.X] <= 0.0:
+            st[S_H] = h
+            st[S_K] = k
+            return UNPHYSICAL, i + 1
+    st[S_H] = h
+    st[S_K] = k
+    return 0, i1
+
+
+# ----------------------------------------------------------------------- building
+
+
+def available() -> bool:
+    """Whether the compiled path can be used: numba importable and not switched off."""
+    if os.environ.get(ENV_SWITCH, "1").strip().lower() in ("0", "false", "no", "off"):
+        return False
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _source_files() -> list[Path]:
+    return [Path(m.__file__) for m in SOURCE_MODULES] + [Path(__file__)]
+
+
+def source_stamp() -> str:
+    """Hash of every source file compiled here and the numba, numpy and Python versions."""
+    import numba
+
+    digest = hashlib.sha256()
+    for path in _source_files():
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    digest.update(f"numba {numba.__version__} numpy {np.__version__} python {sys.version}".encode())
+    return digest.hexdigest()
+
+
+def cache_dir() -> Path:
+    """Where the compiled code is cached (see the module docstring)."""
+    from numba.core import config
+
+    if config.CACHE_DIR:
+        return Path(config.CACHE_DIR) / "amplifier"
+    here = Path(__file__).parent / "__pycache__" / "numba"
+    try:
+        here.mkdir(parents=True, exist_ok=True)
+        probe = here / f".probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return here
+    except OSError:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+        return base / "amplifier" / "numba"
+
+
+def _install_locator(stamp: str, folder: Path) -> None:
+    """Put a cache locator for the compiled copies first in numba's list."""
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")
+
+    class Locator(caching._CacheLocator):
+        """Cache of the compiled copies: one folder, stamped with all their sources."""
+
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+
+        def get_cache_path(self):
+            return str(folder)
+
+        def get_source_stamp(self):
+            return stamp
+
+        def get_disambiguator(self):
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if not str(getattr(py_func, "__module__", "")).startswith(PREFIX):
+                return None
+            self = cls(py_func, py_file)
+            try:
+                self.ensure_cache_path()
+            except OSError:
+                return None
+            return self
+
+    impl._locator_classes = [c for c in impl._locator_classes
+                             if getattr(c, "_amplifier", False) is False]
+    Locator._amplifier = True
+    impl._locator_classes.insert(0, Locator)
+
+
+def _positional(func) -> types.CodeType:
+    """``func``'s code with keyword-only parameters made positional-or-keyword.
+
+    numba cannot bind a call from compiled code to keyword-only parameters (the storage
+    functions take ``R, gamma, T0, F0, L0`` that way); the copy accepts the same keyword
+    calls. Functions with keyword-only defaults are left as they are.
+    """
+    code = func.__code__
+    if not code.co_kwonlyargcount or func.__kwdefaults__:
+        return code
+    return code.replace(co_argcount=code.co_argcount + code.co_kwonlyargcount,
+                        co_kwonlyargcount=0)
+
+
+def _compile_module(source, names, copies: dict, njit) -> types.ModuleType:
+    """A module whose functions are compiled copies of ``source``'s (``names``: which)."""
+    mod = types.ModuleType(PREFIX + source.__name__.removeprefix("amplifier."))
+    sys.modules[mod.__name__] = mod  # numba's disk cache re-imports a function's module
+    ns = mod.__dict__
+    for key, value in vars(source).items():
+        if key.startswith("__") and key not in ("__file__",):
+            continue
+        if isinstance(value, types.ModuleType) and value.__name__ in copies:
+            ns[key] = copies[value.__name__]
+        elif (isinstance(value, types.FunctionType) and value.__module__ == source.__name__
+              and (names is None or key in names)):
+            clone = types.FunctionType(_positional(value), ns, value.__name__,
+                                       value.__defaults__, value.__closure__)
+            clone.__qualname__ = value.__qualname__
+            clone.__module__ = mod.__name__
+            clone.__doc__ = value.__doc__
+            ns[key] = njit(clone, inline="always") if key in INLINE else njit(clone)
+        else:
+            ns[key] = value
+    ns.update(OVERRIDES.get(source.__name__, {}))
+    copies[source.__name__] = mod
+    return mod
+
+
+class Kernels:
+    """The compiled functions (numba dispatchers) and thin Python wrappers around them.
+
+    Attributes
+    ----------
+    evaluate : dispatcher
+        :func:`amplifier.plant.evaluate`, compiled; same signature.
+    dopri_interval : dispatcher
+        :func:`amplifier.integrate.dopri_interval`, compiled (``f`` a compiled function).
+    modules : dict
+        The compiled copy of each source module, by the source module's name.
+    """
+
+    def __init__(self, modules: dict, own: types.ModuleType):
+        self.modules = modules
+        self.own = own
+        self.evaluate = modules[plant.__name__].evaluate
+        self.dopri_interval = modules[integrate.__name__].dopri_interval
+        self.plant_interval = own._plant_interval
+        self.plant_step = own._plant_step
+        self.batch_kernel = own._batch
+        self._scratch = np.empty(plant.N_OUTPUTS)
+
+    def hold_interval(self, t0, t1, y, h, rtol, atol, u, P, hp, env):
+        """:func:`amplifier.integrate.hold_interval` of the plant with command ``u``.
+
+        Returns ``(y(t1), next step, evaluations, steps)``; raises
+        :class:`amplifier.integrate.IntegrationError` as the Python version does. ``y``
+        (C-contiguous float64) is updated in place and returned; it is left as it was
+        when the integration fails.
+        """
+        h, evals, steps, status, t = self.plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env,
+                                                     self._scratch)
+        if status != 0:
+            raise integrate.IntegrationError(integrate.failure_message(status, t, H_MIN,
+                                                                       MAX_STEPS))
+        return y, h, evals, steps
+
+    def profile_series(self, code, t) -> np.ndarray:
+        """Values of an encoded profile at the times ``t`` s (one compiled call)."""
+        t = np.ascontiguousarray(t, dtype=float)
+        out = np.empty(t.shape[0])
+        self.own._profile_series(np.ascontiguousarray(code, dtype=float), t, out)
+        return out
+
+    def batch(self, s, controller, model):
+        """A :class:`Batch` for this run, or ``None`` where the law is not compiled."""
+        if os.environ.get(ENV_SWITCH, "").strip().lower() == "interval":
+            return None
+        return Batch.build(self.batch_kernel, s, controller, model)
+
+
+_KERNELS: Kernels | None = None
+_BUILD_SECONDS = 0.0
+
+
+def kernels(use: bool | None = None) -> Kernels | None:
+    """The compiled kernels, built on first use; ``None`` for the pure-Python path.
+
+    ``use``: ``None`` means compiled when :func:`available`, ``False`` never, ``True``
+    always (``ImportError`` without numba).
+    """
+    global _KERNELS, _BUILD_SECONDS
+    if use is False:
+        return None
+    if not available():
+        if use:
+            raise ImportError("the compiled path needs numba: pip install numba"
+                              f" (and {ENV_SWITCH} not 0)")
+        return None
+    if _KERNELS is None:
+        import numba
+
+        t0 = time.perf_counter()
+        _install_locator(source_stamp(), cache_dir())
+        def njit(func, **extra):
+            return numba.njit(func, cache=True, error_model="numpy", nogil=True, **extra)
+
+        copies: dict = {}
+        for mod in SOURCE_MODULES:
+            _compile_module(mod, None, copies, njit)
+        own = _compile_module(sys.modules[__name__], KERNELS, copies, njit)
+        _KERNELS = Kernels(copies, own)
+        _BUILD_SECONDS = time.perf_counter() - t0
+    return _KERNELS
+
+
+def warmup() -> float:
+    """Compile (or load from the disk cache) every signature the simulation uses.
+
+    Returns the seconds it took: the compile time on a cold cache, the load time on a warm
+    one. Idempotent and cheap once done in a process.
+    """
+    k = kernels()
+    if k is None:
+        return 0.0
+    t0 = time.perf_counter()
+    P = np.zeros(plant.N_PARAMS)
+    P[plant.P_R], P[plant.P_GAMMA], P[plant.P_T0], P[plant.P_PATM] = 287.05, 1.4, 293.15, 1e5
+    P[plant.P_PS], P[plant.P_TS], P[plant.P_A1], P[plant.P_AP] = 6e5, 293.15, 1e-3, 1e-3
+    P[plant.P_L0], P[plant.P_STROKE], P[plant.P_MP], P[plant.P_PCR] = 0.01, 0.2, 1.0, 0.5
+    P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = 0.8, 1e-6
+    P[plant.P_VCOUL], P[plant.P_HEAT_MODEL] = 1e-3, chamber.CONDUCTIVE
+    hp = profiles.encode("constant", {"value": 0.0})
+    env = np.zeros((1, 4))
+    y = plant.initial_state(0.05, 0.0, 2e5, 293.15, 0.0, P)
+    dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
+    k.evaluate(0.0, y, 0.0, P, hp, env, 0.0, 0.0, dy, out)
+    atol = np.full(plant.N_STATES, 1e-8)
+    k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env)
+    times = np.array([0.0, 1e-3])
+    flags = np.ones(2, dtype=bool)
+    st = np.zeros(N_BSTATE)
+    st[S_H] = 1e-4
+    rec = np.empty((2, plant.N_STATES)), np.empty((2, plant.N_OUTPUTS))
+    k.profile_series(hp, times)
+    k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, P, hp, env,
+                   LAW_FORCE_SCALING, np.ones(N_CPARAMS), hp, st, np.empty(2), rec[0], rec[1],
+                   np.empty(2), np.empty(2), dy, out, np.empty(plant.N_OUTPUTS))
+    return time.perf_counter() - t0
+
+
+# ----------------------------------------------------------------------- the batch path
+
+
+def _ideal_measurement(s) -> bool:
+    """True unless the scenario configures sensors other than their defaults."""
+    sensors = getattr(s, "sensors", None)
+    if sensors is None:
+        return True
+    try:
+        return bool(sensors == type(sensors)())
+    except Exception:  # no default to compare with: not ideal as far as we know
+        return False
+
+
+class Batch:
+    """Many control periods per compiled call for a controller law known to :func:`_batch`."""
+
+    CHUNK = 2000
+    """Grid points per compiled call (progress is reported between calls)."""
+
+    def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray):
+        self.kernel = kernel
+        self.controller = controller
+        self.law = law
+        self.cp = cp
+        self.cprof = cprof
+
+    @classmethod
+    def build(cls, kernel, s, controller, model) -> Batch | None:
+        """The batch for ``controller`` on scenario ``s``; ``None`` when not supported."""
+        from controllers.closed import Closed
+        from controllers.force_scaling import ForceScaling
+        from controllers.open_loop import OpenLoop
+
+        if not _ideal_measurement(s):
+            return None
+        kind = type(controller)
+        cp = np.zeros(N_CPARAMS)
+        cprof = profiles.encode("constant", {"value": 0.0})
+        if kind is Closed:
+            law = LAW_CLOSED
+        elif kind is OpenLoop:
+            law, cprof = LAW_OPEN_LOOP, np.ascontiguousarray(controller._code, dtype=float)
+        elif kind is ForceScaling:
+            law = LAW_FORCE_SCALING
+            pl, cfg = controller.plant, controller.config
+            cp[C_MP], cp[C_MV], cp[C_RHO] = pl.Mp, controller.virtual_mass, controller.rho
+            cp[C_PATM], cp[C_AP], cp[C_A1], cp[C_PS], cp[C_TS] = pl.patm, pl.Ap, pl.A1, pl.ps, pl.Ts
+            cp[C_L0], cp[C_GAMMA], cp[C_R], cp[C_T0] = pl.L0, pl.gamma, pl.R, pl.T0
+            cp[C_VALVE], cp[C_C1], cp[C_C2], cp[C_PCR] = (pl.valve_model, pl.valve_c1,
+                                                          pl.valve_c2, pl.pcr)
+            cp[C_GAIN], cp[C_FF] = cfg.pressure_gain, 1.0 if cfg.feedforward else 0.0
+            cp[C_OFFSET] = getattr(controller, "force_offset", 0.0)
+        else:
+            return None
+        if type(controller).storage is not _base_storage():
+            return None
+        return cls(kernel, controller, law, cp, cprof)
+
+    def run(self, model, y, h, atol, rtol, times, is_out, is_ctl, rec_t, rec_states,
+            rec_outputs, rec_u, rec_ref, rec_ctrl, progress=None):
+        """Run the whole grid; fills the ``rec_*`` arrays as the Python loop does.
+
+        Returns ``(k, status, reason, evals, steps, has_ref, y)``: samples recorded, ``ok``
+        or ``failed`` with the reason worded as :func:`amplifier.simulate.simulate` words
+        it, the integrator's counts, whether a force reference was recorded, the last state.
+        """
+        from amplifier import simulate as sim_mod
+
+        P, hp, env = model.params, model.human_profile, model.environment
+        y = np.ascontiguousarray(y, dtype=float).copy()
+        st = np.zeros(N_BSTATE)
+        st[S_U], st[S_PREF], st[S_TPREV], st[S_FREF], st[S_H] = 0.0, math.nan, math.nan, math.nan, h
+        dy, out, scratch = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
+        n = len(times)
+        is_out = np.ascontiguousarray(is_out, dtype=bool)
+        is_ctl = np.ascontiguousarray(is_ctl, dtype=bool)
+        times = np.ascontiguousarray(times, dtype=float)
+        status, reason = "ok", None
+        last = time.perf_counter()
+        i = 0
+        while i < n:
+            i1 = min(n, i + self.CHUNK)
+            code, i_stop = self.kernel(i, i1, times, is_out, is_ctl, y, rtol, atol, P, hp, env,
+                                       self.law, self.cp, self.cprof, st, rec_t, rec_states,
+                                       rec_outputs, rec_u, rec_ref, dy, out, scratch)
+            if code != 0:
+                status = "failed"
+                if code == NONFINITE_COMMAND:
+                    reason = f"controller returned a non-finite command at t = {times[i_stop]:.6g} s"
+                elif code == UNPHYSICAL:
+                    bad = sim_mod.unphysical(y, P)
+                    reason = (f"non-physical state at t = {times[i_stop]:.6g} s: {bad}; "
+                              f"state {sim_mod.state_text(y)}")
+                else:
+                    msg = integrate.failure_message(int(code), st[S_FAIL_T], H_MIN, MAX_STEPS)
+                    reason = f"solver: {msg}; state {sim_mod.state_text(y)}"
+                break
+            i = i1
+            if progress is not None and i < n and time.perf_counter() - last > 0.5:
+                progress(float(times[i - 1]))
+                last = time.perf_counter()
+        k = int(st[S_K])
+        rec_ctrl[:k] = 0.0
+        ref = rec_ref[:k]
+        self.controller.force_reference = float(st[S_FREF])
+        return (k, status, reason, int(st[S_EVALS]), int(st[S_STEPS]),
+                bool(np.any(np.isfinite(ref))), y)
+
+
+def _base_storage():
+    from controllers.base import Controller
+
+    return Controller.storage

@@ -1,0 +1,413 @@
+"""Benchmarks of the simulator on one scenario, as ratios against baselines of the same run.
+
+    python benchmarks/bench.py [--scenario scenarios/paper-sinusoid.yaml] [--b2-duration 2]
+                               [--repeat 3] [--sweep 16] [--json results.json] [--quick]
+
+Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz):
+
+- B1: the project's right-hand side (:func:`amplifier.plant.evaluate`, plain Python)
+  integrated by ``scipy.integrate.solve_ivp`` (LSODA, rtol 1e-6, atol 1e-6 times each
+  state's scale), one call per control period, the Python controller sampled between;
+- B2: the plant as :func:`amplifier.plant.to_nlsys`, interconnected with the human
+  (an ``nlsys`` of the impedance law), one ``control.input_output_response`` (LSODA, the
+  same tolerances) per control period; run over ``--b2-duration`` s and extrapolated
+  linearly to the full duration (it is per-period work, so the rate is steady);
+- the project's pure-Python path (``simulate(compiled=False)``);
+- compiled, the controller in Python (one compiled call per hold interval);
+- compiled with the controller law (``force_scaling`` in compiled code, the whole loop
+  in a few compiled calls);
+- the compiled path's first call in a fresh process: with an empty disk cache (compile
+  included) and with the cache filled (load included);
+- ``hpa run`` wall time in a fresh process (with and without the figures);
+- sweep rate: ``hpa sweep`` variants per second on all cores.
+
+For each simulation row: the wall time (best of ``--repeat`` where cheap), the speed-up
+against B1 and B2, the exergy residual of PHYSICS.md §8 and the largest relative
+difference from B1 over the samples of ``x, v, p, T, m`` (each channel's largest
+deviation divided by its largest magnitude).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+CHANNELS = ("x", "v", "p", "T", "m")
+
+
+# ------------------------------------------------------------------ baselines
+
+
+def _controller(s):
+    from amplifier import assemble
+    from controllers import registry
+
+    period = 1.0 / s.simulation.control_rate
+    ctl = registry.build(s.controller, assemble.plant_info(assemble.plant_model(s), period),
+                         s.base_dir)
+    ctl.reset()
+    return ctl
+
+
+def _measurement(t, y, u, P, hp, env, dy, out):
+    from amplifier import plant
+    from controllers.base import Measurement
+
+    plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, out)
+    return Measurement(t=t, x=y[plant.X], v=y[plant.V], p=out[plant.O_P], T=y[plant.TEMP],
+                       Fh=out[plant.O_FH], Fe=out[plant.O_FE])
+
+
+def baseline_b1(s, duration: float, rtol: float = 1e-6, atol_factor: float = 1.0) -> dict:
+    """solve_ivp (LSODA, rtol 1e-6) of the plain-Python RHS, one call per control period.
+
+    ``rtol`` and ``atol_factor`` (times the absolute tolerance at rtol 1e-6) tighten it for
+    the converged reference.
+    """
+    from scipy.integrate import solve_ivp
+
+    from amplifier import assemble, plant, simulate
+
+    ctl = _controller(s)
+    model = assemble.plant_model(s, rho=ctl.rho)
+    P, hp, env = model.params, model.human_profile, model.environment
+    y = assemble.initial_state(s, model)
+    atol = simulate.tolerances(model, y, 1e-6) * atol_factor
+    times, is_out, is_ctl = simulate.sample_times(duration, s.simulation.output_rate,
+                                                  s.simulation.control_rate)
+    dy, out, scratch = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
+    u = [0.0]
+    rec = []
+
+    def f(t, yy):
+        d = np.empty(plant.N_STATES)
+        plant.evaluate(t, yy, u[0], P, hp, env, 0.0, 0.0, d, scratch)
+        return d
+
+    wall0 = time.perf_counter()
+    evals = 0
+    for i, t in enumerate(times):
+        if is_ctl[i]:
+            u[0] = float(ctl.sample(_measurement(t, y, u[0], P, hp, env, dy, out)))
+            if P[plant.P_TAU] <= 0.0:
+                y[plant.SPOOL] = min(max(u[0], -1.0), 1.0)
+        if is_out[i]:
+            plant.evaluate(t, y, u[0], P, hp, env, 0.0, 0.0, dy, out)
+            rec.append((t, y[plant.X], y[plant.V], out[plant.O_P], y[plant.TEMP], y[plant.M]))
+        if i + 1 == len(times):
+            break
+        sol = solve_ivp(f, (t, times[i + 1]), y, method="LSODA", rtol=rtol, atol=atol)
+        if not sol.success:
+            raise RuntimeError(f"B1: solve_ivp failed at t = {t}: {sol.message}")
+        evals += sol.nfev
+        y = sol.y[:, -1].copy()
+    wall = time.perf_counter() - wall0
+    return {"wall": wall, "samples": np.array(rec), "rhs_evaluations": evals}
+
+
+def baseline_b2(s, duration: float) -> dict:
+    """python-control: to_nlsys + a human nlsys, input_output_response per control period."""
+    import control
+
+    from amplifier import assemble, plant, profiles, simulate
+
+    ctl = _controller(s)
+    model = assemble.plant_model(s, rho=ctl.rho)
+    P, hp, env = model.params, model.human_profile, model.environment
+    if s.human.model != "impedance":
+        raise RuntimeError("B2 is written for an impedance human")
+    K, B = s.human.stiffness, s.human.damping
+
+    def human_out(t, x, u, params):
+        xd, vd = profiles.evaluate(hp, t)
+        return np.array([K * (xd - u[0]) + B * (vd - u[1])])
+
+    hum = control.nlsys(None, human_out, inputs=["x", "v"], outputs=["Fh"], name="human")
+    sysp = plant.to_nlsys(model)
+    loop = control.interconnect([sysp, hum], inputs=["u", "Fe"],
+                                outputs=["x", "v", "p", "T", "Fa"], name="closed_loop")
+    lag = P[plant.P_TAU] > 0.0
+    idx = [plant.X, plant.V, plant.M, plant.TEMP] + ([plant.SPOOL] if lag else [])
+    y = assemble.initial_state(s, model)
+    atol = simulate.tolerances(model, y, 1e-6)[idx]
+    xs = y[idx].copy()
+    times, is_out, is_ctl = simulate.sample_times(duration, s.simulation.output_rate,
+                                                  s.simulation.control_rate)
+    dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
+    u = 0.0
+    rec = []
+    full = np.zeros(plant.N_STATES)
+    wall0 = time.perf_counter()
+    for i, t in enumerate(times):
+        full[idx] = xs
+        if not lag:
+            full[plant.SPOOL] = min(max(u, -1.0), 1.0)
+        if is_ctl[i]:
+            u = float(ctl.sample(_measurement(t, full, u, P, hp, env, dy, out)))
+            if not lag:
+                full[plant.SPOOL] = min(max(u, -1.0), 1.0)
+        if is_out[i]:
+            plant.evaluate(t, full, u, P, hp, env, 0.0, 0.0, dy, out)
+            rec.append((t, full[plant.X], full[plant.V], out[plant.O_P], full[plant.TEMP],
+                        full[plant.M]))
+        if i + 1 == len(times):
+            break
+        resp = control.input_output_response(
+            loop, T=[t, times[i + 1]], U=np.array([[u, u], [0.0, 0.0]]), X0=xs,
+            solve_ivp_method="LSODA", solve_ivp_kwargs={"rtol": 1e-6, "atol": atol})
+        xs = np.asarray(resp.states)[:, -1].copy()
+    wall = time.perf_counter() - wall0
+    return {"wall": wall, "samples": np.array(rec)}
+
+
+# ------------------------------------------------------------------ the project's paths
+
+
+def samples_of(traj) -> np.ndarray:
+    return np.column_stack([traj["t"]] + [traj[c] for c in CHANNELS])
+
+
+def max_rel_diff(a: np.ndarray, b: np.ndarray) -> tuple[float, str]:
+    """Largest per-channel ``max|a - b| / max|b|`` over the common samples, and its channel."""
+    n = min(len(a), len(b))
+    assert np.allclose(a[:n, 0], b[:n, 0]), "sample times differ"
+    worst, which = 0.0, ""
+    for j, name in enumerate(CHANNELS, start=1):
+        d = float(np.max(np.abs(a[:n, j] - b[:n, j])) / max(np.max(np.abs(b[:n, j])), 1e-300))
+        if d > worst:
+            worst, which = d, name
+    return worst, which
+
+
+def run_project(s, mode: str):
+    """Simulate ``s`` on one path: ``pure``, ``interval`` or ``batch``; the trajectory."""
+    from amplifier import compiled, simulate
+
+    old = os.environ.get(compiled.ENV_SWITCH)
+    try:
+        if mode == "interval":
+            os.environ[compiled.ENV_SWITCH] = "interval"
+        elif mode == "batch":
+            os.environ.pop(compiled.ENV_SWITCH, None)
+        return simulate.simulate(s, compiled=(mode != "pure"))
+    finally:
+        if old is None:
+            os.environ.pop(compiled.ENV_SWITCH, None)
+        else:
+            os.environ[compiled.ENV_SWITCH] = old
+
+
+def best_of(fn, repeat: int):
+    best, result = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, result
+
+
+def child(scenario_path: str) -> None:
+    """In a fresh process: the first compiled simulation (compile or cache load), then warm."""
+    t0 = time.perf_counter()
+    from amplifier import compiled, scenario, simulate
+
+    s = scenario.load(scenario_path)
+    t1 = time.perf_counter()
+    tr = simulate.simulate(s, compiled=True)
+    t2 = time.perf_counter()
+    tr2 = simulate.simulate(s, compiled=True)
+    t3 = time.perf_counter()
+    warm_load = compiled.warmup()  # all signatures are there now: ~0
+    print(json.dumps({"imports": t1 - t0, "first": t2 - t1, "warm": t3 - t2,
+                      "status": tr.status, "same": bool(np.array_equal(tr["x"], tr2["x"])),
+                      "after": warm_load}))
+
+
+def fresh_process(scenario_path: str, cache: str) -> dict:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    env.pop("AMPLIFIER_COMPILED", None)
+    out = subprocess.run([sys.executable, __file__, "--child", scenario_path], env=env,
+                         capture_output=True, text=True, check=True, cwd=str(ROOT))
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def hpa_run(scenario_path: str, plots: bool) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "amplifier", "run", scenario_path, "--out",
+               str(Path(tmp) / "run")] + ([] if plots else ["--no-plots"])
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=str(ROOT))
+        wall = time.perf_counter() - t0
+        if proc.returncode > 1:
+            raise RuntimeError(f"hpa run failed ({proc.returncode}): {proc.stderr.strip()}")
+        return wall
+
+
+def sweep_rate(scenario_path: str, n: int) -> dict:
+    """Variants per second of ``hpa sweep`` on all cores: overall, and steady (3n minus n)."""
+    from amplifier import sweep
+
+    walls = {}
+    for size in (n, 3 * n):
+        ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{size}"])
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False)
+            walls[size] = time.perf_counter() - t0
+            assert res.computed == size
+    return {"n": n, "wall_n": walls[n], "wall_3n": walls[3 * n],
+            "overall": 3 * n / walls[3 * n],
+            "steady": 2 * n / max(walls[3 * n] - walls[n], 1e-9),
+            "jobs": os.cpu_count()}
+
+
+# ------------------------------------------------------------------ main
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper-sinusoid.yaml"))
+    ap.add_argument("--b2-duration", type=float, default=2.0,
+                    help="simulated seconds for B2, extrapolated to the full duration")
+    ap.add_argument("--repeat", type=int, default=3, help="repeats of the fast rows (best of)")
+    ap.add_argument("--sweep", type=int, default=16, help="variants of the small sweep")
+    ap.add_argument("--quick", action="store_true", help="B1 and pure over 2 s, extrapolated")
+    ap.add_argument("--json", type=Path, help="also write the numbers to this file")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        child(args.child)
+        return 0
+
+    from amplifier import compiled, passivity, scenario
+
+    if not compiled.available():
+        print("numba is not installed (pip install numba): only the baselines and the "
+              "pure-Python path can run", file=sys.stderr)
+        return 1
+    s = scenario.load(args.scenario)
+    D = s.simulation.duration
+    rows = {}
+
+    # compile time, in fresh processes with a private cache: cold, then filled
+    with tempfile.TemporaryDirectory() as cache:
+        cold = fresh_process(args.scenario, cache)
+        disk = fresh_process(args.scenario, cache)
+    compiled.warmup()
+
+    # the project's paths
+    t_batch, tr_batch = best_of(lambda: run_project(s, "batch"), max(args.repeat, 5))
+    t_int, tr_int = best_of(lambda: run_project(s, "interval"), args.repeat)
+    short = D if not args.quick else min(D, 2.0)
+    s_short = s if short == D else scenario.load(args.scenario, [f"simulation.duration={short}"])
+    t_pure, tr_pure = best_of(lambda: run_project(s_short, "pure"), 1)
+    b1 = baseline_b1(s_short, short)
+    b2_d = min(args.b2_duration, D)
+    b2 = baseline_b2(s, b2_d)
+
+    conv_d = min(D, 2.0)  # a converged reference: B1 at rtol 1e-10 over the first 2 s
+    conv = baseline_b1(s if conv_d == D else scenario.load(
+        args.scenario, [f"simulation.duration={conv_d}"]), conv_d, rtol=1e-10,
+        atol_factor=1e-4)["samples"]
+
+    scale_short, scale_b2 = D / short, D / b2_d
+    B1 = b1["wall"] * scale_short
+    B2 = b2["wall"] * scale_b2
+    ref = b1["samples"]
+
+    def judge(tr):
+        return passivity.judge(tr, s.monitor.storage, s.monitor.tolerance).energy_balance[
+            "exergy_residual"]
+
+    rows["B1 solve_ivp LSODA 1e-6, per period"] = dict(wall=B1, diff=(0.0, ""), residual=None,
+                                                       conv=max_rel_diff(b1["samples"], conv),
+                                                       note=f"{short:g} s run" + (
+                                                           f" x{scale_short:g}" if scale_short != 1 else ""))
+    rows["B2 control.input_output_response"] = dict(
+        wall=B2, diff=max_rel_diff(b2["samples"], ref), residual=None,
+        conv=max_rel_diff(b2["samples"], conv),
+        note=f"{b2_d:g} s run x{scale_b2:g}")
+    rows["project, pure Python"] = dict(wall=t_pure * scale_short,
+                                        diff=max_rel_diff(samples_of(tr_pure), ref),
+                                        conv=max_rel_diff(samples_of(tr_pure), conv),
+                                        residual=judge(tr_pure),
+                                        note="" if scale_short == 1 else f"{short:g} s run x{scale_short:g}")
+    rows["compiled, controller in Python"] = dict(wall=t_int, diff=max_rel_diff(samples_of(tr_int), ref),
+                                                  conv=max_rel_diff(samples_of(tr_int), conv),
+                                                  residual=judge(tr_int),
+                                                  note=f"best of {args.repeat}")
+    rows["compiled, controller law compiled"] = dict(wall=t_batch,
+                                                     diff=max_rel_diff(samples_of(tr_batch), ref),
+                                                     conv=max_rel_diff(samples_of(tr_batch), conv),
+                                                     residual=judge(tr_batch),
+                                                     note=f"best of {max(args.repeat, 5)}")
+    rows["compiled, 1st call, empty cache"] = dict(wall=cold["first"], diff=None, residual=None,
+                                                   note="fresh process, compile included")
+    rows["compiled, 1st call, disk cache"] = dict(wall=disk["first"], diff=None, residual=None,
+                                                  note="fresh process, cache load included")
+    rows["hpa run, total"] = dict(wall=hpa_run(args.scenario, True), diff=None, residual=None,
+                                  note="fresh process, run folder and figures")
+    rows["hpa run --no-plots, total"] = dict(wall=hpa_run(args.scenario, False), diff=None,
+                                             residual=None, note="fresh process, no figures")
+    sw = sweep_rate(args.scenario, args.sweep)
+
+    # ---- print
+    print(f"scenario {s.name}: {D:g} s simulated, control {s.simulation.control_rate:g} Hz, "
+          f"output {s.simulation.output_rate:g} Hz, rtol {s.simulation.rtol:g}, "
+          f"{os.cpu_count()} cores; python {sys.version.split()[0]}, numba "
+          f"{__import__('numba').__version__}")
+    print(f"{'':35} {'wall':>10} {'x B1':>7} {'x B2':>7} {'rel diff vs B1':>16} "
+          f"{'vs converged':>16} {'exergy res':>10}  note")
+
+    def dtext(d):
+        return "" if d is None else (f"{d[0]:.1e} ({d[1]})" if d[1] else "-")
+
+    for name, r in rows.items():
+        wall = r["wall"]
+        w = f"{wall * 1e3:7.1f} ms" if wall < 1 else f"{wall:7.2f} s "
+        res = "" if r["residual"] is None else f"{r['residual']:.1e}"
+        print(f"{name:35} {w:>10} {B1 / wall:7.1f} {B2 / wall:7.1f} {dtext(r['diff']):>16} "
+              f"{dtext(r.get('conv')):>16} {res:>10}  {r['note']}")
+    print(f"rel diff: max over x, v, p, T, m of max|a - b| / max|b| over the 1 kHz samples; "
+          f"converged = B1 at rtol 1e-10 (atol x 1e-4) over the first {conv_d:g} s")
+    print(f"compile (empty cache, fresh process): first call {cold['first']:.2f} s, then "
+          f"{cold['warm'] * 1e3:.1f} ms; with the disk cache: first call {disk['first']:.2f} s "
+          f"(imports {disk['imports']:.2f} s)")
+    print(f"sweep ({sw['jobs']} processes, 10 s variants, rows in results.csv): "
+          f"{sw['overall']:.1f} variants/s for {3 * sw['n']} variants including the pool start, "
+          f"{sw['steady']:.1f} variants/s steady")
+    t_best = rows["compiled, controller law compiled"]["wall"]
+    r_res = rows["compiled, controller law compiled"]["residual"]
+    d_best = rows["compiled, controller law compiled"]["diff"][0]
+    d_int = rows["compiled, controller in Python"]["diff"][0]
+    ok = lambda c: "yes" if c else "NO"  # noqa: E731
+    print("targets: "
+          f"compiled >= 20x B1: {ok(B1 / t_best >= 20)} ({B1 / t_best:.0f}x; Python controller "
+          f"{B1 / t_int:.0f}x); >= 100x B2: {ok(B2 / t_best >= 100)} ({B2 / t_best:.0f}x); "
+          f"residual < 1e-6: {ok(r_res < 1e-6)}; match B1 to 1e-4: {ok(max(d_best, d_int) < 1e-4)} "
+          f"({max(d_best, d_int):.1e}; B1 itself is {rows['B1 solve_ivp LSODA 1e-6, per period']['conv'][0]:.1e} "
+          f"from converged, the compiled path {rows['compiled, controller law compiled']['conv'][0]:.1e}); "
+          f"10 s in < 10 ms: {ok(t_best < 0.01)} ({t_best * 1e3:.1f} ms)")
+    if args.json:
+        doc = {name: {k: v for k, v in r.items()} for name, r in rows.items()}
+        doc["sweep"] = sw
+        doc["compile"] = {"cold": cold, "disk": disk}
+        doc["B1"], doc["B2"] = B1, B2
+        args.json.write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,366 @@
+"""The compiled core (:mod:`amplifier.compiled`) against the pure-Python reference.
+
+- the compiled right-hand side equals :func:`amplifier.plant.evaluate` to round-off on
+  random states, over every branch of the models (hypothesis);
+- compiled simulations, per hold interval (any Python controller) and batched with the
+  controller law, equal the pure-Python simulation to 1e-9;
+- the batch kernel run by the interpreter reproduces the Python loop exactly (this part
+  needs no numba);
+- numba stays optional: switched off, everything runs the pure-Python path.
+
+No test asserts on timings.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from amplifier import compiled, environment, human, plant, profiles, scenario, simulate
+from amplifier.physics import chamber, valve
+from controllers.force_scaling import ForceScaling
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+needs_numba = pytest.mark.skipif(not compiled.available(), reason="numba not installed "
+                                 "(pip install numba) or AMPLIFIER_COMPILED=0")
+
+
+@pytest.fixture(scope="module")
+def kernels():
+    if not compiled.available():
+        pytest.skip("numba not installed")
+    k = compiled.kernels()
+    compiled.warmup()
+    return k
+
+
+# ------------------------------------------------------------------ the right-hand side
+
+A1 = math.pi * 0.04 ** 2 / 4.0
+
+PROFILES = {
+    "constant": lambda: profiles.encode("constant", {"value": 0.1}),
+    "sine": lambda: profiles.encode("sine", {"amplitude": 0.05, "frequency": 0.5,
+                                             "offset": 0.1, "phase": 0.3}),
+    "step": lambda: profiles.encode("step", {"before": 0.05, "after": 0.12, "time": 1.0}),
+    "ramp": lambda: profiles.encode("ramp", {"start": 0.02, "end": 0.15, "t_start": 0.5,
+                                             "t_end": 4.0}),
+    "chirp": lambda: profiles.encode("chirp", {"amplitude": 0.04, "f0": 0.2, "f1": 2.0,
+                                               "duration": 5.0, "offset": 0.1}),
+    "table": lambda: profiles.encode("table", {}, (np.array([0.0, 1.0, 2.5, 6.0]),
+                                                   np.array([0.05, 0.1, 0.02, 0.15]))),
+}
+
+ENV_ROWS = {
+    "free": [environment.FREE, 0.0, 0.0, 0.0],
+    "wall": [environment.WALL, 0.13, 1e6, 200.0],
+    "spring": [environment.SPRING, 500.0, 10.0, 0.1],
+    "mass": [environment.MASS, 10.0, 9.81, 0.0],
+}
+
+
+def model_arrays(heat, valve_model, tau, human_model, profile, envs, coulomb):
+    """``(P, hp, env)`` of a 40 mm bore cylinder with the given model choices (SI units)."""
+    P = np.zeros(plant.N_PARAMS)
+    P[plant.P_R], P[plant.P_GAMMA], P[plant.P_T0], P[plant.P_PATM] = 287.05, 1.4, 293.15, 101325.0
+    P[plant.P_PS], P[plant.P_TS] = 6e5, 310.0
+    P[plant.P_A1], P[plant.P_AP], P[plant.P_BORE] = A1, 0.9 * A1, 0.04
+    P[plant.P_L0], P[plant.P_STROKE] = 0.01, 0.2
+    P[plant.P_HEAT_MODEL] = heat
+    P[plant.P_HEAT_K] = {chamber.CONDUCTIVE: 0.5, chamber.WALL: 20.0}.get(heat, 0.0)
+    P[plant.P_VISCOUS], P[plant.P_COULOMB], P[plant.P_VCOUL] = 5.0, coulomb, 1e-3
+    P[plant.P_STOP_K], P[plant.P_STOP_C] = 1e6, 2000.0
+    P[plant.P_VALVE_MODEL] = valve_model
+    if valve_model == 0:
+        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = 0.8, 2e-6
+        P[plant.P_PCR] = valve.critical_ratio(1.4)
+    else:
+        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2], P[plant.P_PCR] = 3e-9, 0.3, 0.3
+    P[plant.P_TAU] = tau
+    P[plant.P_MP], P[plant.P_RHO] = 2.0, 4.0
+    P[plant.P_HUMAN_MODEL] = human_model
+    P[plant.P_HUMAN_K], P[plant.P_HUMAN_B] = 2000.0, 50.0
+    hp = PROFILES[profile]()
+    env = np.array([ENV_ROWS[e] for e in envs], dtype=float)
+    return P, hp, env
+
+
+def _agree(ref: np.ndarray, got: np.ndarray) -> np.ndarray:
+    """Elementwise: equal, both NaN, or equal to round-off (1e-12 relative)."""
+    same = (ref == got) | (np.isnan(ref) & np.isnan(got))
+    with np.errstate(invalid="ignore"):
+        close = np.abs(ref - got) <= 1e-12 * np.maximum(np.abs(ref), np.abs(got))
+    return same | close
+
+
+@needs_numba
+@settings(max_examples=200, deadline=None)
+@given(heat=st.sampled_from([chamber.ADIABATIC, chamber.CONDUCTIVE, chamber.WALL,
+                             chamber.ISOTHERMAL]),
+       valve_model=st.sampled_from([0, 1]),
+       tau=st.sampled_from([0.0, 0.01]),
+       human_model=st.sampled_from([human.IMPEDANCE, human.FORCE, human.EXTERNAL]),
+       profile=st.sampled_from(sorted(PROFILES)),
+       envs=st.lists(st.sampled_from(sorted(ENV_ROWS)), min_size=1, max_size=3),
+       coulomb=st.sampled_from([0.0, 2.0]),
+       x=st.floats(-0.03, 0.25), v=st.floats(-3.0, 3.0),
+       p=st.floats(2e3, 1.2e6), T=st.floats(-10.0, 600.0),
+       spool=st.floats(-1.3, 1.3), u=st.floats(-1.3, 1.3), t=st.floats(0.0, 12.0),
+       fh=st.floats(-300.0, 300.0), fe=st.floats(-300.0, 300.0),
+       extra=st.lists(st.floats(-1e3, 1e3), min_size=7, max_size=7))
+def test_compiled_rhs_equals_reference(heat, valve_model, tau, human_model, profile, envs,
+                                       coulomb, x, v, p, T, spool, u, t, fh, fe, extra):
+    k = compiled.kernels()
+    P, hp, env = model_arrays(heat, valve_model, tau, human_model, profile, envs, coulomb)
+    y = np.zeros(plant.N_STATES)
+    y[plant.X], y[plant.V], y[plant.TEMP], y[plant.SPOOL] = x, v, T, spool
+    y[plant.M] = p * A1 * (0.01 + x) / (287.05 * max(T, 1.0))  # <= 0 through the dead volume
+    y[plant.SUPPLIED:] = extra[: plant.N_STATES - plant.SUPPLIED]
+    dy_ref, out_ref = np.full(plant.N_STATES, -7.0), np.full(plant.N_OUTPUTS, -7.0)
+    dy, out = np.full(plant.N_STATES, 7.0), np.full(plant.N_OUTPUTS, 7.0)
+    with np.errstate(all="ignore"):
+        plant.evaluate(t, y, u, P, hp, env, fh, fe, dy_ref, out_ref)
+    k.evaluate(t, y, u, P, hp, env, fh, fe, dy, out)
+    bad_dy = ~_agree(dy_ref, dy)
+    bad_out = ~_agree(out_ref, out)
+    assert not bad_dy.any(), [(plant.STATE_NAMES[i], dy_ref[i], dy[i]) for i in np.flatnonzero(bad_dy)]
+    assert not bad_out.any(), [(plant.OUTPUT_NAMES[i], out_ref[i], out[i])
+                               for i in np.flatnonzero(bad_out)]
+
+
+@needs_numba
+@settings(max_examples=40, deadline=None)
+@given(x=st.floats(0.0, 0.2), v=st.floats(-1.0, 1.0), p=st.floats(1.2e5, 5.5e5),
+       T=st.floats(250.0, 350.0), u=st.floats(-1.0, 1.0), t0=st.floats(0.0, 5.0))
+def test_compiled_hold_interval_equals_reference(x, v, p, T, u, t0):
+    from amplifier import integrate
+
+    k = compiled.kernels()
+    P, hp, env = model_arrays(chamber.CONDUCTIVE, 0, 0.0, human.IMPEDANCE, "sine", ["mass"], 0.0)
+    y = plant.initial_state(x, v, p, T, u, P)
+    atol = 1e-9 * np.maximum(np.abs(y), 1.0)
+    scratch = np.empty(plant.N_OUTPUTS)
+
+    def f(tt, yy, d):
+        plant.evaluate(tt, yy, u, P, hp, env, 0.0, 0.0, d, scratch)
+
+    with np.errstate(all="ignore"):
+        ref = integrate.hold_interval(f, t0, t0 + 1e-3, y.copy(), 1e-4, 1e-8, atol)
+    got = k.hold_interval(t0, t0 + 1e-3, y.copy(), 1e-4, 1e-8, atol, u, P, hp, env)
+    assert ref[2:] == got[2:]  # the same evaluations and steps
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-11, atol=1e-13)
+    # the next step comes from the error estimate, a small difference of large stage sums
+    # whose round-off (summed in another order when compiled) is large relative to itself
+    assert got[1] == pytest.approx(ref[1], rel=1e-6)
+
+
+# ------------------------------------------------------------------ the compiled law
+
+
+@settings(max_examples=80, deadline=None)
+@given(rho=st.floats(0.0, 20.0), mv=st.floats(-1.0, 5.0), gain=st.floats(1.0, 500.0),
+       ff=st.booleans(), offset=st.floats(-50.0, 50.0), valve_model=st.sampled_from([0, 1]),
+       ms=st.lists(st.tuples(st.floats(0.0, 0.2), st.floats(-1.0, 1.0), st.floats(1.1e5, 5.9e5),
+                             st.one_of(st.floats(250.0, 350.0), st.just(math.nan)),
+                             st.floats(-200.0, 400.0), st.floats(-200.0, 200.0)),
+                   min_size=1, max_size=4))
+def test_force_scaling_law_equals_the_controller(rho, mv, gain, ff, offset, valve_model, ms):
+    """``compiled._force_scaling_law`` (compiled when numba is there) against the class."""
+    from controllers.base import Measurement, PlantInfo
+    from controllers.force_scaling import ForceScalingConfig
+
+    c1, c2, pcr = (0.8, 2e-6, valve.critical_ratio(1.4)) if valve_model == 0 else (3e-9, 0.3, 0.3)
+    info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=101325.0, ps=6e5, Ts=300.0, A1=A1,
+                     Ap=A1, L0=0.01, stroke=0.2, Mp=2.0, valve_model=valve_model, valve_c1=c1,
+                     valve_c2=c2, pcr=pcr, period=1e-3)
+    cfg = ForceScalingConfig(type="force_scaling", rho=rho, virtual_mass=mv, pressure_gain=gain,
+                             feedforward=ff)
+    ctl = ForceScaling(cfg, info)
+    ctl.reset()
+    ctl.force_offset = offset
+    batch = compiled.Batch.build(compiled._batch, _load("paper-sinusoid.yaml"), ctl, None)
+    k = compiled.kernels()
+    law = compiled._force_scaling_law if k is None else k.own._force_scaling_law
+    st_ = np.zeros(compiled.N_BSTATE)
+    st_[compiled.S_PREF] = st_[compiled.S_TPREV] = st_[compiled.S_FREF] = math.nan
+    for i, (x, v, p, T, Fh, Fe) in enumerate(ms):
+        t = 1e-3 * i
+        u_ref = ctl.sample(Measurement(t=t, x=x, v=v, p=p, T=T, Fh=Fh, Fe=Fe))
+        u = law(batch.cp, st_, t, x, v, p, T, Fh, Fe)
+        assert u == pytest.approx(u_ref, rel=1e-12, abs=1e-15)
+        assert st_[compiled.S_FREF] == pytest.approx(ctl.force_reference, rel=1e-12, abs=1e-12)
+
+
+# ------------------------------------------------------------------ whole simulations
+
+CASES = [("paper-sinusoid.yaml", None), ("paper-sinusoid.yaml", "closed"),
+         ("wall-contact.yaml", None), ("gas-spring.yaml", None), ("hot-supply.yaml", None),
+         ("free-motion.yaml", None)]
+
+
+def _load(name, controller=None, duration=0.4, overrides=()):
+    s = scenario.load(SCENARIOS / name, [f"simulation.duration={duration}", *overrides])
+    if controller:
+        s = scenario.with_controller(s, scenario.controller_by_name(s, controller))
+    return s
+
+
+def assert_same_trajectory(ref, got, rel=1e-9):
+    assert got.status == ref.status
+    assert got.reason == ref.reason, ("amplifier.compiled.Batch.run words a failure as the "
+                                      "loop of amplifier.simulate.simulate does: keep them alike")
+    assert got.n == ref.n
+    assert got.has_force_reference == ref.has_force_reference
+    for name, a in ref.columns.items():
+        b = got[name]
+        scale = max(float(np.max(np.abs(a))), 1e-300)
+        err = float(np.max(np.abs(a - b))) / scale
+        assert err <= rel, f"{name}: relative difference {err:.3g}"
+
+
+@needs_numba
+@pytest.mark.parametrize("name,controller", CASES)
+def test_batch_simulation_equals_pure(kernels, name, controller):
+    s = _load(name, controller)
+    ref = simulate.simulate(s, compiled=False)
+    got = simulate.simulate(s, compiled=True)
+    assert "with the controller law" in got.solver["method"]
+    assert "compiled" not in ref.solver["method"]
+    assert_same_trajectory(ref, got)
+    assert got.solver["rhs_evaluations"] == ref.solver["rhs_evaluations"]
+
+
+@needs_numba
+@pytest.mark.parametrize("name,controller", CASES[:3])
+def test_interval_simulation_equals_pure(kernels, monkeypatch, name, controller):
+    """A controller kept in Python: one compiled call per hold interval."""
+    monkeypatch.setenv(compiled.ENV_SWITCH, "interval")
+    s = _load(name, controller)
+    ref = simulate.simulate(s, compiled=False)
+    got = simulate.simulate(s)
+    assert got.solver["method"].endswith(", compiled")
+    assert_same_trajectory(ref, got)
+
+
+class _ScaledForceScaling(ForceScaling):
+    """A subclass: not the compiled law, so it must run in Python."""
+
+    def sample(self, m):
+        return 0.999 * super().sample(m)
+
+
+@needs_numba
+def test_subclassed_controller_stays_in_python(kernels):
+    from amplifier import assemble
+
+    s = _load("paper-sinusoid.yaml")
+    period = 1.0 / s.simulation.control_rate
+    info = assemble.plant_info(assemble.plant_model(s), period)
+    ref = simulate.simulate(s, _ScaledForceScaling(s.controller, info), compiled=False)
+    got = simulate.simulate(s, _ScaledForceScaling(s.controller, info))
+    assert got.solver["method"].endswith(", compiled")
+    assert_same_trajectory(ref, got)
+
+
+@needs_numba
+def test_failed_run_is_reported_alike(kernels):
+    """A run that leaves the physical region fails the same way on both paths."""
+    # the hand pulls the piston through a soft end stop into the dead volume
+    s = _load("paper-sinusoid.yaml", duration=0.3,
+              overrides=["actuator.initial.x=0.0", "actuator.initial.p=1.2e5",
+                         "human.motion.offset=-0.3", "actuator.end_stop.stiffness=1e3"])
+    ref = simulate.simulate(s, compiled=False)
+    got = simulate.simulate(s)
+    assert ref.status == "failed" and "solver" in ref.reason
+    assert got.status == ref.status and got.n == ref.n
+    assert got.reason.split(" at t = ")[0] == ref.reason.split(" at t = ")[0]
+    assert_same_trajectory(ref, got)
+
+
+@needs_numba
+def test_profile_series_equals_reference(kernels):
+    t = np.linspace(-1.0, 8.0, 997)
+    for kind, make in PROFILES.items():
+        code = make()
+        ref = np.array([profiles.evaluate(code, ti)[0] for ti in t])
+        np.testing.assert_array_equal(kernels.profile_series(code, t), ref, err_msg=kind)
+
+
+# ------------------------------------------------------------------ without numba
+
+
+@pytest.mark.parametrize("name,controller", [("paper-sinusoid.yaml", None),
+                                             ("gas-spring.yaml", None)])
+def test_batch_kernel_in_python_reproduces_the_loop(name, controller):
+    """``compiled._batch`` interpreted (no numba) gives the Python loop's numbers exactly."""
+    from amplifier import assemble
+    from controllers import registry
+
+    s = _load(name, controller, duration=0.1)
+    ref = simulate.simulate(s, compiled=False)
+    period = 1.0 / s.simulation.control_rate
+    ctl = registry.build(s.controller, assemble.plant_info(assemble.plant_model(s), period))
+    model = assemble.plant_model(s, rho=ctl.rho)
+    batch = compiled.Batch.build(compiled._batch, s, ctl, model)
+    assert batch is not None
+    y = assemble.initial_state(s, model)
+    atol = simulate.tolerances(model, y, s.simulation.rtol)
+    times, is_out, is_ctl = simulate.sample_times(s.simulation.duration, s.simulation.output_rate,
+                                                  s.simulation.control_rate)
+    n = int(np.count_nonzero(is_out))
+    rec = [np.empty(n), np.empty((n, plant.N_STATES)), np.empty((n, plant.N_OUTPUTS)),
+           np.empty(n), np.empty(n), np.empty(n)]
+    h = min(1e-4, times[1] - times[0])
+    k, status, reason, evals, steps, has_ref, _ = batch.run(
+        model, y, h, atol, s.simulation.rtol, times, is_out, is_ctl, *rec)
+    assert (k, status, evals, steps) == (ref.n, ref.status, ref.solver["rhs_evaluations"],
+                                         ref.solver["steps"])
+    np.testing.assert_array_equal(rec[0], ref["t"])
+    np.testing.assert_array_equal(rec[1][:, plant.X], ref["x"])
+    np.testing.assert_array_equal(rec[1][:, plant.SUPPLIED], ref["supplied"])
+    np.testing.assert_array_equal(rec[2][:, plant.O_P], ref["p"])
+    np.testing.assert_array_equal(rec[3], ref["u"])
+    assert has_ref == ref.has_force_reference
+
+
+def test_switched_off_runs_the_pure_path(monkeypatch):
+    monkeypatch.setenv(compiled.ENV_SWITCH, "0")
+    assert not compiled.available()
+    assert compiled.kernels() is None
+    assert compiled.warmup() == 0.0
+    with pytest.raises(ImportError):
+        compiled.kernels(True)
+    tr = simulate.simulate(_load("paper-sinusoid.yaml", duration=0.05))
+    assert tr.status == "ok" and "compiled" not in tr.solver["method"]
+
+
+def test_sensors_other_than_ideal_disable_the_batch():
+    class Sensors:
+        def __init__(self, noise=0.0):
+            self.noise = noise
+
+        def __eq__(self, other):
+            return isinstance(other, Sensors) and other.noise == self.noise
+
+    class S:
+        sensors = Sensors(0.1)
+
+    assert compiled._ideal_measurement(object())
+    assert not compiled._ideal_measurement(S())
+    S.sensors = Sensors()
+    assert compiled._ideal_measurement(S())
+
+
+@needs_numba
+def test_source_stamp_covers_every_compiled_module():
+    names = {p.name for p in compiled._source_files()}
+    for mod in ("plant.py", "integrate.py", "valve.py", "storage.py", "chamber.py",
+                "mechanics.py", "profiles.py", "environment.py", "human.py", "compiled.py"):
+        assert mod in names
+    assert len(compiled.source_stamp()) == 64

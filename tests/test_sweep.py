@@ -1,0 +1,238 @@
+"""``hpa sweep`` and ``hpa worst`` (:mod:`amplifier.sweep`, :mod:`amplifier.worst`).
+
+- axes parse and generate the grid or the seeded random points;
+- a sweep's rows equal single runs of the same variants, a failed variant is a row with
+  its reason and does not stop the sweep;
+- ``--resume`` skips the variants already in ``results.csv`` (and a row torn by a kill);
+- the Dask executor (``dask.distributed.LocalCluster`` on loopback) gives the local rows;
+- the worst case written by ``hpa worst`` replays exactly with ``hpa run``.
+
+Short simulations (0.2 s) keep the file fast; no test asserts on timings.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from amplifier import runner, scenario, sweep, worst
+
+SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper-sinusoid.yaml"
+DURATION = 0.2
+VARY = ["environment.0.mass=5:15:lin:2", "actuator.heat_transfer.K=0.1:10:log:2"]
+
+
+def _ctx(vary=VARY, overrides=()):
+    return sweep.prepare(SCENARIO, vary, overrides, DURATION)
+
+
+def _rows(folder: Path) -> list[dict]:
+    return sweep.read_results(Path(folder) / "results.csv")[1]
+
+
+def _key(row, paths):
+    return tuple(row[p] for p in paths) + (row["controller"],)
+
+
+# ------------------------------------------------------------------ axes
+
+
+def test_parse_vary_forms():
+    a = sweep.parse_vary("environment.1.stiffness=1e3:1e7:log:5")
+    assert (a.path, a.scale, a.n) == ("environment.1.stiffness", "log", 5)
+    assert a.grid() == pytest.approx([1e3, 1e4, 1e5, 1e6, 1e7])
+    b = sweep.parse_vary("actuator.heat_transfer.K=0:5:lin:6")
+    assert b.grid() == pytest.approx([0, 1, 2, 3, 4, 5])
+    c = sweep.parse_vary("load.mass=2,3.5,1")
+    assert c.scale == "list" and c.grid() == [2.0, 3.5, 1.0]
+    d = sweep.parse_vary("load.mass=1:3")
+    assert d.n == 0 and 1.0 <= d.at(0.5) <= 3.0
+    for bad in ("load.mass", "load.mass=0:1:cubic:3", "load.mass=0:1:log:3",
+                "load.mass=a:b:lin:2", "load.mass=1:2:lin:0", "=1:2:lin:2", "load..mass=1,2"):
+        with pytest.raises(ValueError):
+            sweep.parse_vary(bad)
+
+
+def test_samples_are_seeded_and_in_the_box():
+    axes = [sweep.parse_vary("a=1e3:1e7:log"), sweep.parse_vary("b=-1:2"),
+            sweep.parse_vary("c=4,5,6")]
+    pts = list(sweep.variants(axes, 50, seed=3))
+    assert pts == list(sweep.variants(axes, 50, seed=3))
+    assert pts != list(sweep.variants(axes, 50, seed=4))
+    assert pts[17] == sweep.sample_variant(axes, 3, 17)
+    for a, b, c in pts:
+        assert 1e3 <= a <= 1e7 and -1 <= b <= 2 and c in (4.0, 5.0, 6.0)
+    assert sweep.count_variants(axes, 50) == 50
+
+
+def test_bad_paths_are_bad_input():
+    with pytest.raises(scenario.ScenarioError) as err:
+        _ctx(["actuator.nope=1:2:lin:2", "environment.3.mass=1:2:lin:2", "name=1,2"])
+    text = "\n".join(err.value.problems)
+    assert "actuator.nope" in text and "environment.3" in text and "not a numeric" in text
+
+
+# ------------------------------------------------------------------ sweeps
+
+
+def test_sweep_rows_equal_single_runs(tmp_path):
+    ctx, axes = _ctx()
+    res = sweep.run_sweep(ctx, axes, tmp_path / "sw", controllers=["force_scaling", "closed"],
+                          jobs=2, progress=False)
+    assert (res.total, res.computed, res.skipped) == (8, 8, 0)
+    rows = _rows(tmp_path / "sw")
+    with open(tmp_path / "sw" / "results.csv", newline="") as fh:
+        assert next(csv.reader(fh)) == sweep.header(ctx.paths)
+    assert len(rows) == 8 and len({_key(r, ctx.paths) for r in rows}) == 8
+    for r in rows:
+        sets = [f"simulation.duration={DURATION}"] + [f"{p}={r[p]!r}" for p in ctx.paths]
+        s = scenario.load(SCENARIO, sets)
+        if r["controller"] != s.controller.type:
+            s = scenario.with_controller(s, scenario.controller_by_name(s, r["controller"]))
+        one = runner.run(s, None, plots=False)
+        v = one.verdict
+        assert r["status"] == one.trajectory.status == "ok"
+        assert r["min_margin"] == v.main.min_margin
+        assert r["passive"] == v.passive
+        for name in ("exergy", "adiabatic", "isothermal"):
+            assert r[f"passive_{name}"] == v.storages[name].passive
+        assert r["air_mass_used"] == v.air["mass_used"]
+        assert r["force_rms_error"] == v.tracking["force_rms_error"]
+    assert (tmp_path / "sw" / "sweep.md").read_text().startswith("# Sweep of paper-sinusoid")
+    for png in ("verdict.png", "margin.png"):
+        assert (tmp_path / "sw" / png).stat().st_size > 1000
+
+
+def test_failed_variants_are_rows_and_do_not_stop_the_sweep(tmp_path):
+    ctx, axes = _ctx(["actuator.bore=-0.04,0.04", "simulation.rtol=1e-8,0.5"])
+    res = sweep.run_sweep(ctx, axes, tmp_path / "sw", jobs=1, progress=False)
+    rows = {(r["actuator.bore"], r["simulation.rtol"]): r for r in _rows(tmp_path / "sw")}
+    assert len(rows) == 4 and res.computed == 4
+    bad = rows[(-0.04, 1e-8)]
+    assert bad["status"] == "invalid" and "actuator.bore" in bad["reason"]
+    assert bad["min_margin"] is None and bad["passive"] is None
+    assert rows[(0.04, 0.5)]["status"] == "invalid"
+    assert rows[(0.04, 1e-8)]["status"] == "ok"
+    assert "Runs that did not finish" in (tmp_path / "sw" / "sweep.md").read_text()
+
+
+def test_resume_skips_finished_variants(tmp_path, monkeypatch):
+    ctx, axes = _ctx(["environment.0.mass=5:15:lin:3", "human.damping=20,50"])
+    out = tmp_path / "sw"
+    sweep.run_sweep(ctx, axes, out, jobs=1, progress=False, report=False)
+    full = {_key(r, ctx.paths): r for r in _rows(out)}
+    assert len(full) == 6
+    # an interrupted sweep: two rows done, then a row torn by a kill
+    lines = (out / "results.csv").read_text().splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(lines[:3]) + lines[3][:17])
+    with pytest.raises(FileExistsError):
+        sweep.run_sweep(ctx, axes, out, jobs=1, progress=False)
+    calls = []
+    real = sweep.run_variant
+    monkeypatch.setattr(sweep, "run_variant", lambda c, v, n: calls.append(tuple(v)) or real(c, v, n))
+    res = sweep.run_sweep(ctx, axes, out, jobs=1, resume=True, progress=False)
+    assert (res.skipped, res.computed) == (2, 4)
+    done_before = {k[:-1] for k in list(full)[:2]}
+    assert len(calls) == 4 and not done_before & set(calls)
+    rows = _rows(out)
+    assert len(rows) == 6
+    assert {_key(r, ctx.paths): r for r in rows} == full
+    # nothing left to do
+    res = sweep.run_sweep(ctx, axes, out, jobs=1, resume=True, progress=False)
+    assert (res.skipped, res.computed) == (6, 0)
+    # another sweep in the same folder is refused
+    other, oaxes = _ctx(["load.mass=1,2"])
+    with pytest.raises(ValueError):
+        sweep.run_sweep(other, oaxes, out, jobs=1, resume=True, progress=False)
+
+
+def test_parquet_matches_csv(tmp_path):
+    pa = pytest.importorskip("pyarrow.parquet")
+    ctx, axes = _ctx(["environment.0.mass=5,15"])
+    sweep.run_sweep(ctx, axes, tmp_path / "sw", jobs=1, progress=False)
+    table = pa.read_table(tmp_path / "sw" / "results.parquet").to_pylist()
+    assert [r["min_margin"] for r in table] == [r["min_margin"] for r in _rows(tmp_path / "sw")]
+    assert all(isinstance(r["passive"], bool) for r in table)
+
+
+def test_dask_executor_gives_the_local_rows(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    ctx, axes = _ctx()
+    sweep.run_sweep(ctx, axes, tmp_path / "local", controllers=["force_scaling", "closed"],
+                    jobs=1, progress=False, report=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        res = sweep.run_sweep(ctx, axes, tmp_path / "dask", controllers=["force_scaling", "closed"],
+                              executor="dask", scheduler=cluster.scheduler_address,
+                              progress=False, report=False)
+    assert res.computed == 8
+    local = {_key(r, ctx.paths): r for r in _rows(tmp_path / "local")}
+    remote = {_key(r, ctx.paths): r for r in _rows(tmp_path / "dask")}
+    assert remote == local
+
+
+def test_cli_sweep(tmp_path, capsys):
+    from amplifier import cli
+
+    out = tmp_path / "sw"
+    argv = ["sweep", str(SCENARIO), "--vary", "environment.0.mass=5:15", "--samples", "3",
+            "--seed", "7", "--duration", str(DURATION), "--jobs", "1", "--out", str(out)]
+    cli.register("sweep", sweep.run, sweep.HELP, sweep.configure)
+    assert cli.main(argv) == 0
+    assert "sweep folder" in capsys.readouterr().out
+    values = [r["environment.0.mass"] for r in _rows(out)]
+    axis = sweep.parse_vary("environment.0.mass=5:15")
+    assert values == [sweep.sample_variant([axis], 7, i)[0] for i in range(3)]
+    assert cli.main(argv) == 2  # the folder exists: --resume or --overwrite
+    assert cli.main(argv + ["--resume"]) == 0
+    assert cli.main(argv[:2] + ["--vary", "load.nope=1:2:lin:2", "--out", str(tmp_path / "x")]) == 2
+    assert cli.main(argv[:2] + ["--vary", "load.mass=1:2", "--out", str(tmp_path / "y")]) == 2
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+# ------------------------------------------------------------------ worst case
+
+
+def test_de_settings_fit_the_budget():
+    for budget in (10, 24, 60, 200):
+        for dims in (1, 2, 3, 5):
+            mult, maxiter = worst.de_settings(budget, dims)
+            pop = max(5, mult * dims)
+            assert pop * (maxiter + 1) <= max(budget, pop)
+
+
+@pytest.mark.parametrize("method", ["differential_evolution", "direct"])
+def test_worst_case_replays_exactly(tmp_path, method):
+    ctx, axes = _ctx(["controller.rho=1:20:log", "human.damping=0:200"])
+    best, history, summary = worst.search(ctx, axes, method=method, budget=10, seed=1,
+                                          jobs=1, progress=False)
+    assert best is not None and len(history) <= 10
+    assert best["min_margin"] == min(h["min_margin"] for h in history if h["status"] == "ok")
+    doc = worst.write(tmp_path, ctx, axes, None, best, history, summary, 10, 1, 0.0)
+    assert json.loads((tmp_path / "worst.json").read_text())["worst"]["values"] == best["values"]
+    assert doc["worst"]["replay_min_margin"] == best["min_margin"]
+    s = scenario.load(tmp_path / "worst.yaml")
+    assert s.controller.rho == best["values"]["controller.rho"]
+    assert s.human.damping == best["values"]["human.damping"]
+    again = runner.run(s, None, plots=False)
+    assert again.verdict.main.min_margin == best["min_margin"]
+
+
+def test_cli_worst(tmp_path, capsys):
+    from amplifier import cli
+
+    cli.register("worst", worst.run, worst.HELP, worst.configure)
+    argv = ["worst", str(SCENARIO), "--vary", "human.damping=0:200", "--budget", "6",
+            "--duration", str(DURATION), "--jobs", "1", "--out", str(tmp_path), "--no-progress"]
+    code = cli.main(argv)
+    doc = json.loads((tmp_path / "worst.json").read_text())
+    assert code == (0 if doc["worst"]["passive"] else 1)
+    assert doc["evaluations"] == len(doc["history"]) <= 6
+    assert math.isfinite(doc["worst"]["min_margin"])
+    assert "worst.yaml" in capsys.readouterr().out
+    assert cli.main(argv) == 2  # worst.json exists
+    assert cli.main(argv[:2] + ["--vary", "human.damping=1,2", "--out", str(tmp_path / "b")]) == 2

@@ -64,6 +64,9 @@ def compare(s, configs, out: Path, jobs: int = 0):
     else:
         results = [_one(t) for t in tasks]
     rows = [comparison_row(n, r) for n, r in zip(names, results)]
+    for row, cfg in zip(rows, configs):  # a wrapper's row names what it wraps
+        inner = getattr(cfg, "inner", None)
+        row["inner"] = getattr(inner, "type", None)
     out.mkdir(parents=True, exist_ok=True)
     report.write_json_atomic(out / "comparison.json", report.jsonable({"scenario": s.name, "controllers": rows}))
     plots = report.plots_module().plot_comparison(
@@ -91,8 +94,9 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
     for r in rows:
         st = r["storages"]
         pos = None if r["position_rms_error"] is None else 1e3 * r["position_rms_error"]
+        label = r["controller"] + (f" ({r['inner']})" if r.get("inner") else "")
         lines.append(" | ".join([
-            f"| {r['controller']}", r["status"], _fmt(st["exergy"]["passive"]),
+            f"| {label}", r["status"], _fmt(st["exergy"]["passive"]),
             _fmt(st["adiabatic"]["passive"]), _fmt(st["isothermal"]["passive"]),
             _fmt(r["min_margin"]), _fmt(r["first_violation"]), _fmt(r["energy_extracted"]),
             _fmt(r["force_rms_error"]), _fmt(pos), _fmt(1e3 * r["air_mass_used"]),

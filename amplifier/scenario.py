@@ -41,6 +41,7 @@ __all__ = [
     "WallHeat", "Friction", "EndStop", "Initial", "Actuator", "OrificeValve",
     "Iso6358Valve", "Load", "ImpedanceHuman", "ForceHuman", "FreeEnvironment",
     "WallEnvironment", "SpringEnvironment", "MassEnvironment", "Simulation", "Monitor",
+    "SensorNoise", "Sensors",
 ]
 
 _SKIP_CROSS = "_amplifier_skip_cross_checks"
@@ -301,6 +302,33 @@ class Simulation(Strict):
     rtol: float = _num("1", "relative tolerance of the integrator", 1.0e-8, gt=0.0, le=1.0e-2)
 
 
+class SensorNoise(Strict):
+    """Standard deviation of the Gaussian noise added to each measured channel (0: exact)."""
+
+    x: float = _num("m", "noise on the measured position", 0.0, ge=0.0)
+    v: float = _num("m/s", "noise on the measured velocity", 0.0, ge=0.0)
+    p: float = _num("Pa", "noise on the measured chamber pressure", 0.0, ge=0.0)
+    T: float = _num("K", "noise on the measured chamber temperature", 0.0, ge=0.0)
+    Fh: float = _num("N", "noise on the measured human force", 0.0, ge=0.0)
+    Fe: float = _num("N", "noise on the measured environment force", 0.0, ge=0.0)
+
+
+class Sensors(Strict):
+    """What the controller measures: noise, delay, and whether it has a temperature sensor.
+
+    Applied to the controller's measurements only; the monitor always uses the true
+    signals. The defaults are ideal sensors.
+    """
+
+    noise: SensorNoise = Field(SensorNoise(), description="Gaussian noise per channel")
+    delay: float = _num("s", "measurement delay, rounded to a whole number of control periods",
+                        0.0, ge=0.0)
+    seed: int = Field(0, ge=0, strict=True, description="seed of the noise generator: the same "
+                                                        "seed gives the same run")
+    temperature_measured: bool = Field(True, strict=True, description="false: the controller "
+                                       "gets no temperature (nan) and assumes ambient")
+
+
 class Monitor(Strict):
     """The passivity monitor: which storage function decides the verdict, and its tolerance."""
 
@@ -353,6 +381,7 @@ class Scenario(Strict):
     controllers: Optional[tuple[BaseModel, ...]] = Field(
         None, description="controllers for 'hpa compare'; null means [controller]")
     simulation: Simulation = Field(Simulation(), description="run length and sampling")
+    sensors: Sensors = Field(Sensors(), description="the controller's sensors: noise, delay")
     monitor: Monitor = Field(Monitor(), description="the passivity monitor")
 
     _base_dir: Path = PrivateAttr(default_factory=lambda: Path(".").absolute())
@@ -452,6 +481,10 @@ def _cross_checks(s: Scenario, base_dir: Path | None, tables: bool = False
         issues.append((("supply", "p"),
                        f"must be > ambient.p ({_fmt(s.ambient.p)} Pa), got {_show(s.supply.p)}"))
     act = s.actuator
+    if act.initial.p > s.supply.p:
+        issues.append((("actuator", "initial", "p"),
+                       f"must be <= supply.p ({_fmt(s.supply.p)} Pa): the valve cannot fill "
+                       f"the chamber above the supply, got {_show(act.initial.p)}"))
     if not 0.0 <= act.initial.x <= act.stroke:
         issues.append((("actuator", "initial", "x"),
                        f"must be within the stroke, 0 <= x <= actuator.stroke "
@@ -988,7 +1021,11 @@ def _set_path(data: dict, parts: Sequence[str], value: Any) -> str | None:
             return None
         if isinstance(node, dict) and node.get(key) is None:
             # a missing section; a list if indexed (environment.0.model=wall)
-            node[key] = [{}] if parts[i + 1] == "0" else {}
+            nxt = parts[i + 1]
+            if re.fullmatch(r"[1-9][0-9]*", nxt):
+                return (f"{_dotted(trail + [part, nxt])}: index {nxt} out of range "
+                        f"({_dotted(trail + [part])} is not given; start a list at index 0)")
+            node[key] = [{}] if nxt == "0" else {}
         node = node[key]
         trail.append(part)
     return None

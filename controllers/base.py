@@ -27,7 +27,8 @@ class Measurement:
     x, v : float
         Piston position m and velocity m/s.
     p, T : float
-        Chamber pressure Pa (absolute) and temperature K.
+        Chamber pressure Pa (absolute) and temperature K (nan where the scenario's
+        ``sensors.temperature_measured`` is false: use :meth:`Controller.temperature`).
     Fh, Fe : float
         Human and environment forces on the machine, N (+x positive).
     """
@@ -102,6 +103,8 @@ class Controller:
     """Supply-rate gain: ``s = ((rho+1) Fh + Fe) v`` (PHYSICS.md §6)."""
     virtual_mass: float = 0.0
     """Virtual inertia ``Mv`` kg; the monitor counts ``(Mp + Mv) v^2/2`` as kinetic storage."""
+    tracks_force: ClassVar[bool] = False
+    """True for controllers that track a force reference and add :attr:`force_offset` to it."""
 
     def __init__(self, config: BaseModel, plant: PlantInfo, base_dir=None):
         self.config = config
@@ -110,14 +113,27 @@ class Controller:
         self.plant = plant
         self.force_reference: float = math.nan
         """The actuator force N the controller wants at its last sample (nan: no target)."""
+        self.force_offset: float = 0.0
+        """N added to the force reference by controllers that track one (:attr:`tracks_force`);
+        set by wrappers (a passivity controller's damping force), 0 otherwise."""
 
     def reset(self) -> None:
         """Forget all internal state (called before a run)."""
         self.force_reference = math.nan
+        self.force_offset = 0.0
+
+    def temperature(self, m: Measurement) -> float:
+        """The measured chamber temperature K, or ambient ``T0`` where it is not measured (nan)."""
+        return m.T if math.isfinite(m.T) else self.plant.T0
 
     def sample(self, m: Measurement) -> float:
         """Return the valve command in ``[-1, 1]`` for measurement ``m``."""
         raise NotImplementedError
+
+    def applied(self, u: float) -> None:
+        """The command actually applied after this controller's last :meth:`sample` (a
+        wrapper may have overridden it); controllers with integrators use it against windup.
+        Called by wrappers only; nothing by default."""
 
     def storage(self, m: Measurement) -> float:
         """Energy J the controller holds of its own (beyond ``Mv v^2/2``); 0 by default."""

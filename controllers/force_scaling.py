@@ -46,6 +46,7 @@ class ForceScaling(Controller):
     name = "force_scaling"
     description = "Fa* of PHYSICS.md §6 through a flow-inversion pressure servo (not passive by design)"
     Config = ForceScalingConfig
+    tracks_force = True
 
     def __init__(self, config: ForceScalingConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
@@ -62,7 +63,7 @@ class ForceScaling(Controller):
         """``Fa*`` N for the measured human and environment forces (PHYSICS.md §6)."""
         ML = self.plant.Mp + self.virtual_mass
         drive = (self.rho + 1.0) * m.Fh + m.Fe
-        return self.plant.Mp / ML * drive - m.Fh - m.Fe
+        return self.plant.Mp / ML * drive - m.Fh - m.Fe + self.force_offset
 
     def pressure_reference(self, force: float) -> float:
         """Chamber pressure Pa that gives actuator force ``force`` N, within ``[Patm, Ps]``."""
@@ -75,13 +76,13 @@ class ForceScaling(Controller):
         pl = self.plant
         V = pl.A1 * (pl.L0 + m.x)
         need = dp_dt * V + pl.gamma * m.p * pl.A1 * m.v  # = gamma R T_f mdot
-        T_f = pl.Ts if need > 0.0 else m.T
+        T_f = pl.Ts if need > 0.0 else self.temperature(m)
         return need / (pl.gamma * pl.R * T_f)
 
     def valve_command(self, m: Measurement, mdot: float) -> float:
         """Valve opening in ``[-1, 1]`` that passes ``mdot`` kg/s at the measured state."""
         pl = self.plant
-        return valve.opening_for_flow(mdot, m.p, m.T, pl.ps, pl.Ts, pl.patm, pl.T0,
+        return valve.opening_for_flow(mdot, m.p, self.temperature(m), pl.ps, pl.Ts, pl.patm, pl.T0,
                                       pl.valve_model, pl.valve_c1, pl.valve_c2, pl.gamma,
                                       pl.R, pl.pcr)
 

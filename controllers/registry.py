@@ -6,11 +6,16 @@ from pydantic import BaseModel
 
 from controllers.base import Controller, PlantInfo
 from controllers.closed import Closed
+from controllers.energy_tank import EnergyTank
 from controllers.force_scaling import ForceScaling
 from controllers.open_loop import OpenLoop
+from controllers.passive_force_scaling import PassiveForceScaling
+from controllers.passivity_observer import PassivityObserver
+from controllers.pi_force import PIForce
 
 CONTROLLERS: dict[str, type[Controller]] = {
-    cls.name: cls for cls in (ForceScaling, OpenLoop, Closed)
+    cls.name: cls for cls in (ForceScaling, PassiveForceScaling, PIForce, PassivityObserver,
+                              EnergyTank, OpenLoop, Closed)
 }
 
 

@@ -21,6 +21,10 @@ environment:
   - {model: wall, position: 0.13, stiffness: 1.0e6, damping: 200.0}
 controller: {type: force_scaling, rho: 10.0, virtual_mass: 1.0}
 controllers:
+  - {type: passive_force_scaling, rho: 10.0, virtual_mass: 1.0}
   - {type: force_scaling, rho: 10.0, virtual_mass: 1.0}
+  - {type: pi_force, rho: 10.0, virtual_mass: 1.0}
+  - {type: passivity_observer, inner: {type: force_scaling, rho: 10.0, virtual_mass: 1.0}}
+  - {type: energy_tank, inner: {type: force_scaling, rho: 10.0, virtual_mass: 1.0}}
   - {type: closed}
 simulation: {duration: 6.0}

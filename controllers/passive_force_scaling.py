@@ -1,0 +1,256 @@
+r"""``passive_force_scaling``: force scaling with passive force-error dynamics and an exergy tank.
+
+Two layers (docs/controllers.md has the same derivation with the measured results):
+
+1. a *tracking* layer, the force-error design of PHYSICS.md §6 realised by backstepping on
+   the valve flow, which is passive on the nominal model (adiabatic, exact valve, fast
+   sampling) and degrades gracefully (input-to-state) under heat transfer and valve error;
+2. a *passivity* layer, the exergy tank of PHYSICS.md §6a, kept from measured signals,
+   which throttles valve filling when the tank nears empty and so makes the amplifier
+   passive by construction whatever the heat transfer, the saturation and the sampling.
+
+Derivation of the tracking layer
+--------------------------------
+Plant (PHYSICS.md §4-5): ``Mp dv/dt = Fa + Fh + Fe (+ Ff)``, ``Fa = P A1 - Patm Ap`` and, with
+valve flow ``mdot`` entering at ``Tf`` (``Ts`` in from the supply, ``T`` out), heat ``Q``::
+
+    dP/dt = gamma R Tf mdot / V - gamma P A1 v / V + (gamma - 1) Q / V,    V = A1 (L0 + x)
+
+Target: ``ML dv/dt = (rho+1) Fh + Fe``, ``ML = Mp + Mv``. The actuator force that realises it
+is ``Fa* = (Mp/ML) ((rho+1) Fh + Fe) - Fh - Fe``; with the force error ``e = Fa - Fa*``::
+
+    ML dv/dt = (rho+1) Fh + Fe + (ML/Mp) e        =>   d/dt (ML v^2/2) = s + (ML/Mp) e v
+
+with ``s = ((rho+1) Fh + Fe) v``. The cross term ``(ML/Mp) e v`` is the power the force error
+feeds into the locked system. Backstepping: choose the flow so that, on the model,
+
+    de/dt = A1 dP/dt - dFa*/dt = -Lambda e - beta v,     Lambda = lambda + kappa phi^2 + kappa_v psi^2
+
+i.e. (flow inversion of the adiabatic pressure equation)::
+
+    gamma R Tf mdot = (V/A1) (dFa*/dt - Lambda e - beta v) + gamma P A1 v
+
+and the valve opening that passes ``mdot`` (the nominal valve model, saturated at [-1, 1]).
+With the storage
+
+    S6 = ML v^2/2 + Ee,        Ee = (ML / (Mp beta)) e^2 / 2
+
+    dS6/dt = s + (ML/Mp) e v + (ML/(Mp beta)) e (-Lambda e - beta v) = s - (ML/(Mp beta)) Lambda e^2 <= s
+
+so the design is passive with ``c^2 = S6(0)``. Unmodelled heat transfer ``Q = Kh (T0 - T)``
+adds ``phi Kh`` to ``de/dt``, regressor ``phi = A1 (gamma-1) (T0 - T)/V``; a multiplicative
+valve error ``delta`` (flow ``(1+delta)`` times the model's) adds ``delta psi``, regressor
+``psi = A1 gamma R Tf mdot / V`` (the nominal flow's force rate, N/s). The nonlinear-damping
+terms turn both into bounded residuals (complete the squares)::
+
+    dS6/dt <= s - (ML/(Mp beta)) [lambda e^2 - Kh^2/(4 kappa) - delta^2/(4 kappa_v)]
+
+which is input-to-state stability, not passivity: a constant power leak the tank must pay.
+``beta v`` is a built-in damper of about ``1.5 beta/lambda`` N s/m (PHYSICS.md §6): passivity
+of this layer is paid for in tracking.
+
+What a real controller cannot do exactly, it approximates: ``dFa*/dt`` is the (optionally
+filtered) backward difference of ``Fa*`` between samples, ``Fa*`` is clipped to the force
+range the valve can reach (``[Patm (A1 - Ap), Ps A1 - Patm Ap]``), the damping rate is
+capped at ``1/Ts`` (PHYSICS.md §6: ``Lambda Ts`` must stay below about 1.5), and the valve
+saturates. Each breaks the identity above, hence the second layer.
+
+The passivity layer
+-------------------
+``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)`` (:class:`controllers.books.ExergyTank`)
+from the sampled ``s`` (trapezoid), the measured ``v`` and the exergy of the measured
+``x, p, T``. ``S_A = Mp v^2/2 + W_ex + G`` has ``dS_A/dt = s`` exactly, whatever the heat
+transfer, and ``dG/dt = rho Fh v - Ff v - Pi_flow - Q (1 - T0/T)``: friction and heat only
+credit it, the valve moves exergy between ``G`` and ``W_ex``, and besides the valve only a
+human force against the motion (``rho Fh v < 0``) drains it. Before each hold interval the
+gate predicts the exergy the command would let in (the nominal valve along the adiabatic
+chamber, :func:`controllers.books.hold_cost`) and throttles the filling so the level stays
+above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error). It never
+vents more than the servo asks unless the books are sure the tank is empty (venting with
+``Ap = A1`` always credits it), and it lets the servo fill while the machine is pushed back
+against the human (``v < 0``, ``Fh > 0``): there throttling would let the load come back
+harder onto the human, whose power counts ``rho + 1`` times in ``s``.
+
+What is proved and what is not. ``G >= 0`` implies passivity with ``c^2 = S_A(0)``, and the
+valve alone can never empty the tank past the gate. The human port can (``rho Fh v < 0``
+when the human decelerates a load the machine accelerated, or holds one the machine lets
+come back): no valve action removes that drain at once, which is why the §6 layer's
+damper (``beta v``, slowing every motion the machine drives) matters as much as the gate.
+The guarantee is therefore by construction against the valve, the heat transfer and the
+environment, and measured, not proved, against the human port (docs/controllers.md).
+
+Storage reported to the monitor: ``storage() = G - Mv v^2/2``, which is the tank level
+``E = G - Ee - Mv v^2/2`` plus the error energy ``Ee``: the monitor's ``S = ML v^2/2 + W_ex +
+storage()`` is then exactly ``S_A``, the full design storage, and
+``S - integral of s`` stays at ``c^2 = S(0)`` up to the quadrature error. ``tank_initial``
+(default 0 J) is ``storage(0)``: with 0 the verdict uses the same ``c^2`` as a controller
+without storage (``force_scaling``). With ``tank: false`` the gate is off and
+``storage() = Ee``: the monitor's ``S = S6 + W_ex``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from amplifier.physics import valve
+from amplifier.schema import Strict, unit
+from controllers import books
+from controllers.base import Controller, Measurement, PlantInfo
+
+
+class PassiveForceScalingConfig(Strict):
+    """Keys of the ``passive_force_scaling`` controller."""
+
+    type: Literal["passive_force_scaling"]
+    rho: float = unit("1", "force amplification: the machine adds rho times the human force",
+                      default=5.0, ge=0.0, allow_inf_nan=False)
+    virtual_mass: float = unit("kg", "virtual inertia Mv added to Mp (may be negative, Mp + Mv > 0)",
+                               default=0.0, allow_inf_nan=False)
+    force_gain: float = unit("1/s", "lambda: decay rate of the force error e = Fa - Fa*",
+                             default=100.0, gt=0.0, allow_inf_nan=False)
+    velocity_coupling: float = unit("N/m", "beta in de/dt = -lambda e - beta v; error energy "
+                                    "(ML/(Mp beta)) e^2/2", default=1.0e4, gt=0.0,
+                                    allow_inf_nan=False)
+    heat_damping: float = unit("m^2/(K^2 s)", "kappa: nonlinear damping -kappa phi^2 e for "
+                               "unmodelled heat transfer, phi = A1 (gamma-1) (T0-T)/V",
+                               default=0.005, ge=0.0, allow_inf_nan=False)
+    valve_damping: float = unit("s/N^2", "kappa_v: nonlinear damping -kappa_v psi^2 e for valve-"
+                                "model error, psi = A1 gamma R Tf mdot / V", default=1.0e-6,
+                                ge=0.0, allow_inf_nan=False)
+    feedforward_filter: float = unit("s", "time constant of the filter on the backward "
+                                     "difference of Fa* (0: none)", default=0.0, ge=0.0,
+                                     allow_inf_nan=False)
+    tank: bool = unit("-", "keep the exergy tank and gate the valve with it", default=True)
+    tank_initial: float = unit("J", "initial storage the tank reports (adds to c2 one for one)",
+                               default=0.0, ge=0.0, allow_inf_nan=False)
+    tank_reserve: float = unit("J", "level the gate keeps in reserve (noise, delay, prediction "
+                               "error), on top of the quadrature-error bound", default=0.02,
+                               ge=0.0, allow_inf_nan=False)
+
+
+class PassiveForceScaling(Controller):
+    """Force scaling whose force-error energy is booked, gated by an exergy tank."""
+
+    name = "passive_force_scaling"
+    description = ("force scaling with passive force-error dynamics (PHYSICS.md §6), its "
+                   "valve gated by an exergy tank (§6a)")
+    Config = PassiveForceScalingConfig
+    tracks_force = True
+
+    def __init__(self, config: PassiveForceScalingConfig, plant: PlantInfo, base_dir=None):
+        super().__init__(config, plant, base_dir)
+        self.rho = config.rho
+        self.virtual_mass = config.virtual_mass
+        self.tank = books.ExergyTank(plant, config.rho, 0.0, config.tank_reserve)
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self.tank.reset()
+        self._ref_prev = math.nan
+        self._t_prev = math.nan
+        self._dref = 0.0
+        self._storage = 0.0
+        self._n = 0
+        self._n_sat = 0
+        self._e2 = 0.0
+        self._ee_max = 0.0
+        self._ee = 0.0
+
+    # ----------------------------------------------------------------- the tracking layer
+
+    def force_range(self) -> tuple[float, float]:
+        """The actuator forces N the valve can hold: ``[Patm (A1 - Ap), Ps A1 - Patm Ap]``."""
+        pl = self.plant
+        return pl.patm * (pl.A1 - pl.Ap), pl.ps * pl.A1 - pl.patm * pl.Ap
+
+    def desired_force(self, m: Measurement) -> float:
+        """``Fa*`` N (PHYSICS.md §6) plus any wrapper's offset, clipped to :meth:`force_range`."""
+        ML = self.plant.Mp + self.virtual_mass
+        f = self.plant.Mp / ML * ((self.rho + 1.0) * m.Fh + m.Fe) - m.Fh - m.Fe
+        lo, hi = self.force_range()
+        return min(max(f + self.force_offset, lo), hi)
+
+    def error_energy(self, e: float) -> float:
+        """``Ee = (ML/(Mp beta)) e^2/2`` J for force error ``e`` N."""
+        ML = self.plant.Mp + self.virtual_mass
+        return 0.5 * ML / (self.plant.Mp * self.config.velocity_coupling) * e * e
+
+    def _reference_rate(self, ref: float, t: float) -> float:
+        """Backward difference of ``Fa*`` N/s, through a first-order filter if configured."""
+        if math.isfinite(self._ref_prev) and t > self._t_prev:
+            dt = t - self._t_prev
+            raw = (ref - self._ref_prev) / dt
+            tau = self.config.feedforward_filter
+            self._dref = raw if tau <= 0.0 else self._dref + dt / (tau + dt) * (raw - self._dref)
+        self._ref_prev, self._t_prev = ref, t
+        return self._dref
+
+    def servo(self, m: Measurement, T: float, ref: float, dref: float) -> tuple[float, float]:
+        """Valve command and force error N: the backstepping flow of the module docstring."""
+        pl, c = self.plant, self.config
+        V = pl.A1 * max(pl.L0 + m.x, 1e-9)
+        e = books.actuator_force(m, pl) - ref
+        # nominal flow (no nonlinear damping) for the valve-error regressor psi
+        rate0 = dref - c.force_gain * e - c.velocity_coupling * m.v
+        need0 = V * rate0 / pl.A1 + pl.gamma * m.p * pl.A1 * m.v       # = gamma R Tf mdot
+        psi = pl.A1 * need0 / V                                         # N/s
+        phi = pl.A1 * (pl.gamma - 1.0) * (pl.T0 - T) / V                # K/m
+        lam = c.force_gain + c.heat_damping * phi * phi + c.valve_damping * psi * psi
+        if pl.period > 0.0:
+            lam = min(lam, max(c.force_gain, 1.0 / pl.period))
+        rate = dref - lam * e - c.velocity_coupling * m.v               # target dFa/dt
+        need = V * rate / pl.A1 + pl.gamma * m.p * pl.A1 * m.v
+        T_f = pl.Ts if need > 0.0 else T
+        mdot = need / (pl.gamma * pl.R * T_f)
+        u = valve.opening_for_flow(mdot, m.p, T, pl.ps, pl.Ts, pl.patm, pl.T0,
+                                         pl.valve_model, pl.valve_c1, pl.valve_c2, pl.gamma,
+                                         pl.R, pl.pcr)
+        return u, e
+
+    # ------------------------------------------------------------------ the controller
+
+    def sample(self, m: Measurement) -> float:
+        T = self.temperature(m)
+        ref = self.desired_force(m)
+        self.force_reference = ref
+        dref = self._reference_rate(ref, m.t)
+        u, e = self.servo(m, T, ref, dref)
+        ee = self.error_energy(e)
+        self._ee = ee
+        self._n += 1
+        self._e2 += e * e
+        self._ee_max = max(self._ee_max, ee)
+        if self.config.tank:
+            if self._n == 1:
+                self.tank.initial = self.config.tank_initial + 0.5 * self.virtual_mass * m.v * m.v
+            G = self.tank.update(m, T)
+            dt = self.plant.period if self.plant.period > 0.0 else 1.0e-4
+            u = self.tank.gate(u, m, T, dt)
+            self._storage = G - 0.5 * self.virtual_mass * m.v * m.v
+        else:
+            self._storage = ee
+        if abs(u) >= 1.0:
+            self._n_sat += 1
+        return u
+
+    def storage(self, m: Measurement) -> float:
+        """``G - Mv v^2/2`` (tank level plus error energy) J; ``Ee`` without the tank.
+
+        Between control samples the tank level is extrapolated to ``m`` (the last supply
+        rate held), so the monitor's ``S`` follows the design storage at every output sample.
+        """
+        if self.config.tank and self._n > 0:
+            G, v = self.tank.level_at(m, self.temperature(m))
+            return G - 0.5 * self.virtual_mass * v * v
+        return self._storage
+
+    def diagnostics(self) -> dict[str, float]:
+        n = max(self._n, 1)
+        d = {"force_error_rms_sampled": math.sqrt(self._e2 / n),
+             "error_energy_final": self._ee, "error_energy_max": self._ee_max,
+             "saturated_fraction": self._n_sat / n}
+        if self.config.tank:
+            d.update(self.tank.diagnostics())
+        return d

@@ -126,6 +126,23 @@ class Controller:
         """The measured chamber temperature K, or ambient ``T0`` where it is not measured (nan)."""
         return m.T if math.isfinite(m.T) else self.plant.T0
 
+    def amplified_force(self, m: Measurement) -> float:
+        """``Fa*`` N that realises ``ML dv/dt = (rho+1) Fh + Fe`` (PHYSICS.md §6).
+
+            Fa* = (Mp/ML) ((rho+1) Fh + Fe) - Fh - Fe,   ML = Mp + Mv
+        """
+        Mp = self.plant.Mp
+        ML = Mp + self.virtual_mass
+        return Mp / ML * ((self.rho + 1.0) * m.Fh + m.Fe) - m.Fh - m.Fe
+
+    def force_range(self) -> tuple[float, float]:
+        """Actuator forces N the valve can reach: venting to ``Patm`` up to filling to ``Ps``.
+
+        ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (PHYSICS.md §5, §6).
+        """
+        pl = self.plant
+        return pl.patm * (pl.A1 - pl.Ap), pl.ps * pl.A1 - pl.patm * pl.Ap
+
     def sample(self, m: Measurement) -> float:
         """Return the valve command in ``[-1, 1]`` for measurement ``m``."""
         raise NotImplementedError

@@ -61,9 +61,7 @@ class ForceScaling(Controller):
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N for the measured human and environment forces (PHYSICS.md §6)."""
-        ML = self.plant.Mp + self.virtual_mass
-        drive = (self.rho + 1.0) * m.Fh + m.Fe
-        return self.plant.Mp / ML * drive - m.Fh - m.Fe + self.force_offset
+        return self.amplified_force(m) + self.force_offset
 
     def pressure_reference(self, force: float) -> float:
         """Chamber pressure Pa that gives actuator force ``force`` N, within ``[Patm, Ps]``."""

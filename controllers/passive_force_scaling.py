@@ -160,17 +160,10 @@ class PassiveForceScaling(Controller):
 
     # ----------------------------------------------------------------- the tracking layer
 
-    def force_range(self) -> tuple[float, float]:
-        """The actuator forces N the valve can hold: ``[Patm (A1 - Ap), Ps A1 - Patm Ap]``."""
-        pl = self.plant
-        return pl.patm * (pl.A1 - pl.Ap), pl.ps * pl.A1 - pl.patm * pl.Ap
-
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N (PHYSICS.md §6) plus any wrapper's offset, clipped to :meth:`force_range`."""
-        ML = self.plant.Mp + self.virtual_mass
-        f = self.plant.Mp / ML * ((self.rho + 1.0) * m.Fh + m.Fe) - m.Fh - m.Fe
         lo, hi = self.force_range()
-        return min(max(f + self.force_offset, lo), hi)
+        return min(max(self.amplified_force(m) + self.force_offset, lo), hi)
 
     def error_energy(self, e: float) -> float:
         """``Ee = (ML/(Mp beta)) e^2/2`` J for force error ``e`` N."""

@@ -74,10 +74,8 @@ class PIForce(Controller):
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N plus any wrapper's offset, clipped to the reachable forces."""
-        pl = self.plant
-        ML = pl.Mp + self.virtual_mass
-        f = pl.Mp / ML * ((self.rho + 1.0) * m.Fh + m.Fe) - m.Fh - m.Fe + self.force_offset
-        return min(max(f, pl.patm * (pl.A1 - pl.Ap)), pl.ps * pl.A1 - pl.patm * pl.Ap)
+        lo, hi = self.force_range()
+        return min(max(self.amplified_force(m) + self.force_offset, lo), hi)
 
     def sample(self, m: Measurement) -> float:
         c = self.config

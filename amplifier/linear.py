@@ -460,6 +460,8 @@ class LinearResult:
         ideal continuous controller), to tell the law from its sampling.
     nonlinear : list of dict
         Filled by :func:`check_nonlinear`.
+    caveats : list of str
+        Where the linear model is known not to represent the nonlinear one.
     """
 
     scenario: str
@@ -482,6 +484,7 @@ class LinearResult:
     ideal_params: dict
     continuous_limit: dict | None = None
     nonlinear: list = field(default_factory=list)
+    caveats: list = field(default_factory=list)
 
     def admittance(self, f_hz) -> np.ndarray:
         """``Y_h(j 2 pi f)`` m/(N s) at frequencies ``f_hz`` Hz."""
@@ -505,7 +508,7 @@ class LinearResult:
                            "Yh_mag": np.abs(self.Yh_jw).tolist(),
                            "Yh_phase_deg": np.degrees(np.angle(self.Yh_jw)).tolist(),
                            "Y_re": np.real(self.Y_jw).tolist()},
-            "nonlinear_check": self.nonlinear,
+            "nonlinear_check": self.nonlinear, "caveats": self.caveats,
         }
 
 
@@ -678,7 +681,17 @@ def analyse(s, x_op: float | None = None, freqs=None, indices: bool = True,
     if continuous_limit and s.controller.type != "closed":
         c = analyse(s, x_op, f, indices=False, period=1e-6, continuous_limit=False)
         cont = dict(c.positive_real, period=1e-6)
-    return LinearResult(scenario=s.name, controller=s.controller.type, rho=rho, ML=ML,
+    caveats = []
+    fr = s.actuator.friction
+    if fr.coulomb > 0.0:
+        caveats.append(
+            f"Coulomb friction ({fr.coulomb:g} N) linearises at v = 0 to a damper of "
+            f"Fc / coulomb_velocity = {fr.coulomb / fr.coulomb_velocity:.4g} N s/m: the linear "
+            f"model holds only for velocities well below {fr.coulomb_velocity:g} m/s")
+    if s.valve.time_constant > 0.0:
+        caveats.append("the valve's spool lag puts the kink of the valve characteristic behind "
+                       "a state: the linear model is only indicative")
+    return LinearResult(caveats=caveats, scenario=s.name, controller=s.controller.type, rho=rho, ML=ML,
                         M_env=ideal["M_env"], op=op, ss=ss, Y_h=Y_h, Y=Y, freqs=f, Yh_jw=Yh_jw,
                         Y_jw=Y_jw, ideal_jw=ideal_jw, poles=np.linalg.eigvals(A),
                         positive_real=pr, passivity=pas, ideal_deviation=deviation,
@@ -827,6 +840,7 @@ def markdown(res: LinearResult) -> str:
     pr, pas, op = res.positive_real, res.passivity, res.op
     ps = pole_summary(res.poles)
     lines = [f"# Linear passivity analysis: {res.scenario} / {res.controller}", ""]
+    lines += [f"> Caveat: {c}." for c in res.caveats] + ([""] if res.caveats else [])
     lines.append(f"- Positive real scaled port (Re Y(jw) >= 0, Y = v/((rho+1) Fh), "
                  f"{res.freqs[0]:g}-{res.freqs[-1]:g} Hz): **{'yes' if pr['passes'] else 'NO'}**, "
                  f"min Re Y = {pr['min_re']:.4g} m/(N s) at {pr['f_min']:.4g} Hz"

@@ -117,3 +117,17 @@ def test_hpa_linear_exit_codes(tmp_path):
     assert (tmp_path / "a" / "linear.json").exists()
     # an operating point outside the stroke is bad input
     assert cli.main(["linear", str(SCEN), "--x", "0.5", "--no-check", "--out", str(tmp_path / "b")]) == 2
+
+
+def test_passivity_indices_agree_with_the_frequency_response(paper):
+    """With cvxopt: the LMI verdicts match what the frequency response shows."""
+    pytest.importorskip("cvxopt")
+    s, res = paper
+    pas = res.passivity
+    assert pas["ispassive"] is False  # Re Y < 0 above about 10 Hz (sampling lags)
+    assert pas["input_ff_index"] == pytest.approx(res.positive_real["min_re"], rel=0.05)
+    gas = scenario.load(SCEN.parent / "gas-spring.yaml", ["actuator.friction.coulomb=0.0"])
+    closed = linear.analyse(gas)
+    # the valve is shut: a gas spring with friction and heat loss is passive
+    assert closed.passivity["ispassive"] is True
+    assert closed.positive_real["passes"]

@@ -80,6 +80,9 @@ from typing import Callable
 
 import numpy as np
 
+from amplifier import plant
+from controllers.base import Measurement
+
 # The project modules are imported inside the functions, so that the command line can
 # build its parser (add_parser) without loading the simulator.
 
@@ -120,8 +123,7 @@ class ControllerBlock:
 
 
 def _meas(t, u) -> Measurement:
-    from controllers.base import Measurement
-
+    """The controller's measurement from the block input ``(x, v, p, T, Fh, Fe)`` at ``t`` s."""
     return Measurement(t=t, x=u[0], v=u[1], p=u[2], T=u[3], Fh=u[4], Fe=u[5])
 
 
@@ -326,7 +328,6 @@ class OperatingPoint:
 
 
 def _state_scales(loop: ClosedLoop, m_ref: float) -> np.ndarray:
-    from amplifier import plant
 
     P = loop.model.params
     sc = [P[plant.P_STROKE], 1.0, m_ref, P[plant.P_T0]]
@@ -349,12 +350,11 @@ def operating_point(s, loop: ClosedLoop | None = None, x_op: float | None = None
     """
     from amplifier import environment, plant
     from amplifier.physics import mechanics
-    from controllers.base import Measurement
 
     loop = closed_loop(s) if loop is None else loop
     P = loop.model.params
     A1, Ap, patm, ps = P[plant.P_A1], P[plant.P_AP], P[plant.P_PATM], P[plant.P_PS]
-    T0, R, L0, Mp = P[plant.P_T0], P[plant.P_R], P[plant.P_L0], P[plant.P_MP]
+    T0, R, L0 = P[plant.P_T0], P[plant.P_R], P[plant.P_L0]
     x = float(s.actuator.initial.x if x_op is None else x_op)
     if not 0.0 <= x <= P[plant.P_STROKE]:
         raise LinearisationError(f"operating position x = {x:g} m is outside the stroke "
@@ -399,7 +399,6 @@ def jacobians(sys, x0: np.ndarray, u0: np.ndarray, x_scales: np.ndarray,
     and one of 300 K are both perturbed by a millionth of their scale.
     """
     n, k = len(x0), len(u0)
-    f0 = sys.dynamics(0.0, x0, u0)
     g0 = sys.output(0.0, x0, u0)
     A = np.zeros((n, n))
     B = np.zeros((n, k))
@@ -640,7 +639,6 @@ def analyse(s, x_op: float | None = None, freqs=None, indices: bool = True,
     -------
     LinearResult
     """
-    from amplifier import plant
     import control
 
     loop = closed_loop(s, period)

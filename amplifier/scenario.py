@@ -4,7 +4,7 @@ A scenario is one YAML document (CONTRACT.md, "Scenario YAML") validated into a 
 tree of pydantic models, one class per section, every field with its unit, default and
 bounds in one place. Nothing downstream reads a raw dict.
 
-- :func:`load` reads a file (safe YAML only: no python tags, no duplicate keys), applies
+- :func:`load` reads a file (safe YAML only, :mod:`amplifier.scenario_yaml`), applies
   ``--set PATH=VALUE`` overrides and validates; :func:`loads` does the same for text and
   :func:`from_dict` for an already-parsed mapping.
 - Every problem is reported at once in a :class:`ScenarioError`, one line each:
@@ -19,19 +19,19 @@ would read them as strings).
 from __future__ import annotations
 
 import copy
-import difflib
 import math
 import re
-import types
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Iterator, Literal, Optional, Union, get_args, get_origin
+from typing import Annotated, Any, Iterator, Literal, Optional, Union
 
 import numpy as np
 import yaml
 from pydantic import (BaseModel, Field, PrivateAttr, SerializationInfo, ValidationError,
                       ValidationInfo, field_serializer, field_validator, model_validator)
 
+from amplifier.scenario_errors import converted, converted_one, dotted, fmt, show, suggest
+from amplifier.scenario_yaml import Dumper, parse_value, parse_yaml, yaml_problem
 from amplifier.schema import Profile, Strict, Table, read_table, unit
 
 __all__ = [
@@ -347,7 +347,7 @@ def _as_controller_config(value: Any) -> BaseModel:
         raise ValueError(f"not the config of a registered controller: {type(value).__name__}")
     config, issues = _validate_controller(value, ())
     if config is None:
-        raise ValueError("; ".join(f"{_dotted(p) or 'controller'}: {m}" for p, m in issues))
+        raise ValueError("; ".join(f"{dotted(p) or 'controller'}: {m}" for p, m in issues))
     return config
 
 
@@ -415,7 +415,7 @@ class Scenario(Strict):
             return (v,)
         if isinstance(v, (list, tuple)):
             return tuple(v)
-        raise ValueError(f"expected an environment mapping or a list of them, got {_show(v)}")
+        raise ValueError(f"expected an environment mapping or a list of them, got {show(v)}")
 
     @field_validator("controller", mode="plain")
     @classmethod
@@ -428,7 +428,7 @@ class Scenario(Strict):
         if v is None:
             return None
         if not isinstance(v, (list, tuple)) or not v:
-            raise ValueError(f"expected a non-empty list of controller mappings, got {_show(v)}")
+            raise ValueError(f"expected a non-empty list of controller mappings, got {show(v)}")
         return tuple(_as_controller_config(c) for c in v)
 
     @field_serializer("controller", "controllers")
@@ -445,7 +445,7 @@ class Scenario(Strict):
             return self
         issues = _cross_checks(self, None)
         if issues:
-            raise ValueError("; ".join(f"{_dotted(p)}: {m}" for p, m in issues))
+            raise ValueError("; ".join(f"{dotted(p)}: {m}" for p, m in issues))
         return self
 
     def __eq__(self, other: object) -> bool:
@@ -479,30 +479,30 @@ def _cross_checks(s: Scenario, base_dir: Path | None, tables: bool = False
     issues: list[tuple[tuple, str]] = []
     if not s.supply.p > s.ambient.p:
         issues.append((("supply", "p"),
-                       f"must be > ambient.p ({_fmt(s.ambient.p)} Pa), got {_show(s.supply.p)}"))
+                       f"must be > ambient.p ({fmt(s.ambient.p)} Pa), got {show(s.supply.p)}"))
     act = s.actuator
     if act.initial.p > s.supply.p:
         issues.append((("actuator", "initial", "p"),
-                       f"must be <= supply.p ({_fmt(s.supply.p)} Pa): the valve cannot fill "
-                       f"the chamber above the supply, got {_show(act.initial.p)}"))
+                       f"must be <= supply.p ({fmt(s.supply.p)} Pa): the valve cannot fill "
+                       f"the chamber above the supply, got {show(act.initial.p)}"))
     if not 0.0 <= act.initial.x <= act.stroke:
         issues.append((("actuator", "initial", "x"),
                        f"must be within the stroke, 0 <= x <= actuator.stroke "
-                       f"({_fmt(act.stroke)} m), got {_show(act.initial.x)}"))
+                       f"({fmt(act.stroke)} m), got {show(act.initial.x)}"))
     if (isinstance(act.heat_transfer, IsothermalHeat) and act.initial.T is not None
             and not math.isclose(act.initial.T, s.ambient.T, rel_tol=1e-12, abs_tol=0.0)):
         issues.append((("actuator", "initial", "T"),
                        f"with heat_transfer isothermal must equal ambient.T "
-                       f"({_fmt(s.ambient.T)} K) or be null, got {_show(act.initial.T)}"))
+                       f"({fmt(s.ambient.T)} K) or be null, got {show(act.initial.T)}"))
     entries: list[tuple[tuple, BaseModel]] = [(("controller",), s.controller)]
     entries += [(("controllers", i), c) for i, c in enumerate(s.controllers or ())]
     for prefix, cfg in entries:
         mv = getattr(cfg, "virtual_mass", None)
         if isinstance(mv, (int, float)) and not s.load.mass + mv > 0.0:
             issues.append((prefix + ("virtual_mass",),
-                           f"load.mass + {_dotted(prefix)}.virtual_mass (ML = Mp + Mv) must be "
-                           f"> 0 kg, got {_show(s.load.mass)} + {_show(mv)} = "
-                           f"{_show(s.load.mass + mv)}"))
+                           f"load.mass + {dotted(prefix)}.virtual_mass (ML = Mp + Mv) must be "
+                           f"> 0 kg, got {show(s.load.mass)} + {show(mv)} = "
+                           f"{show(s.load.mass + mv)}"))
     if s.controllers:
         first: dict[str, int] = {}
         for i, cfg in enumerate(s.controllers):
@@ -521,215 +521,6 @@ def _cross_checks(s: Scenario, base_dir: Path | None, tables: bool = False
     return issues
 
 
-# ------------------------------------------------------------------ error conversion
-
-
-def _dotted(path: Sequence) -> str:
-    return ".".join(str(p) for p in path)
-
-
-def _fmt(x: Any) -> str:
-    """A bound or a reference value, short: ``0``, ``0.01``, ``101325``."""
-    if isinstance(x, float) and x.is_integer() and abs(x) < 1e16:
-        return str(int(x))
-    return repr(x) if isinstance(x, (int, float)) else str(x)
-
-
-def _show(v: Any) -> str:
-    """What the user gave, in YAML-ish words."""
-    if v is None:
-        return "null"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        r = repr(v)
-        return r if len(r) <= 60 else r[:57] + "...'"
-    if isinstance(v, Mapping):
-        return "a mapping"
-    if isinstance(v, (list, tuple)):
-        return "a list"
-    if isinstance(v, BaseModel):
-        return type(v).__name__
-    r = repr(v)
-    return r if len(r) <= 60 else r[:57] + "..."
-
-
-def _unwrap(tp: Any) -> tuple[Any, Any]:
-    """Strip ``Annotated`` and ``Optional`` from an annotation; return it and its discriminator."""
-    disc = None
-    while True:
-        if get_origin(tp) is Annotated:
-            args = get_args(tp)
-            for meta in args[1:]:
-                d = getattr(meta, "discriminator", None)
-                if d is not None:
-                    disc = d
-            tp = args[0]
-            continue
-        if get_origin(tp) in (Union, types.UnionType):
-            args = [a for a in get_args(tp) if a is not type(None)]
-            if len(args) == 1:
-                tp = args[0]
-                continue
-        return tp, disc
-
-
-def _union_members(tp: Any) -> list[type[BaseModel]] | None:
-    if get_origin(tp) in (Union, types.UnionType):
-        members = [_unwrap(a)[0] for a in get_args(tp)]
-        if all(isinstance(m, type) and issubclass(m, BaseModel) for m in members):
-            return members
-    return None
-
-
-def _tags(members: Sequence[type[BaseModel]], disc: str) -> list[str]:
-    out = []
-    for m in members:
-        f = m.model_fields.get(disc)
-        if f is not None:
-            out += [t for t in get_args(f.annotation) if isinstance(t, str)]
-    return out
-
-
-def _resolve(root: type[BaseModel], loc: Sequence) -> tuple[list, Any, Any, Any, Any]:
-    """Follow a pydantic error location through the schema.
-
-    Returns the path without the discriminator tags pydantic inserts, the model owning the
-    last element, that element's ``FieldInfo`` and the annotation (with its discriminator)
-    at the end of the location.
-    """
-    path: list = []
-    cur, disc = root, None
-    owner = field = None
-    for elem in loc:
-        members = _union_members(cur)
-        if members is not None and isinstance(disc, str) and isinstance(elem, str):
-            hit = [m for m in members if elem in _tags([m], disc)]
-            if hit:
-                cur, disc = hit[0], None
-                continue
-        path.append(elem)
-        if isinstance(cur, type) and issubclass(cur, BaseModel):
-            owner = cur
-            field = cur.model_fields.get(elem) if isinstance(elem, str) else None
-            if field is None:
-                cur = disc = None
-            else:
-                cur, disc = _unwrap(field.annotation)
-                disc = field.discriminator if isinstance(field.discriminator, str) else disc
-        elif get_origin(cur) in (tuple, list) and isinstance(elem, int) and get_args(cur):
-            owner = field = None
-            cur, disc = _unwrap(get_args(cur)[0])
-        else:
-            owner = field = None
-            cur = disc = None
-    return path, owner, field, cur, disc
-
-
-def _unit_of(field: Any) -> str:
-    extra = getattr(field, "json_schema_extra", None)
-    u = extra.get("unit", "") if isinstance(extra, dict) else ""
-    return "" if u in ("", "1", "-") else f" {u}"
-
-
-def _suggest(word: str, choices: Sequence[str]) -> str:
-    close = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.5)
-    return f"; did you mean {close[0]!r}" if close else ""
-
-
-_BOUNDS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"),
-           "less_than": ("<", "lt"), "less_than_equal": ("<=", "le")}
-
-
-def _convert(err: Mapping[str, Any], root: type[BaseModel], prefix: tuple = ()
-             ) -> tuple[tuple, str] | None:
-    """One pydantic error as ``(clean path, message in our words)``; None to drop it."""
-    path, owner, field, cur, disc = _resolve(root, tuple(err.get("loc", ())))
-    typ = err.get("type", "")
-    ctx = err.get("ctx") or {}
-    given = err.get("input")
-    if typ == "too_short" and isinstance(given, (list, tuple)) and \
-            len(given) >= ctx.get("min_length", 1):
-        return None  # pydantic's echo of an entry that failed: already reported
-    got = _show(given)
-    if typ == "missing":
-        msg = "required field missing"
-        members = _union_members(cur)
-        if members and isinstance(disc, str):
-            msg += f" (a mapping with {disc}: " + " | ".join(_tags(members, disc)) + ")"
-    elif typ == "extra_forbidden":
-        valid = list(owner.model_fields) if owner is not None else []
-        hint = _suggest(path[-1], valid) if path else ""
-        msg = "unknown key" + (hint + "?" if hint else "")
-        if valid and not hint:
-            msg += "; valid keys are " + ", ".join(repr(k) for k in valid)
-    elif typ in _BOUNDS:
-        op, key = _BOUNDS[typ]
-        msg = f"must be {op} {_fmt(ctx.get(key))}{_unit_of(field)}, got {got}"
-    elif typ == "finite_number":
-        msg = f"must be a finite number, got {got}"
-    elif typ in ("float_type", "float_parsing", "int_type", "int_parsing", "int_from_float"):
-        msg = f"expected a number, got {got}"
-    elif typ in ("string_type", "string_sub_type", "string_unicode"):
-        msg = f"expected a string, got {got}"
-    elif typ in ("bool_type", "bool_parsing"):
-        msg = f"expected true or false, got {got}"
-    elif typ == "string_pattern_mismatch":
-        pattern = str(ctx.get("pattern", "")).strip("^$")
-        msg = f"must match {pattern}, got {got}"
-    elif typ == "string_too_short":
-        msg = f"must not be empty, got {got}"
-    elif typ == "too_short":
-        msg = f"must have at least {ctx.get('min_length', 1)} entry, got {len(given or ())}"
-    elif typ == "literal_error":
-        choices = get_args(_unwrap(field.annotation)[0]) if field is not None else ()
-        expected = ", ".join(repr(c) for c in choices) if choices else ctx.get("expected", "")
-        msg = f"must be one of {expected}, got {got}"
-    elif typ == "union_tag_invalid":
-        key = str(ctx.get("discriminator", disc or "type")).strip("'")
-        path = path + [key]
-        msg = f"must be one of {ctx.get('expected_tags', '')}, got {_show(ctx.get('tag'))}"
-    elif typ == "union_tag_not_found":
-        key = str(ctx.get("discriminator", disc or "type")).strip("'")
-        members = _union_members(cur) or []
-        path = path + [key]
-        msg = "required field missing; must be one of " + ", ".join(
-            repr(t) for t in _tags(members, key))
-        if isinstance(given, Mapping):
-            hint = _suggest(key, [k for k in given if isinstance(k, str)])
-            if hint:
-                close = hint.split("'")[1]
-                msg += f" (found {close!r}: a typo for {key!r}?)"
-    elif typ in ("model_type", "model_attributes_type", "dict_type", "mapping_type"):
-        msg = f"expected a mapping, got {got}"
-    elif typ in ("tuple_type", "list_type", "iterable_type"):
-        msg = f"expected a list, got {got}"
-    elif typ in ("value_error", "assertion_error"):
-        msg = str(ctx.get("error", "")) or str(err.get("msg", "")).removeprefix("Value error, ")
-    elif typ == "invalid_key":
-        msg = f"unknown key (keys are field names), got {got}"
-    elif typ == "recursion_loop":
-        msg = "recursive structure (an alias that contains itself)"
-    else:
-        text = str(err.get("msg", typ)) or typ
-        msg = f"{text[0].lower()}{text[1:]}, got {got}"
-    return tuple(prefix) + tuple(path), msg
-
-
-def _converted_one(err: Mapping[str, Any], root: type[BaseModel], prefix: tuple = ()
-                   ) -> list[tuple[tuple, str]]:
-    one = _convert(err, root, prefix)
-    return [] if one is None else [one]
-
-
-def _converted(exc: ValidationError, root: type[BaseModel], prefix: tuple = ()
-               ) -> list[tuple[tuple, str]]:
-    """Every error of ``exc`` in our words."""
-    return [c for e in exc.errors(include_url=False) for c in _converted_one(e, root, prefix)]
-
-
 def _validate_controller(raw: Any, prefix: tuple) -> tuple[BaseModel | None, list[tuple[tuple, str]]]:
     """Validate one controller mapping with its registered config model."""
     reg = _registry()
@@ -737,25 +528,25 @@ def _validate_controller(raw: Any, prefix: tuple) -> tuple[BaseModel | None, lis
     listed = ", ".join(repr(n) for n in names)
     if not isinstance(raw, Mapping):
         return None, [(prefix, f"expected a controller mapping with a 'type' ({listed}), "
-                               f"got {_show(raw)}")]
+                               f"got {show(raw)}")]
     if "type" not in raw:
-        hint = _suggest("type", [k for k in raw if isinstance(k, str)])
+        hint = suggest("type", [k for k in raw if isinstance(k, str)])
         extra = f" (found {hint.split(chr(39))[1]!r}: a typo for 'type'?)" if hint else ""
         return None, [(prefix + ("type",), f"required field missing; must be one of {listed}{extra}")]
     name = raw["type"]
     if not isinstance(name, str):
-        return None, [(prefix + ("type",), f"expected a controller name, got {_show(name)} "
+        return None, [(prefix + ("type",), f"expected a controller name, got {show(name)} "
                                            f"(registered: {listed})")]
     if name not in names:
-        hint = _suggest(name, names)
+        hint = suggest(name, names)
         return None, [(prefix + ("type",),
-                       f"unknown controller {_show(name)}{hint + '?' if hint else ''} "
+                       f"unknown controller {show(name)}{hint + '?' if hint else ''} "
                        f"(registered: {listed})")]
     model = reg.config_model(name)
     try:
         return model.model_validate(dict(raw)), []
     except ValidationError as exc:
-        return None, _converted(exc, model, prefix)
+        return None, converted(exc, model, prefix)
 
 
 def _plain(value: Any) -> Any:
@@ -789,7 +580,7 @@ def _validate(data: Mapping[str, Any], base_dir: Path | None
     if raw_list is not None:
         if not isinstance(raw_list, (list, tuple)) or not raw_list:
             issues.append((("controllers",), f"expected a non-empty list of controller "
-                                             f"mappings, got {_show(raw_list)}"))
+                                             f"mappings, got {show(raw_list)}"))
             failed.add("controllers")
             del data["controllers"]
         else:
@@ -811,187 +602,13 @@ def _validate(data: Mapping[str, Any], base_dir: Path | None
             loc = e.get("loc", ())
             if loc and loc[0] in failed:
                 continue
-            issues += _converted_one(e, Scenario)
+            issues += converted_one(e, Scenario)
     if scenario is not None and not issues:
         issues += _cross_checks(scenario, base_dir, tables=True)
     if isinstance(data.get("environment"), Mapping):  # written as one mapping: no index
         issues = [(p[:1] + p[2:], m) if p[:2] == ("environment", 0) else (p, m)
                   for p, m in issues]
     return (scenario if not issues else None), issues
-
-
-# ------------------------------------------------------------------ YAML
-
-
-_FLOAT_TAG = "tag:yaml.org,2002:float"
-_FLOAT_RE = re.compile(r"""^(?:
-      [-+]?[0-9][0-9_]*(?:\.[0-9_]*(?:[eE][-+]?[0-9]+)?|[eE][-+]?[0-9]+)
-    | [-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
-    | [-+]?\.(?:inf|Inf|INF)
-    | \.(?:nan|NaN|NAN))$""", re.X)
-
-
-_TIMESTAMP_TAG = "tag:yaml.org,2002:timestamp"
-
-
-def _yaml12_floats(cls: type, drop: Sequence[str]) -> None:
-    """Drop PyYAML's implicit resolvers ``drop``; read ``1e6`` and ``1.5e5`` as floats."""
-    cls.yaml_implicit_resolvers = {
-        k: [(tag, rx) for tag, rx in v if tag not in drop]
-        for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-    cls.add_implicit_resolver(_FLOAT_TAG, _FLOAT_RE, list("-+0123456789."))
-
-
-class _Loader(yaml.SafeLoader):
-    """Safe loading (no python tags) with YAML 1.2 floats and no timestamps."""
-
-
-class _Dumper(yaml.SafeDumper):
-    """Safe dumping that quotes every string a YAML 1.1 or 1.2 loader would not read back."""
-
-
-_yaml12_floats(_Loader, (_FLOAT_TAG, _TIMESTAMP_TAG))
-_yaml12_floats(_Dumper, ())
-_ODD_CHARS = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029\ufeff]")
-
-
-def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
-    """Double-quote strings with control or line-separator characters (PyYAML mangles NEL)."""
-    style = '"' if _ODD_CHARS.search(value) else None
-    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
-
-
-_Dumper.add_representer(str, _represent_str)
-_KNOWN_TAGS = {t for t in _Loader.yaml_constructors if t} | {"tag:yaml.org,2002:merge"}
-
-
-def _short_tag(tag: str) -> str:
-    return "!!" + tag[len("tag:yaml.org,2002:"):] if tag.startswith("tag:yaml.org,2002:") else tag
-
-
-_MAX_VALUES = 100_000
-"""Largest number of values a document may expand to through aliases."""
-
-
-def _scan(node: yaml.Node, path: tuple, lines: dict, problems: list, where, seen: dict,
-          active: set | None = None) -> int:
-    """Record the line of every key, refuse unknown tags, duplicate keys and alias loops.
-
-    Returns the number of values ``node`` expands to (aliases counted in full).
-    """
-    active = set() if active is None else active
-    line = node.start_mark.line + 1
-    if id(node) in active:
-        problems.append(f"{where(line)}{_dotted(path) + ': ' if path else ''}an alias "
-                        f"refers to the mapping or list that contains it")
-        return 1
-    if id(node) in seen:
-        return seen[id(node)]
-    seen[id(node)] = 1
-    active.add(id(node))
-    try:
-        size = 1 + _scan_children(node, path, lines, problems, where, seen, active)
-    finally:
-        active.discard(id(node))
-    seen[id(node)] = size
-    if not path and size > _MAX_VALUES:
-        problems.append(f"{where(line)}the document expands to {size} values through aliases "
-                        f"(at most {_MAX_VALUES})")
-    return size
-
-
-def _scan_children(node: yaml.Node, path: tuple, lines: dict, problems: list, where,
-                   seen: dict, active: set) -> int:
-    """The checks of :func:`_scan` on ``node`` itself and its children; their size."""
-    line = node.start_mark.line + 1
-    size = 0
-    if node.tag not in _KNOWN_TAGS:
-        if "python/" in node.tag:
-            why = "refused: a scenario is data and is never evaluated as code"
-        else:
-            why = "not a plain YAML type (numbers, strings, lists and mappings only)"
-        head = f"{_dotted(path)}: " if path else ""
-        problems.append(f"{where(line)}{head}the tag {_short_tag(node.tag)} is {why}")
-        return size
-    args = (lines, problems, where, seen, active)
-    if isinstance(node, yaml.MappingNode):
-        first: dict[str, int] = {}
-        for key, value in node.value:
-            size += _scan(key, path, *args)
-            if not isinstance(key, yaml.ScalarNode):
-                size += _scan(value, path + ("?",), *args)
-                continue
-            if key.tag == "tag:yaml.org,2002:merge":
-                size += _scan(value, path, *args)
-                continue
-            kline = key.start_mark.line + 1
-            sub = path + (key.value,)
-            if key.value in first:
-                problems.append(f"{where(kline)}{_dotted(sub)}: duplicate key (first given at "
-                                f"line {first[key.value]})")
-            first.setdefault(key.value, kline)
-            lines.setdefault(sub, kline)
-            size += _scan(value, sub, *args)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            lines.setdefault(path + (i,), item.start_mark.line + 1)
-            size += _scan(item, path + (i,), *args)
-    return size
-
-
-def _yaml_problem(exc: yaml.YAMLError, text: str, source: str) -> str:
-    """A YAML error as one line with its line number."""
-    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
-    problem = getattr(exc, "problem", None) or getattr(exc, "context", None) or str(exc)
-    problem = " ".join(str(problem).split())
-    if mark is None:
-        return f"{source}: invalid YAML: {problem}"
-    line = mark.line + 1
-    rows = text.splitlines()
-    hint = ""
-    if "\t" in problem or "\\t" in problem or (0 < line <= len(rows) and "\t" in rows[line - 1]):
-        hint = " (tabs are not allowed in YAML indentation: use spaces)"
-    context = getattr(exc, "context", None)
-    context = " ".join(str(context).split()) if context else ""
-    lead = f"{context}: " if context and context != problem else ""
-    return f"{source}:{line}: invalid YAML: {lead}{problem}{hint}"
-
-
-def _parse_yaml(text: str, source: str) -> tuple[Any, dict, list[str]]:
-    """Parse one YAML document: ``(data, {path: line}, problems)``."""
-    lines: dict[tuple, int] = {}
-    problems: list[str] = []
-    loader = _Loader(text)
-    try:
-        node = loader.get_single_node()
-        if node is None:
-            return None, lines, problems
-        _scan(node, (), lines, problems, lambda ln: f"{source}:{ln}: ", {})
-        if problems:
-            return None, lines, problems
-        return loader.construct_document(node), lines, problems
-    except yaml.YAMLError as exc:
-        return None, lines, [_yaml_problem(exc, text, source)]
-    except RecursionError:
-        return None, lines, [f"{source}: invalid YAML: nested too deeply"]
-    finally:
-        loader.dispose()
-
-
-def _parse_value(raw: str) -> Any:
-    """A ``--set`` value: one YAML value, safe loading, YAML 1.2 floats."""
-    loader = _Loader(raw)
-    try:
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        problems: list[str] = []
-        _scan(node, (), {}, problems, lambda ln: "", {})
-        if problems:
-            raise ValueError(problems[0])
-        return loader.construct_document(node)
-    finally:
-        loader.dispose()
 
 
 # ------------------------------------------------------------------ overrides
@@ -1005,16 +622,16 @@ def _set_path(data: dict, parts: Sequence[str], value: Any) -> str | None:
         last = i == len(parts) - 1
         if isinstance(node, list):
             if not re.fullmatch(r"[0-9]+", part):
-                return f"{_dotted(trail)} is a list: expected an integer index, got {part!r}"
+                return f"{dotted(trail)} is a list: expected an integer index, got {part!r}"
             idx = int(part)
             if idx >= len(node):
-                return (f"{_dotted(trail + [part])}: index {idx} out of range "
-                        f"({_dotted(trail)} has {len(node)} entries)")
+                return (f"{dotted(trail + [part])}: index {idx} out of range "
+                        f"({dotted(trail)} has {len(node)} entries)")
             key: Any = idx
         elif isinstance(node, dict):
             key = part
         else:
-            return (f"{_dotted(trail)} is {_show(node)}, not a mapping: cannot set "
+            return (f"{dotted(trail)} is {show(node)}, not a mapping: cannot set "
                     f"{part!r} inside it")
         if last:
             node[key] = value
@@ -1023,8 +640,8 @@ def _set_path(data: dict, parts: Sequence[str], value: Any) -> str | None:
             # a missing section; a list if indexed (environment.0.model=wall)
             nxt = parts[i + 1]
             if re.fullmatch(r"[1-9][0-9]*", nxt):
-                return (f"{_dotted(trail + [part, nxt])}: index {nxt} out of range "
-                        f"({_dotted(trail + [part])} is not given; start a list at index 0)")
+                return (f"{dotted(trail + [part, nxt])}: index {nxt} out of range "
+                        f"({dotted(trail + [part])} is not given; start a list at index 0)")
             node[key] = [{}] if nxt == "0" else {}
         node = node[key]
         trail.append(part)
@@ -1047,9 +664,9 @@ def _apply(data: dict, overrides: Sequence[str], source: str
             problems.append(f"{source}: --set {text}: the path {key.strip()!r} has an empty part")
             continue
         try:
-            value = _parse_value(raw)
+            value = parse_value(raw)
         except (yaml.YAMLError, ValueError) as exc:
-            reason = (_yaml_problem(exc, raw, "value").split(": ", 1)[-1]
+            reason = (yaml_problem(exc, raw, "value").split(": ", 1)[-1]
                       if isinstance(exc, yaml.YAMLError) else str(exc))
             problems.append(f"{source}: --set {text}: {key.strip()}: cannot parse the value: "
                             f"{reason}")
@@ -1113,7 +730,7 @@ def _format(issues: Sequence[tuple[tuple, str]], source: str, lines: Mapping[tup
                            if spath[:n] == opath[:n]), 0)
             if common > best:
                 origin, best = text, common
-        head = _dotted(path)
+        head = dotted(path)
         body = f"{head}: {msg}" if head else msg
         if origin is not None:
             out.append(f"{source}: {body} (from --set {origin})")
@@ -1129,7 +746,7 @@ def _build(data: Any, source: str, base_dir: Path | None, lines: Mapping[tuple, 
         raise ScenarioError([f"{source}: the scenario is empty; expected a mapping with at "
                              f"least name, human and controller"])
     if not isinstance(data, Mapping):
-        raise ScenarioError([f"{source}: expected a mapping at the top level, got {_show(data)}"])
+        raise ScenarioError([f"{source}: expected a mapping at the top level, got {show(data)}"])
     data = _plain(data)
     data, applied, problems = _apply(data, overrides, source)
     scenario, issues = _validate(data, base)
@@ -1171,7 +788,7 @@ def from_dict(data: Mapping[str, Any], source: str = "<scenario>",
 def loads(text: str, source: str = "<scenario>", base_dir: Path | None = None,
           overrides: Sequence[str] = ()) -> Scenario:
     """Parse and validate scenario YAML text (see :func:`load`)."""
-    data, lines, problems = _parse_yaml(text, source)
+    data, lines, problems = parse_yaml(text, source)
     if problems:
         raise ScenarioError(problems)
     return _build(data, source, base_dir, lines, overrides)
@@ -1244,7 +861,7 @@ def dump(s: Scenario, *, absolute_tables: bool = False) -> str:
             for p in path:
                 node = node[p]
             node["file"] = str((s.base_dir / table.file).resolve())
-    return yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
+    return yaml.dump(data, Dumper=Dumper, sort_keys=False, default_flow_style=False,
                      allow_unicode=True, width=100)
 
 
@@ -1302,7 +919,7 @@ def controller_by_name(s: Scenario, name: str) -> BaseModel:
     reg = _registry()
     names = reg.names()
     if name not in names:
-        hint = _suggest(name, names)
+        hint = suggest(name, names)
         raise ScenarioError([f"{s.source}: --controller: unknown controller {name!r}"
                              f"{hint + '?' if hint else ''} (registered: "
                              + ", ".join(repr(n) for n in names) + ")"])
@@ -1313,7 +930,7 @@ def controller_by_name(s: Scenario, name: str) -> BaseModel:
     try:
         return model.model_validate({"type": name})
     except ValidationError as exc:
-        missing = [_dotted(p) for p, _ in _converted(exc, model)]
+        missing = [dotted(p) for p, _ in converted(exc, model)]
         raise ScenarioError([f"{s.source}: --controller {name}: controller {name!r} needs "
                              f"{', '.join(missing)}: give it in the scenario's controllers: "
                              f"list"]) from None

@@ -15,7 +15,11 @@ Books (``books``):
   the exergy the valve lets in. The gate throttles the inner controller's filling to what
   the tank affords (the same gate as ``passive_force_scaling``'s). ``storage() = G - Mv v^2/2``,
   so the monitor's ``S`` is ``Mp v^2/2 + W_ex + G``. This is Franken's tank put on the port
-  where a pneumatic actuator actually spends energy: the valve.
+  where a pneumatic actuator actually spends energy: the valve. The gate charges ``safety``
+  (default 60) times the predicted cost of a filling step: the exergy let in can return
+  through the human port, where it counts ``rho + 1`` times in ``s``; at 1.5 the tank paid
+  for ``pi_force``'s limit cycle on wall-contact and made it worse (-12.95 J against
+  -7.78 J; -2.84 J at 60). Measured, not derived (docs/controllers.md).
 - ``mechanical`` (Franken's original port): ``E = E(0) + integral of s - [ML v^2/2](0..t)``;
   with the mechanics of PHYSICS.md §5 ``dE/dt = (rho - Mv/Mp) Fh v - (Mv/Mp) Fe v -
   (ML/Mp) (Fa + Ff) v``: filled by the scaled human input and by friction, spent by the
@@ -52,6 +56,11 @@ class EnergyTankConfig(WrapperConfig):
                           ge=0.0, allow_inf_nan=False)
     reserve: float = unit("J", "level the gate keeps in reserve, on top of the supply "
                           "integral's error bound", default=0.02, ge=0.0, allow_inf_nan=False)
+    safety: float = unit("1", "factor the exergy gate charges on the predicted cost of a filling "
+                         "step (and divides a venting credit by); exergy books only. The "
+                         "exergy let in can come back out through the human port, where each "
+                         "J counts rho+1 times in the supply rate: see docs/controllers.md",
+                         default=60.0, ge=1.0, allow_inf_nan=False)
 
 
 class EnergyTank(Wrapper):
@@ -65,7 +74,8 @@ class EnergyTank(Wrapper):
     def __init__(self, config: EnergyTankConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
         if config.books == "exergy":
-            self.tank = books.ExergyTank(plant, self.rho, 0.0, config.reserve)
+            self.tank = books.ExergyTank(plant, self.rho, 0.0, config.reserve,
+                                         safety=config.safety)
         else:
             self.tank = books.MechanicalTank(plant, self.rho, self.virtual_mass,
                                              config.initial, config.reserve)

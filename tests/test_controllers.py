@@ -258,10 +258,10 @@ def test_wrappers_never_make_a_violating_controller_worse(wrapper, name, inner):
         assert d["inner_overridden_fraction"] > 0.0 or wrapper == "passivity_observer"
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation: the energy tank's gate does not stop "
-                   "the PI loop's limit cycle at the wall, whose drain is the human port "
-                   "(docs/controllers.md)")
 def test_energy_tank_does_not_make_pi_force_worse_on_wall_contact():
+    """The PI's limit cycle at the bottom of the stroke spends the tank on fills whose
+    exergy comes back out through the human port, counted rho+1 times in ``s``: the gate's
+    cost factor (``safety``, 60) limits what the tank pays for them (docs/controllers.md)."""
     s = sc.load(SCENARIOS / "wall-contact.yaml")
     inner = {"type": "pi_force", **gains(s)}
     _, bare = run(s, inner)

@@ -476,24 +476,35 @@ def _walk_tables(value: Any, path: tuple) -> Iterator[tuple[tuple, Table]]:
 def _cross_checks(s: Scenario, base_dir: Path | None, tables: bool = False
                   ) -> list[tuple[tuple, str]]:
     """Checks that involve more than one field, as ``(path, message)`` pairs."""
-    issues: list[tuple[tuple, str]] = []
+    return [(path, msg) for path, msg, _ in _cross_checks_with_fields(s, base_dir, tables)]
+
+
+def _cross_checks_with_fields(s: Scenario, base_dir: Path | None, tables: bool = False
+                              ) -> list[tuple[tuple, str, tuple[tuple, ...]]]:
+    """:func:`_cross_checks` with, for each problem, the field paths it depends on."""
+    issues: list[tuple[tuple, str, tuple[tuple, ...]]] = []
     if not s.supply.p > s.ambient.p:
         issues.append((("supply", "p"),
-                       f"must be > ambient.p ({fmt(s.ambient.p)} Pa), got {show(s.supply.p)}"))
+                       f"must be > ambient.p ({fmt(s.ambient.p)} Pa), got {show(s.supply.p)}",
+                       (("supply", "p"), ("ambient", "p"))))
     act = s.actuator
     if act.initial.p > s.supply.p:
         issues.append((("actuator", "initial", "p"),
                        f"must be <= supply.p ({fmt(s.supply.p)} Pa): the valve cannot fill "
-                       f"the chamber above the supply, got {show(act.initial.p)}"))
+                       f"the chamber above the supply, got {show(act.initial.p)}",
+                       (("actuator", "initial", "p"), ("supply", "p"))))
     if not 0.0 <= act.initial.x <= act.stroke:
         issues.append((("actuator", "initial", "x"),
                        f"must be within the stroke, 0 <= x <= actuator.stroke "
-                       f"({fmt(act.stroke)} m), got {show(act.initial.x)}"))
+                       f"({fmt(act.stroke)} m), got {show(act.initial.x)}",
+                       (("actuator", "initial", "x"), ("actuator", "stroke"))))
     if (isinstance(act.heat_transfer, IsothermalHeat) and act.initial.T is not None
             and not math.isclose(act.initial.T, s.ambient.T, rel_tol=1e-12, abs_tol=0.0)):
         issues.append((("actuator", "initial", "T"),
                        f"with heat_transfer isothermal must equal ambient.T "
-                       f"({fmt(s.ambient.T)} K) or be null, got {show(act.initial.T)}"))
+                       f"({fmt(s.ambient.T)} K) or be null, got {show(act.initial.T)}",
+                       (("actuator", "initial", "T"), ("actuator", "heat_transfer"),
+                        ("ambient", "T"))))
     entries: list[tuple[tuple, BaseModel]] = [(("controller",), s.controller)]
     entries += [(("controllers", i), c) for i, c in enumerate(s.controllers or ())]
     for prefix, cfg in entries:
@@ -502,14 +513,16 @@ def _cross_checks(s: Scenario, base_dir: Path | None, tables: bool = False
             issues.append((prefix + ("virtual_mass",),
                            f"load.mass + {dotted(prefix)}.virtual_mass (ML = Mp + Mv) must be "
                            f"> 0 kg, got {show(s.load.mass)} + {show(mv)} = "
-                           f"{show(s.load.mass + mv)}"))
+                           f"{show(s.load.mass + mv)}",
+                           (prefix + ("virtual_mass",), ("load", "mass"))))
     if s.controllers:
         first: dict[str, int] = {}
         for i, cfg in enumerate(s.controllers):
             if cfg.type in first:
                 issues.append((("controllers", i, "type"),
                                f"controller {cfg.type!r} is listed twice (also at controllers."
-                               f"{first[cfg.type]}); 'hpa compare' names run folders after it"))
+                               f"{first[cfg.type]}); 'hpa compare' names run folders after it",
+                               (("controllers",),)))
             first.setdefault(cfg.type, i)
     if tables:
         root = base_dir if base_dir is not None else Path(".")
@@ -517,7 +530,7 @@ def _cross_checks(s: Scenario, base_dir: Path | None, tables: bool = False
             try:
                 read_table(root / table.file)
             except ValueError as exc:
-                issues.append((path + ("file",), str(exc)))
+                issues.append((path + ("file",), str(exc), (path,)))
     return issues
 
 
@@ -560,6 +573,51 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         return value.tolist()
     return copy.deepcopy(value)
+
+
+def _without(data: Any, path: tuple) -> bool:
+    """Delete the value at ``path`` from nested dicts/lists in place; False if not there."""
+    for key in path[:-1]:
+        if isinstance(data, Mapping) and key in data:
+            data = data[key]
+        elif isinstance(data, list) and isinstance(key, int) and 0 <= key < len(data):
+            data = data[key]
+        else:
+            return False
+    if isinstance(data, dict) and path and path[-1] in data:
+        del data[path[-1]]
+        return True
+    return False
+
+
+def _cross_checks_around(data: Mapping[str, Any], issues: Sequence[tuple[tuple, str]],
+                         base_dir: Path | None) -> list[tuple[tuple, str]]:
+    """Cross-field problems among the fields that are valid, while others are not.
+
+    The invalid fields are dropped (their defaults stand in), the rest is validated again,
+    and a cross-field problem is kept only if none of the fields it depends on was dropped,
+    so that every problem is reported at once and none is made up by a default.
+    """
+    repaired = copy.deepcopy(_plain(dict(data)))
+    if isinstance(repaired.get("environment"), Mapping):
+        repaired["environment"] = [repaired["environment"]]
+    dropped = []
+    for path, _ in issues:
+        if _without(repaired, path):
+            dropped.append(path)
+    if len(dropped) != len(issues):
+        return []  # a problem that is not a droppable field (a missing section, a type error)
+    try:
+        s = Scenario.model_validate(repaired, context={_SKIP_CROSS: True})
+    except ValidationError:
+        return []
+
+    def related(a: tuple, b: tuple) -> bool:
+        n = min(len(a), len(b))
+        return a[:n] == b[:n]
+
+    return [(path, msg) for path, msg, fields in _cross_checks_with_fields(s, base_dir, tables=True)
+            if not any(related(f, d) for f in fields for d in dropped)]
 
 
 def _validate(data: Mapping[str, Any], base_dir: Path | None
@@ -605,6 +663,8 @@ def _validate(data: Mapping[str, Any], base_dir: Path | None
             issues += converted_one(e, Scenario)
     if scenario is not None and not issues:
         issues += _cross_checks(scenario, base_dir, tables=True)
+    elif issues and not failed:
+        issues += _cross_checks_around(data, issues, base_dir)
     if isinstance(data.get("environment"), Mapping):  # written as one mapping: no index
         issues = [(p[:1] + p[2:], m) if p[:2] == ("environment", 0) else (p, m)
                   for p, m in issues]

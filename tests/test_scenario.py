@@ -477,3 +477,43 @@ def test_property_valid_values_validate_and_round_trip(data):
     assert t == s
     assert sc.dump(t) == text
     assert sc.from_dict(sc.to_dict(s)) == s
+
+
+# ---------------------------------------------------------------- every problem at once
+
+CROSS_CASES = {
+    # field: (bad value of an unrelated field, cross-field problem that must still be found)
+    "supply-below-ambient": ({"supply": {"p": 9.0e4}}, "supply.p: must be > ambient.p"),
+    "initial-x-outside-stroke": ({"actuator": {"initial": {"x": 0.5}}}, "actuator.initial.x: must be within the stroke"),
+    "ML-not-positive": ({"controller": {"type": "force_scaling", "rho": 4.0, "virtual_mass": -3.0}},
+                        "controller.virtual_mass: load.mass + controller.virtual_mass"),
+}
+
+
+def _merge(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
+    return out
+
+
+@pytest.mark.parametrize("case", list(CROSS_CASES))
+def test_cross_field_problems_are_reported_beside_field_errors(case):
+    extra, expected = CROSS_CASES[case]
+    data = _merge(minimal_dict(load={"mass": -1.0} if case != "ML-not-positive" else {"mass": 2.0},
+                               gas={"gamma": 0.5}), extra)
+    with pytest.raises(ScenarioError) as err:
+        sc.from_dict(data)
+    text = "\n".join(err.value.problems)
+    assert "gas.gamma" in text            # the field error ...
+    assert expected in text               # ... and the cross-field problem, at once
+
+
+def test_no_cross_field_problem_is_made_up_by_a_default():
+    # supply.p is invalid (not a number): its default must not be held against initial.p
+    data = minimal_dict(supply={"p": "high"}, actuator={"initial": {"p": 7.0e5}})
+    with pytest.raises(ScenarioError) as err:
+        sc.from_dict(data)
+    problems = err.value.problems
+    assert any("supply.p" in p and "expected a number" in p for p in problems)
+    assert not any("actuator.initial.p" in p for p in problems), problems

@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import math
 
-from amplifier.physics import storage, valve
+from amplifier.physics import mechanics, storage, valve
 from controllers.base import Measurement, PlantInfo
 
 
 def actuator_force(m: Measurement, pl: PlantInfo) -> float:
     """Measured actuator force ``P A1 - Patm Ap`` N (PHYSICS.md §5)."""
-    return m.p * pl.A1 - pl.patm * pl.Ap
+    return mechanics.actuator_force(m.p, pl.A1, pl.patm, pl.Ap)
 
 
 def supply_rate(m: Measurement, rho: float) -> float:

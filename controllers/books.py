@@ -153,7 +153,60 @@ def _largest_affordable(cost, lo: float, hi: float, avail: float, iters: int = 1
     return lo
 
 
-class ExergyTank:
+class _Tank:
+    """Bookkeeping shared by the tanks: ``level = initial + integral of s - (books - books(0))``.
+
+    Subclasses give :meth:`books` (J at the measured state) and a ``gate``; this class
+    keeps the level, its minimum and the energy filled into and spent from it (J).
+    """
+
+    def __init__(self, plant: PlantInfo, rho: float, initial: float, reserve: float):
+        self.plant = plant
+        self.rho = rho
+        self.initial = initial
+        self.reserve = reserve
+        self.supply = SupplyIntegral()
+        self.reset()
+
+    def reset(self) -> None:
+        self.supply.reset()
+        self.level = math.nan
+        self._books0 = math.nan
+        self.level_min = math.inf
+        self.throttled = 0
+        self.samples = 0
+        self.spent = 0.0
+        self.filled = 0.0
+        self._prev_level = math.nan
+
+    def books(self, m: Measurement, T: float) -> float:
+        """The stored energy J the tank is the complement of, at the measured state."""
+        raise NotImplementedError
+
+    def _book(self, m: Measurement, b: float) -> float:
+        """Add the sample's supply rate, set the level from the books ``b`` J; return it."""
+        if not math.isfinite(self._books0):
+            self._books0 = b
+        self.level = self.initial + self.supply.value - (b - self._books0)
+        if math.isfinite(self._prev_level):
+            d = self.level - self._prev_level
+            if d >= 0.0:
+                self.filled += d
+            else:
+                self.spent -= d
+        self._prev_level = self.level
+        self.level_min = min(self.level_min, self.level)
+        return self.level
+
+    def diagnostics(self, prefix: str = "tank_") -> dict[str, float]:
+        n = max(self.samples, 1)
+        return {f"{prefix}level_final": self.level, f"{prefix}level_min": self.level_min,
+                f"{prefix}filled": self.filled, f"{prefix}spent": self.spent,
+                f"{prefix}quadrature_reserve": self.supply.error,
+                f"{prefix}throttled_fraction": self.throttled / n}
+
+
+class ExergyTank(_Tank):
     """The exergy tank of PHYSICS.md §6a, kept from measured signals only.
 
     ``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``. With ``S_A = Mp v^2/2 + W_ex
@@ -194,29 +247,15 @@ class ExergyTank:
 
     def __init__(self, plant: PlantInfo, rho: float, initial: float, reserve: float,
                  safety: float = 1.5, pushed_back: bool = True):
-        self.plant = plant
         self.pushed_back = pushed_back
-        self.rho = rho
-        self.initial = initial
-        self.reserve = reserve
         self.safety = safety
-        self.supply = SupplyIntegral()
-        self.reset()
+        super().__init__(plant, rho, initial, reserve)
 
     def reset(self) -> None:
-        self.supply.reset()
-        self.level = math.nan
-        self._books0 = math.nan
-        self._t = math.nan
+        super().reset()
         self._t_last = math.nan
         self._ref_t = math.nan
-        self.level_min = math.inf
-        self.throttled = 0
         self.pushed = 0
-        self.samples = 0
-        self.spent = 0.0
-        self.filled = 0.0
-        self._prev_level = math.nan
 
     def books(self, m: Measurement, T: float) -> float:
         """``Mp v^2/2 + W_ex`` J at the measured state."""
@@ -228,18 +267,7 @@ class ExergyTank:
         self.supply.add(m.t, self._s_last)
         b = self.books(m, T)
         self._t_last, self._books_last, self._v_last = m.t, b, m.v
-        if not math.isfinite(self._books0):
-            self._books0 = b
-        self.level = self.initial + self.supply.value - (b - self._books0)
-        if math.isfinite(self._prev_level):
-            d = self.level - self._prev_level
-            if d >= 0.0:
-                self.filled += d
-            else:
-                self.spent -= d
-        self._prev_level = self.level
-        self.level_min = min(self.level_min, self.level)
-        return self.level
+        return self._book(m, b)
 
     def level_at(self, m: Measurement, T: float) -> tuple[float, float]:
         """``(G, v)`` for reporting the storage at the (true) state ``m``: at a control
@@ -297,15 +325,11 @@ class ExergyTank:
         return u_g
 
     def diagnostics(self, prefix: str = "tank_") -> dict[str, float]:
-        n = max(self.samples, 1)
-        return {f"{prefix}level_final": self.level, f"{prefix}level_min": self.level_min,
-                f"{prefix}filled": self.filled, f"{prefix}spent": self.spent,
-                f"{prefix}quadrature_reserve": self.supply.error,
-                f"{prefix}throttled_fraction": self.throttled / n,
-                f"{prefix}pushed_back_fraction": self.pushed / n}
+        return {**super().diagnostics(prefix),
+                f"{prefix}pushed_back_fraction": self.pushed / max(self.samples, 1)}
 
 
-class MechanicalTank:
+class MechanicalTank(_Tank):
     """The energy tank of Franken et al. (2011) on the amplifier's mechanical port.
 
     ``E(t) = E(0) + integral of s - [ML v^2/2](0..t)``: with ``S = ML v^2/2 + E`` the books
@@ -320,42 +344,17 @@ class MechanicalTank:
 
     def __init__(self, plant: PlantInfo, rho: float, virtual_mass: float, initial: float,
                  reserve: float):
-        self.plant = plant
-        self.rho = rho
         self.virtual_mass = virtual_mass
-        self.initial = initial
-        self.reserve = reserve
-        self.supply = SupplyIntegral()
-        self.reset()
+        super().__init__(plant, rho, initial, reserve)
 
-    def reset(self) -> None:
-        self.supply.reset()
-        self.level = math.nan
-        self._books0 = math.nan
-        self.level_min = math.inf
-        self.throttled = 0
-        self.samples = 0
-        self.spent = 0.0
-        self.filled = 0.0
-        self._prev_level = math.nan
+    def books(self, m: Measurement, T: float) -> float:
+        """``ML v^2/2`` J, the locked system's kinetic energy at the measured velocity."""
+        return 0.5 * (self.plant.Mp + self.virtual_mass) * m.v * m.v
 
     def update(self, m: Measurement, T: float) -> float:
         """Book the sample ``m``; return the tank level ``E`` J."""
         self.supply.add(m.t, supply_rate(m, self.rho))
-        ML = self.plant.Mp + self.virtual_mass
-        b = 0.5 * ML * m.v * m.v
-        if not math.isfinite(self._books0):
-            self._books0 = b
-        self.level = self.initial + self.supply.value - (b - self._books0)
-        if math.isfinite(self._prev_level):
-            d = self.level - self._prev_level
-            if d >= 0.0:
-                self.filled += d
-            else:
-                self.spent -= d
-        self._prev_level = self.level
-        self.level_min = min(self.level_min, self.level)
-        return self.level
+        return self._book(m, self.books(m, T))
 
     def gate(self, u: float, m: Measurement, T: float, dt: float) -> float:
         """``u``, or a full vent where the actuator would spend more than the tank holds."""
@@ -372,10 +371,3 @@ class MechanicalTank:
         if m.v > 0.0:
             return -1.0 if m.p > pl.patm else min(u, 0.0)
         return u
-
-    def diagnostics(self, prefix: str = "tank_") -> dict[str, float]:
-        n = max(self.samples, 1)
-        return {f"{prefix}level_final": self.level, f"{prefix}level_min": self.level_min,
-                f"{prefix}filled": self.filled, f"{prefix}spent": self.spent,
-                f"{prefix}quadrature_reserve": self.supply.error,
-                f"{prefix}throttled_fraction": self.throttled / n}

@@ -17,7 +17,7 @@ Two compiled paths serve :func:`amplifier.simulate.simulate`:
 - any controller (Python, sampled once per control period): the compiled
   :func:`amplifier.plant.evaluate` for the measurement and the output samples, and
   :meth:`Kernels.hold_interval`, one call into compiled code per hold interval (the
-  Dormand-Prince loop of :func:`amplifier.integrate.dopri_interval` with the compiled
+  integrator of :func:`amplifier.integrate.interval` with the compiled
   right-hand side);
 - controllers whose law is expressible in compiled code (``closed``, ``open_loop``,
   ``force_scaling``, exactly those classes): :class:`Batch` runs many control periods per
@@ -65,7 +65,7 @@ KERNELS = ("_plant_rhs", "_plant_interval", "_plant_step", "_force_scaling_law",
            "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
-INLINE = frozenset({"dopri_interval"})
+INLINE = frozenset({"interval", "dopri_interval"})
 """Functions inlined into their compiled callers (numba IR inlining): the integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
 function that is not inlined makes numba embed its address, which disables caching."""
@@ -85,8 +85,8 @@ LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING = 0, 1, 2
  C_C1, C_C2, C_PCR, C_GAIN, C_FF, C_OFFSET) = range(19)
 N_CPARAMS = 19
 # batch state layout (in/out between calls)
-S_U, S_PREF, S_TPREV, S_FREF, S_H, S_K, S_EVALS, S_STEPS, S_FAIL_T = range(9)
-N_BSTATE = 9
+S_U, S_PREF, S_TPREV, S_FREF, S_H, S_K, S_EVALS, S_STEPS, S_FAIL_T, S_FRESH = range(10)
+N_BSTATE = 10
 
 
 # ----------------------------------------------------------------------- kernels
@@ -99,17 +99,18 @@ def _plant_rhs(t, y, dy, u, P, hp, env, scratch):
     plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
 
 
-def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch):
-    """One hold interval of the plant with command ``u`` (:func:`integrate.dopri_interval`)."""
-    return integrate.dopri_interval(_plant_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS,
-                                    (u, P, hp, env, scratch))
+def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
+    """One hold interval of the plant with command ``u`` (:func:`integrate.interval`;
+    ``work[0]`` holds ``f(t0, y)``, ``scratch`` ends with the outputs at ``(t1, y1)``)."""
+    return integrate.interval(_plant_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS, method,
+                              (u, P, hp, env, scratch), work)
 
 
-def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch):
+def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
     """:func:`_plant_interval` writing ``y(t1)`` into ``y`` (left as it is on failure);
     returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand back to Python."""
     ynew, h, n_eval, n_step, status, t = _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp,
-                                                         env, scratch)
+                                                         env, scratch, method, work)
     if status == 0:
         y[:] = ynew
     return h, n_eval, n_step, status, t
@@ -151,32 +152,37 @@ def _force_scaling_law(cp, st, t, x, v, p, T, Fh, Fe):
                                   cp[C_PCR])
 
 
-def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, P, hp, env, law, cp, cprof, st,
-           rec_t, rec_states, rec_outputs, rec_u, rec_ref, dy, out, scratch):
+def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
+           st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, work, out, scratch):
     """Grid points ``i0 .. i1-1`` of the loop of :func:`amplifier.simulate.simulate`.
 
-    Same order of operations as the Python loop: at a control sample, measure (with the
-    command held so far) and apply the law; at an output sample, record; then integrate
-    the hold interval to the next grid point. ``y`` and ``st`` (``S_*``) are updated in
-    place. Returns ``(status, i)``: 0 and ``i1`` when done, else the code and the grid
-    index where the run stopped (``y`` is then the last good state).
+    Same order of operations as the Python loop: at a control sample, measure (the outputs
+    at ``(t, y)`` in ``scratch``, left there by the interval before) and apply the law;
+    evaluate ``f(t, y)`` with the new command into ``work[0]`` and ``out``; at an output
+    sample, record; then integrate the hold interval to the next grid point. ``y``, ``st``
+    (``S_*``) and ``scratch`` are updated in place. Returns ``(status, i)``: 0 and ``i1``
+    when done, else the code and the grid index where the run stopped (``y`` is then the
+    last good state).
     """
     n = times.shape[0]
     u = st[S_U]
     h = st[S_H]
     k = int(st[S_K])
+    fresh = st[S_FRESH] != 0.0
     for i in range(i0, i1):
         t = times[i]
         if is_ctl[i]:
-            plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, out)
+            if not fresh:
+                plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, work[0], scratch)
+                st[S_EVALS] += 1
             if law == LAW_CLOSED:
                 u = 0.0
             elif law == LAW_OPEN_LOOP:
                 c = profiles.evaluate(cprof, t)[0]
                 u = min(max(c, -1.0), 1.0)
             else:
-                u = _force_scaling_law(cp, st, t, y[plant.X], y[plant.V], out[plant.O_P],
-                                       y[plant.TEMP], out[plant.O_FH], out[plant.O_FE])
+                u = _force_scaling_law(cp, st, t, y[plant.X], y[plant.V], scratch[plant.O_P],
+                                       y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
             st[S_U] = u
             if not math.isfinite(u):
                 st[S_H] = h
@@ -184,8 +190,13 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, P, hp, env, law, cp, cp
                 return NONFINITE_COMMAND, i
             if P[plant.P_TAU] <= 0.0:
                 y[plant.SPOOL] = min(max(u, -1.0), 1.0)
+        if fresh and not is_ctl[i]:  # same command: f(t, y) is the last stage's
+            work[0, :] = work[integrate.FSAL]
+            out[:] = scratch
+        else:
+            plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, work[0], out)
+            st[S_EVALS] += 1
         if is_out[i]:
-            plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, out)
             rec_states[k, :] = y
             rec_outputs[k, :] = out
             rec_u[k] = u
@@ -195,13 +206,15 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, P, hp, env, law, cp, cp
         if i + 1 == n:
             break
         ynew, h, n_eval, n_step, status, t_stop = _plant_interval(
-            t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch)
+            t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work)
         if status != 0:
             st[S_H] = h
             st[S_K] = k
             st[S_FAIL_T] = t_stop
+            st[S_FRESH] = 0.0
             return status, i
         y[:] = ynew
+        fresh = True
         st[S_EVALS] += n_eval
         st[S_STEPS] += n_step
         bad = False
@@ -211,9 +224,11 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, P, hp, env, law, cp, cp
         if bad or y[plant.M] <= 0.0 or y[plant.TEMP] <= 0.0 or P[plant.P_L0] + y[plant.X] <= 0.0:
             st[S_H] = h
             st[S_K] = k
+            st[S_FRESH] = 0.0
             return UNPHYSICAL, i + 1
     st[S_H] = h
     st[S_K] = k
+    st[S_FRESH] = 1.0 if fresh else 0.0
     return 0, i1
 
 
@@ -350,8 +365,8 @@ class Kernels:
     ----------
     evaluate : dispatcher
         :func:`amplifier.plant.evaluate`, compiled; same signature.
-    dopri_interval : dispatcher
-        :func:`amplifier.integrate.dopri_interval`, compiled (``f`` a compiled function).
+    plant_step : dispatcher
+        :func:`_plant_step`: one hold interval of the plant by :func:`amplifier.integrate.interval`.
     modules : dict
         The compiled copy of each source module, by the source module's name.
     """
@@ -360,13 +375,13 @@ class Kernels:
         self.modules = modules
         self.own = own
         self.evaluate = modules[plant.__name__].evaluate
-        self.dopri_interval = modules[integrate.__name__].dopri_interval
         self.plant_interval = own._plant_interval
         self.plant_step = own._plant_step
         self.batch_kernel = own._batch
         self._scratch = np.empty(plant.N_OUTPUTS)
 
-    def hold_interval(self, t0, t1, y, h, rtol, atol, u, P, hp, env):
+    def hold_interval(self, t0, t1, y, h, rtol, atol, u, P, hp, env,
+                      method=integrate.DOPRI5):
         """:func:`amplifier.integrate.hold_interval` of the plant with command ``u``.
 
         Returns ``(y(t1), next step, evaluations, steps)``; raises
@@ -374,8 +389,11 @@ class Kernels:
         (C-contiguous float64) is updated in place and returned; it is left as it was
         when the integration fails.
         """
+        work = integrate.workspace(plant.N_STATES)
+        self.evaluate(t0, y, u, P, hp, env, 0.0, 0.0, work[0], self._scratch)
         h, evals, steps, status, t = self.plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env,
-                                                     self._scratch)
+                                                     self._scratch, method, work)
+        evals += 1
         if status != 0:
             raise integrate.IntegrationError(integrate.failure_message(status, t, H_MIN,
                                                                        MAX_STEPS))
@@ -453,15 +471,17 @@ def warmup() -> float:
     k.evaluate(0.0, y, 0.0, P, hp, env, 0.0, 0.0, dy, out)
     atol = np.full(plant.N_STATES, 1e-8)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env)
+    k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env, integrate.RK4)
     times = np.array([0.0, 1e-3])
     flags = np.ones(2, dtype=bool)
     st = np.zeros(N_BSTATE)
     st[S_H] = 1e-4
     rec = np.empty((2, plant.N_STATES)), np.empty((2, plant.N_OUTPUTS))
     k.profile_series(hp, times)
-    k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, P, hp, env,
+    k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
                    LAW_FORCE_SCALING, np.ones(N_CPARAMS), hp, st, np.empty(2), rec[0], rec[1],
-                   np.empty(2), np.empty(2), dy, out, np.empty(plant.N_OUTPUTS))
+                   np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
+                   np.empty(plant.N_OUTPUTS))
     return time.perf_counter() - t0
 
 
@@ -524,9 +544,12 @@ class Batch:
             return None
         return cls(kernel, controller, law, cp, cprof)
 
-    def run(self, model, y, h, atol, rtol, times, is_out, is_ctl, rec_t, rec_states,
-            rec_outputs, rec_u, rec_ref, rec_ctrl, progress=None):
+    def run(self, model, y, h, atol, rtol, method, times, is_out, is_ctl, rec_t, rec_states,
+            rec_outputs, rec_u, rec_ref, rec_ctrl, progress=None, release=None):
         """Run the whole grid; fills the ``rec_*`` arrays as the Python loop does.
+
+        ``progress(t)`` is called about every 0.5 s, ``release()`` (if given) after every
+        chunk of :data:`CHUNK` grid points (a spilled record gives its pages back there).
 
         Returns ``(k, status, reason, evals, steps, has_ref, y)``: samples recorded, ``ok``
         or ``failed`` with the reason worded as :func:`amplifier.simulate.simulate` words
@@ -538,7 +561,8 @@ class Batch:
         y = np.ascontiguousarray(y, dtype=float).copy()
         st = np.zeros(N_BSTATE)
         st[S_U], st[S_PREF], st[S_TPREV], st[S_FREF], st[S_H] = 0.0, math.nan, math.nan, math.nan, h
-        dy, out, scratch = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
+        work = integrate.workspace(plant.N_STATES)
+        out, scratch = np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
         n = len(times)
         is_out = np.ascontiguousarray(is_out, dtype=bool)
         is_ctl = np.ascontiguousarray(is_ctl, dtype=bool)
@@ -548,9 +572,10 @@ class Batch:
         i = 0
         while i < n:
             i1 = min(n, i + self.CHUNK)
-            code, i_stop = self.kernel(i, i1, times, is_out, is_ctl, y, rtol, atol, P, hp, env,
-                                       self.law, self.cp, self.cprof, st, rec_t, rec_states,
-                                       rec_outputs, rec_u, rec_ref, dy, out, scratch)
+            code, i_stop = self.kernel(i, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp,
+                                       env, self.law, self.cp, self.cprof, st, rec_t,
+                                       rec_states, rec_outputs, rec_u, rec_ref, work, out,
+                                       scratch)
             if code != 0:
                 status = "failed"
                 if code == NONFINITE_COMMAND:
@@ -564,6 +589,8 @@ class Batch:
                     reason = f"solver: {msg}; state {sim_mod.state_text(y)}"
                 break
             i = i1
+            if release is not None:
+                release()
             if progress is not None and i < n and time.perf_counter() - last > 0.5:
                 progress(float(times[i - 1]))
                 last = time.perf_counter()

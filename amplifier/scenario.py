@@ -300,6 +300,10 @@ class Simulation(Strict):
     control_rate: Optional[float] = _num(
         "Hz", "controller sample rate (sample-and-hold); null means continuous", 1000.0, gt=0.0)
     rtol: float = _num("1", "relative tolerance of the integrator", 1.0e-8, gt=0.0, le=1.0e-2)
+    method: Literal["rk4", "dopri5"] = Field(
+        "rk4", description="integrator of each hold interval: rk4 (one RK4 step, checked by "
+        "its embedded third-order estimate against rtol, Dormand-Prince where it fails) or "
+        "dopri5 (adaptive Dormand-Prince 5(4) throughout); PHYSICS.md §9")
 
 
 class SensorNoise(Strict):

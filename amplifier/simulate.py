@@ -16,9 +16,9 @@ from collections import deque
 
 import numpy as np
 
-from amplifier import assemble, plant, profiles, recording
+from amplifier import assemble, integrate, plant, profiles, recording
 from amplifier import compiled as _compiled
-from amplifier.integrate import IntegrationError, hold_interval
+from amplifier.integrate import IntegrationError, failure_message
 from amplifier.physics import storage
 from amplifier.trajectory import Trajectory
 from controllers import registry
@@ -132,8 +132,9 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     progress = raw.ticker(progress)  # a long run also releases recorded pages on each tick
 
     out = np.empty(plant.N_OUTPUTS)
-    dy = np.empty(plant.N_STATES)
-    scratch = np.empty(plant.N_OUTPUTS)
+    scratch = np.empty(plant.N_OUTPUTS)  # the stages' outputs: the last is at the interval's end
+    work = integrate.workspace(plant.N_STATES)  # work[0]: f(t, y) with the command held now
+    method = integrate.METHODS[sim.method]
     u_box = [0.0]
     evals = 0
     steps = 0
@@ -141,13 +142,21 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     fast = _compiled.kernels(compiled)  # None: the pure-Python path
     evaluate = plant.evaluate if fast is None else fast.evaluate
 
-    def rhs(t, yy, d):
-        plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, d, scratch)
+    if fast is None:
+        def rhs(t, yy, d):
+            plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, d, scratch)
 
-    def measure(t, yy) -> Measurement:
-        evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, dy, out)
-        return Measurement(t=t, x=yy[plant.X], v=yy[plant.V], p=out[plant.O_P],
-                           T=yy[plant.TEMP], Fh=out[plant.O_FH], Fe=out[plant.O_FE])
+        def step(t0, t1, yy, h, rtol, atol, method, work):
+            y1, h, n_eval, n_step, code, t_stop = integrate.interval(
+                rhs, t0, t1, yy, h, rtol, atol, _compiled.H_MIN, _compiled.MAX_STEPS, method,
+                (), work)
+            if code == integrate.OK:
+                yy[:] = y1
+            return h, n_eval, n_step, code, t_stop
+    else:
+        def step(t0, t1, yy, h, rtol, atol, method, work):
+            return fast.plant_step(t0, t1, yy, h, rtol, atol, u_box[0], P, hp, env, scratch,
+                                   method, work)
 
     status, reason = "ok", None
     k = 0
@@ -159,39 +168,45 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     try:  # an interrupt (Ctrl-C, or SIGTERM turned into one) ends the run as "incomplete"
         if batch is not None:  # the loop below, compiled with the controller law
             k, status, reason, evals, steps, has_ref, y = batch.run(
-                model, y, h, atol, sim.rtol, times, is_out, is_ctl, rec_t, rec_states,
-                rec_outputs, rec_u, rec_ref, rec_ctrl, progress)
+                model, y, h, atol, sim.rtol, method, times, is_out, is_ctl, rec_t, rec_states,
+                rec_outputs, rec_u, rec_ref, rec_ctrl, progress, raw.release)
+        # Per grid point: measure (the outputs at (t, y) that the interval before left in
+        # ``scratch``; they do not depend on the command), sample the controller, evaluate
+        # f(t, y) with the new command (the first stage of the next interval and the
+        # recorded outputs), integrate the interval. The batch kernel does the same.
+        fresh = False  # scratch holds the outputs at (t, y)
         for i, t in enumerate(times if batch is None else ()):
-            meas = None
             if is_ctl[i]:
-                meas = measure(t, y)
-                u_box[0] = float(controller.sample(sense(meas)))
+                if not fresh:
+                    evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, work[0], scratch)
+                    evals += 1
+                u_box[0] = float(controller.sample(sense(measurement(t, y, scratch))))
                 if not math.isfinite(u_box[0]):
                     status, reason = "failed", f"controller returned a non-finite command at t = {t:.6g} s"
                     break
                 if P[plant.P_TAU] <= 0.0:
                     y[plant.SPOOL] = min(max(u_box[0], -1.0), 1.0)
+            if fresh and not is_ctl[i]:  # same command: f(t, y) is the last stage's
+                work[0] = work[integrate.FSAL]
+                out[:] = scratch
+            else:
+                evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, work[0], out)
+                evals += 1
             if is_out[i]:
-                if meas is None:
-                    meas = measure(t, y)
-                evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, dy, out)
                 rec_states[k] = y
                 rec_outputs[k] = out
                 rec_u[k] = u_box[0]
                 ref = controller.force_reference
                 has_ref = has_ref or math.isfinite(ref)
                 rec_ref[k] = ref
-                rec_ctrl[k] = controller.storage(meas)
+                rec_ctrl[k] = controller.storage(measurement(t, y, out))
                 rec_t[k] = t  # last: a row counts once its time is written
                 k += 1
             if i + 1 == len(times):
                 break
             try:
-                if fast is None:
-                    y, h, n_eval, n_step = hold_interval(rhs, t, times[i + 1], y, h, sim.rtol, atol)
-                else:
-                    y, h, n_eval, n_step = fast.hold_interval(t, times[i + 1], y, h, sim.rtol, atol,
-                                                              u_box[0], P, hp, env)
+                y, h, n_eval, n_step = hold_interval(step, t, times[i + 1], y, h, sim.rtol,
+                                                     atol, method, work)
             except IntegrationError as exc:
                 status, reason = "failed", f"solver: {exc}; state {state_text(y)}"
                 break
@@ -199,6 +214,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
                 status, reason = "failed", (f"solver: {type(exc).__name__}: {exc} in the step from "
                                             f"t = {t:.6g} s; state {state_text(y)}")
                 break
+            fresh = True
             evals += n_eval
             steps += n_step
             bad = unphysical(y, P)
@@ -225,7 +241,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     cols = raw.columns(k, lambda t, states, outputs, u, ref, ctrl: columns(
         s, model, controller, t, states, outputs, u, ref, ctrl, fast=fast))
     raw.close()
-    solver = {"method": "dopri5 per hold interval" + ("" if fast is None else ", compiled")
+    solver = {"method": f"{sim.method} per hold interval" + ("" if fast is None else ", compiled")
               + ("" if batch is None else " with the controller law"), "rtol": sim.rtol, "rhs_evaluations": evals,
               "steps": steps, "wall_time": time.perf_counter() - wall0}
     if interrupted_by is not None:
@@ -235,6 +251,29 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
                       has_force_reference=has_ref,
                       has_position_reference=s.human.model == "impedance",
                       solver=solver, diagnostics=controller.diagnostics())
+
+
+def measurement(t: float, y: np.ndarray, out: np.ndarray) -> Measurement:
+    """What ideal sensors read at ``t`` s from the state ``y`` and the plant outputs ``out``.
+
+    These outputs (``p``, ``Fh``, ``Fe``) do not depend on the valve command (the tests hold
+    :func:`amplifier.plant.evaluate` to that), so any evaluation at ``(t, y)`` serves.
+    """
+    return Measurement(t=t, x=y[plant.X], v=y[plant.V], p=out[plant.O_P], T=y[plant.TEMP],
+                       Fh=out[plant.O_FH], Fe=out[plant.O_FE])
+
+
+def hold_interval(step, t0: float, t1: float, y: np.ndarray, h: float, rtol: float,
+                  atol: np.ndarray, method: int, work: np.ndarray):
+    """One hold interval by ``step`` (the path's integrator call, which updates ``y``).
+
+    Returns ``(y(t1), next trial step s, evaluations, steps)``; raises
+    :class:`amplifier.integrate.IntegrationError` when the integrator gives up.
+    """
+    h, n_eval, n_step, code, t_stop = step(t0, t1, y, h, rtol, atol, method, work)
+    if code != integrate.OK:
+        raise IntegrationError(failure_message(code, t_stop, _compiled.H_MIN, _compiled.MAX_STEPS))
+    return y, h, n_eval, n_step
 
 
 def unphysical(y: np.ndarray, P: np.ndarray) -> str:

@@ -295,14 +295,17 @@ def test_profile_series_equals_reference(kernels):
 # ------------------------------------------------------------------ without numba
 
 
+@pytest.mark.parametrize("method", ["rk4", "dopri5"])
 @pytest.mark.parametrize("name,controller", [("paper-sinusoid.yaml", None),
-                                             ("gas-spring.yaml", None)])
-def test_batch_kernel_in_python_reproduces_the_loop(name, controller):
+                                             ("gas-spring.yaml", None),
+                                             ("wall-contact.yaml", "force_scaling")])
+def test_batch_kernel_in_python_reproduces_the_loop(name, controller, method):
     """``compiled._batch`` interpreted (no numba) gives the Python loop's numbers exactly."""
-    from amplifier import assemble
+    from amplifier import assemble, integrate
     from controllers import registry
 
-    s = _load(name, controller, duration=0.1)
+    s = _load(name, controller, duration=0.1 if name != "wall-contact.yaml" else 0.4,
+              overrides=[f"simulation.method={method}"])
     ref = simulate.simulate(s, compiled=False)
     period = 1.0 / s.simulation.control_rate
     ctl = registry.build(s.controller, assemble.plant_info(assemble.plant_model(s), period))
@@ -318,7 +321,8 @@ def test_batch_kernel_in_python_reproduces_the_loop(name, controller):
            np.empty(n), np.empty(n), np.empty(n)]
     h = min(1e-4, times[1] - times[0])
     k, status, reason, evals, steps, has_ref, _ = batch.run(
-        model, y, h, atol, s.simulation.rtol, times, is_out, is_ctl, *rec)
+        model, y, h, atol, s.simulation.rtol, integrate.METHODS[method], times, is_out, is_ctl,
+        *rec)
     assert (k, status, evals, steps) == (ref.n, ref.status, ref.solver["rhs_evaluations"],
                                          ref.solver["steps"])
     np.testing.assert_array_equal(rec[0], ref["t"])

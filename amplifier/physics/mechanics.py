@@ -18,6 +18,8 @@ def friction(v: float, viscous: float, coulomb: float, v_scale: float = V_COULOM
 
     ``viscous`` N s/m, ``coulomb`` N, ``v`` m/s. ``Ff v <= 0`` for every v (PHYSICS.md §5).
     """
+    if coulomb == 0.0:
+        return -viscous * v
     return -(viscous * v + coulomb * math.tanh(v / v_scale))
 
 

@@ -26,8 +26,9 @@ def _orifice_unit(r: float, gamma: float, R: float, Tu: float, pcr: float) -> fl
     """Orifice flow per unit ``Cf A Pu`` (kg/(s m^2 Pa)) at ratio ``r`` without the laminar region."""
     if r <= pcr:
         return math.sqrt(gamma / (R * Tu)) * (2.0 / (gamma + 1.0)) ** ((gamma + 1.0) / (2.0 * (gamma - 1.0)))
-    arg = r ** (2.0 / gamma) - r ** ((gamma + 1.0) / gamma)
-    return math.sqrt(2.0 * gamma / ((gamma - 1.0) * R * Tu)) * math.sqrt(max(arg, 0.0))
+    e = r ** (1.0 / gamma)
+    arg = e * (e - r)  # r^(2/gamma) - r^((gamma+1)/gamma), one power
+    return math.sqrt(2.0 * gamma / ((gamma - 1.0) * R * Tu) * max(arg, 0.0))
 
 
 def orifice_flow(pu: float, pd: float, Tu: float, area: float, Cf: float, gamma: float,

@@ -175,37 +175,42 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
         # f(t, y) with the new command (the first stage of the next interval and the
         # recorded outputs), integrate the interval. The batch kernel does the same.
         fresh = False  # scratch holds the outputs at (t, y)
-        for i, t in enumerate(times if batch is None else ()):
-            if is_ctl[i]:
+        lag = P[plant.P_TAU] > 0.0
+        grid, ctl_at, out_at = times.tolist(), is_ctl.tolist(), is_out.tolist()  # fast indexing
+        last_i = len(grid) - 1
+        for i, t in enumerate(grid if batch is None else ()):
+            meas = None
+            if ctl_at[i]:
                 if not fresh:
                     evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, work[0], scratch)
                     evals += 1
-                u_box[0] = float(controller.sample(sense(measurement(t, y, scratch))))
+                meas = measurement(t, y, scratch)
+                u_box[0] = float(controller.sample(sense(meas)))
                 if not math.isfinite(u_box[0]):
                     status, reason = "failed", f"controller returned a non-finite command at t = {t:.6g} s"
                     break
-                if P[plant.P_TAU] <= 0.0:
+                if not lag:
                     y[plant.SPOOL] = min(max(u_box[0], -1.0), 1.0)
-            if fresh and not is_ctl[i]:  # same command: f(t, y) is the last stage's
+            if fresh and not ctl_at[i]:  # same command: f(t, y) is the last stage's
                 work[0] = work[integrate.FSAL]
                 out[:] = scratch
             else:
                 evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, work[0], out)
                 evals += 1
-            if is_out[i]:
+            if out_at[i]:
                 rec_states[k] = y
                 rec_outputs[k] = out
                 rec_u[k] = u_box[0]
                 ref = controller.force_reference
                 has_ref = has_ref or math.isfinite(ref)
                 rec_ref[k] = ref
-                rec_ctrl[k] = controller.storage(measurement(t, y, out))
+                rec_ctrl[k] = controller.storage(meas if meas is not None else measurement(t, y, out))
                 rec_t[k] = t  # last: a row counts once its time is written
                 k += 1
-            if i + 1 == len(times):
+            if i == last_i:
                 break
             try:
-                y, h, n_eval, n_step = hold_interval(step, t, times[i + 1], y, h, sim.rtol,
+                y, h, n_eval, n_step = hold_interval(step, t, grid[i + 1], y, h, sim.rtol,
                                                      atol, method, work)
             except IntegrationError as exc:
                 status, reason = "failed", f"solver: {exc}; state {state_text(y)}"
@@ -278,6 +283,10 @@ def hold_interval(step, t0: float, t1: float, y: np.ndarray, h: float, rtol: flo
 
 def unphysical(y: np.ndarray, P: np.ndarray) -> str:
     """Why state ``y`` is not physical ('' if it is): non-finite, ``m, T <= 0``, ``L0 + x <= 0``."""
+    vals = y.tolist()  # the common case, cheaply: a finite sum has no nan or inf in it
+    if (math.isfinite(sum(vals)) and vals[plant.M] > 0.0 and vals[plant.TEMP] > 0.0
+            and P[plant.P_L0] + vals[plant.X] > 0.0):
+        return ""
     if not np.all(np.isfinite(y)):
         return "non-finite state"
     if y[plant.M] <= 0.0:

@@ -1,0 +1,168 @@
+"""The hold-interval integrator (:mod:`amplifier.integrate`) and what the loop takes from it.
+
+- the RK4 step is fourth order and its embedded estimate ``h (k4 - k5) / 6`` is the local
+  error of a third-order solution (it shrinks as ``h^4``);
+- a step the estimate rejects is redone by the adaptive Dormand-Prince pair, which meets
+  the tolerance where one RK4 step would not;
+- both methods leave ``f``'s last call at ``(t1, y1)`` and ``work[FSAL] = f(t1, y1)``: the
+  simulation loop takes its next measurement from there;
+- the measured outputs (``p``, ``Fh``, ``Fe``) do not depend on the valve command, so the
+  last stage's outputs are the measurement whatever the command (hypothesis);
+- ``rk4`` and ``dopri5`` runs of bundled scenarios agree within the tolerance's reach.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from amplifier import human, integrate, passivity, plant, scenario, simulate
+from amplifier.physics import chamber
+from tests.test_compiled import model_arrays  # the hand-built 40 mm cylinder
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def _rk4_once(f, y0, h, rtol=1e-8, atol=None):
+    """One RK4 interval of ``f`` from 0 to ``h``: ``(y1, evals, steps, work)``."""
+    y0 = np.asarray(y0, dtype=float)
+    atol = np.full(y0.shape, 1e-12) if atol is None else atol
+    work = integrate.workspace(y0.shape[0])
+    f(0.0, y0, work[0])
+    y1, _, evals, steps, status, _ = integrate.interval(f, 0.0, h, y0, h, rtol, atol, 1e-14,
+                                                        100000, integrate.RK4, (), work)
+    assert status == integrate.OK
+    return y1.copy(), evals, steps, work
+
+
+def test_rk4_integrates_a_cubic_exactly():
+    """Simpson's rule is exact for cubics: ``y' = t^3`` from 0 to h gives ``h^4 / 4``."""
+    def f(t, y, d):
+        d[0] = t ** 3
+
+    h = 0.37
+    y1, evals, steps, _ = _rk4_once(f, [0.0], h, rtol=1e-15)
+    assert (evals, steps) == (4, 1)
+    assert y1[0] == pytest.approx(h ** 4 / 4.0, rel=1e-14)
+
+
+def test_rk4_estimate_is_fourth_order_in_h():
+    """For ``y' = -y^2 + sin t`` the estimate falls 16-fold per halving of h (it is the local
+    error ``~h^4`` of the embedded third-order solution), the RK4 error 32-fold."""
+    def f(t, y, d):
+        d[0] = -y[0] ** 2 + math.sin(t)
+
+    def estimate_and_error(h):
+        y0 = np.array([0.8])
+        work = integrate.workspace(1)
+        f(0.0, y0, work[0])
+        # one step with a tolerance so loose that the check passes: y1 and the stages
+        y1, *_ = integrate.interval(f, 0.0, h, y0, h, 1.0, np.ones(1), 1e-14, 10, integrate.RK4,
+                                    (), work)
+        est = h / 6.0 * (work[3, 0] - work[integrate.FSAL, 0])
+        # reference: the adaptive pair at a very tight tolerance
+        ref = integrate.hold_interval(f, 0.0, h, y0, h / 10, 1e-13, np.full(1, 1e-15))[0]
+        return abs(est), abs(y1[0] - ref[0])
+
+    (e1, r1), (e2, r2) = estimate_and_error(0.2), estimate_and_error(0.1)
+    assert 12.0 < e1 / e2 < 20.0
+    assert 24.0 < r1 / r2 < 40.0
+    assert r1 < e1  # the kept fourth-order solution is better than the estimate says
+
+
+def test_rejected_rk4_step_falls_back_to_the_adaptive_pair():
+    """``y' = -2000 y`` over 1 ms: RK4 in one step is 0.29 off ``exp(-2)``; the check rejects
+    it and Dormand-Prince meets the tolerance."""
+    lam = -2000.0
+
+    def f(t, y, d):
+        d[0] = lam * y[0]
+
+    y1, evals, steps, work = _rk4_once(f, [1.0], 1e-3, rtol=1e-8, atol=np.full(1, 1e-12))
+    assert steps > 1 and evals > 4
+    assert y1[0] == pytest.approx(math.exp(lam * 1e-3), rel=1e-6)
+    assert work[integrate.FSAL, 0] == pytest.approx(lam * y1[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("method", [integrate.RK4, integrate.DOPRI5])
+def test_last_call_is_at_the_end_of_the_interval(method):
+    """``work[FSAL]`` and the outputs ``f`` wrote last are those of ``(t1, y1)``."""
+    calls = []
+
+    def f(t, y, d):
+        d[0] = y[1]
+        d[1] = -50.0 * y[0] - 0.3 * y[1] + math.cos(3.0 * t)
+        calls.append((t, y.copy()))
+
+    y0 = np.array([0.1, -0.2])
+    work = integrate.workspace(2)
+    f(0.2, y0, work[0])
+    y1, _, _, _, status, _ = integrate.interval(f, 0.2, 0.21, y0, 1e-3, 1e-9,
+                                                np.full(2, 1e-12), 1e-14, 10000, method, (),
+                                                work)
+    assert status == integrate.OK
+    t_last, y_last = calls[-1]
+    assert t_last == 0.21
+    np.testing.assert_array_equal(y_last, y1)
+    d = np.empty(2)
+    f(0.21, y1, d)
+    np.testing.assert_array_equal(work[integrate.FSAL], d)
+
+
+def _plant_model():
+    return model_arrays(chamber.CONDUCTIVE, 0, 0.0, human.IMPEDANCE, "sine", ["wall", "mass"],
+                        20.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=st.floats(0.0, 0.2), v=st.floats(-1.0, 1.0), p=st.floats(1.05e5, 5.9e5),
+       T=st.floats(250.0, 350.0), u1=st.floats(-1.0, 1.0), u2=st.floats(-1.0, 1.0),
+       t=st.floats(0.0, 10.0))
+def test_measured_outputs_do_not_depend_on_the_command(x, v, p, T, u1, u2, t):
+    """What the loop measures from the last stage (evaluated with the old command) is what
+    an evaluation with any other command gives."""
+    P, hp, env = _plant_model()
+    y = plant.initial_state(x, v, p, T, 0.0, P)
+    dy, o1, o2 = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
+    plant.evaluate(t, y, u1, P, hp, env, 0.0, 0.0, dy, o1)
+    plant.evaluate(t, y, u2, P, hp, env, 0.0, 0.0, dy, o2)
+    for i in (plant.O_P, plant.O_FH, plant.O_FE, plant.O_FA, plant.O_ACC):
+        assert o1[i] == o2[i], plant.OUTPUT_NAMES[i]
+
+
+@pytest.mark.parametrize("name,controller,duration", [
+    ("paper-sinusoid.yaml", None, 2.0),
+    ("wall-contact.yaml", "force_scaling", 2.0),
+    ("human-lets-go.yaml", "passive_force_scaling", 1.5),
+])
+def test_rk4_and_dopri5_runs_agree(name, controller, duration):
+    """Same verdict, margins within 1e-4 J, books closed to 1e-7 J, on smooth and contact tasks; the
+    contact task hands some intervals to the adaptive pair (more steps than intervals)."""
+    runs = {}
+    for method in ("rk4", "dopri5"):
+        s = scenario.load(SCENARIOS / name, [f"simulation.duration={duration}",
+                                             f"simulation.method={method}"])
+        if controller:
+            s = scenario.with_controller(s, scenario.controller_by_name(s, controller))
+        tr = simulate.simulate(s, compiled=False)
+        runs[method] = (tr, passivity.judge(tr, s.monitor.storage, s.monitor.tolerance))
+    (a, va), (b, vb) = runs["rk4"], runs["dopri5"]
+    assert a.status == b.status == "ok"
+    assert va.passive == vb.passive
+    for key in ("exergy", "adiabatic", "isothermal"):
+        assert va.storages[key].min_margin == pytest.approx(vb.storages[key].min_margin,
+                                                            abs=1e-4)
+    assert va.energy_balance["exergy_residual"] < 1e-7
+    assert "rk4" in a.solver["method"] and "dopri5" in b.solver["method"]
+    intervals = a.n - 1
+    if name == "wall-contact.yaml":
+        assert a.solver["steps"] > intervals
+    elif name == "paper-sinusoid.yaml":  # free motion: one RK4 step per interval, always
+        assert a.solver["steps"] == intervals
+        # five per interval, the first measurement and the last sample's record
+        assert a.solver["rhs_evaluations"] <= 5 * intervals + 2

@@ -182,8 +182,10 @@ LOW_ENERGY = {  # found by the property test: books of ~0.02 J on a 7.6 cm bore,
 }
 
 
-@pytest.mark.xfail(reason="the residual scales with rtol (3.9e-5 at 1e-6, 2.6e-6 at 1e-8, 2.0e-8 at "
-                          "1e-10): at the default rtol 1e-8 the books of ~0.02 J of a stiff gas "
+@pytest.mark.xfail(reason="the residual scales with rtol (2.7e-4 with rk4 and 3.9e-5 with dopri5 "
+                          "at 1e-6; 2.6e-6 at 1e-8 and 2.0e-8 at 1e-10 with both, as every "
+                          "interval falls back to dopri5 there): at the default rtol 1e-8 the "
+                          "books of ~0.02 J of a stiff gas "
                           "spring (about 330 rad/s) close to 2.6e-6 only; such runs need "
                           "simulation.rtol 1e-10", strict=False)
 def test_exergy_books_close_in_low_energy_runs():

@@ -65,7 +65,7 @@ KERNELS = ("_plant_rhs", "_plant_interval", "_plant_step", "_force_scaling_law",
            "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
-INLINE = frozenset({"interval", "dopri_interval"})
+INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_error_norm", "_copy"})
 """Functions inlined into their compiled callers (numba IR inlining): the integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
 function that is not inlined makes numba embed its address, which disables caching."""
@@ -94,8 +94,10 @@ N_BSTATE = 10
 # and are compiled by :func:`kernels` with the compiled plant and integrator.
 
 
-def _plant_rhs(t, y, dy, u, P, hp, env, scratch):
-    """``dy/dt`` of the plant in the ``f(t, y, dy, *args)`` form of the integrator."""
+def _plant_rhs(t, y, dy, args):
+    """``dy/dt`` of the plant in the ``f(t, y, dy, args)`` form of the integrator, ``args``
+    being ``(u, P, hp, env, scratch)``."""
+    u, P, hp, env, scratch = args
     plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
 
 
@@ -107,13 +109,9 @@ def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, wo
 
 
 def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
-    """:func:`_plant_interval` writing ``y(t1)`` into ``y`` (left as it is on failure);
+    """:func:`_plant_interval` (``y`` becomes ``y(t1)``, left as it is on failure);
     returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand back to Python."""
-    ynew, h, n_eval, n_step, status, t = _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp,
-                                                         env, scratch, method, work)
-    if status == 0:
-        y[:] = ynew
-    return h, n_eval, n_step, status, t
+    return _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work)
 
 
 def _profile_series(code, t, out):
@@ -191,21 +189,25 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
             if P[plant.P_TAU] <= 0.0:
                 y[plant.SPOOL] = min(max(u, -1.0), 1.0)
         if fresh and not is_ctl[i]:  # same command: f(t, y) is the last stage's
-            work[0, :] = work[integrate.FSAL]
-            out[:] = scratch
+            for j in range(y.shape[0]):
+                work[0, j] = work[integrate.FSAL, j]
+            for j in range(out.shape[0]):
+                out[j] = scratch[j]
         else:
             plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, work[0], out)
             st[S_EVALS] += 1
         if is_out[i]:
-            rec_states[k, :] = y
-            rec_outputs[k, :] = out
+            for j in range(y.shape[0]):  # element loops: no overlap check, no temporary
+                rec_states[k, j] = y[j]
+            for j in range(out.shape[0]):
+                rec_outputs[k, j] = out[j]
             rec_u[k] = u
             rec_ref[k] = st[S_FREF]
             rec_t[k] = t  # last, as in the Python loop: a row counts once its time is written
             k += 1
         if i + 1 == n:
             break
-        ynew, h, n_eval, n_step, status, t_stop = _plant_interval(
+        h, n_eval, n_step, status, t_stop = _plant_interval(
             t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work)
         if status != 0:
             st[S_H] = h
@@ -213,7 +215,6 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
             st[S_FAIL_T] = t_stop
             st[S_FRESH] = 0.0
             return status, i
-        y[:] = ynew
         fresh = True
         st[S_EVALS] += n_eval
         st[S_STEPS] += n_step

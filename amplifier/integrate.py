@@ -83,19 +83,24 @@ def hold_interval(f, t0: float, t1: float, y: np.ndarray, h: float, rtol: float,
     """Integrate ``dy/dt = f(t, y, dy)`` from ``t0`` to ``t1`` s, ending exactly on ``t1``.
 
     ``f`` writes the derivative into its third argument (``f(t, y, dy, *args)`` when
-    ``args`` is given). ``h`` s is the first trial step of the adaptive pair, ``rtol`` the
+    ``args`` is given; :func:`interval` itself calls ``f(t, y, dy, args)``, the tuple as
+    one argument, which lets the compiled path inline ``f``). ``h`` s is the first trial step of the adaptive pair, ``rtol`` the
     relative and ``atol`` (one per state, in the state's unit) the absolute tolerance of
     the local error; ``method`` is ``DOPRI5`` or ``RK4`` (see the module docstring).
     Returns ``(y(t1), next step s, evaluations, steps)``; raises :class:`IntegrationError`
     when the step would fall below ``h_min`` s.
     """
+    def g(t, yy, dy, a):
+        f(t, yy, dy, *a)
+
     work = workspace(y.shape[0])
+    y = np.array(y, dtype=float)
     f(t0, y, work[0], *args)
-    ynew, h, evals, steps, status, t = interval(f, t0, t1, y, h, rtol, atol, h_min,
-                                                max_steps, method, args, work)
+    h, evals, steps, status, t = interval(g, t0, t1, y, h, rtol, atol, h_min, max_steps,
+                                          method, args, work)
     if status != OK:
         raise IntegrationError(failure_message(status, t, h_min, max_steps))
-    return ynew.copy(), h, evals + 1, steps
+    return y, h, evals + 1, steps
 
 
 def failure_message(status: int, t: float, h_min: float = 1e-12, max_steps: int = 100000
@@ -124,12 +129,12 @@ def _error_norm(y, ynew, err_stage, scale_h, rtol, atol):
 def interval(f, t0, t1, y, h, rtol, atol, h_min, max_steps, method, args, work):
     """One hold interval from ``t0`` to ``t1`` s, raising nothing (so that it compiles).
 
-    ``work`` (:func:`workspace`) holds ``f(t0, y)`` in row 0 on entry. Returns ``(y1, h,
-    evals, steps, status, t)``: ``y1`` is ``work[YNEW]`` (copy it before the next call),
-    ``h`` the adaptive pair's next trial step, ``evals`` the evaluations made here,
-    ``status`` ``OK`` or ``MAX_STEPS`` / ``STEP_FLOOR`` (``y1`` then meaningless, ``t`` s
-    where it stopped). On ``OK`` the last call of ``f`` was at ``(t1, y1)`` and
-    ``work[FSAL]`` holds its derivative.
+    ``f(t, y, dy, args)`` writes ``dy/dt`` into ``dy``; ``work`` (:func:`workspace`) holds
+    ``f(t0, y)`` in row 0 on entry. On ``OK`` ``y`` becomes ``y(t1)`` (in place), the last
+    call of ``f`` was at ``(t1, y(t1))`` and ``work[FSAL]`` holds its derivative; otherwise
+    ``y`` is left as it was. Returns ``(h, evals, steps, status, t)``: the adaptive pair's
+    next trial step, the evaluations made here, ``OK`` or ``MAX_STEPS`` / ``STEP_FLOOR``,
+    and the time s where it stopped.
     """
     evals = 0
     if method == RK4:
@@ -140,35 +145,47 @@ def interval(f, t0, t1, y, h, rtol, atol, h_min, max_steps, method, args, work):
         if LOOPS:
             for q in range(n):
                 ytmp[q] = y[q] + (0.5 * hh) * k[0, q]
-            f(tm, ytmp, k[1], *args)
+            f(tm, ytmp, k[1], args)
             for q in range(n):
                 ytmp[q] = y[q] + (0.5 * hh) * k[1, q]
-            f(tm, ytmp, k[2], *args)
+            f(tm, ytmp, k[2], args)
             for q in range(n):
                 ytmp[q] = y[q] + hh * k[2, q]
-            f(t1, ytmp, k[3], *args)
+            f(t1, ytmp, k[3], args)
             for q in range(n):
                 ynew[q] = y[q] + (hh / 6.0) * (k[0, q] + 2.0 * (k[1, q] + k[2, q]) + k[3, q])
-            f(t1, ynew, k[FSAL], *args)
+            f(t1, ynew, k[FSAL], args)
             for q in range(n):
                 ytmp[q] = k[3, q] - k[FSAL, q]
         else:
             ytmp[:] = y + (0.5 * hh) * k[0]
-            f(tm, ytmp, k[1], *args)
+            f(tm, ytmp, k[1], args)
             ytmp[:] = y + (0.5 * hh) * k[1]
-            f(tm, ytmp, k[2], *args)
+            f(tm, ytmp, k[2], args)
             ytmp[:] = y + hh * k[2]
-            f(t1, ytmp, k[3], *args)
+            f(t1, ytmp, k[3], args)
             ynew[:] = y + (hh / 6.0) * (k[0] + 2.0 * (k[1] + k[2]) + k[3])
-            f(t1, ynew, k[FSAL], *args)
+            f(t1, ynew, k[FSAL], args)
             ytmp[:] = k[3] - k[FSAL]
         evals = 4
         if _error_norm(y, ynew, ytmp, hh / 6.0, rtol, atol) <= 1.0:
-            return ynew, h, evals, 1, OK, t1
+            _copy(ynew, y)
+            return h, evals, 1, OK, t1
         # rejected: the adaptive pair redoes the interval from the same k1 (row 0 intact)
     ynew, h, n_eval, steps, status, t = dopri_interval(f, t0, t1, y, h, rtol, atol, h_min,
                                                        max_steps, args, work)
-    return ynew, h, evals + n_eval, steps, status, t
+    if status == OK:
+        _copy(ynew, y)
+    return h, evals + n_eval, steps, status, t
+
+
+def _copy(src, dst):
+    """``dst[:] = src`` (an element loop when compiled: no overlap check, no temporary)."""
+    if LOOPS:
+        for q in range(src.shape[0]):
+            dst[q] = src[q]
+    else:
+        dst[:] = src
 
 
 def dopri_interval(f, t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
@@ -176,7 +193,7 @@ def dopri_interval(f, t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
     n = y.shape[0]
     k, ytmp, ynew = work, work[YTMP], work[YNEW]
     ycur = work[YNEW]  # the accepted state
-    ycur[:] = y
+    _copy(y, ycur)
     t = t0
     evals = 0
     steps = 0
@@ -203,7 +220,7 @@ def dopri_interval(f, t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
                     if A[s, j] != 0.0:
                         ytmp += (h * A[s, j]) * k[j]
             ts = t1 if (last and C[s] == 1.0) else t + C[s] * h
-            f(ts, ytmp, k[s], *args)
+            f(ts, ytmp, k[s], args)
         evals += 6
         # stage 7 is evaluated at the 5th-order solution (ytmp, FSAL)
         if LOOPS:
@@ -223,12 +240,12 @@ def dopri_interval(f, t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
             err = math.inf
         if err <= 1.0:
             t = t1 if last else t + h
-            ycur[:] = ytmp
+            _copy(ytmp, ycur)
             steps += 1
             factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err ** -0.2)
             if last:
                 return ycur, max(h * factor, h_trial, h_min), evals, steps, OK, t
-            k[0] = k[6]
+            _copy(k[6], k[0])
             h = h * factor
         else:
             h = h * max(MIN_FACTOR, SAFETY * err ** -0.2) if math.isfinite(err) else h * MIN_FACTOR

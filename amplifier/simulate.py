@@ -143,16 +143,12 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     evaluate = plant.evaluate if fast is None else fast.evaluate
 
     if fast is None:
-        def rhs(t, yy, d):
+        def rhs(t, yy, d, args):
             plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, d, scratch)
 
         def step(t0, t1, yy, h, rtol, atol, method, work):
-            y1, h, n_eval, n_step, code, t_stop = integrate.interval(
-                rhs, t0, t1, yy, h, rtol, atol, _compiled.H_MIN, _compiled.MAX_STEPS, method,
-                (), work)
-            if code == integrate.OK:
-                yy[:] = y1
-            return h, n_eval, n_step, code, t_stop
+            return integrate.interval(rhs, t0, t1, yy, h, rtol, atol, _compiled.H_MIN,
+                                      _compiled.MAX_STEPS, method, (), work)
     else:
         def step(t0, t1, yy, h, rtol, atol, method, work):
             return fast.plant_step(t0, t1, yy, h, rtol, atol, u_box[0], P, hp, env, scratch,

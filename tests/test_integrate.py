@@ -30,19 +30,19 @@ SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
 def _rk4_once(f, y0, h, rtol=1e-8, atol=None):
     """One RK4 interval of ``f`` from 0 to ``h``: ``(y1, evals, steps, work)``."""
-    y0 = np.asarray(y0, dtype=float)
-    atol = np.full(y0.shape, 1e-12) if atol is None else atol
-    work = integrate.workspace(y0.shape[0])
-    f(0.0, y0, work[0])
-    y1, _, evals, steps, status, _ = integrate.interval(f, 0.0, h, y0, h, rtol, atol, 1e-14,
-                                                        100000, integrate.RK4, (), work)
+    y1 = np.array(y0, dtype=float)
+    atol = np.full(y1.shape, 1e-12) if atol is None else atol
+    work = integrate.workspace(y1.shape[0])
+    f(0.0, y1, work[0], ())
+    _, evals, steps, status, _ = integrate.interval(f, 0.0, h, y1, h, rtol, atol, 1e-14,
+                                                    100000, integrate.RK4, (), work)
     assert status == integrate.OK
-    return y1.copy(), evals, steps, work
+    return y1, evals, steps, work
 
 
 def test_rk4_integrates_a_cubic_exactly():
     """Simpson's rule is exact for cubics: ``y' = t^3`` from 0 to h gives ``h^4 / 4``."""
-    def f(t, y, d):
+    def f(t, y, d, args):
         d[0] = t ** 3
 
     h = 0.37
@@ -54,16 +54,16 @@ def test_rk4_integrates_a_cubic_exactly():
 def test_rk4_estimate_is_fourth_order_in_h():
     """For ``y' = -y^2 + sin t`` the estimate falls 16-fold per halving of h (it is the local
     error ``~h^4`` of the embedded third-order solution), the RK4 error 32-fold."""
-    def f(t, y, d):
+    def f(t, y, d, args=()):
         d[0] = -y[0] ** 2 + math.sin(t)
 
     def estimate_and_error(h):
         y0 = np.array([0.8])
+        y1 = y0.copy()
         work = integrate.workspace(1)
-        f(0.0, y0, work[0])
+        f(0.0, y1, work[0])
         # one step with a tolerance so loose that the check passes: y1 and the stages
-        y1, *_ = integrate.interval(f, 0.0, h, y0, h, 1.0, np.ones(1), 1e-14, 10, integrate.RK4,
-                                    (), work)
+        integrate.interval(f, 0.0, h, y1, h, 1.0, np.ones(1), 1e-14, 10, integrate.RK4, (), work)
         est = h / 6.0 * (work[3, 0] - work[integrate.FSAL, 0])
         # reference: the adaptive pair at a very tight tolerance
         ref = integrate.hold_interval(f, 0.0, h, y0, h / 10, 1e-13, np.full(1, 1e-15))[0]
@@ -80,7 +80,7 @@ def test_rejected_rk4_step_falls_back_to_the_adaptive_pair():
     it and Dormand-Prince meets the tolerance."""
     lam = -2000.0
 
-    def f(t, y, d):
+    def f(t, y, d, args):
         d[0] = lam * y[0]
 
     y1, evals, steps, work = _rk4_once(f, [1.0], 1e-3, rtol=1e-8, atol=np.full(1, 1e-12))
@@ -94,17 +94,16 @@ def test_last_call_is_at_the_end_of_the_interval(method):
     """``work[FSAL]`` and the outputs ``f`` wrote last are those of ``(t1, y1)``."""
     calls = []
 
-    def f(t, y, d):
+    def f(t, y, d, args=()):
         d[0] = y[1]
         d[1] = -50.0 * y[0] - 0.3 * y[1] + math.cos(3.0 * t)
         calls.append((t, y.copy()))
 
-    y0 = np.array([0.1, -0.2])
+    y1 = np.array([0.1, -0.2])
     work = integrate.workspace(2)
-    f(0.2, y0, work[0])
-    y1, _, _, _, status, _ = integrate.interval(f, 0.2, 0.21, y0, 1e-3, 1e-9,
-                                                np.full(2, 1e-12), 1e-14, 10000, method, (),
-                                                work)
+    f(0.2, y1, work[0])
+    _, _, _, status, _ = integrate.interval(f, 0.2, 0.21, y1, 1e-3, 1e-9, np.full(2, 1e-12),
+                                            1e-14, 10000, method, (), work)
     assert status == integrate.OK
     t_last, y_last = calls[-1]
     assert t_last == 0.21

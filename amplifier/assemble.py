@@ -48,6 +48,7 @@ def plant_model(s, rho: float = 0.0) -> plant.PlantModel:
     else:
         P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = vm.C, vm.b
         P[plant.P_PCR] = vm.b
+    P[plant.P_PSI] = valve.choked_flow_function(s.gas.gamma)
     P[plant.P_TAU] = vm.time_constant
     P[plant.P_MP] = s.load.mass
     P[plant.P_RHO] = rho

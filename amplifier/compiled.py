@@ -82,8 +82,8 @@ NONFINITE_COMMAND, UNPHYSICAL = 10, 11
 LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING = 0, 1, 2
 # controller parameter layout of the force_scaling law
 (C_MP, C_MV, C_RHO, C_PATM, C_AP, C_A1, C_PS, C_TS, C_L0, C_GAMMA, C_R, C_T0, C_VALVE,
- C_C1, C_C2, C_PCR, C_GAIN, C_FF, C_OFFSET) = range(19)
-N_CPARAMS = 19
+ C_C1, C_C2, C_PCR, C_GAIN, C_FF, C_OFFSET, C_PSI) = range(20)
+N_CPARAMS = 20
 # batch state layout (in/out between calls)
 S_U, S_PREF, S_TPREV, S_FREF, S_H, S_K, S_EVALS, S_STEPS, S_FAIL_T, S_FRESH = range(10)
 N_BSTATE = 10
@@ -147,7 +147,7 @@ def _force_scaling_law(cp, st, t, x, v, p, T, Fh, Fe):
     mdot = need / (cp[C_GAMMA] * cp[C_R] * T_f)
     return valve.opening_for_flow(mdot, p, T_m, cp[C_PS], cp[C_TS], cp[C_PATM], cp[C_T0],
                                   int(cp[C_VALVE]), cp[C_C1], cp[C_C2], cp[C_GAMMA], cp[C_R],
-                                  cp[C_PCR])
+                                  cp[C_PCR], cp[C_PSI])
 
 
 def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
@@ -539,6 +539,7 @@ class Batch:
                                                           pl.valve_c2, pl.pcr)
             cp[C_GAIN], cp[C_FF] = cfg.pressure_gain, 1.0 if cfg.feedforward else 0.0
             cp[C_OFFSET] = getattr(controller, "force_offset", 0.0)
+            cp[C_PSI] = valve.choked_flow_function(pl.gamma)
         else:
             return None
         if type(controller).storage is not _base_storage():

@@ -32,8 +32,10 @@ STATE_UNITS = ("m", "m/s", "kg", "K", "1", "J", "J", "J", "J", "kg", "J", "J")
 # --- parameter layout -------------------------------------------------------------------
 (P_R, P_GAMMA, P_T0, P_PATM, P_PS, P_TS, P_A1, P_AP, P_BORE, P_L0, P_STROKE, P_HEAT_MODEL,
  P_HEAT_K, P_VISCOUS, P_COULOMB, P_VCOUL, P_STOP_K, P_STOP_C, P_VALVE_MODEL, P_VALVE_C1,
- P_VALVE_C2, P_PCR, P_TAU, P_MP, P_RHO, P_HUMAN_MODEL, P_HUMAN_K, P_HUMAN_B) = range(28)
-N_PARAMS = 28
+ P_VALVE_C2, P_PCR, P_TAU, P_MP, P_RHO, P_HUMAN_MODEL, P_HUMAN_K, P_HUMAN_B, P_PSI) = range(29)
+N_PARAMS = 29
+"""``P_PSI`` is :func:`amplifier.physics.valve.choked_flow_function` of ``gamma`` (0: the valve
+computes it at every call)."""
 
 # --- output layout ----------------------------------------------------------------------
 (O_P, O_FA, O_FH, O_FE, O_FF, O_FSTOP, O_MDOT_IN, O_MDOT_OUT, O_T_IN, O_Q, O_S, O_PI_FLOW,
@@ -90,7 +92,7 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     a = min(max(a, -1.0), 1.0)
     mdot_in, mdot_out, T_in = valve.three_way(
         a, p, T, P[P_PS], P[P_TS], P[P_PATM], T0, int(P[P_VALVE_MODEL]), P[P_VALVE_C1],
-        P[P_VALVE_C2], gamma, R, P[P_PCR])
+        P[P_VALVE_C2], gamma, R, P[P_PCR], P[P_PSI])
 
     # chamber (§4)
     model = int(P[P_HEAT_MODEL])

@@ -286,6 +286,23 @@ def orifice_at(o, r):
                               o["pcr"])
 
 
+def test_choked_flow_function_of_air():
+    """0.5787 for air (PHYSICS.md §3, P5); it is the unchoked flow function at the critical ratio."""
+    assert valve.choked_flow_function(1.4) == pytest.approx(0.578704, abs=1e-6)
+    r = valve.critical_ratio(1.4)
+    unchoked = math.sqrt(2.0 / 0.4 * (r ** (2 / 1.4) - r ** (2.4 / 1.4)))
+    assert valve.choked_flow_function(1.4) == pytest.approx(unchoked, rel=1e-12)
+
+
+@given(orifices(), fl(0.0, 1.0))
+def test_precomputed_choked_flow_function_gives_the_same_flow(o, r):
+    """The ``psi`` that the plant passes (once per model) changes nothing but the cost."""
+    psi = valve.choked_flow_function(o["gamma"])
+    given_psi = valve.orifice_flow(o["pu"], r * o["pu"], o["Tu"], o["area"], o["Cf"], o["gamma"],
+                                   R, o["pcr"], valve.R_LAMINAR, psi)
+    assert given_psi == orifice_at(o, r)
+
+
 @st.composite
 def isos(draw):
     return dict(pu=draw(fl(0.2e5, 10e5)), Tu=draw(fl(150.0, 900.0)), C=draw(fl(1e-10, 1e-7)),

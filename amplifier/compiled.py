@@ -61,7 +61,7 @@ SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment
                   plant, integrate)
 """Modules whose functions are compiled, callees first."""
 
-KERNELS = ("_plant_rhs", "_plant_interval", "_plant_step", "_force_scaling_law", "_batch",
+KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_force_scaling_law", "_batch",
            "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
@@ -101,11 +101,18 @@ def _plant_rhs(t, y, dy, args):
     plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
 
 
+def _plant_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
+    """:func:`integrate.dopri_interval` of the plant: the fallback of the RK4 step, compiled
+    as a function of its own (see :func:`integrate.interval`)."""
+    return integrate.dopri_interval(_plant_rhs, t0, t1, y, h, rtol, atol, h_min, max_steps,
+                                    args, work)
+
+
 def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
     """One hold interval of the plant with command ``u`` (:func:`integrate.interval`;
     ``work[0]`` holds ``f(t0, y)``, ``scratch`` ends with the outputs at ``(t1, y1)``)."""
     return integrate.interval(_plant_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS, method,
-                              (u, P, hp, env, scratch), work)
+                              (u, P, hp, env, scratch), work, _plant_adaptive)
 
 
 def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):

@@ -146,9 +146,11 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
         def rhs(t, yy, d, args):
             plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, d, scratch)
 
+        adaptive = integrate.adaptive_for(rhs)
+
         def step(t0, t1, yy, h, rtol, atol, method, work):
             return integrate.interval(rhs, t0, t1, yy, h, rtol, atol, _compiled.H_MIN,
-                                      _compiled.MAX_STEPS, method, (), work)
+                                      _compiled.MAX_STEPS, method, (), work, adaptive)
     else:
         def step(t0, t1, yy, h, rtol, atol, method, work):
             return fast.plant_step(t0, t1, yy, h, rtol, atol, u_box[0], P, hp, env, scratch,
@@ -172,7 +174,8 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
         # recorded outputs), integrate the interval. The batch kernel does the same.
         fresh = False  # scratch holds the outputs at (t, y)
         lag = P[plant.P_TAU] > 0.0
-        grid, ctl_at, out_at = times.tolist(), is_ctl.tolist(), is_out.tolist()  # fast indexing
+        grid, ctl_at, out_at = ((times.tolist(), is_ctl.tolist(), is_out.tolist())  # fast indexing
+                                if batch is None else ((), (), ()))
         last_i = len(grid) - 1
         for i, t in enumerate(grid if batch is None else ()):
             meas = None

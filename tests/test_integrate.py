@@ -35,7 +35,8 @@ def _rk4_once(f, y0, h, rtol=1e-8, atol=None):
     work = integrate.workspace(y1.shape[0])
     f(0.0, y1, work[0], ())
     _, evals, steps, status, _ = integrate.interval(f, 0.0, h, y1, h, rtol, atol, 1e-14,
-                                                    100000, integrate.RK4, (), work)
+                                                    100000, integrate.RK4, (), work,
+                                                    integrate.adaptive_for(f))
     assert status == integrate.OK
     return y1, evals, steps, work
 
@@ -63,7 +64,8 @@ def test_rk4_estimate_is_fourth_order_in_h():
         work = integrate.workspace(1)
         f(0.0, y1, work[0])
         # one step with a tolerance so loose that the check passes: y1 and the stages
-        integrate.interval(f, 0.0, h, y1, h, 1.0, np.ones(1), 1e-14, 10, integrate.RK4, (), work)
+        integrate.interval(f, 0.0, h, y1, h, 1.0, np.ones(1), 1e-14, 10, integrate.RK4, (), work,
+                           integrate.adaptive_for(f))
         est = h / 6.0 * (work[3, 0] - work[integrate.FSAL, 0])
         # reference: the adaptive pair at a very tight tolerance
         ref = integrate.hold_interval(f, 0.0, h, y0, h / 10, 1e-13, np.full(1, 1e-15))[0]
@@ -103,7 +105,8 @@ def test_last_call_is_at_the_end_of_the_interval(method):
     work = integrate.workspace(2)
     f(0.2, y1, work[0])
     _, _, _, status, _ = integrate.interval(f, 0.2, 0.21, y1, 1e-3, 1e-9, np.full(2, 1e-12),
-                                            1e-14, 10000, method, (), work)
+                                            1e-14, 10000, method, (), work,
+                                            integrate.adaptive_for(f))
     assert status == integrate.OK
     t_last, y_last = calls[-1]
     assert t_last == 0.21

@@ -65,10 +65,15 @@ KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_
            "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
-INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_error_norm", "_copy"})
-"""Functions inlined into their compiled callers (numba IR inlining): the integrator takes
+INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_error_norm", "_copy",
+                    "evaluate"})
+"""Functions inlined into their compiled callers (numba IR inlining). The integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
-function that is not inlined makes numba embed its address, which disables caching."""
+function that is not inlined makes numba embed its address, which disables caching. The
+right-hand side (``plant.evaluate``, and ``profiles.evaluate`` in it) is inlined because a
+call passes five arrays field by field and counts their references: on the paper task
+that was a quarter of the run (10.5 ms against 8.0). Each call site is a copy to compile,
+so the integrator and the batch loop call it from one place each."""
 
 OVERRIDES = {"amplifier.integrate": {"LOOPS": True}}
 """Module constants that differ in the compiled copies (numba folds them at compile time)."""
@@ -162,7 +167,8 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
     """Grid points ``i0 .. i1-1`` of the loop of :func:`amplifier.simulate.simulate`.
 
     Same order of operations as the Python loop: at a control sample, measure (the outputs
-    at ``(t, y)`` in ``scratch``, left there by the interval before) and apply the law;
+    at ``(t, y)`` in ``scratch``, left there by the interval before, or by :meth:`Batch.run`
+    before the first sample: ``st[S_FRESH]`` says they are there) and apply the law;
     evaluate ``f(t, y)`` with the new command into ``work[0]`` and ``out``; at an output
     sample, record; then integrate the hold interval to the next grid point. ``y``, ``st``
     (``S_*``) and ``scratch`` are updated in place. Returns ``(status, i)``: 0 and ``i1``
@@ -177,9 +183,8 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
     for i in range(i0, i1):
         t = times[i]
         if is_ctl[i]:
-            if not fresh:
-                plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, work[0], scratch)
-                st[S_EVALS] += 1
+            # the measurement is in scratch (fresh): the kernel evaluates the plant at one
+            # place only, the one copy of the right-hand side inlined here
             if law == LAW_CLOSED:
                 u = 0.0
             elif law == LAW_OPEN_LOOP:
@@ -418,7 +423,7 @@ class Kernels:
         """A :class:`Batch` for this run, or ``None`` where the law is not compiled."""
         if os.environ.get(ENV_SWITCH, "").strip().lower() == "interval":
             return None
-        return Batch.build(self.batch_kernel, s, controller, model)
+        return Batch.build(self.batch_kernel, s, controller, model, self.evaluate)
 
 
 _KERNELS: Kernels | None = None
@@ -513,16 +518,21 @@ class Batch:
     CHUNK = 2000
     """Grid points per compiled call (progress is reported between calls)."""
 
-    def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray):
+    def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray,
+                 evaluate=plant.evaluate):
         self.kernel = kernel
+        self.evaluate = evaluate
         self.controller = controller
         self.law = law
         self.cp = cp
         self.cprof = cprof
 
     @classmethod
-    def build(cls, kernel, s, controller, model) -> Batch | None:
-        """The batch for ``controller`` on scenario ``s``; ``None`` when not supported."""
+    def build(cls, kernel, s, controller, model, evaluate=plant.evaluate) -> Batch | None:
+        """The batch for ``controller`` on scenario ``s``; ``None`` when not supported.
+
+        ``evaluate`` is the plant's right-hand side for the first measurement (the compiled
+        one with the compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
         from controllers.closed import Closed
         from controllers.force_scaling import ForceScaling
         from controllers.open_loop import OpenLoop
@@ -551,7 +561,7 @@ class Batch:
             return None
         if type(controller).storage is not _base_storage():
             return None
-        return cls(kernel, controller, law, cp, cprof)
+        return cls(kernel, controller, law, cp, cprof, evaluate)
 
     def run(self, model, y, h, atol, rtol, method, times, is_out, is_ctl, rec_t, rec_states,
             rec_outputs, rec_u, rec_ref, rec_ctrl, progress=None, release=None):
@@ -577,6 +587,9 @@ class Batch:
         is_ctl = np.ascontiguousarray(is_ctl, dtype=bool)
         times = np.ascontiguousarray(times, dtype=float)
         status, reason = "ok", None
+        if n and is_ctl[0]:  # the first measurement (later ones are the last stages')
+            self.evaluate(float(times[0]), y, 0.0, P, hp, env, 0.0, 0.0, work[0], scratch)
+            st[S_EVALS], st[S_FRESH] = 1.0, 1.0
         last = time.perf_counter()
         i = 0
         while i < n:

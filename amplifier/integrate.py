@@ -154,30 +154,29 @@ def interval(f, t0, t1, y, h, rtol, atol, h_min, max_steps, method, args, work, 
         k, ytmp, ynew = work, work[YTMP], work[YNEW]
         n = y.shape[0]
         tm = t0 + 0.5 * hh
+        # one call site of f for the four stages: the compiled path inlines f, once
+        for s in range(1, 5):
+            if s < 4:  # k2, k3, k4 at y + c h k_(s-1), c = 1/2, 1/2, 1
+                c = 1.0 if s == 3 else 0.5
+                if LOOPS:
+                    for q in range(n):
+                        ytmp[q] = y[q] + (c * hh) * k[s - 1, q]
+                else:
+                    ytmp[:] = y + (c * hh) * k[s - 1]
+                z, ts, row = ytmp, (t1 if s == 3 else tm), s
+            else:  # the RK4 solution, and k5 = f(t1, y1) there
+                if LOOPS:
+                    for q in range(n):
+                        ynew[q] = y[q] + (hh / 6.0) * (k[0, q] + 2.0 * (k[1, q] + k[2, q])
+                                                       + k[3, q])
+                else:
+                    ynew[:] = y + (hh / 6.0) * (k[0] + 2.0 * (k[1] + k[2]) + k[3])
+                z, ts, row = ynew, t1, FSAL
+            f(ts, z, k[row], args)
         if LOOPS:
-            for q in range(n):
-                ytmp[q] = y[q] + (0.5 * hh) * k[0, q]
-            f(tm, ytmp, k[1], args)
-            for q in range(n):
-                ytmp[q] = y[q] + (0.5 * hh) * k[1, q]
-            f(tm, ytmp, k[2], args)
-            for q in range(n):
-                ytmp[q] = y[q] + hh * k[2, q]
-            f(t1, ytmp, k[3], args)
-            for q in range(n):
-                ynew[q] = y[q] + (hh / 6.0) * (k[0, q] + 2.0 * (k[1, q] + k[2, q]) + k[3, q])
-            f(t1, ynew, k[FSAL], args)
             for q in range(n):
                 ytmp[q] = k[3, q] - k[FSAL, q]
         else:
-            ytmp[:] = y + (0.5 * hh) * k[0]
-            f(tm, ytmp, k[1], args)
-            ytmp[:] = y + (0.5 * hh) * k[1]
-            f(tm, ytmp, k[2], args)
-            ytmp[:] = y + hh * k[2]
-            f(t1, ytmp, k[3], args)
-            ynew[:] = y + (hh / 6.0) * (k[0] + 2.0 * (k[1] + k[2]) + k[3])
-            f(t1, ynew, k[FSAL], args)
             ytmp[:] = k[3] - k[FSAL]
         evals = 4
         if _error_norm(y, ynew, ytmp, hh / 6.0, rtol, atol) <= 1.0:

@@ -307,7 +307,10 @@ def columns(s, model: plant.PlantModel, controller: Controller, t, states, outpu
             ctrl, fast=None) -> dict[str, np.ndarray]:
     """Time-series columns of :data:`amplifier.trajectory.COLUMNS` (but ``S``, ``margin``)."""
     P = model.params
-    x, v, m, T = states[:, plant.X], states[:, plant.V], states[:, plant.M], states[:, plant.TEMP]
+    # contiguous copies: the storage functions run several times faster on them than on
+    # the strided columns of the record
+    x, v, m, T = (np.ascontiguousarray(states[:, i]) for i in (plant.X, plant.V, plant.M,
+                                                               plant.TEMP))
     kw = dict(R=P[plant.P_R], F0=P[plant.P_PATM] * P[plant.P_AP], L0=P[plant.P_L0])
     Fa = outputs[:, plant.O_FA]
     if s.human.model == "impedance":

@@ -12,10 +12,14 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
   (an ``nlsys`` of the impedance law), one ``control.input_output_response`` (LSODA, the
   same tolerances) per control period; run over ``--b2-duration`` s and extrapolated
   linearly to the full duration (it is per-period work, so the rate is steady);
+- B1 tightened (LSODA at rtol 1e-9), a diagnostic: B1 at rtol 1e-6 is itself about 1e-3
+  off a converged solution, so matching it to 1e-4 says nothing; the tightened B1 is
+  what the 1e-4 match is checked against as well;
 - the project's pure-Python path (``simulate(compiled=False)``);
 - compiled, the controller in Python (one compiled call per hold interval);
 - compiled with the controller law (``force_scaling`` in compiled code, the whole loop
-  in a few compiled calls);
+  in a few compiled calls), with the default ``simulation.method: rk4`` and with
+  ``dopri5`` (the adaptive pair on every interval) for comparison;
 - the compiled path's first call in a fresh process: with an empty disk cache (compile
   included) and with the cache filled (load included);
 - ``hpa run`` wall time in a fresh process (with and without the figures);
@@ -192,7 +196,11 @@ def max_rel_diff(a: np.ndarray, b: np.ndarray) -> tuple[float, str]:
 
 
 def run_project(s, mode: str):
-    """Simulate ``s`` on one path: ``pure``, ``interval`` or ``batch``; the trajectory."""
+    """Simulate ``s`` on one path: ``pure``, ``interval`` or ``batch``; the trajectory.
+
+    A row's wall time is that of this whole call: all of :func:`amplifier.simulate.simulate`
+    (set-up, the loop, the output columns).
+    """
     from amplifier import compiled, simulate
 
     old = os.environ.get(compiled.ENV_SWITCH)
@@ -210,6 +218,8 @@ def run_project(s, mode: str):
 
 
 def best_of(fn, repeat: int):
+    """The least wall time of ``repeat`` calls and the last result (a shared machine's
+    noise only ever adds time, so the minimum is the estimate of the cost)."""
     best, result = math.inf, None
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -281,7 +291,9 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper-sinusoid.yaml"))
     ap.add_argument("--b2-duration", type=float, default=2.0,
                     help="simulated seconds for B2, extrapolated to the full duration")
-    ap.add_argument("--repeat", type=int, default=3, help="repeats of the fast rows (best of)")
+    ap.add_argument("--repeat", type=int, default=20,
+                    help="repeats of the compiled rows (best of; the Python-controller row "
+                         "gets a quarter of them)")
     ap.add_argument("--sweep", type=int, default=16, help="variants of the small sweep")
     ap.add_argument("--quick", action="store_true", help="B1 and pure over 2 s, extrapolated")
     ap.add_argument("--json", type=Path, help="also write the numbers to this file")
@@ -308,12 +320,16 @@ def main(argv=None) -> int:
     compiled.warmup()
 
     # the project's paths
-    t_batch, tr_batch = best_of(lambda: run_project(s, "batch"), max(args.repeat, 5))
-    t_int, tr_int = best_of(lambda: run_project(s, "interval"), args.repeat)
+    t_batch, tr_batch = best_of(lambda: run_project(s, "batch"), args.repeat)
+    s_dopri = scenario.load(args.scenario, ["simulation.method=dopri5"])
+    t_dopri, tr_dopri = best_of(lambda: run_project(s_dopri, "batch"), args.repeat)
+    rep_int = max(1, args.repeat // 4)
+    t_int, tr_int = best_of(lambda: run_project(s, "interval"), rep_int)
     short = D if not args.quick else min(D, 2.0)
     s_short = s if short == D else scenario.load(args.scenario, [f"simulation.duration={short}"])
     t_pure, tr_pure = best_of(lambda: run_project(s_short, "pure"), 1)
     b1 = baseline_b1(s_short, short)
+    b1_tight = baseline_b1(s_short, short, rtol=1e-9, atol_factor=1e-3)
     b2_d = min(args.b2_duration, D)
     b2 = baseline_b2(s, b2_d)
 
@@ -326,6 +342,7 @@ def main(argv=None) -> int:
     B1 = b1["wall"] * scale_short
     B2 = b2["wall"] * scale_b2
     ref = b1["samples"]
+    tight = b1_tight["samples"]
 
     def judge(tr):
         return passivity.judge(tr, s.monitor.storage, s.monitor.tolerance).energy_balance[
@@ -335,6 +352,10 @@ def main(argv=None) -> int:
                                                        conv=max_rel_diff(b1["samples"], conv),
                                                        note=f"{short:g} s run" + (
                                                            f" x{scale_short:g}" if scale_short != 1 else ""))
+    rows["B1 tightened, LSODA 1e-9"] = dict(wall=b1_tight["wall"] * scale_short,
+                                             diff=max_rel_diff(tight, ref), residual=None,
+                                             conv=max_rel_diff(tight, conv),
+                                             note="diagnostic: an accurate B1")
     rows["B2 control.input_output_response"] = dict(
         wall=B2, diff=max_rel_diff(b2["samples"], ref), residual=None,
         conv=max_rel_diff(b2["samples"], conv),
@@ -344,15 +365,24 @@ def main(argv=None) -> int:
                                         conv=max_rel_diff(samples_of(tr_pure), conv),
                                         residual=judge(tr_pure),
                                         note="" if scale_short == 1 else f"{short:g} s run x{scale_short:g}")
+    def per_interval(tr):
+        return f"{tr.solver['rhs_evaluations'] / max(tr.n - 1, 1):.2f} evaluations per interval"
+
     rows["compiled, controller in Python"] = dict(wall=t_int, diff=max_rel_diff(samples_of(tr_int), ref),
                                                   conv=max_rel_diff(samples_of(tr_int), conv),
                                                   residual=judge(tr_int),
-                                                  note=f"best of {args.repeat}")
+                                                  note=f"best of {rep_int}")
     rows["compiled, controller law compiled"] = dict(wall=t_batch,
                                                      diff=max_rel_diff(samples_of(tr_batch), ref),
                                                      conv=max_rel_diff(samples_of(tr_batch), conv),
                                                      residual=judge(tr_batch),
-                                                     note=f"best of {max(args.repeat, 5)}")
+                                                     note=f"best of {args.repeat}, rk4; "
+                                                          + per_interval(tr_batch))
+    rows["  the same, method dopri5"] = dict(wall=t_dopri,
+                                             diff=max_rel_diff(samples_of(tr_dopri), ref),
+                                             conv=max_rel_diff(samples_of(tr_dopri), conv),
+                                             residual=judge(tr_dopri),
+                                             note=f"best of {args.repeat}; " + per_interval(tr_dopri))
     rows["compiled, 1st call, empty cache"] = dict(wall=cold["first"], diff=None, residual=None,
                                                    note="fresh process, compile included")
     rows["compiled, 1st call, disk cache"] = dict(wall=disk["first"], diff=None, residual=None,
@@ -370,6 +400,8 @@ def main(argv=None) -> int:
           f"{__import__('numba').__version__}")
     print(f"{'':35} {'wall':>10} {'x B1':>7} {'x B2':>7} {'rel diff vs B1':>16} "
           f"{'vs converged':>16} {'exergy res':>10}  note")
+    tight_diffs = {name: max_rel_diff(samples_of(tr), tight)[0]
+                   for name, tr in (("batch", tr_batch), ("interval", tr_int))}
 
     def dtext(d):
         return "" if d is None else (f"{d[0]:.1e} ({d[1]})" if d[1] else "-")
@@ -385,21 +417,28 @@ def main(argv=None) -> int:
     print(f"compile (empty cache, fresh process): first call {cold['first']:.2f} s, then "
           f"{cold['warm'] * 1e3:.1f} ms; with the disk cache: first call {disk['first']:.2f} s "
           f"(imports {disk['imports']:.2f} s)")
-    print(f"sweep ({sw['jobs']} processes, 10 s variants, rows in results.csv): "
+    print(f"sweep ({sw['jobs']} processes, {D:g} s variants, rows in results.csv): "
           f"{sw['overall']:.1f} variants/s for {3 * sw['n']} variants including the pool start, "
-          f"{sw['steady']:.1f} variants/s steady")
+          f"{sw['steady']:.1f} variants/s steady: 10,000 variants in about "
+          f"{10000 / sw['steady']:.0f} s")
     t_best = rows["compiled, controller law compiled"]["wall"]
     r_res = rows["compiled, controller law compiled"]["residual"]
     d_best = rows["compiled, controller law compiled"]["diff"][0]
     d_int = rows["compiled, controller in Python"]["diff"][0]
+    d_tight = max(tight_diffs.values())
     ok = lambda c: "yes" if c else "NO"  # noqa: E731
     print("targets: "
           f"compiled >= 20x B1: {ok(B1 / t_best >= 20)} ({B1 / t_best:.0f}x; Python controller "
           f"{B1 / t_int:.0f}x); >= 100x B2: {ok(B2 / t_best >= 100)} ({B2 / t_best:.0f}x); "
           f"residual < 1e-6: {ok(r_res < 1e-6)}; match B1 to 1e-4: {ok(max(d_best, d_int) < 1e-4)} "
           f"({max(d_best, d_int):.1e}; B1 itself is {rows['B1 solve_ivp LSODA 1e-6, per period']['conv'][0]:.1e} "
-          f"from converged, the compiled path {rows['compiled, controller law compiled']['conv'][0]:.1e}); "
-          f"10 s in < 10 ms: {ok(t_best < 0.01)} ({t_best * 1e3:.1f} ms)")
+          f"from converged, the compiled path {rows['compiled, controller law compiled']['conv'][0]:.1e}; "
+          f"against the tightened B1: {ok(d_tight < 1e-4)} ({d_tight:.1e})); "
+          f"10 s in < 10 ms: {ok(t_best < 0.01)} ({t_best * 1e3:.1f} ms); "
+          f"hpa run < 3 s: {ok(rows['hpa run, total']['wall'] < 3.0)} "
+          f"({rows['hpa run, total']['wall']:.2f} s); "
+          f"10,000-variant sweep < 30 s: {ok(10000 / sw['steady'] < 30.0)} "
+          f"({10000 / sw['steady']:.0f} s)")
     if args.json:
         doc = {name: {k: v for k, v in r.items()} for name, r in rows.items()}
         doc["sweep"] = sw

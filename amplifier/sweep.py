@@ -67,6 +67,9 @@ STATUSES = ("ok", "failed", "invalid", "error")
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_ALL_FAILED = 0, 2, 3
 
+BATCH_MAX = 16
+"""At most this many variants go to a worker in one round trip."""
+
 
 # ------------------------------------------------------------------ axes and variants
 
@@ -230,6 +233,10 @@ def _init_worker(ctx: Context) -> None:
 
 
 def _warm(ctx: Context) -> None:
+    """Prepare this process for many variants: keep freed memory, load the compiled code."""
+    from amplifier import heap
+
+    heap.keep_freed_memory()
     if ctx.compiled is False:
         return
     from amplifier import compiled
@@ -286,20 +293,29 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
     return row
 
 
-def _task(task) -> dict:
-    """Pool entry point: ``(values, controller)`` with the initializer's context."""
-    values, controller = task
-    return run_variant(_CONTEXT, values, controller)
+def run_batch(ctx: Context, batch) -> list[dict]:
+    """The rows of a batch of ``(values, controller)`` tasks, in order; it stops after an
+    interrupted run (whose row says ``incomplete``)."""
+    rows = []
+    for values, controller in batch:
+        rows.append(run_variant(ctx, values, controller))
+        if rows[-1].get("status") not in STATUSES:
+            break
+    return rows
 
 
-def _dask_task(ctx: Context, task) -> dict:
+def _task(batch) -> list[dict]:
+    """Pool entry point: a batch of ``(values, controller)`` with the initializer's context."""
+    return run_batch(_CONTEXT, batch)
+
+
+def _dask_task(ctx: Context, batch) -> list[dict]:
     """Dask entry point: the context travels with the task (scattered once)."""
     global _CONTEXT
     if _CONTEXT is not ctx:
         _CONTEXT = ctx
         _warm(ctx)
-    values, controller = task
-    return run_variant(ctx, values, controller)
+    return run_batch(ctx, batch)
 
 
 # ------------------------------------------------------------------ results.csv
@@ -533,7 +549,7 @@ class InlineExecutor(LocalExecutor):
 
         fut: Future = Future()
         try:
-            fut.set_result(run_variant(self.ctx, *task))
+            fut.set_result(run_batch(self.ctx, task))
         except KeyboardInterrupt:
             raise
         except Exception as exc:
@@ -714,6 +730,16 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
 
     skipped = sum(1 for values in variants(axes, samples, seed) for label in labels
                   if key_of(values, label) in done) if done else 0
+
+    def batches(size: int):
+        """The tasks in tuples of ``size`` (one process round trip each)."""
+        it = tasks()
+        while True:
+            batch = tuple(itertools.islice(it, size))
+            if not batch:
+                return
+            yield batch
+
     if executor == "dask":
         ex = DaskExecutor(ctx, scheduler, jobs)
     elif (jobs or os.cpu_count() or 1) == 1:
@@ -729,44 +755,60 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
     interrupted = False
     attempts: dict = {}
     pending: dict = {}
-    source = tasks()
+    # a few variants per round trip: the parent's share of the cores and the pickling
+    # otherwise cost a fifth of a 10 s variant; small sweeps keep one each (all cores busy)
+    source = batches(max(1, min(BATCH_MAX, (total - skipped) // (4 * ex.window))))
     retry: list = []
+
+    def lose(batches, exc) -> int:
+        """The pool died (a worker crashed): retry what was in flight once, each task
+        alone; a task lost twice gets an error row. Returns the rows written."""
+        written = 0
+        pending.clear()
+        for t in (t for b in batches for t in b):
+            attempts[_tkey(t)] = attempts.get(_tkey(t), 0) + 1
+            if attempts[_tkey(t)] <= 1:
+                retry.append((t,))
+            else:
+                _record(writer, counts, bar, _error_row(ctx, t, exc))
+                written += 1
+        return written
+
     try:
         while True:
             while len(pending) < ex.window:
                 task = retry.pop() if retry else next(source, None)
                 if task is None:
                     break
-                pending[ex.submit(task)] = task
+                try:
+                    pending[ex.submit(task)] = task
+                except Exception as exc:  # the pool broke before a result told us
+                    if not ex.broken(exc):
+                        raise
+                    computed += lose([task] + list(pending.values()), exc)
             if not pending:
+                if retry:
+                    continue
                 break
             finished, _ = ex.wait(set(pending))
             for fut in finished:
-                task = pending.pop(fut)
+                batch = pending.pop(fut)
                 try:
-                    row = fut.result()
+                    rows = fut.result()
                 except KeyboardInterrupt:
                     raise
                 except BaseException as exc:
                     if ex.broken(exc):
-                        # the pool died (a worker crashed): retry what was in flight once
-                        lost = [task] + list(pending.values())
-                        pending.clear()
-                        for t in lost:
-                            attempts[_tkey(t)] = attempts.get(_tkey(t), 0) + 1
-                            if attempts[_tkey(t)] <= 1:
-                                retry.append(t)
-                            else:
-                                _record(writer, counts, bar, _error_row(ctx, t, exc))
-                                computed += 1
+                        computed += lose([batch] + list(pending.values()), exc)
                         break
-                    row = _error_row(ctx, task, exc)
-                if row.get("status") not in STATUSES:  # an interrupted run: not a result
-                    if isinstance(ex, InlineExecutor):
-                        raise Interrupted(row.get("interrupted_by", "SIGINT"))
-                    continue  # a worker interrupted on its own: redone by --resume
-                _record(writer, counts, bar, row)
-                computed += 1
+                    rows = [_error_row(ctx, t, exc) for t in batch]
+                for row in rows:
+                    if row.get("status") not in STATUSES:  # an interrupted run: not a result
+                        if isinstance(ex, InlineExecutor):
+                            raise Interrupted(row.get("interrupted_by", "SIGINT"))
+                        continue  # a worker interrupted on its own: redone by --resume
+                    _record(writer, counts, bar, row)
+                    computed += 1
     except KeyboardInterrupt:
         interrupted = True
         ex.shutdown(cancel=True)

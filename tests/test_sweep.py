@@ -107,6 +107,48 @@ def test_sweep_rows_equal_single_runs(tmp_path):
         assert (tmp_path / "sw" / png).stat().st_size > 1000
 
 
+def test_batched_rounds_give_the_rows_of_single_variants(tmp_path):
+    """36 variants on 2 processes go out a few per round trip; the rows are those of the
+    same sweep run one variant at a time in this process."""
+    ctx, axes = _ctx(["environment.0.mass=5:15:lin:6", "human.damping=20:70:lin:6"],
+                     ["simulation.duration=0.05"])
+    batched = sweep.run_sweep(ctx, axes, tmp_path / "b", jobs=2, progress=False, report=False)
+    assert batched.computed == 36
+    assert max(1, min(sweep.BATCH_MAX, 36 // (4 * 4))) == 2  # two variants a round trip
+    ctx1, _ = _ctx(["environment.0.mass=5:15:lin:6", "human.damping=20:70:lin:6"],
+                   ["simulation.duration=0.05"])
+    one = {}
+    for values in sweep.variants(axes, None, 0):
+        row = sweep.run_variant(ctx1, values, None)
+        one[_key(row, ctx.paths)] = row
+    got = {_key(r, ctx.paths): r for r in _rows(tmp_path / "b")}
+    assert got.keys() == one.keys()
+    for key, row in got.items():
+        assert row["min_margin"] == one[key]["min_margin"]
+        assert row["status"] == one[key]["status"] == "ok"
+
+
+def test_a_crashing_worker_is_replaced_and_its_variants_retried(tmp_path, monkeypatch):
+    """A variant that kills its worker process: the pool is replaced, the variants in flight
+    are retried once each, the killer gets an error row, the others their results."""
+    import os
+
+    real = sweep.run_variant
+
+    def deadly(ctx, values, controller):
+        if values[0] == 10.0:
+            os._exit(7)  # the worker dies as a segfault would end it
+        return real(ctx, values, controller)
+
+    monkeypatch.setattr(sweep, "run_variant", deadly)  # forked workers inherit it
+    ctx, axes = _ctx(["environment.0.mass=5:15:lin:5"], ["simulation.duration=0.05"])
+    res = sweep.run_sweep(ctx, axes, tmp_path / "sw", jobs=2, progress=False, report=False)
+    rows = {r["environment.0.mass"]: r for r in _rows(tmp_path / "sw")}
+    assert sorted(rows) == [5.0, 7.5, 10.0, 12.5, 15.0] and res.computed == 5
+    assert rows[10.0]["status"] == "error" and "BrokenProcessPool" in rows[10.0]["reason"]
+    assert all(rows[m]["status"] == "ok" for m in (5.0, 7.5, 12.5, 15.0))
+
+
 def test_failed_variants_are_rows_and_do_not_stop_the_sweep(tmp_path):
     ctx, axes = _ctx(["actuator.bore=-0.04,0.04", "simulation.rtol=1e-8,0.5"])
     res = sweep.run_sweep(ctx, axes, tmp_path / "sw", jobs=1, progress=False)
@@ -236,3 +278,24 @@ def test_cli_worst(tmp_path, capsys):
     assert "worst.yaml" in capsys.readouterr().out
     assert cli.main(argv) == 2  # worst.json exists
     assert cli.main(argv[:2] + ["--vary", "human.damping=1,2", "--out", str(tmp_path / "b")]) == 2
+
+
+def test_sweep_processes_keep_freed_memory():
+    """Sweep workers keep freed blocks (no page faults per variant); on glibc it applies."""
+    import platform
+    import resource
+
+    from amplifier import heap
+
+    applied = heap.keep_freed_memory()
+    if not (platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"):
+        pytest.skip("glibc's mallopt only")
+    assert applied and heap.keep_freed_memory()  # idempotent
+    ctx, axes = _ctx(["environment.0.mass=5:15:lin:3"], ["simulation.duration=10.0"])
+    values = next(iter(sweep.variants(axes, None, 0)))
+    sweep.run_variant(ctx, values, None)  # the first run faults its pages in
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(3):
+        sweep.run_variant(ctx, values, None)
+    # without the setting, each 10 s run faults in ~780 pages (2,356 for these three, measured)
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before < 100

@@ -266,21 +266,42 @@ def hpa_run(scenario_path: str, plots: bool) -> float:
 
 
 def sweep_rate(scenario_path: str, n: int) -> dict:
-    """Variants per second of ``hpa sweep`` on all cores: overall, and steady (3n minus n)."""
+    """Variants per second of ``hpa sweep`` on all cores over ``n`` variants (the carried
+    mass from 5 to 15 kg), the pool's start included."""
     from amplifier import sweep
 
-    walls = {}
-    for size in (n, 3 * n):
-        ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{size}"])
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False)
-            walls[size] = time.perf_counter() - t0
-            assert res.computed == size
-    return {"n": n, "wall_n": walls[n], "wall_3n": walls[3 * n],
-            "overall": 3 * n / walls[3 * n],
-            "steady": 2 * n / max(walls[3 * n] - walls[n], 1e-9),
-            "jobs": os.cpu_count()}
+    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False)
+        wall = time.perf_counter() - t0
+        assert res.computed == n and res.counts["ok"] == n, res.counts
+    return {"n": n, "wall": wall, "rate": n / wall, "jobs": os.cpu_count()}
+
+
+SWEEP_MEMORY_PROBE = """
+import json, resource, sys, tempfile
+from pathlib import Path
+from amplifier import sweep
+n = int(sys.argv[2])
+ctx, axes = sweep.prepare(sys.argv[1], [f"environment.0.mass=5:15:lin:{n}"])
+with tempfile.TemporaryDirectory() as tmp:
+    res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False)
+print(json.dumps({"n": res.computed,
+                  "parent_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  "worker_kib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}))
+"""
+
+
+def sweep_memory(scenario_path: str, sizes=(100, 800)) -> list[dict]:
+    """Peak RSS of a sweep's parent and of its largest worker, in fresh processes, for two
+    sweep sizes: it must not grow with the number of variants."""
+    out = []
+    for n in sizes:
+        proc = subprocess.run([sys.executable, "-c", SWEEP_MEMORY_PROBE, scenario_path, str(n)],
+                              capture_output=True, text=True, check=True, cwd=str(ROOT))
+        out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    return out
 
 
 # ------------------------------------------------------------------ main
@@ -294,7 +315,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=20,
                     help="repeats of the compiled rows (best of; the Python-controller row "
                          "gets a quarter of them)")
-    ap.add_argument("--sweep", type=int, default=16, help="variants of the small sweep")
+    ap.add_argument("--sweep", type=int, default=600, help="variants of the sweep row")
     ap.add_argument("--quick", action="store_true", help="B1 and pure over 2 s, extrapolated")
     ap.add_argument("--json", type=Path, help="also write the numbers to this file")
     ap.add_argument("--child", help=argparse.SUPPRESS)
@@ -392,6 +413,7 @@ def main(argv=None) -> int:
     rows["hpa run --no-plots, total"] = dict(wall=hpa_run(args.scenario, False), diff=None,
                                              residual=None, note="fresh process, no figures")
     sw = sweep_rate(args.scenario, args.sweep)
+    mem = sweep_memory(args.scenario)
 
     # ---- print
     print(f"scenario {s.name}: {D:g} s simulated, control {s.simulation.control_rate:g} Hz, "
@@ -418,9 +440,11 @@ def main(argv=None) -> int:
           f"{cold['warm'] * 1e3:.1f} ms; with the disk cache: first call {disk['first']:.2f} s "
           f"(imports {disk['imports']:.2f} s)")
     print(f"sweep ({sw['jobs']} processes, {D:g} s variants, rows in results.csv): "
-          f"{sw['overall']:.1f} variants/s for {3 * sw['n']} variants including the pool start, "
-          f"{sw['steady']:.1f} variants/s steady: 10,000 variants in about "
-          f"{10000 / sw['steady']:.0f} s")
+          f"{sw['n']} variants in {sw['wall']:.2f} s, {sw['rate']:.1f} variants/s with the pool's "
+          f"start: 10,000 variants in about {10000 / sw['rate']:.0f} s")
+    print("sweep memory (peak RSS, fresh processes): " + "; ".join(
+        f"{m['n']} variants: parent {m['parent_kib'] / 1024:.0f} MiB, largest worker "
+        f"{m['worker_kib'] / 1024:.0f} MiB" for m in mem))
     t_best = rows["compiled, controller law compiled"]["wall"]
     r_res = rows["compiled, controller law compiled"]["residual"]
     d_best = rows["compiled, controller law compiled"]["diff"][0]
@@ -437,11 +461,12 @@ def main(argv=None) -> int:
           f"10 s in < 10 ms: {ok(t_best < 0.01)} ({t_best * 1e3:.1f} ms); "
           f"hpa run < 3 s: {ok(rows['hpa run, total']['wall'] < 3.0)} "
           f"({rows['hpa run, total']['wall']:.2f} s); "
-          f"10,000-variant sweep < 30 s: {ok(10000 / sw['steady'] < 30.0)} "
-          f"({10000 / sw['steady']:.0f} s)")
+          f"10,000-variant sweep < 30 s: {ok(10000 / sw['rate'] < 30.0)} "
+          f"({10000 / sw['rate']:.0f} s)")
     if args.json:
         doc = {name: {k: v for k, v in r.items()} for name, r in rows.items()}
         doc["sweep"] = sw
+        doc["sweep_memory"] = mem
         doc["compile"] = {"cold": cold, "disk": disk}
         doc["B1"], doc["B2"] = B1, B2
         args.json.write_text(json.dumps(doc, indent=2, default=str) + "\n")

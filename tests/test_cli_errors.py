@@ -222,6 +222,9 @@ CASES: list[Case] = [
       "the environment models"),
     C("unknown-storage", "choices", GOOD + "monitor: {storage: exergie}\n",
       "monitor.storage: must be one of 'exergy', 'adiabatic', 'isothermal'", "the storage functions"),
+    C("unknown-method", "choices", GOOD + "simulation: {method: euler}\n",
+      "simulation.method: must be one of 'rk4', 'dopri5', got 'euler'",
+      "the integrators of a hold interval (README, Speed)"),
     # --- profile tables
     C("table-missing", "profile tables", table_human("nope.csv"),
       "human.force.file: cannot read table file", "the CSV is looked up next to the scenario"),

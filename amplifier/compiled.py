@@ -15,10 +15,9 @@ runs the pure-Python path unchanged.
 Two compiled paths serve :func:`amplifier.simulate.simulate`:
 
 - any controller (Python, sampled once per control period): the compiled
-  :func:`amplifier.plant.evaluate` for the measurement and the output samples, and
-  :meth:`Kernels.hold_interval`, one call into compiled code per hold interval (the
-  integrator of :func:`amplifier.integrate.interval` with the compiled
-  right-hand side);
+  :func:`amplifier.plant.evaluate` for the first stage and the output samples, and
+  :func:`_plant_step`, one call into compiled code per hold interval (the integrator of
+  :func:`amplifier.integrate.interval` with the compiled right-hand side);
 - controllers whose law is expressible in compiled code (``closed``, ``open_loop``,
   ``force_scaling``, exactly those classes): :class:`Batch` runs many control periods per
   call, the law included (:func:`_force_scaling_law` restates the few lines of

@@ -1,8 +1,11 @@
 """The integrator loop: plant + controller + human + environment -> :class:`Trajectory`.
 
 The controller is sampled with sample-and-hold at ``simulation.control_rate``; the plant
-is integrated one hold interval at a time by :func:`amplifier.integrate.hold_interval`, so
-every step ends on a control or output sample (PHYSICS.md §9). A ``null`` control rate
+is integrated one hold interval at a time by :func:`amplifier.integrate.interval` (one
+RK4 step checked by its embedded estimate, or adaptive Dormand-Prince: ``simulation.method``),
+so every step ends on a control or output sample (PHYSICS.md §9). The measurement at a
+sample is the last stage of the interval before; the evaluation with the new command is
+both the recorded outputs and the first stage of the next interval. A ``null`` control rate
 samples the controller every ``CONTINUOUS_PERIOD`` s, continuous for the plant's bandwidth.
 The exergy books and the supply-rate integral are quadrature states of the plant
 (:mod:`amplifier.plant`), integrated with the same steps.

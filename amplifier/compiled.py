@@ -19,7 +19,8 @@ Two compiled paths serve :func:`amplifier.simulate.simulate`:
   :func:`_plant_step`, one call into compiled code per hold interval (the integrator of
   :func:`amplifier.integrate.interval` with the compiled right-hand side);
 - controllers whose law is expressible in compiled code (``closed``, ``open_loop``,
-  ``force_scaling``, exactly those classes): :class:`Batch` runs many control periods per
+  ``force_scaling``, ``pi_force``, exactly those classes; ``pi_force`` runs its own
+  :func:`controllers.pi_force.pi_law`, compiled): :class:`Batch` runs many control periods per
   call, the law included (:func:`_force_scaling_law` restates the few lines of
   :class:`controllers.force_scaling.ForceScaling` and uses the compiled valve inversion).
   It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
@@ -48,6 +49,7 @@ import numpy as np
 
 from amplifier import environment, human, integrate, plant, profiles
 from amplifier.physics import chamber, gas, mechanics, storage, valve
+from controllers import pi_force
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
 """Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
@@ -57,7 +59,7 @@ PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
 SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
-                  plant, integrate)
+                  plant, integrate, pi_force)
 """Modules whose functions are compiled, callees first."""
 
 KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_force_scaling_law", "_batch",
@@ -83,7 +85,7 @@ H_MIN, MAX_STEPS = 1e-12, 100000
 # batch status codes (0 is integrate.OK; 1, 2 are the integrator's)
 NONFINITE_COMMAND, UNPHYSICAL = 10, 11
 # compiled controller laws
-LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING = 0, 1, 2
+LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = 0, 1, 2, 3
 # controller parameter layout of the force_scaling law
 (C_MP, C_MV, C_RHO, C_PATM, C_AP, C_A1, C_PS, C_TS, C_L0, C_GAMMA, C_R, C_T0, C_VALVE,
  C_C1, C_C2, C_PCR, C_GAIN, C_FF, C_OFFSET, C_PSI) = range(20)
@@ -162,7 +164,7 @@ def _force_scaling_law(cp, st, t, x, v, p, T, Fh, Fe):
 
 
 def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
-           st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, work, out, scratch):
+           cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, work, out, scratch):
     """Grid points ``i0 .. i1-1`` of the loop of :func:`amplifier.simulate.simulate`.
 
     Same order of operations as the Python loop: at a control sample, measure (the outputs
@@ -172,7 +174,9 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
     sample, record; then integrate the hold interval to the next grid point. ``y``, ``st``
     (``S_*``) and ``scratch`` are updated in place. Returns ``(status, i)``: 0 and ``i1``
     when done, else the code and the grid index where the run stopped (``y`` is then the
-    last good state).
+    last good state). ``law`` picks the controller law (``LAW_*``); ``cp`` holds its
+    numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps its own
+    (:func:`controllers.pi_force.pi_law`, updated in place).
     """
     n = times.shape[0]
     u = st[S_U]
@@ -189,6 +193,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
             elif law == LAW_OPEN_LOOP:
                 c = profiles.evaluate(cprof, t)[0]
                 u = min(max(c, -1.0), 1.0)
+            elif law == LAW_PI_FORCE:
+                u = pi_force.pi_law(cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P],
+                                    y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
+                st[S_FREF] = cst[pi_force.S_REF]
             else:
                 u = _force_scaling_law(cp, st, t, y[plant.X], y[plant.V], scratch[plant.O_P],
                                        y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
@@ -491,7 +499,8 @@ def warmup() -> float:
     rec = np.empty((2, plant.N_STATES)), np.empty((2, plant.N_OUTPUTS))
     k.profile_series(hp, times)
     k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
-                   LAW_FORCE_SCALING, np.ones(N_CPARAMS), hp, st, np.empty(2), rec[0], rec[1],
+                   LAW_FORCE_SCALING, np.ones(N_CPARAMS), hp, np.zeros(pi_force.N_S), st,
+                   np.empty(2), rec[0], rec[1],
                    np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
                    np.empty(plant.N_OUTPUTS))
     return time.perf_counter() - t0
@@ -518,9 +527,10 @@ class Batch:
     """Grid points per compiled call (progress is reported between calls)."""
 
     def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray,
-                 evaluate=plant.evaluate):
+                 evaluate=plant.evaluate, cst: np.ndarray | None = None):
         self.kernel = kernel
         self.evaluate = evaluate
+        self.cst = np.zeros(1) if cst is None else cst
         self.controller = controller
         self.law = law
         self.cp = cp
@@ -541,6 +551,7 @@ class Batch:
         kind = type(controller)
         cp = np.zeros(N_CPARAMS)
         cprof = profiles.encode("constant", {"value": 0.0})
+        cst = None
         if kind is Closed:
             law = LAW_CLOSED
         elif kind is OpenLoop:
@@ -556,11 +567,15 @@ class Batch:
             cp[C_GAIN], cp[C_FF] = cfg.pressure_gain, 1.0 if cfg.feedforward else 0.0
             cp[C_OFFSET] = getattr(controller, "force_offset", 0.0)
             cp[C_PSI] = valve.choked_flow_function(pl.gamma)
+        elif kind is pi_force.PIForce:
+            # the law's own numbers and state: the kernel runs pi_law on them in place
+            law, cp, cst = LAW_PI_FORCE, controller.law_numbers, controller.law_state
+            cp[pi_force.K_OFFSET] = controller.force_offset
         else:
             return None
         if type(controller).storage is not _base_storage():
             return None
-        return cls(kernel, controller, law, cp, cprof, evaluate)
+        return cls(kernel, controller, law, cp, cprof, evaluate, cst)
 
     def run(self, model, y, h, atol, rtol, method, times, is_out, is_ctl, rec_t, rec_states,
             rec_outputs, rec_u, rec_ref, rec_ctrl, progress=None, release=None):
@@ -594,7 +609,7 @@ class Batch:
         while i < n:
             i1 = min(n, i + self.CHUNK)
             code, i_stop = self.kernel(i, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp,
-                                       env, self.law, self.cp, self.cprof, st, rec_t,
+                                       env, self.law, self.cp, self.cprof, self.cst, st, rec_t,
                                        rec_states, rec_outputs, rec_u, rec_ref, work, out,
                                        scratch)
             if code != 0:

@@ -21,6 +21,10 @@ supply, ``Cf A = 1.6 mm^2``) a fully open valve moves the force by about
 sampling and the valve's limits; ``ki = 0.4 /(N s)`` puts the integral corner a decade
 lower (``Ti = kp/ki = 50 ms``), enough to remove the static error the gas spring and the
 load's weight leave behind. Neither gain is scheduled with volume or pressure.
+
+The law is :func:`pi_law`, a function over two flat arrays (the numbers it reads, ``K_*``;
+its state, ``S_*``) that :class:`PIForce` calls and that :mod:`amplifier.compiled` compiles
+unchanged, so the compiled loop runs the very same code.
 """
 
 from __future__ import annotations
@@ -28,9 +32,58 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numpy as np
+
+from amplifier.physics import mechanics
 from amplifier.schema import Strict, unit
-from controllers import books
 from controllers.base import Controller, Measurement, PlantInfo
+
+# what pi_law reads (K_*) and its state (S_*)
+(K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS, K_KP, K_KI, K_OFFSET) = range(10)
+N_K = 10
+(S_INTEGRAL, S_T_PREV, S_ERR_PREV, S_N, S_N_SAT, S_N_HOLD, S_U, S_REF) = range(8)
+N_S = 8
+
+
+def pi_law(k, st, t, x, v, p, T, Fh, Fe):
+    """The valve command of the PI loop at the sample ``(t s, x m, v m/s, p Pa, T K, Fh N,
+    Fe N)``; updates the state ``st`` (``S_*``) in place. ``k`` (``K_*``): Mp kg, Mv kg,
+    rho, Patm Pa, Ap m^2, A1 m^2, Ps Pa, kp 1/N, ki 1/(N s), the wrapper's force offset N.
+
+    The force reference is ``Fa*`` of PHYSICS.md §6 plus the offset, clipped to
+    ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (:meth:`Controller.amplified_force`,
+    :meth:`Controller.force_range`); the error is against ``Fa = p A1 - Patm Ap`` (§5).
+    """
+    Mp = k[K_MP]
+    ML = Mp + k[K_MV]
+    amplified = Mp / ML * ((k[K_RHO] + 1.0) * Fh + Fe) - Fh - Fe
+    lo = k[K_PATM] * (k[K_A1] - k[K_AP])
+    hi = k[K_PS] * k[K_A1] - k[K_PATM] * k[K_AP]
+    ref = min(max(amplified + k[K_OFFSET], lo), hi)
+    st[S_REF] = ref
+    err = ref - mechanics.actuator_force(p, k[K_A1], k[K_PATM], k[K_AP])
+    kp, ki = k[K_KP], k[K_KI]
+    if math.isfinite(st[S_T_PREV]) and t > st[S_T_PREV]:
+        dt = t - st[S_T_PREV]
+        trial = st[S_INTEGRAL] + 0.5 * (err + st[S_ERR_PREV]) * dt
+        u_trial = kp * err + ki * trial
+        winding = (u_trial > 1.0 and err > 0.0) or (u_trial < -1.0 and err < 0.0)
+        if winding:
+            st[S_N_HOLD] += 1.0
+        else:
+            st[S_INTEGRAL] = trial
+        if ki > 0.0:
+            lim = 1.0 / ki
+            st[S_INTEGRAL] = min(max(st[S_INTEGRAL], -lim), lim)
+    st[S_T_PREV] = t
+    st[S_ERR_PREV] = err
+    u = kp * err + ki * st[S_INTEGRAL]
+    u = min(max(u, -1.0), 1.0)
+    st[S_N] += 1.0
+    if abs(u) >= 1.0:
+        st[S_N_SAT] += 1.0
+    st[S_U] = u
+    return u
 
 
 class PIForceConfig(Strict):
@@ -59,18 +112,21 @@ class PIForce(Controller):
         super().__init__(config, plant, base_dir)
         self.rho = config.rho
         self.virtual_mass = config.virtual_mass
+        self.law_numbers = np.zeros(N_K)
+        """What :func:`pi_law` reads (``K_*``); the offset is refreshed at every sample."""
+        k = self.law_numbers
+        k[K_MP], k[K_MV], k[K_RHO] = plant.Mp, config.virtual_mass, config.rho
+        k[K_PATM], k[K_AP], k[K_A1], k[K_PS] = plant.patm, plant.Ap, plant.A1, plant.ps
+        k[K_KP], k[K_KI] = config.kp, config.ki
+        self.law_state = np.zeros(N_S)
+        """The state of :func:`pi_law` (``S_*``)."""
         self.reset()
 
     def reset(self) -> None:
         super().reset()
-        self._integral = 0.0
-        self._t_prev = math.nan
-        self._err_prev = 0.0
-        self._n = 0
-        self._n_sat = 0
-        self._n_hold = 0
+        self.law_state[:] = 0.0
+        self.law_state[S_T_PREV] = math.nan
         self._n_override = 0
-        self._u = 0.0
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N plus any wrapper's offset, clipped to the reachable forces."""
@@ -78,45 +134,28 @@ class PIForce(Controller):
         return min(max(self.amplified_force(m) + self.force_offset, lo), hi)
 
     def sample(self, m: Measurement) -> float:
-        c = self.config
-        ref = self.desired_force(m)
-        self.force_reference = ref
-        err = ref - books.actuator_force(m, self.plant)
-        if math.isfinite(self._t_prev) and m.t > self._t_prev:
-            dt = m.t - self._t_prev
-            trial = self._integral + 0.5 * (err + self._err_prev) * dt
-            u_trial = c.kp * err + c.ki * trial
-            winding = (u_trial > 1.0 and err > 0.0) or (u_trial < -1.0 and err < 0.0)
-            if winding:
-                self._n_hold += 1
-            else:
-                self._integral = trial
-            if c.ki > 0.0:
-                lim = 1.0 / c.ki
-                self._integral = min(max(self._integral, -lim), lim)
-        self._t_prev, self._err_prev = m.t, err
-        u = c.kp * err + c.ki * self._integral
-        u = min(max(u, -1.0), 1.0)
-        self._n += 1
-        self._n_sat += abs(u) >= 1.0
-        self._u = u
-        return u
+        self.law_numbers[K_OFFSET] = self.force_offset
+        u = pi_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe)
+        self.force_reference = float(self.law_state[S_REF])
+        return float(u)
 
     def applied(self, u: float) -> None:
         """Back-calculation against windup when a wrapper overrode the command: where the
         applied command is smaller than asked in the direction of the error, the integral is
         set so that the PI law gives the applied command."""
-        c = self.config
-        if c.ki <= 0.0 or u == self._u:
+        c, st = self.config, self.law_state
+        asked, err = st[S_U], st[S_ERR_PREV]
+        if c.ki <= 0.0 or u == asked:
             return
-        if (u < self._u and self._err_prev > 0.0) or (u > self._u and self._err_prev < 0.0):
+        if (u < asked and err > 0.0) or (u > asked and err < 0.0):
             self._n_override += 1
-            self._integral = (u - c.kp * self._err_prev) / c.ki
             lim = 1.0 / c.ki
-            self._integral = min(max(self._integral, -lim), lim)
+            st[S_INTEGRAL] = min(max((u - c.kp * err) / c.ki, -lim), lim)
 
     def diagnostics(self) -> dict[str, float]:
-        n = max(self._n, 1)
-        return {"saturated_fraction": self._n_sat / n, "integrator_held_fraction": self._n_hold / n,
-                "overridden_fraction": self._n_override / n,
-                "integral_final": self._integral * self.config.ki}
+        st = self.law_state
+        n = max(st[S_N], 1.0)
+        return {"saturated_fraction": float(st[S_N_SAT] / n),
+                "integrator_held_fraction": float(st[S_N_HOLD] / n),
+                "overridden_fraction": float(self._n_override / n),
+                "integral_final": float(st[S_INTEGRAL] * self.config.ki)}

@@ -201,7 +201,8 @@ def test_force_scaling_law_equals_the_controller(rho, mv, gain, ff, offset, valv
 
 CASES = [("paper-sinusoid.yaml", None), ("paper-sinusoid.yaml", "closed"),
          ("wall-contact.yaml", None), ("gas-spring.yaml", None), ("hot-supply.yaml", None),
-         ("free-motion.yaml", None)]
+         ("free-motion.yaml", None), ("wall-contact.yaml", "pi_force"),
+         ("heavy-mass.yaml", "pi_force")]
 
 
 def _load(name, controller=None, duration=0.4, overrides=()):
@@ -234,6 +235,9 @@ def test_batch_simulation_equals_pure(kernels, name, controller):
     assert "compiled" not in ref.solver["method"]
     assert_same_trajectory(ref, got)
     assert got.solver["rhs_evaluations"] == ref.solver["rhs_evaluations"]
+    assert got.diagnostics.keys() == ref.diagnostics.keys()
+    for key, value in ref.diagnostics.items():  # the law's state, kept by the kernel
+        assert got.diagnostics[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
 
 
 @needs_numba
@@ -298,7 +302,8 @@ def test_profile_series_equals_reference(kernels):
 @pytest.mark.parametrize("method", ["rk4", "dopri5"])
 @pytest.mark.parametrize("name,controller", [("paper-sinusoid.yaml", None),
                                              ("gas-spring.yaml", None),
-                                             ("wall-contact.yaml", "force_scaling")])
+                                             ("wall-contact.yaml", "force_scaling"),
+                                             ("wall-contact.yaml", "pi_force")])
 def test_batch_kernel_in_python_reproduces_the_loop(name, controller, method):
     """``compiled._batch`` interpreted (no numba) gives the Python loop's numbers exactly."""
     from amplifier import assemble, integrate

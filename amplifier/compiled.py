@@ -18,12 +18,11 @@ Two compiled paths serve :func:`amplifier.simulate.simulate`:
   :func:`amplifier.plant.evaluate` for the first stage and the output samples, and
   :func:`_plant_step`, one call into compiled code per hold interval (the integrator of
   :func:`amplifier.integrate.interval` with the compiled right-hand side);
-- controllers whose law is expressible in compiled code (``closed``, ``open_loop``,
-  ``force_scaling``, ``pi_force``, exactly those classes; ``pi_force`` runs its own
-  :func:`controllers.pi_force.pi_law`, compiled): :class:`Batch` runs many control periods per
-  call, the law included (:func:`_force_scaling_law` restates the few lines of
-  :class:`controllers.force_scaling.ForceScaling` and uses the compiled valve inversion).
-  It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
+- controllers whose law is a compiled function (``closed``, ``open_loop``, and
+  ``force_scaling`` and ``pi_force``, exactly those classes, which keep their laws as
+  functions over flat arrays, :func:`controllers.force_scaling.force_scaling_law` and
+  :func:`controllers.pi_force.pi_law`, compiled here unchanged): :class:`Batch` runs many
+  control periods per call, the law included. It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
   other than its default) or the controller is a subclass.
 
 Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
@@ -49,7 +48,7 @@ import numpy as np
 
 from amplifier import environment, human, integrate, plant, profiles
 from amplifier.physics import chamber, gas, mechanics, storage, valve
-from controllers import pi_force
+from controllers import force_scaling, pi_force
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
 """Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
@@ -59,10 +58,10 @@ PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
 SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
-                  plant, integrate, pi_force)
+                  plant, integrate, force_scaling, pi_force)
 """Modules whose functions are compiled, callees first."""
 
-KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_force_scaling_law", "_batch",
+KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_batch",
            "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
@@ -86,13 +85,9 @@ H_MIN, MAX_STEPS = 1e-12, 100000
 NONFINITE_COMMAND, UNPHYSICAL = 10, 11
 # compiled controller laws
 LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = 0, 1, 2, 3
-# controller parameter layout of the force_scaling law
-(C_MP, C_MV, C_RHO, C_PATM, C_AP, C_A1, C_PS, C_TS, C_L0, C_GAMMA, C_R, C_T0, C_VALVE,
- C_C1, C_C2, C_PCR, C_GAIN, C_FF, C_OFFSET, C_PSI) = range(20)
-N_CPARAMS = 20
 # batch state layout (in/out between calls)
-S_U, S_PREF, S_TPREV, S_FREF, S_H, S_K, S_EVALS, S_STEPS, S_FAIL_T, S_FRESH = range(10)
-N_BSTATE = 10
+S_U, S_FREF, S_H, S_K, S_EVALS, S_STEPS, S_FAIL_T, S_FRESH = range(8)
+N_BSTATE = 8
 
 
 # ----------------------------------------------------------------------- kernels
@@ -133,36 +128,6 @@ def _profile_series(code, t, out):
         out[i] = profiles.evaluate(code, t[i])[0]
 
 
-def _force_scaling_law(cp, st, t, x, v, p, T, Fh, Fe):
-    """:meth:`controllers.force_scaling.ForceScaling.sample`, term for term (with its
-    ``force_offset`` and :meth:`controllers.base.Controller.temperature`); the tests hold
-    the two to round-off, so a change of the Python law shows there.
-
-    ``cp`` holds the plant info and the config (``C_*``), ``st`` the controller state
-    (``S_PREF``, ``S_TPREV``, ``S_FREF``), updated in place. Returns the valve command.
-    """
-    ML = cp[C_MP] + cp[C_MV]
-    drive = (cp[C_RHO] + 1.0) * Fh + Fe
-    force = cp[C_MP] / ML * drive - Fh - Fe + cp[C_OFFSET]
-    st[S_FREF] = force
-    p_ref = (force + cp[C_PATM] * cp[C_AP]) / cp[C_A1]
-    p_ref = min(max(p_ref, cp[C_PATM]), cp[C_PS])
-    dp_ref = 0.0
-    if cp[C_FF] != 0.0 and math.isfinite(st[S_PREF]) and t > st[S_TPREV]:
-        dp_ref = (p_ref - st[S_PREF]) / (t - st[S_TPREV])
-    st[S_PREF] = p_ref
-    st[S_TPREV] = t
-    dp_dt = dp_ref - cp[C_GAIN] * (p - p_ref)
-    V = cp[C_A1] * (cp[C_L0] + x)
-    need = dp_dt * V + cp[C_GAMMA] * p * cp[C_A1] * v
-    T_m = T if math.isfinite(T) else cp[C_T0]  # Controller.temperature
-    T_f = cp[C_TS] if need > 0.0 else T_m
-    mdot = need / (cp[C_GAMMA] * cp[C_R] * T_f)
-    return valve.opening_for_flow(mdot, p, T_m, cp[C_PS], cp[C_TS], cp[C_PATM], cp[C_T0],
-                                  int(cp[C_VALVE]), cp[C_C1], cp[C_C2], cp[C_GAMMA], cp[C_R],
-                                  cp[C_PCR], cp[C_PSI])
-
-
 def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
            cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, work, out, scratch):
     """Grid points ``i0 .. i1-1`` of the loop of :func:`amplifier.simulate.simulate`.
@@ -176,7 +141,8 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
     when done, else the code and the grid index where the run stopped (``y`` is then the
     last good state). ``law`` picks the controller law (``LAW_*``); ``cp`` holds its
     numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps its own
-    (:func:`controllers.pi_force.pi_law`, updated in place).
+    (:func:`controllers.pi_force.pi_law`, :func:`controllers.force_scaling.force_scaling_law`;
+    updated in place).
     """
     n = times.shape[0]
     u = st[S_U]
@@ -198,8 +164,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
                                     y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
                 st[S_FREF] = cst[pi_force.S_REF]
             else:
-                u = _force_scaling_law(cp, st, t, y[plant.X], y[plant.V], scratch[plant.O_P],
-                                       y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
+                u = force_scaling.force_scaling_law(
+                    cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P], y[plant.TEMP],
+                    scratch[plant.O_FH], scratch[plant.O_FE])
+                st[S_FREF] = cst[force_scaling.S_REF]
             st[S_U] = u
             if not math.isfinite(u):
                 st[S_H] = h
@@ -499,7 +467,7 @@ def warmup() -> float:
     rec = np.empty((2, plant.N_STATES)), np.empty((2, plant.N_OUTPUTS))
     k.profile_series(hp, times)
     k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
-                   LAW_FORCE_SCALING, np.ones(N_CPARAMS), hp, np.zeros(pi_force.N_S), st,
+                   LAW_FORCE_SCALING, np.ones(force_scaling.N_K), hp, np.zeros(force_scaling.N_S), st,
                    np.empty(2), rec[0], rec[1],
                    np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
                    np.empty(plant.N_OUTPUTS))
@@ -543,34 +511,24 @@ class Batch:
         ``evaluate`` is the plant's right-hand side for the first measurement (the compiled
         one with the compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
         from controllers.closed import Closed
-        from controllers.force_scaling import ForceScaling
         from controllers.open_loop import OpenLoop
 
         if not _ideal_measurement(s):
             return None
         kind = type(controller)
-        cp = np.zeros(N_CPARAMS)
+        cp = np.zeros(1)
         cprof = profiles.encode("constant", {"value": 0.0})
         cst = None
         if kind is Closed:
             law = LAW_CLOSED
         elif kind is OpenLoop:
             law, cprof = LAW_OPEN_LOOP, np.ascontiguousarray(controller._code, dtype=float)
-        elif kind is ForceScaling:
-            law = LAW_FORCE_SCALING
-            pl, cfg = controller.plant, controller.config
-            cp[C_MP], cp[C_MV], cp[C_RHO] = pl.Mp, controller.virtual_mass, controller.rho
-            cp[C_PATM], cp[C_AP], cp[C_A1], cp[C_PS], cp[C_TS] = pl.patm, pl.Ap, pl.A1, pl.ps, pl.Ts
-            cp[C_L0], cp[C_GAMMA], cp[C_R], cp[C_T0] = pl.L0, pl.gamma, pl.R, pl.T0
-            cp[C_VALVE], cp[C_C1], cp[C_C2], cp[C_PCR] = (pl.valve_model, pl.valve_c1,
-                                                          pl.valve_c2, pl.pcr)
-            cp[C_GAIN], cp[C_FF] = cfg.pressure_gain, 1.0 if cfg.feedforward else 0.0
-            cp[C_OFFSET] = getattr(controller, "force_offset", 0.0)
-            cp[C_PSI] = valve.choked_flow_function(pl.gamma)
-        elif kind is pi_force.PIForce:
-            # the law's own numbers and state: the kernel runs pi_law on them in place
-            law, cp, cst = LAW_PI_FORCE, controller.law_numbers, controller.law_state
-            cp[pi_force.K_OFFSET] = controller.force_offset
+        elif kind is force_scaling.ForceScaling or kind is pi_force.PIForce:
+            # the law's own numbers and state: the kernel runs it on them in place
+            law = LAW_FORCE_SCALING if kind is force_scaling.ForceScaling else LAW_PI_FORCE
+            cp, cst = controller.law_numbers, controller.law_state
+            cp[force_scaling.K_OFFSET if law == LAW_FORCE_SCALING else pi_force.K_OFFSET] = (
+                controller.force_offset)
         else:
             return None
         if type(controller).storage is not _base_storage():
@@ -593,7 +551,7 @@ class Batch:
         P, hp, env = model.params, model.human_profile, model.environment
         y = np.ascontiguousarray(y, dtype=float).copy()
         st = np.zeros(N_BSTATE)
-        st[S_U], st[S_PREF], st[S_TPREV], st[S_FREF], st[S_H] = 0.0, math.nan, math.nan, math.nan, h
+        st[S_U], st[S_FREF], st[S_H] = 0.0, math.nan, h
         work = integrate.workspace(plant.N_STATES)
         out, scratch = np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
         n = len(times)

@@ -15,6 +15,10 @@ for the flow that gives ``dP/dt = dP*/dt - lambda (P - P*)``, and the valve mode
 opening that passes that flow. ``dP*/dt`` is the backward difference of ``P*`` between
 samples (a real controller has no exact force derivatives). This is the non-passive
 reference of the project: nothing in it accounts for the energy of the force error.
+
+The law is :func:`force_scaling_law`, a function over two flat arrays (the numbers it
+reads, ``K_*``; its state, ``S_*``) that :class:`ForceScaling` calls and that
+:mod:`amplifier.compiled` compiles unchanged, so the compiled loop runs the very same code.
 """
 
 from __future__ import annotations
@@ -22,9 +26,60 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numpy as np
+
 from amplifier.physics import valve
 from amplifier.schema import Strict, unit
 from controllers.base import Controller, Measurement, PlantInfo
+
+# what the law reads (K_*) and its state (S_*)
+(K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS, K_TS, K_L0, K_GAMMA, K_R, K_T0, K_VALVE,
+ K_C1, K_C2, K_PCR, K_PSI, K_GAIN, K_FF, K_OFFSET) = range(20)
+N_K = 20
+S_P_REF, S_T_PREV, S_REF = range(3)
+N_S = 3
+
+
+def pressure_reference(k, force):
+    """Chamber pressure Pa that gives actuator force ``force`` N, within ``[Patm, Ps]`` (§5)."""
+    p = (force + k[K_PATM] * k[K_AP]) / k[K_A1]
+    return min(max(p, k[K_PATM]), k[K_PS])
+
+
+def flow_for_pressure_rate(k, x, v, p, T, dp_dt):
+    """Net inflow kg/s that gives ``dP/dt = dp_dt`` Pa/s on the adiabatic chamber (§4) at
+    ``x`` m, ``v`` m/s, ``p`` Pa, ``T`` K."""
+    V = k[K_A1] * (k[K_L0] + x)
+    need = dp_dt * V + k[K_GAMMA] * p * k[K_A1] * v  # = gamma R T_f mdot
+    T_f = k[K_TS] if need > 0.0 else T
+    return need / (k[K_GAMMA] * k[K_R] * T_f)
+
+
+def valve_command(k, p, T, mdot):
+    """Valve opening in ``[-1, 1]`` that passes ``mdot`` kg/s at ``p`` Pa, ``T`` K (§3)."""
+    return valve.opening_for_flow(mdot, p, T, k[K_PS], k[K_TS], k[K_PATM], k[K_T0],
+                                  int(k[K_VALVE]), k[K_C1], k[K_C2], k[K_GAMMA], k[K_R],
+                                  k[K_PCR], k[K_PSI])
+
+
+def force_scaling_law(k, st, t, x, v, p, T, Fh, Fe):
+    """The valve command at the sample ``(t s, x m, v m/s, p Pa, T K, Fh N, Fe N)``; updates
+    the state ``st`` (``S_*``: the last ``P*`` Pa and its time s, the force reference N) in
+    place. ``T`` nan means no temperature sensor: ambient is assumed
+    (:meth:`Controller.temperature`)."""
+    T_m = T if math.isfinite(T) else k[K_T0]
+    Mp = k[K_MP]
+    ML = Mp + k[K_MV]
+    force = Mp / ML * ((k[K_RHO] + 1.0) * Fh + Fe) - Fh - Fe + k[K_OFFSET]  # Fa*, §6
+    st[S_REF] = force
+    p_ref = pressure_reference(k, force)
+    dp_ref = 0.0
+    if k[K_FF] != 0.0 and math.isfinite(st[S_P_REF]) and t > st[S_T_PREV]:
+        dp_ref = (p_ref - st[S_P_REF]) / (t - st[S_T_PREV])
+    st[S_P_REF] = p_ref
+    st[S_T_PREV] = t
+    dp_dt = dp_ref - k[K_GAIN] * (p - p_ref)
+    return valve_command(k, p, T_m, flow_for_pressure_rate(k, x, v, p, T_m, dp_dt))
 
 
 class ForceScalingConfig(Strict):
@@ -52,12 +107,23 @@ class ForceScaling(Controller):
         super().__init__(config, plant, base_dir)
         self.rho = config.rho
         self.virtual_mass = config.virtual_mass
+        self.law_numbers = np.zeros(N_K)
+        """What :func:`force_scaling_law` reads (``K_*``); the offset is refreshed at every
+        sample."""
+        k, pl = self.law_numbers, plant
+        k[K_MP], k[K_MV], k[K_RHO] = pl.Mp, config.virtual_mass, config.rho
+        k[K_PATM], k[K_AP], k[K_A1], k[K_PS], k[K_TS] = pl.patm, pl.Ap, pl.A1, pl.ps, pl.Ts
+        k[K_L0], k[K_GAMMA], k[K_R], k[K_T0] = pl.L0, pl.gamma, pl.R, pl.T0
+        k[K_VALVE], k[K_C1], k[K_C2], k[K_PCR] = pl.valve_model, pl.valve_c1, pl.valve_c2, pl.pcr
+        k[K_PSI] = valve.choked_flow_function(pl.gamma)
+        k[K_GAIN], k[K_FF] = config.pressure_gain, 1.0 if config.feedforward else 0.0
+        self.law_state = np.zeros(N_S)
+        """The state of :func:`force_scaling_law` (``S_*``)."""
         self.reset()
 
     def reset(self) -> None:
         super().reset()
-        self._p_ref_prev = math.nan
-        self._t_prev = math.nan
+        self.law_state[:] = math.nan
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N for the measured human and environment forces (PHYSICS.md §6)."""
@@ -65,32 +131,20 @@ class ForceScaling(Controller):
 
     def pressure_reference(self, force: float) -> float:
         """Chamber pressure Pa that gives actuator force ``force`` N, within ``[Patm, Ps]``."""
-        pl = self.plant
-        p = (force + pl.patm * pl.Ap) / pl.A1
-        return min(max(p, pl.patm), pl.ps)
+        return pressure_reference(self.law_numbers, force)
 
     def flow_for_pressure_rate(self, m: Measurement, dp_dt: float) -> float:
         """Net inflow kg/s that gives ``dP/dt = dp_dt`` Pa/s on the adiabatic chamber (§4)."""
-        pl = self.plant
-        V = pl.A1 * (pl.L0 + m.x)
-        need = dp_dt * V + pl.gamma * m.p * pl.A1 * m.v  # = gamma R T_f mdot
-        T_f = pl.Ts if need > 0.0 else self.temperature(m)
-        return need / (pl.gamma * pl.R * T_f)
+        return flow_for_pressure_rate(self.law_numbers, m.x, m.v, m.p, self.temperature(m),
+                                      dp_dt)
 
     def valve_command(self, m: Measurement, mdot: float) -> float:
         """Valve opening in ``[-1, 1]`` that passes ``mdot`` kg/s at the measured state."""
-        pl = self.plant
-        return valve.opening_for_flow(mdot, m.p, self.temperature(m), pl.ps, pl.Ts, pl.patm, pl.T0,
-                                      pl.valve_model, pl.valve_c1, pl.valve_c2, pl.gamma,
-                                      pl.R, pl.pcr)
+        return valve_command(self.law_numbers, m.p, self.temperature(m), mdot)
 
     def sample(self, m: Measurement) -> float:
-        force = self.desired_force(m)
-        self.force_reference = force
-        p_ref = self.pressure_reference(force)
-        dp_ref = 0.0
-        if self.config.feedforward and math.isfinite(self._p_ref_prev) and m.t > self._t_prev:
-            dp_ref = (p_ref - self._p_ref_prev) / (m.t - self._t_prev)
-        self._p_ref_prev, self._t_prev = p_ref, m.t
-        dp_dt = dp_ref - self.config.pressure_gain * (m.p - p_ref)
-        return self.valve_command(m, self.flow_for_pressure_rate(m, dp_dt))
+        self.law_numbers[K_OFFSET] = self.force_offset
+        u = force_scaling_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh,
+                              m.Fe)
+        self.force_reference = float(self.law_state[S_REF])
+        return float(u)

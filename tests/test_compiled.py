@@ -166,35 +166,43 @@ def test_compiled_hold_interval_equals_reference(x, v, p, T, u, t0):
 @settings(max_examples=80, deadline=None)
 @given(rho=st.floats(0.0, 20.0), mv=st.floats(-1.0, 5.0), gain=st.floats(1.0, 500.0),
        ff=st.booleans(), offset=st.floats(-50.0, 50.0), valve_model=st.sampled_from([0, 1]),
+       kp=st.floats(0.0, 0.1), ki=st.floats(0.0, 5.0),
        ms=st.lists(st.tuples(st.floats(0.0, 0.2), st.floats(-1.0, 1.0), st.floats(1.1e5, 5.9e5),
                              st.one_of(st.floats(250.0, 350.0), st.just(math.nan)),
                              st.floats(-200.0, 400.0), st.floats(-200.0, 200.0)),
                    min_size=1, max_size=4))
-def test_force_scaling_law_equals_the_controller(rho, mv, gain, ff, offset, valve_model, ms):
-    """``compiled._force_scaling_law`` (compiled when numba is there) against the class."""
+def test_compiled_laws_equal_the_controllers(rho, mv, gain, ff, offset, valve_model, kp, ki, ms):
+    """The laws of ``force_scaling`` and ``pi_force``, compiled (when numba is there), give
+    the controllers' commands, references and states on the same samples."""
+    from controllers import force_scaling, pi_force
     from controllers.base import Measurement, PlantInfo
-    from controllers.force_scaling import ForceScalingConfig
+    from controllers.force_scaling import ForceScalingConfig, force_scaling_law
+    from controllers.pi_force import PIForce, PIForceConfig
 
     c1, c2, pcr = (0.8, 2e-6, valve.critical_ratio(1.4)) if valve_model == 0 else (3e-9, 0.3, 0.3)
     info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=101325.0, ps=6e5, Ts=300.0, A1=A1,
                      Ap=A1, L0=0.01, stroke=0.2, Mp=2.0, valve_model=valve_model, valve_c1=c1,
                      valve_c2=c2, pcr=pcr, period=1e-3)
-    cfg = ForceScalingConfig(type="force_scaling", rho=rho, virtual_mass=mv, pressure_gain=gain,
-                             feedforward=ff)
-    ctl = ForceScaling(cfg, info)
-    ctl.reset()
-    ctl.force_offset = offset
-    batch = compiled.Batch.build(compiled._batch, _load("paper-sinusoid.yaml"), ctl, None)
     k = compiled.kernels()
-    law = compiled._force_scaling_law if k is None else k.own._force_scaling_law
-    st_ = np.zeros(compiled.N_BSTATE)
-    st_[compiled.S_PREF] = st_[compiled.S_TPREV] = st_[compiled.S_FREF] = math.nan
-    for i, (x, v, p, T, Fh, Fe) in enumerate(ms):
-        t = 1e-3 * i
-        u_ref = ctl.sample(Measurement(t=t, x=x, v=v, p=p, T=T, Fh=Fh, Fe=Fe))
-        u = law(batch.cp, st_, t, x, v, p, T, Fh, Fe)
-        assert u == pytest.approx(u_ref, rel=1e-12, abs=1e-15)
-        assert st_[compiled.S_FREF] == pytest.approx(ctl.force_reference, rel=1e-12, abs=1e-12)
+    fs = ForceScaling(ForceScalingConfig(type="force_scaling", rho=rho, virtual_mass=mv,
+                                         pressure_gain=gain, feedforward=ff), info)
+    pi = PIForce(PIForceConfig(type="pi_force", rho=rho, virtual_mass=mv, kp=kp, ki=ki), info)
+    laws = [(fs, force_scaling.S_REF, force_scaling_law if k is None
+             else k.modules["controllers.force_scaling"].force_scaling_law),
+            (pi, pi_force.S_REF,
+             pi_force.pi_law if k is None else k.modules["controllers.pi_force"].pi_law)]
+    for ctl, ref_index, law in laws:
+        ctl.reset()
+        ctl.force_offset = offset
+        batch = compiled.Batch.build(compiled._batch, _load("paper-sinusoid.yaml"), ctl, None)
+        numbers, state = batch.cp.copy(), batch.cst.copy()
+        for i, (x, v, p, T, Fh, Fe) in enumerate(ms):
+            t = 1e-3 * i
+            u_ref = ctl.sample(Measurement(t=t, x=x, v=v, p=p, T=T, Fh=Fh, Fe=Fe))
+            u = law(numbers, state, t, x, v, p, T, Fh, Fe)
+            assert u == pytest.approx(u_ref, rel=1e-12, abs=1e-15), ctl.name
+            np.testing.assert_allclose(state, ctl.law_state, rtol=1e-12, atol=1e-12)
+            assert ctl.force_reference == pytest.approx(state[ref_index], rel=1e-12, abs=1e-12)
 
 
 # ------------------------------------------------------------------ whole simulations

@@ -48,6 +48,7 @@ import numpy as np
 
 from amplifier import environment, human, integrate, plant, profiles
 from amplifier.physics import chamber, gas, mechanics, storage, valve
+from controllers import base as controller_base
 from controllers import force_scaling, pi_force
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
@@ -58,7 +59,7 @@ PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
 SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
-                  plant, integrate, force_scaling, pi_force)
+                  plant, integrate, controller_base, force_scaling, pi_force)
 """Modules whose functions are compiled, callees first."""
 
 KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_batch",

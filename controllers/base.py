@@ -13,7 +13,35 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
 from pydantic import BaseModel
+
+# The numbers every flat controller law starts with (controllers.force_scaling,
+# controllers.pi_force): Mp kg, Mv kg, rho, Patm Pa, Ap m^2, A1 m^2, Ps Pa.
+K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = range(7)
+N_COMMON = 7
+
+
+def amplified_force(Mp, Mv, rho, Fh, Fe):
+    """``Fa*`` N that realises ``ML dv/dt = (rho+1) Fh + Fe`` (PHYSICS.md §6).
+
+        Fa* = (Mp/ML) ((rho+1) Fh + Fe) - Fh - Fe,   ML = Mp + Mv   (masses kg, forces N)
+    """
+    return Mp / (Mp + Mv) * ((rho + 1.0) * Fh + Fe) - Fh - Fe
+
+
+def force_range(patm, A1, Ap, ps):
+    """Actuator forces N the valve can reach, ``(Patm (A1 - Ap), Ps A1 - Patm Ap)``: venting
+    to ``Patm`` Pa up to filling to ``Ps`` Pa, areas m^2 (PHYSICS.md §5, §6)."""
+    return patm * (A1 - Ap), ps * A1 - patm * Ap
+
+
+def law_numbers(n, plant, rho, virtual_mass):
+    """A flat law's numbers: ``n`` zeros with the common ones (``K_*`` above) filled in."""
+    k = np.zeros(n)
+    k[K_MP], k[K_MV], k[K_RHO] = plant.Mp, virtual_mass, rho
+    k[K_PATM], k[K_AP], k[K_A1], k[K_PS] = plant.patm, plant.Ap, plant.A1, plant.ps
+    return k
 
 
 @dataclass(frozen=True)
@@ -131,9 +159,7 @@ class Controller:
 
             Fa* = (Mp/ML) ((rho+1) Fh + Fe) - Fh - Fe,   ML = Mp + Mv
         """
-        Mp = self.plant.Mp
-        ML = Mp + self.virtual_mass
-        return Mp / ML * ((self.rho + 1.0) * m.Fh + m.Fe) - m.Fh - m.Fe
+        return amplified_force(self.plant.Mp, self.virtual_mass, self.rho, m.Fh, m.Fe)
 
     def force_range(self) -> tuple[float, float]:
         """Actuator forces N the valve can reach: venting to ``Patm`` up to filling to ``Ps``.
@@ -141,7 +167,7 @@ class Controller:
         ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (PHYSICS.md §5, §6).
         """
         pl = self.plant
-        return pl.patm * (pl.A1 - pl.Ap), pl.ps * pl.A1 - pl.patm * pl.Ap
+        return force_range(pl.patm, pl.A1, pl.Ap, pl.ps)
 
     def sample(self, m: Measurement) -> float:
         """Return the valve command in ``[-1, 1]`` for measurement ``m``."""

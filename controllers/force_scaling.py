@@ -30,12 +30,15 @@ import numpy as np
 
 from amplifier.physics import valve
 from amplifier.schema import Strict, unit
+from controllers import base
 from controllers.base import Controller, Measurement, PlantInfo
 
-# what the law reads (K_*) and its state (S_*)
-(K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS, K_TS, K_L0, K_GAMMA, K_R, K_T0, K_VALVE,
- K_C1, K_C2, K_PCR, K_PSI, K_GAIN, K_FF, K_OFFSET) = range(20)
-N_K = 20
+# what the law reads (K_*: the common numbers of controllers.base, then its own) and its state
+K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO, base.K_PATM,
+                                               base.K_AP, base.K_A1, base.K_PS)
+(K_TS, K_L0, K_GAMMA, K_R, K_T0, K_VALVE, K_C1, K_C2, K_PCR, K_PSI, K_GAIN, K_FF,
+ K_OFFSET) = range(base.N_COMMON, base.N_COMMON + 13)
+N_K = base.N_COMMON + 13
 S_P_REF, S_T_PREV, S_REF = range(3)
 N_S = 3
 
@@ -68,9 +71,7 @@ def force_scaling_law(k, st, t, x, v, p, T, Fh, Fe):
     place. ``T`` nan means no temperature sensor: ambient is assumed
     (:meth:`Controller.temperature`)."""
     T_m = T if math.isfinite(T) else k[K_T0]
-    Mp = k[K_MP]
-    ML = Mp + k[K_MV]
-    force = Mp / ML * ((k[K_RHO] + 1.0) * Fh + Fe) - Fh - Fe + k[K_OFFSET]  # Fa*, §6
+    force = base.amplified_force(k[K_MP], k[K_MV], k[K_RHO], Fh, Fe) + k[K_OFFSET]  # Fa*, §6
     st[S_REF] = force
     p_ref = pressure_reference(k, force)
     dp_ref = 0.0
@@ -107,12 +108,11 @@ class ForceScaling(Controller):
         super().__init__(config, plant, base_dir)
         self.rho = config.rho
         self.virtual_mass = config.virtual_mass
-        self.law_numbers = np.zeros(N_K)
+        self.law_numbers = base.law_numbers(N_K, plant, config.rho, config.virtual_mass)
         """What :func:`force_scaling_law` reads (``K_*``); the offset is refreshed at every
         sample."""
         k, pl = self.law_numbers, plant
-        k[K_MP], k[K_MV], k[K_RHO] = pl.Mp, config.virtual_mass, config.rho
-        k[K_PATM], k[K_AP], k[K_A1], k[K_PS], k[K_TS] = pl.patm, pl.Ap, pl.A1, pl.ps, pl.Ts
+        k[K_TS] = pl.Ts
         k[K_L0], k[K_GAMMA], k[K_R], k[K_T0] = pl.L0, pl.gamma, pl.R, pl.T0
         k[K_VALVE], k[K_C1], k[K_C2], k[K_PCR] = pl.valve_model, pl.valve_c1, pl.valve_c2, pl.pcr
         k[K_PSI] = valve.choked_flow_function(pl.gamma)

@@ -36,11 +36,14 @@ import numpy as np
 
 from amplifier.physics import mechanics
 from amplifier.schema import Strict, unit
+from controllers import base
 from controllers.base import Controller, Measurement, PlantInfo
 
-# what pi_law reads (K_*) and its state (S_*)
-(K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS, K_KP, K_KI, K_OFFSET) = range(10)
-N_K = 10
+# what pi_law reads (K_*: the common numbers of controllers.base, then its own) and its state
+K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO, base.K_PATM,
+                                               base.K_AP, base.K_A1, base.K_PS)
+K_KP, K_KI, K_OFFSET = range(base.N_COMMON, base.N_COMMON + 3)
+N_K = base.N_COMMON + 3
 (S_INTEGRAL, S_T_PREV, S_ERR_PREV, S_N, S_N_SAT, S_N_HOLD, S_U, S_REF) = range(8)
 N_S = 8
 
@@ -54,11 +57,8 @@ def pi_law(k, st, t, x, v, p, T, Fh, Fe):
     ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (:meth:`Controller.amplified_force`,
     :meth:`Controller.force_range`); the error is against ``Fa = p A1 - Patm Ap`` (§5).
     """
-    Mp = k[K_MP]
-    ML = Mp + k[K_MV]
-    amplified = Mp / ML * ((k[K_RHO] + 1.0) * Fh + Fe) - Fh - Fe
-    lo = k[K_PATM] * (k[K_A1] - k[K_AP])
-    hi = k[K_PS] * k[K_A1] - k[K_PATM] * k[K_AP]
+    amplified = base.amplified_force(k[K_MP], k[K_MV], k[K_RHO], Fh, Fe)
+    lo, hi = base.force_range(k[K_PATM], k[K_A1], k[K_AP], k[K_PS])
     ref = min(max(amplified + k[K_OFFSET], lo), hi)
     st[S_REF] = ref
     err = ref - mechanics.actuator_force(p, k[K_A1], k[K_PATM], k[K_AP])
@@ -112,12 +112,9 @@ class PIForce(Controller):
         super().__init__(config, plant, base_dir)
         self.rho = config.rho
         self.virtual_mass = config.virtual_mass
-        self.law_numbers = np.zeros(N_K)
+        self.law_numbers = base.law_numbers(N_K, plant, config.rho, config.virtual_mass)
         """What :func:`pi_law` reads (``K_*``); the offset is refreshed at every sample."""
-        k = self.law_numbers
-        k[K_MP], k[K_MV], k[K_RHO] = plant.Mp, config.virtual_mass, config.rho
-        k[K_PATM], k[K_AP], k[K_A1], k[K_PS] = plant.patm, plant.Ap, plant.A1, plant.ps
-        k[K_KP], k[K_KI] = config.kp, config.ki
+        self.law_numbers[K_KP], self.law_numbers[K_KI] = config.kp, config.ki
         self.law_state = np.zeros(N_S)
         """The state of :func:`pi_law` (``S_*``)."""
         self.reset()

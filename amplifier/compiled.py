@@ -364,7 +364,6 @@ class Kernels:
         self.modules = modules
         self.own = own
         self.evaluate = modules[plant.__name__].evaluate
-        self.plant_interval = own._plant_interval
         self.plant_step = own._plant_step
         self.batch_kernel = own._batch
         self._scratch = np.empty(plant.N_OUTPUTS)

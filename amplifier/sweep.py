@@ -71,6 +71,13 @@ BATCH_MAX = 16
 """At most this many variants go to a worker in one round trip."""
 
 
+def batch_size(todo: int, window: int) -> int:
+    """Variants per round trip for ``todo`` variants and ``window`` tasks in flight: a few,
+    to spread the pickling and the parent's work, but at least four rounds per slot so that
+    every core stays busy to the end; one each for small sweeps."""
+    return max(1, min(BATCH_MAX, todo // (4 * window)))
+
+
 # ------------------------------------------------------------------ axes and variants
 
 
@@ -755,9 +762,7 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
     interrupted = False
     attempts: dict = {}
     pending: dict = {}
-    # a few variants per round trip: the parent's share of the cores and the pickling
-    # otherwise cost a fifth of a 10 s variant; small sweeps keep one each (all cores busy)
-    source = batches(max(1, min(BATCH_MAX, (total - skipped) // (4 * ex.window))))
+    source = batches(batch_size(total - skipped, ex.window))
     retry: list = []
 
     def lose(batches, exc) -> int:

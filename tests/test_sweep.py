@@ -114,7 +114,8 @@ def test_batched_rounds_give_the_rows_of_single_variants(tmp_path):
                      ["simulation.duration=0.05"])
     batched = sweep.run_sweep(ctx, axes, tmp_path / "b", jobs=2, progress=False, report=False)
     assert batched.computed == 36
-    assert max(1, min(sweep.BATCH_MAX, 36 // (4 * 4))) == 2  # two variants a round trip
+    assert sweep.batch_size(36, 4) == 2  # two variants a round trip on 2 processes
+    assert sweep.batch_size(8, 4) == 1 and sweep.batch_size(10**6, 4) == sweep.BATCH_MAX
     ctx1, _ = _ctx(["environment.0.mass=5:15:lin:6", "human.damping=20:70:lin:6"],
                    ["simulation.duration=0.05"])
     one = {}

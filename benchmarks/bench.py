@@ -66,12 +66,10 @@ def _controller(s):
 
 
 def _measurement(t, y, u, P, hp, env, dy, out):
-    from amplifier import plant
-    from controllers.base import Measurement
+    from amplifier import plant, simulate
 
     plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, out)
-    return Measurement(t=t, x=y[plant.X], v=y[plant.V], p=out[plant.O_P], T=y[plant.TEMP],
-                       Fh=out[plant.O_FH], Fe=out[plant.O_FE])
+    return simulate.measurement(t, y, out)
 
 
 def baseline_b1(s, duration: float, rtol: float = 1e-6, atol_factor: float = 1.0) -> dict:

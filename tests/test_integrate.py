@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from amplifier import human, integrate, passivity, plant, scenario, simulate
 from amplifier.physics import chamber
-from tests.test_compiled import model_arrays  # the hand-built 40 mm cylinder
+from model_arrays import model_arrays  # the hand-built 40 mm cylinder (tests/model_arrays.py)
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 

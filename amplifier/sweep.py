@@ -782,6 +782,8 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
     try:
         while True:
             while len(pending) < ex.window:
+                if retry and pending:
+                    break  # a retried task runs alone: if it kills its worker again, it loses no other
                 task = retry.pop() if retry else next(source, None)
                 if task is None:
                     break

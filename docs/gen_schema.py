@@ -1,17 +1,18 @@
-"""Generate the scenario-schema and controller-key tables of ``docs/reference.md``.
+"""Generate the scenario-schema, controller-key and column tables of ``docs/reference.md``.
 
-The tables are built from the pydantic models themselves (:class:`amplifier.scenario.Scenario`
-and every registered controller's ``Config``), so the reference cannot drift from the code:
+The tables are built from the code itself (the pydantic models of
+:class:`amplifier.scenario.Scenario` and of every registered controller's ``Config``, and
+:data:`amplifier.trajectory.COLUMNS`), so the reference cannot drift from the code:
 ``tests/test_docs.py`` fails when the committed tables differ from what this script makes.
 
 Usage (from the top of a clone)::
 
-    python docs/gen_schema.py            # print both tables
+    python docs/gen_schema.py            # print the tables
     python docs/gen_schema.py --write    # rewrite them in docs/reference.md
     python docs/gen_schema.py --check    # exit 1 if docs/reference.md is out of date
 
 The tables sit in ``docs/reference.md`` between the marker comments ``<!-- BEGIN NAME -->``
-and ``<!-- END NAME -->`` (NAME ``SCHEMA`` or ``CONTROLLERS``); nothing else is touched.
+and ``<!-- END NAME -->`` (NAME ``SCHEMA``, ``CONTROLLERS`` or ``COLUMNS``); nothing else is touched.
 
 Field paths are the dotted paths of ``--set``; a list entry is written ``[i]``
 (``environment[i].stiffness`` is ``--set environment.1.stiffness=...`` for entry 1). Fields
@@ -241,7 +242,17 @@ def controllers_block() -> str:
     return "\n".join(out)
 
 
-BLOCKS = {"SCHEMA": schema_block, "CONTROLLERS": controllers_block}
+def columns_block() -> str:
+    """The ``timeseries.csv`` columns with units and meanings (markdown)."""
+    from amplifier.trajectory import COLUMNS
+
+    lines = ["| column | unit | meaning |", "|---|---|---|"]
+    for name, (unit, meaning) in COLUMNS.items():
+        lines.append(f"| `{name}` | {_cell(unit)} | {_cell(meaning)} |")
+    return "\n".join(lines) + "\n"
+
+
+BLOCKS = {"SCHEMA": schema_block, "CONTROLLERS": controllers_block, "COLUMNS": columns_block}
 
 
 # ------------------------------------------------------------------ writing the reference

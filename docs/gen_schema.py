@@ -236,7 +236,7 @@ def controllers_block() -> str:
     out: list[str] = []
     for name in registry.names():
         cls = registry.get(name)
-        out += [f"#### `{name}`", "", cls.description.strip(), ""]
+        out += [f"#### `{name}`", "", _cell(cls.description.strip()), ""]
         out += table(rows(cls.Config))
         out.append("")
     return "\n".join(out)

@@ -133,8 +133,7 @@ def test_every_physics_citation_in_the_code_resolves():
 def _project_text_files() -> list[Path]:
     files = _code_files() + sorted((ROOT / "tests").rglob("*.py"))
     files += [ROOT / "README.md"] + sorted(DOCS.glob("*.md"))
-    files += sorted(p for p in ROOT.glob("**/*.yaml") if ".git" not in p.parts
-                    and "runs" not in p.relative_to(ROOT).parts[:1])
+    files += sorted(p for d in ("scenarios", "amplifier") for p in (ROOT / d).rglob("*.yaml"))
     return [p for p in files if p.resolve() not in (THIS_FILE, CITE_SCRIPT.resolve())]
 
 

@@ -341,3 +341,47 @@ def test_generated_tables_notice_a_change(tmp_path):
     stale.write_text(text.replace("| `ambient.p` |", "| `ambient.pressure` |", 1), encoding="utf-8")
     assert "| `ambient.p` |" in text
     assert not gen.is_current(stale)
+
+
+# ------------------------------------------------------------------ links between the docs
+
+
+def _slugs(path: Path) -> set[str]:
+    """GitHub's anchors of the headings of a markdown file (repeats get ``-1``, ``-2``)."""
+    seen: dict[str, int] = {}
+    out = set()
+    in_code = False
+    for line in _text(path).splitlines():
+        if line.startswith("```"):
+            in_code = not in_code
+        m = None if in_code else re.match(r"^#{1,6}\s+(.*?)\s*#*\s*$", line)
+        if not m:
+            continue
+        slug = re.sub(r"[^\w\- ]", "", m.group(1).lower()).replace(" ", "-")
+        n = seen.get(slug, 0)
+        seen[slug] = n + 1
+        out.add(slug if n == 0 else f"{slug}-{n}")
+    return out
+
+
+def test_links_between_the_docs_resolve():
+    """Every relative link of docs/*.md names a file that exists and, with ``#``, a heading."""
+    bad = []
+    for doc in sorted(DOCS.glob("*.md")):
+        in_code = False
+        for lineno, line in enumerate(_text(doc).splitlines(), 1):
+            if line.startswith("```"):
+                in_code = not in_code
+            if in_code or line.startswith("    "):
+                continue  # code blocks
+            line = re.sub(r"`[^`]*`", "", line)  # and code spans
+            for target in re.findall(r"\]\(([^)\s]+)\)", line):
+                if re.match(r"^[a-z]+:", target):
+                    continue  # a URL
+                file_part, _, anchor = target.partition("#")
+                dest = (doc.parent / file_part) if file_part else doc
+                if not dest.exists():
+                    bad.append(f"{doc.name}:{lineno}: {target}: no such file")
+                elif anchor and dest.suffix == ".md" and anchor not in _slugs(dest):
+                    bad.append(f"{doc.name}:{lineno}: {target}: no such heading")
+    assert not bad, "broken links:\n" + "\n".join(bad)

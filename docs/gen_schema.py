@@ -113,8 +113,10 @@ def _default(info: FieldInfo) -> str:
         return "`null`"
     if isinstance(value, BaseModel):
         return "(section defaults)"
-    if isinstance(value, tuple):
-        return "(see text)"
+    if isinstance(value, tuple) and all(isinstance(v, BaseModel) for v in value):
+        items = ", ".join("{" + ", ".join(f"{k}: {x}" for k, x in v.model_dump().items()) + "}"
+                          for v in value)
+        return f"`{items}`" if len(value) == 1 else f"`[{items}]`"
     if isinstance(value, bool):
         return f"`{str(value).lower()}`"
     if value == "":

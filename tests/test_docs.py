@@ -17,7 +17,8 @@ import re
 import typing
 from pathlib import Path
 
-import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from pydantic import BaseModel
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -385,3 +386,41 @@ def test_links_between_the_docs_resolve():
                 elif anchor and dest.suffix == ".md" and anchor not in _slugs(dest):
                     bad.append(f"{doc.name}:{lineno}: {target}: no such heading")
     assert not bad, "broken links:\n" + "\n".join(bad)
+
+
+# ------------------------------------------------------------------ docs/cite.py
+
+
+def _cite():
+    spec = importlib.util.spec_from_file_location("cite", DOCS / "cite.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_cite_rewrites_to_the_project_documents():
+    cite = _cite()
+    text = ("Fa* of PHYSICS.md §6; the run folder (CONTRACT.md, \"The run folder\"); "
+            "`PHYSICS.md` (kept beside the project; every formula cites it); "
+            "checker=../shared/tools/check_run.py")
+    new, n = cite.rewrite(text)
+    assert n == 4
+    assert new == ("Fa* of docs/physics.md §6; the run folder (docs/reference.md, \"The run "
+                   "folder\"); `docs/physics.md` (every formula cites it); "
+                   "checker=../shared/tools/check_run.py")
+
+
+FRAGMENTS = ["PHYSICS.md", " §6", "-7", "CONTRACT.md", "docs/physics.md", "docs/reference.md",
+             "(kept beside the project; ", "../shared", " ", "\n", "x", "'s", "`", "/"]
+
+
+@given(st.lists(st.sampled_from(FRAGMENTS), max_size=12))
+def test_cite_is_idempotent_and_leaves_no_outside_citation(parts):
+    """A second rewrite changes nothing, and no PHYSICS.md or CONTRACT.md is left (unless it
+    is part of another path, e.g. ``x/PHYSICS.md``)."""
+    cite = _cite()
+    once, _ = cite.rewrite("".join(parts))
+    twice, n = cite.rewrite(once)
+    assert twice == once and n == 0
+    assert not re.search(r"(?<![\w/.-])(PHYSICS|CONTRACT)\.md", once)
+    assert once.count("../shared") == "".join(parts).count("../shared")

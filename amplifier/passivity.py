@@ -66,6 +66,26 @@ class Verdict:
         """The verdict under the monitor's storage function."""
         return self.main.passive
 
+    @property
+    def c2(self) -> float:
+        """``S(0)`` J under the monitor's storage function: the bound on what can be extracted."""
+        return self.main.c2
+
+    @property
+    def min_margin(self) -> float:
+        """The minimum over t of ``supplied(t) + c2``, J, under the monitor's storage function."""
+        return self.main.min_margin
+
+    @property
+    def violations(self) -> list[dict]:
+        """Intervals where ``margin < -tolerance``: ``[{"t_start", "t_end", "worst"}]`` (s, s, J)."""
+        return self.main.violations
+
+    @property
+    def max_generation(self) -> float:
+        """The largest rise of ``S - supplied`` over any interval, J (monitor's storage)."""
+        return self.main.max_generation
+
 
 def violation_intervals(t: np.ndarray, margin: np.ndarray, tolerance: float) -> list[dict]:
     """Intervals where ``margin < -tolerance``: ``[{"t_start", "t_end", "worst"}]`` (s, s, J)."""

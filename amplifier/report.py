@@ -24,12 +24,12 @@ import numpy as np
 
 from amplifier import recording
 from amplifier.passivity import Verdict
-from amplifier.trajectory import COLUMNS, Trajectory
+from amplifier.trajectory import COLUMNS, Trajectory, units
 
 REPORT_KEYS = ("scenario", "controller", "status", "reason", "t_reached", "stop_state",
                "passive", "storage", "tolerance",
                "c2", "min_supplied", "min_margin", "violations", "max_generation", "storages",
-               "energy_balance", "tracking", "air", "solver", "rho", "diagnostics")
+               "energy_balance", "tracking", "air", "solver", "rho", "diagnostics", "units")
 """The keys of ``report.json``, in the order written."""
 
 MAX_VIOLATION_ROWS = 20
@@ -178,7 +178,8 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
         The keys of :data:`REPORT_KEYS`: energies in J (``c2``, ``min_supplied``,
         ``min_margin``, ``max_generation``, violation ``worst``), times in s, ``tracking``
         errors in N and m, ``air.mass_used`` in kg, ``solver.wall_time`` in s. Non-finite
-        numbers are ``None``.
+        numbers are ``None``. ``units`` maps every ``timeseries.csv`` column to its unit
+        (:func:`amplifier.trajectory.units`, the table the CSV header follows).
     """
     main = verdict.main
     failed = traj.status != "ok"
@@ -212,6 +213,7 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
         "solver": traj.solver,
         "rho": traj.rho,
         "diagnostics": traj.diagnostics,
+        "units": units(timeseries_columns(traj, verdict)),
     }
     return to_jsonable(out)
 

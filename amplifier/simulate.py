@@ -337,3 +337,10 @@ def columns(s, model: plant.PlantModel, controller: Controller, t, states, outpu
         "heat": states[:, plant.HEAT], "air_in": states[:, plant.AIR_IN],
         "friction": states[:, plant.FRICTION],
     }
+
+
+# ``amplifier.simulate(...)`` is the Python API's function (docs/reference.md): this module,
+# which Python binds to that name on import, is made callable as it.
+from amplifier import api as _api  # noqa: E402
+
+_api.make_callable(__name__, _api.simulate)

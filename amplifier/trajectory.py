@@ -39,7 +39,42 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "air_in": ("kg", "integral of mdot_in"),
     "friction": ("J", "integral of -Ff v, energy dissipated by friction"),
 }
-"""Every time-series column: ``name -> (unit, meaning)``; CSV order follows this dict."""
+"""Every time-series column: ``name -> (unit, meaning)``; CSV order follows this dict.
+
+The one table of column names and units: ``timeseries.csv``, the ``units`` of
+``report.json`` and :attr:`Trajectory.units` all read it (through :func:`unit` and
+:func:`units`). ``"1"`` marks a dimensionless column."""
+
+
+def unit(name: str) -> str:
+    """The unit of time-series column ``name`` (``"1"``: dimensionless).
+
+    Parameters
+    ----------
+    name : str
+        A column of :data:`COLUMNS`.
+
+    Returns
+    -------
+    str
+        Its SI unit, e.g. ``"Pa"``.
+
+    Raises
+    ------
+    KeyError
+        If the column is not in :data:`COLUMNS` (every column a run writes must be: the
+        tests hold the simulator to it).
+    """
+    try:
+        return COLUMNS[name][0]
+    except KeyError:
+        raise KeyError(f"time-series column {name!r} has no entry in "
+                       f"amplifier.trajectory.COLUMNS (unit unknown)") from None
+
+
+def units(names) -> dict[str, str]:
+    """``name -> unit`` for the given column names, in their order (see :func:`unit`)."""
+    return {name: unit(name) for name in names}
 
 
 @dataclass
@@ -65,6 +100,9 @@ class Trajectory:
         ``method``, ``rhs_evaluations``, ``steps``, ``wall_time`` s, ``rtol``.
     diagnostics : dict
         The controller's own numbers (:meth:`controllers.base.Controller.diagnostics`).
+    tolerance : float or None
+        The scenario's ``monitor.tolerance`` J where known: the default of
+        :func:`amplifier.judge`.
     """
 
     scenario: str
@@ -77,6 +115,7 @@ class Trajectory:
     has_position_reference: bool = False
     solver: dict = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
+    tolerance: float | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
@@ -85,3 +124,34 @@ class Trajectory:
     def n(self) -> int:
         """Number of samples."""
         return len(self.columns["t"])
+
+    @property
+    def units(self) -> dict[str, str]:
+        """``column name -> unit`` for every column (from :data:`COLUMNS`), e.g. ``"p": "Pa"``."""
+        return units(self.columns)
+
+    def to_frame(self):
+        """The columns as a :class:`pandas.DataFrame`, one row per sample.
+
+        Column names are those of :attr:`columns` (the ``timeseries.csv`` header); their
+        units are in :attr:`units` and in the frame's ``attrs["units"]``.
+
+        Returns
+        -------
+        pandas.DataFrame
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed (``pip install pandas``; the columns are plain
+            numpy arrays in :attr:`columns` without it).
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Trajectory.to_frame needs pandas, which is not installed: "
+                              "pip install pandas (or use Trajectory.columns, a dict of "
+                              "numpy arrays)") from None
+        frame = pd.DataFrame({name: np.asarray(values) for name, values in self.columns.items()})
+        frame.attrs["units"] = self.units
+        return frame

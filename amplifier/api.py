@@ -1,0 +1,362 @@
+"""The Python API: what ``hpa run`` and ``hpa compare`` do, for notebooks and scripts.
+
+``import amplifier`` exposes these functions (CONTRACT.md, "The Python API";
+``docs/reference.md``)::
+
+    s = amplifier.load("paper-sinusoid")                 # a file or a bundled scenario
+    traj = amplifier.simulate(s, controller="pi_force")  # columns, units, to_frame()
+    verdict = amplifier.judge(traj)                      # passive, c2, min_margin, violations
+    result = amplifier.run(s, out="runs/mine")           # all three, and the run folder
+    comparison = amplifier.compare(s, ["force_scaling", "closed"])
+
+Bad input raises :class:`amplifier.scenario.ScenarioError`, whose message is the lines the
+command line prints. Everything heavy is imported when first called, so ``import
+amplifier`` stays light: it neither compiles the numba kernels nor touches matplotlib.
+
+``amplifier.simulate`` and ``amplifier.compare`` are also the names of the package's
+modules :mod:`amplifier.simulate` and :mod:`amplifier.compare`; :func:`make_callable` makes
+those modules callable as :func:`simulate` and :func:`compare`, so both readings of the
+name work.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import types
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+
+if TYPE_CHECKING:  # the real imports are in the functions (import amplifier stays light)
+    from amplifier.passivity import Verdict
+    from amplifier.runner import RunResult
+    from amplifier.scenario import Scenario
+    from amplifier.trajectory import Trajectory
+
+__all__ = ["load", "simulate", "judge", "run", "compare", "Comparison", "make_callable"]
+
+
+# ---------------------------------------------------------------- scenarios
+
+
+def _override_lines(overrides: Mapping[str, Any] | Sequence[str] | None) -> list[str]:
+    """``PATH=VALUE`` lines (``--set``) from a mapping ``{path: value}`` or a sequence of lines."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str):
+        return [overrides]
+    if isinstance(overrides, Mapping):
+        # JSON is YAML 1.2: numbers round-trip exactly and strings stay strings
+        return [f"{path}={json.dumps(value)}" for path, value in overrides.items()]
+    return list(overrides)
+
+
+def load(path_or_name: str | Path, overrides: Mapping[str, Any] | Sequence[str] | None = None
+         ) -> Scenario:
+    """Read and validate a scenario, like ``hpa run SCENARIO --set ...`` does.
+
+    Parameters
+    ----------
+    path_or_name : str or Path
+        A scenario YAML file, or the name of a bundled scenario (``hpa scenarios``) where no
+        such file exists.
+    overrides : mapping or sequence of str, optional
+        Fields to override by dotted path: ``{"actuator.heat_transfer.K": 2.0}``, or
+        ``--set`` lines ``["actuator.heat_transfer.K=2.0"]`` (the value parsed as YAML).
+
+    Returns
+    -------
+    amplifier.scenario.Scenario
+        The validated scenario, every default filled in.
+
+    Raises
+    ------
+    amplifier.scenario.ScenarioError
+        With every problem found; ``str(error)`` is the lines ``hpa`` prints (file, line,
+        field path, what was expected) and ``error.problems`` the list of them.
+    """
+    from amplifier import scenario
+
+    return scenario.load(path_or_name, _override_lines(overrides))
+
+
+def _scenario(s: Scenario | str | Path) -> Scenario:
+    """``s`` itself, or the scenario loaded from a path or bundled name."""
+    if isinstance(s, (str, Path)):
+        return load(s)
+    return s
+
+
+def _with_controller(s: Scenario, controller: Any) -> Scenario:
+    """``s`` run by ``controller``: None (its own), a registered name, a mapping or a config."""
+    from amplifier import scenario
+
+    if controller is None:
+        return s
+    if isinstance(controller, str):
+        return scenario.with_controller(s, scenario.controller_by_name(s, controller))
+    return scenario.with_controller(s, controller)
+
+
+def _is_controller_object(controller: Any) -> bool:
+    if controller is None or isinstance(controller, (str, Mapping)):
+        return False
+    from controllers.base import Controller
+
+    return isinstance(controller, Controller)
+
+
+# ---------------------------------------------------------------- one run
+
+
+def simulate(scenario: Scenario | str | Path, controller: Any = None, *,
+             progress: Callable[[float], None] | None = None) -> Trajectory:
+    """Simulate a scenario once; the columns are those ``hpa run`` writes to ``timeseries.csv``.
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A scenario from :func:`load`, or a path or bundled name to load.
+    controller : str, mapping, controller config or Controller, optional
+        The scenario's own controller when None; a registered name (``hpa list``) with the
+        scenario's settings for it or its defaults, like ``hpa run --controller``; a mapping
+        ``{"type": "force_scaling", "rho": 5.0}``; or a built
+        :class:`controllers.base.Controller` object.
+    progress : callable, optional
+        Called with the simulated time (s) now and then.
+
+    Returns
+    -------
+    amplifier.trajectory.Trajectory
+        ``.columns`` (name -> numpy array, including ``S`` and ``margin`` J under the
+        scenario's ``monitor.storage``), ``.units`` (name -> unit), ``.to_frame()``, and
+        ``.status`` (``ok``, or ``failed`` with ``.reason``: the part simulated is kept).
+
+    Raises
+    ------
+    amplifier.scenario.ScenarioError
+        If the scenario or the controller is not valid.
+    """
+    from amplifier import recording, report
+    from amplifier import simulate as _simulate
+
+    s = _scenario(scenario)
+    if _is_controller_object(controller):
+        traj = _simulate.simulate(s, controller, progress=progress)
+    else:
+        s = _with_controller(s, controller)
+        traj = _simulate.simulate(s, progress=progress)
+    traj.tolerance = s.monitor.tolerance
+    verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
+    traj.columns = report.timeseries_columns(traj, verdict)
+    return traj
+
+
+def judge(trajectory: Trajectory, storage: str = "exergy", tolerance: float | None = None
+          ) -> Verdict:
+    """The passivity verdict on a trajectory, as in ``report.json`` (docs/physics.md §7).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        From :func:`simulate`.
+    storage : str
+        The storage function judged by: ``exergy``, ``adiabatic`` or ``isothermal``
+        (the other two are judged alongside, in ``.storages``).
+    tolerance : float, optional
+        Margin J below 0 still counted passive; the scenario's ``monitor.tolerance``
+        when None.
+
+    Returns
+    -------
+    amplifier.passivity.Verdict
+        ``.passive``, ``.c2`` J, ``.min_margin`` J, ``.violations`` (``t_start`` s,
+        ``t_end`` s, ``worst`` J), ``.max_generation`` J, ``.min_supplied`` J,
+        ``.storages``, ``.energy_balance``, ``.tracking``, ``.air``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown storage function or a negative or non-finite tolerance.
+    """
+    import math
+
+    from amplifier import passivity, recording
+
+    if storage not in passivity.STORAGES:
+        raise ValueError(f"storage: unknown storage function {storage!r}; expected one of "
+                         + ", ".join(repr(k) for k in passivity.STORAGES))
+    if tolerance is None:
+        tolerance = trajectory.tolerance
+    if tolerance is None:
+        from amplifier.scenario import Monitor
+
+        tolerance = Monitor().tolerance
+    if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0):
+        raise ValueError(f"tolerance: must be a number >= 0 J, got {tolerance!r}")
+    return recording.judge(trajectory, storage, float(tolerance))
+
+
+def run(scenario: Scenario | str | Path, controller: Any = None, *,
+        out: str | Path | None = None, overwrite: bool = False, plots: bool = True,
+        progress: Callable[[float], None] | None = None) -> RunResult:
+    """Simulate, judge and (with ``out``) write the run folder, as ``hpa run`` does.
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A scenario from :func:`load`, or a path or bundled name to load.
+    controller : str, mapping or controller config, optional
+        As in :func:`simulate` (not a built Controller: the run folder's ``scenario.yaml``
+        must name it).
+    out : str or Path, optional
+        The run folder to write (CONTRACT.md, "The run folder"); nothing is written when
+        None.
+    overwrite : bool
+        Replace an existing run folder at ``out``.
+    plots : bool
+        Draw the PNG figures into the run folder.
+    progress : callable, optional
+        Called with the simulated time (s) now and then.
+
+    Returns
+    -------
+    amplifier.runner.RunResult
+        ``.trajectory`` (as from :func:`simulate`), ``.verdict`` (under the scenario's
+        ``monitor.storage``), ``.folder`` (or None) and ``.exit_code`` (what ``hpa run``
+        would return: 0 passive, 1 violated, 3 failed).
+
+    Raises
+    ------
+    amplifier.scenario.ScenarioError
+        If the scenario or the controller is not valid.
+    FileExistsError
+        If ``out`` exists and ``overwrite`` is False.
+    """
+    from amplifier import report, runner
+
+    s = _with_controller(_scenario(scenario), controller)
+    result = runner.run(s, None if out is None else Path(out), overwrite=overwrite,
+                        plots=plots, progress=progress)
+    traj = result.trajectory
+    traj.tolerance = s.monitor.tolerance
+    traj.columns = report.timeseries_columns(traj, result.verdict)
+    return result
+
+
+# ---------------------------------------------------------------- several controllers
+
+
+@dataclass
+class Comparison:
+    """One scenario run by several controllers (``hpa compare``).
+
+    Attributes
+    ----------
+    scenario : str
+        The scenario's name.
+    rows : list of dict
+        One row per controller, the rows of ``comparison.json`` (CONTRACT.md, "The
+        comparison folder"): ``controller``, ``status``, ``passive``, ``storages``,
+        ``min_margin`` J, ``first_violation`` s, ``energy_extracted`` J,
+        ``force_rms_error`` N, ``position_rms_error`` m, ``air_mass_used`` kg,
+        ``heat_destroyed`` J, ...
+    runs : dict of str to RunResult
+        ``row label -> run`` (trajectory and verdict) when run in memory (no ``out``).
+    folder : Path or None
+        The comparison folder written, if any.
+    """
+
+    scenario: str
+    rows: list[dict]
+    runs: dict = field(default_factory=dict)
+    folder: Path | None = None
+
+    def to_frame(self):
+        """The rows as a :class:`pandas.DataFrame` indexed by controller (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Comparison.to_frame needs pandas, which is not installed: "
+                              "pip install pandas (or use Comparison.rows)") from None
+        flat = [{k: v for k, v in row.items() if not isinstance(v, dict)} for row in self.rows]
+        return pd.DataFrame(flat).set_index("controller")
+
+
+def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None = None, *,
+            out: str | Path | None = None, jobs: int = 1) -> Comparison:
+    """Run one scenario once per controller and compare them, as ``hpa compare`` does.
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A scenario from :func:`load`, or a path or bundled name to load.
+    controllers : sequence, optional
+        Registered names, mappings or controller configs; the scenario's ``controllers:``
+        list (or its one ``controller``) when None.
+    out : str or Path, optional
+        Write the comparison folder there (``comparison.json``, ``comparison.md``, the
+        overlay plot, a run folder per controller); in memory when None.
+    jobs : int
+        Parallel processes when writing a folder (0: one per core).
+
+    Returns
+    -------
+    Comparison
+        ``.rows`` (as in ``comparison.json``), ``.runs`` (in memory only) and ``.folder``.
+
+    Raises
+    ------
+    amplifier.scenario.ScenarioError
+        If the scenario or a controller is not valid, or the list is empty.
+    """
+    from amplifier import compare as _compare
+    from amplifier import runner
+    from amplifier import scenario as _scenario_module
+
+    s = _scenario(scenario)
+    if controllers is None:
+        configs = _scenario_module.controller_configs(s)
+    else:
+        if isinstance(controllers, (str, Mapping)):
+            controllers = [controllers]
+        configs = [_with_controller(s, c).controller for c in controllers]
+    if not configs:
+        raise _scenario_module.ScenarioError([f"{s.source}: controllers: expected at least "
+                                              f"one controller, got none"])
+    if out is not None:
+        rows, folder = _compare.compare(s, configs, Path(out), jobs=jobs)
+        return Comparison(s.name, rows, {}, folder)
+    names = _compare.folder_names(configs)
+    runs = {}
+    rows = []
+    for name, cfg in zip(names, configs):
+        result = runner.run(_scenario_module.with_controller(s, cfg), None, plots=False)
+        row = _compare.comparison_row(name, result)
+        row["inner"] = getattr(getattr(cfg, "inner", None), "type", None)
+        runs[name] = result
+        rows.append(row)
+    return Comparison(s.name, rows, runs, None)
+
+
+# ---------------------------------------------------------------- module = function
+
+
+class _CallableModule(types.ModuleType):
+    """A module that can be called: ``amplifier.simulate(...)`` runs the API's function."""
+
+    def __call__(self, *args, **kwargs):
+        return self.__dict__["__api_function__"](*args, **kwargs)
+
+
+def make_callable(module_name: str, function: Callable) -> None:
+    """Make module ``module_name`` callable as ``function`` (its own attributes unchanged).
+
+    Used by :mod:`amplifier.simulate` and :mod:`amplifier.compare`, whose names are also
+    API functions: ``import amplifier.simulate`` (which Python binds to the package's
+    ``simulate`` attribute) must not hide :func:`simulate`.
+    """
+    module = sys.modules[module_name]
+    module.__api_function__ = function
+    module.__class__ = _CallableModule

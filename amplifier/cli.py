@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import time
@@ -306,6 +307,8 @@ register("list", cmd_list, "list controllers, human and environment models, stor
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hpa``; returns the exit code of CONTRACT.md."""
+    if "matplotlib" not in sys.modules:  # headless figures; a backend chosen by the user stays
+        os.environ.setdefault("MPLBACKEND", "Agg")
     _load_command_modules()
     args = _parser().parse_args(argv)
     from amplifier.scenario import ScenarioError

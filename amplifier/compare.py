@@ -69,8 +69,9 @@ def compare(s, configs, out: Path, jobs: int = 0):
         row["inner"] = getattr(inner, "type", None)
     out.mkdir(parents=True, exist_ok=True)
     report.write_json_atomic(out / "comparison.json", report.jsonable({"scenario": s.name, "controllers": rows}))
-    plots = report.plots_module().plot_comparison(
-        [(n, r.trajectory, r.verdict) for n, r in zip(names, results)], out)
+    figure = report.plots_module().plot_comparison(
+        [(n, r.trajectory, r.verdict) for n, r in zip(names, results)])
+    plots = [report.save_figure(figure, out / "comparison.png")]
     report.write_text_atomic(out / "comparison.md", comparison_markdown(s.name, rows, [p.name for p in plots]))
     return rows, out
 

@@ -1,9 +1,22 @@
-"""Figures of a run folder and of a comparison folder (CONTRACT.md, "The run folder").
+"""Figures of a run, a comparison and a sweep (CONTRACT.md, "The run folder").
 
-Everything is drawn on :class:`matplotlib.figure.Figure` objects with the Agg canvas, never
-through pyplot's global figure manager, so the module is headless, leaves no figure open
-and touches no ``rcParams``. Lines are decimated for drawing only (a min/max envelope of
-about :data:`MAX_POINTS` points per line, so peaks survive); the CSV keeps every sample.
+Every function draws and returns a :class:`matplotlib.figure.Figure`; none writes a file
+(the report and the command line save them, :func:`amplifier.report.save_figure`). A
+one-panel function takes ``ax=None``: it draws on a matplotlib ``Axes`` of yours (from
+``plt.subplots()`` in a notebook), or on a new figure of its own when none is given. A
+figure of several panels takes ``fig=None``: an empty figure (or sub-figure) of yours to
+fill, or a new one.
+
+Importing this module never changes matplotlib's backend or ``rcParams``: new figures are
+bare :class:`~matplotlib.figure.Figure` objects on the Agg canvas, outside pyplot's figure
+manager, so they render headless and leave no figure open; your own axes keep your
+backend. Lines are decimated for drawing only (a min/max envelope of about
+:data:`MAX_POINTS` points per line, so peaks survive); the data keep every sample.
+
+Legends sit outside the axes, right of them, so they never cover a curve. The margin panel
+uses a symmetric-log axis, linear within the tolerance, and marks every violation with a
+shaded band and a marker at its worst point, so a violation of -0.01 J stays visible next
+to a margin of 150 J.
 
 Units on the figures: time in s, position in m, forces in N, pressure in bar (absolute),
 temperature in K, mass flow in g/s, energies in J.
@@ -11,18 +24,12 @@ temperature in K, mass flow in g/s, energies in J.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 from typing import Iterable, Sequence
-
-import matplotlib
-
-if "matplotlib.pyplot" not in sys.modules:  # headless unless the user already chose pyplot
-    matplotlib.use("Agg")
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from amplifier.trajectory import Trajectory
@@ -32,6 +39,12 @@ MAX_POINTS = 4000
 
 DPI = 120
 """Resolution of the PNGs, dots per inch."""
+
+WIDTH = 12.5
+"""Width of a new multi-panel figure, inches."""
+
+LEGEND_ROOM = 3.3
+"""Room right of the panels for their legends, inches."""
 
 _VIOLATION_COLOR = "tab:red"
 
@@ -91,28 +104,46 @@ def _line(ax, t: np.ndarray, y: np.ndarray | None, *args, **kwargs) -> None:
     ax.plot(*decimate(t, y), *args, **kwargs)
 
 
-def _figure(rows: int, title: str, height_per_row: float = 2.6, width: float = 10.0,
-            right_axis: bool = False) -> tuple[Figure, list]:
-    # fixed margins in inches: a layout engine would cost about 0.2 s per figure
-    height = 1.0 + height_per_row * rows
+def _new_figure(width: float, height: float) -> Figure:
     fig = Figure(figsize=(width, height), dpi=DPI)
     FigureCanvasAgg(fig)
-    gap = 0.5                                   # room for each panel's title, inches
-    fig.subplots_adjust(left=0.85 / width, right=1.0 - (0.8 if right_axis else 0.25) / width,
-                        bottom=0.55 / height, top=1.0 - 0.75 / height,
-                        hspace=gap / (height_per_row - gap))
+    return fig
+
+
+def _axes(ax, width: float = 8.0, height: float = 3.2):
+    """``(ax, fig)``: the caller's axes, or one new panel with room for its legend."""
+    if ax is not None:
+        return ax, ax.figure
+    fig = _new_figure(width + LEGEND_ROOM, height)
+    fig.subplots_adjust(left=0.85 / fig.get_figwidth(),
+                        right=1.0 - LEGEND_ROOM / fig.get_figwidth(),
+                        bottom=0.6 / height, top=1.0 - 0.45 / height)
+    ax = fig.add_subplot()
+    ax.grid(True, alpha=0.3)
+    return ax, fig
+
+
+def _panels(fig, rows: int, title: str, height_per_row: float = 2.6,
+            right_axis: bool = False) -> tuple[Figure, list]:
+    """``rows`` panels sharing the time axis, with room for legends right of them.
+
+    Fixed margins in inches: a layout engine would cost about 0.2 s per figure.
+    """
+    height = 1.0 + height_per_row * rows
+    if fig is None:
+        fig = _new_figure(WIDTH, height)
+        gap = 0.5                               # room for each panel's title, inches
+        width = fig.get_figwidth()
+        right = LEGEND_ROOM + (0.75 if right_axis else 0.0)
+        fig.subplots_adjust(left=0.85 / width, right=1.0 - right / width,
+                            bottom=0.55 / height, top=1.0 - 0.75 / height,
+                            hspace=gap / (height_per_row - gap))
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-    fig.suptitle(title, fontsize=12, fontweight="bold", y=1.0 - 0.12 / height, va="top")
+    fig.suptitle(title, fontsize=12, fontweight="bold")
     for ax in axes:
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time t [s]")
     return fig, list(axes)
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI)
-    fig.clear()
-    return path
 
 
 def _sample_period(t: np.ndarray) -> float:
@@ -121,192 +152,570 @@ def _sample_period(t: np.ndarray) -> float:
     return float(np.median(np.diff(t)))
 
 
-def _shade_violations(ax, violations: Sequence[dict], dt: float) -> bool:
-    """Shade each violation interval red over the whole height of ``ax``; True if any."""
-    if not violations:
-        return False
-    spans = [(v["t_start"] - dt / 2, max(v["t_end"] - v["t_start"], 0.0) + dt)
-             for v in violations]
-    ax.broken_barh(spans, (0.0, 1.0), transform=ax.get_xaxis_transform(),
-                   facecolors=_VIOLATION_COLOR, alpha=0.18, edgecolor="none", zorder=0)
-    return True
+def _legend(ax, extra: Iterable = (), offset: float = 0.0) -> None:
+    """The legend of ``ax`` outside it, upper left of the space right of the axes.
 
-
-def _legend(ax, extra: Iterable = (), **kwargs) -> None:
+    ``offset`` is the extra room (in axes widths) taken by a right-hand axis.
+    """
     handles, labels = ax.get_legend_handles_labels()
     for h in extra:
         handles.append(h)
         labels.append(h.get_label())
     if handles:
-        ax.legend(handles, labels, loc=kwargs.pop("loc", "best"), fontsize=8,
-                  framealpha=0.85, **kwargs)
+        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01 + offset, 1.0),
+                  borderaxespad=0.0, fontsize=8, framealpha=0.9)
 
 
 def _name(traj: Trajectory) -> str:
     return f"{traj.scenario} / {traj.controller}"
 
 
-# ---------------------------------------------------------------- run figures
+def _verdict(traj: Trajectory, verdict):
+    if verdict is not None:
+        return verdict
+    from amplifier.api import judge
+
+    return judge(traj)
 
 
-def plot_tracking(traj: Trajectory, verdict, path: Path) -> Path:
-    """``tracking.png``: position x vs the human's target x_ref (m); Fa vs Fa_ref, Fh, Fe (N)."""
-    t = _col(traj, "t")
-    fig, (ax_x, ax_f) = _figure(2, f"{_name(traj)}: tracking")
-    tracking = getattr(verdict, "tracking", {}) or {}
-
-    _line(ax_x, t, _col(traj, "x"), color="C0", lw=1.4, label="x (piston)")
-    if traj.has_position_reference:
-        _line(ax_x, t, _col(traj, "x_ref"), color="k", lw=1.0, ls="--", label="x_ref (human's target)")
-    err = tracking.get("position_rms_error")
-    ax_x.set_title("Position" + (f" (RMS error {err:.3g} m)" if err is not None else ""), fontsize=10)
-    ax_x.set_ylabel("position [m]")
-    _legend(ax_x)
-
-    _line(ax_f, t, _col(traj, "Fa"), color="C0", lw=1.4, label="Fa (actuator)")
-    if traj.has_force_reference:
-        _line(ax_f, t, _col(traj, "Fa_ref"), color="k", lw=1.0, ls="--", label="Fa_ref (controller's target)")
-    _line(ax_f, t, _col(traj, "Fh"), color="C2", lw=1.0, label="Fh (human)")
-    _line(ax_f, t, _col(traj, "Fe"), color="C3", lw=1.0, label="Fe (environment)")
-    err = tracking.get("force_rms_error")
-    ax_f.set_title(f"Forces on the machine (rho = {traj.rho:g})"
-                   + (f", Fa RMS error {err:.3g} N" if err is not None else ""), fontsize=10)
-    ax_f.set_ylabel("force [N]")
-    _legend(ax_f)
-    return _save(fig, path)
+def _violation_spans(violations: Sequence[dict], dt: float, span: float
+                     ) -> list[tuple[float, float]]:
+    """``(start, width)`` s of each violation, at least 0.4 % of the time span wide."""
+    least = max(dt, 0.004 * span)
+    out = []
+    for v in violations:
+        width = max(v["t_end"] - v["t_start"] + dt, least)
+        mid = 0.5 * (v["t_start"] + v["t_end"])
+        out.append((mid - width / 2, width))
+    return out
 
 
-def plot_chamber(traj: Trajectory, path: Path, *, ambient_p: float | None = None,
-                 supply_p: float | None = None, ambient_T: float | None = None) -> Path:
-    """``chamber.png``: pressure (bar abs.), temperature (K), mass flows (g/s) and valve command.
+def _shade_violations(ax, violations: Sequence[dict], t: np.ndarray) -> Patch | None:
+    """Shade each violation interval red over the whole height of ``ax``.
+
+    Returns
+    -------
+    Patch or None
+        A legend handle for the bands, None when there are none.
+    """
+    if not violations or len(t) == 0:
+        return None
+    spans = _violation_spans(violations, _sample_period(t), float(t[-1] - t[0]))
+    ax.broken_barh(spans, (0.0, 1.0), transform=ax.get_xaxis_transform(),
+                   facecolors=_VIOLATION_COLOR, alpha=0.18, edgecolor="none", zorder=0)
+    return Patch(facecolor=_VIOLATION_COLOR, alpha=0.18, label="violation interval")
+
+
+def _worst_points(t: np.ndarray, y: np.ndarray, violations: Sequence[dict]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Time s and value of the minimum of ``y`` inside each violation interval."""
+    ts, ys = [], []
+    for v in violations:
+        inside = np.flatnonzero((t >= v["t_start"]) & (t <= v["t_end"]))
+        if inside.size:
+            i = inside[np.argmin(y[inside])]
+            ts.append(t[i])
+            ys.append(y[i])
+        else:  # thinned away: the interval's middle at its recorded worst
+            ts.append(0.5 * (v["t_start"] + v["t_end"]))
+            ys.append(v["worst"])
+    return np.asarray(ts, dtype=float), np.asarray(ys, dtype=float)
+
+
+# ---------------------------------------------------------------- run panels
+
+
+def plot_position(traj: Trajectory, verdict=None, ax=None) -> Figure:
+    """Piston position ``x`` m against the human's target ``x_ref`` m.
 
     Parameters
     ----------
+    traj : Trajectory
+        From :func:`amplifier.simulate`.
+    verdict : Verdict, optional
+        Adds the position RMS error (m) to the title when given.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on.
+    """
+    ax, fig = _axes(ax)
+    t = _col(traj, "t")
+    _line(ax, t, _col(traj, "x"), color="C0", lw=1.4, label="x (piston)")
+    if traj.has_position_reference:
+        _line(ax, t, _col(traj, "x_ref"), color="k", lw=1.0, ls="--",
+              label="x_ref (human's target)")
+    err = (getattr(verdict, "tracking", None) or {}).get("position_rms_error")
+    ax.set_title("Position" + (f" (RMS error {err:.3g} m)" if err is not None else ""),
+                 fontsize=10)
+    ax.set_ylabel("position [m]")
+    ax.set_xlabel("time t [s]")
+    _legend(ax)
+    return fig
+
+
+def plot_forces(traj: Trajectory, verdict=None, ax=None) -> Figure:
+    """Actuator force ``Fa`` against the controller's target ``Fa_ref``, with ``Fh``, ``Fe`` (N).
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Adds the force RMS error (N) to the title when given.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ax, fig = _axes(ax)
+    t = _col(traj, "t")
+    _line(ax, t, _col(traj, "Fa"), color="C0", lw=1.4, label="Fa (actuator)")
+    if traj.has_force_reference:
+        _line(ax, t, _col(traj, "Fa_ref"), color="k", lw=1.0, ls="--",
+              label="Fa_ref (controller's target)")
+    _line(ax, t, _col(traj, "Fh"), color="C2", lw=1.0, label="Fh (human)")
+    _line(ax, t, _col(traj, "Fe"), color="C3", lw=1.0, label="Fe (environment)")
+    err = (getattr(verdict, "tracking", None) or {}).get("force_rms_error")
+    ax.set_title(f"Forces on the machine (rho = {traj.rho:g})"
+                 + (f", Fa RMS error {err:.3g} N" if err is not None else ""), fontsize=10)
+    ax.set_ylabel("force [N]")
+    ax.set_xlabel("time t [s]")
+    _legend(ax)
+    return fig
+
+
+def plot_pressure(traj: Trajectory, ax=None, *, ambient_p: float | None = None,
+                  supply_p: float | None = None) -> Figure:
+    """Chamber pressure (bar absolute), with the ambient and supply levels.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
     ambient_p, supply_p : float, optional
         Reference pressures drawn as lines, Pa absolute.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ax, fig = _axes(ax)
+    t = _col(traj, "t")
+    p = _col(traj, "p")
+    _line(ax, t, None if p is None else p / 1e5, color="C0", lw=1.4, label="p (chamber)")
+    if ambient_p is not None:
+        ax.axhline(ambient_p / 1e5, color="0.4", ls=":", lw=1.2,
+                   label=f"ambient {ambient_p / 1e5:.3g} bar")
+    if supply_p is not None:
+        ax.axhline(supply_p / 1e5, color="C3", ls="--", lw=1.2,
+                   label=f"supply {supply_p / 1e5:.3g} bar")
+    ax.set_title("Pressure (absolute)", fontsize=10)
+    ax.set_ylabel("pressure [bar abs]")
+    ax.set_xlabel("time t [s]")
+    _legend(ax)
+    return fig
+
+
+def plot_temperature(traj: Trajectory, ax=None, *, ambient_T: float | None = None) -> Figure:
+    """Chamber air temperature (K), with the ambient level.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
     ambient_T : float, optional
         Ambient temperature drawn as a line, K.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
+    ax, fig = _axes(ax)
     t = _col(traj, "t")
-    fig, (ax_p, ax_T, ax_m) = _figure(3, f"{_name(traj)}: chamber air", height_per_row=2.3,
-                                      right_axis=True)
-
-    p = _col(traj, "p")
-    _line(ax_p, t, None if p is None else p / 1e5, color="C0", lw=1.4, label="p (chamber)")
-    if ambient_p is not None:
-        ax_p.axhline(ambient_p / 1e5, color="0.4", ls=":", lw=1.2, label=f"ambient {ambient_p / 1e5:.3g} bar")
-    if supply_p is not None:
-        ax_p.axhline(supply_p / 1e5, color="C3", ls="--", lw=1.2, label=f"supply {supply_p / 1e5:.3g} bar")
-    ax_p.set_title("Pressure (absolute)", fontsize=10)
-    ax_p.set_ylabel("pressure [bar abs]")
-    _legend(ax_p)
-
-    _line(ax_T, t, _col(traj, "T"), color="C1", lw=1.4, label="T (chamber air)")
+    _line(ax, t, _col(traj, "T"), color="C1", lw=1.4, label="T (chamber air)")
     if ambient_T is not None:
-        ax_T.axhline(ambient_T, color="0.4", ls=":", lw=1.2, label=f"ambient {ambient_T:.5g} K")
-    ax_T.set_title("Temperature", fontsize=10)
-    ax_T.set_ylabel("temperature [K]")
-    _legend(ax_T)
+        ax.axhline(ambient_T, color="0.4", ls=":", lw=1.2, label=f"ambient {ambient_T:.5g} K")
+    ax.set_title("Temperature", fontsize=10)
+    ax.set_ylabel("temperature [K]")
+    ax.set_xlabel("time t [s]")
+    _legend(ax)
+    return fig
 
+
+def plot_flows(traj: Trajectory, ax=None) -> Figure:
+    """Valve mass flows in and out (g/s), with the valve command ``u`` on a right-hand axis.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ax, fig = _axes(ax)
+    t = _col(traj, "t")
     for name, color in (("mdot_in", "C0"), ("mdot_out", "C3")):
         y = _col(traj, name)
-        _line(ax_m, t, None if y is None else 1e3 * y, color=color, lw=1.2, label=name)
-    ax_m.set_ylabel("mass flow [g/s]")
-    ax_m.set_title("Valve mass flows (and command)", fontsize=10)
+        _line(ax, t, None if y is None else 1e3 * y, color=color, lw=1.2, label=name)
+    ax.set_ylabel("mass flow [g/s]")
+    ax.set_xlabel("time t [s]")
+    ax.set_title("Valve mass flows (and command)", fontsize=10)
     u = _col(traj, "u")
     extra = []
+    offset = 0.0
     if u is not None:
-        ax_u = ax_m.twinx()
+        ax_u = ax.twinx()
         td, ud = decimate(t, u)
         (h,) = ax_u.plot(td, ud, color="0.5", lw=0.8, alpha=0.7, label="u (valve command)")
         ax_u.set_ylim(-1.1, 1.1)
         ax_u.set_ylabel("valve command u [-1..1]")
         extra.append(h)
-    _legend(ax_m, extra)
-    return _save(fig, path)
+        width = ax.get_position().width * fig.get_figwidth()
+        offset = 0.75 / width if width > 0 else 0.1
+    _legend(ax, extra, offset=offset)
+    return fig
 
 
-def plot_storage(traj: Trajectory, verdict, path: Path) -> Path:
-    """``storage.png``: storage functions, supplied vs ``-c2`` and the margin (J), violations red."""
+def plot_storages(traj: Trajectory, verdict=None, ax=None) -> Figure:
+    """The chamber's storage functions ``W_ex``, ``W_adb``, ``W_iso`` and the monitor's ``S`` (J).
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Its verdict (:func:`amplifier.judge`; computed when None): ``S`` is its storage.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    verdict = _verdict(traj, verdict)
+    ax, fig = _axes(ax)
     t = _col(traj, "t")
+    _line(ax, t, _col(traj, "W_ex"), color="C0", lw=1.2, label="W_ex (exergy)")
+    _line(ax, t, _col(traj, "W_adb"), color="C1", lw=1.2, label="W_adb (adiabatic)")
+    _line(ax, t, _col(traj, "W_iso"), color="C2", lw=1.2, label="W_iso (isothermal)")
+    _line(ax, t, np.asarray(verdict.main.S, dtype=float), color="k", lw=1.6,
+          label=f"S (monitor: kinetic + controller\n+ {verdict.storage})")
+    ax.set_title("Storage functions", fontsize=10)
+    ax.set_ylabel("energy [J]")
+    ax.set_xlabel("time t [s]")
+    _legend(ax)
+    return fig
+
+
+def plot_supplied(traj: Trajectory, verdict=None, ax=None) -> Figure:
+    """The supply-rate integral ``supplied`` (J) against ``-c2``, violation intervals shaded.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Its verdict (:func:`amplifier.judge`; computed when None).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    verdict = _verdict(traj, verdict)
     main = verdict.main
-    dt = _sample_period(t)
-    status = "PASSIVE" if main.passive else "NOT PASSIVE"
-    fig, (ax_s, ax_w, ax_m) = _figure(3, f"{_name(traj)}: passivity under the {verdict.storage} "
-                                          f"storage: {status}", height_per_row=2.4)
+    ax, fig = _axes(ax)
+    t = _col(traj, "t")
+    band = _shade_violations(ax, main.violations, t)
+    _line(ax, t, _col(traj, "supplied"), color="C0", lw=1.4, label="supplied = integral of s")
+    ax.axhline(-main.c2, color=_VIOLATION_COLOR, ls="--", lw=1.2,
+               label=f"-c2 = -S(0) = {-main.c2:.4g} J")
+    ax.set_title("Supply-rate integral must stay above -c2 "
+                 f"(min supplied {verdict.min_supplied:.4g} J)", fontsize=10)
+    ax.set_ylabel("energy [J]")
+    ax.set_xlabel("time t [s]")
+    _legend(ax, [band] if band is not None else [])
+    return fig
 
-    _line(ax_s, t, _col(traj, "W_ex"), color="C0", lw=1.2, label="W_ex (exergy)")
-    _line(ax_s, t, _col(traj, "W_adb"), color="C1", lw=1.2, label="W_adb (adiabatic)")
-    _line(ax_s, t, _col(traj, "W_iso"), color="C2", lw=1.2, label="W_iso (isothermal)")
-    _line(ax_s, t, np.asarray(main.S, dtype=float), color="k", lw=1.6,
-          label=f"S (monitor: kinetic + controller + {verdict.storage})")
-    ax_s.set_title("Storage functions", fontsize=10)
-    ax_s.set_ylabel("energy [J]")
-    _legend(ax_s)
 
-    violation = Patch(facecolor=_VIOLATION_COLOR, alpha=0.18,
-                      label=f"violation (margin < -{verdict.tolerance:g} J)")
-    shaded = _shade_violations(ax_w, main.violations, dt)
-    _line(ax_w, t, _col(traj, "supplied"), color="C0", lw=1.4, label="supplied = integral of s")
-    ax_w.axhline(-main.c2, color=_VIOLATION_COLOR, ls="--", lw=1.2, label=f"-c2 = -S(0) = {-main.c2:.4g} J")
-    ax_w.set_title(f"Supply-rate integral must stay above -c2 (min supplied {verdict.min_supplied:.4g} J)",
-                   fontsize=10)
-    ax_w.set_ylabel("energy [J]")
-    _legend(ax_w, [violation] if shaded else [])
+def margin_linthresh(margin: np.ndarray, tolerance: float,
+                     violations: Sequence[dict] = ()) -> float:
+    """Half-width J of the linear region of the margin's symmetric-log axis.
 
-    _shade_violations(ax_m, main.violations, dt)
-    _line(ax_m, t, np.asarray(main.margin, dtype=float), color="C4", lw=1.4, label="margin = supplied + c2")
-    ax_m.axhline(0.0, color="0.3", lw=0.8)
-    ax_m.axhline(-verdict.tolerance, color=_VIOLATION_COLOR, ls="--", lw=1.0,
-                 label=f"-tolerance = {-verdict.tolerance:g} J")
+    A tenth of the smallest violation's depth where there are violations (so the shallowest
+    one lies a decade out, clear of 0), else a thousandth of the largest ``|margin|``; never
+    below the tolerance (the verdict's resolution). A violation of -0.01 J then shows as
+    clearly as a margin of 150 J.
+    """
+    finite = np.asarray(margin, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    scale = float(np.max(np.abs(finite))) if finite.size else 0.0
+    depths = [abs(v["worst"]) for v in violations if np.isfinite(v["worst"]) and v["worst"] < 0]
+    wanted = 0.1 * min(depths) if depths else 1e-3 * scale
+    out = max(float(tolerance), wanted)
+    return out if out > 0 else 1.0
+
+
+def _symlog_ticks(ax, linthresh: float, margin: np.ndarray) -> None:
+    """At most about four labelled decades a side on a symmetric-log axis, and 0."""
+    finite = np.asarray(margin, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    if not finite.size:
+        return
+    ticks = [0.0]
+    for sign, extreme in ((1.0, float(np.max(finite))), (-1.0, float(-np.min(finite)))):
+        if extreme <= linthresh:
+            continue
+        lo, hi = int(np.ceil(np.log10(linthresh))), int(np.ceil(np.log10(extreme)))
+        step = max(1, -(-(hi - lo) // 4))
+        ticks += [sign * 10.0 ** k for k in range(hi, lo - 1, -step)]
+    ax.set_yticks(sorted(ticks))
+
+
+def plot_margin(traj: Trajectory, verdict=None, ax=None, *, scale: str = "symlog") -> Figure:
+    """The passivity margin ``supplied + c2`` (J), every violation shaded and marked.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Its verdict (:func:`amplifier.judge`; computed when None).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
+    scale : {"symlog", "linear"}
+        ``symlog``: a symmetric-log axis, linear within the tolerance
+        (:func:`margin_linthresh`), so a violation of -0.01 J is as visible as a margin of
+        150 J; ``linear``: a plain axis.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if scale not in ("symlog", "linear"):
+        raise ValueError(f"scale: expected 'symlog' or 'linear', got {scale!r}")
+    verdict = _verdict(traj, verdict)
+    main = verdict.main
+    ax, fig = _axes(ax)
+    t = _col(traj, "t")
+    margin = np.asarray(main.margin, dtype=float)
+    extra = []
+    band = _shade_violations(ax, main.violations, t)
+    if band is not None:
+        extra.append(band)
+    _line(ax, t, margin, color="C4", lw=1.4, label="margin = supplied + c2")
+    ax.axhline(0.0, color="0.3", lw=0.8)
+    ax.axhline(-verdict.tolerance, color=_VIOLATION_COLOR, ls="--", lw=1.0,
+               label=f"-tolerance = {-verdict.tolerance:g} J")
+    if main.violations and len(t):
+        tw, yw = _worst_points(t, margin, main.violations)
+        ax.plot(tw, yw, ls="none", marker="v", ms=7, color=_VIOLATION_COLOR, zorder=5)
+        extra.append(Line2D([], [], ls="none", marker="v", ms=7, color=_VIOLATION_COLOR,
+                            label="worst point of a violation"))
+    if scale == "symlog":
+        linthresh = margin_linthresh(margin, verdict.tolerance, main.violations)
+        ax.set_yscale("symlog", linthresh=linthresh)
+        _symlog_ticks(ax, linthresh, margin)
+        ax.set_ylabel("margin [J] (symmetric log)")
+    else:
+        ax.set_ylabel("margin [J]")
     n = len(main.violations)
-    ax_m.set_title(f"Margin (min {main.min_margin:.4g} J, {n} violation interval{'s' if n != 1 else ''}, "
-                   f"max generation {main.max_generation:.4g} J)", fontsize=10)
-    ax_m.set_ylabel("margin [J]")
-    _legend(ax_m, [violation] if shaded else [])
-    return _save(fig, path)
+    ax.set_title(f"Margin (min {main.min_margin:.4g} J, {n} violation "
+                 f"interval{'s' if n != 1 else ''}, max generation "
+                 f"{main.max_generation:.4g} J)", fontsize=10)
+    ax.set_xlabel("time t [s]")
+    _legend(ax, extra)
+    return fig
 
 
-def plot_exergy_balance(traj: Trajectory, verdict, path: Path) -> Path:
-    """``exergy_balance.png``: ``W_ex - W_ex(0)`` against the integrated ports (J), and closure."""
+def plot_exergy_books(traj: Trajectory, verdict=None, ax=None) -> Figure:
+    """``W_ex - W_ex(0)`` against its three integrated ports (J) (docs/physics.md §8).
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Unused (accepted for a uniform signature).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ax, fig = _axes(ax)
     t = _col(traj, "t")
     w = _col(traj, "W_ex")
     mech, flow, heat = _col(traj, "mech"), _col(traj, "flow"), _col(traj, "heat")
-    fig, (ax_b, ax_r) = _figure(2, f"{_name(traj)}: exergy books (PHYSICS.md §8)")
     if w is not None and len(w):
-        dw = w - w[0]
-        _line(ax_b, t, dw, color="k", lw=2.2, label="W_ex - W_ex(0)")
+        _line(ax, t, w - w[0], color="k", lw=2.2, label="W_ex - W_ex(0)")
         if mech is not None and flow is not None and heat is not None:
-            ports = mech + flow + heat
-            _line(ax_b, t, ports, color="C1", lw=1.2, ls="--", label="mech + flow + heat")
-            _line(ax_r, t, dw - ports, color="C3", lw=1.0, label="W_ex - W_ex(0) - (mech + flow + heat)")
-    _line(ax_b, t, mech, color="C0", lw=1.0, label="mech = integral of -Fa v")
-    _line(ax_b, t, flow, color="C2", lw=1.0, label="flow = integral of Pi_flow")
-    _line(ax_b, t, heat, color="C3", lw=1.0, label="heat = integral of Q (1 - T0/T) (<= 0)")
-    ax_b.set_title("Exergy change and its three ports", fontsize=10)
-    ax_b.set_ylabel("energy [J]")
-    _legend(ax_b)
-    res = (getattr(verdict, "energy_balance", {}) or {}).get("exergy_residual")
-    ax_r.axhline(0.0, color="0.3", lw=0.8)
-    ax_r.set_title("Closure error" + (f" (relative residual {res:.3g})" if res is not None else ""),
-                   fontsize=10)
-    ax_r.set_ylabel("closure error [J]")
-    _legend(ax_r)
-    return _save(fig, path)
+            _line(ax, t, mech + flow + heat, color="C1", lw=1.2, ls="--",
+                  label="mech + flow + heat")
+    _line(ax, t, mech, color="C0", lw=1.0, label="mech = integral of -Fa v")
+    _line(ax, t, flow, color="C2", lw=1.0, label="flow = integral of Pi_flow")
+    _line(ax, t, heat, color="C3", lw=1.0, label="heat = integral of Q (1 - T0/T)\n(<= 0)")
+    ax.set_title("Exergy change and its three ports", fontsize=10)
+    ax.set_ylabel("energy [J]")
+    ax.set_xlabel("time t [s]")
+    _legend(ax)
+    return fig
 
 
-def plot_run(traj: Trajectory, verdict, folder: Path, *, ambient_p: float | None = None,
-             supply_p: float | None = None, ambient_T: float | None = None) -> list[Path]:
-    """Write the figures of one run into ``folder``.
+def plot_closure(traj: Trajectory, verdict=None, ax=None) -> Figure:
+    """The closure error ``W_ex - W_ex(0) - (mech + flow + heat)`` J of the exergy books.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Adds the relative residual to the title when given.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ax, fig = _axes(ax)
+    t = _col(traj, "t")
+    w = _col(traj, "W_ex")
+    mech, flow, heat = _col(traj, "mech"), _col(traj, "flow"), _col(traj, "heat")
+    if w is not None and len(w) and mech is not None and flow is not None and heat is not None:
+        _line(ax, t, (w - w[0]) - (mech + flow + heat), color="C3", lw=1.0,
+              label="W_ex - W_ex(0)\n- (mech + flow + heat)")
+    res = (getattr(verdict, "energy_balance", None) or {}).get("exergy_residual")
+    ax.axhline(0.0, color="0.3", lw=0.8)
+    ax.set_title("Closure error" + (f" (relative residual {res:.3g})" if res is not None else ""),
+                 fontsize=10)
+    ax.set_ylabel("closure error [J]")
+    ax.set_xlabel("time t [s]")
+    _legend(ax)
+    return fig
+
+
+# ---------------------------------------------------------------- run figures
+
+
+def plot_tracking(traj: Trajectory, verdict=None, fig=None) -> Figure:
+    """``tracking.png``: :func:`plot_position` above :func:`plot_forces`.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Adds the RMS tracking errors to the titles.
+    fig : matplotlib.figure.Figure or SubFigure, optional
+        An empty figure to fill; a new one when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, (ax_x, ax_f) = _panels(fig, 2, f"{_name(traj)}: tracking")
+    plot_position(traj, verdict, ax=ax_x)
+    plot_forces(traj, verdict, ax=ax_f)
+    ax_x.set_xlabel("")
+    return fig
+
+
+def plot_chamber(traj: Trajectory, fig=None, *, ambient_p: float | None = None,
+                 supply_p: float | None = None, ambient_T: float | None = None) -> Figure:
+    """``chamber.png``: pressure (bar abs.), temperature (K), mass flows (g/s) and command.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    fig : matplotlib.figure.Figure or SubFigure, optional
+        An empty figure to fill; a new one when None.
+    ambient_p, supply_p : float, optional
+        Reference pressures drawn as lines, Pa absolute.
+    ambient_T : float, optional
+        Ambient temperature drawn as a line, K.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, (ax_p, ax_T, ax_m) = _panels(fig, 3, f"{_name(traj)}: chamber air",
+                                      height_per_row=2.3, right_axis=True)
+    plot_pressure(traj, ax=ax_p, ambient_p=ambient_p, supply_p=supply_p)
+    plot_temperature(traj, ax=ax_T, ambient_T=ambient_T)
+    plot_flows(traj, ax=ax_m)
+    ax_p.set_xlabel("")
+    ax_T.set_xlabel("")
+    return fig
+
+
+def plot_storage(traj: Trajectory, verdict=None, fig=None) -> Figure:
+    """``storage.png``: :func:`plot_storages`, :func:`plot_supplied`, :func:`plot_margin`.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Its verdict (:func:`amplifier.judge`; computed when None).
+    fig : matplotlib.figure.Figure or SubFigure, optional
+        An empty figure to fill; a new one when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    verdict = _verdict(traj, verdict)
+    status = "PASSIVE" if verdict.main.passive else "NOT PASSIVE"
+    fig, (ax_s, ax_w, ax_m) = _panels(fig, 3, f"{_name(traj)}: passivity under the "
+                                              f"{verdict.storage} storage: {status}",
+                                      height_per_row=2.4)
+    plot_storages(traj, verdict, ax=ax_s)
+    plot_supplied(traj, verdict, ax=ax_w)
+    plot_margin(traj, verdict, ax=ax_m)
+    ax_s.set_xlabel("")
+    ax_w.set_xlabel("")
+    return fig
+
+
+def plot_exergy_balance(traj: Trajectory, verdict=None, fig=None) -> Figure:
+    """``exergy_balance.png``: :func:`plot_exergy_books` above :func:`plot_closure`.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    verdict : Verdict, optional
+        Adds the relative residual to the closure panel's title.
+    fig : matplotlib.figure.Figure or SubFigure, optional
+        An empty figure to fill; a new one when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, (ax_b, ax_r) = _panels(fig, 2, f"{_name(traj)}: exergy books (docs/physics.md §8)")
+    plot_exergy_books(traj, verdict, ax=ax_b)
+    plot_closure(traj, verdict, ax=ax_r)
+    ax_b.set_xlabel("")
+    return fig
+
+
+def run_figures(traj: Trajectory, verdict=None, *, ambient_p: float | None = None,
+                supply_p: float | None = None, ambient_T: float | None = None
+                ) -> dict[str, Figure]:
+    """The figures of a run folder, by file name (the report saves them).
 
     Parameters
     ----------
     traj : Trajectory
         The run (columns as in :data:`amplifier.trajectory.COLUMNS`).
-    verdict : amplifier.passivity.Verdict
+    verdict : Verdict, optional
         Its verdict (``S``, ``margin`` and the violations come from ``verdict.main``).
-    folder : Path
-        An existing directory.
     ambient_p, supply_p : float, optional
         Reference pressures for the chamber figure, Pa absolute.
     ambient_T : float, optional
@@ -314,46 +723,50 @@ def plot_run(traj: Trajectory, verdict, folder: Path, *, ambient_p: float | None
 
     Returns
     -------
-    list of Path
+    dict of str to Figure
         ``tracking.png``, ``chamber.png``, ``storage.png``, ``exergy_balance.png``.
     """
-    folder = Path(folder)
-    return [
-        plot_tracking(traj, verdict, folder / "tracking.png"),
-        plot_chamber(traj, folder / "chamber.png", ambient_p=ambient_p, supply_p=supply_p,
-                     ambient_T=ambient_T),
-        plot_storage(traj, verdict, folder / "storage.png"),
-        plot_exergy_balance(traj, verdict, folder / "exergy_balance.png"),
-    ]
+    verdict = _verdict(traj, verdict)
+    return {
+        "tracking.png": plot_tracking(traj, verdict),
+        "chamber.png": plot_chamber(traj, ambient_p=ambient_p, supply_p=supply_p,
+                                    ambient_T=ambient_T),
+        "storage.png": plot_storage(traj, verdict),
+        "exergy_balance.png": plot_exergy_balance(traj, verdict),
+    }
 
 
 # ---------------------------------------------------------------- comparison
 
 
-def plot_comparison(runs: list[tuple[str, Trajectory, object]], folder: Path) -> list[Path]:
+def plot_comparison(runs: Sequence[tuple[str, Trajectory, object]], fig=None) -> Figure:
     """Overlay several controllers on one scenario: position (m), force Fa (N), margin (J).
 
     Parameters
     ----------
-    runs : list of (label, Trajectory, Verdict)
+    runs : sequence of (label, Trajectory, Verdict)
         One entry per controller, drawn in this order (colours C0, C1, ...).
-    folder : Path
-        An existing directory.
+    fig : matplotlib.figure.Figure or SubFigure, optional
+        An empty figure to fill; a new one when None.
 
     Returns
     -------
-    list of Path
-        ``[folder / "comparison.png"]``.
+    matplotlib.figure.Figure
+        ``comparison.png`` of the comparison folder.
     """
-    folder = Path(folder)
     scenario = runs[0][1].scenario if runs else ""
-    fig, (ax_x, ax_f, ax_m) = _figure(3, f"{scenario}: controllers compared", height_per_row=2.6)
+    fig, (ax_x, ax_f, ax_m) = _panels(fig, 3, f"{scenario}: controllers compared",
+                                      height_per_row=2.6)
     reference_drawn = False
+    margins = []
+    violations: list[dict] = []
+    tolerance = 0.0
     for i, (label, traj, verdict) in enumerate(runs):
         color = f"C{i % 10}"
         t = _col(traj, "t")
         if traj.has_position_reference and not reference_drawn:
-            _line(ax_x, t, _col(traj, "x_ref"), color="k", lw=1.0, ls="--", label="x_ref (human's target)")
+            _line(ax_x, t, _col(traj, "x_ref"), color="k", lw=1.0, ls="--",
+                  label="x_ref (human's target)")
             reference_drawn = True
         _line(ax_x, t, _col(traj, "x"), color=color, lw=1.2, label=label)
         _line(ax_f, t, _col(traj, "Fa"), color=color, lw=1.2, label=f"{label}: Fa")
@@ -363,15 +776,206 @@ def plot_comparison(runs: list[tuple[str, Trajectory, object]], folder: Path) ->
         status = "passive" if verdict.passive else "NOT passive"
         if getattr(traj, "status", "ok") != "ok":
             status += ", failed"
-        _line(ax_m, t, np.asarray(verdict.main.margin, dtype=float), color=color, lw=1.2,
-              label=f"{label} ({status}, min {verdict.main.min_margin:.3g} J)")
+        margin = np.asarray(verdict.main.margin, dtype=float)
+        margins.append(margin)
+        tolerance = max(tolerance, float(verdict.tolerance))
+        violations += list(verdict.main.violations)
+        _line(ax_m, t, margin, color=color, lw=1.2,
+              label=f"{label} ({status},\nmin {verdict.main.min_margin:.3g} J)")
+        if verdict.main.violations and len(t):
+            tw, yw = _worst_points(t, margin, verdict.main.violations)
+            ax_m.plot(tw, yw, ls="none", marker="v", ms=6, color=color, zorder=5)
     ax_x.set_title("Position", fontsize=10)
     ax_x.set_ylabel("position x [m]")
     ax_f.set_title("Actuator force", fontsize=10)
     ax_f.set_ylabel("force [N]")
     ax_m.axhline(0.0, color=_VIOLATION_COLOR, ls="--", lw=1.0, label="margin = 0 (P11 bound)")
-    ax_m.set_title("Passivity margin = supplied + c2 (must stay >= -tolerance)", fontsize=10)
+    if margins:
+        everything = np.concatenate(margins)
+        linthresh = margin_linthresh(everything, tolerance, violations)
+        ax_m.set_yscale("symlog", linthresh=linthresh)
+        _symlog_ticks(ax_m, linthresh, everything)
+    ax_m.set_title("Passivity margin = supplied + c2 (must stay >= -tolerance; "
+                   "symmetric log; markers: worst point of each violation)", fontsize=10)
     ax_m.set_ylabel("margin [J]")
     for ax in (ax_x, ax_f, ax_m):
         _legend(ax)
-    return [_save(fig, folder / "comparison.png")]
+    return fig
+
+
+# ---------------------------------------------------------------- sweep maps
+
+
+def plot_sweep_map(what: str, rows: Sequence[dict], axes: Sequence, controllers: Sequence[str],
+                   samples: int | None = None, *, codes: dict[str, int],
+                   colors: Sequence[str], verdict_of, facts: Sequence = (), fig=None) -> Figure:
+    """A sweep's map of the verdict or of the minimum margin over its varied fields.
+
+    Parameters
+    ----------
+    what : {"verdict", "margin"}
+        The quantity mapped: the verdict class, or ``min_margin`` J.
+    rows : sequence of dict
+        The rows of ``results.csv`` (the varied fields by dotted path, ``controller``,
+        ``status``, ``passive``, ``min_margin``).
+    axes : sequence of amplifier.sweep.Axis
+        The varied fields (``path``, ``scale``, ``grid()``); the first two are mapped.
+    controllers : sequence of str
+        One panel per controller, in this order.
+    samples : int, optional
+        Random samples (a scatter map) instead of a grid (a cell map for two fields).
+    codes : dict of str to int
+        Verdict class -> code; ``colors`` its colours, ``verdict_of(row)`` its class.
+    facts : sequence of amplifier.fields.FieldFacts, optional
+        Unit and bounds of each varied field: the axis labels carry the unit, and no axis
+        runs past a bound (the outer cells are cut at it).
+    fig : matplotlib.figure.Figure, optional
+        An empty figure to fill; a new one (constrained layout) when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap, TwoSlopeNorm
+
+    from amplifier.fields import FieldFacts
+
+    facts = list(facts) + [FieldFacts()] * (len(axes) - len(facts))
+    ncol = max(1, len(controllers))
+    if fig is None:
+        fig = Figure(figsize=(4.8 * ncol + 1.2, 4.2), dpi=110, layout="constrained")
+        FigureCanvasAgg(fig)
+    paths = [a.path for a in axes]
+    heat = len(axes) >= 2 and samples is None
+    vcmap = ListedColormap(list(colors))
+    vnorm = BoundaryNorm(np.arange(-0.5, len(codes) + 0.5), vcmap.N)
+    margins = np.array([r["min_margin"] for r in rows if r["status"] == "ok"
+                        and r["min_margin"] is not None], dtype=float)
+    mnorm = (TwoSlopeNorm(vcenter=0.0, vmin=margins.min(), vmax=margins.max())
+             if margins.size and margins.min() < 0.0 < margins.max() else None)
+
+    def margin_of(r):
+        ok = r["status"] == "ok" and r["min_margin"] is not None
+        return r["min_margin"] if ok else np.nan
+
+    axs = fig.subplots(1, ncol, squeeze=False)[0]
+    mappable = None
+    for ax, c in zip(axs, controllers):
+        mine = [r for r in rows if r["controller"] == c]
+        ax.set_title(c)
+        a, fa = axes[0], facts[0]
+        if len(axes) == 1:
+            mine.sort(key=lambda r: r[a.path])
+            x = np.array([r[a.path] for r in mine], dtype=float)
+            if what == "margin":
+                m = np.array([margin_of(r) for r in mine], dtype=float)
+                ax.plot(x, m, "-", color="0.4", lw=1)
+                ax.scatter(x, m, c=[colors[codes[verdict_of(r)]] for r in mine], s=18, zorder=3)
+                ax.axhline(0.0, color="k", lw=0.6)
+                ax.set_ylabel("min margin [J]")
+            else:
+                k = [codes[verdict_of(r)] for r in mine]
+                ax.scatter(x, k, c=[colors[i] for i in k], s=24)
+                ax.set_yticks(range(len(codes)), list(codes))
+                ax.set_ylim(-0.5, len(codes) - 0.5)
+            ax.set_xlabel(fa.label(a.path))
+            if a.scale == "log":
+                ax.set_xscale("log")
+            _clip_axis(ax, "x", x, fa)
+            continue
+        b, fb = axes[1], facts[1]
+        if heat:
+            xs, ys = a.grid(), b.grid()
+            Z = np.full((len(ys), len(xs)), np.nan)
+            ix = {v: i for i, v in enumerate(xs)}
+            iy = {v: i for i, v in enumerate(ys)}
+            for r in mine:
+                i, j = iy.get(r[b.path]), ix.get(r[a.path])
+                if i is None or j is None:
+                    continue
+                Z[i, j] = codes[verdict_of(r)] if what == "verdict" else margin_of(r)
+            X = cell_edges(xs, a.scale, fa.lower, fa.upper)
+            Y = cell_edges(ys, b.scale, fb.lower, fb.upper)
+            mappable = (ax.pcolormesh(X, Y, Z, cmap=vcmap, norm=vnorm) if what == "verdict"
+                        else ax.pcolormesh(X, Y, Z, cmap="RdBu", norm=mnorm))
+        else:
+            x = np.array([r[a.path] for r in mine], dtype=float)
+            y = np.array([r[b.path] for r in mine], dtype=float)
+            if what == "verdict":
+                mappable = ax.scatter(x, y, c=[codes[verdict_of(r)] for r in mine],
+                                      cmap=vcmap, norm=vnorm, s=22)
+            else:
+                mappable = ax.scatter(x, y, c=[margin_of(r) for r in mine], cmap="RdBu",
+                                      norm=mnorm, s=22)
+        ax.set_xlabel(fa.label(a.path))
+        ax.set_ylabel(fb.label(b.path))
+        if a.scale == "log":
+            ax.set_xscale("log")
+        if b.scale == "log":
+            ax.set_yscale("log")
+        if not heat:
+            _clip_axis(ax, "x", x, fa)
+            _clip_axis(ax, "y", y, fb)
+    if mappable is not None:
+        cb = fig.colorbar(mappable, ax=list(axs))
+        if what == "verdict":
+            cb.set_ticks(range(len(codes)), labels=list(codes))
+        else:
+            cb.set_label("min margin [J]")
+    if len(axes) > 2:
+        fig.suptitle(f"first two of {len(axes)} varied fields: {', '.join(paths)}", fontsize=9)
+    return fig
+
+
+def cell_edges(values: Sequence[float], scale: str, lower: float = -np.inf,
+               upper: float = np.inf) -> np.ndarray:
+    """Cell edges around grid values, the outer two cut at the field's bounds.
+
+    Midpoints between neighbours (geometric on a log axis); the outer edges extend by half
+    a cell, but never past ``lower`` or ``upper`` (a map of ``K = 0 .. 5 W/K`` starts at
+    ``K = 0``, not at ``-0.5``).
+
+    Parameters
+    ----------
+    values : sequence of float
+        The grid values, increasing.
+    scale : str
+        ``log`` for geometric midpoints (all values > 0), else arithmetic.
+    lower, upper : float
+        The field's bounds.
+
+    Returns
+    -------
+    ndarray
+        ``len(values) + 1`` increasing edges.
+    """
+    v = np.asarray(values, dtype=float)
+    log = scale == "log" and bool(np.all(v > 0))
+    if len(v) == 1:
+        edges = np.array([v[0] * 0.9, v[0] * 1.1]) if log else np.array([v[0] - 0.5, v[0] + 0.5])
+    elif log:
+        lv = np.log(v)
+        mid = (lv[1:] + lv[:-1]) / 2
+        edges = np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid,
+                                       [lv[-1] + (lv[-1] - mid[-1])]]))
+    else:
+        mid = (v[1:] + v[:-1]) / 2
+        edges = np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+    edges[0] = max(edges[0], lower)
+    edges[-1] = min(edges[-1], upper)
+    return edges
+
+
+def _clip_axis(ax, which: str, values: np.ndarray, facts) -> None:
+    """Keep an axis of sample positions inside the field's bounds."""
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return
+    lo, hi = (ax.get_xlim() if which == "x" else ax.get_ylim())
+    lo, hi = max(lo, facts.lower) if facts.lower > -np.inf else lo, min(hi, facts.upper)
+    if (which == "x" and ax.get_xscale() == "log") or (which == "y" and ax.get_yscale() == "log"):
+        if lo <= 0:
+            return
+    if lo < hi:
+        (ax.set_xlim if which == "x" else ax.set_ylim)(lo, hi)

@@ -114,6 +114,51 @@ def plots_module():
     return _plots
 
 
+FIGURE_DPI = 120
+"""Resolution of the PNGs written by :func:`save_figure`, dots per inch."""
+
+
+def save_figure(fig, path: Path, dpi: int = FIGURE_DPI) -> Path:
+    """Write a matplotlib figure as a PNG atomically, then release its contents.
+
+    The image goes to a temporary file in the same directory, then :func:`os.replace`
+    gives it its name, so ``path`` is either absent, the old image or the whole new one.
+    The figure is cleared afterwards (a figure of pyplot stays open: closing it is its
+    owner's business).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        From :mod:`amplifier.plots`.
+    path : Path
+        The ``.png`` file.
+    dpi : int
+        Resolution, dots per inch.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format="png", dpi=dpi)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    fig.clear()
+    return path
+
+
 def _dumps(obj: Any) -> str:
     return json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n"
 
@@ -474,7 +519,7 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     overwrite : bool
         Replace an existing ``folder``; if False, an existing one raises.
     plots : bool
-        Draw the PNGs (:func:`amplifier.plots.plot_run`).
+        Draw the PNGs (:func:`amplifier.plots.run_figures`).
     ambient_p, supply_p : float, optional
         Reference pressures for the chamber figure, Pa absolute.
     ambient_T : float, optional
@@ -502,9 +547,9 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
         names: list[str] = []
         if plots and traj.n >= 2:
             thin_traj, thin_verdict = recording.for_plotting(traj, verdict)
-            drawn = plots_module().plot_run(thin_traj, thin_verdict, tmp, ambient_p=ambient_p,
-                                            supply_p=supply_p, ambient_T=ambient_T)
-            names = [Path(p).name for p in drawn]
+            figures = plots_module().run_figures(thin_traj, thin_verdict, ambient_p=ambient_p,
+                                                 supply_p=supply_p, ambient_T=ambient_T)
+            names = [save_figure(fig, tmp / name).name for name, fig in figures.items()]
         (tmp / "report.md").write_text(report_markdown(traj, verdict, names), encoding="utf-8")
         os.chmod(tmp, 0o777 & ~_umask())           # mkdtemp makes it 0700
         _fsync_tree(tmp)                            # on disk before it gets its name

@@ -906,7 +906,7 @@ def write_report(out: Path, ctx: Context, axes: Sequence[Axis], samples: int | N
     lines.append("")
     if rows:
         try:
-            _plots(out, rows, axes, controllers, samples)
+            _plots(out, rows, axes, controllers, samples, ctx)
             lines += ["## Verdict", "", "![verdict](verdict.png)", "",
                       "## Minimum margin", "",
                       "`min_margin` J under the monitor's storage function: below 0 the "
@@ -934,115 +934,23 @@ def write_report(out: Path, ctx: Context, axes: Sequence[Axis], samples: int | N
 
 
 def _plots(out: Path, rows: list[dict], axes: Sequence[Axis], controllers: list[str],
-           samples: int | None) -> None:
-    import matplotlib
+           samples: int | None, ctx: Context | None = None) -> None:
+    """``verdict.png`` and ``margin.png``: :func:`amplifier.plots.plot_sweep_map`, with the
+    varied fields' units and bounds (:func:`amplifier.fields.field_facts`) when the base
+    scenario ``ctx`` is given."""
+    from amplifier import plots, report
+    from amplifier.fields import field_facts
 
-    matplotlib.use("Agg", force=False)
-    import numpy as np
-    from matplotlib.colors import BoundaryNorm, ListedColormap, TwoSlopeNorm
-    from matplotlib.figure import Figure
+    facts = []
+    if ctx is not None:
+        from amplifier import scenario
 
-    ncol = len(controllers)
-    paths = [a.path for a in axes]
-    heat = len(axes) == 2 and samples is None
-    vcmap = ListedColormap(VERDICT_COLORS)
-    vnorm = BoundaryNorm(np.arange(-0.5, len(VERDICT_CODES) + 0.5), vcmap.N)
-    margins = np.array([r["min_margin"] for r in rows if r["status"] == "ok"
-                        and r["min_margin"] is not None], dtype=float)
-    if margins.size and margins.min() < 0.0 < margins.max():
-        mnorm = TwoSlopeNorm(vcenter=0.0, vmin=margins.min(), vmax=margins.max())
-    else:
-        mnorm = None
-
+        base = scenario.from_dict(ctx.data, source=ctx.source, base_dir=ctx.base_dir)
+        facts = [field_facts(base, a.path) for a in axes]
     for what in ("verdict", "margin"):
-        fig = Figure(figsize=(4.8 * ncol + 1.2, 4.2), layout="constrained")
-        axs = fig.subplots(1, ncol, squeeze=False)[0]
-        mappable = None
-        for ax, c in zip(axs, controllers):
-            mine = [r for r in rows if r["controller"] == c]
-            ax.set_title(c)
-            if len(axes) == 1:
-                a = axes[0]
-                mine.sort(key=lambda r: r[a.path])
-                x = np.array([r[a.path] for r in mine])
-                if what == "margin":
-                    m = np.array([r["min_margin"] if r["status"] == "ok" and r["min_margin"]
-                                  is not None else np.nan for r in mine], dtype=float)
-                    ax.plot(x, m, "-", color="0.4", lw=1)
-                    ax.scatter(x, m, c=[VERDICT_COLORS[VERDICT_CODES[verdict_of(r)]] for r in mine],
-                               s=18, zorder=3)
-                    ax.axhline(0.0, color="k", lw=0.6)
-                    ax.set_ylabel("min margin (J)")
-                else:
-                    codes = [VERDICT_CODES[verdict_of(r)] for r in mine]
-                    ax.scatter(x, codes, c=[VERDICT_COLORS[k] for k in codes], s=24)
-                    ax.set_yticks(range(len(VERDICT_CODES)), list(VERDICT_CODES))
-                    ax.set_ylim(-0.5, len(VERDICT_CODES) - 0.5)
-                ax.set_xlabel(a.path)
-                if a.scale == "log":
-                    ax.set_xscale("log")
-                continue
-            ax_x, ax_y = axes[0], axes[1]
-            if heat:
-                xs, ys = ax_x.grid(), ax_y.grid()
-                Z = np.full((len(ys), len(xs)), np.nan)
-                ix = {v: i for i, v in enumerate(xs)}
-                iy = {v: i for i, v in enumerate(ys)}
-                for r in mine:
-                    i, j = iy.get(r[ax_y.path]), ix.get(r[ax_x.path])
-                    if i is None or j is None:
-                        continue
-                    if what == "verdict":
-                        Z[i, j] = VERDICT_CODES[verdict_of(r)]
-                    elif r["status"] == "ok" and r["min_margin"] is not None:
-                        Z[i, j] = r["min_margin"]
-                X, Y = _edges(xs, ax_x.scale), _edges(ys, ax_y.scale)
-                if what == "verdict":
-                    mappable = ax.pcolormesh(X, Y, Z, cmap=vcmap, norm=vnorm)
-                else:
-                    mappable = ax.pcolormesh(X, Y, Z, cmap="RdBu", norm=mnorm)
-            else:
-                x = [r[ax_x.path] for r in mine]
-                y = [r[ax_y.path] for r in mine]
-                if what == "verdict":
-                    mappable = ax.scatter(x, y, c=[VERDICT_CODES[verdict_of(r)] for r in mine],
-                                          cmap=vcmap, norm=vnorm, s=22)
-                else:
-                    m = [r["min_margin"] if r["status"] == "ok" and r["min_margin"] is not None
-                         else np.nan for r in mine]
-                    mappable = ax.scatter(x, y, c=m, cmap="RdBu", norm=mnorm, s=22)
-            ax.set_xlabel(ax_x.path)
-            ax.set_ylabel(ax_y.path)
-            if ax_x.scale == "log":
-                ax.set_xscale("log")
-            if ax_y.scale == "log":
-                ax.set_yscale("log")
-        if mappable is not None:
-            cb = fig.colorbar(mappable, ax=list(axs))
-            if what == "verdict":
-                cb.set_ticks(range(len(VERDICT_CODES)), labels=list(VERDICT_CODES))
-            else:
-                cb.set_label("min margin (J)")
-        if len(axes) > 2:
-            fig.suptitle(f"first two of {len(axes)} varied fields: {', '.join(paths)}",
-                         fontsize=9)
-        fig.savefig(out / f"{what}.png", dpi=110)
-
-
-def _edges(values: Sequence[float], scale: str):
-    """Cell edges around grid values (geometric midpoints on a log axis)."""
-    import numpy as np
-
-    v = np.asarray(values, dtype=float)
-    if len(v) == 1:
-        return np.array([v[0] * 0.9, v[0] * 1.1]) if scale == "log" and v[0] > 0 else \
-            np.array([v[0] - 0.5, v[0] + 0.5])
-    if scale == "log" and np.all(v > 0):
-        lv = np.log(v)
-        mid = (lv[1:] + lv[:-1]) / 2
-        return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
-    mid = (v[1:] + v[:-1]) / 2
-    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+        fig = plots.plot_sweep_map(what, rows, axes, controllers, samples, codes=VERDICT_CODES,
+                                   colors=VERDICT_COLORS, verdict_of=verdict_of, facts=facts)
+        report.save_figure(fig, out / f"{what}.png", dpi=110)
 
 
 # ------------------------------------------------------------------ command line

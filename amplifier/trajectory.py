@@ -46,33 +46,26 @@ The one table of column names and units: ``timeseries.csv``, the ``units`` of
 :func:`units`). ``"1"`` marks a dimensionless column."""
 
 
-def unit(name: str) -> str:
+def unit(name: str) -> str | None:
     """The unit of time-series column ``name`` (``"1"``: dimensionless).
 
     Parameters
     ----------
     name : str
-        A column of :data:`COLUMNS`.
+        A column name.
 
     Returns
     -------
-    str
-        Its SI unit, e.g. ``"Pa"``.
-
-    Raises
-    ------
-    KeyError
-        If the column is not in :data:`COLUMNS` (every column a run writes must be: the
-        tests hold the simulator to it).
+    str or None
+        Its SI unit, e.g. ``"Pa"``; None for a column not in :data:`COLUMNS` (an extra
+        column a trajectory may carry; every column the simulator writes is in the table,
+        and the tests hold it to that).
     """
-    try:
-        return COLUMNS[name][0]
-    except KeyError:
-        raise KeyError(f"time-series column {name!r} has no entry in "
-                       f"amplifier.trajectory.COLUMNS (unit unknown)") from None
+    entry = COLUMNS.get(name)
+    return None if entry is None else entry[0]
 
 
-def units(names) -> dict[str, str]:
+def units(names) -> dict[str, str | None]:
     """``name -> unit`` for the given column names, in their order (see :func:`unit`)."""
     return {name: unit(name) for name in names}
 
@@ -126,8 +119,9 @@ class Trajectory:
         return len(self.columns["t"])
 
     @property
-    def units(self) -> dict[str, str]:
-        """``column name -> unit`` for every column (from :data:`COLUMNS`), e.g. ``"p": "Pa"``."""
+    def units(self) -> dict[str, str | None]:
+        """``column name -> unit`` for every column (from :data:`COLUMNS`), e.g. ``"p": "Pa"``
+        (None for an extra column outside the table)."""
         return units(self.columns)
 
     def to_frame(self):

@@ -549,8 +549,8 @@ def test_compare_with_spilled_runs_in_worker_processes(tmp_path, monkeypatch, ca
     """Spilled trajectories come back from ``hpa compare``'s worker processes intact."""
     _chunked(monkeypatch, rows=300, chunk=128)  # forked workers inherit the thresholds
     plots = report.plots_module()  # figures are not the point here, and cost seconds
-    monkeypatch.setattr(plots, "plot_run", lambda *a, **kw: [])
-    monkeypatch.setattr(plots, "plot_comparison", lambda *a, **kw: [])
+    monkeypatch.setattr(plots, "run_figures", lambda *a, **kw: {})
+    monkeypatch.setattr(plots, "plot_comparison", lambda *a, **kw: plots._new_figure(1.0, 1.0))
     (tmp_path / "c.yaml").write_text(PAPER.replace("duration: 10.0", "duration: 0.5"))
     assert cli.main(["compare", str(tmp_path / "c.yaml"), "--out", str(tmp_path / "cmp"),
                      "--controllers", "force_scaling,closed", "--jobs", "2"]) == 0

@@ -164,7 +164,7 @@ def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch, existing):
     def boom(*args, **kwargs):
         raise RuntimeError("plotting exploded")
 
-    monkeypatch.setattr(plots, "plot_run", boom)
+    monkeypatch.setattr(plots, "run_figures", boom)
     with pytest.raises(RuntimeError, match="plotting exploded"):
         report.write_run(folder, traj, verdict, "name: new\n")
     assert siblings(folder) == []
@@ -272,30 +272,29 @@ def test_decimate_keeps_extremes():
     assert td[0] == 0.0 and td[-1] == 1.0
 
 
-def test_plot_run_on_long_run(tmp_path):
+def test_run_figures_on_long_run(tmp_path):
     traj = make_traj(n=10_001, violating=True)
     verdict = passivity.judge(traj)
-    plots.plot_run(traj, verdict, tmp_path)                        # warm-up (font cache)
-    paths = plots.plot_run(traj, verdict, tmp_path, ambient_p=101325.0, supply_p=6e5,
-                           ambient_T=293.15)
-    assert [p.name for p in paths] == ["tracking.png", "chamber.png", "storage.png",
-                                       "exergy_balance.png"]
+    figures = plots.run_figures(traj, verdict, ambient_p=101325.0, supply_p=6e5,
+                                ambient_T=293.15)
+    assert list(figures) == ["tracking.png", "chamber.png", "storage.png", "exergy_balance.png"]
+    paths = [report.save_figure(fig, tmp_path / name) for name, fig in figures.items()]
     assert all(p.stat().st_size > 10_000 for p in paths)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(figures)  # no temporaries
 
 
 def test_plot_comparison(tmp_path):
     runs = [(name, *judged(violating=bad)) for name, bad in (("good", False), ("bad", True))]
-    paths = plots.plot_comparison(runs, tmp_path)
-    assert paths and all(p.is_file() for p in paths)
+    fig = plots.plot_comparison(runs)
+    assert len(fig.axes) == 3 and all(ax.get_legend() is not None for ax in fig.axes)
+    assert report.save_figure(fig, tmp_path / "comparison.png").stat().st_size > 10_000
 
 
 def test_plots_do_not_leak_figures_or_style():
     import matplotlib
     before = dict(matplotlib.rcParams)
     traj, verdict = judged(n=50)
-    import tempfile
-    with tempfile.TemporaryDirectory() as d:
-        plots.plot_run(traj, verdict, Path(d))
+    plots.run_figures(traj, verdict)
     after = dict(matplotlib.rcParams)
     assert {k for k in before if before[k] != after[k]} == set()
     import sys

@@ -836,7 +836,7 @@ def plot_sweep_map(what: str, rows: Sequence[dict], axes: Sequence, controllers:
     -------
     matplotlib.figure.Figure
     """
-    from matplotlib.colors import BoundaryNorm, ListedColormap, TwoSlopeNorm
+    from matplotlib.colors import BoundaryNorm, CenteredNorm, ListedColormap
 
     from amplifier.fields import FieldFacts
 
@@ -851,8 +851,8 @@ def plot_sweep_map(what: str, rows: Sequence[dict], axes: Sequence, controllers:
     vnorm = BoundaryNorm(np.arange(-0.5, len(codes) + 0.5), vcmap.N)
     margins = np.array([r["min_margin"] for r in rows if r["status"] == "ok"
                         and r["min_margin"] is not None], dtype=float)
-    mnorm = (TwoSlopeNorm(vcenter=0.0, vmin=margins.min(), vmax=margins.max())
-             if margins.size and margins.min() < 0.0 < margins.max() else None)
+    # centred on 0 whatever the range: red is a violation, blue a margin to spare
+    mnorm = CenteredNorm(vcenter=0.0) if margins.size and np.any(margins != 0) else None
 
     def margin_of(r):
         ok = r["status"] == "ok" and r["min_margin"] is not None

@@ -84,8 +84,44 @@ def _fmt(x, spec=".4g"):
     return format(x, spec)
 
 
+COLUMN_DEFINITIONS: tuple[tuple[str, str], ...] = (
+    ("controller", "the sub-folder holding its run; a wrapper names what it wraps in brackets"),
+    ("status", "`ok`, or `failed` (the numbers then cover the part simulated)"),
+    ("exergy, adiabatic, isothermal", "the verdict under each storage function: yes when the "
+     "margin `supplied + c2` never falls below `-tolerance` (docs/physics.md §7)"),
+    ("min margin J", "the minimum over t of `supplied(t) + c2` under the monitor's storage "
+     "function; below 0 the human and the environment took out more than `c2`"),
+    ("first violation s", "when the margin first fell below `-tolerance` (– if never)"),
+    ("extracted J", "the energy the human and the environment took out beyond `c2`: "
+     "`max(0, -min margin)`, 0 when passive"),
+    ("force RMS N", "root-mean-square of `Fa - Fa_ref`, against the controller's own force "
+     "target (– without one): compare position RMS across controllers"),
+    ("position RMS mm", "root-mean-square of `x - x_ref`, the piston against the human's "
+     "motion target (– for a prescribed human force)"),
+    ("air g", "supply air taken through the valve, `air_in(end) - air_in(0)`"),
+    ("heat destroyed J", "exergy destroyed by heat transfer, `-heat(end)` (>= 0, "
+     "docs/physics.md §8)"),
+)
+"""The columns of the table in ``comparison.md`` and what each means (written under it)."""
+
+
 def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
-    """The comparison as a Markdown table followed by the overlay plots."""
+    """The comparison as a Markdown table, every column defined under it, then the plots.
+
+    Parameters
+    ----------
+    name : str
+        The scenario's name.
+    rows : list of dict
+        The rows of ``comparison.json`` (:func:`comparison_row`, plus ``inner``).
+    plots : list of str
+        File names of the overlay figures, relative to the comparison folder.
+
+    Returns
+    -------
+    str
+        Markdown text.
+    """
     lines = [f"# Comparison on `{name}`", "",
              "Verdict under each storage function (passive when the margin `supplied + c2` never "
              "falls below `-tolerance`); energies in J, forces in N, air in g.", "",
@@ -102,6 +138,7 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
             _fmt(r["min_margin"]), _fmt(r["first_violation"]), _fmt(r["energy_extracted"]),
             _fmt(r["force_rms_error"]), _fmt(pos), _fmt(1e3 * r["air_mass_used"]),
             _fmt(r["heat_destroyed"]) + " |"]))
+    lines += [""] + [f"- **{name}**: {meaning}" for name, meaning in COLUMN_DEFINITIONS]
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
         lines += ["", f"- `{r['controller']}` failed: {r['reason']}"]

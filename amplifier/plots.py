@@ -524,6 +524,9 @@ def plot_margin(traj: Trajectory, verdict=None, ax=None, *, scale: str = "symlog
         linthresh = margin_linthresh(margin, verdict.tolerance, main.violations)
         ax.set_yscale("symlog", linthresh=linthresh)
         _symlog_ticks(ax, linthresh, margin)
+        finite = margin[np.isfinite(margin)]
+        if finite.size and finite.min() >= 0:  # nothing below 0: just the band to -tolerance
+            ax.set_ylim(bottom=-max(linthresh, verdict.tolerance))
         ax.set_ylabel("margin [J] (symmetric log)")
     else:
         ax.set_ylabel("margin [J]")

@@ -285,7 +285,8 @@ class Comparison:
 
 
 def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None = None, *,
-            out: str | Path | None = None, jobs: int = 1) -> Comparison:
+            out: str | Path | None = None, overwrite: bool = False, jobs: int = 1
+            ) -> Comparison:
     """Run one scenario once per controller and compare them, as ``hpa compare`` does.
 
     Parameters
@@ -297,7 +298,10 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
         list (or its one ``controller``) when None.
     out : str or Path, optional
         Write the comparison folder there (``comparison.json``, ``comparison.md``, the
-        overlay plot, a run folder per controller); in memory when None.
+        overlay plot, a run folder per controller); in memory when None. A missing or
+        empty folder is written; an existing one only with ``overwrite``.
+    overwrite : bool
+        Replace an existing comparison folder at ``out``.
     jobs : int
         Parallel processes when writing a folder (0: one per core).
 
@@ -310,6 +314,8 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
     ------
     amplifier.scenario.ScenarioError
         If the scenario or a controller is not valid, or the list is empty.
+    FileExistsError
+        If ``out`` holds files and ``overwrite`` is False (nothing is run).
     """
     from amplifier import compare as _compare
     from amplifier import runner
@@ -326,7 +332,12 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
         raise _scenario_module.ScenarioError([f"{s.source}: controllers: expected at least "
                                               f"one controller, got none"])
     if out is not None:
-        rows, folder = _compare.compare(s, configs, Path(out), jobs=jobs)
+        out = Path(out)
+        if not overwrite and (out.is_symlink() or out.is_file()
+                              or (out.is_dir() and any(out.iterdir()))):
+            raise FileExistsError(f"{out}: comparison folder exists; pass overwrite=True "
+                                  f"to replace it")
+        rows, folder = _compare.compare(s, configs, out, jobs=jobs)
         return Comparison(s.name, rows, {}, folder)
     names = _compare.folder_names(configs)
     runs = {}

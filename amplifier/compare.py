@@ -33,7 +33,7 @@ def comparison_row(label: str, result: runner.RunResult) -> dict:
         "c2": main.c2,
         "min_margin": main.min_margin,
         "first_violation": main.violations[0]["t_start"] if main.violations else None,
-        "energy_extracted": max(0.0, -main.min_margin),
+        "energy_extracted": 0.0 if main.passive else max(0.0, -main.min_margin),
         "max_generation": main.max_generation,
         "force_rms_error": v.tracking["force_rms_error"],
         "position_rms_error": v.tracking["position_rms_error"],
@@ -93,7 +93,8 @@ COLUMN_DEFINITIONS: tuple[tuple[str, str], ...] = (
      "function; below 0 the human and the environment took out more than `c2`"),
     ("first violation s", "when the margin first fell below `-tolerance` (– if never)"),
     ("extracted J", "the energy the human and the environment took out beyond `c2`: "
-     "`max(0, -min margin)`, 0 when passive"),
+     "`-min margin` when not passive, 0 when passive (a margin within the tolerance "
+     "extracts nothing)"),
     ("force RMS N", "root-mean-square of `Fa - Fa_ref`, against the controller's own force "
      "target (– without one): compare position RMS across controllers"),
     ("position RMS mm", "root-mean-square of `x - x_ref`, the piston against the human's "

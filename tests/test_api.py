@@ -203,6 +203,12 @@ def test_compare_equals_hpa_compare(tmp_path):
     assert in_memory.rows[0]["energy_extracted"] == -in_memory.rows[0]["min_margin"] > 0
     assert in_memory.rows[1]["energy_extracted"] == 0.0
 
+    with pytest.raises(FileExistsError, match="overwrite"):
+        amplifier.compare(s, names, out=out)
+    written_by_api = amplifier.compare(s, names, out=out, overwrite=True)
+    assert written_by_api.folder == out and [r["min_margin"] for r in written_by_api.rows] == [
+        r["min_margin"] for r in in_memory.rows]
+
     markdown = (out / "comparison.md").read_text()
     header = next(line for line in markdown.splitlines() if line.startswith("| controller"))
     columns = [c.strip() for c in header.strip("|").split("|")]

@@ -295,12 +295,14 @@ def readme_python_block() -> str:
 
 
 def test_readme_python_example_runs(tmp_path):
+    pytest.importorskip("pandas")
+    code = readme_python_block()
+    assert 'amplifier.load("wall-contact"' in code
     try:
         amplifier.load("wall-contact")
-    except amplifier.ScenarioError:
-        pytest.skip("bundled scenario names (amplifier.bundled) are not in this tree yet")
-    pytest.importorskip("pandas")
-    (tmp_path / "example.py").write_text(readme_python_block(), encoding="utf-8")
+    except amplifier.ScenarioError:  # a tree without bundled names: the same file by path
+        code = code.replace('amplifier.load("wall-contact"', f'amplifier.load({str(WALL)!r}')
+    (tmp_path / "example.py").write_text(code, encoding="utf-8")
     done = subprocess.run([sys.executable, "example.py"], capture_output=True, text=True,
                           cwd=tmp_path, env={**os.environ, "MPLBACKEND": "Agg"}, timeout=300)
     assert done.returncode == 0, done.stderr

@@ -33,7 +33,7 @@ def comparison_row(label: str, result: runner.RunResult) -> dict:
         "c2": main.c2,
         "min_margin": main.min_margin,
         "first_violation": main.violations[0]["t_start"] if main.violations else None,
-        "energy_extracted": max(0.0, -main.min_margin),
+        "energy_extracted": 0.0 if main.passive else max(0.0, -main.min_margin),
         "max_generation": main.max_generation,
         "force_rms_error": v.tracking["force_rms_error"],
         "position_rms_error": v.tracking["position_rms_error"],
@@ -69,8 +69,9 @@ def compare(s, configs, out: Path, jobs: int = 0):
         row["inner"] = getattr(inner, "type", None)
     out.mkdir(parents=True, exist_ok=True)
     report.write_json_atomic(out / "comparison.json", report.jsonable({"scenario": s.name, "controllers": rows}))
-    plots = report.plots_module().plot_comparison(
-        [(n, r.trajectory, r.verdict) for n, r in zip(names, results)], out)
+    figure = report.plots_module().plot_comparison(
+        [(n, r.trajectory, r.verdict) for n, r in zip(names, results)])
+    plots = [report.save_figure(figure, out / "comparison.png")]
     report.write_text_atomic(out / "comparison.md", comparison_markdown(s.name, rows, [p.name for p in plots]))
     return rows, out
 
@@ -83,8 +84,45 @@ def _fmt(x, spec=".4g"):
     return format(x, spec)
 
 
+COLUMN_DEFINITIONS: tuple[tuple[str, str], ...] = (
+    ("controller", "the sub-folder holding its run; a wrapper names what it wraps in brackets"),
+    ("status", "`ok`, or `failed` (the numbers then cover the part simulated)"),
+    ("exergy, adiabatic, isothermal", "the verdict under each storage function: yes when the "
+     "margin `supplied + c2` never falls below `-tolerance` (docs/physics.md §7)"),
+    ("min margin J", "the minimum over t of `supplied(t) + c2` under the monitor's storage "
+     "function; below 0 the human and the environment took out more than `c2`"),
+    ("first violation s", "when the margin first fell below `-tolerance` (– if never)"),
+    ("extracted J", "the energy the human and the environment took out beyond `c2`: "
+     "`-min margin` when not passive, 0 when passive (a margin within the tolerance "
+     "extracts nothing)"),
+    ("force RMS N", "root-mean-square of `Fa - Fa_ref`, against the controller's own force "
+     "target (– without one): compare position RMS across controllers"),
+    ("position RMS mm", "root-mean-square of `x - x_ref`, the piston against the human's "
+     "motion target (– for a prescribed human force)"),
+    ("air g", "supply air taken through the valve, `air_in(end) - air_in(0)`"),
+    ("heat destroyed J", "exergy destroyed by heat transfer, `-heat(end)` (>= 0, "
+     "docs/physics.md §8)"),
+)
+"""The columns of the table in ``comparison.md`` and what each means (written under it)."""
+
+
 def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
-    """The comparison as a Markdown table followed by the overlay plots."""
+    """The comparison as a Markdown table, every column defined under it, then the plots.
+
+    Parameters
+    ----------
+    name : str
+        The scenario's name.
+    rows : list of dict
+        The rows of ``comparison.json`` (:func:`comparison_row`, plus ``inner``).
+    plots : list of str
+        File names of the overlay figures, relative to the comparison folder.
+
+    Returns
+    -------
+    str
+        Markdown text.
+    """
     lines = [f"# Comparison on `{name}`", "",
              "Verdict under each storage function (passive when the margin `supplied + c2` never "
              "falls below `-tolerance`); energies in J, forces in N, air in g.", "",
@@ -101,6 +139,7 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
             _fmt(r["min_margin"]), _fmt(r["first_violation"]), _fmt(r["energy_extracted"]),
             _fmt(r["force_rms_error"]), _fmt(pos), _fmt(1e3 * r["air_mass_used"]),
             _fmt(r["heat_destroyed"]) + " |"]))
+    lines += [""] + [f"- **{name}**: {meaning}" for name, meaning in COLUMN_DEFINITIONS]
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
         lines += ["", f"- `{r['controller']}` failed: {r['reason']}"]
@@ -109,3 +148,10 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
     for p in plots:
         lines += [f"![{p}]({p})", ""]
     return "\n".join(lines)
+
+
+# ``amplifier.compare(...)`` is the Python API's function (docs/reference.md): this module,
+# which Python binds to that name on import, is made callable as it.
+from amplifier import api as _api  # noqa: E402
+
+_api.make_callable(__name__, _api.compare)

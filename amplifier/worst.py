@@ -115,9 +115,11 @@ class Search:
         tasks = [(self.values(z), self.controller) for z in points[:room]]
         if self._pool is None:
             rows = [sweep.run_variant(self.ctx, *t) for t in tasks]
-        else:
-            rows = list(self._pool.map(sweep._task, tasks))
-        return [self._score(r) for r in rows] + [PENALTY] * (len(points) - len(tasks))
+        else:  # sweep._task takes a batch of tasks and returns its rows, in order
+            size = sweep.batch_size(len(tasks), self.jobs)
+            batches = [tasks[i:i + size] for i in range(0, len(tasks), size)]
+            rows = [r for batch in self._pool.map(sweep._task, batches) for r in batch]
+        return [self._score(r) for r in rows] + [PENALTY] * (len(points) - len(rows))
 
     def best(self) -> dict | None:
         ok = [h for h in self.history if h["status"] == "ok" and h["min_margin"] is not None]

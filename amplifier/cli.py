@@ -98,7 +98,7 @@ class Command:
 COMMANDS: dict[str, Command] = {}
 """The subcommands, in the order ``hpa --help`` lists them."""
 
-COMMAND_MODULES: tuple[str, ...] = ("amplifier.sweep", "amplifier.worst", "amplifier.linear",
+COMMAND_MODULES: tuple[str, ...] = ("amplifier.bundled", "amplifier.sweep", "amplifier.worst", "amplifier.linear",
                                      "amplifier.paper.cli")
 """Modules that may add subcommands through ``register_commands(register)``."""
 

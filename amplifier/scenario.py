@@ -864,7 +864,8 @@ def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     Parameters
     ----------
     path : str or Path
-        The YAML file; table profiles are relative to its folder.
+        The YAML file; table profiles are relative to its folder. When no such file
+        exists, the name of a bundled scenario (``paper-sinusoid``; :mod:`amplifier.bundled`).
     overrides : sequence of str
         ``a.b.c=VALUE`` overrides (``--set``), the value parsed as a YAML scalar; list
         entries by integer index (``environment.1.stiffness=1e6``).
@@ -881,10 +882,17 @@ def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     """
     source = str(path)
     p = Path(path)
+    hint = ""
+    if not (p.exists() or p.is_symlink()):  # a bundled name (docs/reference.md)
+        from amplifier import bundled
+
+        found = bundled.resolve(path)
+        p, source = (found, str(found)) if found is not None else (p, source)
+        hint = bundled.not_found_hint(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ScenarioError([f"{source}: no such file"]) from None
+        raise ScenarioError([f"{source}: no such file{hint}"]) from None
     except UnicodeDecodeError as exc:
         raise ScenarioError([f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})"]) from None
     except OSError as exc:

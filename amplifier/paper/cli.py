@@ -6,6 +6,9 @@ import argparse
 from pathlib import Path
 
 
+DEFAULT_SCENARIO = "paper-sinusoid"
+"""The bundled scenario of Figures 6-7 (package data, so ``hpa paper`` runs from any folder)."""
+
 HELP = ("regenerate the figures of Durbha & Li (2012) and the Theorem-1 check "
         "(exergy = maximal work)")
 
@@ -17,7 +20,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fast", action="store_true",
                    help="fewer start states, coarse optimal control, a 2 s task (seconds)")
     p.add_argument("--scenario", type=Path, default=None,
-                   help="task of Figures 6-7 and actuator of 3-5 (default scenarios/paper-sinusoid.yaml)")
+                   help="task of Figures 6-7 and actuator of 3-5: a file or a bundled name "
+                        "(default: the bundled paper-sinusoid)")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -36,10 +40,12 @@ def register_commands(register) -> None:
 
 def run(args) -> int:
     """Write the figures, the table and ``index.md``; 0 on success (errors raise)."""
+    from amplifier import bundled
     from amplifier.paper import figures
 
+    scenario_path = getattr(args, "scenario", None) or bundled.resolve(DEFAULT_SCENARIO)
     paths = figures.make_all(args.out, fast=bool(getattr(args, "fast", False)),
-                             scenario_path=getattr(args, "scenario", None))
+                             scenario_path=scenario_path)
     for p in paths:
         print(p)
     print(f"paper folder: {Path(args.out)} (see index.md)")

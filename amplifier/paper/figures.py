@@ -35,8 +35,9 @@ from matplotlib.figure import Figure
 
 from amplifier.paper import optimal
 
-SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper-sinusoid.yaml"
-"""The paper's task (Figures 6, 7) and the actuator of Figures 3-5."""
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper-sinusoid.yaml"
+"""The paper's task (Figures 6, 7) and the actuator of Figures 3-5: the bundled scenario
+(package data, :mod:`amplifier.bundled`)."""
 
 
 def _figure(w: float = 7.0, h: float = 5.0) -> Figure:

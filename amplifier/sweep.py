@@ -38,7 +38,7 @@ every (variant, controller) already in ``results.csv``, keyed on the variant's v
 
 Executors: ``local`` (default) is a pool of ``--jobs`` processes (default: all cores);
 ``dask`` sends the same tasks to a Dask distributed scheduler at ``--scheduler ADDRESS``
-(``pip install 'amplifier[dask]'``; the workers need the package and the scenario's table
+(``pip install 'dask[distributed]'``; the workers need the package and the scenario's table
 files at the same paths).
 """
 
@@ -571,14 +571,14 @@ class InlineExecutor(LocalExecutor):
 
 
 class DaskExecutor:
-    """Tasks on a Dask distributed scheduler (``pip install 'amplifier[dask]'``)."""
+    """Tasks on a Dask distributed scheduler (``pip install 'dask[distributed]'``)."""
 
     def __init__(self, ctx: Context, address: str | None, jobs: int):
         try:
             from dask.distributed import Client
         except ImportError:
             raise ImportError("--executor dask needs dask.distributed: "
-                              "pip install 'amplifier[dask]'") from None
+                              "pip install 'dask[distributed]'") from None
         if not address:
             raise ValueError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
         self.client = Client(address, timeout="30s", set_as_default=False)

@@ -1,8 +1,10 @@
-"""Test configuration: the ``--slow`` option, hypothesis profiles and the ``slow`` marker.
+"""Test configuration: the ``--slow`` and ``--wheel`` options, hypothesis profiles and the
+``slow`` and ``wheel`` markers.
 
 The default hypothesis profile is ``ci`` (60 examples, no deadline); ``--slow`` selects the
 ``slow`` profile (1000 examples) and runs the tests marked ``slow``, which are skipped
-otherwise.
+otherwise. ``--wheel`` runs the tests marked ``wheel`` (build the wheel, install it in a
+fresh venv, run ``hpa`` there; ``.ci/run`` runs them), skipped otherwise.
 """
 
 from __future__ import annotations
@@ -18,15 +20,24 @@ settings.load_profile("ci")
 def pytest_addoption(parser):
     parser.addoption("--slow", action="store_true", default=False,
                      help="run tests marked slow and use the 'slow' hypothesis profile")
+    parser.addoption("--wheel", action="store_true", default=False,
+                     help="run tests marked wheel (build and install the wheel in a temporary venv)")
 
 
 def pytest_configure(config):
     config.addinivalue_line(
         "markers", "slow: longer simulations and property budgets (run with --slow)")
+    config.addinivalue_line(
+        "markers", "wheel: builds the wheel and runs hpa from a fresh venv (run with --wheel)")
     settings.load_profile("slow" if config.getoption("--slow") else "ci")
 
 
 def pytest_collection_modifyitems(config, items):
+    if not config.getoption("--wheel"):
+        skip_wheel = pytest.mark.skip(reason="wheel: run with --wheel")
+        for item in items:
+            if "wheel" in item.keywords:
+                item.add_marker(skip_wheel)
     if config.getoption("--slow"):
         return
     skip = pytest.mark.skip(reason="slow: run with --slow")

@@ -1,0 +1,156 @@
+"""The built wheel works outside a clone (issue 13; CONTRACT.md: bundled scenarios are
+package data, ``hpa paper`` runs from any folder).
+
+The wheel is built from a copy of this source tree, installed with its dependencies into
+a fresh virtual environment, and every command runs there from an empty folder, so
+nothing can come from the checkout: ``amplifier`` is imported from the venv, the
+scenarios are the wheel's own. Short durations keep it to a minute or two after the
+install. Marked ``wheel``: plain ``pytest`` skips it, ``pytest --wheel tests/test_wheel.py``
+(``.ci/run``) runs it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.wheel
+
+ROOT = Path(__file__).resolve().parent.parent
+TIMEOUT = 600  # s, per subprocess: generous for a cold pip cache on a slow machine
+JUNK = (".git", ".venv", "build", "dist", "*.egg-info", "runs", "__pycache__", ".hypothesis",
+        ".pytest_cache")
+BUNDLED = ["free-motion", "gas-spring", "heavy-mass", "hot-supply", "human-lets-go",
+           "paper-sinusoid", "slow-control", "wall-contact"]
+
+
+class Venv:
+    """A virtual environment with the wheel installed; runs its ``hpa`` and ``python``."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self.bin = root / ("Scripts" if os.name == "nt" else "bin")
+        self.env = {k: v for k, v in os.environ.items()
+                    if k not in ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP")}
+        self.env["VIRTUAL_ENV"] = str(root)
+        self.env["PATH"] = f"{self.bin}{os.pathsep}{self.env.get('PATH', '')}"
+
+    def __call__(self, program: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+        exe = shutil.which(program, path=str(self.bin))
+        assert exe is not None and Path(exe).parent == self.bin, f"no {program} in {self.bin}"
+        return subprocess.run([exe, *args], cwd=cwd, env=self.env, capture_output=True,
+                              text=True, timeout=TIMEOUT)
+
+
+def _check(proc: subprocess.CompletedProcess, *codes: int) -> subprocess.CompletedProcess:
+    assert proc.returncode in (codes or (0,)), (
+        f"{proc.args} exited {proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}")
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return proc
+
+
+@pytest.fixture(scope="module")
+def venv(tmp_path_factory) -> Venv:
+    """Build the wheel from a copy of the tree and install it into a new venv."""
+    work = tmp_path_factory.mktemp("wheel")
+    src = work / "src"
+    shutil.copytree(ROOT, src, symlinks=True, ignore=shutil.ignore_patterns(*JUNK))
+    dist = work / "dist"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist),
+                    str(src)], check=True, timeout=TIMEOUT, cwd=work)
+    (wheel,) = dist.glob("amplifier-*.whl")
+    subprocess.run([sys.executable, "-m", "venv", str(work / "venv")], check=True, timeout=TIMEOUT)
+    v = Venv(work / "venv")
+    _check(v("python", "-m", "pip", "install", "-q", "--upgrade", "pip", cwd=work))
+    _check(v("python", "-m", "pip", "install", "-q", str(wheel), cwd=work))
+    return v
+
+
+@pytest.fixture
+def empty(tmp_path) -> Path:
+    """An empty folder outside the checkout to run in."""
+    folder = tmp_path / "empty"
+    folder.mkdir()
+    return folder
+
+
+def test_the_package_comes_from_the_venv(venv, empty):
+    out = _check(venv("python", "-c", "import amplifier, amplifier.bundled as b; "
+                      "print(amplifier.__file__); print(b.folder())", cwd=empty)).stdout
+    module, folder = (Path(line) for line in out.splitlines())
+    assert module.is_relative_to(venv.root) and folder.is_relative_to(venv.root)
+    assert not module.is_relative_to(ROOT)
+    assert sorted(p.stem for p in folder.glob("*.yaml")) == BUNDLED
+
+
+def test_pip_show_names_the_license(venv, empty):
+    out = _check(venv("python", "-m", "pip", "show", "amplifier", cwd=empty)).stdout
+    assert any(line.startswith("License") and "BSD-3-Clause" in line for line in out.splitlines())
+    files = _check(venv("python", "-m", "pip", "show", "-f", "amplifier", cwd=empty)).stdout
+    assert "LICENSE" in files
+
+
+def test_scenarios_and_init(venv, empty):
+    lines = _check(venv("hpa", "scenarios", cwd=empty)).stdout.splitlines()
+    assert [line.split()[0] for line in lines] == BUNDLED
+    assert all(len(line.split()) > 2 for line in lines)
+    _check(venv("hpa", "init", "paper-sinusoid", cwd=empty))
+    assert (empty / "paper-sinusoid.yaml").read_text().count("name: paper-sinusoid") == 1
+    again = _check(venv("hpa", "init", "paper-sinusoid", cwd=empty), 2)
+    assert "exists" in again.stderr
+    unknown = _check(venv("hpa", "init", "nope", cwd=empty), 2)
+    assert all(n in unknown.stderr for n in BUNDLED)
+    _check(venv("hpa", "run", "paper-sinusoid.yaml", "--set", "simulation.duration=0.3",
+                "--no-plots", cwd=empty))
+    assert json.loads((empty / "runs" / "paper-sinusoid" / "report.json").read_text())["passive"]
+
+
+def test_run_a_bundled_name(venv, empty):
+    proc = _check(venv("hpa", "run", "wall-contact", "--set", "simulation.duration=0.3",
+                       cwd=empty), 0, 1)
+    report = json.loads((empty / "runs" / "wall-contact" / "report.json").read_text())
+    assert report["scenario"] == "wall-contact" and report["status"] == "ok"
+    assert proc.returncode == (0 if report["passive"] else 1)
+    assert list((empty / "runs" / "wall-contact").glob("*.png"))
+
+
+def test_paper_fast(venv, empty):
+    _check(venv("hpa", "paper", "--fast", cwd=empty))
+    assert (empty / "runs" / "paper" / "index.md").is_file()
+    assert list((empty / "runs" / "paper").glob("*.png"))
+
+
+def test_worst_with_the_default_jobs(venv, empty):
+    proc = _check(venv("hpa", "worst", "wall-contact", "--vary", "human.damping=0:200",
+                       "--budget", "6", "--duration", "0.2", "--no-progress", "--out", "w",
+                       cwd=empty), 0, 1)
+    doc = json.loads((empty / "w" / "worst.json").read_text())
+    assert 0 < doc["evaluations"] <= 6
+    assert proc.returncode == (0 if doc["worst"]["passive"] else 1)
+    assert (empty / "w" / "worst.yaml").is_file()
+
+
+def test_compare(venv, empty):
+    _check(venv("hpa", "compare", "human-lets-go", "--set", "simulation.duration=0.3",
+                "--out", "c", cwd=empty))
+    doc = json.loads((empty / "c" / "comparison.json").read_text())
+    assert doc["scenario"] == "human-lets-go" and len(doc["controllers"]) >= 2
+
+
+def test_sweep(venv, empty):
+    _check(venv("hpa", "sweep", "paper-sinusoid", "--vary", "environment.0.mass=5:15:lin:3",
+                "--duration", "0.2", "--no-progress", "--out", "s", cwd=empty))
+    rows = (empty / "s" / "results.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3
+
+
+def test_linear(venv, empty):
+    _check(venv("hpa", "linear", "paper-sinusoid", "--frequencies", "1",
+                "--set", "simulation.duration=0.5", "--out", "l", cwd=empty))
+    assert any((empty / "l").iterdir())

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import fnmatch
+import os
 import tomllib
 from pathlib import Path
 
@@ -84,8 +85,17 @@ def test_hpa_init_into_a_new_folder_and_bad_targets(tmp_path, capsys):
     assert plain.read_text() == "x"
 
 
+@pytest.fixture(scope="module")
+def in_empty_folder(tmp_path_factory):
+    """The current folder is an empty one (no file shadows a name), for the module."""
+    old = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("empty"))
+    yield
+    os.chdir(old)
+
+
 @given(st.from_regex(r"[a-z0-9_-]{1,20}", fullmatch=True))
-def test_unknown_names_are_refused_naming_the_available_ones(name):
+def test_unknown_names_are_refused_naming_the_available_ones(in_empty_folder, name):
     if name in bundled.names():
         assert scenario.load(name).name == name
         return

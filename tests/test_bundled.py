@@ -26,10 +26,14 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE_FOLDER = ROOT / "amplifier" / "scenarios"
 
 
-def test_the_bundle_is_the_package_folder():
-    assert bundled.folder().resolve() == PACKAGE_FOLDER.resolve()
+def test_the_bundle_holds_the_package_folder():
+    """The installed bundle (this checkout, or a non-editable install of it) has the files
+    of ``amplifier/scenarios/``, byte for byte."""
     files = sorted(p.stem for p in PACKAGE_FOLDER.glob("*.yaml"))
     assert bundled.names() == files and len(files) >= 8
+    for name in files:
+        assert (bundled.folder() / f"{name}.yaml").read_bytes() == \
+            (PACKAGE_FOLDER / f"{name}.yaml").read_bytes()
 
 
 def test_every_file_of_the_bundle_is_package_data():

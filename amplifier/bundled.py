@@ -106,8 +106,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _init_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("name", help="a bundled scenario (hpa scenarios lists them)")
-    p.add_argument("dir", nargs="?", type=Path, default=Path("."),
+    p.add_argument("name", metavar="NAME", help="a bundled scenario (hpa scenarios lists them)")
+    p.add_argument("dir", metavar="DIR", nargs="?", type=Path, default=Path("."),
                    help="folder to copy it to (default: the current folder; created if missing)")
 
 

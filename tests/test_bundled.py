@@ -140,3 +140,19 @@ def test_commands_take_a_bundled_name(tmp_path, monkeypatch, capsys):
                      "--out", str(tmp_path / "r")])
     assert code in (0, 1)
     assert (tmp_path / "r" / "report.json").is_file()
+
+
+@pytest.mark.parametrize("name", bundled.names())
+def test_every_bundled_scenario_loads_by_name_from_an_empty_folder(name, tmp_path, monkeypatch):
+    """Validation reads a scenario's table files, so a table missing from the bundle fails."""
+    monkeypatch.chdir(tmp_path)
+    s = scenario.load(name)
+    assert s.name == name and s.base_dir.resolve() == bundled.folder().resolve()
+
+
+def test_hpa_paper_defaults_to_the_bundled_task():
+    from amplifier.paper import cli as paper_cli, figures
+
+    default = bundled.resolve(paper_cli.DEFAULT_SCENARIO)
+    assert default is not None and default.is_file()
+    assert figures.SCENARIO.resolve() == default.resolve()

@@ -18,7 +18,7 @@ import tempfile
 import uuid
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -445,7 +445,8 @@ def _unique_sibling(folder: Path, tag: str) -> Path:
 
 def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: str, *,
               overwrite: bool = True, plots: bool = True, ambient_p: float | None = None,
-              supply_p: float | None = None, ambient_T: float | None = None) -> Path:
+              supply_p: float | None = None, ambient_T: float | None = None,
+              files: Mapping[str, Path] | None = None) -> Path:
     """Write a complete run folder atomically.
 
     ``timeseries.csv``, ``report.json``, ``report.md``, ``scenario.yaml`` and the figures
@@ -477,6 +478,9 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
         Reference pressures for the chamber figure, Pa absolute.
     ambient_T : float, optional
         Ambient temperature for the chamber figure, K.
+    files : mapping, optional
+        Files copied into the folder, ``{relative name: source}`` (the scenario's tables,
+        :func:`amplifier.scenario.table_files`).
 
     Returns
     -------
@@ -497,6 +501,9 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
         write_csv(tmp / "timeseries.csv", timeseries_columns(traj, verdict))
         (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)), encoding="utf-8")
         (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
+        for rel, src in (files or {}).items():
+            (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, tmp / rel)
         names: list[str] = []
         if plots and traj.n >= 2:
             thin_traj, thin_verdict = recording.for_plotting(traj, verdict)

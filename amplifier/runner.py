@@ -56,7 +56,8 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
     folder = None
     if out is not None:
-        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, absolute_tables=True), overwrite=overwrite,
-                                  plots=plots, ambient_p=s.ambient.p, supply_p=s.supply.p,
-                                  ambient_T=s.ambient.T)
+        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, tables_dir="tables"),
+                                  overwrite=overwrite, plots=plots, ambient_p=s.ambient.p,
+                                  supply_p=s.supply.p, ambient_T=s.ambient.T,
+                                  files=scenario.table_files(s, "tables"))
     return RunResult(traj, verdict, folder)

@@ -30,13 +30,17 @@ import yaml
 from pydantic import (BaseModel, Field, PrivateAttr, SerializationInfo, ValidationError,
                       ValidationInfo, field_serializer, field_validator, model_validator)
 
+from amplifier.limits import (BYTES_PER_OUTPUT_SAMPLE, CONTINUOUS_CONTROL_RATE, MAX_CONTROL_STEPS, MAX_CONTROLLER_DEPTH,
+                              MAX_DELAY_SAMPLES, MAX_ENVIRONMENTS, MAX_NAME_LENGTH,
+                              MAX_OUTPUT_SAMPLES, MAX_SCENARIO_BYTES, MAX_SET_PARTS,
+                              InputTooLarge, read_limited, size_words)
 from amplifier.scenario_errors import converted, converted_one, dotted, fmt, show, suggest
 from amplifier.scenario_yaml import Dumper, parse_value, parse_yaml, yaml_problem
-from amplifier.schema import Profile, Strict, Table, read_table, unit
+from amplifier.schema import Profile, Strict, Table, read_table, table_path, unit
 
 __all__ = [
     "ScenarioError", "Scenario", "load", "loads", "from_dict", "dump", "to_dict",
-    "apply_overrides", "controller_configs", "with_controller", "controller_by_name",
+    "apply_overrides", "table_files", "controller_configs", "with_controller", "controller_by_name",
     "Ambient", "Supply", "Gas", "ConductiveHeat", "AdiabaticHeat", "IsothermalHeat",
     "WallHeat", "Friction", "EndStop", "Initial", "Actuator", "OrificeValve",
     "Iso6358Valve", "Load", "ImpedanceHuman", "ForceHuman", "FreeEnvironment",
@@ -107,7 +111,9 @@ class Gas(Strict):
     """Ideal-gas properties (PHYSICS.md §2); the defaults are air."""
 
     R: float = _num("J/(kg K)", "specific gas constant", 287.05, gt=0.0)
-    gamma: float = _num("1", "heat-capacity ratio cp/cv", 1.4, gt=1.0)
+    gamma: float = _num("1", "heat-capacity ratio cp/cv, 1 < gamma <= 2 (an ideal gas has "
+                        "at most 5/3; docs/physics.md §2, §7 need gamma > 1)", 1.4,
+                        gt=1.0, le=2.0)
 
 
 class ConductiveHeat(Strict):
@@ -367,8 +373,10 @@ class Scenario(Strict):
         The file name used in messages.
     """
 
-    name: str = Field(pattern=r"^[a-z0-9_-]+$", strict=True,
-                      description="scenario name: lower-case letters, digits, '_' and '-'")
+    name: str = Field(pattern=r"^[a-z0-9_-]+$", strict=True, max_length=MAX_NAME_LENGTH,
+                      description="scenario name: lower-case letters, digits, '_' and '-', "
+                                  f"at most {MAX_NAME_LENGTH} characters (it names the run "
+                                  "folder)")
     description: str = Field("", strict=True, description="free text")
     ambient: Ambient = Field(Ambient(), description="the atmosphere")
     supply: Supply = Field(Supply(), description="the compressed-air supply")
@@ -528,14 +536,56 @@ def _cross_checks_with_fields(s: Scenario, base_dir: Path | None, tables: bool =
                                f"{first[cfg.type]}); 'hpa compare' names run folders after it",
                                (("controllers",),)))
             first.setdefault(cfg.type, i)
+    issues += _size_checks(s)
     if tables:
-        root = base_dir if base_dir is not None else Path(".")
         for path, table in _walk_tables(s, ()):
             try:
-                read_table(root / table.file)
+                read_table(table_path(base_dir, table.file))
             except ValueError as exc:
                 issues.append((path + ("file",), str(exc), (path,)))
     return issues
+
+
+def _size_checks(s: Scenario) -> list[tuple[tuple, str, tuple[tuple, ...]]]:
+    """What a run would ask for, against :mod:`amplifier.limits` (samples, memory, disk).
+
+    Estimated before anything is allocated, so that ``duration: 1e9`` is refused at
+    validation, naming the field, rather than failing for memory during the run.
+    """
+    sim, issues = s.simulation, []
+    n_out = sim.duration * sim.output_rate
+    if not n_out <= MAX_OUTPUT_SAMPLES:
+        need = size_words(n_out * BYTES_PER_OUTPUT_SAMPLE)
+        issues.append((("simulation", "duration"),
+                       f"duration * output_rate = {n_out:.3g} output samples, more than the "
+                       f"limit of {MAX_OUTPUT_SAMPLES:.3g} (the record would need about {need} "
+                       f"of memory or disk); shorten the run or lower simulation.output_rate",
+                       (("simulation", "duration"), ("simulation", "output_rate"))))
+    rate = CONTINUOUS_CONTROL_RATE if sim.control_rate is None else sim.control_rate
+    n_ctl = sim.duration * rate
+    if not n_ctl <= MAX_CONTROL_STEPS:
+        issues.append((("simulation", "duration"),
+                       f"duration * control_rate = {n_ctl:.3g} control intervals, more than "
+                       f"the limit of {MAX_CONTROL_STEPS:.3g}; shorten the run or lower "
+                       f"simulation.control_rate",
+                       (("simulation", "duration"), ("simulation", "control_rate"))))
+    n_delay = s.sensors.delay * rate
+    if not n_delay <= MAX_DELAY_SAMPLES:
+        issues.append((("sensors", "delay"),
+                       f"a delay of {n_delay:.3g} control periods (delay * control_rate), more "
+                       f"than the limit of {MAX_DELAY_SAMPLES:.3g} buffered measurements, got "
+                       f"{show(s.sensors.delay)}",
+                       (("sensors", "delay"), ("simulation", "control_rate"))))
+    return issues
+
+
+def _controller_depth(raw: Any) -> int:
+    """How many controllers are nested in ``raw`` through ``inner`` (1 for a plain one)."""
+    depth = 0
+    while isinstance(raw, Mapping) and depth <= MAX_CONTROLLER_DEPTH:
+        depth += 1
+        raw = raw.get("inner")
+    return depth
 
 
 def _validate_controller(raw: Any, prefix: tuple) -> tuple[BaseModel | None, list[tuple[tuple, str]]]:
@@ -559,6 +609,9 @@ def _validate_controller(raw: Any, prefix: tuple) -> tuple[BaseModel | None, lis
         return None, [(prefix + ("type",),
                        f"unknown controller {show(name)}{hint + '?' if hint else ''} "
                        f"(registered: {listed})")]
+    if _controller_depth(raw) > MAX_CONTROLLER_DEPTH:
+        return None, [(prefix, f"controllers wrapped more than {MAX_CONTROLLER_DEPTH} deep "
+                               f"through 'inner' (at most {MAX_CONTROLLER_DEPTH})")]
     model = reg.config_model(name)
     try:
         return model.model_validate(dict(raw)), []
@@ -630,6 +683,13 @@ def _validate(data: Mapping[str, Any], base_dir: Path | None
     data = dict(data)
     issues: list[tuple[tuple, str]] = []
     failed: set[str] = set()
+    for key in ("environment", "controllers"):  # cheap, before any entry is validated
+        value = data.get(key)
+        if isinstance(value, (list, tuple)) and len(value) > MAX_ENVIRONMENTS:
+            issues.append(((key,), f"a list of {len(value)} entries, more than the limit of "
+                                   f"{MAX_ENVIRONMENTS}"))
+            failed.add(key)
+            del data[key]
     if "controller" in data:
         cfg, found = _validate_controller(data["controller"], ("controller",))
         if cfg is None:
@@ -723,6 +783,11 @@ def _apply(data: dict, overrides: Sequence[str], source: str
                             f"e.g. actuator.heat_transfer.K=2.0")
             continue
         key, _, raw = text.partition("=")
+        if key.count(".") >= MAX_SET_PARTS:
+            problems.append(f"{source}: --set {show(key.strip())}=...: the path has "
+                            f"{key.count('.') + 1} parts, more than the limit of "
+                            f"{MAX_SET_PARTS}")
+            continue
         parts = key.strip().split(".")
         if not key.strip() or any(not p for p in parts):
             problems.append(f"{source}: --set {text}: the path {key.strip()!r} has an empty part")
@@ -882,9 +947,11 @@ def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     source = str(path)
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_limited(p, MAX_SCENARIO_BYTES, "scenario file").decode("utf-8")
     except FileNotFoundError:
         raise ScenarioError([f"{source}: no such file"]) from None
+    except InputTooLarge as exc:
+        raise ScenarioError([f"{source}: {exc}"]) from None
     except UnicodeDecodeError as exc:
         raise ScenarioError([f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})"]) from None
     except OSError as exc:
@@ -900,7 +967,23 @@ def to_dict(s: Scenario) -> dict:
     return data
 
 
-def dump(s: Scenario, *, absolute_tables: bool = False) -> str:
+def table_files(s: Scenario, tables_dir: str = "tables") -> dict[str, Path]:
+    """Where a self-contained copy of ``s`` keeps its table files: ``{relative name: source}``.
+
+    A copy of the scenario kept in another folder (a run folder, ``worst.yaml``) cannot
+    point back at the original tables (table paths stay inside the scenario's folder), so
+    the tables are copied next to it under ``tables_dir``; :func:`dump` with the same
+    ``tables_dir`` writes these names.
+    """
+    names: dict[Path, str] = {}
+    for _, table in _walk_tables(s, ()):
+        src = table_path(s.base_dir, table.file)
+        if src not in names:
+            names[src] = f"{tables_dir}/{len(names)}-{src.name}"
+    return {rel: src for src, rel in names.items()}
+
+
+def dump(s: Scenario, *, tables_dir: str | None = None) -> str:
     """YAML text of the scenario with every default filled in.
 
     ``load`` of the text gives an equal :class:`Scenario`.
@@ -908,23 +991,25 @@ def dump(s: Scenario, *, absolute_tables: bool = False) -> str:
     Parameters
     ----------
     s : Scenario
-    absolute_tables : bool
-        Write table profile files as absolute paths (resolved against ``s.base_dir``), for
-        a copy of the scenario kept in another folder.
+    tables_dir : str, optional
+        Write table profile files as the names :func:`table_files` gives them under
+        ``tables_dir``, for a copy of the scenario kept in another folder with its tables
+        copied next to it.
 
     Returns
     -------
     str
     """
     data = to_dict(s)
-    if absolute_tables:
+    if tables_dir is not None:
+        renamed = {src: rel for rel, src in table_files(s, tables_dir).items()}
         for path, table in _walk_tables(s, ()):
             if path[:1] == ("environment",) and isinstance(data["environment"], dict):
                 path = path[:1] + path[2:]
             node: Any = data
             for p in path:
                 node = node[p]
-            node["file"] = str((s.base_dir / table.file).resolve())
+            node["file"] = renamed[table_path(s.base_dir, table.file)]
     return yaml.dump(data, Dumper=Dumper, sort_keys=False, default_flow_style=False,
                      allow_unicode=True, width=100)
 

@@ -173,6 +173,11 @@ def _convert(err: Mapping[str, Any], root: type[BaseModel], prefix: tuple = ()
         msg = f"must match {pattern}, got {got}"
     elif typ == "string_too_short":
         msg = f"must not be empty, got {got}"
+    elif typ == "string_too_long":
+        n = len(given) if isinstance(given, str) else "?"
+        msg = f"must be at most {ctx.get('max_length')} characters long, got {n}"
+    elif typ == "too_long":
+        msg = f"must have at most {ctx.get('max_length')} entries, got {len(given or ())}"
     elif typ == "too_short":
         msg = f"must have at least {ctx.get('min_length', 1)} entry, got {len(given or ())}"
     elif typ == "literal_error":

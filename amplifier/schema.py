@@ -7,6 +7,7 @@ profile table of CONTRACT.md.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
@@ -14,6 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, model_validator
 
 from amplifier import profiles
+from amplifier.limits import MAX_TABLE_BYTES, MAX_TABLE_ROWS, InputTooLarge, read_limited
 
 
 class Strict(BaseModel):
@@ -92,35 +94,87 @@ Profile = Annotated[Union[Constant, Sine, Step, Ramp, Chirp, Table], Field(discr
 """A time profile (CONTRACT.md, profile table)."""
 
 
+def table_path(base_dir: Path | None, file: str) -> Path:
+    """The table ``file`` of a scenario in ``base_dir``; ``ValueError`` if it lies outside.
+
+    The path is relative to the scenario's folder and must stay inside it once links are
+    resolved: absolute paths and ``..`` escapes are refused (a scenario names its data, it
+    does not reach into the rest of the file system).
+    """
+    root = Path(base_dir if base_dir is not None else ".").resolve()
+    if Path(file).is_absolute():
+        raise ValueError(f"table file {file!r}: an absolute path; give it relative to the "
+                         f"scenario's folder")
+    target = (root / file).resolve()
+    if not target.is_relative_to(root):
+        raise ValueError(f"table file {file!r} lies outside the scenario's folder (after "
+                         f"resolving '..' and links); put it next to the scenario")
+    return target
+
+
 def read_table(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a ``t,value`` CSV (an optional header line); raise ``ValueError`` with the reason.
 
-    Times must be finite and strictly increasing, and there must be at least one row.
+    Times must be finite and strictly increasing, and there must be at least one row. The
+    file is read at most once per version (size and modification time): a scenario's
+    validation and its run share the parse. A UTF-8 byte-order mark is ignored. Messages
+    name the row and column, never the file's contents. At most
+    :data:`~amplifier.limits.MAX_TABLE_BYTES` bytes and
+    :data:`~amplifier.limits.MAX_TABLE_ROWS` rows.
     """
+    path = Path(path)
     try:
-        text = path.read_text()
+        info = path.stat()
+        key = (str(path.resolve()), info.st_ino, info.st_size, info.st_mtime_ns)
     except OSError as exc:
-        raise ValueError(f"cannot read table file {path}: {exc.strerror or exc}") from None
-    rows = []
+        raise ValueError(f"cannot read table file {path.name}: {exc.strerror or exc}") from None
+    return _read_table_cached(key, path)
+
+
+@functools.lru_cache(maxsize=4)
+def _read_table_cached(key: tuple, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        raw = read_limited(path, MAX_TABLE_BYTES, "table file")
+    except (InputTooLarge, OSError) as exc:
+        why = str(exc) if isinstance(exc, InputTooLarge) else (exc.strerror or str(exc))
+        raise ValueError(f"cannot read table file {path.name}: {why}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path.name}: not UTF-8 text (at byte {exc.start})") from None
+    del raw
+    rows: list[tuple[float, float]] = []
     for lineno, line in enumerate(text.splitlines(), 1):
-        cells = [c.strip() for c in line.split(",")]
         if not line.strip() or line.lstrip().startswith("#"):
             continue
+        cells = line.split(",")
         if len(cells) != 2:
             raise ValueError(f"{path.name} line {lineno}: expected 2 columns t,value, got {len(cells)}")
         try:
-            rows.append((float(cells[0]), float(cells[1])))
+            t = float(cells[0])
         except ValueError:
             if rows or lineno > 1:
-                raise ValueError(f"{path.name} line {lineno}: expected numbers, got {line.strip()!r}") from None
+                raise ValueError(f"{path.name} line {lineno}, column 1: not a number") from None
+            continue  # the header
+        try:
+            v = float(cells[1])
+        except ValueError:
+            raise ValueError(f"{path.name} line {lineno}, column 2: not a number") from None
+        if len(rows) >= MAX_TABLE_ROWS:
+            raise ValueError(f"{path.name}: more than {MAX_TABLE_ROWS} rows (the limit of a "
+                             f"table)")
+        rows.append((t, v))
     if not rows:
         raise ValueError(f"{path.name}: the table is empty")
     t, v = np.array(rows).T
+    del rows
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
         raise ValueError(f"{path.name}: non-finite numbers in the table")
     if np.any(np.diff(t) <= 0):
         i = int(np.argmax(np.diff(t) <= 0))
         raise ValueError(f"{path.name}: times must be strictly increasing, row {i + 2} has t = {t[i + 1]} after {t[i]}")
+    t.flags.writeable = False
+    v.flags.writeable = False
     return t, v
 
 
@@ -130,5 +184,5 @@ def encode_profile(profile: BaseModel, base_dir: Path | None = None) -> np.ndarr
     kind = data.pop("type")
     table = None
     if kind == "table":
-        table = read_table((base_dir or Path(".")) / data["file"])
+        table = read_table(table_path(base_dir, data["file"]))
     return profiles.encode(kind, data, table)

@@ -31,6 +31,7 @@ import argparse
 import inspect
 import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -205,7 +206,10 @@ def write(out: Path, ctx: sweep.Context, axes: Sequence[sweep.Axis], controller:
     if best is not None:
         values = [best["values"][a.path] for a in axes]
         s = worst_scenario(ctx, values, controller)
-        text = scenario.dump(s, absolute_tables=True)
+        text = scenario.dump(s, tables_dir="worst-tables")
+        for rel, src in scenario.table_files(s, "worst-tables").items():  # next to worst.yaml
+            (out / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, out / rel)
         (out / "worst.yaml").write_text(text, encoding="utf-8")
         worst = dict(best)
         if replay:  # what `hpa run worst.yaml` will find

@@ -304,11 +304,13 @@ def test_table_profiles(tmp_path):
     s = sc.load(f)
     assert s.human.motion.file == "motion.csv"
     assert sc.load(f, ["human.motion.file=motion.csv"]) == s
-    # a copy elsewhere keeps working with absolute table paths
+    # a copy elsewhere works with its tables copied next to it (table_files)
     other = tmp_path / "elsewhere"
-    other.mkdir()
-    (other / "scenario.yaml").write_text(sc.dump(s, absolute_tables=True))
-    assert sc.load(other / "scenario.yaml").human.motion.file == str(tmp_path / "motion.csv")
+    (other / "tables").mkdir(parents=True)
+    (other / "scenario.yaml").write_text(sc.dump(s, tables_dir="tables"))
+    for rel, src in sc.table_files(s, "tables").items():
+        (other / rel).write_bytes(src.read_bytes())
+    assert sc.load(other / "scenario.yaml").human.motion.file == "tables/0-motion.csv"
     # missing and unsorted tables name the field
     problems = errors_of(text.replace("motion.csv", "missing.csv"), base_dir=tmp_path)
     assert any("human.motion.file: cannot read table file" in p for p in problems)
@@ -432,7 +434,7 @@ def scenarios(draw) -> dict:
         "supply": {"p": amb_p * (1.0 + draw(st.floats(1e-6, 100.0, **pos))),
                    "T": draw(st.floats(1.0, 1e3, **pos))},
         "gas": {"R": draw(st.floats(1.0, 1e4, **pos)),
-                "gamma": draw(st.floats(1.0, 3.0, exclude_min=True, **pos))},
+                "gamma": draw(st.floats(1.0, 2.0, exclude_min=True, **pos))},
         "actuator": {
             "bore": draw(st.floats(1e-4, 1.0, **pos)),
             "atmosphere_area": draw(st.one_of(st.none(), st.floats(1e-6, 1.0, **pos))),

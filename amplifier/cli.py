@@ -234,9 +234,10 @@ def summary_line(result) -> str:
         head = f"FAILED ({tr.reason})"
     else:
         head = "PASSIVE" if v.passive else f"NOT PASSIVE ({len(v.main.violations)} violation(s))"
+    trust = "" if v.trusted else f" (NOT TRUSTED: {v.trust_reason})"
     return (f"{tr.scenario} / {tr.controller}: {head} under {v.storage} storage: "
             f"c2 = {v.main.c2:.6g} J, min margin = {v.main.min_margin:.6g} J, "
-            f"exergy residual = {v.energy_balance['exergy_residual']:.2e}")
+            f"exergy residual = {v.energy_balance['exergy_residual']:.2e}{trust}")
 
 
 def _compare_args(c: argparse.ArgumentParser) -> None:

@@ -60,11 +60,36 @@ class Verdict:
     energy_balance: dict
     tracking: dict
     air: dict
+    residual_tolerance: float = 1.0e-6
+    """Largest relative exergy residual (``monitor.residual_tolerance``) a trusted verdict
+    may have (docs/physics.md §8)."""
 
     @property
     def passive(self) -> bool:
         """The verdict under the monitor's storage function."""
         return self.main.passive
+
+    @property
+    def trust_reason(self) -> str | None:
+        """Why the verdict cannot be trusted, or None when it can.
+
+        The verdict is only as good as the exergy books it rests on: when their relative
+        residual (docs/physics.md §8) is above :attr:`residual_tolerance`, the integration
+        was not accurate enough to tell a small violation from round-off.
+        """
+        r = (self.energy_balance or {}).get("exergy_residual")
+        if r is None or not np.isfinite(r):
+            return "the exergy residual is not a finite number: the books did not close"
+        if r > self.residual_tolerance:
+            return (f"the exergy residual {r:.2e} is above monitor.residual_tolerance "
+                    f"{self.residual_tolerance:.2e}: the integration is not accurate enough "
+                    f"for the verdict (lower simulation.rtol, or use method dopri5)")
+        return None
+
+    @property
+    def trusted(self) -> bool:
+        """True when the exergy residual is within :attr:`residual_tolerance`."""
+        return self.trust_reason is None
 
 
 def violation_intervals(t: np.ndarray, margin: np.ndarray, tolerance: float) -> list[dict]:
@@ -126,8 +151,14 @@ def _rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(a ** 2)))
 
 
-def judge(traj: Trajectory, storage: str = "exergy", tolerance: float = 1e-6) -> Verdict:
-    """Judge a trajectory under ``storage`` (and report the others alongside)."""
+def judge(traj: Trajectory, storage: str = "exergy", tolerance: float = 1e-6,
+          residual_tolerance: float = 1e-6) -> Verdict:
+    """Judge a trajectory under ``storage`` (and report the others alongside).
+
+    ``tolerance`` J is the margin below ``-tolerance`` that counts as a violation;
+    ``residual_tolerance`` (relative) the exergy residual above which the verdict is
+    reported as not trusted (:attr:`Verdict.trusted`).
+    """
     verdicts = {name: judge_storage(traj, name, tolerance) for name in STORAGES}
     tracking = {
         "force_rms_error": _rms(traj["Fa"] - traj["Fa_ref"]) if traj.has_force_reference else None,
@@ -136,4 +167,5 @@ def judge(traj: Trajectory, storage: str = "exergy", tolerance: float = 1e-6) ->
     air = {"mass_used": float(traj["air_in"][-1] - traj["air_in"][0])}
     return Verdict(storage=storage, tolerance=tolerance, main=verdicts[storage],
                    storages=verdicts, min_supplied=float(np.min(traj["supplied"])),
-                   energy_balance=exergy_balance(traj), tracking=tracking, air=air)
+                   energy_balance=exergy_balance(traj), tracking=tracking, air=air,
+                   residual_tolerance=residual_tolerance)

@@ -27,7 +27,7 @@ from amplifier.passivity import Verdict
 from amplifier.trajectory import COLUMNS, Trajectory
 
 REPORT_KEYS = ("scenario", "controller", "status", "reason", "t_reached", "stop_state",
-               "passive", "storage", "tolerance",
+               "passive", "trusted", "trust_reason", "storage", "tolerance",
                "c2", "min_supplied", "min_margin", "violations", "max_generation", "storages",
                "energy_balance", "tracking", "air", "solver", "rho", "diagnostics")
 """The keys of ``report.json``, in the order written."""
@@ -197,6 +197,8 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
         "t_reached": t_reached,
         "stop_state": stop_state,
         "passive": bool(verdict.passive),
+        "trusted": bool(verdict.trusted),
+        "trust_reason": verdict.trust_reason,
         "storage": verdict.storage,
         "tolerance": verdict.tolerance,
         "c2": main.c2,
@@ -348,6 +350,8 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
     span = (f"t = {_num(recording.read_block(t, 0, 1)[0], 's')} .. "
             f"{_num(recording.read_block(t, n - 1, n)[0], 's')}, {n} samples" if n else "no samples")
     lines = [_headline(traj, verdict), ""]
+    if not verdict.trusted:
+        lines += [f"> **Warning: this verdict is not trusted:** {verdict.trust_reason}.", ""]
     lines.append(f"Scenario `{traj.scenario}`, controller `{traj.controller}` (rho = {_num(traj.rho)}), "
                  f"{span}, status **{traj.status}**.")
     if traj.status == "incomplete":

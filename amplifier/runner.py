@@ -54,6 +54,7 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     """
     traj = simulate(s, progress=progress)
     verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
+    verdict.residual_tolerance = s.monitor.residual_tolerance
     folder = None
     if out is not None:
         folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, tables_dir="tables"),

@@ -345,6 +345,9 @@ class Monitor(Strict):
     storage: Literal["exergy", "adiabatic", "isothermal"] = Field(
         "exergy", description="storage function of the chamber (PHYSICS.md §7)")
     tolerance: float = _num("J", "margin below -tolerance is a violation", 1.0e-6, ge=0.0)
+    residual_tolerance: float = _num(
+        "1", "largest relative exergy residual (docs/physics.md §8) of a trusted verdict; "
+        "above it report.json says \"trusted\": false", 1.0e-6, gt=0.0)
 
 
 def _as_controller_config(value: Any) -> BaseModel:

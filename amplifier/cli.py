@@ -193,9 +193,10 @@ def _run_args(r: argparse.ArgumentParser) -> None:
 def cmd_run(args) -> int:
     from amplifier import runner, scenario
 
-    s = scenario.load(args.scenario, args.overrides)
-    if args.controller:
-        s = scenario.with_controller(s, scenario.controller_by_name(s, args.controller))
+    if args.controller:  # --set controller.* goes to the controller that runs
+        s = scenario.load_with_controller(args.scenario, args.overrides, args.controller)
+    else:
+        s = scenario.load(args.scenario, args.overrides)
     out = args.out or runner.default_out(s, args.controller)
     if (out.exists() or out.is_symlink()) and not args.overwrite:
         raise UsageError(f"{out}: run folder exists; pass --overwrite to replace it")

@@ -41,6 +41,7 @@ from amplifier.schema import Profile, Strict, Table, read_table, table_path, uni
 __all__ = [
     "ScenarioError", "Scenario", "load", "loads", "from_dict", "dump", "to_dict",
     "apply_overrides", "table_files", "controller_configs", "with_controller", "controller_by_name",
+    "with_named_controller", "load_with_controller",
     "Ambient", "Supply", "Gas", "ConductiveHeat", "AdiabaticHeat", "IsothermalHeat",
     "WallHeat", "Friction", "EndStop", "Initial", "Actuator", "OrificeValve",
     "Iso6358Valve", "Load", "ImpedanceHuman", "ForceHuman", "FreeEnvironment",
@@ -1086,3 +1087,63 @@ def controller_by_name(s: Scenario, name: str) -> BaseModel:
         raise ScenarioError([f"{s.source}: --controller {name}: controller {name!r} needs "
                              f"{', '.join(missing)}: give it in the scenario's controllers: "
                              f"list"]) from None
+
+
+def _is_controller_override(text: str) -> bool:
+    """Whether a ``--set``/``--vary`` text sets a key of ``controller`` (``controller.rho=2``)."""
+    return isinstance(text, str) and text.partition("=")[0].strip().startswith("controller.")
+
+
+def with_named_controller(s: Scenario, name: str, overrides: Sequence[str] = (),
+                          option: str = "--controller") -> Scenario:
+    """A copy of ``s`` run by controller ``name``, the ``controller.*`` overrides applied to it.
+
+    What ``hpa run --controller NAME --set controller.rho=2`` and a sweep's ``--vary
+    controller.rho`` with ``--controllers`` run: the overrides always reach the
+    controller that runs, never only the scenario's own ``controller:``.
+
+    Parameters
+    ----------
+    s : Scenario
+        The scenario, loaded without the ``controller.*`` overrides.
+    name : str
+        The registered controller to run (:func:`controller_by_name` finds its config).
+    overrides : sequence of str
+        ``controller.KEY=VALUE`` overrides for that controller.
+    option : str
+        The option that chose ``name`` (``--controller``, ``--controllers``), for messages.
+
+    Raises
+    ------
+    ScenarioError
+        If ``name`` is unknown, or an override does not fit controller ``name`` (the
+        message names both the override and ``option``).
+    """
+    cfg = controller_by_name(s, name)
+    if not overrides:
+        return s if s.controller == cfg else with_controller(s, cfg)
+    data = {"controller": cfg.model_dump(mode="json")}
+    data, applied, problems = _apply(data, overrides, s.source)
+    tail = f" with {option} {name}"
+    if problems:
+        raise ScenarioError([p + tail for p in problems])
+    raw = data["controller"]
+    if raw.get("type") != name:
+        texts = [t for t in overrides if t.partition("=")[0].strip() == "controller.type"]
+        raise ScenarioError([f"{s.source}: --set {texts[-1] if texts else 'controller.type'}: "
+                             f"conflicts with {option} {name}"])
+    new, issues = _validate_controller(raw, ("controller",))
+    if new is None:
+        raise ScenarioError([p + tail for p in _format(issues, s.source, {}, applied)])
+    return with_controller(s, new)
+
+
+def load_with_controller(path: str | Path, overrides: Sequence[str], name: str) -> Scenario:
+    """:func:`load` for ``hpa run --controller NAME``: ``controller.*`` overrides go to NAME.
+
+    The other overrides apply to the scenario as in :func:`load`; see
+    :func:`with_named_controller`.
+    """
+    own = [o for o in overrides if _is_controller_override(o)]
+    s = load(path, [o for o in overrides if not _is_controller_override(o)])
+    return with_named_controller(s, name, own, "--controller")

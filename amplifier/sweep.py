@@ -56,6 +56,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
 
+from amplifier.limits import MAX_VARIANTS
+
 RESULT_COLUMNS = ("controller", "status", "passive", "passive_exergy", "passive_adiabatic",
                   "passive_isothermal", "min_margin", "force_rms_error", "air_mass_used",
                   "reason")
@@ -86,7 +88,8 @@ class Axis:
     """One varied field: its dotted path and its values (SI units of the field).
 
     ``scale`` is ``lin``, ``log`` or ``list``; ``n`` the number of grid values (0: a range
-    for ``--samples`` only); ``values`` the list of a ``list`` axis.
+    for ``--samples`` only); ``values`` the list of a ``list`` axis. ``integer``: the field
+    is an integer (``sensors.seed``): its values are ints (:func:`integer_axis`).
     """
 
     path: str
@@ -95,6 +98,7 @@ class Axis:
     scale: str = "lin"
     n: int = 0
     values: tuple[float, ...] = ()
+    integer: bool = False
 
     def grid(self) -> list[float]:
         """The grid values, in order."""
@@ -102,6 +106,13 @@ class Axis:
 
         if self.scale == "list":
             return list(self.values)
+        if self.integer:
+            return [int(round(v)) for v in self._float_grid()]
+        return self._float_grid()
+
+    def _float_grid(self) -> list[float]:
+        import numpy as np
+
         if self.n <= 0:
             raise ValueError(f"--vary {self.path}: a grid needs a count, e.g. "
                              f"{self.path}={_fmt(self.lo)}:{_fmt(self.hi)}:{self.scale}:10")
@@ -112,7 +123,13 @@ class Axis:
         return [float(v) for v in np.linspace(self.lo, self.hi, self.n)]
 
     def at(self, u: float) -> float:
-        """The value at ``u`` in [0, 1): uniform, log-uniform, or a list entry."""
+        """The value at ``u`` in [0, 1): uniform, log-uniform, or a list entry (the nearest
+        integer on an integer axis)."""
+        if self.integer and self.scale != "list":
+            return int(round(self._at(u)))
+        return self._at(u)
+
+    def _at(self, u: float) -> float:
         if self.scale == "list":
             return self.values[min(int(u * len(self.values)), len(self.values) - 1)]
         if self.scale == "log":
@@ -130,7 +147,7 @@ class Axis:
 
 
 def _fmt(v: float) -> str:
-    return repr(float(v))
+    return str(v) if isinstance(v, int) and not isinstance(v, bool) else repr(float(v))
 
 
 def _number(text: str, what: str) -> float:
@@ -175,9 +192,42 @@ def parse_vary(text: str) -> Axis:
             raise ValueError(f"{what}: the count must be an integer, got {parts[3]!r}") from None
         if n < 1:
             raise ValueError(f"{what}: the count must be >= 1, got {n}")
+        if n > MAX_VARIANTS:
+            raise ValueError(f"{what}: the count {n} is more than the limit of {MAX_VARIANTS} "
+                             f"variants of a sweep")
     if scale == "log" and (lo <= 0.0 or hi <= 0.0):
         raise ValueError(f"{what}: a log axis needs LO, HI > 0")
     return Axis(path, lo, hi, scale, n)
+
+
+def integer_axis(a: Axis, what: str) -> Axis:
+    """``a`` for an integer field: its grid (or list) must give integers.
+
+    Raises ``ValueError`` naming ``what`` (the ``--vary``) when a value is not whole.
+    """
+    import dataclasses
+
+    def whole(v: float) -> bool:
+        return float(v).is_integer()
+
+    if a.scale == "list":
+        bad = [v for v in a.values if not whole(v)]
+        if bad:
+            raise ValueError(f"{what}: {a.path} is an integer field, got {_fmt(bad[0])}")
+        return dataclasses.replace(a, integer=True, values=tuple(int(v) for v in a.values),
+                                   lo=int(a.lo), hi=int(a.hi))
+    if not (whole(a.lo) and whole(a.hi)):
+        raise ValueError(f"{what}: {a.path} is an integer field: LO and HI must be integers")
+    if a.n > 0:
+        bad = [v for v in a._float_grid() if abs(v - round(v)) > 1e-9 * max(1.0, abs(v))]
+        if bad:
+            raise ValueError(f"{what}: {a.path} is an integer field, but this grid gives "
+                             f"{bad[0]:.6g}; choose LO, HI and N so that every value is "
+                             f"whole, or list the values (V1,V2,...)")
+        if len(set(int(round(v)) for v in a._float_grid())) != a.n:
+            raise ValueError(f"{what}: {a.path} is an integer field, but this grid repeats "
+                             f"values")
+    return dataclasses.replace(a, integer=True, lo=int(a.lo), hi=int(a.hi))
 
 
 def grid_variants(axes: Sequence[Axis]) -> Iterator[tuple[float, ...]]:
@@ -197,7 +247,8 @@ def count_variants(axes: Sequence[Axis], samples: int | None) -> int:
     """How many variants the sweep has (per controller)."""
     if samples is not None:
         return samples
-    return math.prod(len(a.grid()) for a in axes)
+    return math.prod(len(a.values) if a.scale == "list" else len(a.grid()) if a.n <= 0
+                     else a.n for a in axes)
 
 
 def variants(axes: Sequence[Axis], samples: int | None, seed: int) -> Iterator[tuple[float, ...]]:
@@ -257,12 +308,16 @@ def build_scenario(ctx: Context, values: Sequence[float], controller: str | None
     from amplifier import scenario
 
     overrides = [f"{p}={_fmt(v)}" for p, v in zip(ctx.paths, values)]
+    own: list[str] = []
+    if controller and controller != ctx.default_controller:
+        # varied controller.* keys go to the controller that runs, not only to the
+        # scenario's own `controller:` (its `controllers:` entry or defaults otherwise)
+        own = [o for o in overrides if o.startswith("controller.")]
+        overrides = [o for o in overrides if not o.startswith("controller.")]
     data = scenario.apply_overrides(ctx.data, overrides)
     s = scenario.from_dict(data, source=ctx.source, base_dir=ctx.base_dir)
     if controller and s.controller.type != controller:
-        # the scenario's own `controller:` (with any varied controller.* keys) when it is
-        # of that type, else its `controllers:` entry or the defaults (hpa run --controller)
-        s = scenario.with_controller(s, scenario.controller_by_name(s, controller))
+        s = scenario.with_named_controller(s, controller, own, "--controllers")
     return s
 
 
@@ -662,15 +717,38 @@ def prepare(scenario_path, vary: Sequence[str], overrides: Sequence[str] = (),
     if len(set(paths)) != len(paths):
         problems.append(f"{scenario_path}: --vary: a path is given twice")
     data = scenario.to_dict(s)
-    for a in axes:
+    for i, (a, text) in enumerate(zip(axes, vary)):
         reason = _check_path(data, a.path)
         if reason:
             problems.append(f"{scenario_path}: --vary {a.path}: {reason}")
+        elif _is_int_field(data, a.path):
+            try:
+                axes[i] = integer_axis(a, f"--vary {text}")
+            except ValueError as exc:
+                problems.append(f"{scenario_path}: {exc}")
     if problems:
         raise ScenarioError(problems)
     ctx = Context(data=data, base_dir=s.base_dir, source=str(scenario_path),
                   paths=tuple(paths), default_controller=s.controller.type, compiled=compiled)
     return ctx, axes
+
+
+def _field_value(data, path: str):
+    """The value at ``path`` of the resolved scenario (checked by :func:`_check_path`)."""
+    node = data
+    parts = path.split(".")
+    for i, part in enumerate(parts):
+        if part.isdigit() and isinstance(node, dict) and i == 1 and parts[0] == "environment":
+            node = [node]
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    return node
+
+
+def _is_int_field(data, path: str) -> bool:
+    """Whether the field at ``path`` holds an integer (the resolved scenario writes every
+    float field as a float, so an int there is an integer field)."""
+    v = _field_value(data, path)
+    return isinstance(v, int) and not isinstance(v, bool)
 
 
 def _check_path(data, path: str) -> str:
@@ -1092,6 +1170,16 @@ def run(args) -> int:
 
     if args.samples is not None and args.samples < 1:
         raise ScenarioError([f"{args.scenario}: --samples: must be >= 1, got {args.samples}"])
+    if args.samples is not None and args.samples > MAX_VARIANTS:
+        raise ScenarioError([f"{args.scenario}: --samples: {args.samples} is more than the "
+                             f"limit of {MAX_VARIANTS} variants of a sweep"])
+    if args.seed < 0:
+        raise ScenarioError([f"{args.scenario}: --seed: must be >= 0, got {args.seed}"])
+    if args.jobs < 0:
+        raise ScenarioError([f"{args.scenario}: --jobs: must be >= 0 (0: one per core), "
+                             f"got {args.jobs}"])
+    if args.scheduler and args.executor != "dask":
+        raise ScenarioError([f"{args.scenario}: --scheduler: needs --executor dask"])
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError([f"{args.scenario}: --duration: must be > 0 s, got {args.duration}"])
     ctx, axes = prepare(args.scenario, args.vary, args.overrides, args.duration)
@@ -1101,8 +1189,16 @@ def run(args) -> int:
             raise ScenarioError([f"{args.scenario}: --vary {p}: a grid needs a count "
                                  f"(LO:HI:lin|log:N), or pass --samples N" for p in bad])
     controllers = [c.strip() for c in (args.controllers or "").split(",") if c.strip()]
+    if args.controllers is not None and not controllers:
+        raise ScenarioError([f"{args.scenario}: --controllers: give at least one name"])
+    total = count_variants(axes, args.samples) * max(1, len(controllers))
+    if total > MAX_VARIANTS:
+        what = "--samples" if args.samples is not None else "--vary"
+        raise ScenarioError([f"{args.scenario}: {what}: the sweep has {total} variants "
+                             f"(times the --controllers), more than the limit of "
+                             f"{MAX_VARIANTS}"])
     if controllers:
-        _check_controllers(ctx, controllers)
+        _check_controllers(ctx, controllers, axes)
     out = args.out or Path("runs") / ctx.data["name"] / "sweep"
     try:
         res = run_sweep(ctx, axes, out, controllers=controllers, samples=args.samples,
@@ -1126,13 +1222,24 @@ def run(args) -> int:
     return EXIT_OK
 
 
-def _check_controllers(ctx: Context, names: Sequence[str]) -> None:
+def _check_controllers(ctx: Context, names: Sequence[str], axes: Sequence[Axis] = ()) -> None:
+    """Every ``--controllers`` name is registered and takes every varied ``controller.*``
+    key; a ``ScenarioError`` naming the ``--vary`` and ``--controllers`` otherwise."""
     from amplifier import scenario
+    from amplifier.scenario import ScenarioError
 
     s = scenario.from_dict(ctx.data, source=ctx.source, base_dir=ctx.base_dir)
+    own = [f"{a.path}={_fmt(a.grid()[0] if a.scale == 'list' or a.n > 0 else a.at(0.0))}"
+           for a in axes if a.path.startswith("controller.")]
+    problems: list[str] = []
     for n in names:
         if s.controller.type != n:
-            scenario.controller_by_name(s, n)  # raises ScenarioError for an unknown name
+            try:
+                scenario.with_named_controller(s, n, own, "--controllers")
+            except ScenarioError as exc:
+                problems += [p.replace("--set ", "--vary ") for p in exc.problems]
+    if problems:
+        raise ScenarioError(problems)
 
 
 def register_commands(register) -> None:

@@ -22,6 +22,7 @@ import signal
 import sys
 import time
 import traceback
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -312,7 +313,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from amplifier.scenario import ScenarioError
 
-    with _SigtermAsInterrupt():
+    with _SigtermAsInterrupt(), warnings.catch_warnings():
+        # numpy's RuntimeWarnings (overflow, invalid value) never reach the user raw: a
+        # run that goes wrong says so in its status and reason
+        warnings.simplefilter("ignore", RuntimeWarning)
         try:
             return COMMANDS[args.command].run(args)
         except ScenarioError as exc:

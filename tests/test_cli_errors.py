@@ -235,7 +235,7 @@ CASES: list[Case] = [
       "human.force.file: unsorted.csv: times must be strictly increasing, row 3 has t = 1.0 after 2.0",
       "the times of a table increase strictly", files={"unsorted.csv": "t,value\n0,1\n2,1\n1,0\n"}),
     C("table-not-numbers", "profile tables", table_human("words.csv"),
-      "human.force.file: words.csv line 3: expected numbers", "only the first line may be a header",
+      "human.force.file: words.csv line 3, column 1: not a number", "only the first line may be a header; the message never shows the line itself",
       files={"words.csv": "t,value\n0,1\nsoon,2\n"}),
     C("table-nan", "profile tables", table_human("nan.csv"),
       "human.force.file: nan.csv: non-finite numbers in the table", "NaN or inf in a table",

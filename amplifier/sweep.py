@@ -1222,9 +1222,10 @@ def run(args) -> int:
     return EXIT_OK
 
 
-def _check_controllers(ctx: Context, names: Sequence[str], axes: Sequence[Axis] = ()) -> None:
+def _check_controllers(ctx: Context, names: Sequence[str], axes: Sequence[Axis] = (),
+                       option: str = "--controllers") -> None:
     """Every ``--controllers`` name is registered and takes every varied ``controller.*``
-    key; a ``ScenarioError`` naming the ``--vary`` and ``--controllers`` otherwise."""
+    key; a ``ScenarioError`` naming the ``--vary`` and ``option`` otherwise."""
     from amplifier import scenario
     from amplifier.scenario import ScenarioError
 
@@ -1235,7 +1236,7 @@ def _check_controllers(ctx: Context, names: Sequence[str], axes: Sequence[Axis] 
     for n in names:
         if s.controller.type != n:
             try:
-                scenario.with_named_controller(s, n, own, "--controllers")
+                scenario.with_named_controller(s, n, own, option)
             except ScenarioError as exc:
                 problems += [p.replace("--set ", "--vary ") for p in exc.problems]
     if problems:

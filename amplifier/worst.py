@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Sequence
 
 from amplifier import sweep
+from amplifier.limits import MAX_VARIANTS
 
 PENALTY = 1.0e12
 """Objective of a variant that did not run, J (larger than any margin)."""
@@ -83,7 +84,8 @@ class Search:
 
     def values(self, z) -> tuple[float, ...]:
         """Field values at the unit-box point ``z``."""
-        return tuple(float(a.at(min(max(float(u), 0.0), 1.0))) for a, u in zip(self.axes, z))
+        # an integer axis gives ints (sensors.seed), the others floats
+        return tuple(a.at(min(max(float(u), 0.0), 1.0)) for a, u in zip(self.axes, z))
 
     def _score(self, row: dict) -> float:
         i = len(self.history)
@@ -266,6 +268,14 @@ def run(args) -> int:
     problems = []
     if args.budget < 1:
         problems.append(f"{args.scenario}: --budget: must be >= 1, got {args.budget}")
+    if args.budget > MAX_VARIANTS:
+        problems.append(f"{args.scenario}: --budget: {args.budget} is more than the limit of "
+                        f"{MAX_VARIANTS} simulations")
+    if not 0 <= args.seed < 2 ** 32:
+        problems.append(f"{args.scenario}: --seed: must be >= 0 and < 2**32, got {args.seed}")
+    if args.jobs < 0:
+        problems.append(f"{args.scenario}: --jobs: must be >= 0 (0: one per core), got "
+                        f"{args.jobs}")
     if args.duration is not None and not args.duration > 0:
         problems.append(f"{args.scenario}: --duration: must be > 0 s, got {args.duration}")
     if problems:
@@ -276,7 +286,7 @@ def run(args) -> int:
         raise ScenarioError([f"{args.scenario}: --vary {p}: hpa worst needs a range LO:HI"
                              for p in lists])
     if args.controller:
-        sweep._check_controllers(ctx, [args.controller])
+        sweep._check_controllers(ctx, [args.controller], axes, "--controller")
     out = args.out or Path("runs") / ctx.data["name"] / "worst"
     if (Path(out) / "worst.json").exists() and not args.overwrite:
         raise ScenarioError([f"hpa worst: {out}/worst.json exists; pass --overwrite to replace it"])

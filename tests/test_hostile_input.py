@@ -441,3 +441,29 @@ def test_a_varied_controller_key_reaches_the_controller_that_runs(folder):
     ctx, axes = sw.prepare(folder / "scenario.yaml", ["sensors.seed=0:4:lin:3"])
     assert axes[0].grid() == [0, 2, 4] and all(type(v) is int for v in axes[0].grid())
     assert isinstance(axes[0].at(0.3), int)
+
+
+@pytest.mark.parametrize("args, expect", [
+    (["--budget", "2000000"], "--budget: 2000000 is more than the limit"),
+    (["--seed", "-1"], "--seed: must be >= 0"),
+    (["--jobs", "-3"], "--jobs: must be >= 0"),
+    (["--vary", "controller.rho=1:2", "--controller", "closed"],
+     "(from --vary controller.rho=1.0) with --controller closed"),
+])
+def test_worst_option_errors_name_the_option(folder, capsys, args, expect):
+    refused(capsys, "worst", "scenario.yaml", "--vary", "load.mass=1:2", *args, "--out", "w",
+            expect=expect)
+    assert not (folder / "w").exists()
+
+
+def test_worst_varies_an_integer_field_over_integers(folder):
+    from amplifier import sweep as sw
+    from amplifier import worst
+
+    ctx, axes = sw.prepare(folder / "scenario.yaml", ["sensors.seed=0:9"])
+    search = worst.Search(ctx, axes, None, jobs=1, budget=1, progress=False)
+    try:
+        values = [search.values([u]) for u in (0.0, 0.37, 1.0)]
+    finally:
+        search.close()
+    assert values == [(0,), (3,), (9,)] and all(type(v[0]) is int for v in values)

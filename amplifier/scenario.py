@@ -12,8 +12,10 @@ bounds in one place. Nothing downstream reads a raw dict.
 - :func:`dump` writes the scenario with every default filled in; loading that text gives
   an equal :class:`Scenario`.
 
-Numbers follow YAML 1.2 here: ``1e6`` and ``1.5e5`` are floats (PyYAML's YAML 1.1 rules
-would read them as strings).
+Numbers follow the YAML 1.2 core schema here (:mod:`amplifier.scenario_yaml`): ``1e6`` is
+a float, ``010`` is ten, ``1:30`` and ``yes`` are strings. What a scenario may ask for is
+bounded (:mod:`amplifier.limits`: file sizes, nesting, list lengths, samples), and table
+files stay inside the scenario's folder.
 """
 
 from __future__ import annotations

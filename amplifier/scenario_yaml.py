@@ -1,8 +1,15 @@
 """Safe YAML for scenarios: YAML 1.2 numbers, line numbers, no tags that build objects.
 
-The loader is PyYAML's ``SafeLoader`` with YAML 1.2 float rules (``1e6`` is a float); the
-node tree is scanned for duplicate keys, unknown tags and alias bombs, and gives each
-dotted path its line number for error messages.
+The loader is PyYAML's ``SafeLoader`` with the YAML 1.2 core schema in place of PyYAML's
+YAML 1.1 rules: ``1e6`` is a float, ``010`` is ten, ``0o10`` eight, ``0x10`` sixteen;
+``1:30``, ``1_000``, ``yes``/``no``/``on``/``off`` and dates are strings; only
+``true``/``false`` are booleans. Only the core tags (``!!str``, ``!!int``, ``!!float``,
+``!!bool``, ``!!null``, ``!!seq``, ``!!map``) are accepted, and an explicit one must fit its
+text. Control characters, nesting deeper than :data:`~amplifier.limits.MAX_YAML_DEPTH` and
+lists longer than :data:`~amplifier.limits.MAX_YAML_LIST` are refused while reading, before
+any alias is expanded. The node tree is scanned for duplicate keys, unknown tags and alias
+bombs, and gives each dotted path its line number for error messages
+(docs/troubleshooting.md, "Limits").
 """
 
 from __future__ import annotations

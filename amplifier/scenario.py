@@ -1146,6 +1146,11 @@ def load_with_controller(path: str | Path, overrides: Sequence[str], name: str) 
     The other overrides apply to the scenario as in :func:`load`; see
     :func:`with_named_controller`.
     """
+    whole = [o for o in overrides
+             if isinstance(o, str) and o.partition("=")[0].strip() == "controller"]
+    if whole:
+        raise ScenarioError([f"{path}: --set {whole[0]}: conflicts with --controller {name}; "
+                             f"set its keys as controller.KEY=VALUE"])
     own = [o for o in overrides if _is_controller_override(o)]
     s = load(path, [o for o in overrides if not _is_controller_override(o)])
     return with_named_controller(s, name, own, "--controller")

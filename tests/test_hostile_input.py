@@ -392,6 +392,8 @@ def test_run_controller_gets_the_set_controller_values(folder, capsys):
                    "controller.rho=2) with --controller closed")
     refused(capsys, "run", "scenario.yaml", "--controller", "pi_force", "--set",
             "controller.type=closed", expect="conflicts with --controller pi_force")
+    refused(capsys, "run", "scenario.yaml", "--controller", "pi_force", "--set",
+            "controller={type: closed}", expect="conflicts with --controller pi_force")
     nothing_written(folder)
 
 

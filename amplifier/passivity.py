@@ -65,11 +65,6 @@ class Verdict:
     may have (docs/physics.md §8)."""
 
     @property
-    def passive(self) -> bool:
-        """The verdict under the monitor's storage function."""
-        return self.main.passive
-
-    @property
     def trust_reason(self) -> str | None:
         """Why the verdict cannot be trusted, or None when it can.
 
@@ -90,6 +85,11 @@ class Verdict:
     def trusted(self) -> bool:
         """True when the exergy residual is within :attr:`residual_tolerance`."""
         return self.trust_reason is None
+
+    @property
+    def passive(self) -> bool:
+        """The verdict under the monitor's storage function."""
+        return self.main.passive
 
 
 def violation_intervals(t: np.ndarray, margin: np.ndarray, tolerance: float) -> list[dict]:

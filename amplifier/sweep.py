@@ -56,8 +56,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from amplifier.limits import MAX_VARIANTS
-
 RESULT_COLUMNS = ("controller", "status", "passive", "passive_exergy", "passive_adiabatic",
                   "passive_isothermal", "min_margin", "force_rms_error", "air_mass_used",
                   "reason")
@@ -192,6 +190,8 @@ def parse_vary(text: str) -> Axis:
             raise ValueError(f"{what}: the count must be an integer, got {parts[3]!r}") from None
         if n < 1:
             raise ValueError(f"{what}: the count must be >= 1, got {n}")
+        from amplifier.limits import MAX_VARIANTS
+
         if n > MAX_VARIANTS:
             raise ValueError(f"{what}: the count {n} is more than the limit of {MAX_VARIANTS} "
                              f"variants of a sweep")
@@ -1166,6 +1166,7 @@ HELP = "run a scenario over a grid or random sample of its fields (results.csv, 
 
 def run(args) -> int:
     """``hpa sweep``: 0 done (whatever the verdicts), 2 bad input, 3 no variant ran."""
+    from amplifier.limits import MAX_VARIANTS
     from amplifier.scenario import ScenarioError
 
     if args.samples is not None and args.samples < 1:

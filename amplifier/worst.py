@@ -38,7 +38,6 @@ from pathlib import Path
 from typing import Sequence
 
 from amplifier import sweep
-from amplifier.limits import MAX_VARIANTS
 
 PENALTY = 1.0e12
 """Objective of a variant that did not run, J (larger than any margin)."""
@@ -263,6 +262,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """``hpa worst``: 0 worst case passive, 1 a violation found, 2 bad input, 3 none ran."""
+    from amplifier.limits import MAX_VARIANTS
     from amplifier.scenario import ScenarioError
 
     problems = []

@@ -321,6 +321,33 @@ def build_scenario(ctx: Context, values: Sequence[float], controller: str | None
     return s
 
 
+def check_controller_keys(ctx: Context, names: Sequence[str], axes: Sequence[Axis],
+                          option: str = "--controllers") -> None:
+    """Every controller of ``names`` takes every varied ``controller.*`` key.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the ``--vary`` and ``option`` (``--controllers``, ``--controller``) for a
+        controller that has no such key, or an unknown controller name.
+    """
+    from amplifier import scenario
+    from amplifier.scenario import ScenarioError
+
+    s = scenario.from_dict(ctx.data, source=ctx.source, base_dir=ctx.base_dir)
+    own = [f"{a.path}={_fmt(a.grid()[0] if a.scale == 'list' or a.n > 0 else a.at(0.0))}"
+           for a in axes if a.path.startswith("controller.")]
+    problems: list[str] = []
+    for n in names:
+        if s.controller.type != n:
+            try:
+                scenario.with_named_controller(s, n, own, option)
+            except ScenarioError as exc:
+                problems += [p.replace("--set ", "--vary ") for p in exc.problems]
+    if problems:
+        raise ScenarioError(problems)
+
+
 def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -> dict:
     """Simulate and judge one variant; the ``results.csv`` row (never raises)."""
     from amplifier import runner
@@ -1199,7 +1226,8 @@ def run(args) -> int:
                              f"(times the --controllers), more than the limit of "
                              f"{MAX_VARIANTS}"])
     if controllers:
-        _check_controllers(ctx, controllers, axes)
+        _check_controllers(ctx, controllers)
+        check_controller_keys(ctx, controllers, axes)
     out = args.out or Path("runs") / ctx.data["name"] / "sweep"
     try:
         res = run_sweep(ctx, axes, out, controllers=controllers, samples=args.samples,
@@ -1223,25 +1251,13 @@ def run(args) -> int:
     return EXIT_OK
 
 
-def _check_controllers(ctx: Context, names: Sequence[str], axes: Sequence[Axis] = (),
-                       option: str = "--controllers") -> None:
-    """Every ``--controllers`` name is registered and takes every varied ``controller.*``
-    key; a ``ScenarioError`` naming the ``--vary`` and ``option`` otherwise."""
+def _check_controllers(ctx: Context, names: Sequence[str]) -> None:
     from amplifier import scenario
-    from amplifier.scenario import ScenarioError
 
     s = scenario.from_dict(ctx.data, source=ctx.source, base_dir=ctx.base_dir)
-    own = [f"{a.path}={_fmt(a.grid()[0] if a.scale == 'list' or a.n > 0 else a.at(0.0))}"
-           for a in axes if a.path.startswith("controller.")]
-    problems: list[str] = []
     for n in names:
         if s.controller.type != n:
-            try:
-                scenario.with_named_controller(s, n, own, option)
-            except ScenarioError as exc:
-                problems += [p.replace("--set ", "--vary ") for p in exc.problems]
-    if problems:
-        raise ScenarioError(problems)
+            scenario.controller_by_name(s, n)  # raises ScenarioError for an unknown name
 
 
 def register_commands(register) -> None:

@@ -286,7 +286,8 @@ def run(args) -> int:
         raise ScenarioError([f"{args.scenario}: --vary {p}: hpa worst needs a range LO:HI"
                              for p in lists])
     if args.controller:
-        sweep._check_controllers(ctx, [args.controller], axes, "--controller")
+        sweep._check_controllers(ctx, [args.controller])
+        sweep.check_controller_keys(ctx, [args.controller], axes, "--controller")
     out = args.out or Path("runs") / ctx.data["name"] / "worst"
     if (Path(out) / "worst.json").exists() and not args.overwrite:
         raise ScenarioError([f"hpa worst: {out}/worst.json exists; pass --overwrite to replace it"])

@@ -271,6 +271,8 @@ class Context:
     paths: tuple[str, ...]
     default_controller: str
     compiled: bool | None = None
+    integer_paths: tuple[str, ...] = ()
+    """The varied paths that are integer fields: their values are written as ints."""
 
 
 _CONTEXT: Context | None = None
@@ -307,7 +309,8 @@ def build_scenario(ctx: Context, values: Sequence[float], controller: str | None
     """The validated scenario of one variant (raises ``ScenarioError`` if invalid)."""
     from amplifier import scenario
 
-    overrides = [f"{p}={_fmt(v)}" for p, v in zip(ctx.paths, values)]
+    overrides = [f"{p}={_fmt(int(round(v)) if p in ctx.integer_paths else v)}"
+                 for p, v in zip(ctx.paths, values)]
     own: list[str] = []
     if controller and controller != ctx.default_controller:
         # varied controller.* keys go to the controller that runs, not only to the
@@ -756,7 +759,8 @@ def prepare(scenario_path, vary: Sequence[str], overrides: Sequence[str] = (),
     if problems:
         raise ScenarioError(problems)
     ctx = Context(data=data, base_dir=s.base_dir, source=str(scenario_path),
-                  paths=tuple(paths), default_controller=s.controller.type, compiled=compiled)
+                  paths=tuple(paths), default_controller=s.controller.type, compiled=compiled,
+                  integer_paths=tuple(a.path for a in axes if a.integer))
     return ctx, axes
 
 

@@ -469,3 +469,5 @@ def test_worst_varies_an_integer_field_over_integers(folder):
     finally:
         search.close()
     assert values == [(0,), (3,), (9,)] and all(type(v[0]) is int for v in values)
+    # the worst case is rebuilt from the row's (float) values: still an integer there
+    assert worst.worst_scenario(ctx, (3.0,), None).sensors.seed == 3

@@ -162,6 +162,9 @@ def _convert(err: Mapping[str, Any], root: type[BaseModel], prefix: tuple = ()
         msg = f"must be {op} {fmt(ctx.get(key))}{_unit_of(field)}, got {got}"
     elif typ == "finite_number":
         msg = f"must be a finite number, got {got}"
+    elif typ in ("int_type", "int_parsing", "int_from_float") and field is not None and \
+            _unwrap(field.annotation)[0] is int:
+        msg = f"expected an integer, got {got}"
     elif typ in ("float_type", "float_parsing", "int_type", "int_parsing", "int_from_float"):
         msg = f"expected a number, got {got}"
     elif typ in ("string_type", "string_sub_type", "string_unicode"):

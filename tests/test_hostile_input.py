@@ -471,3 +471,9 @@ def test_worst_varies_an_integer_field_over_integers(folder):
     assert values == [(0,), (3,), (9,)] and all(type(v[0]) is int for v in values)
     # the worst case is rebuilt from the row's (float) values: still an integer there
     assert worst.worst_scenario(ctx, (3.0,), None).sensors.seed == 3
+
+
+@pytest.mark.parametrize("text", ["1.0", "0x1.8", "'3'", "true"])
+def test_an_integer_field_says_it_wants_an_integer(folder, capsys, text):
+    refused(capsys, "validate", write(folder, f"sensors: {{seed: {text}}}\n"),
+            expect="scenario.yaml:4: sensors.seed: expected an integer, got")

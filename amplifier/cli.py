@@ -253,10 +253,13 @@ def _compare_args(c: argparse.ArgumentParser) -> None:
 def cmd_compare(args) -> int:
     from amplifier import compare, scenario
 
-    s = scenario.load(args.scenario, args.overrides)
-    if args.controllers:
-        configs = [scenario.controller_by_name(s, n.strip()) for n in args.controllers.split(",") if n.strip()]
+    if args.controllers:  # --set controller.* goes to each controller that runs
+        own = [o for o in args.overrides if o.partition("=")[0].strip().startswith("controller.")]
+        s = scenario.load(args.scenario, [o for o in args.overrides if o not in own])
+        configs = [scenario.with_named_controller(s, n.strip(), own, "--controllers").controller
+                   for n in args.controllers.split(",") if n.strip()]
     else:
+        s = scenario.load(args.scenario, args.overrides)
         configs = scenario.controller_configs(s)
     out = args.out or Path("runs") / s.name
     if out.exists() and not args.overwrite:

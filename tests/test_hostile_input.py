@@ -477,3 +477,11 @@ def test_worst_varies_an_integer_field_over_integers(folder):
 def test_an_integer_field_says_it_wants_an_integer(folder, capsys, text):
     refused(capsys, "validate", write(folder, f"sensors: {{seed: {text}}}\n"),
             expect="scenario.yaml:4: sensors.seed: expected an integer, got")
+
+
+def test_compare_controllers_get_the_set_controller_values(folder, capsys):
+    refused(capsys, "compare", "scenario.yaml", "--controllers", "force_scaling,closed",
+            "--set", "controller.rho=2", "--out", "cmp",
+            expect="controller.rho: unknown key; valid keys are 'type' (from --set "
+                   "controller.rho=2) with --controllers closed")
+    assert not (folder / "cmp").exists()

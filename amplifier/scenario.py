@@ -32,10 +32,11 @@ import yaml
 from pydantic import (BaseModel, Field, PrivateAttr, SerializationInfo, ValidationError,
                       ValidationInfo, field_serializer, field_validator, model_validator)
 
-from amplifier.limits import (BYTES_PER_OUTPUT_SAMPLE, CONTINUOUS_CONTROL_RATE, MAX_CONTROL_STEPS, MAX_CONTROLLER_DEPTH,
-                              MAX_DELAY_SAMPLES, MAX_ENVIRONMENTS, MAX_NAME_LENGTH,
-                              MAX_OUTPUT_SAMPLES, MAX_SCENARIO_BYTES, MAX_SET_PARTS,
-                              InputTooLarge, read_limited, size_words)
+from amplifier.limits import (BYTES_PER_OUTPUT_SAMPLE, CONTINUOUS_CONTROL_RATE,
+                              MAX_CONTROL_STEPS, MAX_CONTROLLER_DEPTH, MAX_DELAY_SAMPLES,
+                              MAX_ENVIRONMENTS, MAX_NAME_LENGTH, MAX_OUTPUT_SAMPLES,
+                              MAX_SCENARIO_BYTES, MAX_SET_PARTS, InputTooLarge, read_limited,
+                              size_words)
 from amplifier.scenario_errors import converted, converted_one, dotted, fmt, show, suggest
 from amplifier.scenario_yaml import Dumper, parse_value, parse_yaml, yaml_problem
 from amplifier.schema import Profile, Strict, Table, read_table, table_path, unit

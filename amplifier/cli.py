@@ -23,6 +23,7 @@ import signal
 import sys
 import time
 import traceback
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -194,9 +195,10 @@ def _run_args(r: argparse.ArgumentParser) -> None:
 def cmd_run(args) -> int:
     from amplifier import runner, scenario
 
-    s = scenario.load(args.scenario, args.overrides)
-    if args.controller:
-        s = scenario.with_controller(s, scenario.controller_by_name(s, args.controller))
+    if args.controller:  # --set controller.* goes to the controller that runs
+        s = scenario.load_with_controller(args.scenario, args.overrides, args.controller)
+    else:
+        s = scenario.load(args.scenario, args.overrides)
     out = args.out or runner.default_out(s, args.controller)
     if (out.exists() or out.is_symlink()) and not args.overwrite:
         raise UsageError(f"{out}: run folder exists; pass --overwrite to replace it")
@@ -235,9 +237,10 @@ def summary_line(result) -> str:
         head = f"FAILED ({tr.reason})"
     else:
         head = "PASSIVE" if v.passive else f"NOT PASSIVE ({len(v.main.violations)} violation(s))"
+    trust = "" if v.trusted else f" (NOT TRUSTED: {v.trust_reason})"
     return (f"{tr.scenario} / {tr.controller}: {head} under {v.storage} storage: "
             f"c2 = {v.main.c2:.6g} J, min margin = {v.main.min_margin:.6g} J, "
-            f"exergy residual = {v.energy_balance['exergy_residual']:.2e}")
+            f"exergy residual = {v.energy_balance['exergy_residual']:.2e}{trust}")
 
 
 def _compare_args(c: argparse.ArgumentParser) -> None:
@@ -251,10 +254,13 @@ def _compare_args(c: argparse.ArgumentParser) -> None:
 def cmd_compare(args) -> int:
     from amplifier import compare, scenario
 
-    s = scenario.load(args.scenario, args.overrides)
-    if args.controllers:
-        configs = [scenario.controller_by_name(s, n.strip()) for n in args.controllers.split(",") if n.strip()]
+    if args.controllers:  # --set controller.* goes to each controller that runs
+        own = [o for o in args.overrides if o.partition("=")[0].strip().startswith("controller.")]
+        s = scenario.load(args.scenario, [o for o in args.overrides if o not in own])
+        configs = [scenario.with_named_controller(s, n.strip(), own, "--controllers").controller
+                   for n in args.controllers.split(",") if n.strip()]
     else:
+        s = scenario.load(args.scenario, args.overrides)
         configs = scenario.controller_configs(s)
     out = args.out or Path("runs") / s.name
     if out.exists() and not args.overwrite:
@@ -313,7 +319,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from amplifier.scenario import ScenarioError
 
-    with _SigtermAsInterrupt():
+    with _SigtermAsInterrupt(), warnings.catch_warnings():
+        # numpy's RuntimeWarnings (overflow, invalid value) never reach the user raw: a
+        # run that goes wrong says so in its status and reason
+        warnings.simplefilter("ignore", RuntimeWarning)
         try:
             return COMMANDS[args.command].run(args)
         except ScenarioError as exc:

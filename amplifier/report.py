@@ -18,7 +18,7 @@ import tempfile
 import uuid
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -27,7 +27,7 @@ from amplifier.passivity import Verdict
 from amplifier.trajectory import COLUMNS, Trajectory, units
 
 REPORT_KEYS = ("scenario", "controller", "status", "reason", "t_reached", "stop_state",
-               "passive", "storage", "tolerance",
+               "passive", "trusted", "trust_reason", "storage", "tolerance",
                "c2", "min_supplied", "min_margin", "violations", "max_generation", "storages",
                "energy_balance", "tracking", "air", "solver", "rho", "diagnostics", "units")
 """The keys of ``report.json``, in the order written."""
@@ -243,6 +243,8 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
         "t_reached": t_reached,
         "stop_state": stop_state,
         "passive": bool(verdict.passive),
+        "trusted": bool(verdict.trusted),
+        "trust_reason": verdict.trust_reason,
         "storage": verdict.storage,
         "tolerance": verdict.tolerance,
         "c2": main.c2,
@@ -395,6 +397,8 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
     span = (f"t = {_num(recording.read_block(t, 0, 1)[0], 's')} .. "
             f"{_num(recording.read_block(t, n - 1, n)[0], 's')}, {n} samples" if n else "no samples")
     lines = [_headline(traj, verdict), ""]
+    if not verdict.trusted:
+        lines += [f"> **Warning: this verdict is not trusted:** {verdict.trust_reason}.", ""]
     lines.append(f"Scenario `{traj.scenario}`, controller `{traj.controller}` (rho = {_num(traj.rho)}), "
                  f"{span}, status **{traj.status}**.")
     if traj.status == "incomplete":
@@ -492,7 +496,8 @@ def _unique_sibling(folder: Path, tag: str) -> Path:
 
 def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: str, *,
               overwrite: bool = True, plots: bool = True, ambient_p: float | None = None,
-              supply_p: float | None = None, ambient_T: float | None = None) -> Path:
+              supply_p: float | None = None, ambient_T: float | None = None,
+              files: Mapping[str, Path] | None = None) -> Path:
     """Write a complete run folder atomically.
 
     ``timeseries.csv``, ``report.json``, ``report.md``, ``scenario.yaml`` and the figures
@@ -524,6 +529,9 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
         Reference pressures for the chamber figure, Pa absolute.
     ambient_T : float, optional
         Ambient temperature for the chamber figure, K.
+    files : mapping, optional
+        Files copied into the folder, ``{relative name: source}`` (the scenario's tables,
+        :func:`amplifier.scenario.table_files`).
 
     Returns
     -------
@@ -544,6 +552,9 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
         write_csv(tmp / "timeseries.csv", timeseries_columns(traj, verdict))
         (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)), encoding="utf-8")
         (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
+        for rel, src in (files or {}).items():
+            (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, tmp / rel)
         names: list[str] = []
         if plots and traj.n >= 2:
             thin_traj, thin_verdict = recording.for_plotting(traj, verdict)

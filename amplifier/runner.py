@@ -54,9 +54,11 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     """
     traj = simulate(s, progress=progress)
     verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
+    verdict.residual_tolerance = s.monitor.residual_tolerance
     folder = None
     if out is not None:
-        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, absolute_tables=True), overwrite=overwrite,
-                                  plots=plots, ambient_p=s.ambient.p, supply_p=s.supply.p,
-                                  ambient_T=s.ambient.T)
+        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, tables_dir="tables"),
+                                  overwrite=overwrite, plots=plots, ambient_p=s.ambient.p,
+                                  supply_p=s.supply.p, ambient_T=s.ambient.T,
+                                  files=scenario.table_files(s, "tables"))
     return RunResult(traj, verdict, folder)

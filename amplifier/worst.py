@@ -31,6 +31,7 @@ import argparse
 import inspect
 import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -82,7 +83,8 @@ class Search:
 
     def values(self, z) -> tuple[float, ...]:
         """Field values at the unit-box point ``z``."""
-        return tuple(float(a.at(min(max(float(u), 0.0), 1.0))) for a, u in zip(self.axes, z))
+        # an integer axis gives ints (sensors.seed), the others floats
+        return tuple(a.at(min(max(float(u), 0.0), 1.0)) for a, u in zip(self.axes, z))
 
     def _score(self, row: dict) -> float:
         i = len(self.history)
@@ -207,7 +209,10 @@ def write(out: Path, ctx: sweep.Context, axes: Sequence[sweep.Axis], controller:
     if best is not None:
         values = [best["values"][a.path] for a in axes]
         s = worst_scenario(ctx, values, controller)
-        text = scenario.dump(s, absolute_tables=True)
+        text = scenario.dump(s, tables_dir="worst-tables")
+        for rel, src in scenario.table_files(s, "worst-tables").items():  # next to worst.yaml
+            (out / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, out / rel)
         (out / "worst.yaml").write_text(text, encoding="utf-8")
         worst = dict(best)
         if replay:  # what `hpa run worst.yaml` will find
@@ -259,11 +264,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """``hpa worst``: 0 worst case passive, 1 a violation found, 2 bad input, 3 none ran."""
+    from amplifier.limits import MAX_VARIANTS
     from amplifier.scenario import ScenarioError
 
     problems = []
     if args.budget < 1:
         problems.append(f"{args.scenario}: --budget: must be >= 1, got {args.budget}")
+    if args.budget > MAX_VARIANTS:
+        problems.append(f"{args.scenario}: --budget: {args.budget} is more than the limit of "
+                        f"{MAX_VARIANTS} simulations")
+    if not 0 <= args.seed < 2 ** 32:
+        problems.append(f"{args.scenario}: --seed: must be >= 0 and < 2**32, got {args.seed}")
+    if args.jobs < 0:
+        problems.append(f"{args.scenario}: --jobs: must be >= 0 (0: one per core), got "
+                        f"{args.jobs}")
     if args.duration is not None and not args.duration > 0:
         problems.append(f"{args.scenario}: --duration: must be > 0 s, got {args.duration}")
     if problems:
@@ -275,6 +289,7 @@ def run(args) -> int:
                              for p in lists])
     if args.controller:
         sweep._check_controllers(ctx, [args.controller])
+        sweep.check_controller_keys(ctx, [args.controller], axes, "--controller")
     out = args.out or Path("runs") / ctx.data["name"] / "worst"
     if (Path(out) / "worst.json").exists() and not args.overwrite:
         raise ScenarioError([f"hpa worst: {out}/worst.json exists; pass --overwrite to replace it"])

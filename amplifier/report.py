@@ -14,15 +14,13 @@ import json
 import math
 import os
 import shutil
-import tempfile
-import uuid
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from amplifier import recording
+from amplifier import output, recording
 from amplifier.passivity import Verdict
 from amplifier.trajectory import COLUMNS, Trajectory
 
@@ -122,8 +120,10 @@ def _dumps(obj: Any) -> str:
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically: a temporary file in the same directory,
-    flushed to disk, then :func:`os.replace`. Parent directories are created.
+    """Write ``text`` (UTF-8) to ``path`` atomically: a hidden temporary sibling
+    (:func:`amplifier.output.temporary_name`, created with the user's umask), flushed to
+    disk, then :func:`os.replace`. Parent directories are created; temporaries of ``path``
+    left by a killed process are removed.
 
     Returns
     -------
@@ -132,7 +132,9 @@ def write_text_atomic(path: Path, text: str) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    output.remove_stale(path)
+    tmp = output.temporary_name(path)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # 0666 & ~umask
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
             f.write(text)
@@ -439,20 +441,19 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
 # ---------------------------------------------------------------- the run folder
 
 
-def _unique_sibling(folder: Path, tag: str) -> Path:
-    return folder.parent / f".{folder.name}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-
-
 def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: str, *,
               overwrite: bool = True, plots: bool = True, ambient_p: float | None = None,
               supply_p: float | None = None, ambient_T: float | None = None) -> Path:
     """Write a complete run folder atomically.
 
-    ``timeseries.csv``, ``report.json``, ``report.md``, ``scenario.yaml`` and the figures
-    are written into a fresh hidden sibling ``.<name>.tmp-<pid>-<random>``, which is then
-    renamed to ``folder``. An existing ``folder`` is first renamed aside and deleted once the
+    ``timeseries.csv``, ``report.json``, ``report.md``, ``scenario.yaml``, the figures and
+    the marker :data:`amplifier.output.MARKER` (kind ``run``) are written into a fresh
+    hidden sibling ``.<name>.tmp-<pid>-<random>`` (:func:`amplifier.output.new_temporary`),
+    which is then renamed to ``folder`` (:func:`amplifier.output.publish`). An existing
+    ``folder`` (only one carrying the marker) is first renamed aside and deleted once the
     new one is in place, so ``folder`` is always either absent, the old run or the complete
-    new run. The files and the folder are flushed to disk (``fsync``) before the rename,
+    new run. SIGINT and SIGTERM are held while writing and delivered afterwards; the
+    interrupt then raised carries ``written`` (the folder). The files and the folder are flushed to disk (``fsync``) before the rename,
     so a crash cannot leave truncated files under the final name either. On any error
     (including an interrupt) the temporary directory is removed and the error re-raised.
     A failed or interrupted run (``traj.status`` ``failed`` / ``incomplete``) is written
@@ -470,7 +471,8 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     scenario_yaml : str
         The scenario as run, every default filled in, written verbatim.
     overwrite : bool
-        Replace an existing ``folder``; if False, an existing one raises.
+        Replace an existing ``folder`` that carries the marker; if False, an existing
+        non-empty one raises. A missing or empty ``folder`` is claimed by the rename.
     plots : bool
         Draw the PNGs (:func:`amplifier.plots.plot_run`).
     ambient_p, supply_p : float, optional
@@ -486,92 +488,47 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     Raises
     ------
     FileExistsError
-        If ``folder`` exists and ``overwrite`` is False (``folder`` is left untouched).
+        If ``folder`` exists and is not empty, and ``overwrite`` is False or it carries no
+        marker (``folder`` is left untouched; :class:`amplifier.output.OutputTaken` when it
+        appeared while writing).
     """
     folder = Path(folder)
-    if not overwrite and (folder.exists() or folder.is_symlink()):
+    if not overwrite and os.path.lexists(folder) and not _empty_dir(folder):
         raise FileExistsError(f"{folder}: run folder exists (not overwriting)")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.tmp-{os.getpid()}-"))
+    written = False
     try:
-        write_csv(tmp / "timeseries.csv", timeseries_columns(traj, verdict))
-        (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)), encoding="utf-8")
-        (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
-        names: list[str] = []
-        if plots and traj.n >= 2:
-            thin_traj, thin_verdict = recording.for_plotting(traj, verdict)
-            drawn = plots_module().plot_run(thin_traj, thin_verdict, tmp, ambient_p=ambient_p,
-                                            supply_p=supply_p, ambient_T=ambient_T)
-            names = [Path(p).name for p in drawn]
-        (tmp / "report.md").write_text(report_markdown(traj, verdict, names), encoding="utf-8")
-        os.chmod(tmp, 0o777 & ~_umask())           # mkdtemp makes it 0700
-        _fsync_tree(tmp)                            # on disk before it gets its name
-        _swap_in(tmp, folder, overwrite)
-        _fsync_dir(folder.parent)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        with output.deferred_signals():  # a late SIGINT/SIGTERM waits for the finished run
+            tmp = output.new_temporary(folder)
+            try:
+                write_csv(tmp / "timeseries.csv", timeseries_columns(traj, verdict))
+                (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)),
+                                                 encoding="utf-8")
+                (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
+                names: list[str] = []
+                if plots and traj.n >= 2:
+                    thin_traj, thin_verdict = recording.for_plotting(traj, verdict)
+                    drawn = plots_module().plot_run(thin_traj, thin_verdict, tmp,
+                                                    ambient_p=ambient_p, supply_p=supply_p,
+                                                    ambient_T=ambient_T)
+                    names = [Path(p).name for p in drawn]
+                (tmp / "report.md").write_text(report_markdown(traj, verdict, names),
+                                               encoding="utf-8")
+                output.write_marker(tmp, "run")
+                output.fsync_tree(tmp)              # on disk before it gets its name
+                output.publish(tmp, folder, overwrite=overwrite)
+                written = True
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
+    except KeyboardInterrupt as exc:  # delivered after the write: say it was written
+        if written:
+            output.signal_after_write(exc, folder)
         raise
     return folder
 
 
-def _fsync_dir(path: Path) -> None:
-    """Flush a directory's entries to disk where the OS allows it (POSIX)."""
+def _empty_dir(path: Path) -> bool:
     try:
-        fd = os.open(path, os.O_RDONLY)
+        return path.is_dir() and not path.is_symlink() and not os.listdir(path)
     except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _fsync_tree(folder: Path) -> None:
-    """Flush every file of ``folder`` and the folder itself to disk, so that a crash or a
-    power cut after the rename cannot leave truncated files under the final name."""
-    for entry in os.scandir(folder):
-        if entry.is_file(follow_symlinks=False):
-            with open(entry.path, "rb") as f:
-                os.fsync(f.fileno())
-    _fsync_dir(folder)
-
-
-def _umask() -> int:
-    """The process umask, read without changing it where the OS allows (Linux)."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _swap_in(tmp: Path, folder: Path, overwrite: bool) -> None:
-    """Rename the finished ``tmp`` to ``folder``, moving an existing one aside first."""
-    if not (folder.exists() or folder.is_symlink()):
-        try:
-            os.rename(tmp, folder)
-            return
-        except OSError:
-            if not (folder.exists() or folder.is_symlink()):
-                raise
-            # someone created it meanwhile: fall through
-    if not overwrite:
-        raise FileExistsError(f"{folder}: run folder exists (not overwriting)")
-    old = _unique_sibling(folder, "old")
-    os.rename(folder, old)
-    try:
-        os.rename(tmp, folder)
-    except BaseException:
-        os.rename(old, folder)
-        raise
-    if old.is_dir() and not old.is_symlink():
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        old.unlink(missing_ok=True)
+        return False

@@ -144,31 +144,59 @@ def _parser() -> argparse.ArgumentParser:
 # ---------------------------------------------------------------- progress
 
 
-def _progress_printer(duration: float, force: bool = False):
-    """A progress callback: a self-overwriting line on a terminal, plain lines with
-    ``force`` (``--progress``) elsewhere, else None."""
-    tty = sys.stderr.isatty()
-    if not (tty or force):
+def _progress_printer(duration: float, show: bool):
+    """A progress callback of ``hpa run`` (:mod:`amplifier.progress`), or None: called with
+    the simulated time (s); ``.finish()`` prints the final line."""
+    if not show:
         return None
-    start = time.perf_counter()
+    from amplifier.progress import Printer
 
-    def show(t: float) -> None:
+    printer = Printer("hpa", every=0.0)  # simulate() calls at most every 0.5 s
+    state = {"t": 0.0}
+
+    def show_t(t: float) -> None:
+        state["t"] = t
         pct = 100.0 * t / duration if duration > 0 else 100.0
-        wall = time.perf_counter() - start
+        wall = printer.elapsed()
         eta = f", about {wall * (duration - t) / t:.0f} s to go" if t > 0 and wall > 2 else ""
-        text = f"hpa: simulated {t:.3f} / {duration:.6g} s ({pct:.0f}%{eta})"
-        if tty:
-            print(f"\r{text}\033[K", end="", file=sys.stderr, flush=True)
-        else:
-            print(text, file=sys.stderr, flush=True)
+        printer.update(f"simulated {t:.3f} / {duration:.6g} s ({pct:.0f}%{eta})")
 
-    show.tty = tty
-    return show
+    def finish(t_end: float | None = None, written: bool = True) -> None:
+        t = state["t"] if t_end is None else t_end
+        what = "and written" if written else "(nothing written)"
+        printer.done(f"simulated {t:.6g} / {duration:.6g} s {what} in {printer.elapsed():.1f} s")
+
+    show_t.finish = finish
+    show_t.printer = printer
+    printer.update(f"simulating {duration:.6g} s", force=True)
+    return show_t
 
 
-def _end_progress(progress) -> None:
-    if progress is not None and getattr(progress, "tty", False):
-        print(file=sys.stderr, flush=True)
+def _end_progress(progress, t_end: float | None = None, written: bool = True) -> None:
+    if progress is not None:
+        progress.finish(t_end, written)
+
+
+# ---------------------------------------------------------------- output folders
+
+
+def _scenario_file(args, s) -> Path | None:
+    """The scenario file a command read (a folder holding it is never replaced)."""
+    for candidate in (getattr(s, "source", None), getattr(args, "scenario", None)):
+        if candidate and Path(candidate).is_file():
+            return Path(candidate)
+    return None
+
+
+def _check_out(out: Path, args, s, what: str) -> None:
+    """Refuse an ``--out`` (or default) folder that must not be written (exit 2)."""
+    from amplifier import output
+
+    try:
+        output.check(out, overwrite=bool(getattr(args, "overwrite", False)),
+                     protect=[_scenario_file(args, s)], what=what)
+    except output.OutputError as exc:
+        raise UsageError(str(exc)) from None
 
 
 # ---------------------------------------------------------------- commands
@@ -181,38 +209,43 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
 
 
 def _run_args(r: argparse.ArgumentParser) -> None:
+    from amplifier import progress
+
     _scenario_args(r)
-    r.add_argument("--out", type=Path, help="run folder (default runs/<scenario>[/<controller>])")
+    r.add_argument("--out", type=Path, help="run folder, missing or empty (default "
+                   "runs/<scenario>/<controller>)")
     r.add_argument("--controller", help="run this controller instead of the scenario's `controller:`")
-    r.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace an existing run folder (only a folder hpa wrote)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    r.add_argument("--progress", action="store_true",
-                   help="report progress on stderr even when it is not a terminal")
+    progress.add_arguments(r)
 
 
 def cmd_run(args) -> int:
-    from amplifier import runner, scenario
+    from amplifier import output, progress as progress_mod, runner, scenario
 
     s = scenario.load(args.scenario, args.overrides)
     if args.controller:
         s = scenario.with_controller(s, scenario.controller_by_name(s, args.controller))
     out = args.out or runner.default_out(s, args.controller)
-    if (out.exists() or out.is_symlink()) and not args.overwrite:
-        raise UsageError(f"{out}: run folder exists; pass --overwrite to replace it")
-    progress = _progress_printer(s.simulation.duration, force=getattr(args, "progress", False))
+    _check_out(out, args, s, "run folder")
+    progress = _progress_printer(s.simulation.duration, progress_mod.wanted(args))
     try:
         result = runner.run(s, out, overwrite=args.overwrite, plots=not args.no_plots,
                             progress=progress)
+    except (output.OutputError, FileExistsError) as exc:
+        _end_progress(progress, written=False)
+        raise UsageError(f"{exc}; the simulation was not written") from None
     except OSError as exc:
-        _end_progress(progress)
+        _end_progress(progress, written=False)
         where = f" ({exc.filename})" if exc.filename else ""
         raise CommandFailed(f"{out}: cannot write the run folder: {exc.strerror or exc}{where}; "
                             f"nothing was written there (a previous run folder is unchanged)"
                             ) from exc
-    except KeyboardInterrupt:
-        _end_progress(progress)
+    except KeyboardInterrupt as exc:
+        _end_progress(progress, written=getattr(exc, "written", None) is not None)
         raise
-    _end_progress(progress)
+    _end_progress(progress, s.simulation.duration if result.trajectory.status == "ok" else None)
     print(summary_line(result))
     print(f"run folder: {result.folder}")
     tr = result.trajectory
@@ -240,25 +273,40 @@ def summary_line(result) -> str:
 
 
 def _compare_args(c: argparse.ArgumentParser) -> None:
+    from amplifier import progress
+
     _scenario_args(c)
     c.add_argument("--controllers", help="comma-separated controller names (default: the scenario's `controllers:` list)")
-    c.add_argument("--out", type=Path, help="comparison folder (default runs/<scenario>)")
+    c.add_argument("--out", type=Path, help="comparison folder, missing or empty (default "
+                   "runs/<scenario>/comparison)")
     c.add_argument("--jobs", type=int, default=0, help="parallel processes (default: one per core)")
-    c.add_argument("--overwrite", action="store_true", help="replace existing run folders")
+    c.add_argument("--overwrite", action="store_true",
+                   help="replace an existing comparison folder (only a folder hpa wrote), whole")
+    progress.add_arguments(c)
 
 
 def cmd_compare(args) -> int:
-    from amplifier import compare, scenario
+    from amplifier import compare, output, progress as progress_mod, scenario
 
     s = scenario.load(args.scenario, args.overrides)
-    if args.controllers:
-        configs = [scenario.controller_by_name(s, n.strip()) for n in args.controllers.split(",") if n.strip()]
+    if args.controllers is not None:
+        names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+        if not names:
+            raise UsageError(f"--controllers: expected comma-separated controller names, "
+                             f"got {args.controllers!r}")
+        configs = [scenario.controller_by_name(s, n, option="--controllers") for n in names]
     else:
         configs = scenario.controller_configs(s)
-    out = args.out or Path("runs") / s.name
-    if out.exists() and not args.overwrite:
-        raise UsageError(f"{out}: comparison folder exists; pass --overwrite to replace it")
-    rows, folder = compare.compare(s, configs, out, jobs=args.jobs)
+    out = args.out or Path("runs") / s.name / "comparison"
+    _check_out(out, args, s, "comparison folder")
+    printer = None
+    if progress_mod.wanted(args):
+        printer = progress_mod.Printer("hpa compare")
+    try:
+        rows, folder = compare.compare(s, configs, out, jobs=args.jobs,
+                                       overwrite=args.overwrite, progress=printer)
+    except (output.OutputError, FileExistsError) as exc:
+        raise UsageError(f"{exc}; the comparison was not written") from None
     for row in rows:
         verdict = ("FAILED" if row["status"] != "ok" else
                    "passive" if row["passive"] else "NOT passive")
@@ -327,7 +375,11 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_FAILED
         except KeyboardInterrupt as exc:
             by = getattr(exc, "signal_name", "SIGINT")
-            what = "; no run folder was written" if args.command == "run" else ""
+            written = getattr(exc, "written", None)
+            if written is not None:
+                what = f" after the finished run was written to {written}"
+            else:
+                what = "; no run folder was written" if args.command == "run" else ""
             print(f"hpa {args.command}: interrupted by {by}{what}", file=sys.stderr)
             return getattr(exc, "exit_code", EXIT_SIGINT)
         except OSError as exc:

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from amplifier import report, runner, scenario
+from amplifier import output, report, runner, scenario
 
 
 def folder_names(configs) -> list[str]:
@@ -49,29 +49,66 @@ def _one(args):
     return runner.run(scenario.with_controller(s, cfg), out, overwrite=True)
 
 
-def compare(s, configs, out: Path, jobs: int = 0):
+def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, progress=None):
     """Run ``s`` once per controller config, in parallel; write the comparison to ``out``.
 
-    Returns ``(rows, folder)``. Each controller's run folder is ``out/<name>``.
+    The whole folder is built in a hidden temporary sibling and renamed into place
+    (:func:`amplifier.output.building`, marker kind ``comparison``): each controller's run
+    folder is ``out/<name>``, beside ``comparison.json``, ``comparison.md`` and the plots,
+    and nothing else. ``out`` must be missing or empty, or carry the marker with
+    ``overwrite`` (then it is replaced whole).
+
+    Parameters
+    ----------
+    progress : amplifier.progress.Printer, optional
+        Told when each controller finishes, and the final line.
+
+    Returns ``(rows, folder)``.
     """
     out = Path(out)
     names = folder_names(configs)
-    tasks = [(s, cfg, out / name) for cfg, name in zip(configs, names)]
-    jobs = jobs or min(len(tasks), os.cpu_count() or 1)
-    if jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(_one, tasks))
-    else:
-        results = [_one(t) for t in tasks]
-    rows = [comparison_row(n, r) for n, r in zip(names, results)]
-    for row, cfg in zip(rows, configs):  # a wrapper's row names what it wraps
-        inner = getattr(cfg, "inner", None)
-        row["inner"] = getattr(inner, "type", None)
-    out.mkdir(parents=True, exist_ok=True)
-    report.write_json_atomic(out / "comparison.json", report.jsonable({"scenario": s.name, "controllers": rows}))
-    plots = report.plots_module().plot_comparison(
-        [(n, r.trajectory, r.verdict) for n, r in zip(names, results)], out)
-    report.write_text_atomic(out / "comparison.md", comparison_markdown(s.name, rows, [p.name for p in plots]))
+    with output.building(out, "comparison", overwrite=overwrite) as tmp:
+        tasks = [(s, cfg, tmp / name) for cfg, name in zip(configs, names)]
+        jobs = jobs or min(len(tasks), os.cpu_count() or 1)
+        done = 0
+
+        def tick(name: str) -> None:
+            nonlocal done
+            done += 1
+            if progress is not None:
+                progress.update(f"{done}/{len(tasks)} controllers done (last: {name}, "
+                                f"{progress.elapsed():.0f} s)", force=True)
+
+        if progress is not None:
+            progress.update(f"running {len(tasks)} controller(s) on "
+                            f"{min(jobs, len(tasks))} process(es)", force=True)
+        if jobs > 1 and len(tasks) > 1:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                futures = [pool.submit(_one, t) for t in tasks]
+                waiting = {f: n for f, n in zip(futures, names)}
+                for f in as_completed(futures):
+                    tick(waiting[f])
+                results = [f.result() for f in futures]
+        else:
+            results = []
+            for t, name in zip(tasks, names):
+                results.append(_one(t))
+                tick(name)
+        rows = [comparison_row(n, r) for n, r in zip(names, results)]
+        for row, cfg in zip(rows, configs):  # a wrapper's row names what it wraps
+            inner = getattr(cfg, "inner", None)
+            row["inner"] = getattr(inner, "type", None)
+        report.write_json_atomic(tmp / "comparison.json",
+                                 report.jsonable({"scenario": s.name, "controllers": rows}))
+        plots = report.plots_module().plot_comparison(
+            [(n, r.trajectory, r.verdict) for n, r in zip(names, results)], tmp)
+        report.write_text_atomic(tmp / "comparison.md",
+                                 comparison_markdown(s.name, rows, [p.name for p in plots]))
+    for r, name in zip(results, names):  # the folders now live under their final name
+        r.folder = out / name
+    if progress is not None:
+        progress.done(f"{len(tasks)} controller(s) compared and written in "
+                      f"{progress.elapsed():.1f} s")
     return rows, out
 
 

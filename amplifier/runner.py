@@ -38,9 +38,10 @@ class RunResult:
 
 
 def default_out(s, controller: str | None = None) -> Path:
-    """``runs/<scenario name>[/<controller>]`` under the current directory (CONTRACT.md)."""
-    base = Path("runs") / s.name
-    return base / controller if controller else base
+    """``runs/<scenario name>/<controller>`` under the current directory (CONTRACT.md,
+    docs/reference.md): ``controller`` or the type of the scenario's controller.
+    ``runs/<scenario name>/`` is a plain container, never a run folder."""
+    return Path("runs") / s.name / (controller or s.controller.type)
 
 
 def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,

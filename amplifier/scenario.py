@@ -969,11 +969,11 @@ def with_controller(s: Scenario, config: BaseModel | Mapping[str, Any]) -> Scena
     return new
 
 
-def controller_by_name(s: Scenario, name: str) -> BaseModel:
+def controller_by_name(s: Scenario, name: str, option: str = "--controller") -> BaseModel:
     """The config of controller ``name`` for ``hpa run --controller NAME``.
 
     The entry of ``s.controllers`` (or ``s.controller``) of that type, else ``name``'s
-    defaults.
+    defaults. ``option`` is the command-line option named in the messages.
 
     Raises
     ------
@@ -984,7 +984,7 @@ def controller_by_name(s: Scenario, name: str) -> BaseModel:
     names = reg.names()
     if name not in names:
         hint = suggest(name, names)
-        raise ScenarioError([f"{s.source}: --controller: unknown controller {name!r}"
+        raise ScenarioError([f"{s.source}: {option}: unknown controller {name!r}"
                              f"{hint + '?' if hint else ''} (registered: "
                              + ", ".join(repr(n) for n in names) + ")"])
     for cfg in controller_configs(s) + [s.controller]:
@@ -995,6 +995,6 @@ def controller_by_name(s: Scenario, name: str) -> BaseModel:
         return model.model_validate({"type": name})
     except ValidationError as exc:
         missing = [dotted(p) for p, _ in converted(exc, model)]
-        raise ScenarioError([f"{s.source}: --controller {name}: controller {name!r} needs "
+        raise ScenarioError([f"{s.source}: {option} {name}: controller {name!r} needs "
                              f"{', '.join(missing)}: give it in the scenario's controllers: "
                              f"list"]) from None

@@ -180,21 +180,14 @@ def _end_progress(progress, t_end: float | None = None, written: bool = True) ->
 # ---------------------------------------------------------------- output folders
 
 
-def _scenario_file(args, s) -> Path | None:
-    """The scenario file a command read (a folder holding it is never replaced)."""
-    for candidate in (getattr(s, "source", None), getattr(args, "scenario", None)):
-        if candidate and Path(candidate).is_file():
-            return Path(candidate)
-    return None
-
-
 def _check_out(out: Path, args, s, what: str) -> None:
     """Refuse an ``--out`` (or default) folder that must not be written (exit 2)."""
     from amplifier import output
 
     try:
         output.check(out, overwrite=bool(getattr(args, "overwrite", False)),
-                     protect=[_scenario_file(args, s)], what=what)
+                     protect=[output.scenario_file(getattr(s, "source", None),
+                                                   getattr(args, "scenario", None))], what=what)
     except output.OutputError as exc:
         raise UsageError(str(exc)) from None
 
@@ -356,6 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hpa``; returns the exit code of CONTRACT.md."""
     _load_command_modules()
     args = _parser().parse_args(argv)
+    from amplifier.output import OutputError
     from amplifier.scenario import ScenarioError
 
     with _SigtermAsInterrupt():
@@ -365,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
             for line in exc.problems:
                 print(line, file=sys.stderr)
             return EXIT_BAD_INPUT
-        except UsageError as exc:
+        except (UsageError, OutputError) as exc:  # OutputError: a refused --out (exit 2)
             print(f"hpa {args.command}: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except CommandFailed as exc:

@@ -905,13 +905,19 @@ HELP = "linearise the closed loop about an equilibrium and check the passivity o
 def configure(p: argparse.ArgumentParser) -> None:
     """The arguments of ``hpa linear SCENARIO.yaml [--out DIR] [--x X] [--set ...]``."""
     p.add_argument("scenario", help="scenario YAML file")
-    p.add_argument("--out", type=Path, help="output folder (default runs/<scenario>/linear)")
+    p.add_argument("--out", type=Path, help="output folder, missing or empty (default "
+                   "runs/<scenario>/linear)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing linear folder (only a folder hpa wrote)")
     p.add_argument("--x", dest="x_op", type=float, help="operating position m (default: initial x)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override one field by its dotted path (value parsed as YAML), repeatable")
     p.add_argument("--frequencies", default="0.2,1,5",
                    help="comma-separated Hz of the nonlinear sine check (default 0.2,1,5)")
     p.add_argument("--no-check", action="store_true", help="skip the nonlinear sine check")
+    from amplifier import progress
+
+    progress.add_arguments(p)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -934,22 +940,32 @@ def run(args) -> int:
     Errors raise (``ScenarioError``; ``amplifier.cli.UsageError`` for a scenario that
     cannot be linearised), which ``amplifier.cli.main`` turns into exit code 2.
     """
-    from amplifier import scenario
+    from amplifier import output, progress, scenario
 
     s = scenario.load(args.scenario, getattr(args, "overrides", []) or [])
-    try:
-        res = analyse(s, x_op=getattr(args, "x_op", None))
-    except LinearisationError as exc:  # bad input for this command: exit 2 under hpa
-        try:
-            from amplifier.cli import UsageError
-        except ImportError:  # pragma: no cover
-            raise exc from None
-        raise UsageError(str(exc)) from None
-    if not getattr(args, "no_check", False):
-        freqs = [float(v) for v in str(getattr(args, "frequencies", "0.2,1,5")).split(",") if v.strip()]
-        check_nonlinear(s, res, freqs)
     out = getattr(args, "out", None) or Path("runs") / s.name / "linear"
-    paths = write(res, out)
+    overwrite = bool(getattr(args, "overwrite", False))
+    output.check(out, overwrite=overwrite, what="linear folder",
+                 protect=[output.scenario_file(s.source, args.scenario)])
+    printer = progress.Printer("hpa linear", every=5.0) if progress.wanted(args) else None
+    with progress.Heartbeat(printer, "linearising") as beat:
+        try:
+            res = analyse(s, x_op=getattr(args, "x_op", None))
+        except LinearisationError as exc:  # bad input for this command: exit 2 under hpa
+            try:
+                from amplifier.cli import UsageError
+            except ImportError:  # pragma: no cover
+                raise exc from None
+            raise UsageError(str(exc)) from None
+        if not getattr(args, "no_check", False):
+            beat.stage("nonlinear sine check (simulations)")
+            freqs = [float(v) for v in str(getattr(args, "frequencies", "0.2,1,5")).split(",")
+                     if v.strip()]
+            check_nonlinear(s, res, freqs)
+        beat.stage("writing")
+        with output.building(out, "linear", overwrite=overwrite) as tmp:  # whole or nothing
+            write(res, tmp)
+    paths = [out / "linear.json", out / "linear.md", out / "admittance.png"]
     pr = res.positive_real
     print(f"{s.name} / {res.controller}: scaled port positive real: "
           f"{'yes' if pr['passes'] else 'NO'} (min Re Y = {pr['min_re']:.4g} m/(N s) at "

@@ -104,7 +104,8 @@ def marked_ancestor(path: Path) -> Path | None:
 
 
 def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
-          option: str = "--out", what: str = "output folder") -> str:
+          option: str = "--out", what: str = "output folder",
+          hint: str = "pass --overwrite to replace it") -> str:
     """Check that ``out`` may be written (or, with ``overwrite``, replaced); touch nothing.
 
     Parameters
@@ -119,6 +120,8 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
         The option that named ``out``, for the messages.
     what : str
         What the folder is ("run folder", "comparison folder", ...), for the messages.
+    hint : str
+        What to do about a marked folder without ``overwrite`` (the end of that message).
 
     Returns
     -------
@@ -180,7 +183,7 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
                           f"give a new or empty folder")
     if not overwrite:
         raise OutputError(f"{head} {what} exists (a {marker.get('kind', 'output')} folder hpa "
-                          f"wrote); pass --overwrite to replace it")
+                          f"wrote); {hint}")
     return "marked"
 
 
@@ -410,3 +413,11 @@ def signal_after_write(exc: BaseException, folder: Path) -> BaseException:
     except AttributeError:
         pass
     return exc
+
+
+def scenario_file(*candidates) -> Path | None:
+    """The first candidate that is an existing file (the scenario a command read), or None."""
+    for c in candidates:
+        if c and Path(c).is_file():
+            return Path(c)
+    return None

@@ -56,6 +56,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
 
+from amplifier import output
+from amplifier import progress as progress_cli
+
 RESULT_COLUMNS = ("controller", "status", "passive", "passive_exergy", "passive_adiabatic",
                   "passive_isothermal", "min_margin", "force_rms_error", "air_mass_used",
                   "reason")
@@ -703,13 +706,17 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
               report: bool = True) -> SweepResult:
     """Run the sweep into folder ``out`` (see the module docstring).
 
-    ``controllers`` empty means the scenario's ``controller:``. ``progress`` None shows
-    progress on stderr (a bar on a terminal, lines otherwise), False hides it.
+    ``controllers`` empty means the scenario's ``controller:``. ``progress`` True shows
+    progress on stderr (a bar on a terminal, lines otherwise), False hides it, None shows
+    it when stderr is a terminal (:mod:`amplifier.progress`). A new or empty ``out`` gets
+    the marker of a sweep folder (:mod:`amplifier.output`).
     Raises ``FileExistsError`` if ``out/results.csv`` exists without ``resume`` or
     ``overwrite``, ``ValueError`` if a resumed file has other columns.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if output.marker_of(out) is None and not any(os.scandir(out)):
+        output.write_marker(out, "sweep")
     csv_path = out / "results.csv"
     columns = header(ctx.paths)
     names = list(controllers) or [None]
@@ -754,7 +761,7 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
     else:
         _warm(ctx)  # compile or load once here: forked workers inherit it, others load the cache
         ex = LocalExecutor(ctx, jobs or os.cpu_count() or 1)
-    show = progress is None or progress
+    show = sys.stderr.isatty() if progress is None else bool(progress)
     bar = Progress(total, skipped) if show else None
     writer = ResultWriter(csv_path, columns, append=resume)
     counts = {s: 0 for s in STATUSES}
@@ -1062,7 +1069,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration, s")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override one field of the base scenario, repeatable")
-    p.add_argument("--out", type=Path, help="sweep folder (default runs/<scenario>/sweep)")
+    p.add_argument("--out", type=Path, help="sweep folder, missing or empty (default "
+                   "runs/<scenario>/sweep)")
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="local processes (default) or a Dask distributed cluster")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (--executor dask)")
@@ -1071,8 +1079,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true",
                    help="continue the sweep in --out, skipping the variants already done")
-    g.add_argument("--overwrite", action="store_true", help="start again in an existing --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    g.add_argument("--overwrite", action="store_true",
+                   help="replace an existing sweep folder (only a folder hpa wrote) and start again")
+    progress_cli.add_arguments(p)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -1104,11 +1113,12 @@ def run(args) -> int:
     if controllers:
         _check_controllers(ctx, controllers)
     out = args.out or Path("runs") / ctx.data["name"] / "sweep"
+    claim_folder(out, args, ctx)
     try:
         res = run_sweep(ctx, axes, out, controllers=controllers, samples=args.samples,
                         seed=args.seed, executor=args.executor, scheduler=args.scheduler,
                         jobs=args.jobs, resume=args.resume, overwrite=args.overwrite,
-                        progress=False if args.no_progress else None)
+                        progress=progress_cli.wanted(args))
     except (FileExistsError, ValueError, ImportError) as exc:
         raise ScenarioError([f"hpa sweep: {exc}"]) from None
     except KeyboardInterrupt:
@@ -1124,6 +1134,30 @@ def run(args) -> int:
     if res.computed and not c.get("ok", 0) and not res.skipped:
         return EXIT_ALL_FAILED
     return EXIT_OK
+
+
+def claim_folder(out: Path, args, ctx: Context) -> None:
+    """Check the sweep folder ``out`` (:func:`amplifier.output.check`) and make it ready:
+    a missing or empty one, or a marked one with ``--overwrite``, becomes an empty marked
+    sweep folder now; with ``--resume`` a marked sweep folder is continued as it is.
+
+    Raises
+    ------
+    amplifier.output.OutputError
+        A refused folder (exit code 2), nothing touched.
+    """
+    resume = bool(getattr(args, "resume", False))
+    state = output.check(out, overwrite=bool(args.overwrite) or resume,
+                         protect=[output.scenario_file(ctx.source, args.scenario)],
+                         what="sweep folder",
+                         hint="pass --resume to continue it or --overwrite to start again")
+    if state == "marked" and resume:
+        kind = (output.marker_of(out) or {}).get("kind")
+        if kind != "sweep":
+            raise output.OutputError(f"{out}: --resume: is a {kind} folder, not a sweep "
+                                     f"folder; give the sweep's --out")
+        return
+    output.replace_with_empty(out, "sweep", overwrite=state == "marked")
 
 
 def _check_controllers(ctx: Context, names: Sequence[str]) -> None:

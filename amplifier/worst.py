@@ -36,7 +36,8 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from amplifier import sweep
+from amplifier import output, sweep
+from amplifier import progress as progress_cli
 
 PENALTY = 1.0e12
 """Objective of a variant that did not run, J (larger than any margin)."""
@@ -69,6 +70,7 @@ class Search:
         self.history: list[dict] = []
         self.budget = budget
         self.progress = progress
+        self.printer = progress_cli.Printer("worst", every=0.5) if progress else None
         self.t0 = time.perf_counter()
         self._pool = None
         self.jobs = jobs
@@ -90,11 +92,10 @@ class Search:
                  "status": row["status"], "passive": row.get("passive"),
                  "min_margin": row.get("min_margin"), "reason": row.get("reason")}
         self.history.append(entry)
-        if self.progress:
+        if self.printer is not None:
             best = self.best()
             text = f"{best['min_margin']:.6g} J" if best else "none yet"
-            print(f"worst: {len(self.history)}/{self.budget} runs, worst margin {text}",
-                  file=sys.stderr, flush=True)
+            self.printer.update(f"{len(self.history)}/{self.budget} runs, worst margin {text}")
         if row["status"] != "ok" or row.get("min_margin") is None:
             return PENALTY
         return float(row["min_margin"])
@@ -127,6 +128,12 @@ class Search:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        if self.printer is not None:
+            best = self.best()
+            text = f"{best['min_margin']:.6g} J" if best else "none"
+            self.printer.done(f"{len(self.history)} runs in {self.printer.elapsed():.1f} s, "
+                              f"worst margin {text}")
+            self.printer = None
 
 
 def _seed_kw(func, seed: int) -> dict:
@@ -242,9 +249,11 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="override one field of the base scenario, repeatable")
     p.add_argument("--jobs", type=int, default=0,
                    help="processes for differential evolution (default: one per core)")
-    p.add_argument("--out", type=Path, help="folder (default runs/<scenario>/worst)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing worst.json")
-    p.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    p.add_argument("--out", type=Path, help="folder, missing or empty (default "
+                   "runs/<scenario>/worst)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing worst folder (only a folder hpa wrote)")
+    progress_cli.add_arguments(p)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -274,14 +283,15 @@ def run(args) -> int:
     if args.controller:
         sweep._check_controllers(ctx, [args.controller])
     out = args.out or Path("runs") / ctx.data["name"] / "worst"
-    if (Path(out) / "worst.json").exists() and not args.overwrite:
-        raise ScenarioError([f"hpa worst: {out}/worst.json exists; pass --overwrite to replace it"])
+    output.check(out, overwrite=args.overwrite, what="worst folder",
+                 protect=[output.scenario_file(ctx.source, args.scenario)])
     t0 = time.perf_counter()
     best, history, summary = search(ctx, axes, controller=args.controller, method=args.method,
                                     budget=args.budget, seed=args.seed, jobs=args.jobs,
-                                    progress=not args.no_progress)
-    doc = write(out, ctx, axes, args.controller, best, history, summary, args.budget, args.seed,
-                time.perf_counter() - t0)
+                                    progress=progress_cli.wanted(args))
+    with output.building(out, "worst", overwrite=args.overwrite) as tmp:  # whole or nothing
+        doc = write(tmp, ctx, axes, args.controller, best, history, summary, args.budget,
+                    args.seed, time.perf_counter() - t0)
     if best is None:
         print(f"worst: none of {len(history)} runs finished; see {Path(out) / 'worst.json'}")
         return 3

@@ -352,20 +352,28 @@ def test_bad_input_console(case_id, tmp_path):
 
 
 def test_existing_run_folder_needs_overwrite(tmp_path, monkeypatch, capsys):
-    """An existing run folder is bad input without --overwrite, and stays untouched."""
+    """An existing run folder is bad input without --overwrite, and stays untouched;
+    --overwrite replaces it, but never a folder holding files hpa did not write."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "scenario.yaml").write_text(
         "name: t\n" + FORCE_HUMAN + "controller: {type: closed}\nsimulation: {duration: 0.02}\n")
-    (tmp_path / "out").mkdir()
-    (tmp_path / "out" / "keep.txt").write_text("previous run")
+    assert cli.main(["run", "scenario.yaml", "--out", "out", "--no-plots"]) == 0
+    (tmp_path / "out" / "report.json").write_text("previous run")
+    capsys.readouterr()
     assert cli.main(["run", "scenario.yaml", "--out", "out", "--no-plots"]) == 2
     err = capsys.readouterr().err
-    assert "run folder exists; pass --overwrite" in err and "Traceback" not in err
-    assert (tmp_path / "out" / "keep.txt").read_text() == "previous run"
+    assert "run folder exists" in err and "pass --overwrite" in err and "Traceback" not in err
+    assert (tmp_path / "out" / "report.json").read_text() == "previous run"
     assert cli.main(["run", "scenario.yaml", "--out", "out", "--no-plots", "--overwrite"]) == 0
-    assert not (tmp_path / "out" / "keep.txt").exists()
-    assert (tmp_path / "out" / "report.json").exists()
+    assert (tmp_path / "out" / "report.json").read_text() != "previous run"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "scenario.yaml"]
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "keep.txt").write_text("a user's file")
+    capsys.readouterr()
+    assert cli.main(["run", "scenario.yaml", "--out", "mine", "--no-plots", "--overwrite"]) == 2
+    err = capsys.readouterr().err
+    assert "did not write" in err and "--overwrite" not in err.split(":", 2)[2]
+    assert [p.name for p in (tmp_path / "mine").iterdir()] == ["keep.txt"]
 
 
 def test_troubleshooting_lists_every_case():

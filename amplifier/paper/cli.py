@@ -12,8 +12,13 @@ HELP = ("regenerate the figures of Durbha & Li (2012) and the Theorem-1 check "
 
 def configure(p: argparse.ArgumentParser) -> None:
     """The arguments of ``hpa paper --out DIR [--fast]``."""
+    from amplifier import progress
+
     p.add_argument("--out", type=Path, default=Path("runs") / "paper",
-                   help="output folder (default runs/paper)")
+                   help="output folder, missing or empty (default runs/paper)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing paper folder (only a folder hpa wrote)")
+    progress.add_arguments(p)
     p.add_argument("--fast", action="store_true",
                    help="fewer start states, coarse optimal control, a 2 s task (seconds)")
     p.add_argument("--scenario", type=Path, default=None,
@@ -36,10 +41,20 @@ def register_commands(register) -> None:
 
 def run(args) -> int:
     """Write the figures, the table and ``index.md``; 0 on success (errors raise)."""
+    from amplifier import output, progress
     from amplifier.paper import figures
 
-    paths = figures.make_all(args.out, fast=bool(getattr(args, "fast", False)),
-                             scenario_path=getattr(args, "scenario", None))
+    out = Path(args.out)
+    overwrite = bool(getattr(args, "overwrite", False))
+    scenario_path = getattr(args, "scenario", None)
+    output.check(out, overwrite=overwrite, what="paper folder",
+                 protect=[output.scenario_file(scenario_path)])
+    printer = progress.Printer("hpa paper", every=5.0) if progress.wanted(args) else None
+    with progress.Heartbeat(printer, "starting") as beat:
+        with output.building(out, "paper", overwrite=overwrite) as tmp:  # whole or nothing
+            made = figures.make_all(tmp, fast=bool(getattr(args, "fast", False)),
+                                    scenario_path=scenario_path, stage=beat.stage)
+    paths = [out / Path(p).relative_to(tmp) for p in made]
     for p in paths:
         print(p)
     print(f"paper folder: {Path(args.out)} (see index.md)")

@@ -242,7 +242,8 @@ def _table_md(rows: list[dict]) -> str:
 # ------------------------------------------------------------------------ make_all
 
 
-def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None) -> list[Path]:
+def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None,
+             stage=None) -> list[Path]:
     """Regenerate the paper's figures and the Theorem-1 table into ``out_dir``.
 
     Parameters
@@ -253,6 +254,8 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None) -> 
         Fewer start states, N = 12 and a 2 s task (for tests): a few seconds.
     scenario_path : Path, optional
         The task of Figures 6-7 and the actuator of Figures 3-5 (default: the paper's).
+    stage : callable, optional
+        Called with a short text as each step starts (progress, :mod:`amplifier.progress`).
 
     Returns
     -------
@@ -268,7 +271,9 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None) -> 
     paths: list[Path] = []
     captions: list[tuple[str, str]] = []
 
+    stage = stage or (lambda text: None)
     # Figures 3, 4: one chamber state above, one below ambient
+    stage("figures 3-4 (p-V diagrams)")
     T0 = ch.T0
     hot = optimal.ClosedChamber.at(3.0e5, 1.2 * T0, 0.03, A1=ch.A1, L0=ch.L0, patm=ch.F0 / ch.A1,
                                    T0=T0, R=ch.R, gamma=ch.gamma)
@@ -296,6 +301,7 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None) -> 
             f"above ambient it would need heat from a source hotter than the ambient).")))
 
     # Theorem 1 table and Figure 5
+    stage("Theorem 1 check and figure 5 (optimal control)")
     results, rows = theorem1_rows(ch, fast)
     fig = phase_figure(ch, results)
     paths += _save(fig, out, "fig5_phase")
@@ -321,6 +327,7 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None) -> 
     paths += [out / "theorem1.csv", out / "theorem1.json"]
 
     # Figures 6, 7
+    stage("figures 6-7 (simulating the task)")
     s_task, tr = simulate_task(scenario_path, duration=2.0 if fast else None)
     fig = temperature_figure(s_task, tr)
     paths += _save(fig, out, "fig6_temperature")

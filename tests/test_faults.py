@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplifier import cli, integrate, recording, report, scenario
+from amplifier import cli, integrate, output, recording, report, scenario
 from amplifier import simulate as simulate_mod
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -177,12 +177,13 @@ def test_sigterm_with_overwrite_keeps_previous_or_writes_incomplete(tmp_path):
     previous = tmp_path / "out"
     previous.mkdir()
     (previous / "report.json").write_text('{"status": "ok", "previous": true}\n')
+    output.write_marker(previous, "run")  # --overwrite replaces only a folder hpa wrote
     rc, out, err = _start_and_signal(tmp_path, signal.SIGTERM, ["--overwrite"],
                                      env=_env(AMPLIFIER_COMPILED="0"))
     assert rc == 143 and "Traceback" not in err, err
     rep = json.loads((previous / "report.json").read_text())
     if rep.get("previous"):
-        assert sorted(p.name for p in previous.iterdir()) == ["report.json"]
+        assert sorted(p.name for p in previous.iterdir()) == [output.MARKER, "report.json"]
     else:
         check_run_folder(previous, "incomplete")
     _no_temporaries(tmp_path)

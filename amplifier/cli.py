@@ -371,7 +371,8 @@ def main(argv: list[str] | None = None) -> int:
             by = getattr(exc, "signal_name", "SIGINT")
             written = getattr(exc, "written", None)
             if written is not None:
-                what = f" after the finished run was written to {written}"
+                what = (f" after the finished {getattr(exc, 'written_what', 'run')} was "
+                        f"written to {written}")
             else:
                 what = "; no run folder was written" if args.command == "run" else ""
             print(f"hpa {args.command}: interrupted by {by}{what}", file=sys.stderr)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -53,7 +54,9 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
     """Run ``s`` once per controller config, in parallel; write the comparison to ``out``.
 
     The whole folder is built in a hidden temporary sibling and renamed into place
-    (:func:`amplifier.output.building`, marker kind ``comparison``): each controller's run
+    (:func:`amplifier.output.new_temporary`, :func:`amplifier.output.finish`, marker kind
+    ``comparison``; SIGINT and SIGTERM wait while the finished comparison is written, the
+    interrupt then raised carries ``written``): each controller's run
     folder is ``out/<name>``, beside ``comparison.json``, ``comparison.md`` and the plots,
     and nothing else. ``out`` must be missing or empty, or carry the marker with
     ``overwrite`` (then it is replaced whole).
@@ -67,7 +70,9 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
     """
     out = Path(out)
     names = folder_names(configs)
-    with output.building(out, "comparison", overwrite=overwrite) as tmp:
+    tmp = output.new_temporary(out)
+    published = False
+    try:
         tasks = [(s, cfg, tmp / name) for cfg, name in zip(configs, names)]
         jobs = jobs or min(len(tasks), os.cpu_count() or 1)
         done = 0
@@ -94,16 +99,27 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
             for t, name in zip(tasks, names):
                 results.append(_one(t))
                 tick(name)
-        rows = [comparison_row(n, r) for n, r in zip(names, results)]
-        for row, cfg in zip(rows, configs):  # a wrapper's row names what it wraps
-            inner = getattr(cfg, "inner", None)
-            row["inner"] = getattr(inner, "type", None)
-        report.write_json_atomic(tmp / "comparison.json",
-                                 report.jsonable({"scenario": s.name, "controllers": rows}))
-        plots = report.plots_module().plot_comparison(
-            [(n, r.trajectory, r.verdict) for n, r in zip(names, results)], tmp)
-        report.write_text_atomic(tmp / "comparison.md",
-                                 comparison_markdown(s.name, rows, [p.name for p in plots]))
+        with output.deferred_signals():  # the simulations are done: a late signal waits
+            rows = [comparison_row(n, r) for n, r in zip(names, results)]
+            for row, cfg in zip(rows, configs):  # a wrapper's row names what it wraps
+                inner = getattr(cfg, "inner", None)
+                row["inner"] = getattr(inner, "type", None)
+            report.write_json_atomic(tmp / "comparison.json",
+                                     report.jsonable({"scenario": s.name, "controllers": rows}))
+            plots = report.plots_module().plot_comparison(
+                [(n, r.trajectory, r.verdict) for n, r in zip(names, results)], tmp)
+            report.write_text_atomic(tmp / "comparison.md",
+                                     comparison_markdown(s.name, rows, [p.name for p in plots]))
+            output.finish(tmp, out, "comparison", overwrite=overwrite)
+            published = True
+    except KeyboardInterrupt as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if published:
+            output.signal_after_write(exc, out, "comparison")
+        raise
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     for r, name in zip(results, names):  # the folders now live under their final name
         r.folder = out / name
     if progress is not None:

@@ -145,7 +145,11 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
     cwd = _real(Path.cwd())
     if real == Path(real.anchor):
         raise OutputError(f"{head} is the root folder; choose a new or empty folder")
-    if real == _real(Path.home()):
+    try:
+        home = _real(Path.home())
+    except (RuntimeError, KeyError):  # no home folder known
+        home = None
+    if real == home:
         raise OutputError(f"{head} is the home folder; choose a new or empty folder")
     if _inside(cwd, real):
         raise OutputError(f"{head} is the current folder or holds it; choose a new or empty "
@@ -343,12 +347,18 @@ def building(target: Path, kind: str, *, overwrite: bool = False) -> Iterator[Pa
     try:
         yield tmp
         with deferred_signals():
-            write_marker(tmp, kind)
-            fsync_tree(tmp)
-            publish(tmp, target, overwrite=overwrite)
+            finish(tmp, target, kind, overwrite=overwrite)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def finish(tmp: Path, target: Path, kind: str, *, overwrite: bool = False) -> None:
+    """Mark the finished ``kind`` folder ``tmp``, flush it to disk and publish it as
+    ``target`` (:func:`publish`)."""
+    write_marker(tmp, kind)
+    fsync_tree(tmp)
+    publish(tmp, target, overwrite=overwrite)
 
 
 def replace_with_empty(target: Path, kind: str, *, overwrite: bool = False) -> Path:
@@ -406,10 +416,12 @@ class deferred_signals:
         return False
 
 
-def signal_after_write(exc: BaseException, folder: Path) -> BaseException:
-    """Note on an interrupt raised after ``folder`` was written that it was (``written``)."""
+def signal_after_write(exc: BaseException, folder: Path, what: str = "run") -> BaseException:
+    """Note on an interrupt raised after ``folder`` was written that it was: ``written``
+    (the folder) and ``written_what`` ("run", "comparison")."""
     try:
         exc.written = Path(folder)
+        exc.written_what = what
     except AttributeError:
         pass
     return exc

@@ -352,6 +352,24 @@ def test_a_signal_during_the_write_keeps_the_finished_run(work, capsys, monkeypa
     assert (work / "out" / "report.md").exists()
 
 
+def test_a_signal_while_the_comparison_is_written_keeps_it(work, capsys, monkeypatch):
+    real = report.write_json_atomic
+
+    def write_then_signal(*args, **kwargs):
+        path = real(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return path
+
+    monkeypatch.setattr(report, "write_json_atomic", write_then_signal)
+    capsys.readouterr()
+    assert cli.main(argv("compare", "cmp")) == 143
+    err = capsys.readouterr().err
+    assert "finished comparison was written" in err and "Traceback" not in err
+    assert json.loads((work / "cmp" / "comparison.json").read_text())["controllers"]
+    assert (work / "cmp" / "comparison.md").exists()
+    assert output.marker_of(work / "cmp")["kind"] == "comparison"
+
+
 # ---------------------------------------------------------------- messages and progress
 
 

@@ -230,21 +230,13 @@ def test_marker_round_trip_and_default_folders(work, capsys):
 
 def test_compare_overwrite_replaces_the_whole_folder(work):
     assert cli.main(argv("compare", "cmp", "--controllers", "closed,force_scaling")) == 0
+    assert (work / "cmp" / "force_scaling" / "report.json").exists()
     (work / "cmp" / "timeseries.csv").write_text("a single run's file")
     assert cli.main(argv("compare", "cmp", "--overwrite")) == 0
     names = sorted(p.name for p in (work / "cmp").iterdir())
     assert names == [output.MARKER, "closed", "comparison.json", "comparison.md",
                      "comparison.png"]
     assert output.marker_of(work / "cmp" / "closed")["kind"] == "run"
-
-
-@pytest.mark.parametrize("command", COMMANDS)
-def test_an_empty_existing_out_is_accepted(work, command):
-    (work / "empty").mkdir()
-    assert cli.main(argv(command, "empty", "--no-progress")) in (0, 1)
-    assert output.marker_of(work / "empty")["kind"] == (
-        "comparison" if command == "compare" else command)
-    assert not [p for p in work.iterdir() if ".tmp-" in p.name]
 
 
 def test_stale_temporaries_are_removed_live_ones_kept(work):
@@ -382,16 +374,27 @@ def test_compare_names_the_controllers_option(work, capsys):
 
 
 @pytest.mark.parametrize("command, final", [
-    ("run", "and written in"), ("compare", "compared and written"),
-    ("sweep", "2/2 (100%)"), ("worst", "runs in"), ("linear", "done in")])
-def test_progress_convention(work, capsys, command, final):
-    assert cli.main(argv(command, "a", "--progress")) in (0, 1)
+    ("run", "and written in"), ("compare", "compared and written"), ("sweep", "2/2 (100%)"),
+    ("worst", "runs in"), ("linear", "done in"), ("paper", "done in")])
+def test_an_empty_out_is_accepted_and_progress_is_forced(work, capsys, command, final):
+    """Every command accepts an existing empty --out (and marks it); --progress prints
+    progress and a final line though stderr is not a terminal."""
+    (work / "empty").mkdir()
+    capsys.readouterr()
+    assert cli.main(argv(command, "empty", "--progress")) in (0, 1)
     err = capsys.readouterr().err.splitlines()
     assert len(err) >= 2 and final in err[-1], err
-    assert cli.main(argv(command, "b", "--no-progress")) in (0, 1)
-    assert capsys.readouterr().err == ""
-    assert cli.main(argv(command, "c")) in (0, 1)  # stderr is not a terminal here
-    assert capsys.readouterr().err == ""
+    kind = "comparison" if command == "compare" else command
+    assert output.marker_of(work / "empty")["kind"] == kind
+    assert not [p for p in work.iterdir() if ".tmp-" in p.name]
+
+
+@pytest.mark.parametrize("command", ["run", "sweep", "worst"])
+def test_progress_is_off_off_a_terminal_and_with_no_progress(work, capsys, command):
+    for out, extra in (("a", ["--no-progress"]), ("b", [])):  # stderr is not a terminal here
+        capsys.readouterr()
+        assert cli.main(argv(command, out, *extra)) in (0, 1)
+        assert capsys.readouterr().err == ""
 
 
 def test_progress_and_no_progress_exclude_each_other(work, capsys):

@@ -371,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
             by = getattr(exc, "signal_name", "SIGINT")
             written = getattr(exc, "written", None)
             if written is not None:
-                what = (f" after the finished {getattr(exc, 'written_what', 'run')} was "
+                what = (f" after the {getattr(exc, 'written_what', 'finished run')} was "
                         f"written to {written}")
             else:
                 what = "; no run folder was written" if args.command == "run" else ""

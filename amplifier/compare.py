@@ -115,7 +115,7 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
     except KeyboardInterrupt as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         if published:
-            output.signal_after_write(exc, out, "comparison")
+            output.signal_after_write(exc, out, "finished comparison")
         raise
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -416,9 +416,11 @@ class deferred_signals:
         return False
 
 
-def signal_after_write(exc: BaseException, folder: Path, what: str = "run") -> BaseException:
+def signal_after_write(exc: BaseException, folder: Path,
+                       what: str = "finished run") -> BaseException:
     """Note on an interrupt raised after ``folder`` was written that it was: ``written``
-    (the folder) and ``written_what`` ("run", "comparison")."""
+    (the folder) and ``written_what`` ("finished run", "incomplete run", "finished
+    comparison")."""
     try:
         exc.written = Path(folder)
         exc.written_what = what

@@ -522,7 +522,8 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
                 raise
     except KeyboardInterrupt as exc:  # delivered after the write: say it was written
         if written:
-            output.signal_after_write(exc, folder)
+            output.signal_after_write(exc, folder, "finished run" if traj.status == "ok"
+                                      else f"{traj.status} run")
         raise
     return folder
 

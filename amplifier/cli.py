@@ -20,7 +20,6 @@ import argparse
 import importlib
 import signal
 import sys
-import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path

@@ -186,7 +186,8 @@ def _check_out(out: Path, args, s, what: str) -> None:
     try:
         output.check(out, overwrite=bool(getattr(args, "overwrite", False)),
                      protect=[output.scenario_file(getattr(s, "source", None),
-                                                   getattr(args, "scenario", None))], what=what)
+                                                   getattr(args, "scenario", None))],
+                     what=what, option=output.option_name(args))
     except output.OutputError as exc:
         raise UsageError(str(exc)) from None
 

@@ -945,7 +945,7 @@ def run(args) -> int:
     s = scenario.load(args.scenario, getattr(args, "overrides", []) or [])
     out = getattr(args, "out", None) or Path("runs") / s.name / "linear"
     overwrite = bool(getattr(args, "overwrite", False))
-    output.check(out, overwrite=overwrite, what="linear folder",
+    output.check(out, overwrite=overwrite, what="linear folder", option=output.option_name(args),
                  protect=[output.scenario_file(s.source, args.scenario)])
     printer = progress.Printer("hpa linear", every=5.0) if progress.wanted(args) else None
     with progress.Heartbeat(printer, "linearising") as beat:

@@ -429,6 +429,11 @@ def signal_after_write(exc: BaseException, folder: Path,
     return exc
 
 
+def option_name(args) -> str:
+    """``--out`` when the user gave it, else ``--out (default)``, for the messages."""
+    return "--out" if getattr(args, "out", None) is not None else "--out (default)"
+
+
 def scenario_file(*candidates) -> Path | None:
     """The first candidate that is an existing file (the scenario a command read), or None."""
     for c in candidates:

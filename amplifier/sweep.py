@@ -1149,7 +1149,7 @@ def claim_folder(out: Path, args, ctx: Context) -> None:
     resume = bool(getattr(args, "resume", False))
     state = output.check(out, overwrite=bool(args.overwrite) or resume,
                          protect=[output.scenario_file(ctx.source, args.scenario)],
-                         what="sweep folder",
+                         what="sweep folder", option=output.option_name(args),
                          hint="pass --resume to continue it or --overwrite to start again")
     if state == "marked" and resume:
         kind = (output.marker_of(out) or {}).get("kind")

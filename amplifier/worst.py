@@ -283,7 +283,7 @@ def run(args) -> int:
     if args.controller:
         sweep._check_controllers(ctx, [args.controller])
     out = args.out or Path("runs") / ctx.data["name"] / "worst"
-    output.check(out, overwrite=args.overwrite, what="worst folder",
+    output.check(out, overwrite=args.overwrite, what="worst folder", option=output.option_name(args),
                  protect=[output.scenario_file(ctx.source, args.scenario)])
     t0 = time.perf_counter()
     best, history, summary = search(ctx, axes, controller=args.controller, method=args.method,

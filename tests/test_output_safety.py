@@ -397,6 +397,24 @@ def test_progress_is_off_off_a_terminal_and_with_no_progress(work, capsys, comma
         assert capsys.readouterr().err == ""
 
 
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_progress_is_on_by_default_on_a_terminal(work, capsys, monkeypatch, command):
+    capsys.readouterr()
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert cli.main(argv(command, "a")) in (0, 1)
+    err = capsys.readouterr().err
+    assert "\r" in err and err.endswith("\n"), repr(err)  # one line rewritten, then ended
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert cli.main(argv(command, "b", "--no-progress")) in (0, 1)
+    assert capsys.readouterr().err == ""
+
+
+def test_a_default_folder_is_named_as_such(work, capsys):
+    assert cli.main(argv("run", None)) == 0
+    line = refused(capsys, argv("run", None), work)
+    assert "runs/paper-sinusoid/force_scaling: --out (default):" in line
+
+
 def test_progress_and_no_progress_exclude_each_other(work, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(argv("run", "x", "--progress", "--no-progress"))

@@ -14,7 +14,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     """The arguments of ``hpa paper --out DIR [--fast]``."""
     from amplifier import progress
 
-    p.add_argument("--out", type=Path, default=Path("runs") / "paper",
+    p.add_argument("--out", type=Path, default=None,
                    help="output folder, missing or empty (default runs/paper)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing paper folder (only a folder hpa wrote)")
@@ -44,10 +44,10 @@ def run(args) -> int:
     from amplifier import output, progress
     from amplifier.paper import figures
 
-    out = Path(args.out)
+    out = Path(args.out) if args.out is not None else Path("runs") / "paper"
     overwrite = bool(getattr(args, "overwrite", False))
     scenario_path = getattr(args, "scenario", None)
-    output.check(out, overwrite=overwrite, what="paper folder",
+    output.check(out, overwrite=overwrite, what="paper folder", option=output.option_name(args),
                  protect=[output.scenario_file(scenario_path)])
     printer = progress.Printer("hpa paper", every=5.0) if progress.wanted(args) else None
     with progress.Heartbeat(printer, "starting") as beat:
@@ -57,5 +57,5 @@ def run(args) -> int:
     paths = [out / Path(p).relative_to(tmp) for p in made]
     for p in paths:
         print(p)
-    print(f"paper folder: {Path(args.out)} (see index.md)")
+    print(f"paper folder: {out} (see index.md)")
     return 0

@@ -14,15 +14,13 @@ import json
 import math
 import os
 import shutil
-import tempfile
-import uuid
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import IO, Any, Callable, Mapping
 
 import numpy as np
 
-from amplifier import recording
+from amplifier import output, recording
 from amplifier.passivity import Verdict
 from amplifier.trajectory import COLUMNS, Trajectory, units
 
@@ -140,21 +138,7 @@ def save_figure(fig, path: Path, dpi: int = FIGURE_DPI) -> Path:
     Path
         ``path``.
     """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    _write_atomic(path, lambda f: fig.savefig(f, format="png", dpi=dpi), binary=True)
     fig.clear()
     return path
 
@@ -166,21 +150,20 @@ def _dumps(obj: Any) -> str:
 # ---------------------------------------------------------------- atomic files
 
 
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically: a temporary file in the same directory,
-    flushed to disk, then :func:`os.replace`. Parent directories are created.
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
+def _write_atomic(path: Path, write: Callable[[IO], None], binary: bool = False) -> Path:
+    """Write ``path`` atomically: ``write(f)`` fills a hidden temporary sibling
+    (:func:`amplifier.output.temporary_name`, created with the user's umask), which is
+    flushed to disk, then :func:`os.replace` gives it its name. Parent directories are
+    created; temporaries of ``path`` left by a killed process are removed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    output.remove_stale(path)
+    tmp = output.temporary_name(path)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # 0666 & ~umask
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
+        with (os.fdopen(fd, "wb") if binary else
+              os.fdopen(fd, "w", encoding="utf-8", newline="")) as f:
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -191,6 +174,17 @@ def write_text_atomic(path: Path, text: str) -> Path:
             pass
         raise
     return path
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`_write_atomic`).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    return _write_atomic(path, lambda f: f.write(text))
 
 
 def write_json_atomic(path: Path, obj: Any) -> Path:
@@ -490,21 +484,20 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
 # ---------------------------------------------------------------- the run folder
 
 
-def _unique_sibling(folder: Path, tag: str) -> Path:
-    return folder.parent / f".{folder.name}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-
-
 def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: str, *,
               overwrite: bool = True, plots: bool = True, ambient_p: float | None = None,
               supply_p: float | None = None, ambient_T: float | None = None,
               files: Mapping[str, Path] | None = None) -> Path:
     """Write a complete run folder atomically.
 
-    ``timeseries.csv``, ``report.json``, ``report.md``, ``scenario.yaml`` and the figures
-    are written into a fresh hidden sibling ``.<name>.tmp-<pid>-<random>``, which is then
-    renamed to ``folder``. An existing ``folder`` is first renamed aside and deleted once the
+    ``timeseries.csv``, ``report.json``, ``report.md``, ``scenario.yaml``, the figures and
+    the marker :data:`amplifier.output.MARKER` (kind ``run``) are written into a fresh
+    hidden sibling ``.<name>.tmp-<pid>-<random>`` (:func:`amplifier.output.new_temporary`),
+    which is then renamed to ``folder`` (:func:`amplifier.output.publish`). An existing
+    ``folder`` (only one carrying the marker) is first renamed aside and deleted once the
     new one is in place, so ``folder`` is always either absent, the old run or the complete
-    new run. The files and the folder are flushed to disk (``fsync``) before the rename,
+    new run. SIGINT and SIGTERM are held while writing and delivered afterwards; the
+    interrupt then raised carries ``written`` (the folder). The files and the folder are flushed to disk (``fsync``) before the rename,
     so a crash cannot leave truncated files under the final name either. On any error
     (including an interrupt) the temporary directory is removed and the error re-raised.
     A failed or interrupted run (``traj.status`` ``failed`` / ``incomplete``) is written
@@ -522,7 +515,8 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     scenario_yaml : str
         The scenario as run, every default filled in, written verbatim.
     overwrite : bool
-        Replace an existing ``folder``; if False, an existing one raises.
+        Replace an existing ``folder`` that carries the marker; if False, an existing
+        non-empty one raises. A missing or empty ``folder`` is claimed by the rename.
     plots : bool
         Draw the PNGs (:func:`amplifier.plots.run_figures`).
     ambient_p, supply_p : float, optional
@@ -541,95 +535,51 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     Raises
     ------
     FileExistsError
-        If ``folder`` exists and ``overwrite`` is False (``folder`` is left untouched).
+        If ``folder`` exists and is not empty, and ``overwrite`` is False or it carries no
+        marker (``folder`` is left untouched; :class:`amplifier.output.OutputTaken` when it
+        appeared while writing).
     """
     folder = Path(folder)
-    if not overwrite and (folder.exists() or folder.is_symlink()):
+    if not overwrite and os.path.lexists(folder) and not _empty_dir(folder):
         raise FileExistsError(f"{folder}: run folder exists (not overwriting)")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.tmp-{os.getpid()}-"))
+    written = False
     try:
-        write_csv(tmp / "timeseries.csv", timeseries_columns(traj, verdict))
-        (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)), encoding="utf-8")
-        (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
-        for rel, src in (files or {}).items():
-            (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src, tmp / rel)
-        names: list[str] = []
-        if plots and traj.n >= 2:
-            thin_traj, thin_verdict = recording.for_plotting(traj, verdict)
-            figures = plots_module().run_figures(thin_traj, thin_verdict, ambient_p=ambient_p,
-                                                 supply_p=supply_p, ambient_T=ambient_T)
-            names = [save_figure(fig, tmp / name).name for name, fig in figures.items()]
-        (tmp / "report.md").write_text(report_markdown(traj, verdict, names), encoding="utf-8")
-        os.chmod(tmp, 0o777 & ~_umask())           # mkdtemp makes it 0700
-        _fsync_tree(tmp)                            # on disk before it gets its name
-        _swap_in(tmp, folder, overwrite)
-        _fsync_dir(folder.parent)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        with output.deferred_signals():  # a late SIGINT/SIGTERM waits for the finished run
+            tmp = output.new_temporary(folder)
+            try:
+                write_csv(tmp / "timeseries.csv", timeseries_columns(traj, verdict))
+                (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)),
+                                                 encoding="utf-8")
+                (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
+                for rel, src in (files or {}).items():  # the tables the scenario reads
+                    (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(src, tmp / rel)
+                names: list[str] = []
+                if plots and traj.n >= 2:
+                    thin_traj, thin_verdict = recording.for_plotting(traj, verdict)
+                    figures = plots_module().run_figures(thin_traj, thin_verdict,
+                                                         ambient_p=ambient_p, supply_p=supply_p,
+                                                         ambient_T=ambient_T)
+                    names = [save_figure(fig, tmp / name).name for name, fig in figures.items()]
+                (tmp / "report.md").write_text(report_markdown(traj, verdict, names),
+                                               encoding="utf-8")
+                output.write_marker(tmp, "run")
+                output.fsync_tree(tmp)              # on disk before it gets its name
+                output.publish(tmp, folder, overwrite=overwrite)
+                written = True
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
+    except KeyboardInterrupt as exc:  # delivered after the write: say it was written
+        if written:
+            output.signal_after_write(exc, folder, "finished run" if traj.status == "ok"
+                                      else f"{traj.status} run")
         raise
     return folder
 
 
-def _fsync_dir(path: Path) -> None:
-    """Flush a directory's entries to disk where the OS allows it (POSIX)."""
+def _empty_dir(path: Path) -> bool:
     try:
-        fd = os.open(path, os.O_RDONLY)
+        return path.is_dir() and not path.is_symlink() and not os.listdir(path)
     except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _fsync_tree(folder: Path) -> None:
-    """Flush every file of ``folder`` and the folder itself to disk, so that a crash or a
-    power cut after the rename cannot leave truncated files under the final name."""
-    for entry in os.scandir(folder):
-        if entry.is_file(follow_symlinks=False):
-            with open(entry.path, "rb") as f:
-                os.fsync(f.fileno())
-    _fsync_dir(folder)
-
-
-def _umask() -> int:
-    """The process umask, read without changing it where the OS allows (Linux)."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _swap_in(tmp: Path, folder: Path, overwrite: bool) -> None:
-    """Rename the finished ``tmp`` to ``folder``, moving an existing one aside first."""
-    if not (folder.exists() or folder.is_symlink()):
-        try:
-            os.rename(tmp, folder)
-            return
-        except OSError:
-            if not (folder.exists() or folder.is_symlink()):
-                raise
-            # someone created it meanwhile: fall through
-    if not overwrite:
-        raise FileExistsError(f"{folder}: run folder exists (not overwriting)")
-    old = _unique_sibling(folder, "old")
-    os.rename(folder, old)
-    try:
-        os.rename(tmp, folder)
-    except BaseException:
-        os.rename(old, folder)
-        raise
-    if old.is_dir() and not old.is_symlink():
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        old.unlink(missing_ok=True)
+        return False

@@ -198,6 +198,16 @@ def judge(trajectory: Trajectory, storage: str = "exergy", tolerance: float | No
     return recording.judge(trajectory, storage, float(tolerance))
 
 
+def _check_out(out: Path, overwrite: bool, s, what: str) -> None:
+    """Refuse ``out`` before anything runs, by the command line's rules
+    (:func:`amplifier.output.check`; docs/reference.md, "Output folders")."""
+    from amplifier import output
+
+    output.check(out, overwrite=overwrite, what=what, option="out",
+                 protect=[output.scenario_file(getattr(s, "source", None))],
+                 hint="pass overwrite=True to replace it")
+
+
 def run(scenario: Scenario | str | Path, controller: Any = None, *,
         out: str | Path | None = None, overwrite: bool = False, plots: bool = True,
         progress: Callable[[float], None] | None = None) -> RunResult:
@@ -231,12 +241,16 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
     ------
     amplifier.scenario.ScenarioError
         If the scenario or the controller is not valid.
-    FileExistsError
-        If ``out`` exists and ``overwrite`` is False.
+    amplifier.output.OutputError
+        If ``out`` may not be written (a ``ValueError``; :class:`~amplifier.output.OutputExists`,
+        also a ``FileExistsError``, when it exists and ``overwrite`` is False or it holds files
+        ``hpa`` did not write).
     """
     from amplifier import report, runner
 
     s = _with_controller(_scenario(scenario), controller)
+    if out is not None:
+        _check_out(Path(out), overwrite, s, "run folder")
     result = runner.run(s, None if out is None else Path(out), overwrite=overwrite,
                         plots=plots, progress=progress)
     traj = result.trajectory
@@ -314,8 +328,8 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
     ------
     amplifier.scenario.ScenarioError
         If the scenario or a controller is not valid, or the list is empty.
-    FileExistsError
-        If ``out`` holds files and ``overwrite`` is False (nothing is run).
+    amplifier.output.OutputError
+        If ``out`` may not be written, as for :func:`run` (nothing is run).
     """
     from amplifier import compare as _compare
     from amplifier import runner
@@ -333,11 +347,8 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
                                               f"one controller, got none"])
     if out is not None:
         out = Path(out)
-        if not overwrite and (out.is_symlink() or out.is_file()
-                              or (out.is_dir() and any(out.iterdir()))):
-            raise FileExistsError(f"{out}: comparison folder exists; pass overwrite=True "
-                                  f"to replace it")
-        rows, folder = _compare.compare(s, configs, out, jobs=jobs)
+        _check_out(out, overwrite, s, "comparison folder")
+        rows, folder = _compare.compare(s, configs, out, jobs=jobs, overwrite=overwrite)
         return Comparison(s.name, rows, {}, folder)
     names = _compare.folder_names(configs)
     runs = {}

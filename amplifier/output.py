@@ -54,7 +54,11 @@ class OutputError(ValueError):
     is one line naming the folder, the option and what was expected."""
 
 
-class OutputTaken(OutputError, FileExistsError):
+class OutputExists(OutputError, FileExistsError):
+    """The folder exists and holds files: ``hpa``'s without ``overwrite``, or anyone else's."""
+
+
+class OutputTaken(OutputExists):
     """The folder appeared while the result was being built (another process won)."""
 
 
@@ -183,10 +187,10 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
     marker = marker_of(out)
     if marker is None:
         sample = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
-        raise OutputError(f"{head} exists and holds files hpa did not write ({sample}); "
+        raise OutputExists(f"{head} exists and holds files hpa did not write ({sample}); "
                           f"give a new or empty folder")
     if not overwrite:
-        raise OutputError(f"{head} {what} exists (a {marker.get('kind', 'output')} folder hpa "
+        raise OutputExists(f"{head} {what} exists (a {marker.get('kind', 'output')} folder hpa "
                           f"wrote); {hint}")
     return "marked"
 

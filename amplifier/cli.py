@@ -54,14 +54,9 @@ class Terminated(KeyboardInterrupt):
 
 
 def _raise_terminated(signum, frame):
-    # worker processes (hpa compare) stop too: forked ones the same clean way
-    try:
-        import multiprocessing
-
-        for child in multiprocessing.active_children():
-            child.terminate()
-    except Exception:  # never let the forwarding hide the stop itself
-        pass
+    # Only this process: the commands with worker processes (compare, sweep, worst) stop
+    # their workers themselves (amplifier.workers.Pool.interrupt), and a worker never
+    # runs this handler (amplifier.workers.init replaces it).
     raise Terminated()
 
 
@@ -327,9 +322,11 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_FAILED
         except KeyboardInterrupt as exc:
             by = getattr(exc, "signal_name", "SIGINT")
-            what = "; no run folder was written" if args.command == "run" else ""
+            detail = getattr(exc, "detail", None)  # what the command wrote (workers.Stopped)
+            what = (f"; {detail}" if detail else
+                    "; no run folder was written" if args.command == "run" else "")
             print(f"hpa {args.command}: interrupted by {by}{what}", file=sys.stderr)
-            return getattr(exc, "exit_code", EXIT_SIGINT)
+            return getattr(exc, "exit_code", EXIT_SIGTERM if by == "SIGTERM" else EXIT_SIGINT)
         except OSError as exc:
             if args.debug:
                 traceback.print_exc()

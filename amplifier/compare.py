@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
-from amplifier import report, runner, scenario
+from amplifier import passivity, report, runner, scenario, workers
 
 
 def folder_names(configs) -> list[str]:
@@ -45,33 +45,117 @@ def comparison_row(label: str, result: runner.RunResult) -> dict:
 
 
 def _one(args):
+    """Worker entry point: one controller's run, or None if the comparison is stopping.
+
+    A signal interrupts the simulation, which is then written as incomplete; one that
+    lands after it (while judging or writing) returns the signal's name instead.
+    """
     s, cfg, out = args
-    return runner.run(scenario.with_controller(s, cfg), out, overwrite=True)
+    with workers.task():
+        if workers.stopping():
+            return None
+        try:
+            return runner.run(scenario.with_controller(s, cfg), out, overwrite=True)
+        except KeyboardInterrupt as exc:
+            return workers.interrupt_name(exc)
+
+
+def not_run_row(label: str, cfg, why: str) -> dict:
+    """The comparison row of a controller without a result (``"status": "incomplete"``):
+    every number None, ``reason`` says why."""
+    row = dict.fromkeys(["passive", "c2", "min_margin", "first_violation", "energy_extracted",
+                         "max_generation", "force_rms_error", "position_rms_error",
+                         "air_mass_used", "heat_destroyed", "exergy_residual"])
+    row.update(controller=label, type=cfg.type, status="incomplete", reason=why,
+               storages={k: {"passive": None} for k in passivity.STORAGES}, diagnostics={})
+    return row
+
+
+def _stopped(result) -> str | None:
+    """The signal that interrupted an in-process run, or None."""
+    tr = getattr(result, "trajectory", None)
+    if tr is not None and tr.status == "incomplete":
+        return (tr.solver or {}).get("interrupted_by", "SIGINT")
+    return None
+
+
+def _run_all(tasks, jobs: int) -> tuple[list, str | None]:
+    """``(results, signal or None)``: each task's :class:`runner.RunResult`, None (not
+    started) or a signal's name (interrupted before its simulation started)."""
+    results: list = [None] * len(tasks)
+    if jobs <= 1 or len(tasks) <= 1:
+        for i, t in enumerate(tasks):
+            try:
+                results[i] = runner.run(scenario.with_controller(t[0], t[1]), t[2],
+                                        overwrite=True)
+            except KeyboardInterrupt as exc:
+                return results, workers.interrupt_name(exc)
+            by = _stopped(results[i])
+            if by is not None:
+                return results, by
+        return results, None
+    by = None
+    pool = workers.Pool(min(jobs, len(tasks)))
+    pending: dict = {}
+    try:
+        try:
+            queue = list(range(len(tasks)))
+            while queue or pending:  # no more in flight than workers: none waits behind a run
+                while queue and len(pending) < pool.jobs:
+                    i = queue.pop(0)
+                    pending[pool.submit(_one, tasks[i])] = i
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    results[pending.pop(fut)] = fut.result()
+        except KeyboardInterrupt as exc:
+            by = workers.interrupt_name(exc)
+            pool.interrupt(by, pending)
+            for fut, i in pending.items():
+                if fut.done() and not fut.cancelled() and fut.exception() is None:
+                    results[i] = fut.result()
+    finally:
+        pool.shutdown(wait=by is None, cancel_futures=True)
+    return results, by
 
 
 def compare(s, configs, out: Path, jobs: int = 0):
     """Run ``s`` once per controller config, in parallel; write the comparison to ``out``.
 
     Returns ``(rows, folder)``. Each controller's run folder is ``out/<name>``.
+
+    Raises
+    ------
+    workers.Stopped
+        On SIGINT or SIGTERM, after the comparison of what ran is written: the
+        controllers that finished, the interrupted ones (``"status": "incomplete"``,
+        their run folders written as such) and the ones not started (no run folder).
     """
     out = Path(out)
     names = folder_names(configs)
     tasks = [(s, cfg, out / name) for cfg, name in zip(configs, names)]
     jobs = jobs or min(len(tasks), os.cpu_count() or 1)
-    if jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(_one, tasks))
-    else:
-        results = [_one(t) for t in tasks]
-    rows = [comparison_row(n, r) for n, r in zip(names, results)]
+    results, by = _run_all(tasks, jobs)
+    rows = []
+    for name, cfg, result in zip(names, configs, results):
+        if isinstance(result, runner.RunResult):
+            rows.append(comparison_row(name, result))
+        elif result is None:
+            rows.append(not_run_row(name, cfg, f"not run: interrupted by {by} before it started"))
+        else:
+            rows.append(not_run_row(name, cfg, f"interrupted by {result} before its simulation "
+                                               f"started; no run folder"))
     for row, cfg in zip(rows, configs):  # a wrapper's row names what it wraps
         inner = getattr(cfg, "inner", None)
         row["inner"] = getattr(inner, "type", None)
     out.mkdir(parents=True, exist_ok=True)
     report.write_json_atomic(out / "comparison.json", report.jsonable({"scenario": s.name, "controllers": rows}))
+    ran = [(n, r) for n, r in zip(names, results) if isinstance(r, runner.RunResult)]
     plots = report.plots_module().plot_comparison(
-        [(n, r.trajectory, r.verdict) for n, r in zip(names, results)], out)
+        [(n, r.trajectory, r.verdict) for n, r in ran], out) if ran else []
     report.write_text_atomic(out / "comparison.md", comparison_markdown(s.name, rows, [p.name for p in plots]))
+    if by is not None:
+        raise workers.Stopped(by, f"the comparison of the controllers that ran is in "
+                                  f"{out / 'comparison.json'}")
     return rows, out
 
 
@@ -99,11 +183,12 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
             f"| {label}", r["status"], _fmt(st["exergy"]["passive"]),
             _fmt(st["adiabatic"]["passive"]), _fmt(st["isothermal"]["passive"]),
             _fmt(r["min_margin"]), _fmt(r["first_violation"]), _fmt(r["energy_extracted"]),
-            _fmt(r["force_rms_error"]), _fmt(pos), _fmt(1e3 * r["air_mass_used"]),
+            _fmt(r["force_rms_error"]), _fmt(pos),
+            _fmt(None if r["air_mass_used"] is None else 1e3 * r["air_mass_used"]),
             _fmt(r["heat_destroyed"]) + " |"]))
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
-        lines += ["", f"- `{r['controller']}` failed: {r['reason']}"]
+        lines += ["", f"- `{r['controller']}` {r['status']}: {r['reason']}"]
     lines += ["", "Each controller's run folder (report, time series, plots) is the sub-folder of "
               "its name.", ""]
     for p in plots:

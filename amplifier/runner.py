@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from amplifier import passivity, recording, report, scenario
+from amplifier import passivity, recording, report, scenario, workers
 from amplifier.simulate import simulate
 from amplifier.trajectory import Trajectory
 
@@ -53,10 +53,11 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     (:mod:`amplifier.recording`), so memory stays bounded.
     """
     traj = simulate(s, progress=progress)
-    verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
-    folder = None
-    if out is not None:
-        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, absolute_tables=True), overwrite=overwrite,
-                                  plots=plots, ambient_p=s.ambient.p, supply_p=s.supply.p,
-                                  ambient_T=s.ambient.T)
+    with workers.finishing():  # in a worker process, a signal now no longer discards the run
+        verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
+        folder = None
+        if out is not None:
+            folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, absolute_tables=True), overwrite=overwrite,
+                                      plots=plots, ambient_p=s.ambient.p,
+                                      supply_p=s.supply.p, ambient_T=s.ambient.T)
     return RunResult(traj, verdict, folder)

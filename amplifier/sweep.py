@@ -56,6 +56,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
 
+from amplifier import workers
+
 RESULT_COLUMNS = ("controller", "status", "passive", "passive_exergy", "passive_adiabatic",
                   "passive_isothermal", "min_margin", "force_rms_error", "air_mass_used",
                   "reason")
@@ -226,16 +228,10 @@ _CONTEXT: Context | None = None
 
 
 def _init_worker(ctx: Context) -> None:
-    """Process-pool initializer: keep the context, ignore Ctrl-C (the parent handles it),
-    and load the compiled kernels once."""
-    import signal
-
+    """Process-pool initializer (after :func:`amplifier.workers.init`, which makes signals
+    stop the running variant quietly): keep the context, load the compiled kernels once."""
     global _CONTEXT
     _CONTEXT = ctx
-    try:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except (ValueError, OSError):
-        pass
     _warm(ctx)
 
 
@@ -302,18 +298,26 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
 
 def run_batch(ctx: Context, batch) -> list[dict]:
     """The rows of a batch of ``(values, controller)`` tasks, in order; it stops after an
-    interrupted run (whose row says ``incomplete``)."""
+    interrupted run (whose row says ``incomplete``), also one interrupted outside its
+    simulation."""
     rows = []
     for values, controller in batch:
-        rows.append(run_variant(ctx, values, controller))
+        try:
+            rows.append(run_variant(ctx, values, controller))
+        except KeyboardInterrupt as exc:
+            rows.append({"status": "incomplete", "interrupted_by": workers.interrupt_name(exc)})
         if rows[-1].get("status") not in STATUSES:
             break
     return rows
 
 
 def _task(batch) -> list[dict]:
-    """Pool entry point: a batch of ``(values, controller)`` with the initializer's context."""
-    return run_batch(_CONTEXT, batch)
+    """Pool entry point: a batch of ``(values, controller)`` with the initializer's context;
+    nothing once the sweep is stopping (:func:`amplifier.workers.stopping`)."""
+    with workers.task():
+        if workers.stopping():
+            return []
+        return run_batch(_CONTEXT, batch)
 
 
 def _dask_task(ctx: Context, batch) -> list[dict]:
@@ -505,10 +509,7 @@ class LocalExecutor:
         self._pool = None
 
     def _make(self):
-        from concurrent.futures import ProcessPoolExecutor
-
-        self._pool = ProcessPoolExecutor(max_workers=self.jobs, initializer=_init_worker,
-                                         initargs=(self.ctx,))
+        self._pool = workers.Pool(self.jobs, initializer=_init_worker, initargs=(self.ctx,))
 
     def submit(self, task):
         if self._pool is None:
@@ -528,11 +529,18 @@ class LocalExecutor:
             return True
         return False
 
+    def interrupt(self, signal_name: str) -> None:
+        """Stop on a signal: skip what has not started, interrupt what runs (its rows are
+        not results) and end the workers within seconds."""
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.interrupt(signal_name, timeout=10.0)
+
     def shutdown(self, cancel: bool = False) -> None:
         if self._pool is not None:
             pool, self._pool = self._pool, None
             if cancel:
-                procs = list(getattr(pool, "_processes", {}).values())
+                procs = pool.worker_processes()
                 pool.shutdown(wait=False, cancel_futures=True)
                 for p in procs:  # the workers this pool started, by their handles
                     if p.is_alive():
@@ -565,6 +573,9 @@ class InlineExecutor(LocalExecutor):
 
     def wait(self, pending):
         return set(pending), set()
+
+    def interrupt(self, signal_name: str) -> None:
+        pass
 
     def shutdown(self, cancel: bool = False) -> None:
         pass
@@ -605,6 +616,9 @@ class DaskExecutor:
 
     def broken(self, exc: BaseException) -> bool:
         return False
+
+    def interrupt(self, signal_name: str) -> None:
+        self.shutdown(cancel=True)
 
     def shutdown(self, cancel: bool = False) -> None:
         try:
@@ -814,9 +828,9 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
                         continue  # a worker interrupted on its own: redone by --resume
                     _record(writer, counts, bar, row)
                     computed += 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         interrupted = True
-        ex.shutdown(cancel=True)
+        ex.interrupt(workers.interrupt_name(exc))
         raise
     finally:
         writer.close()
@@ -1111,10 +1125,10 @@ def run(args) -> int:
                         progress=False if args.no_progress else None)
     except (FileExistsError, ValueError, ImportError) as exc:
         raise ScenarioError([f"hpa sweep: {exc}"]) from None
-    except KeyboardInterrupt:
-        print(f"hpa sweep: interrupted; the finished variants are in {Path(out) / 'results.csv'}"
-              f"; rerun with --resume to finish", file=sys.stderr)
-        raise
+    except KeyboardInterrupt as exc:
+        raise workers.Stopped(workers.interrupt_name(exc),
+                              f"the finished variants are in {Path(out) / 'results.csv'}; "
+                              f"rerun with --resume to finish") from None
     c = res.counts
     ran = res.skipped + res.computed
     print(f"sweep: {ran}/{res.total} runs ({res.skipped} from an earlier run), "

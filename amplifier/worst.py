@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from amplifier import sweep
+from amplifier import sweep, workers
 
 PENALTY = 1.0e12
 """Objective of a variant that did not run, J (larger than any margin)."""
@@ -60,6 +60,15 @@ class BudgetSpent(Exception):
     """Raised by the objective once the budget is spent (ends a serial optimiser)."""
 
 
+class SearchStopped(workers.Stopped):
+    """SIGINT or SIGTERM stopped the search; :attr:`partial` is what :func:`search` would
+    have returned, ``(worst entry or None, history, optimiser summary)``, so far."""
+
+    def __init__(self, signal_name: str, partial: tuple):
+        super().__init__(signal_name)
+        self.partial = partial
+
+
 class Search:
     """The objective over the unit box, its history and the pool it runs on."""
 
@@ -73,10 +82,7 @@ class Search:
         self._pool = None
         self.jobs = jobs
         if jobs != 1:
-            from concurrent.futures import ProcessPoolExecutor
-
-            self._pool = ProcessPoolExecutor(max_workers=jobs, initializer=sweep._init_worker,
-                                             initargs=(ctx,))
+            self._pool = workers.Pool(jobs, initializer=sweep._init_worker, initargs=(ctx,))
         else:
             sweep._warm(ctx)
 
@@ -84,9 +90,10 @@ class Search:
         """Field values at the unit-box point ``z``."""
         return tuple(float(a.at(min(max(float(u), 0.0), 1.0))) for a, u in zip(self.axes, z))
 
-    def _score(self, row: dict) -> float:
+    def _score(self, values: Sequence[float], row: dict) -> float:
+        """Record one run in the history; its objective, J."""
         i = len(self.history)
-        entry = {"i": i, "values": {a.path: row[a.path] for a in self.axes},
+        entry = {"i": i, "values": {a.path: float(v) for a, v in zip(self.axes, values)},
                  "status": row["status"], "passive": row.get("passive"),
                  "min_margin": row.get("min_margin"), "reason": row.get("reason")}
         self.history.append(entry)
@@ -103,7 +110,8 @@ class Search:
         """The objective at one point (serial optimisers); stops the search at the budget."""
         if len(self.history) >= self.budget:
             raise BudgetSpent()
-        return self._score(sweep.run_variant(self.ctx, self.values(z), self.controller))
+        values = self.values(z)
+        return self._score(values, _result(sweep.run_variant(self.ctx, values, self.controller)))
 
     def map(self, func, points) -> list[float]:
         """``workers=`` of differential evolution: a generation in parallel.
@@ -114,19 +122,48 @@ class Search:
         room = max(0, self.budget - len(self.history))
         tasks = [(self.values(z), self.controller) for z in points[:room]]
         if self._pool is None:
-            rows = [sweep.run_variant(self.ctx, *t) for t in tasks]
+            rows = [_result(sweep.run_variant(self.ctx, *t)) for t in tasks]
         else:
-            rows = list(self._pool.map(sweep._task, tasks))
-        return [self._score(r) for r in rows] + [PENALTY] * (len(points) - len(tasks))
+            futures = [self._pool.submit(sweep._task, (t,)) for t in tasks]
+            try:
+                rows = [_result(_only(f.result())) for f in futures]
+            except KeyboardInterrupt as exc:  # keep the runs that finished
+                self.interrupt(workers.interrupt_name(exc))
+                for t, f in zip(tasks, futures):
+                    if f.done() and not f.cancelled() and f.exception() is None:
+                        row = _only(f.result())
+                        if row.get("status") in sweep.STATUSES:
+                            self._score(t[0], row)
+                raise
+        return ([self._score(t[0], r) for t, r in zip(tasks, rows)]
+                + [PENALTY] * (len(points) - len(tasks)))
 
     def best(self) -> dict | None:
         ok = [h for h in self.history if h["status"] == "ok" and h["min_margin"] is not None]
         return min(ok, key=lambda h: h["min_margin"]) if ok else None
 
+    def interrupt(self, signal_name: str) -> None:
+        """Stop the workers on a signal (running variants end as interrupted)."""
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.interrupt(signal_name, timeout=10.0)
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+
+
+def _only(rows: list[dict]) -> dict:
+    """The row of a one-variant batch (a skipped batch counts as interrupted)."""
+    return rows[0] if rows else {"status": "incomplete", "interrupted_by": "SIGTERM"}
+
+
+def _result(row: dict) -> dict:
+    """``row``, or :class:`KeyboardInterrupt` if the variant was interrupted (not a result)."""
+    if row.get("status") == "incomplete":
+        raise sweep.Interrupted(row.get("interrupted_by", "SIGINT"))
+    return row
 
 
 def _seed_kw(func, seed: int) -> dict:
@@ -169,6 +206,11 @@ def search(ctx: sweep.Context, axes: Sequence[sweep.Axis], *, controller: str | 
         summary.update(message=str(getattr(res, "message", "")), nfev=int(getattr(res, "nfev", 0)))
     except BudgetSpent:
         summary.update(message=f"the budget of {budget} runs is spent", nfev=len(obj.history))
+    except KeyboardInterrupt as exc:
+        by = workers.interrupt_name(exc)
+        obj.interrupt(by)
+        summary.update(message=f"interrupted by {by}", nfev=len(obj.history), interrupted_by=by)
+        raise SearchStopped(by, (obj.best(), obj.history, summary)) from None
     finally:
         obj.close()
     return obj.best(), obj.history, summary
@@ -277,9 +319,16 @@ def run(args) -> int:
     if (Path(out) / "worst.json").exists() and not args.overwrite:
         raise ScenarioError([f"hpa worst: {out}/worst.json exists; pass --overwrite to replace it"])
     t0 = time.perf_counter()
-    best, history, summary = search(ctx, axes, controller=args.controller, method=args.method,
-                                    budget=args.budget, seed=args.seed, jobs=args.jobs,
-                                    progress=not args.no_progress)
+    try:
+        best, history, summary = search(ctx, axes, controller=args.controller,
+                                        method=args.method, budget=args.budget, seed=args.seed,
+                                        jobs=args.jobs, progress=not args.no_progress)
+    except SearchStopped as exc:  # what ran is written, without the replay
+        best, history, summary = exc.partial
+        write(out, ctx, axes, args.controller, best, history, summary, args.budget, args.seed,
+              time.perf_counter() - t0, replay=False)
+        raise workers.Stopped(exc.signal_name, f"the {len(history)} runs so far are in "
+                                               f"{Path(out) / 'worst.json'}") from None
     doc = write(out, ctx, axes, args.controller, best, history, summary, args.budget, args.seed,
                 time.perf_counter() - t0)
     if best is None:

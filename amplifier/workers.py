@@ -1,0 +1,232 @@
+"""Worker processes of ``hpa compare``, ``hpa sweep`` and ``hpa worst``: signals and lifetime.
+
+:class:`Pool` is a ``concurrent.futures.ProcessPoolExecutor`` whose workers behave under
+signals and outlive their parent by at most :data:`PARENT_POLL` s:
+
+- SIGTERM or SIGINT reaching a worker (Ctrl-C in a terminal or ``kill -TERM -PGID`` reach
+  the whole process group; the parent forwards its own with :meth:`Pool.interrupt`) stops
+  the task running in it: :class:`WorkerInterrupt` is raised there once, so a simulation
+  ends at the next sample as ``"status": "incomplete"`` (:mod:`amplifier.simulate` reads
+  ``signal_name``) and is returned (or written) as such. A signal that comes once the
+  simulation is over (inside :class:`finishing`: judging and writing the run folder) does
+  not throw the finished run away: it is let through, the run is written. A second signal
+  during the same task is ignored (the part simulated is being written), and so is a
+  signal to an idle worker: the pool's shutdown ends it, without a traceback.
+- Once the parent stops (:meth:`Pool.interrupt` sets a shared event), a task that has not
+  started yet is skipped: :func:`stopping` tells the task function, which returns at once.
+  The pool drains in moments and its workers exit normally.
+- A worker whose parent is gone (killed by SIGKILL, say) exits silently on its own.
+
+A task function wraps its work in ``with workers.task():`` and checks :func:`stopping`
+first.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from concurrent.futures import Future, ProcessPoolExecutor, wait
+from typing import Callable, Iterable
+
+PARENT_POLL = 0.25
+"""Seconds between two checks that a worker's parent still lives."""
+
+DRAIN_TIMEOUT = 30.0
+"""Seconds :meth:`Pool.interrupt` waits for interrupted tasks before killing workers."""
+
+SIGNAL_NAMES = {signal.SIGTERM: "SIGTERM", signal.SIGINT: "SIGINT"}
+EXIT_CODES = {"SIGTERM": 143, "SIGINT": 130}
+"""Exit codes of a command stopped by a signal (128 + its number, CONTRACT.md)."""
+
+
+class WorkerInterrupt(KeyboardInterrupt):
+    """A signal stopped the task running in a worker (raised once per task)."""
+
+    def __init__(self, signal_name: str = "SIGTERM"):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+        self.exit_code = EXIT_CODES.get(signal_name, 130)
+
+
+class Stopped(KeyboardInterrupt):
+    """A command stopped by a signal after writing what it had.
+
+    ``hpa`` prints ``hpa COMMAND: interrupted by SIGNAL; DETAIL`` and exits with
+    :attr:`exit_code` (130 for SIGINT, 143 for SIGTERM).
+    """
+
+    def __init__(self, signal_name: str = "SIGINT", detail: str = ""):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+        self.exit_code = EXIT_CODES.get(signal_name, 130)
+        self.detail = detail
+
+
+def interrupt_name(exc: BaseException) -> str:
+    """``"SIGTERM"`` or ``"SIGINT"``: which signal an interrupt came from."""
+    return getattr(exc, "signal_name", "SIGINT")
+
+
+# ---------------------------------------------------------------- in the worker
+
+
+class _State:
+    in_task = 0                  # nesting depth of :class:`task`
+    finishing = 0                # nesting depth of :class:`finishing`
+    raised = False               # WorkerInterrupt was raised in the current task
+    event = None                 # the parent's stop event (multiprocessing.Event)
+
+
+_STATE = _State()
+
+
+def _on_signal(signum, frame) -> None:
+    if _STATE.in_task and not _STATE.raised:
+        _STATE.raised = True
+        if not _STATE.finishing:
+            raise WorkerInterrupt(SIGNAL_NAMES.get(signum, "SIGTERM"))
+    # idle, or this task is already stopping: the pool's shutdown ends the worker
+
+
+def init(parent_pid: int | None = None, event=None) -> None:
+    """Make this process a quiet worker (the first thing a pool's initializer does).
+
+    Parameters
+    ----------
+    parent_pid : int, optional
+        The process not to outlive (default: this process's parent at the call).
+    event : multiprocessing.Event, optional
+        Set by the parent when it stops (:func:`stopping`).
+    """
+    _STATE.in_task, _STATE.finishing, _STATE.raised, _STATE.event = 0, 0, False, event
+    for sig in SIGNAL_NAMES:
+        try:
+            signal.signal(sig, _on_signal)
+        except (ValueError, OSError):  # not the main thread of the worker
+            pass
+    ppid = os.getppid()
+    threading.Thread(target=_watch_parent, args=(parent_pid or ppid, ppid), daemon=True,
+                     name="hpa-parent-watch").start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _watch_parent(parent_pid: int, ppid: int) -> None:
+    """Exit silently once the parent is gone (this process reparented, or no parent)."""
+    while True:
+        time.sleep(PARENT_POLL)
+        if os.getppid() != ppid or not _alive(parent_pid):
+            os._exit(0)
+
+
+def stopping() -> bool:
+    """Whether the parent is stopping (a task not started yet should not start)."""
+    event = _STATE.event
+    try:
+        return bool(event is not None and event.is_set())
+    except (OSError, ValueError):  # the parent is gone with its semaphore
+        return True
+
+
+class task:
+    """Context manager around one task: a signal meanwhile raises :class:`WorkerInterrupt`
+    (once); outside it a signal does nothing."""
+
+    def __enter__(self):
+        if _STATE.in_task == 0:
+            _STATE.raised = False
+        _STATE.in_task += 1
+        return self
+
+    def __exit__(self, *exc):
+        _STATE.in_task -= 1
+        return False
+
+
+class finishing:
+    """Context manager around the end of a task that must not be interrupted (a finished
+    simulation being judged and written): a signal meanwhile only stops the task from
+    being interrupted later. Does nothing outside a worker's task."""
+
+    def __enter__(self):
+        _STATE.finishing += 1
+        return self
+
+    def __exit__(self, *exc):
+        _STATE.finishing -= 1
+        return False
+
+
+def _initializer(parent_pid: int, event, initializer, initargs) -> None:
+    init(parent_pid, event)
+    if initializer is not None:
+        initializer(*initargs)
+
+
+# ---------------------------------------------------------------- the parent's side
+
+
+class Pool(ProcessPoolExecutor):
+    """A ``ProcessPoolExecutor`` of quiet workers (see the module docstring).
+
+    Parameters
+    ----------
+    jobs : int
+        Worker processes.
+    initializer, initargs
+        As for ``ProcessPoolExecutor``; run after :func:`init`.
+    """
+
+    def __init__(self, jobs: int, initializer: Callable | None = None, initargs: tuple = ()):
+        ctx = multiprocessing.get_context()
+        self.jobs = int(jobs)
+        self.stop_event = ctx.Event()
+        super().__init__(max_workers=jobs, mp_context=ctx, initializer=_initializer,
+                         initargs=(os.getpid(), self.stop_event, initializer, tuple(initargs)))
+
+    def worker_processes(self) -> list:
+        """The ``multiprocessing.Process`` handles of the workers started so far."""
+        return [p for p in list((getattr(self, "_processes", None) or {}).values())
+                if p is not None]
+
+    def interrupt(self, signal_name: str = "SIGTERM", futures: Iterable[Future] = (),
+                  timeout: float = DRAIN_TIMEOUT) -> None:
+        """Stop: skip what has not started, send ``signal_name`` to the workers (their
+        running tasks end as interrupted), wait up to ``timeout`` s for ``futures`` and
+        the workers, and kill what still runs then (or at a second interrupt)."""
+        sig = signal.SIGINT if signal_name == "SIGINT" else signal.SIGTERM
+        procs = self.worker_processes()
+        try:
+            self.stop_event.set()
+            for p in procs:
+                try:
+                    if p.is_alive() and p.pid:
+                        os.kill(p.pid, sig)
+                except (ProcessLookupError, OSError, ValueError):
+                    pass
+            self.shutdown(wait=False, cancel_futures=True)
+            deadline = time.monotonic() + timeout
+            pending = [f for f in futures if not f.done()]
+            if pending:
+                wait(pending, timeout=max(0.0, deadline - time.monotonic()))
+            for p in procs:
+                p.join(max(0.0, deadline - time.monotonic()))
+        except KeyboardInterrupt:  # a second Ctrl-C or SIGTERM: no more waiting
+            pass
+        finally:
+            for p in procs:
+                if p.is_alive():
+                    p.kill()
+            for p in procs:
+                p.join(5)

@@ -186,7 +186,7 @@ def _run_args(r: argparse.ArgumentParser) -> None:
 
 
 def cmd_run(args) -> int:
-    from amplifier import runner, scenario
+    from amplifier import recording, runner, scenario
 
     s = scenario.load(args.scenario, args.overrides)
     if args.controller:
@@ -198,6 +198,9 @@ def cmd_run(args) -> int:
     try:
         result = runner.run(s, out, overwrite=args.overwrite, plots=not args.no_plots,
                             progress=progress)
+    except recording.SpillError:  # no room for the recording ($TMPDIR): nothing written
+        _end_progress(progress)
+        raise
     except OSError as exc:
         _end_progress(progress)
         where = f" ({exc.filename})" if exc.filename else ""
@@ -330,7 +333,13 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as exc:
             if args.debug:
                 traceback.print_exc()
-            print(f"hpa {args.command}: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+            from amplifier.recording import SpillError
+
+            if isinstance(exc, SpillError):  # e.g. a full $TMPDIR: one line, exit 3
+                print(f"hpa {args.command}: {exc}", file=sys.stderr)
+            else:
+                print(f"hpa {args.command}: {exc.filename or ''}: {exc.strerror or exc}",
+                      file=sys.stderr)
             return EXIT_FAILED
         except Exception as exc:  # an internal error: one line, traceback on request
             if args.debug:

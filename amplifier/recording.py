@@ -11,6 +11,14 @@ The trajectory's ``columns`` are read-only ``numpy.memmap`` views of it
 vanishes with the last view (it has no name, so nothing is left behind, not even after
 ``kill -9``).
 
+Disk space is reserved before a file is mapped or written (:func:`reserve`, which is
+``posix_fallocate`` or explicit writes): on a full disk the run fails at once with
+:class:`SpillError` (``hpa``: exit 3, one line) instead of dying of SIGBUS when a page of
+the map finds no room. Where the platform cannot make a nameless file, the spill files
+are named ``.hpa-record-<pid>-*`` / ``.hpa-columns-<pid>-*`` for the instant before they
+are unlinked; :func:`remove_stale` deletes any such file whose process is gone, and every
+spilled record calls it on its folder.
+
 The heavy passes read stored columns block by block with plain file reads rather than
 through the maps, so they do not pull the whole file into the process's resident set:
 
@@ -25,8 +33,11 @@ through the maps, so they do not pull the whole file into the process's resident
 from __future__ import annotations
 
 import dataclasses
+import errno
 import math
 import mmap
+import os
+import re
 import tempfile
 import threading
 import weakref
@@ -52,6 +63,124 @@ PLOT_POINTS = 20_000
 
 _ITEM = 8  # float64
 
+SPILL_PREFIXES = (".hpa-record-", ".hpa-columns-")
+"""Name prefixes of spill files; the creating process's id follows, then ``-``."""
+
+_STALE = re.compile(r"^\.hpa-(?:record|columns)-(\d+)-")
+
+
+class SpillError(OSError):
+    """A spilled recording found no room (or no folder) for its files.
+
+    ``str()`` is the one line ``hpa`` prints, e.g. ``cannot record the simulation: no
+    space left on device (TMPDIR=/tmp)``.
+    """
+
+    def __str__(self) -> str:
+        reason = (self.strerror or "cannot write").lower()
+        return f"cannot record the simulation: {reason} (TMPDIR={self.filename})"
+
+
+def spill_dir(directory: str | Path | None = None) -> str:
+    """The folder spill files go to: ``directory``, else ``$TMPDIR`` (``tempfile``'s)."""
+    return str(directory) if directory is not None else tempfile.gettempdir()
+
+
+def _spill_error(exc: OSError, directory) -> SpillError:
+    return SpillError(exc.errno or errno.EIO, exc.strerror or str(exc), spill_dir(directory))
+
+
+def spill_file(prefix: str, directory: str | Path | None = None):
+    """A nameless (or at once unlinked) binary temporary file for spilling, unbuffered.
+
+    Raises
+    ------
+    SpillError
+        If the folder does not take it.
+    """
+    try:
+        return tempfile.TemporaryFile(dir=directory, prefix=f"{prefix}{os.getpid()}-",
+                                      buffering=0)
+    except OSError as exc:
+        raise _spill_error(exc, directory) from exc
+
+
+def reserve(f, size: int, directory: str | Path | None = None) -> None:
+    """Make ``f`` ``size`` bytes long with every block allocated, so that later writes,
+    also through a memory map, cannot meet a full disk.
+
+    ``os.posix_fallocate`` where there is one (glibc falls back to writing where the file
+    system cannot allocate), else explicit writes of zeros past the current end.
+
+    Raises
+    ------
+    SpillError
+        ENOSPC (or any other error) while allocating; the file is left as it was.
+    """
+    size = int(size)
+    current = None
+    try:
+        current = os.fstat(f.fileno()).st_size
+        if size <= current:
+            return
+        fallocate = getattr(os, "posix_fallocate", None)
+        if fallocate is not None:
+            try:
+                fallocate(f.fileno(), current, size - current)
+                return
+            except OSError as exc:
+                if exc.errno not in (errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+                    raise
+        zeros = bytes(min(size - current, 1 << 20))
+        at = current
+        while at < size:
+            _write_all(f, at, memoryview(zeros)[:min(len(zeros), size - at)])
+            at += min(len(zeros), size - at)
+    except OSError as exc:
+        if current is not None:
+            try:
+                f.truncate(current)
+            except OSError:
+                pass
+        raise _spill_error(exc, directory) from exc
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def remove_stale(directory: str | Path | None = None) -> list[str]:
+    """Delete the spill files in ``directory`` (default ``$TMPDIR``) left by processes
+    that are gone (``.hpa-record-<pid>-*``, ``.hpa-columns-<pid>-*``, CONTRACT.md: the
+    temporaries of a killed run are removed by the next run that meets them).
+
+    Returns the names removed; files of live processes, and files this user cannot
+    remove, stay.
+    """
+    folder = spill_dir(directory)
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = _STALE.match(entry.name)
+        if m is None or _alive(int(m.group(1))):
+            continue
+        try:
+            if entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(entry.name)
+        except OSError:
+            pass
+    return removed
+
 
 class ColumnStore:
     """Equal-length float64 columns in an unlinked temporary file, column-major.
@@ -70,7 +199,8 @@ class ColumnStore:
 
     def __init__(self, capacity: int, directory: str | Path | None = None):
         self.capacity = int(capacity)
-        self._file = tempfile.TemporaryFile(dir=directory, prefix=".hpa-columns-", buffering=0)
+        self._directory = directory
+        self._file = spill_file(SPILL_PREFIXES[1], directory)
         self._slots: dict[str, int] = {}
 
     @property
@@ -82,10 +212,11 @@ class ColumnStore:
         return (self._slots[name] * self.capacity + row) * _ITEM
 
     def add(self, name: str) -> None:
-        """Reserve a column (no-op if it exists)."""
+        """Reserve a column and its disk space (no-op if it exists); :class:`SpillError`
+        if the disk has no room for it."""
         if name not in self._slots:
+            reserve(self._file, (len(self._slots) + 1) * self.capacity * _ITEM, self._directory)
             self._slots[name] = len(self._slots)
-            self._file.truncate(len(self._slots) * self.capacity * _ITEM)
 
     def write(self, name: str, start: int, values: np.ndarray) -> None:
         """Write ``values`` into column ``name`` from row ``start`` on (adds the column)."""
@@ -94,7 +225,10 @@ class ColumnStore:
         if start < 0 or start + data.size > self.capacity:
             raise IndexError(f"rows {start}..{start + data.size} outside the store "
                              f"({self.capacity} rows)")
-        _write_all(self._file, self._offset(name, start), memoryview(data).cast("B"))
+        try:
+            _write_all(self._file, self._offset(name, start), memoryview(data).cast("B"))
+        except OSError as exc:
+            raise _spill_error(exc, self._directory) from exc
 
     def read(self, name: str, start: int, stop: int) -> np.ndarray:
         """Rows ``[start, stop)`` of column ``name`` as a fresh array (no mapping)."""
@@ -177,19 +311,31 @@ class RawRecord:
         self._releaser: threading.Thread | None = None
         self._stop: threading.Event | None = None
         self.arrays: dict[str, np.ndarray] = {}
-        for name, w in widths.items():
-            shape = (self.capacity,) if w == 1 else (self.capacity, w)
-            if not self.spilled:
-                self.arrays[name] = np.full(shape, np.nan) if name == "t" else np.empty(shape)
-                continue
-            f = tempfile.TemporaryFile(dir=directory, prefix=".hpa-record-", buffering=0)
-            f.truncate(max(1, self.capacity * w) * _ITEM)
-            if name == "t":
-                nan = np.full(min(self.capacity, CHUNK_ROWS), np.nan).tobytes()
-                for a, b in blocks(self.capacity):
-                    _write_all(f, a * _ITEM, memoryview(nan)[:(b - a) * _ITEM])
-            self._files[name] = f
-            self.arrays[name] = np.memmap(f, dtype=np.float64, mode="r+", shape=shape)
+        if self.spilled:
+            remove_stale(directory)
+        try:
+            for name, w in widths.items():
+                shape = (self.capacity,) if w == 1 else (self.capacity, w)
+                if not self.spilled:
+                    self.arrays[name] = (np.full(shape, np.nan) if name == "t"
+                                         else np.empty(shape))
+                    continue
+                f = spill_file(SPILL_PREFIXES[0], directory)
+                self._files[name] = f
+                # every block on disk before the map exists: a full disk is an OSError
+                # here, never a SIGBUS when the loop writes a page that finds no room
+                reserve(f, max(1, self.capacity * w) * _ITEM, directory)
+                if name == "t":
+                    nan = np.full(min(self.capacity, CHUNK_ROWS), np.nan).tobytes()
+                    for a, b in blocks(self.capacity):
+                        _write_all(f, a * _ITEM, memoryview(nan)[:(b - a) * _ITEM])
+                self.arrays[name] = np.memmap(f, dtype=np.float64, mode="r+", shape=shape)
+        except SpillError:
+            self.close()
+            raise
+        except OSError as exc:
+            self.close()
+            raise _spill_error(exc, directory) from exc
 
     def release(self) -> None:
         """Give the pages of the maps back to the kernel (the data stays in the files)."""

@@ -1,0 +1,384 @@
+"""Signals and disk faults around worker processes and spilled recordings (real processes).
+
+- A full ``$TMPDIR`` under a long run's spilled recording: exit 3 and one line, nothing in
+  ``--out`` (a real 8 MB tmpfs where mounting is allowed; an injected ENOSPC always).
+- Spill files of a SIGKILLed run do not outlive the next run.
+- SIGTERM / SIGINT to ``hpa compare``, ``hpa sweep`` and ``hpa worst`` (the parent alone,
+  or its whole process group as a terminal or a job manager does it): they stop within
+  seconds, write what they have, exit 143 / 130 with one line and no traceback, and
+  leave no worker running; ``hpa sweep --resume`` then finishes the sweep.
+- Workers whose parent is SIGKILLed exit on their own.
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from amplifier import cli, recording
+
+LONG = """\
+name: long-gas-spring
+description: valve shut, a sinusoidal push; long enough to be interrupted
+human: {model: force, force: {type: sine, amplitude: 20.0, frequency: 1.0, offset: -40.0}}
+controller: {type: closed}
+controllers:  # none with a compiled loop: each takes minutes over COMPARED's duration
+  - {type: passive_force_scaling, rho: 5.0, virtual_mass: 0.0}
+  - {type: passivity_observer, inner: {type: force_scaling, rho: 5.0, virtual_mass: 0.0}}
+  - {type: energy_tank, inner: {type: force_scaling, rho: 5.0, virtual_mass: 0.0}}
+simulation: {duration: 600.0, output_rate: 1000.0, control_rate: 1000.0}
+"""
+COMPARED = ["--set", "simulation.duration=3000", "--set", "simulation.output_rate=100"]
+"""Each controller of the comparison simulates for minutes, its record stays small."""
+
+SIGNALS = {"SIGTERM": (signal.SIGTERM, 143), "SIGINT": (signal.SIGINT, 130)}
+WAIT = 120.0
+"""Seconds a subprocess may take to reach the point where it is signalled."""
+
+
+def _write(tmp_path: Path) -> Path:
+    path = tmp_path / "long.yaml"
+    path.write_text(LONG)
+    return path
+
+
+def _start(tmp_path: Path, args, env=None) -> subprocess.Popen:
+    """``hpa ARGS`` in ``tmp_path``, in its own process group (so the group can be
+    signalled), with SIGINT at its default (a shell may have started us ignoring it)."""
+    def child_setup():
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.setpgid(0, 0)
+
+    return subprocess.Popen([sys.executable, "-m", "amplifier", *args], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, preexec_fn=child_setup)
+
+
+def _wait_for(proc: subprocess.Popen, needle: str, timeout: float = WAIT) -> str:
+    """stderr up to the first line holding ``needle``."""
+    seen = ""
+    deadline = time.monotonic() + timeout
+    while needle not in seen:
+        left = deadline - time.monotonic()
+        assert left > 0 and proc.poll() is None, f"never saw {needle!r}; stderr:\n{seen}"
+        ready, _, _ = select.select([proc.stderr], [], [], left)
+        if ready:
+            line = proc.stderr.readline()
+            assert line, f"ended before {needle!r}:\n{seen}"
+            seen += line
+    return seen
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (Linux /proc)."""
+    kids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                kids.append(int(entry.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _wait_workers(proc: subprocess.Popen, n: int, timeout: float = WAIT) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while True:
+        kids = _children(proc.pid)
+        if len(kids) >= n:
+            return kids
+        assert time.monotonic() < deadline and proc.poll() is None, "the workers never started"
+        time.sleep(0.1)
+
+
+def _cpu(pid: int) -> float:
+    """CPU seconds ``pid`` has used (Linux /proc)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _wait_cpu(pids, seconds: float, timeout: float = WAIT) -> None:
+    """Until every process in ``pids`` has used ``seconds`` of CPU (past its start-up)."""
+    deadline = time.monotonic() + timeout
+    while min(_cpu(p) for p in pids) < seconds:
+        assert time.monotonic() < deadline, "the workers never got going"
+        time.sleep(0.1)
+
+
+def _finish(proc: subprocess.Popen, timeout: float) -> tuple[int, str, str, float]:
+    """Wait at most ``timeout`` s; ``(code, stdout, stderr, seconds taken)``."""
+    t0 = time.monotonic()
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f"still running {timeout} s after the signal")
+    return proc.returncode, out, err, time.monotonic() - t0
+
+
+def _all_gone(pids, timeout: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout
+    while any(_alive(p) for p in pids):
+        assert time.monotonic() < deadline, f"workers still running: {[p for p in pids if _alive(p)]}"
+        time.sleep(0.1)
+
+
+def _quiet(err: str) -> None:
+    assert "Traceback" not in err and "Terminated" not in err and "Error" not in err, err
+
+
+def _signal(proc: subprocess.Popen, sig: int, group: bool) -> None:
+    if group:
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
+
+
+# ---------------------------------------------------------------- a full $TMPDIR
+
+
+SPILLED = ["run", "long.yaml", "--out", "out", "--no-plots"]
+NO_SPACE = "hpa run: cannot record the simulation: no space left on device (TMPDIR="
+
+
+@pytest.fixture
+def tiny_tmpfs(tmp_path):
+    """An 8 MB tmpfs: room for the record's time column (4.8 MB), not for the rest."""
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    try:
+        done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8M", "tmpfs", str(mnt)],
+                              capture_output=True, timeout=30)
+    except (OSError, subprocess.SubprocessError) as exc:
+        pytest.skip(f"cannot mount a tmpfs here: {exc}")
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
+
+
+def test_full_tmpdir_is_a_clean_failure(tmp_path, tiny_tmpfs):
+    _write(tmp_path)
+    env = dict(os.environ, TMPDIR=str(tiny_tmpfs))
+    done = subprocess.run([sys.executable, "-m", "amplifier", *SPILLED], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=WAIT)
+    assert done.returncode == 3, (done.returncode, done.stderr)  # not 135, "Bus error"
+    assert done.stderr.splitlines() == [f"{NO_SPACE}{tiny_tmpfs})"]
+    assert not (tmp_path / "out").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    assert list(tiny_tmpfs.iterdir()) == []
+
+
+@pytest.mark.parametrize("fail_at", [0, 1, 5, 6, 12],
+                         ids=["time", "states", "last-raw", "first-column", "later-column"])
+def test_no_space_for_a_spill_file(tmp_path, monkeypatch, capsys, fail_at):
+    """ENOSPC at the ``fail_at``-th allocation (the six raw arrays, then the columns)."""
+    calls = []
+    real = os.posix_fallocate
+
+    def fallocate(fd, offset, length):
+        calls.append(length)
+        if len(calls) > fail_at:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd, offset, length)
+
+    monkeypatch.setattr(os, "posix_fallocate", fallocate)
+    monkeypatch.setattr(recording, "IN_MEMORY_ROWS", 10)  # 100 samples spill
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # $TMPDIR, as tempfile cached it
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path)
+    code = cli.main(SPILLED + ["--set", "simulation.duration=0.1"])
+    err = capsys.readouterr().err
+    assert code == 3
+    assert err.splitlines() == [f"{NO_SPACE}{tmp_path})"]
+    assert len(calls) == fail_at + 1
+    assert not (tmp_path / "out").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.yaml"]
+
+
+def test_reserve_without_fallocate_writes_zeros(tmp_path, monkeypatch):
+    monkeypatch.delattr(os, "posix_fallocate", raising=False)
+    with open(tmp_path / "f", "w+b", buffering=0) as f:
+        f.write(b"abc")
+        recording.reserve(f, 3 + (1 << 20) + 5, tmp_path)
+        f.seek(0)
+        data = f.read()
+    assert data[:3] == b"abc" and len(data) == 3 + (1 << 20) + 5 and not data[3:].strip(b"\0")
+
+
+# ---------------------------------------------------------------- SIGKILL
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen(["true"])
+    p.wait()
+    return p.pid
+
+
+def test_spill_files_of_killed_runs_are_removed(tmp_path):
+    """SIGKILL mid-simulation leaves no spill file; planted ones of dead processes are
+    removed by the next spilled run, a live process's stays."""
+    _write(tmp_path)
+    spill = tmp_path / "spill"
+    spill.mkdir()
+    env = dict(os.environ, TMPDIR=str(spill))
+    proc = _start(tmp_path, SPILLED + ["--progress"], env=env)
+    _wait_for(proc, "hpa: simulated")
+    proc.kill()
+    proc.communicate(timeout=30)
+    assert list(spill.iterdir()) == []  # the record's files never had a name
+    dead = _dead_pid()
+    stale = [f".hpa-record-{dead}-x1y2", f".hpa-columns-{dead}-z3"]
+    mine = f".hpa-record-{os.getpid()}-live"
+    for name in stale + [mine, "unrelated.txt"]:
+        (spill / name).write_bytes(b"\0" * 64)
+    done = subprocess.run([sys.executable, "-m", "amplifier", *SPILLED, "--overwrite",
+                           "--set", "simulation.duration=21"],  # 21001 samples: spilled
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=WAIT)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in spill.iterdir()) == sorted([mine, "unrelated.txt"])
+    assert json.loads((tmp_path / "out" / "report.json").read_text())["status"] == "ok"
+
+
+def test_remove_stale_keeps_live_and_foreign_files(tmp_path):
+    dead = _dead_pid()
+    for name in (f".hpa-record-{dead}-a", f".hpa-columns-{dead}-b", f".hpa-record-{os.getpid()}-c",
+                 f".hpa-recordx-{dead}-d", f"hpa-record-{dead}-e"):
+        (tmp_path / name).write_bytes(b"")
+    (tmp_path / f".hpa-record-{dead}-dir").mkdir()
+    removed = recording.remove_stale(tmp_path)
+    assert sorted(removed) == sorted([f".hpa-record-{dead}-a", f".hpa-columns-{dead}-b"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([
+        f".hpa-record-{os.getpid()}-c", f".hpa-recordx-{dead}-d", f"hpa-record-{dead}-e",
+        f".hpa-record-{dead}-dir"])
+
+
+# ---------------------------------------------------------------- hpa compare
+
+
+@pytest.mark.parametrize("name, group", [("SIGTERM", False), ("SIGINT", True)],
+                         ids=["SIGTERM-parent", "SIGINT-group"])
+def test_compare_stops_promptly_and_writes_what_ran(tmp_path, name, group):
+    sig, code = SIGNALS[name]
+    _write(tmp_path)
+    proc = _start(tmp_path, ["compare", "long.yaml", "--out", "cmp", "--jobs", "2", *COMPARED])
+    kids = _wait_workers(proc, 2)
+    _wait_cpu(kids, 4.0)  # most likely both simulating; the third waits for a free worker
+    _signal(proc, sig, group)
+    rc, out, err, took = _finish(proc, 20.0)
+    assert rc == code, err
+    _quiet(err)
+    assert err.splitlines() == [f"hpa compare: interrupted by {name}; the comparison of the "
+                                f"controllers that ran is in cmp/comparison.json"]
+    assert took < 15.0
+    _all_gone(kids)
+    rows = json.loads((tmp_path / "cmp" / "comparison.json").read_text())["controllers"]
+    assert [r["controller"] for r in rows] == ["passive_force_scaling", "passivity_observer",
+                                                 "energy_tank"]
+    assert all(r["status"] == "incomplete" for r in rows)
+    for r in rows[:2]:  # interrupted: written as such (or, still starting up, not at all)
+        folder = tmp_path / "cmp" / r["controller"]
+        if r["reason"] == f"interrupted by {name} before its simulation started; no run folder":
+            assert not folder.exists()
+            continue
+        assert r["reason"].startswith(f"interrupted by {name} at t = "), r["reason"]
+        rep = json.loads((folder / "report.json").read_text())
+        assert rep["status"] == "incomplete" and 0 < rep["t_reached"] < 3000.0
+    assert rows[2]["reason"] == f"not run: interrupted by {name} before it started"
+    assert rows[2]["min_margin"] is None and not (tmp_path / "cmp" / "energy_tank").exists()
+    assert "| energy_tank (force_scaling) | incomplete |" in (tmp_path / "cmp" / "comparison.md").read_text()
+
+
+# ---------------------------------------------------------------- hpa sweep / hpa worst
+
+
+SWEEP = ["sweep", "long.yaml", "--vary", "human.force.amplitude=10:30:lin:4", "--duration", "60",
+         "--jobs", "2", "--out", "sw"]
+
+
+def _rows(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("group", [True, False], ids=["process-group", "parent"])
+def test_sweep_sigterm_is_quiet_and_resumable(tmp_path, group):
+    _write(tmp_path)
+    proc = _start(tmp_path, SWEEP)
+    kids = _wait_workers(proc, 2)
+    _wait_for(proc, "sweep: 1/4")  # one row written, the other worker mid-variant
+    _signal(proc, signal.SIGTERM, group)
+    rc, out, err, took = _finish(proc, 20.0)
+    assert rc == 143, err
+    _quiet(err)
+    assert err.splitlines() == ["hpa sweep: interrupted by SIGTERM; the finished variants are "
+                                "in sw/results.csv; rerun with --resume to finish"]
+    assert took < 15.0
+    _all_gone(kids)
+    rows = _rows(tmp_path / "sw" / "results.csv")
+    assert 1 <= len(rows) < 4 and all(r["status"] == "ok" for r in rows)
+    assert "**Interrupted**" in (tmp_path / "sw" / "sweep.md").read_text()
+    done = subprocess.run([sys.executable, "-m", "amplifier", *SWEEP, "--resume", "--no-progress"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=WAIT)
+    assert done.returncode == 0, done.stderr
+    rows = _rows(tmp_path / "sw" / "results.csv")
+    assert sorted(float(r["human.force.amplitude"]) for r in rows) == pytest.approx(
+        [10.0, 10.0 + 20 / 3, 10.0 + 40 / 3, 30.0])
+
+
+def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
+    _write(tmp_path)
+    proc = _start(tmp_path, ["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
+                             "--budget", "40", "--duration", "20", "--jobs", "2", "--out", "w"])
+    kids = _wait_workers(proc, 2)
+    _wait_for(proc, "worst: 1/40 runs")
+    _signal(proc, signal.SIGTERM, True)
+    rc, out, err, took = _finish(proc, 20.0)
+    assert rc == 143, err
+    _quiet(err)
+    tail = err.splitlines()[-1]
+    assert tail.startswith("hpa worst: interrupted by SIGTERM; the ") and tail.endswith(
+        " runs so far are in w/worst.json")
+    assert not any(line.startswith("hpa worst:") for line in err.splitlines()[:-1])
+    _all_gone(kids)
+    doc = json.loads((tmp_path / "w" / "worst.json").read_text())
+    assert doc["interrupted_by"] == "SIGTERM" and 1 <= doc["evaluations"] < 40
+    assert all(h["status"] == "ok" for h in doc["history"])
+    assert doc["worst"]["min_margin"] == min(h["min_margin"] for h in doc["history"])
+
+
+def test_workers_exit_with_a_killed_parent(tmp_path):
+    _write(tmp_path)
+    proc = _start(tmp_path, SWEEP + ["--no-progress"])
+    kids = _wait_workers(proc, 2)
+    time.sleep(1.0)
+    proc.kill()
+    proc.communicate(timeout=30)
+    _all_gone(kids, timeout=5.0)

@@ -793,14 +793,28 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
                 written += 1
         return written
 
+    solo: set = set()  # a retried task runs alone: a worker it kills takes nothing with it
+
+    def next_task():
+        """The task to submit now, or None (the window is full, or a retry runs alone)."""
+        if any(f in pending for f in solo):
+            return None
+        if retry:
+            return None if pending else retry.pop()
+        return next(source, None) if len(pending) < ex.window else None
+
     try:
         while True:
-            while len(pending) < ex.window:
-                task = retry.pop() if retry else next(source, None)
+            while True:
+                alone = bool(retry)
+                task = next_task()
                 if task is None:
                     break
                 try:
-                    pending[ex.submit(task)] = task
+                    fut = ex.submit(task)
+                    pending[fut] = task
+                    if alone:
+                        solo.add(fut)
                 except Exception as exc:  # the pool broke before a result told us
                     if not ex.broken(exc):
                         raise

@@ -1,4 +1,12 @@
-"""``hpa compare``: one scenario, several controllers, one comparison folder (CONTRACT.md)."""
+"""``hpa compare``: one scenario, several controllers, one comparison folder (CONTRACT.md).
+
+The controllers run in worker processes (:class:`amplifier.workers.Pool`), no more at a
+time than there are workers, so none waits queued behind another. SIGTERM or SIGINT stops
+the comparison within seconds: the running simulations end at their next sample and are
+written as ``"status": "incomplete"``, the controllers not started get a row saying so,
+``comparison.json`` and ``comparison.md`` are written, and :class:`amplifier.workers.Stopped`
+is raised (``hpa``: exit 143 / 130, one line).
+"""
 
 from __future__ import annotations
 

@@ -36,6 +36,13 @@ with the number of variants: variants are generated lazily and at most a few per
 are in flight. ``--resume`` continues an interrupted sweep in the same folder, skipping
 every (variant, controller) already in ``results.csv``, keyed on the variant's values.
 
+SIGTERM or SIGINT (to the parent alone or to the whole process group) stops the sweep
+within seconds: the variants in flight are interrupted and not written (``--resume``
+redoes them), the rows already finished stay, ``sweep.md`` says so, and ``hpa`` exits 143
+or 130 with one line; the workers exit quietly, also when the parent is killed
+(:mod:`amplifier.workers`). A worker that crashes is replaced; its variants are retried
+once, each alone.
+
 Executors: ``local`` (default) is a pool of ``--jobs`` processes (default: all cores);
 ``dask`` sends the same tasks to a Dask distributed scheduler at ``--scheduler ADDRESS``
 (``pip install 'amplifier[dask]'``; the workers need the package and the scenario's table

@@ -22,7 +22,9 @@ worst.yaml`` replays the worst case exactly, which is checked here once at the e
 ``worst.json`` with the box, the worst case and the whole history.
 
 Exit code: 0 no violation found (the worst case is passive), 1 a violation found, 2 bad
-input, 3 no variant ran.
+input, 3 no variant ran; 143 / 130 on SIGTERM / SIGINT, after ``worst.json`` (and
+``worst.yaml`` of the worst case so far, not replayed) is written with the runs that
+finished and ``"interrupted_by"``.
 """
 
 from __future__ import annotations
@@ -126,7 +128,8 @@ class Search:
         else:
             futures = [self._pool.submit(sweep._task, (t,)) for t in tasks]
             try:
-                rows = [_result(_only(f.result())) for f in futures]
+                # a variant whose worker alone was signalled is kept as not run (PENALTY)
+                rows = [_only(f.result()) for f in futures]
             except KeyboardInterrupt as exc:  # keep the runs that finished
                 self.interrupt(workers.interrupt_name(exc))
                 for t, f in zip(tasks, futures):
@@ -155,8 +158,11 @@ class Search:
 
 
 def _only(rows: list[dict]) -> dict:
-    """The row of a one-variant batch (a skipped batch counts as interrupted)."""
-    return rows[0] if rows else {"status": "incomplete", "interrupted_by": "SIGTERM"}
+    """The row of a one-variant batch (a skipped or interrupted one says so in ``reason``)."""
+    row = rows[0] if rows else {"status": "incomplete", "interrupted_by": "SIGTERM"}
+    if row.get("status") == "incomplete":
+        row = dict(row, reason=f"interrupted by {row.get('interrupted_by', 'SIGINT')}")
+    return row
 
 
 def _result(row: dict) -> dict:

@@ -283,8 +283,9 @@ def test_remove_stale_keeps_live_and_foreign_files(tmp_path):
 # ---------------------------------------------------------------- hpa compare
 
 
-@pytest.mark.parametrize("name, group", [("SIGTERM", False), ("SIGINT", True)],
-                         ids=["SIGTERM-parent", "SIGINT-group"])
+@pytest.mark.parametrize("name, group", [
+    ("SIGTERM", False), pytest.param("SIGINT", True, marks=pytest.mark.slow)],
+    ids=["SIGTERM-parent", "SIGINT-group"])
 def test_compare_stops_promptly_and_writes_what_ran(tmp_path, name, group):
     sig, code = SIGNALS[name]
     _write(tmp_path)
@@ -370,7 +371,8 @@ def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
     _all_gone(kids)
     doc = json.loads((tmp_path / "w" / "worst.json").read_text())
     assert doc["interrupted_by"] == "SIGTERM" and 1 <= doc["evaluations"] < 40
-    assert all(h["status"] == "ok" for h in doc["history"])
+    assert all(h["status"] == "ok" or h["reason"] == "interrupted by SIGTERM"
+               for h in doc["history"])
     assert doc["worst"]["min_margin"] == min(h["min_margin"] for h in doc["history"])
 
 

@@ -23,8 +23,10 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from unittest import mock
 
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from amplifier import cli, recording
 
@@ -144,7 +146,8 @@ def _finish(proc: subprocess.Popen, timeout: float) -> tuple[int, str, str, floa
 def _all_gone(pids, timeout: float = 5.0) -> None:
     deadline = time.monotonic() + timeout
     while any(_alive(p) for p in pids):
-        assert time.monotonic() < deadline, f"workers still running: {[p for p in pids if _alive(p)]}"
+        left = [p for p in pids if _alive(p)]
+        assert time.monotonic() < deadline, f"workers still running: {left}"
         time.sleep(0.1)
 
 
@@ -223,14 +226,21 @@ def test_no_space_for_a_spill_file(tmp_path, monkeypatch, capsys, fail_at):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.yaml"]
 
 
-def test_reserve_without_fallocate_writes_zeros(tmp_path, monkeypatch):
-    monkeypatch.delattr(os, "posix_fallocate", raising=False)
-    with open(tmp_path / "f", "w+b", buffering=0) as f:
-        f.write(b"abc")
-        recording.reserve(f, 3 + (1 << 20) + 5, tmp_path)
+@settings(max_examples=30)
+@given(head=st.binary(max_size=64), sizes=st.lists(st.integers(0, 3 << 20), max_size=3),
+       fallocate=st.booleans())
+def test_reserve_grows_a_file_and_keeps_its_bytes(head, sizes, fallocate):
+    """With ``posix_fallocate`` or without it (explicit writes): the file is as long as the
+    largest size asked for (never shorter than it was), its bytes kept, the rest zeros."""
+    with tempfile.TemporaryFile(buffering=0) as f, \
+            mock.patch.object(os, "posix_fallocate", os.posix_fallocate if fallocate else None):
+        f.write(head)
+        for size in sizes:
+            recording.reserve(f, size)
         f.seek(0)
         data = f.read()
-    assert data[:3] == b"abc" and len(data) == 3 + (1 << 20) + 5 and not data[3:].strip(b"\0")
+    assert len(data) == max([len(head), *sizes])
+    assert data[:len(head)] == head and not data[len(head):].strip(b"\0")
 
 
 # ---------------------------------------------------------------- SIGKILL
@@ -314,7 +324,8 @@ def test_compare_stops_promptly_and_writes_what_ran(tmp_path, name, group):
         assert rep["status"] == "incomplete" and 0 < rep["t_reached"] < 3000.0
     assert rows[2]["reason"] == f"not run: interrupted by {name} before it started"
     assert rows[2]["min_margin"] is None and not (tmp_path / "cmp" / "energy_tank").exists()
-    assert "| energy_tank (force_scaling) | incomplete |" in (tmp_path / "cmp" / "comparison.md").read_text()
+    table = (tmp_path / "cmp" / "comparison.md").read_text()
+    assert "| energy_tank (force_scaling) | incomplete |" in table
 
 
 # ---------------------------------------------------------------- hpa sweep / hpa worst

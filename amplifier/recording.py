@@ -40,6 +40,7 @@ import os
 import re
 import tempfile
 import threading
+import time
 import weakref
 from pathlib import Path
 from typing import Callable, Mapping
@@ -65,6 +66,10 @@ _ITEM = 8  # float64
 
 SPILL_PREFIXES = (".hpa-record-", ".hpa-columns-")
 """Name prefixes of spill files; the creating process's id follows, then ``-``."""
+
+STALE_AGE = 60.0
+"""Seconds since its last change before a dead process's spill file is removed (a file of
+a live process in another PID namespace, in the instant before it is unlinked, is young)."""
 
 _STALE = re.compile(r"^\.hpa-(?:record|columns)-(\d+)-")
 
@@ -160,8 +165,8 @@ def remove_stale(directory: str | Path | None = None) -> list[str]:
     that are gone (``.hpa-record-<pid>-*``, ``.hpa-columns-<pid>-*``, CONTRACT.md: the
     temporaries of a killed run are removed by the next run that meets them).
 
-    Returns the names removed; files of live processes, and files this user cannot
-    remove, stay.
+    Returns the names removed; files of live processes, files changed in the last
+    :data:`STALE_AGE` s and files this user cannot remove stay.
     """
     folder = spill_dir(directory)
     removed = []
@@ -169,12 +174,14 @@ def remove_stale(directory: str | Path | None = None) -> list[str]:
         entries = list(os.scandir(folder))
     except OSError:
         return removed
+    now = time.time()
     for entry in entries:
         m = _STALE.match(entry.name)
         if m is None or _alive(int(m.group(1))):
             continue
         try:
-            if entry.is_file(follow_symlinks=False):
+            if (entry.is_file(follow_symlinks=False)
+                    and now - entry.stat(follow_symlinks=False).st_mtime > STALE_AGE):
                 os.unlink(entry.path)
                 removed.append(entry.name)
         except OSError:

@@ -44,6 +44,9 @@ simulation: {duration: 600.0, output_rate: 1000.0, control_rate: 1000.0}
 COMPARED = ["--set", "simulation.duration=3000", "--set", "simulation.output_rate=100"]
 """Each controller of the comparison simulates for minutes, its record stays small."""
 
+linux_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
+                                reason="finds worker processes through Linux's /proc")
+
 SIGNALS = {"SIGTERM": (signal.SIGTERM, 143), "SIGINT": (signal.SIGINT, 130)}
 WAIT = 120.0
 """Seconds a subprocess may take to reach the point where it is signalled."""
@@ -204,15 +207,17 @@ def test_full_tmpdir_is_a_clean_failure(tmp_path, tiny_tmpfs):
 def test_no_space_for_a_spill_file(tmp_path, monkeypatch, capsys, fail_at):
     """ENOSPC at the ``fail_at``-th allocation (the six raw arrays, then the columns)."""
     calls = []
-    real = os.posix_fallocate
+    real = getattr(os, "posix_fallocate", None)
 
     def fallocate(fd, offset, length):
         calls.append(length)
         if len(calls) > fail_at:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        if real is None:  # a platform without it: just grow the file
+            return os.ftruncate(fd, offset + length)
         return real(fd, offset, length)
 
-    monkeypatch.setattr(os, "posix_fallocate", fallocate)
+    monkeypatch.setattr(os, "posix_fallocate", fallocate, raising=False)
     monkeypatch.setattr(recording, "IN_MEMORY_ROWS", 10)  # 100 samples spill
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # $TMPDIR, as tempfile cached it
     monkeypatch.chdir(tmp_path)
@@ -233,7 +238,8 @@ def test_reserve_grows_a_file_and_keeps_its_bytes(head, sizes, fallocate):
     """With ``posix_fallocate`` or without it (explicit writes): the file is as long as the
     largest size asked for (never shorter than it was), its bytes kept, the rest zeros."""
     with tempfile.TemporaryFile(buffering=0) as f, \
-            mock.patch.object(os, "posix_fallocate", os.posix_fallocate if fallocate else None):
+            mock.patch.object(os, "posix_fallocate", create=True,
+                              new=getattr(os, "posix_fallocate", None) if fallocate else None):
         f.write(head)
         for size in sizes:
             recording.reserve(f, size)
@@ -267,8 +273,10 @@ def test_spill_files_of_killed_runs_are_removed(tmp_path):
     dead = _dead_pid()
     stale = [f".hpa-record-{dead}-x1y2", f".hpa-columns-{dead}-z3"]
     mine = f".hpa-record-{os.getpid()}-live"
+    old = time.time() - 2 * recording.STALE_AGE
     for name in stale + [mine, "unrelated.txt"]:
         (spill / name).write_bytes(b"\0" * 64)
+        os.utime(spill / name, (old, old))
     done = subprocess.run([sys.executable, "-m", "amplifier", *SPILLED, "--overwrite",
                            "--set", "simulation.duration=21"],  # 21001 samples: spilled
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=WAIT)
@@ -277,22 +285,26 @@ def test_spill_files_of_killed_runs_are_removed(tmp_path):
     assert json.loads((tmp_path / "out" / "report.json").read_text())["status"] == "ok"
 
 
-def test_remove_stale_keeps_live_and_foreign_files(tmp_path):
+def test_remove_stale_keeps_live_young_and_foreign_files(tmp_path):
     dead = _dead_pid()
+    old = time.time() - 2 * recording.STALE_AGE
     for name in (f".hpa-record-{dead}-a", f".hpa-columns-{dead}-b", f".hpa-record-{os.getpid()}-c",
                  f".hpa-recordx-{dead}-d", f"hpa-record-{dead}-e"):
         (tmp_path / name).write_bytes(b"")
+        os.utime(tmp_path / name, (old, old))
+    (tmp_path / f".hpa-record-{dead}-young").write_bytes(b"")
     (tmp_path / f".hpa-record-{dead}-dir").mkdir()
     removed = recording.remove_stale(tmp_path)
     assert sorted(removed) == sorted([f".hpa-record-{dead}-a", f".hpa-columns-{dead}-b"])
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([
         f".hpa-record-{os.getpid()}-c", f".hpa-recordx-{dead}-d", f"hpa-record-{dead}-e",
-        f".hpa-record-{dead}-dir"])
+        f".hpa-record-{dead}-young", f".hpa-record-{dead}-dir"])
 
 
 # ---------------------------------------------------------------- hpa compare
 
 
+@linux_proc
 @pytest.mark.parametrize("name, group", [
     ("SIGTERM", False), pytest.param("SIGINT", True, marks=pytest.mark.slow)],
     ids=["SIGTERM-parent", "SIGINT-group"])
@@ -340,6 +352,7 @@ def _rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+@linux_proc
 @pytest.mark.parametrize("group", [True, False], ids=["process-group", "parent"])
 def test_sweep_sigterm_is_quiet_and_resumable(tmp_path, group):
     _write(tmp_path)
@@ -365,6 +378,7 @@ def test_sweep_sigterm_is_quiet_and_resumable(tmp_path, group):
         [10.0, 10.0 + 20 / 3, 10.0 + 40 / 3, 30.0])
 
 
+@linux_proc
 def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
     _write(tmp_path)
     proc = _start(tmp_path, ["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
@@ -387,6 +401,7 @@ def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
     assert doc["worst"]["min_margin"] == min(h["min_margin"] for h in doc["history"])
 
 
+@linux_proc
 def test_workers_exit_with_a_killed_parent(tmp_path):
     _write(tmp_path)
     proc = _start(tmp_path, SWEEP + ["--no-progress"])

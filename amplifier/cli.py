@@ -55,14 +55,9 @@ class Terminated(KeyboardInterrupt):
 
 
 def _raise_terminated(signum, frame):
-    # worker processes (hpa compare) stop too: forked ones the same clean way
-    try:
-        import multiprocessing
-
-        for child in multiprocessing.active_children():
-            child.terminate()
-    except Exception:  # never let the forwarding hide the stop itself
-        pass
+    # Only this process: the commands with worker processes (compare, sweep, worst) stop
+    # their workers themselves (amplifier.workers.Pool.interrupt), and a worker never
+    # runs this handler (amplifier.workers.init replaces it).
     raise Terminated()
 
 
@@ -217,7 +212,7 @@ def _run_args(r: argparse.ArgumentParser) -> None:
 
 
 def cmd_run(args) -> int:
-    from amplifier import output, progress as progress_mod, runner, scenario
+    from amplifier import output, progress as progress_mod, recording, runner, scenario
 
     if args.controller:  # --set controller.* goes to the controller that runs
         s = scenario.load_with_controller(args.scenario, args.overrides, args.controller)
@@ -232,6 +227,9 @@ def cmd_run(args) -> int:
     except (output.OutputError, FileExistsError) as exc:
         _end_progress(progress, written=False)
         raise UsageError(f"{exc}; the simulation was not written") from None
+    except recording.SpillError:  # no room for the recording ($TMPDIR): nothing written
+        _end_progress(progress, written=False)
+        raise
     except OSError as exc:
         _end_progress(progress, written=False)
         where = f" ({exc.filename})" if exc.filename else ""
@@ -382,17 +380,26 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt as exc:
             by = getattr(exc, "signal_name", "SIGINT")
             written = getattr(exc, "written", None)
+            detail = getattr(exc, "detail", None)  # what the command wrote (workers.Stopped)
             if written is not None:
                 what = (f" after the {getattr(exc, 'written_what', 'finished run')} was "
                         f"written to {written}")
+            elif detail:
+                what = f"; {detail}"
             else:
                 what = "; no run folder was written" if args.command == "run" else ""
             print(f"hpa {args.command}: interrupted by {by}{what}", file=sys.stderr)
-            return getattr(exc, "exit_code", EXIT_SIGINT)
+            return getattr(exc, "exit_code", EXIT_SIGTERM if by == "SIGTERM" else EXIT_SIGINT)
         except OSError as exc:
             if args.debug:
                 traceback.print_exc()
-            print(f"hpa {args.command}: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+            from amplifier.recording import SpillError
+
+            if isinstance(exc, SpillError):  # e.g. a full $TMPDIR: one line, exit 3
+                print(f"hpa {args.command}: {exc}", file=sys.stderr)
+            else:
+                print(f"hpa {args.command}: {exc.filename or ''}: {exc.strerror or exc}",
+                      file=sys.stderr)
             return EXIT_FAILED
         except Exception as exc:  # an internal error: one line, traceback on request
             if args.debug:

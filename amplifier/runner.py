@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from amplifier import passivity, recording, report, scenario
+from amplifier import passivity, recording, report, scenario, workers
 from amplifier.simulate import simulate
 from amplifier.trajectory import Trajectory
 
@@ -54,12 +54,14 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     (:mod:`amplifier.recording`), so memory stays bounded.
     """
     traj = simulate(s, progress=progress)
-    verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
-    verdict.residual_tolerance = s.monitor.residual_tolerance
-    folder = None
-    if out is not None:
-        folder = report.write_run(Path(out), traj, verdict, scenario.dump(s, tables_dir="tables"),
-                                  overwrite=overwrite, plots=plots, ambient_p=s.ambient.p,
-                                  supply_p=s.supply.p, ambient_T=s.ambient.T,
-                                  files=scenario.table_files(s, "tables"))
+    with workers.finishing():  # in a worker process, a signal now no longer discards the run
+        verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
+        verdict.residual_tolerance = s.monitor.residual_tolerance
+        folder = None
+        if out is not None:
+            folder = report.write_run(Path(out), traj, verdict,
+                                      scenario.dump(s, tables_dir="tables"),
+                                      overwrite=overwrite, plots=plots, ambient_p=s.ambient.p,
+                                      supply_p=s.supply.p, ambient_T=s.ambient.T,
+                                      files=scenario.table_files(s, "tables"))
     return RunResult(traj, verdict, folder)

@@ -36,6 +36,13 @@ with the number of variants: variants are generated lazily and at most a few per
 are in flight. ``--resume`` continues an interrupted sweep in the same folder, skipping
 every (variant, controller) already in ``results.csv``, keyed on the variant's values.
 
+SIGTERM or SIGINT (to the parent alone or to the whole process group) stops the sweep
+within seconds: the variants in flight are interrupted and not written (``--resume``
+redoes them), the rows already finished stay, ``sweep.md`` says so, and ``hpa`` exits 143
+or 130 with one line; the workers exit quietly, also when the parent is killed
+(:mod:`amplifier.workers`). A worker that crashes is replaced; its variants are retried
+once, each alone.
+
 Executors: ``local`` (default) is a pool of ``--jobs`` processes (default: all cores);
 ``dask`` sends the same tasks to a Dask distributed scheduler at ``--scheduler ADDRESS``
 (``pip install 'dask[distributed]'``; the workers need the package and the scenario's table
@@ -58,6 +65,7 @@ from typing import Iterator, Sequence
 
 from amplifier import output
 from amplifier import progress as progress_cli
+from amplifier import workers
 
 RESULT_COLUMNS = ("controller", "status", "passive", "passive_exergy", "passive_adiabatic",
                   "passive_isothermal", "min_margin", "force_rms_error", "air_mass_used",
@@ -280,16 +288,10 @@ _CONTEXT: Context | None = None
 
 
 def _init_worker(ctx: Context) -> None:
-    """Process-pool initializer: keep the context, ignore Ctrl-C (the parent handles it),
-    and load the compiled kernels once."""
-    import signal
-
+    """Process-pool initializer (after :func:`amplifier.workers.init`, which makes signals
+    stop the running variant quietly): keep the context, load the compiled kernels once."""
     global _CONTEXT
     _CONTEXT = ctx
-    try:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except (ValueError, OSError):
-        pass
     _warm(ctx)
 
 
@@ -388,18 +390,26 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
 
 def run_batch(ctx: Context, batch) -> list[dict]:
     """The rows of a batch of ``(values, controller)`` tasks, in order; it stops after an
-    interrupted run (whose row says ``incomplete``)."""
+    interrupted run (whose row says ``incomplete``), also one interrupted outside its
+    simulation."""
     rows = []
     for values, controller in batch:
-        rows.append(run_variant(ctx, values, controller))
+        try:
+            rows.append(run_variant(ctx, values, controller))
+        except KeyboardInterrupt as exc:
+            rows.append({"status": "incomplete", "interrupted_by": workers.interrupt_name(exc)})
         if rows[-1].get("status") not in STATUSES:
             break
     return rows
 
 
 def _task(batch) -> list[dict]:
-    """Pool entry point: a batch of ``(values, controller)`` with the initializer's context."""
-    return run_batch(_CONTEXT, batch)
+    """Pool entry point: a batch of ``(values, controller)`` with the initializer's context;
+    nothing once the sweep is stopping (:func:`amplifier.workers.stopping`)."""
+    with workers.task():
+        if workers.stopping():
+            return []
+        return run_batch(_CONTEXT, batch)
 
 
 def _dask_task(ctx: Context, batch) -> list[dict]:
@@ -591,10 +601,7 @@ class LocalExecutor:
         self._pool = None
 
     def _make(self):
-        from concurrent.futures import ProcessPoolExecutor
-
-        self._pool = ProcessPoolExecutor(max_workers=self.jobs, initializer=_init_worker,
-                                         initargs=(self.ctx,))
+        self._pool = workers.Pool(self.jobs, initializer=_init_worker, initargs=(self.ctx,))
 
     def submit(self, task):
         if self._pool is None:
@@ -614,11 +621,18 @@ class LocalExecutor:
             return True
         return False
 
+    def interrupt(self, signal_name: str) -> None:
+        """Stop on a signal: skip what has not started, interrupt what runs (its rows are
+        not results) and end the workers within seconds."""
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.interrupt(signal_name, timeout=10.0)
+
     def shutdown(self, cancel: bool = False) -> None:
         if self._pool is not None:
             pool, self._pool = self._pool, None
             if cancel:
-                procs = list(getattr(pool, "_processes", {}).values())
+                procs = pool.worker_processes()
                 pool.shutdown(wait=False, cancel_futures=True)
                 for p in procs:  # the workers this pool started, by their handles
                     if p.is_alive():
@@ -651,6 +665,9 @@ class InlineExecutor(LocalExecutor):
 
     def wait(self, pending):
         return set(pending), set()
+
+    def interrupt(self, signal_name: str) -> None:
+        pass
 
     def shutdown(self, cancel: bool = False) -> None:
         pass
@@ -691,6 +708,9 @@ class DaskExecutor:
 
     def broken(self, exc: BaseException) -> bool:
         return False
+
+    def interrupt(self, signal_name: str) -> None:
+        self.shutdown(cancel=True)
 
     def shutdown(self, cancel: bool = False) -> None:
         try:
@@ -893,16 +913,28 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
                 written += 1
         return written
 
+    solo: set = set()  # a retried task runs alone: a worker it kills takes nothing with it
+
+    def next_task():
+        """The task to submit now, or None (the window is full, or a retry runs alone)."""
+        if any(f in pending for f in solo):
+            return None
+        if retry:
+            return None if pending else retry.pop()
+        return next(source, None) if len(pending) < ex.window else None
+
     try:
         while True:
-            while len(pending) < ex.window:
-                if retry and pending:
-                    break  # a retried task runs alone: if it kills its worker again, it loses no other
-                task = retry.pop() if retry else next(source, None)
+            while True:
+                alone = bool(retry)
+                task = next_task()
                 if task is None:
                     break
                 try:
-                    pending[ex.submit(task)] = task
+                    fut = ex.submit(task)
+                    pending[fut] = task
+                    if alone:
+                        solo.add(fut)
                 except Exception as exc:  # the pool broke before a result told us
                     if not ex.broken(exc):
                         raise
@@ -930,9 +962,9 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
                         continue  # a worker interrupted on its own: redone by --resume
                     _record(writer, counts, bar, row)
                     computed += 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         interrupted = True
-        ex.shutdown(cancel=True)
+        ex.interrupt(workers.interrupt_name(exc))
         raise
     finally:
         writer.close()
@@ -1158,10 +1190,10 @@ def run(args) -> int:
                         progress=progress_cli.wanted(args))
     except (FileExistsError, ValueError, ImportError) as exc:
         raise ScenarioError([f"hpa sweep: {exc}"]) from None
-    except KeyboardInterrupt:
-        print(f"hpa sweep: interrupted; the finished variants are in {Path(out) / 'results.csv'}"
-              f"; rerun with --resume to finish", file=sys.stderr)
-        raise
+    except KeyboardInterrupt as exc:
+        raise workers.Stopped(workers.interrupt_name(exc),
+                              f"the finished variants are in {Path(out) / 'results.csv'}; "
+                              f"rerun with --resume to finish") from None
     c = res.counts
     ran = res.skipped + res.computed
     print(f"sweep: {ran}/{res.total} runs ({res.skipped} from an earlier run), "

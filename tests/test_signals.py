@@ -356,7 +356,7 @@ def _rows(path: Path) -> list[dict]:
 @pytest.mark.parametrize("group", [True, False], ids=["process-group", "parent"])
 def test_sweep_sigterm_is_quiet_and_resumable(tmp_path, group):
     _write(tmp_path)
-    proc = _start(tmp_path, SWEEP)
+    proc = _start(tmp_path, SWEEP + ["--progress"])  # progress lines off a terminal too
     kids = _wait_workers(proc, 2)
     _wait_for(proc, "sweep: 1/4")  # one row written, the other worker mid-variant
     _signal(proc, signal.SIGTERM, group)
@@ -382,7 +382,8 @@ def test_sweep_sigterm_is_quiet_and_resumable(tmp_path, group):
 def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
     _write(tmp_path)
     proc = _start(tmp_path, ["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
-                             "--budget", "40", "--duration", "20", "--jobs", "2", "--out", "w"])
+                             "--budget", "40", "--duration", "20", "--jobs", "2", "--out", "w",
+                             "--progress"])
     kids = _wait_workers(proc, 2)
     _wait_for(proc, "worst: 1/40 runs")
     _signal(proc, signal.SIGTERM, True)

@@ -1,6 +1,6 @@
 """The Python API: what ``hpa run`` and ``hpa compare`` do, for notebooks and scripts.
 
-``import amplifier`` exposes these functions (CONTRACT.md, "The Python API";
+``import amplifier`` exposes these functions (docs/reference.md, "The Python API";
 ``docs/reference.md``)::
 
     s = amplifier.load("paper-sinusoid")                 # a file or a bundled scenario
@@ -221,7 +221,7 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
         As in :func:`simulate` (not a built Controller: the run folder's ``scenario.yaml``
         must name it).
     out : str or Path, optional
-        The run folder to write (CONTRACT.md, "The run folder"); nothing is written when
+        The run folder to write (docs/reference.md, "The run folder"); nothing is written when
         None.
     overwrite : bool
         Replace an existing run folder at ``out``.
@@ -271,7 +271,7 @@ class Comparison:
     scenario : str
         The scenario's name.
     rows : list of dict
-        One row per controller, the rows of ``comparison.json`` (CONTRACT.md, "The
+        One row per controller, the rows of ``comparison.json`` (docs/reference.md, "The
         comparison folder"): ``controller``, ``status``, ``passive``, ``storages``,
         ``min_margin`` J, ``first_violation`` s, ``energy_extracted`` J,
         ``force_rms_error`` N, ``position_rms_error`` m, ``air_mass_used`` kg,

@@ -49,7 +49,7 @@ def resolve(name: str | os.PathLike) -> Path | None:
     """The file of bundled scenario ``name``, or None when ``name`` is not one.
 
     Only a bare name (``paper-sinusoid``, no folder, no ``.yaml``) is a bundled name;
-    callers try it as a file first (CONTRACT.md: a bundled name works when no such file
+    callers try it as a file first (docs/reference.md: a bundled name works when no such file
     exists).
     """
     text = os.fspath(name)

@@ -1,4 +1,4 @@
-"""The ``hpa`` command line (CONTRACT.md): argument parsing, signals and exit codes only.
+"""The ``hpa`` command line (docs/reference.md): argument parsing, signals and exit codes only.
 
 Subcommands are registered in one place, :data:`COMMANDS`, with :func:`register`: a name,
 a one-line help, a function that adds the subcommand's arguments to its
@@ -7,7 +7,7 @@ that brings its own subcommand (e.g. ``amplifier.sweep`` for ``hpa sweep``) defi
 ``register_commands(register)`` and is listed in :data:`COMMAND_MODULES`; modules that do
 not exist (yet) are skipped.
 
-Exit codes (CONTRACT.md): 0 passive / ran, 1 passivity violated, 2 bad input, 3 the
+Exit codes (docs/reference.md): 0 passive / ran, 1 passivity violated, 2 bad input, 3 the
 simulation failed (or its results could not be written), 130 interrupted by SIGINT
 (Ctrl-C), 143 stopped by SIGTERM. SIGTERM is turned into an interrupt
 (:class:`Terminated`), so a run stops at the next sample and writes what it simulated
@@ -351,7 +351,7 @@ register("list", cmd_list, "list controllers, human and environment models, stor
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``hpa``; returns the exit code of CONTRACT.md."""
+    """Entry point of ``hpa``; returns the exit code of docs/reference.md."""
     if "matplotlib" not in sys.modules:  # headless figures; a backend chosen by the user stays
         os.environ.setdefault("MPLBACKEND", "Agg")
     _load_command_modules()

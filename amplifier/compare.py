@@ -1,4 +1,4 @@
-"""``hpa compare``: one scenario, several controllers, one comparison folder (CONTRACT.md).
+"""``hpa compare``: one scenario, several controllers, one comparison folder (docs/reference.md).
 
 The controllers run in worker processes (:class:`amplifier.workers.Pool`), no more at a
 time than there are workers, so none waits queued behind another. SIGTERM or SIGINT stops
@@ -29,7 +29,7 @@ def folder_names(configs) -> list[str]:
 
 
 def comparison_row(label: str, result: runner.RunResult) -> dict:
-    """The comparison row of CONTRACT.md for one controller (energies J, forces N, kg)."""
+    """The comparison row of docs/reference.md for one controller (energies J, forces N, kg)."""
     tr, v = result.trajectory, result.verdict
     main = v.main
     return {

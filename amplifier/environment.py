@@ -1,4 +1,4 @@
-"""Environment models: free, wall, spring, mass (CONTRACT.md, PHYSICS.md §5).
+"""Environment models: free, wall, spring, mass (docs/reference.md, docs/physics.md §5).
 
 An environment is a list of models whose forces add, encoded as rows
 ``[kind, a, b, c]`` of a float array:

@@ -1,4 +1,4 @@
-"""Human models: an impedance tracking a motion, or a prescribed force (PHYSICS.md §5).
+"""Human models: an impedance tracking a motion, or a prescribed force (docs/physics.md §5).
 
 A human is encoded as ``(model, stiffness N/m, damping N s/m)`` in the plant parameters and
 a profile array (:mod:`amplifier.profiles`): the motion ``x_d(t)`` m for ``impedance``, the

@@ -2,7 +2,7 @@
 
 Sample-and-hold control makes the right-hand side smooth only between control samples, so
 the simulation integrates one hold interval at a time and every step ends on a sample
-(PHYSICS.md §9: stepping onto kinks beats letting the error control find them). scipy's
+(docs/physics.md §9: stepping onto kinks beats letting the error control find them). scipy's
 ``solve_ivp`` costs a restart per interval that dwarfs the physics (about 10,000 restarts
 for the paper's task), so the loop is this short, allocation-free routine over flat arrays
 that compiles unchanged (:mod:`amplifier.compiled`).
@@ -16,7 +16,7 @@ Two methods, chosen by ``simulation.method``:
     so ``y1 - y1_hat = h (k4 - k5) / 6`` estimates the local error of the third-order
     solution, a bound on the fourth-order one that is kept). When the estimate passes the
     tolerance (the same norm as below, ``<= 1``) the step is taken; when it does not, the
-    interval is integrated again by the adaptive Dormand-Prince pair. PHYSICS.md §9: in free
+    interval is integrated again by the adaptive Dormand-Prince pair. docs/physics.md §9: in free
     motion RK4 is accurate at 1 ms; in contact with stiff walls it is not, and the check
     hands those intervals to the adaptive pair. Four evaluations per interval when the
     check passes (``k1`` is the caller's), against six or more for Dormand-Prince; ``k5``

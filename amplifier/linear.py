@@ -1,4 +1,4 @@
-"""Linear passivity analysis of the closed loop with python-control (PHYSICS.md §5, §6).
+"""Linear passivity analysis of the closed loop with python-control (docs/physics.md §5, §6).
 
 What is built
 -------------
@@ -32,7 +32,7 @@ at ``x_op``), so that ``Fa = Fa* = -Fh - Fe``.
 What is reported
 ----------------
 - The admittance the human feels ``Y_h(s) = v/Fh`` and the scaled-port admittance
-  ``Y(s) = v / ((rho+1) Fh)`` (the supply rate of PHYSICS.md §6 with ``Fe`` held by the
+  ``Y(s) = v / ((rho+1) Fh)`` (the supply rate of docs/physics.md §6 with ``Fe`` held by the
   environment model): frequency response over 0.01-100 Hz, poles.
 - Positive realness of the scaled port: ``min_w Re Y(jw) >= 0`` on the grid (a necessary
   condition for the port ``((rho+1) Fh, v)`` of the linearised loop to be passive).

@@ -1,4 +1,4 @@
-"""Output folders: choosing, checking, claiming and replacing them (CONTRACT.md "Command line").
+"""Output folders: choosing, checking, claiming and replacing them (docs/reference.md "Command line").
 
 Every folder ``hpa`` writes (a run, a comparison, a sweep, a worst-case search, the paper's
 figures, a linear analysis) carries the tool's marker, :data:`MARKER`, a small JSON file

@@ -1,6 +1,6 @@
 """The passivity monitor: any :class:`~amplifier.trajectory.Trajectory` in, a verdict out.
 
-Against each storage function ``S`` (PHYSICS.md §6-7; CONTRACT.md, run folder):
+Against each storage function ``S`` (docs/physics.md §6-7; docs/reference.md, run folder):
 
 - ``c2 = S(0)``, the bound on what the human and the environment may extract;
 - ``margin(t) = supplied(t) + c2``, with ``supplied`` the integral of the supply rate
@@ -22,9 +22,9 @@ import numpy as np
 from amplifier.trajectory import Trajectory
 
 STORAGES = {
-    "exergy": ("W_ex", "exergy of the chamber air: the maximal work (PHYSICS.md §7, Theorem 1)"),
-    "adiabatic": ("W_adb", "work of an adiabatic expansion to force equilibrium (PHYSICS.md §7)"),
-    "isothermal": ("W_iso", "work of an isothermal expansion at the current temperature (PHYSICS.md §7)"),
+    "exergy": ("W_ex", "exergy of the chamber air: the maximal work (docs/physics.md §7, Theorem 1)"),
+    "adiabatic": ("W_adb", "work of an adiabatic expansion to force equilibrium (docs/physics.md §7)"),
+    "isothermal": ("W_iso", "work of an isothermal expansion at the current temperature (docs/physics.md §7)"),
 }
 
 
@@ -147,7 +147,7 @@ def judge_storage(traj: Trajectory, storage: str, tolerance: float) -> StorageVe
 
 
 def exergy_balance(traj: Trajectory) -> dict:
-    """Closure of the exergy books of PHYSICS.md §8 along the run.
+    """Closure of the exergy books of docs/physics.md §8 along the run.
 
     ``W_ex(t) - W_ex(0)`` against the integrated ports ``mech + flow + heat``; the residual
     is the largest closure error divided by the scale of the books (the largest ``|W_ex|``

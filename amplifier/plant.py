@@ -2,7 +2,7 @@
 
 States (index constants below): ``x`` m, ``v`` m/s, ``m`` kg, ``T`` K, the spool opening
 ``a`` (-1..1, a state only with a spool lag), then quadratures integrated with the states so
-that the books are kept by the integrator, not by differencing samples (PHYSICS.md §8):
+that the books are kept by the integrator, not by differencing samples (docs/physics.md §8):
 ``supplied`` J (integral of the supply rate ``s``, §6), ``mech`` J (integral of ``-Fa v``),
 ``flow`` J (integral of ``Pi_flow``), ``heat`` J (integral of ``Q (1 - T0/T)``, <= 0),
 ``air_in`` kg (integral of ``mdot_in``), ``friction`` J (integral of ``-Ff v``, >= 0) and
@@ -76,7 +76,7 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     Fills ``dy`` (state derivatives) and ``out`` (the ``O_*`` outputs). ``fh_ext`` and
     ``fe_ext`` N are forces added to the human's and environment's (used by the
     python-control export). Stays finite at unphysical trial states (``m, T <= 0``,
-    ``L0 + x <= 0``) so a solver rejects the step instead of raising (PHYSICS.md §9).
+    ``L0 + x <= 0``) so a solver rejects the step instead of raising (docs/physics.md §9).
     """
     R, gamma, T0 = P[P_R], P[P_GAMMA], P[P_T0]
     A1, L0 = P[P_A1], P[P_L0]

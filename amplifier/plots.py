@@ -1,4 +1,4 @@
-"""Figures of a run, a comparison and a sweep (CONTRACT.md, "The run folder").
+"""Figures of a run, a comparison and a sweep (docs/reference.md, "The run folder").
 
 Every function draws and returns a :class:`matplotlib.figure.Figure`; none writes a file
 (the report and the command line save them, :func:`amplifier.report.save_figure`). A

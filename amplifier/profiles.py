@@ -22,7 +22,7 @@ HEADER = 7
 
 def encode(kind: str, params: Mapping[str, Any], table: tuple[np.ndarray, np.ndarray] | None = None
            ) -> np.ndarray:
-    """Encode a profile given its ``kind`` name and keys (CONTRACT.md, profile table).
+    """Encode a profile given its ``kind`` name and keys (docs/reference.md, profile table).
 
     ``table`` holds the ``(t, value)`` arrays of a ``table`` profile, already read.
     """

@@ -162,7 +162,7 @@ def _alive(pid: int) -> bool:
 
 def remove_stale(directory: str | Path | None = None) -> list[str]:
     """Delete the spill files in ``directory`` (default ``$TMPDIR``) left by processes
-    that are gone (``.hpa-record-<pid>-*``, ``.hpa-columns-<pid>-*``, CONTRACT.md: the
+    that are gone (``.hpa-record-<pid>-*``, ``.hpa-columns-<pid>-*``, docs/reference.md: the
     temporaries of a killed run are removed by the next run that meets them).
 
     Returns the names removed; files of live processes, files changed in the last

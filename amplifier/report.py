@@ -1,4 +1,4 @@
-"""The run folder of CONTRACT.md: ``timeseries.csv``, ``report.json``, ``report.md``,
+"""The run folder of docs/reference.md: ``timeseries.csv``, ``report.json``, ``report.md``,
 ``scenario.yaml`` and the figures, written all at once.
 
 :func:`write_run` builds the whole folder in a hidden temporary sibling and swaps it into
@@ -202,7 +202,7 @@ def write_json_atomic(path: Path, obj: Any) -> Path:
 
 
 def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
-    """The contents of ``report.json`` (CONTRACT.md), JSON-safe.
+    """The contents of ``report.json`` (docs/reference.md), JSON-safe.
 
     Parameters
     ----------

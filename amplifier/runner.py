@@ -28,7 +28,7 @@ class RunResult:
 
     @property
     def exit_code(self) -> int:
-        """0 passive, 1 passivity violated, 3 simulation failed (CONTRACT.md); 130 or 143
+        """0 passive, 1 passivity violated, 3 simulation failed (docs/reference.md); 130 or 143
         for a run interrupted by SIGINT or SIGTERM (written as ``status: incomplete``)."""
         if self.trajectory.status == "incomplete":
             return EXIT_SIGNAL.get((self.trajectory.solver or {}).get("interrupted_by"), 130)
@@ -38,7 +38,7 @@ class RunResult:
 
 
 def default_out(s, controller: str | None = None) -> Path:
-    """``runs/<scenario name>/<controller>`` under the current directory (CONTRACT.md,
+    """``runs/<scenario name>/<controller>`` under the current directory (docs/reference.md,
     docs/reference.md): ``controller`` or the type of the scenario's controller.
     ``runs/<scenario name>/`` is a plain container, never a run folder."""
     return Path("runs") / s.name / (controller or s.controller.type)

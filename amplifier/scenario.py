@@ -1,6 +1,6 @@
 """The scenario: strict typed schema, loading, ``--set`` overrides and the resolved dump.
 
-A scenario is one YAML document (CONTRACT.md, "Scenario YAML") validated into a frozen
+A scenario is one YAML document (docs/reference.md, "Scenario YAML") validated into a frozen
 tree of pydantic models, one class per section, every field with its unit, default and
 bounds in one place. Nothing downstream reads a raw dict.
 
@@ -98,21 +98,21 @@ def _default_tag(value: Any, key: str, tag: str) -> Any:
 
 
 class Ambient(Strict):
-    """The atmosphere around the machine: ``Patm`` and ``T0`` (PHYSICS.md §1)."""
+    """The atmosphere around the machine: ``Patm`` and ``T0`` (docs/physics.md §1)."""
 
     p: float = _num("Pa", "ambient absolute pressure Patm", 101325.0, gt=0.0)
     T: float = _num("K", "ambient temperature T0", 293.15, gt=0.0)
 
 
 class Supply(Strict):
-    """The compressed-air supply: ``Ps`` (above ambient) and ``Ts`` (PHYSICS.md §3)."""
+    """The compressed-air supply: ``Ps`` (above ambient) and ``Ts`` (docs/physics.md §3)."""
 
     p: float = _num("Pa", "supply absolute pressure Ps (must exceed ambient.p)", 6.0e5, gt=0.0)
     T: float = _num("K", "supply temperature Ts", 293.15, gt=0.0)
 
 
 class Gas(Strict):
-    """Ideal-gas properties (PHYSICS.md §2); the defaults are air."""
+    """Ideal-gas properties (docs/physics.md §2); the defaults are air."""
 
     R: float = _num("J/(kg K)", "specific gas constant", 287.05, gt=0.0)
     gamma: float = _num("1", "heat-capacity ratio cp/cv, 1 < gamma <= 2 (an ideal gas has "
@@ -121,7 +121,7 @@ class Gas(Strict):
 
 
 class ConductiveHeat(Strict):
-    """Heat transfer ``Q = K (T0 - T)`` with a constant conductance (PHYSICS.md §4, P4)."""
+    """Heat transfer ``Q = K (T0 - T)`` with a constant conductance (docs/physics.md §4, P4)."""
 
     model: Literal["conductive"] = "conductive"
     K: float = _num("W/K", "effective area times conductance Kh", 0.5, ge=0.0)
@@ -140,7 +140,7 @@ class IsothermalHeat(Strict):
 
 
 class WallHeat(Strict):
-    """Heat through the chamber walls: ``Kh = h (2 A1 + pi D (L0 + x))`` (PHYSICS.md §4)."""
+    """Heat through the chamber walls: ``Kh = h (2 A1 + pi D (L0 + x))`` (docs/physics.md §4)."""
 
     model: Literal["wall"] = "wall"
     h: float = _num("W/(m^2 K)", "wall heat-transfer coefficient", 10.0, ge=0.0)
@@ -152,7 +152,7 @@ HeatTransfer = Annotated[Union[ConductiveHeat, AdiabaticHeat, IsothermalHeat, Wa
 
 
 class Friction(Strict):
-    """Piston friction: viscous plus a smoothed Coulomb term (PHYSICS.md §5)."""
+    """Piston friction: viscous plus a smoothed Coulomb term (docs/physics.md §5)."""
 
     viscous: float = _num("N s/m", "viscous friction coefficient", 5.0, ge=0.0)
     coulomb: float = _num("N", "Coulomb friction force", 0.0, ge=0.0)
@@ -206,7 +206,7 @@ class Actuator(Strict):
 
 
 class OrificeValve(Strict):
-    """A 3-way proportional valve as an orifice of area ``|u| area_max`` (PHYSICS.md §3, P5)."""
+    """A 3-way proportional valve as an orifice of area ``|u| area_max`` (docs/physics.md §3, P5)."""
 
     model: Literal["orifice"] = "orifice"
     Cf: float = _num("1", "discharge coefficient", 0.8, gt=0.0, le=1.0)
@@ -313,7 +313,7 @@ class Simulation(Strict):
     method: Literal["rk4", "dopri5"] = Field(
         "rk4", description="integrator of each hold interval: rk4 (one RK4 step, checked by "
         "its embedded third-order estimate against rtol, Dormand-Prince where it fails) or "
-        "dopri5 (adaptive Dormand-Prince 5(4) throughout); PHYSICS.md §9")
+        "dopri5 (adaptive Dormand-Prince 5(4) throughout); docs/physics.md §9")
 
 
 class SensorNoise(Strict):
@@ -347,7 +347,7 @@ class Monitor(Strict):
     """The passivity monitor: which storage function decides the verdict, and its tolerance."""
 
     storage: Literal["exergy", "adiabatic", "isothermal"] = Field(
-        "exergy", description="storage function of the chamber (PHYSICS.md §7)")
+        "exergy", description="storage function of the chamber (docs/physics.md §7)")
     tolerance: float = _num("J", "margin below -tolerance is a violation", 1.0e-6, ge=0.0)
     residual_tolerance: float = _num(
         "1", "largest relative exergy residual (docs/physics.md §8) of a trusted verdict; "
@@ -369,7 +369,7 @@ def _as_controller_config(value: Any) -> BaseModel:
 
 
 class Scenario(Strict):
-    """A validated scenario (CONTRACT.md, "Scenario YAML"): one field per YAML section.
+    """A validated scenario (docs/reference.md, "Scenario YAML"): one field per YAML section.
 
     Attributes
     ----------

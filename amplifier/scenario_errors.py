@@ -1,4 +1,4 @@
-"""Pydantic validation errors in the scenario's own words (CONTRACT.md, error rules).
+"""Pydantic validation errors in the scenario's own words (docs/reference.md, error rules).
 
 Turns each pydantic error into ``(path, message)``: ``must be > 0 m, got -0.04``,
 ``unknown key; did you mean 'bore'?``, ``expected a number, got 'abc'``, with the unit

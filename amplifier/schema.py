@@ -2,7 +2,7 @@
 
 Every model is strict (unknown keys are errors), frozen, and gives each field its unit in
 ``json_schema_extra={"unit": ...}`` so error messages can name it. Profiles follow the
-profile table of CONTRACT.md.
+profile table of docs/reference.md.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ class Table(Strict):
 
 
 Profile = Annotated[Union[Constant, Sine, Step, Ramp, Chirp, Table], Field(discriminator="type")]
-"""A time profile (CONTRACT.md, profile table)."""
+"""A time profile (docs/reference.md, profile table)."""
 
 
 def table_path(base_dir: Path | None, file: str) -> Path:

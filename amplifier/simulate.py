@@ -3,7 +3,7 @@
 The controller is sampled with sample-and-hold at ``simulation.control_rate``; the plant
 is integrated one hold interval at a time by :func:`amplifier.integrate.interval` (one
 RK4 step checked by its embedded estimate, or adaptive Dormand-Prince: ``simulation.method``),
-so every step ends on a control or output sample (PHYSICS.md §9). The measurement at a
+so every step ends on a control or output sample (docs/physics.md §9). The measurement at a
 sample is the last stage of the interval before; the evaluation with the new command is
 both the recorded outputs and the first stage of the next interval. A ``null`` control rate
 samples the controller every ``CONTINUOUS_PERIOD`` s, continuous for the plant's bandwidth.

@@ -18,7 +18,7 @@ alone. Every variant runs once per controller (``--controllers``; default: the s
 :func:`amplifier.scenario.from_dict`, then :func:`amplifier.runner.run` without a run folder
 (simulate and judge, no plots).
 
-The sweep folder (CONTRACT.md):
+The sweep folder (docs/reference.md):
 
 - ``results.csv``: one row per (variant, controller), written and flushed as each
   finishes, in completion order. Columns: the varied paths, then ``controller``,

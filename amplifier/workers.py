@@ -39,7 +39,7 @@ DRAIN_TIMEOUT = 30.0
 
 SIGNAL_NAMES = {signal.SIGTERM: "SIGTERM", signal.SIGINT: "SIGINT"}
 EXIT_CODES = {"SIGTERM": 143, "SIGINT": 130}
-"""Exit codes of a command stopped by a signal (128 + its number, CONTRACT.md)."""
+"""Exit codes of a command stopped by a signal (128 + its number, docs/reference.md)."""
 
 
 class WorkerInterrupt(KeyboardInterrupt):

@@ -26,7 +26,7 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
 - sweep rate: ``hpa sweep`` variants per second on all cores.
 
 For each simulation row: the wall time (best of ``--repeat`` where cheap), the speed-up
-against B1 and B2, the exergy residual of PHYSICS.md §8 and the largest relative
+against B1 and B2, the exergy residual of docs/physics.md §8 and the largest relative
 difference from B1 over the samples of ``x, v, p, T, m`` (each channel's largest
 deviation divided by its largest magnitude).
 """

@@ -3,7 +3,7 @@
 A controller runs at the scenario's control rate with sample-and-hold: at each sample it
 gets a :class:`Measurement` and returns the valve command ``u`` in ``[-1, 1]``. It knows the
 nominal hardware through :class:`PlantInfo` (what a designer would put in a controller),
-declares its supply-rate gain ``rho`` and virtual mass ``Mv`` (PHYSICS.md §6) and may hold
+declares its supply-rate gain ``rho`` and virtual mass ``Mv`` (docs/physics.md §6) and may hold
 energy of its own (:meth:`Controller.storage`), which the passivity monitor adds to ``S``.
 """
 
@@ -23,7 +23,7 @@ N_COMMON = 7
 
 
 def amplified_force(Mp, Mv, rho, Fh, Fe):
-    """``Fa*`` N that realises ``ML dv/dt = (rho+1) Fh + Fe`` (PHYSICS.md §6).
+    """``Fa*`` N that realises ``ML dv/dt = (rho+1) Fh + Fe`` (docs/physics.md §6).
 
         Fa* = (Mp/ML) ((rho+1) Fh + Fe) - Fh - Fe,   ML = Mp + Mv   (masses kg, forces N)
     """
@@ -32,7 +32,7 @@ def amplified_force(Mp, Mv, rho, Fh, Fe):
 
 def force_range(patm, A1, Ap, ps):
     """Actuator forces N the valve can reach, ``(Patm (A1 - Ap), Ps A1 - Patm Ap)``: venting
-    to ``Patm`` Pa up to filling to ``Ps`` Pa, areas m^2 (PHYSICS.md §5, §6)."""
+    to ``Patm`` Pa up to filling to ``Ps`` Pa, areas m^2 (docs/physics.md §5, §6)."""
     return patm * (A1 - Ap), ps * A1 - patm * Ap
 
 
@@ -128,7 +128,7 @@ class Controller:
     Config: ClassVar[type[BaseModel]]
 
     rho: float = 0.0
-    """Supply-rate gain: ``s = ((rho+1) Fh + Fe) v`` (PHYSICS.md §6)."""
+    """Supply-rate gain: ``s = ((rho+1) Fh + Fe) v`` (docs/physics.md §6)."""
     virtual_mass: float = 0.0
     """Virtual inertia ``Mv`` kg; the monitor counts ``(Mp + Mv) v^2/2`` as kinetic storage."""
     tracks_force: ClassVar[bool] = False
@@ -155,7 +155,7 @@ class Controller:
         return m.T if math.isfinite(m.T) else self.plant.T0
 
     def amplified_force(self, m: Measurement) -> float:
-        """``Fa*`` N that realises ``ML dv/dt = (rho+1) Fh + Fe`` (PHYSICS.md §6).
+        """``Fa*`` N that realises ``ML dv/dt = (rho+1) Fh + Fe`` (docs/physics.md §6).
 
             Fa* = (Mp/ML) ((rho+1) Fh + Fe) - Fh - Fe,   ML = Mp + Mv
         """
@@ -164,7 +164,7 @@ class Controller:
     def force_range(self) -> tuple[float, float]:
         """Actuator forces N the valve can reach: venting to ``Patm`` up to filling to ``Ps``.
 
-        ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (PHYSICS.md §5, §6).
+        ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (docs/physics.md §5, §6).
         """
         pl = self.plant
         return force_range(pl.patm, pl.A1, pl.Ap, pl.ps)

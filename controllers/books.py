@@ -1,4 +1,4 @@
-"""Energy books a controller keeps from its own samples (PHYSICS.md §6, §6a, §8).
+"""Energy books a controller keeps from its own samples (docs/physics.md §6, §6a, §8).
 
 Not a controller: the pieces that the passive controllers and the passivity wrappers share.
 Everything here reads only what a :class:`~controllers.base.Measurement` holds (``x, v, p,
@@ -9,7 +9,7 @@ the simulator's true state.
   :func:`flow_exergy_rate` evaluate measured quantities (N, W, J, W);
 - :class:`SupplyIntegral` integrates the supply rate ``s`` from its samples (trapezoid) and
   keeps a running bound on the quadrature error, the reserve a tank must hold for it;
-- :class:`ExergyTank` is the exergy tank of PHYSICS.md §6a,
+- :class:`ExergyTank` is the exergy tank of docs/physics.md §6a,
   ``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``, with the gate that throttles
   filling when ``G`` nears empty (venting is the safe action when ``Ap = A1``);
 - :class:`MechanicalTank` is the tank of Franken et al. (2011) on the mechanical port,
@@ -26,12 +26,12 @@ from controllers.base import Measurement, PlantInfo
 
 
 def actuator_force(m: Measurement, pl: PlantInfo) -> float:
-    """Measured actuator force ``P A1 - Patm Ap`` N (PHYSICS.md §5)."""
+    """Measured actuator force ``P A1 - Patm Ap`` N (docs/physics.md §5)."""
     return mechanics.actuator_force(m.p, pl.A1, pl.patm, pl.Ap)
 
 
 def supply_rate(m: Measurement, rho: float) -> float:
-    """Measured supply rate ``((rho+1) Fh + Fe) v`` W (PHYSICS.md §6, P10)."""
+    """Measured supply rate ``((rho+1) Fh + Fe) v`` W (docs/physics.md §6, P10)."""
     return ((rho + 1.0) * m.Fh + m.Fe) * m.v
 
 
@@ -41,14 +41,14 @@ def chamber_mass(m: Measurement, T: float, pl: PlantInfo) -> float:
 
 
 def chamber_exergy(m: Measurement, T: float, pl: PlantInfo) -> float:
-    """Exergy ``W_ex`` J of the chamber air at the measured state (PHYSICS.md §7)."""
+    """Exergy ``W_ex`` J of the chamber air at the measured state (docs/physics.md §7)."""
     x = max(m.x, 1e-9 - pl.L0)
     return float(storage.exergy(chamber_mass(m, T, pl), T, x, R=pl.R, gamma=pl.gamma,
                                 T0=pl.T0, F0=pl.patm * pl.Ap, L0=pl.L0))
 
 
 def flow_exergy_rate(u: float, m: Measurement, T: float, pl: PlantInfo) -> float:
-    """Predicted exergy power ``Pi_flow`` W the valve lets in at opening ``u`` (PHYSICS.md §8).
+    """Predicted exergy power ``Pi_flow`` W the valve lets in at opening ``u`` (docs/physics.md §8).
 
     Uses the nominal valve model at the measured state; linear in ``u`` on each side of 0
     (the flow is proportional to the opening), so ``u * flow_exergy_rate(1)`` for ``u > 0``.
@@ -103,8 +103,8 @@ def hold_cost(u: float, m: Measurement, T: float, pl: PlantInfo, dt: float,
               max_step: float = 1.0e-3) -> float:
     """Predicted exergy J the valve lets in over a hold interval ``dt`` s at opening ``u``.
 
-    Integrates ``Pi_flow`` (PHYSICS.md §8) along the nominal adiabatic chamber model
-    (PHYSICS.md §4, no heat, the velocity held) from the measured state, by the trapezoid
+    Integrates ``Pi_flow`` (docs/physics.md §8) along the nominal adiabatic chamber model
+    (docs/physics.md §4, no heat, the velocity held) from the measured state, by the trapezoid
     rule on Euler sub-steps of at most ``max_step`` s: the cost changes sign when the
     pressure crosses the dead state within the interval (air let into a chamber below
     atmospheric pressure first destroys exergy, then adds it).
@@ -207,7 +207,7 @@ class _Tank:
 
 
 class ExergyTank(_Tank):
-    """The exergy tank of PHYSICS.md §6a, kept from measured signals only.
+    """The exergy tank of docs/physics.md §6a, kept from measured signals only.
 
     ``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``. With ``S_A = Mp v^2/2 + W_ex
     + G`` the books give ``dS_A/dt = s`` exactly, so the amplifier is passive with
@@ -334,7 +334,7 @@ class MechanicalTank(_Tank):
 
     ``E(t) = E(0) + integral of s - [ML v^2/2](0..t)``: with ``S = ML v^2/2 + E`` the books
     give ``dS/dt = s``, passive while ``E >= 0``. Expanded with the mechanics of
-    PHYSICS.md §5, ``dE/dt = (rho - Mv/Mp) Fh v - (Mv/Mp) Fe v - (ML/Mp) (Fa + Ff) v``: the
+    docs/physics.md §5, ``dE/dt = (rho - Mv/Mp) Fh v - (Mv/Mp) Fe v - (ML/Mp) (Fa + Ff) v``: the
     tank is filled by the scaled human input and by friction, and the actuator spends
     ``(ML/Mp) Fa v`` from it. :meth:`gate` lets the actuator spend only what the tank holds:
     when the predicted level falls below the reserve while the actuator pushes along the

@@ -9,7 +9,7 @@ input). The tank level is part of the storage function (``storage()``).
 
 Books (``books``):
 
-- ``exergy`` (default): the exergy tank of PHYSICS.md §6a (:class:`controllers.books.ExergyTank`),
+- ``exergy`` (default): the exergy tank of docs/physics.md §6a (:class:`controllers.books.ExergyTank`),
   ``G = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``: filled by the scaled human input
   ``rho Fh v``, by friction and by the heat transfer (both only destroy exergy), spent by
   the exergy the valve lets in. The gate throttles the inner controller's filling to what
@@ -21,7 +21,7 @@ Books (``books``):
   for ``pi_force``'s limit cycle on wall-contact and made it worse (-12.95 J against
   -7.78 J; -2.84 J at 60). Measured, not derived (docs/controllers.md).
 - ``mechanical`` (Franken's original port): ``E = E(0) + integral of s - [ML v^2/2](0..t)``;
-  with the mechanics of PHYSICS.md §5 ``dE/dt = (rho - Mv/Mp) Fh v - (Mv/Mp) Fe v -
+  with the mechanics of docs/physics.md §5 ``dE/dt = (rho - Mv/Mp) Fh v - (Mv/Mp) Fe v -
   (ML/Mp) (Fa + Ff) v``: filled by the scaled human input and by friction, spent by the
   actuator's power ``(ML/Mp) Fa v``. When the predicted level falls below ``reserve`` while
   the actuator pushes along the motion (``v > 0``), the valve vents. The chamber's stored
@@ -50,7 +50,7 @@ class EnergyTankConfig(WrapperConfig):
 
     type: Literal["energy_tank"]
     books: Literal["exergy", "mechanical"] = unit(
-        "-", "what the tank pays for: the exergy the valve lets in (PHYSICS.md §6a) or the "
+        "-", "what the tank pays for: the exergy the valve lets in (docs/physics.md §6a) or the "
         "actuator's mechanical power (Franken's original port)", default="exergy")
     initial: float = unit("J", "initial tank level (adds to c2 one for one)", default=0.0,
                           ge=0.0, allow_inf_nan=False)

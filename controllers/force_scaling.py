@@ -1,13 +1,13 @@
 """``force_scaling``: the amplification law realised by a flow-inversion pressure servo.
 
-The desired actuator force (PHYSICS.md §6) makes the closed loop behave like
+The desired actuator force (docs/physics.md §6) makes the closed loop behave like
 ``ML dv/dt = (rho+1) Fh + Fe`` with ``ML = Mp + Mv``:
 
     Fa* = (Mp/ML) ((rho+1) Fh + Fe) - Fh - Fe
 
 It is realised through the chamber pressure ``P* = (Fa* + Patm Ap)/A1``, limited to what
 the valve can reach (``[Patm, Ps]``), by inverting the adiabatic pressure equation of the
-chamber (PHYSICS.md §6, §4)
+chamber (docs/physics.md §6, §4)
 
     dP/dt = gamma R (Tin mdot_in - T mdot_out)/V - gamma P A1 v/V
 
@@ -100,7 +100,7 @@ class ForceScaling(Controller):
     """Amplifies the human force by ``rho + 1`` with a flow-inversion pressure servo."""
 
     name = "force_scaling"
-    description = "Fa* of PHYSICS.md §6 through a flow-inversion pressure servo (not passive by design)"
+    description = "Fa* of docs/physics.md §6 through a flow-inversion pressure servo (not passive by design)"
     Config = ForceScalingConfig
     tracks_force = True
 
@@ -126,7 +126,7 @@ class ForceScaling(Controller):
         self.law_state[:] = math.nan
 
     def desired_force(self, m: Measurement) -> float:
-        """``Fa*`` N for the measured human and environment forces (PHYSICS.md §6)."""
+        """``Fa*`` N for the measured human and environment forces (docs/physics.md §6)."""
         return self.amplified_force(m) + self.force_offset
 
     def pressure_reference(self, force: float) -> float:

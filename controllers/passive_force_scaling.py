@@ -2,16 +2,16 @@ r"""``passive_force_scaling``: force scaling with passive force-error dynamics a
 
 Two layers (docs/controllers.md has the same derivation with the measured results):
 
-1. a *tracking* layer, the force-error design of PHYSICS.md §6 realised by backstepping on
+1. a *tracking* layer, the force-error design of docs/physics.md §6 realised by backstepping on
    the valve flow, which is passive on the nominal model (adiabatic, exact valve, fast
    sampling) and degrades gracefully (input-to-state) under heat transfer and valve error;
-2. a *passivity* layer, the exergy tank of PHYSICS.md §6a, kept from measured signals,
+2. a *passivity* layer, the exergy tank of docs/physics.md §6a, kept from measured signals,
    which throttles valve filling when the tank nears empty and so makes the amplifier
    passive by construction whatever the heat transfer, the saturation and the sampling.
 
 Derivation of the tracking layer
 --------------------------------
-Plant (PHYSICS.md §4-5): ``Mp dv/dt = Fa + Fh + Fe (+ Ff)``, ``Fa = P A1 - Patm Ap`` and, with
+Plant (docs/physics.md §4-5): ``Mp dv/dt = Fa + Fh + Fe (+ Ff)``, ``Fa = P A1 - Patm Ap`` and, with
 valve flow ``mdot`` entering at ``Tf`` (``Ts`` in from the supply, ``T`` out), heat ``Q``::
 
     dP/dt = gamma R Tf mdot / V - gamma P A1 v / V + (gamma - 1) Q / V,    V = A1 (L0 + x)
@@ -46,13 +46,13 @@ terms turn both into bounded residuals (complete the squares)::
     dS6/dt <= s - (ML/(Mp beta)) [lambda e^2 - Kh^2/(4 kappa) - delta^2/(4 kappa_v)]
 
 which is input-to-state stability, not passivity: a constant power leak the tank must pay.
-``beta v`` is a built-in damper of about ``1.5 beta/lambda`` N s/m (PHYSICS.md §6): passivity
+``beta v`` is a built-in damper of about ``1.5 beta/lambda`` N s/m (docs/physics.md §6): passivity
 of this layer is paid for in tracking.
 
 What a real controller cannot do exactly, it approximates: ``dFa*/dt`` is the (optionally
 filtered) backward difference of ``Fa*`` between samples, ``Fa*`` is clipped to the force
 range the valve can reach (``[Patm (A1 - Ap), Ps A1 - Patm Ap]``), the damping rate is
-capped at ``1/Ts`` (PHYSICS.md §6: ``Lambda Ts`` must stay below about 1.5), and the valve
+capped at ``1/Ts`` (docs/physics.md §6: ``Lambda Ts`` must stay below about 1.5), and the valve
 saturates. Each breaks the identity above, hence the second layer.
 
 The passivity layer
@@ -133,7 +133,7 @@ class PassiveForceScaling(Controller):
     """Force scaling whose force-error energy is booked, gated by an exergy tank."""
 
     name = "passive_force_scaling"
-    description = ("force scaling with passive force-error dynamics (PHYSICS.md §6), its "
+    description = ("force scaling with passive force-error dynamics (docs/physics.md §6), its "
                    "valve gated by an exergy tank (§6a)")
     Config = PassiveForceScalingConfig
     tracks_force = True
@@ -161,7 +161,7 @@ class PassiveForceScaling(Controller):
     # ----------------------------------------------------------------- the tracking layer
 
     def desired_force(self, m: Measurement) -> float:
-        """``Fa*`` N (PHYSICS.md §6) plus any wrapper's offset, clipped to :meth:`force_range`."""
+        """``Fa*`` N (docs/physics.md §6) plus any wrapper's offset, clipped to :meth:`force_range`."""
         lo, hi = self.force_range()
         return min(max(self.amplified_force(m) + self.force_offset, lo), hi)
 

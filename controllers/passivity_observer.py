@@ -8,7 +8,7 @@ into the amplifier through its (scaled) human + environment port,
 
 (trapezoid over the samples), where ``c2_est = ML v^2/2 + W_ex + storage`` of the inner
 controller at the first sample is the monitor's ``c2`` estimated from the measured state
-(PHYSICS.md §6-7): ``E_obs`` is the controller's estimate of the monitor's margin. When it
+(docs/physics.md §6-7): ``E_obs`` is the controller's estimate of the monitor's margin. When it
 falls below ``threshold`` (default 0 J), the *passivity controller* (PC) dissipates the
 excess ``W = threshold - E_obs`` with a variable damper over the next sample:
 

@@ -1,7 +1,7 @@
 """``pi_force``: a PI loop on the measured actuator force error, with anti-windup.
 
 What a practitioner tries first: no chamber model, no valve model, no energy books. The
-desired force is the amplification law of PHYSICS.md §6,
+desired force is the amplification law of docs/physics.md §6,
 ``Fa* = (Mp/ML) ((rho+1) Fh + Fe) - Fh - Fe``, clipped to what the valve can hold
 (``[Patm (A1 - Ap), Ps A1 - Patm Ap]``); the measured force is ``Fa = p A1 - Patm Ap``; the
 valve command is
@@ -53,7 +53,7 @@ def pi_law(k, st, t, x, v, p, T, Fh, Fe):
     Fe N)``; updates the state ``st`` (``S_*``) in place. ``k`` (``K_*``): Mp kg, Mv kg,
     rho, Patm Pa, Ap m^2, A1 m^2, Ps Pa, kp 1/N, ki 1/(N s), the wrapper's force offset N.
 
-    The force reference is ``Fa*`` of PHYSICS.md §6 plus the offset, clipped to
+    The force reference is ``Fa*`` of docs/physics.md §6 plus the offset, clipped to
     ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (:meth:`Controller.amplified_force`,
     :meth:`Controller.force_range`); the error is against ``Fa = p A1 - Patm Ap`` (§5).
     """

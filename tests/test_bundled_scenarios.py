@@ -47,9 +47,9 @@ def test_bundled_scenario_runs_and_keeps_the_invariants(path, runs):
     assert np.all(traj["W_ex"] >= -1e-12 * scale)
     assert np.all(traj["W_ex"] >= traj["W_adb"] - 1e-12 * scale)
     assert verdict.energy_balance["exergy_residual"] < 1e-6
-    # heat only destroys exergy (PHYSICS.md §8)
+    # heat only destroys exergy (docs/physics.md §8)
     assert np.all(np.diff(traj["heat"]) <= 1e-15 * scale)
-    # the chamber obeys the ideal gas law (PHYSICS.md §2)
+    # the chamber obeys the ideal gas law (docs/physics.md §2)
     A1 = s.actuator.A1
     pv = traj["p"] * A1 * (s.actuator.dead_length + traj["x"])
     np.testing.assert_allclose(pv, traj["m"] * s.gas.R * traj["T"], rtol=1e-12)

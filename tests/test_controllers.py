@@ -209,7 +209,7 @@ def test_force_scaling_violation_is_detected_on_wall_contact():
 
 def test_both_layers_are_needed_on_wall_contact():
     """The §6 error dynamics alone violate at the stiff contact (saturation and sampling break
-    the identity, PHYSICS.md §6); with the exergy tank's gate the same servo is passive."""
+    the identity, docs/physics.md §6); with the exergy tank's gate the same servo is passive."""
     s = sc.load(SCENARIOS / "wall-contact.yaml")
     base = {"type": "passive_force_scaling", "rho": 10.0, "virtual_mass": 1.0}
     _, servo_only = run(s, {**base, "tank": False})

@@ -2,7 +2,7 @@
 
 The plant (:func:`amplifier.plant.evaluate`) is integrated with
 :func:`amplifier.integrate.hold_interval` one 1 ms hold interval at a time, with the valve
-command held over each interval, as the simulator does (PHYSICS.md §8-9). The models are
+command held over each interval, as the simulator does (docs/physics.md §8-9). The models are
 built by hand from the ``P_*`` parameter layout, so nothing here depends on the scenario
 schema.
 """
@@ -171,7 +171,7 @@ def test_valve_shut_keeps_mass_and_conserves_energy_without_losses():
 
 @pytest.mark.parametrize("heat", ["conductive", "wall"])
 def test_valve_shut_losses_equal_heat_and_friction_dissipation(heat):
-    """W_ex + KE - int (Fh + Fe) v decreases by exactly -heat + friction (PHYSICS.md §6a, §8)."""
+    """W_ex + KE - int (Fh + Fe) v decreases by exactly -heat + friction (docs/physics.md §6a, §8)."""
     code, K = HEAT[heat]
     env = [[environment.SPRING, 500.0, 5.0, 0.1]]
     model = make_model(heat=code, K=K, viscous=30.0, coulomb=10.0, env=env,
@@ -386,7 +386,7 @@ def test_integration_is_deterministic():
     assert Y1.tobytes() == Y2.tobytes()
 
 
-# --- unphysical trial states (PHYSICS.md §9) ----------------------------------------------
+# --- unphysical trial states (docs/physics.md §9) ----------------------------------------------
 
 def _evaluate_at(x, m, T, u, v=0.3):
     model = make_model(heat=chamber.CONDUCTIVE, K=1.0, viscous=10.0, coulomb=2.0)

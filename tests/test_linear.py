@@ -1,4 +1,4 @@
-"""Linear passivity analysis of the closed loop (amplifier.linear, PHYSICS.md §5, §6).
+"""Linear passivity analysis of the closed loop (amplifier.linear, docs/physics.md §5, §6).
 
 On the paper's task (``scenarios/paper-sinusoid.yaml``: rho = 4, Mp = 2 kg, Mv = 1 kg, a
 10 kg load under gravity): the linearisation is finite and at rest, the sampled nonlinear

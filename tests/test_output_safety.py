@@ -1,4 +1,4 @@
-"""Output folders through the real command line (CONTRACT.md "Command line", docs/reference.md).
+"""Output folders through the real command line (docs/reference.md "Command line", docs/reference.md).
 
 Every refusal is checked to touch nothing (the file tree and every file's bytes before and
 after); the marker's round trip, the default folders, the claim by rename (two processes on

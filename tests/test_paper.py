@@ -1,7 +1,7 @@
-"""Durbha & Li (2012): Propositions 2, 3 and Theorem 1 (amplifier.paper, PHYSICS.md §7).
+"""Durbha & Li (2012): Propositions 2, 3 and Theorem 1 (amplifier.paper, docs/physics.md §7).
 
 - Proposition 2: at ``T = T0`` the isothermal work is at least the adiabatic one (random
-  states, closed forms of PHYSICS.md §7), and equals the exergy.
+  states, closed forms of docs/physics.md §7), and equals the exergy.
 - Proposition 3: the adiabatic leg to ``T0`` expands when ``T > T0`` and compresses when
   ``T < T0``; along it the exergy drops by exactly the work delivered.
 - The adiabatic-then-isothermal path walked with the chamber ODE reproduces ``W_ex``.

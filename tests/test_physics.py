@@ -1,4 +1,4 @@
-"""Invariants of the pure physics kernels (PHYSICS.md §2-§8) and of the time profiles.
+"""Invariants of the pure physics kernels (docs/physics.md §2-§8) and of the time profiles.
 
 Properties are checked with hypothesis over physically valid random states: m > 0,
 T in 150..900 K, L0 + x > 0, pressures 0.2..10 bar, any F0 = Patm Ap > 0.
@@ -287,7 +287,7 @@ def orifice_at(o, r):
 
 
 def test_choked_flow_function_of_air():
-    """0.5787 for air (PHYSICS.md §3, P5); it is the unchoked flow function at the critical ratio."""
+    """0.5787 for air (docs/physics.md §3, P5); it is the unchoked flow function at the critical ratio."""
     assert valve.choked_flow_function(1.4) == pytest.approx(0.578704, abs=1e-6)
     r = valve.critical_ratio(1.4)
     unchoked = math.sqrt(2.0 / 0.4 * (r ** (2 / 1.4) - r ** (2.4 / 1.4)))
@@ -324,7 +324,7 @@ def _continuous_at(f, r0, rel=1e-9, d=1e-13):
 def test_orifice_flow_continuous_at_critical_ratio_and_laminar_boundary(o):
     _continuous_at(lambda r: orifice_at(o, r), o["pcr"])
     _continuous_at(lambda r: orifice_at(o, r), valve.R_LAMINAR)
-    # the choked branch meets the subsonic formula of PHYSICS.md §3
+    # the choked branch meets the subsonic formula of docs/physics.md §3
     g, Tu = o["gamma"], o["Tu"]
     r = o["pcr"]
     sub = o["Cf"] * o["area"] * o["pu"] * math.sqrt(2 * g / ((g - 1) * R * Tu)) * math.sqrt(
@@ -400,7 +400,7 @@ def test_port_flow_antisymmetric_under_swapping_source_and_chamber(c, p1, p2, T1
         assert np.sign(q_eq) == np.sign(p1 - p2)
     else:
         assert q_eq == 0.0
-    # flow is proportional to the opening (PHYSICS.md §3: area u Amax)
+    # flow is proportional to the opening (docs/physics.md §3: area u Amax)
     full = port(c, p1, T1, p2, T2, opening=1.0)
     assert q == pytest.approx(c["opening"] * full, rel=1e-12, abs=0.0)
 
@@ -598,7 +598,7 @@ def test_constant_profile():
     assert profiles.evaluate(code, 1e3) == (3.5, 0.0)
 
 
-# --- venting and the exergy tank (PHYSICS.md §6a) ---------------------------------------
+# --- venting and the exergy tank (docs/physics.md §6a) ---------------------------------------
 
 @given(states(gamma=1.4), valve_cases())
 def test_venting_never_adds_exergy_when_Ap_equals_A1(s, c):

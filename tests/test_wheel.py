@@ -1,4 +1,4 @@
-"""The built wheel works outside a clone (issue 13; CONTRACT.md: bundled scenarios are
+"""The built wheel works outside a clone (issue 13; docs/reference.md: bundled scenarios are
 package data, ``hpa paper`` runs from any folder).
 
 The wheel is built from a copy of this source tree, installed with its dependencies into

@@ -1,4 +1,4 @@
-"""The figures of Durbha & Li (2012), regenerated (PHYSICS.md §4, §7).
+"""The figures of Durbha & Li (2012), regenerated (docs/physics.md §4, §7).
 
 :func:`make_all` writes, as PNG and SVG, with an ``index.md`` that captions each:
 
@@ -9,7 +9,7 @@
   isothermal only at the current temperature. The paths are walked numerically with the
   chamber ODE (:func:`amplifier.paper.optimal.walk`); the shaded area between the optimal
   path and the atmosphere line ``F0/A1`` is its work, and every legend entry prints the
-  work of its path, numeric and closed form (PHYSICS.md §7).
+  work of its path, numeric and closed form (docs/physics.md §7).
 - ``fig5_phase``: the phase plot of the optimal process, position against temperature,
   from a grid of start states to the dead state: the optimal-control solutions of
   :func:`amplifier.paper.optimal.theorem1_grid` (nodes) over the analytic adiabats.
@@ -139,7 +139,7 @@ def phase_figure(ch: optimal.ClosedChamber, results: list) -> Figure:
     ax = fig.add_subplot()
     xb, T0 = ch.x_dead, ch.T0
     for r in results:
-        # the analytic adiabat from the start state to T0 (PHYSICS.md §7, the paper's Eq. 50)
+        # the analytic adiabat from the start state to T0 (docs/physics.md §7, the paper's Eq. 50)
         x1, _ = optimal.adiabat_to_ambient(ch, r.T_start, r.x_start)
         L = np.linspace(ch.L0 + r.x_start, ch.L0 + x1, 100)
         TT = r.T_start * ((ch.L0 + r.x_start) / L) ** (ch.gamma - 1.0)
@@ -351,7 +351,7 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None,
     # index
     lines = ["# Durbha & Li (2012), regenerated", "",
              "Made by `hpa paper`" + (" --fast" if fast else "") + " (amplifier.paper.figures). "
-             "Equations: PHYSICS.md §4 (chamber), §7 (storage functions).", ""]
+             "Equations: docs/physics.md §4 (chamber), §7 (storage functions).", ""]
     for stem, cap in captions:
         lines += [f"## {stem}", "", f"![{stem}]({stem}.png)", "", cap, "",
                   f"Files: [{stem}.png]({stem}.png), [{stem}.svg]({stem}.svg)", ""]
@@ -360,7 +360,7 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None,
               f"xbar = {ch.x_dead:.4f} m) by direct transcription and SLSQP "
               f"(amplifier.paper.optimal, thermal number Kh_max t_max/(m R) = "
               f"{optimal.DEFAULT_THERMAL_NUMBER:g}), against the closed-form exergy W_ex "
-              f"(PHYSICS.md §7). 'replay': the optimal schedule re-integrated with the chamber "
+              f"(docs/physics.md §7). 'replay': the optimal schedule re-integrated with the chamber "
               f"ODE (Radau). Largest relative error: {worst:.2e} (tolerance 1e-3). "
               f"Files: [theorem1.csv](theorem1.csv), [theorem1.json](theorem1.json).", "",
               _table_md(rows), ""]

@@ -1,4 +1,4 @@
-"""Theorem 1 of Durbha & Li (2012) by numerical optimal control (PHYSICS.md §4, §7).
+"""Theorem 1 of Durbha & Li (2012) by numerical optimal control (docs/physics.md §4, §7).
 
 The problem (the paper's Eq. 12-15)
 -----------------------------------
@@ -9,13 +9,13 @@ schedule ``v(t)`` m/s, maximise the work delivered to the piston net of the atmo
 
     W = integral (P A1 - F0) v dt,      P A1 = m R T / (L0 + x),
 
-subject to the chamber equations of PHYSICS.md §4 with ``mdot = 0``,
+subject to the chamber equations of docs/physics.md §4 with ``mdot = 0``,
 
     m cv dT/dt = -P A1 v + Kh (T0 - T),     dx/dt = v,
 
 ending at force equilibrium ``P A1 = F0`` and thermal equilibrium ``T = T0`` (the dead
 state ``L0 + xbar = m R T0 / F0``). Theorem 1 says the supremum is the exergy ``W_ex`` of
-PHYSICS.md §7 (:func:`amplifier.physics.storage.exergy`), reached by an adiabatic process
+docs/physics.md §7 (:func:`amplifier.physics.storage.exergy`), reached by an adiabatic process
 to ``T0`` (Kh = 0) followed by an isothermal one at ``T0`` (Propositions 2 and 3).
 
 The supremum is only approached as ``Kh -> inf`` (or infinitely slow motion): heat through
@@ -111,7 +111,7 @@ ISOTHERMAL_DT = 1.0e-3
 
 @dataclass(frozen=True)
 class ClosedChamber:
-    """A closed chamber and its surroundings (SI units, PHYSICS.md §1, §7).
+    """A closed chamber and its surroundings (SI units, docs/physics.md §1, §7).
 
     Attributes
     ----------
@@ -144,7 +144,7 @@ class ClosedChamber:
 
     @property
     def dead_length(self) -> float:
-        """``L0 + xbar = m R T0 / F0``, m (PHYSICS.md §7)."""
+        """``L0 + xbar = m R T0 / F0``, m (docs/physics.md §7)."""
         return storage.dead_length(self.m, self.T0, self.R, self.F0)
 
     @property
@@ -162,15 +162,15 @@ class ClosedChamber:
         return dict(R=self.R, gamma=self.gamma, T0=self.T0, F0=self.F0, L0=self.L0)
 
     def exergy(self, T, x):
-        """``W_ex`` J at temperature ``T`` K, position ``x`` m (PHYSICS.md §7)."""
+        """``W_ex`` J at temperature ``T`` K, position ``x`` m (docs/physics.md §7)."""
         return storage.exergy(self.m, T, x, **self.kw())
 
     def adiabatic(self, T, x):
-        """``W_adb`` J (PHYSICS.md §7)."""
+        """``W_adb`` J (docs/physics.md §7)."""
         return storage.adiabatic(self.m, T, x, R=self.R, gamma=self.gamma, F0=self.F0, L0=self.L0)
 
     def isothermal(self, T, x):
-        """``W_iso`` J at the current temperature (PHYSICS.md §7)."""
+        """``W_iso`` J at the current temperature (docs/physics.md §7)."""
         return storage.isothermal(self.m, T, x, R=self.R, F0=self.F0, L0=self.L0)
 
     def force(self, T, x):
@@ -208,7 +208,7 @@ class OptimalWork:
     work_replay : float
         Work J of the optimal schedule re-integrated with the chamber ODE (Radau).
     exergy : float
-        ``W_ex`` J of the start state (PHYSICS.md §7).
+        ``W_ex`` J of the start state (docs/physics.md §7).
     t : ndarray, shape (N+1,)
         Node times, s (equal intervals of ``t_max / N``).
     T, x : ndarray, shape (N+1,)
@@ -553,7 +553,7 @@ def solve(ch: ClosedChamber, T: float, x: float, *, N: int = 40, t_max: float = 
 
 def replay_schedule(ch: ClosedChamber, T: float, x: float, t: np.ndarray, Kh: np.ndarray,
                     v: np.ndarray, rtol: float = 1e-10):
-    """Integrate the closed chamber under piecewise-constant ``Kh`` and ``v`` (PHYSICS.md §4).
+    """Integrate the closed chamber under piecewise-constant ``Kh`` and ``v`` (docs/physics.md §4).
 
     Uses :func:`amplifier.physics.chamber.balance` with ``mdot = 0`` and Radau per interval;
     the work ``integral (P A1 - F0) v dt`` is a quadrature state.

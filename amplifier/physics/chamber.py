@@ -1,4 +1,4 @@
-"""Chamber mass and energy balance and heat-transfer models (PHYSICS.md §4, P2-P4).
+"""Chamber mass and energy balance and heat-transfer models (docs/physics.md §4, P2-P4).
 
 Heat-transfer model codes (used in the flat parameter vector of :mod:`amplifier.plant`):
 ``ADIABATIC`` (Kh = 0), ``CONDUCTIVE`` (constant Kh W/K), ``WALL`` (h W/(m^2 K) times the
@@ -24,12 +24,12 @@ def volume(x: float, A1: float, L0: float) -> float:
 
 
 def wall_area(x: float, A1: float, bore: float, L0: float) -> float:
-    """Wetted wall area ``2 A1 + pi D (L0 + x)`` m^2 of the chamber (PHYSICS.md §4)."""
+    """Wetted wall area ``2 A1 + pi D (L0 + x)`` m^2 of the chamber (docs/physics.md §4)."""
     return 2.0 * A1 + math.pi * bore * (L0 + x)
 
 
 def conductance(model: int, k: float, x: float, A1: float, bore: float, L0: float) -> float:
-    """Heat-transfer conductance Kh W/K (PHYSICS.md §4, P4).
+    """Heat-transfer conductance Kh W/K (docs/physics.md §4, P4).
 
     ``k`` is Kh W/K for ``CONDUCTIVE`` and the film coefficient h W/(m^2 K) for ``WALL``.
     ``ISOTHERMAL`` returns ``inf``; its heat is found by :func:`balance` instead.
@@ -46,7 +46,7 @@ def conductance(model: int, k: float, x: float, A1: float, bore: float, L0: floa
 def balance(m: float, T: float, x: float, v: float, mdot_in: float, mdot_out: float,
             T_in: float, Kh: float, isothermal: bool, T0: float, A1: float, L0: float,
             R: float, gamma: float):
-    """Mass and energy balance of the chamber (PHYSICS.md §4, P2-P4).
+    """Mass and energy balance of the chamber (docs/physics.md §4, P2-P4).
 
     Parameters are SI: mass kg, temperature K, position m, velocity m/s, flows kg/s,
     conductance W/K. Returns ``(dm/dt kg/s, dT/dt K/s, Q W)`` with ``Q`` the heat into the

@@ -1,4 +1,4 @@
-"""Ideal-gas air (PHYSICS.md §2)."""
+"""Ideal-gas air (docs/physics.md §2)."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ GAMMA_AIR = 1.4
 
 
 def cv(R: float, gamma: float) -> float:
-    """Specific heat at constant volume ``R/(gamma-1)``, J/(kg K) (PHYSICS.md §2)."""
+    """Specific heat at constant volume ``R/(gamma-1)``, J/(kg K) (docs/physics.md §2)."""
     return R / (gamma - 1.0)
 
 
 def cp(R: float, gamma: float) -> float:
-    """Specific heat at constant pressure ``gamma R/(gamma-1)``, J/(kg K) (PHYSICS.md §2)."""
+    """Specific heat at constant pressure ``gamma R/(gamma-1)``, J/(kg K) (docs/physics.md §2)."""
     return gamma * R / (gamma - 1.0)
 
 

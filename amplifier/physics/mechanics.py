@@ -1,4 +1,4 @@
-"""Actuator force, friction and end stops (PHYSICS.md §5, P6-P8)."""
+"""Actuator force, friction and end stops (docs/physics.md §5, P6-P8)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ def actuator_force(p: float, A1: float, patm: float, Ap: float) -> float:
 def friction(v: float, viscous: float, coulomb: float, v_scale: float = V_COULOMB) -> float:
     """Friction force N on the piston: ``-(c v + Fc tanh(v / v_scale))``, never adds power.
 
-    ``viscous`` N s/m, ``coulomb`` N, ``v`` m/s. ``Ff v <= 0`` for every v (PHYSICS.md §5).
+    ``viscous`` N s/m, ``coulomb`` N, ``v`` m/s. ``Ff v <= 0`` for every v (docs/physics.md §5).
     """
     if coulomb == 0.0:
         return -viscous * v
@@ -27,7 +27,7 @@ def end_stop(x: float, v: float, stroke: float, k: float, c: float) -> float:
     """End-stop force N at ``0`` and ``stroke`` m: a spring-damper that pushes, never pulls.
 
     ``k`` N/m, ``c`` N s/m. Below 0 the force is ``max(0, -k x - c v)``, above the stroke
-    ``-max(0, k (x - stroke) + c v)`` (PHYSICS.md §5).
+    ``-max(0, k (x - stroke) + c v)`` (docs/physics.md §5).
     """
     if x < 0.0:
         return max(0.0, -k * x - c * v)

@@ -1,4 +1,4 @@
-"""Storage functions of the chamber and the exergy power flow (PHYSICS.md §7-8, P32-P56).
+"""Storage functions of the chamber and the exergy power flow (docs/physics.md §7-8, P32-P56).
 
 Every function takes floats or numpy arrays (broadcasting) for ``m`` kg, ``T`` K and ``x``
 m; ``F0 = Patm Ap`` N is the atmosphere's force on the piston, ``L0`` m the dead length,
@@ -15,7 +15,7 @@ def _cv(R, gamma):
 
 
 def dead_length(m, T0, R, F0):
-    """Dead-state length ``L0 + xbar = m R T0 / F0`` m (PHYSICS.md §7)."""
+    """Dead-state length ``L0 + xbar = m R T0 / F0`` m (docs/physics.md §7)."""
     return m * R * T0 / F0
 
 
@@ -77,7 +77,7 @@ def isothermal(m, T, x, *, R, F0, L0):
 
 
 def specific_exergy(m, T, x, *, R, gamma, T0, F0, L0):
-    """``e_m = dW_ex/dm`` J/kg at fixed T and x (PHYSICS.md §8).
+    """``e_m = dW_ex/dm`` J/kg at fixed T and x (docs/physics.md §8).
 
         e_m = cv (T - T0) - T0 [cv ln(T/T0) + R ln((L0+x)/(L0+xbar))]
     """
@@ -87,7 +87,7 @@ def specific_exergy(m, T, x, *, R, gamma, T0, F0, L0):
 
 
 def flow_exergy_power(mdot_in, mdot_out, T_in, m, T, x, *, R, gamma, T0, F0, L0):
-    """Exergy power ``Pi_flow`` W carried in by the valve (PHYSICS.md §8, P56).
+    """Exergy power ``Pi_flow`` W carried in by the valve (docs/physics.md §8, P56).
 
         Pi_flow = mdot_in [(1 - T0/T)(cp Tin - cv T) + e_m] - mdot_out [(1 - T0/T) R T + e_m]
     """
@@ -99,7 +99,7 @@ def flow_exergy_power(mdot_in, mdot_out, T_in, m, T, x, *, R, gamma, T0, F0, L0)
 
 
 def heat_exergy_power(Q, T, T0):
-    """Exergy power ``Q (1 - T0/T)`` W of heat ``Q`` W into gas at ``T`` K (PHYSICS.md §8).
+    """Exergy power ``Q (1 - T0/T)`` W of heat ``Q`` W into gas at ``T`` K (docs/physics.md §8).
 
     With ``Q = Kh (T0 - T)`` it equals ``-Kh (T - T0)^2 / T <= 0``: heat only destroys exergy.
     """

@@ -1,4 +1,4 @@
-"""Valve mass flow: orifice (P5), ISO 6358, laminar region, 3-way valve (PHYSICS.md §3).
+"""Valve mass flow: orifice (P5), ISO 6358, laminar region, 3-way valve (docs/physics.md §3).
 
 All functions take floats. Pressures are absolute (Pa), temperatures in K, areas in m^2,
 mass flows in kg/s. ``flow_*`` functions return the flow from the higher to the lower
@@ -14,17 +14,17 @@ ISO_RHO0 = 1.185
 ISO_T0 = 293.15
 """Reference temperature of ISO 6358, K."""
 R_LAMINAR = 0.999
-"""Pressure ratio above which the flow is taken linear in ``1 - r`` (PHYSICS.md §3)."""
+"""Pressure ratio above which the flow is taken linear in ``1 - r`` (docs/physics.md §3)."""
 
 
 def critical_ratio(gamma: float) -> float:
-    """Critical pressure ratio ``(2/(gamma+1))^(gamma/(gamma-1))`` (0.528 for air), PHYSICS.md §3."""
+    """Critical pressure ratio ``(2/(gamma+1))^(gamma/(gamma-1))`` (0.528 for air), docs/physics.md §3."""
     return (2.0 / (gamma + 1.0)) ** (gamma / (gamma - 1.0))
 
 
 def choked_flow_function(gamma: float) -> float:
     """``(2/(gamma+1))^((gamma+1)/(2(gamma-1)))`` (0.5787 for air): the choked orifice flow
-    per unit ``Cf A Pu sqrt(gamma / (R Tu))``, PHYSICS.md §3 (P5)."""
+    per unit ``Cf A Pu sqrt(gamma / (R Tu))``, docs/physics.md §3 (P5)."""
     return (2.0 / (gamma + 1.0)) ** ((gamma + 1.0) / (2.0 * (gamma - 1.0)))
 
 
@@ -51,7 +51,7 @@ def orifice_flow(pu: float, pd: float, Tu: float, area: float, Cf: float, gamma:
     ``area`` m^2 is the geometric opening, ``Cf`` the discharge coefficient, ``pcr`` the
     critical ratio, ``psi`` optionally :func:`choked_flow_function` of ``gamma``. ``pd > pu``
     gives 0 (callers orient the flow). Above ``r_lam`` the flow
-    is linear in ``1 - r`` and meets the compressible branch continuously (PHYSICS.md §3).
+    is linear in ``1 - r`` and meets the compressible branch continuously (docs/physics.md §3).
     """
     if area <= 0.0 or pu <= 0.0 or pd >= pu:
         return 0.0
@@ -68,7 +68,7 @@ def iso6358_flow(pu: float, pd: float, Tu: float, C: float, b: float, scale: flo
     """ISO 6358 mass flow kg/s with sonic conductance ``C`` m^3/(s Pa), critical ratio ``b``.
 
     ``scale`` in [0, 1] is the valve opening (conductance scales with area). A laminar
-    region above ``r_lam`` removes the infinite slope at ``r = 1`` (PHYSICS.md §3).
+    region above ``r_lam`` removes the infinite slope at ``r = 1`` (docs/physics.md §3).
     """
     if scale <= 0.0 or pu <= 0.0 or pd >= pu:
         return 0.0
@@ -90,7 +90,7 @@ def port_flow(p_source: float, T_source: float, p_chamber: float, T_chamber: flo
 
     ``model`` 0 is the orifice (``c1 = Cf``, ``c2 = area_max`` m^2), 1 is ISO 6358 (``c1 = C``,
     ``c2 = b``). ``opening`` in [0, 1]. Flow reverses when the chamber pressure exceeds the
-    source's; outflow leaves at the chamber temperature (PHYSICS.md §3).
+    source's; outflow leaves at the chamber temperature (docs/physics.md §3).
     """
     if opening <= 0.0:
         return 0.0
@@ -106,7 +106,7 @@ def port_flow(p_source: float, T_source: float, p_chamber: float, T_chamber: flo
 def three_way(a: float, p: float, T: float, ps: float, Ts: float, patm: float, T0: float,
               model: int, c1: float, c2: float, gamma: float, R: float, pcr: float,
               psi: float = 0.0):
-    """3-way proportional valve (PHYSICS.md §3).
+    """3-way proportional valve (docs/physics.md §3).
 
     ``a`` in [-1, 1] is the spool opening: ``a > 0`` connects the chamber to the supply
     (``ps`` Pa, ``Ts`` K), ``a < 0`` to the exhaust at ``patm`` Pa (air drawn back in comes

@@ -1,5 +1,5 @@
 # free-motion: the human moves the bare handle (no load, no environment) back and forth.
-# A single chamber can only push (PHYSICS.md §5, §9): on the push strokes the amplifier
+# A single chamber can only push (docs/physics.md §5, §9): on the push strokes the amplifier
 # adds rho times the human's force; on the return strokes the wanted force is negative,
 # the controller vents towards atmospheric pressure and the human pulls the piston back
 # alone. A check of how the amplifier behaves when the force it is asked for cannot be

@@ -2,7 +2,7 @@
 # pushes the piston in (-x) with a force swinging between 20 N and 100 N at 1 Hz; the air is compressed
 # and expands, exchanging heat with the wall through the wall-area model (h = 20 W/(m^2 K),
 # so Kh grows with the chamber). With no valve flow, the exergy can only fall by the heat
-# and friction it loses: the books of PHYSICS.md §8 with one port shut.
+# and friction it loses: the books of docs/physics.md §8 with one port shut.
 name: gas-spring
 description: Valve shut; the chamber is a gas spring pushed by a sinusoidal human force.
 actuator:

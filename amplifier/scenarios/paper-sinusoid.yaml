@@ -4,7 +4,7 @@
 # 2000 N/m, 50 N s/m "hand" tracking the motion). The chamber exchanges heat with the wall
 # (K = 0.5 W/K), so its temperature swings around ambient (Figure 6) while the exergy
 # storage stays above the adiabatic storage, both positive (Figure 7).
-# Gravity on the load gives the bias a single-acting cylinder needs (PHYSICS.md §9): the
+# Gravity on the load gives the bias a single-acting cylinder needs (docs/physics.md §9): the
 # human's force stays positive, so every stroke can be amplified.
 # The initial state is the static equilibrium, Fa = rho/(rho+1) M g and Fh = M g/(rho+1),
 # moving with the target at 0.157 m/s (amplitude times 2 pi f) so the start has no transient.

@@ -3,7 +3,7 @@
 # a softer 1e5 N/m surface. One hold interval (6.7 ms) is long against the contact
 # (sqrt(k/M) ~ 90 /s) and the pressure servo: the held valve command overshoots, the
 # feed-forward lags, and a force-scaling amplifier feeds energy into the contact on every
-# bounce (PHYSICS.md §6: "sample-and-hold on a stiff contact"). The energy books of a
+# bounce (docs/physics.md §6: "sample-and-hold on a stiff contact"). The energy books of a
 # passive controller are kept from the same 150 Hz samples.
 # The initial state is the static equilibrium for rho = 10: Fa = 10/11 M g, Fh = M g / 11.
 name: slow-control

@@ -106,7 +106,10 @@ def test_compiled_hold_interval_equals_reference(x, v, p, T, u, t0):
         ref = integrate.hold_interval(f, t0, t0 + 1e-3, y.copy(), 1e-4, 1e-8, atol)
     got = k.hold_interval(t0, t0 + 1e-3, y.copy(), 1e-4, 1e-8, atol, u, P, hp, env)
     assert ref[2:] == got[2:]  # the same evaluations and steps
-    np.testing.assert_allclose(got[0], ref[0], rtol=1e-11, atol=1e-13)
+    # equal to round-off: a state is a sum of stage increments summed in another order when
+    # compiled, so its round-off scales with the state's size or 1 (as the solver's atol),
+    # 1000 times below the solver's own tolerance (v = 0.0143 m/s once differed by 4.3e-13)
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-11, atol=1e-3 * atol.min())
     # the next step comes from the error estimate, a small difference of large stage sums
     # whose round-off (summed in another order when compiled) is large relative to itself
     assert got[1] == pytest.approx(ref[1], rel=1e-6)

@@ -1,0 +1,22 @@
+# Campaign box "contact_lag" (benchmarks/campaign.py): an impedance human carries a load
+# under gravity and presses it into a wall 3 cm above the rest position on every upstroke
+# (the motion target swings 5 cm about the rest); the spool lags the command. The
+# campaign overrides rho, the control rate, the spool lag, the wall stiffness, the load,
+# the arm stiffness, the motion frequency and the initial equilibrium (x, p, motion offset).
+name: box-contact-lag
+description: A carried load pushed into a wall on every upstroke, through a lagging spool.
+actuator:
+  heat_transfer: {model: conductive, K: 0.5}
+  initial: {x: 0.08, v: 0.0, p: 172293.0}
+valve: {model: orifice, Cf: 0.8, area_max: 2.0e-6, time_constant: 0.005}
+load: {mass: 2.0}
+human:
+  model: impedance
+  stiffness: 2000.0
+  damping: 50.0
+  motion: {type: sine, amplitude: 0.05, frequency: 0.5, offset: 0.1}
+environment:
+  - {model: mass, mass: 10.0, gravity: 9.81}
+  - {model: wall, position: 0.11, stiffness: 1.0e6, damping: 200.0}
+controller: {type: force_scaling, rho: 10.0}
+simulation: {duration: 3.0}

@@ -1,0 +1,354 @@
+"""A seeded passivity campaign over operating boxes, for every controller (issue 10).
+
+    python benchmarks/campaign.py [--n 20] [--seed 0] [--jobs 1] [--duration 3]
+                                  [--boxes contact_lag,contact_stiff,lifting,release]
+                                  [--controllers passive_force_scaling,force_scaling,...]
+                                  [--out runs/campaign]
+
+Each *box* is a base scenario (``benchmarks/boxes/<box>.yaml``) and ranges for its
+parameters; a *variant* is one draw of every parameter (log-uniform where the range spans
+decades, uniform otherwise), made reproducible by ``--seed`` (variant ``i`` of box ``b``
+depends on ``(seed, b, i)`` only, so a bigger ``--n`` keeps the first variants). Each
+variant is built through the project's own scenario machinery
+(:func:`amplifier.scenario.loads` with ``--set``-style overrides, then
+:func:`amplifier.scenario.with_controller`) and run with :func:`amplifier.runner.run`,
+once per controller, every controller at the same ``rho`` and the same ``c2``: the run
+starts from the same state and every tank starts empty (the controllers' defaults).
+
+The boxes (docs/controllers.md has the measured table):
+
+- ``contact_lag``: an impedance human (arm 500-5000 N/m) carries a load (1-30 kg, under
+  gravity) into a wall (1e4-1e7 N/m) on every upstroke of a 0.1-1.5 Hz motion, through a
+  spool with a first-order lag of 1-10 ms;
+- ``contact_stiff``: the same without spool lag, the arm stiff (2000-5000 N/m);
+- ``lifting``: the human lifts and lowers a load (1-30 kg) without contact, spool lag
+  0-10 ms;
+- ``release``: a prescribed push (5-40 N) on a cart (1-30 kg) on a return spring
+  (500-5000 N/m), let go mid-stroke; spool lag 0-10 ms; the chamber starts at
+  atmospheric pressure (``c2 = 0``).
+
+Every box draws ``rho`` in 1-20 and the control rate in 100-2000 Hz (log). The runs start
+at the static equilibrium of the variant (``Fa = rho Fh``), so no start-up jolt decides
+the verdict.
+
+Outputs in ``--out`` (each written whole, or not at all): ``campaign.md`` (the table),
+``campaign.csv`` (the same numbers), ``variants.csv`` (one row per run, with the
+overrides that replay it: ``hpa run benchmarks/boxes/<box>.yaml --controller NAME --set
+...``). Columns of the table, per box and controller:
+
+- ``violating``: fraction of the variants whose verdict is not passive (exergy storage);
+- ``worst margin J``: the smallest ``min_margin`` over the variants (negative: violated);
+- ``median pos RMS mm``: median over the variants of the RMS of ``x - x_ref``;
+- ``failed``: runs whose simulation failed (judged on the part simulated);
+- lifting only: ``Fa mean / fs``, the median over the variants of mean(Fa) divided by
+  force_scaling's on the same variant (issue 10 item 3: within 5 %), and ``std Fh / fs``,
+  std(Fh) divided by force_scaling's (at most 1.5), each with its worst value;
+- ``derated``: median of the controller's ``derated_fraction`` diagnostic, where it has one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import os
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+BOXES_DIR = HERE / "boxes"
+G = 9.81
+"""Gravitational acceleration m/s^2 of the boxes' loads (as in the base scenarios)."""
+
+CONTROLLERS = ("passive_force_scaling", "force_scaling", "pi_force", "passivity_observer",
+               "energy_tank")
+"""Every amplifying controller; the wrappers run on ``force_scaling``."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """A parameter's range: ``lo..hi`` in its unit, drawn log-uniform if ``log``."""
+
+    lo: float
+    hi: float
+    log: bool = False
+
+    def draw(self, u: float) -> float:
+        """The value at ``u`` in ``[0, 1)``."""
+        if self.lo == self.hi:
+            return self.lo
+        if self.log:
+            return math.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo)))
+        return self.lo + u * (self.hi - self.lo)
+
+
+COMMON = {"rho": Range(1.0, 20.0), "control_rate": Range(100.0, 2000.0, log=True)}
+"""Ranges every box draws: rho (1), control rate Hz."""
+
+BOXES: dict[str, dict[str, Range]] = {
+    "contact_lag": {**COMMON, "lag": Range(1e-3, 10e-3), "wall": Range(1e4, 1e7, log=True),
+                    "load": Range(1.0, 30.0), "arm": Range(500.0, 5000.0),
+                    "frequency": Range(0.1, 1.5)},
+    "contact_stiff": {**COMMON, "lag": Range(0.0, 0.0), "wall": Range(1e4, 1e7, log=True),
+                      "load": Range(1.0, 30.0), "arm": Range(2000.0, 5000.0),
+                      "frequency": Range(0.1, 1.5)},
+    "lifting": {**COMMON, "lag": Range(0.0, 10e-3), "load": Range(1.0, 30.0),
+                "arm": Range(500.0, 5000.0), "frequency": Range(0.1, 1.5)},
+    "release": {**COMMON, "lag": Range(0.0, 10e-3), "load": Range(1.0, 30.0),
+                "spring": Range(500.0, 5000.0), "push": Range(5.0, 40.0)},
+}
+"""Parameter ranges per box (SI: rho 1, control_rate Hz, lag s, wall/arm/spring N/m, load
+kg, frequency Hz, push N)."""
+
+X_REST = 0.08
+"""Equilibrium piston position m of the contact and lifting boxes (the wall is 3 cm above)."""
+
+
+def draw(box: str, seed: int, i: int) -> dict[str, float]:
+    """Variant ``i`` of ``box``: one value per parameter of :data:`BOXES` (reproducible)."""
+    b = list(BOXES).index(box)
+    rng = np.random.default_rng([seed, b, i])
+    return {k: r.draw(float(rng.random())) for k, r in BOXES[box].items()}
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def overrides(box: str, p: dict[str, float], base) -> list[str]:
+    """``--set`` overrides of the base scenario for variant ``p``: the parameters and the
+    static equilibrium they start at (``Fa = rho Fh``, PHYSICS.md §6)."""
+    a = base.actuator
+    A1, Ap, patm = a.A1, a.Ap, base.ambient.p
+    out = [f"simulation.control_rate={_fmt(p['control_rate'])}",
+           f"valve.time_constant={_fmt(p['lag'])}"]
+    if box == "release":
+        out += [f"environment.0.mass={_fmt(p['load'])}",
+                f"environment.1.stiffness={_fmt(p['spring'])}",
+                f"human.force.before={_fmt(p['push'])}"]
+        return out
+    weight = p["load"] * G                      # N, carried by (rho+1) Fh at rest
+    fh = weight / (p["rho"] + 1.0)
+    fa = p["rho"] * fh
+    pressure = patm * Ap / A1 + fa / A1         # Fa = P A1 - Patm Ap
+    out += [f"environment.0.mass={_fmt(p['load'])}",
+            f"human.stiffness={_fmt(p['arm'])}",
+            f"human.motion.frequency={_fmt(p['frequency'])}",
+            f"human.motion.offset={_fmt(X_REST + fh / p['arm'])}",
+            f"actuator.initial.x={_fmt(X_REST)}",
+            f"actuator.initial.p={_fmt(pressure)}"]
+    if box.startswith("contact"):
+        out.append(f"environment.1.stiffness={_fmt(p['wall'])}")
+    return out
+
+
+def controller_config(name: str, rho: float) -> dict:
+    """The config of controller ``name`` at ``rho`` (wrappers around force_scaling), every
+    other key at its default (tanks empty: the same ``c2`` for all)."""
+    flat = {"type": "force_scaling", "rho": rho}
+    if name in ("passivity_observer", "energy_tank"):
+        return {"type": name, "inner": flat}
+    return {"type": name, "rho": rho}
+
+
+def base_text(box: str) -> str:
+    """The base scenario YAML of ``box``."""
+    return (BOXES_DIR / f"{box}.yaml").read_text(encoding="utf-8")
+
+
+def build(box: str, p: dict[str, float], controller: str, duration: float | None = None):
+    """The validated scenario of one run (raises ``ScenarioError`` if invalid)."""
+    from amplifier import scenario
+
+    text = base_text(box)
+    source = str(BOXES_DIR / f"{box}.yaml")
+    base = scenario.loads(text, source=source, base_dir=BOXES_DIR)
+    sets = overrides(box, p, base)
+    if duration is not None:
+        sets.append(f"simulation.duration={_fmt(duration)}")
+    s = scenario.loads(text, source=source, base_dir=BOXES_DIR, overrides=sets)
+    return scenario.with_controller(s, controller_config(controller, p["rho"])), sets
+
+
+def run_one(task: tuple) -> dict:
+    """Simulate and judge one ``(box, i, params, controller, duration)``; its row."""
+    from amplifier import runner
+
+    box, i, p, name, duration = task
+    row = {"box": box, "variant": i, "controller": name, **p}
+    t0 = time.perf_counter()
+    try:
+        s, sets = build(box, p, name, duration)
+        res = runner.run(s, None, plots=False)
+    except Exception as exc:  # one broken run must not stop the campaign; it is counted
+        row.update(status="error", reason=f"{type(exc).__name__}: {exc}")
+        return row
+    tr, v = res.trajectory, res.verdict
+    fa, fh = np.asarray(tr["Fa"]), np.asarray(tr["Fh"])
+    row.update(status=tr.status, passive=bool(v.passive), min_margin=float(v.main.min_margin),
+               c2=float(v.main.c2), pos_rms=v.tracking.get("position_rms_error"),
+               fa_mean=float(np.mean(fa)), fh_std=float(np.std(fh)),
+               derated=tr.diagnostics.get("derated_fraction"),
+               wall_time=time.perf_counter() - t0, overrides=" ".join(sets))
+    return row
+
+
+def _median(xs):
+    xs = [x for x in xs if x is not None and math.isfinite(x)]
+    return statistics.median(xs) if xs else None
+
+
+def summarise(rows: list[dict], controllers, boxes) -> list[dict]:
+    """One summary row per (box, controller) with the table's columns."""
+    ref = {(r["box"], r["variant"]): r for r in rows
+           if r["controller"] == "force_scaling" and r.get("status") == "ok"}
+    out = []
+    for box in boxes:
+        for name in controllers:
+            rs = [r for r in rows if r["box"] == box and r["controller"] == name]
+            ok = [r for r in rs if r.get("status") in ("ok", "failed")]
+            bad = [r for r in ok if not r["passive"]]
+            worst = min(ok, key=lambda r: r["min_margin"]) if ok else None
+            summ = {"box": box, "controller": name, "n": len(rs),
+                    "violating": len(bad) / len(ok) if ok else None,
+                    "worst_margin_J": worst["min_margin"] if worst else None,
+                    "worst_variant": worst["variant"] if worst else None,
+                    "median_violation_J": _median([r["min_margin"] for r in bad]),
+                    "median_pos_rms_mm": (lambda m: None if m is None else 1e3 * m)(
+                        _median([r["pos_rms"] for r in ok])),
+                    "failed": sum(r.get("status") != "ok" for r in rs),
+                    "derated": _median([r.get("derated") for r in ok]),
+                    "fa_ratio": None, "fa_ratio_worst": None,
+                    "fh_std_ratio": None, "fh_std_ratio_worst": None}
+            if box == "lifting":
+                fa = [r["fa_mean"] / ref[(box, r["variant"])]["fa_mean"] for r in ok
+                      if (box, r["variant"]) in ref]
+                fh = [r["fh_std"] / ref[(box, r["variant"])]["fh_std"] for r in ok
+                      if (box, r["variant"]) in ref and ref[(box, r["variant"])]["fh_std"] > 0]
+                if fa:
+                    summ["fa_ratio"] = statistics.median(fa)
+                    summ["fa_ratio_worst"] = min(fa, key=lambda x: -abs(x - 1.0))
+                if fh:
+                    summ["fh_std_ratio"] = statistics.median(fh)
+                    summ["fh_std_ratio_worst"] = max(fh)
+            out.append(summ)
+    return out
+
+
+def _num(x, fmt: str) -> str:
+    return "" if x is None else format(x, fmt)
+
+
+def markdown(summary: list[dict], args, elapsed: float) -> str:
+    """The campaign table as Markdown."""
+    lines = [f"Campaign: {args.n} variants per box, seed {args.seed}, "
+             f"{args.duration:g} s per run, {elapsed / 60:.1f} min "
+             f"(`python benchmarks/campaign.py --n {args.n} --seed {args.seed} "
+             f"--duration {args.duration:g}`).", "",
+             "| box | controller | violating | worst margin J | median violation J | "
+             "median pos RMS mm | failed | Fa mean / fs (worst) | std Fh / fs (worst) | derated |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in summary:
+        fa = (f"{r['fa_ratio']:.3f} ({r['fa_ratio_worst']:.3f})"
+              if r["fa_ratio"] is not None else "")
+        fh = (f"{r['fh_std_ratio']:.2f} ({r['fh_std_ratio_worst']:.2f})"
+              if r["fh_std_ratio"] is not None else "")
+        viol = "" if r["violating"] is None else f"{100 * r['violating']:.1f} %"
+        lines.append(f"| {r['box']} | {r['controller']} | {viol} | "
+                     f"{_num(r['worst_margin_J'], '.3g')} | {_num(r['median_violation_J'], '.3g')} | "
+                     f"{_num(r['median_pos_rms_mm'], '.2f')} | {r['failed']} | {fa} | {fh} | "
+                     f"{_num(r['derated'], '.2f')} |")
+    return "\n".join(lines) + "\n"
+
+
+def _csv_text(rows: list[dict]) -> str:
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow(r)
+    return buf.getvalue()
+
+
+def _write_whole(folder: Path, files: dict[str, str]) -> None:
+    """Write every file through a temporary name, then rename: whole or not at all."""
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = {}
+    try:
+        for name, text in files.items():
+            t = folder / f".{name}.tmp"
+            t.write_text(text, encoding="utf-8")
+            tmp[name] = t
+        for name, t in tmp.items():
+            os.replace(t, folder / name)
+    finally:
+        for t in tmp.values():
+            if t.exists():
+                t.unlink()
+
+
+def _list(text: str, known, what: str) -> list[str]:
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    unknown = [x for x in items if x not in known]
+    if unknown or not items:
+        raise SystemExit(f"campaign.py: --{what}: unknown {', '.join(map(repr, unknown)) or 'none given'}"
+                         f" (expected a comma-separated list of {', '.join(known)})")
+    return items
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=20, help="variants per box (200 for the real table)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
+    ap.add_argument("--duration", type=float, default=3.0, help="simulated time per run, s")
+    ap.add_argument("--boxes", default=",".join(BOXES))
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS))
+    ap.add_argument("--out", type=Path, default=Path("runs/campaign"))
+    args = ap.parse_args(argv)
+    if args.n < 1 or args.jobs < 1 or not args.duration > 0:
+        print("campaign.py: --n and --jobs must be >= 1, --duration > 0", file=sys.stderr)
+        return 2
+    try:
+        boxes = _list(args.boxes, list(BOXES), "boxes")
+        controllers = _list(args.controllers, list(CONTROLLERS), "controllers")
+    except SystemExit as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    needed = controllers if "force_scaling" in controllers else controllers + ["force_scaling"]
+    tasks = [(box, i, draw(box, args.seed, i), name, args.duration)
+             for box in boxes for i in range(args.n) for name in needed]
+    t0 = time.perf_counter()
+    rows = []
+    if args.jobs == 1:
+        for k, t in enumerate(tasks):
+            rows.append(run_one(t))
+            print(f"\r{k + 1}/{len(tasks)}", end="", file=sys.stderr, flush=True)
+    else:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            for k, r in enumerate(pool.map(run_one, tasks, chunksize=4)):
+                rows.append(r)
+                print(f"\r{k + 1}/{len(tasks)}", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    elapsed = time.perf_counter() - t0
+    summary = summarise(rows, controllers, boxes)
+    md = markdown(summary, args, elapsed)
+    _write_whole(args.out, {"campaign.md": md, "campaign.csv": _csv_text(summary),
+                            "variants.csv": _csv_text(rows)})
+    print(md)
+    print(f"written: {args.out}/campaign.md, campaign.csv, variants.csv")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

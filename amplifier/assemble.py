@@ -84,7 +84,8 @@ def plant_info(model: plant.PlantModel, control_period: float) -> PlantInfo:
                      patm=p(plant.P_PATM), ps=p(plant.P_PS), Ts=p(plant.P_TS), A1=p(plant.P_A1),
                      Ap=p(plant.P_AP), L0=p(plant.P_L0), stroke=p(plant.P_STROKE), Mp=p(plant.P_MP),
                      valve_model=int(p(plant.P_VALVE_MODEL)), valve_c1=p(plant.P_VALVE_C1),
-                     valve_c2=p(plant.P_VALVE_C2), pcr=p(plant.P_PCR), period=control_period)
+                     valve_c2=p(plant.P_VALVE_C2), pcr=p(plant.P_PCR), period=control_period,
+                     spool_lag=p(plant.P_TAU))
 
 
 def initial_state(s, model: plant.PlantModel) -> np.ndarray:

@@ -96,6 +96,8 @@ class PlantInfo:
         Critical pressure ratio of the orifice.
     period : float
         Control period s (0 for continuous control).
+    spool_lag : float
+        Time constant s of the valve spool's first-order lag (0: instantaneous).
     """
 
     R: float
@@ -114,6 +116,7 @@ class PlantInfo:
     valve_c2: float
     pcr: float
     period: float
+    spool_lag: float = 0.0
 
 
 class Controller:

@@ -79,6 +79,30 @@ damper (``beta v``, slowing every motion the machine drives) matters as much as 
 The guarantee is therefore by construction against the valve, the heat transfer and the
 environment, and measured, not proved, against the human port (docs/controllers.md).
 
+The lag damper
+--------------
+The realised force trails its reference by about ``tau = tau_spool + Ts + 1/lambda`` (the
+spool lag the plant is configured with, one hold interval, the servo's time constant):
+``Fa(t) ~ Fa*(t - tau) ~ Fa* - tau dFa*/dt``. A human whose force falls as the machine
+moves (an arm of stiffness ``K_h``: ``dFh/dt ~ -K_h v`` along the motion the machine makes)
+then leaves a force error ``e ~ rho K_h tau v`` in phase with the velocity, and the cross
+term of docs/physics.md §6, ``(ML/Mp) e v ~ rho K_h tau v^2``, is generated power: the
+loop amplified ``rho + 1`` times rings, and the human brakes what the machine drove (the
+tank's human-port drain of docs/physics.md §6b). The reference therefore carries a damper::
+
+    Fa_ref = clip(Fa* - b v),     b = s_b rho K_h tau
+
+with ``K_h`` estimated on line (least squares of ``dFh = -K_h dx`` with forgetting,
+:meth:`PassiveForceScaling.human_stiffness`) and the safety factor ``s_b`` (config
+``lag_damping``, default 2.5) covering what the first-order estimate misses (saturation,
+the hold's staircase). With ``b >= rho K_h tau`` the lag's power ``rho K_h tau v^2`` is
+paid by the damper's ``b v^2``. The damper costs amplification where it acts: the share of
+samples where it (or the gate) moved the reference by more than 5 % + 1 N is reported as
+``derated_fraction``. It does not make the design passive by construction: a force target
+out of reach (``rho Fh`` above ``Ps A1 - Patm Ap``, or below the floor) with the motion
+reversing still generates, and the damper itself is a delayed velocity feedback
+(docs/controllers.md has the measured campaign).
+
 Storage reported to the monitor: ``storage() = G - Mv v^2/2``, which is the tank level
 ``E = G - Ee - Mv v^2/2`` plus the error energy ``Ee``: the monitor's ``S = ML v^2/2 + W_ex +
 storage()`` is then exactly ``S_A``, the full design storage, and
@@ -127,14 +151,19 @@ class PassiveForceScalingConfig(Strict):
     tank_reserve: float = unit("J", "level the gate keeps in reserve (noise, delay, prediction "
                                "error), on top of the quadrature-error bound", default=0.02,
                                ge=0.0, allow_inf_nan=False)
+    lag_damping: float = unit("1", "safety factor s_b of the lag damper b = s_b rho K_h tau "
+                              "(0: no damper; see the module docstring)", default=2.5, ge=0.0,
+                              allow_inf_nan=False)
+    stiffness_memory: float = unit("s", "forgetting time of the estimate K_h of the human's "
+                                   "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)
 
 
 class PassiveForceScaling(Controller):
     """Force scaling whose force-error energy is booked, gated by an exergy tank."""
 
     name = "passive_force_scaling"
-    description = ("force scaling with passive force-error dynamics (PHYSICS.md §6), its "
-                   "valve gated by an exergy tank (§6a)")
+    description = ("force scaling with passive force-error dynamics (PHYSICS.md §6), a "
+                   "damper against the loop's lag, its valve gated by an exergy tank (§6a)")
     Config = PassiveForceScalingConfig
     tracks_force = True
 
@@ -157,6 +186,13 @@ class PassiveForceScaling(Controller):
         self._e2 = 0.0
         self._ee_max = 0.0
         self._ee = 0.0
+        self._x_prev = math.nan
+        self._fh_prev = math.nan
+        self._t_k = math.nan
+        self._sxx = 0.0
+        self._sxf = 0.0
+        self._damping = 0.0
+        self._n_derated = 0
 
     # ----------------------------------------------------------------- the tracking layer
 
@@ -179,6 +215,34 @@ class PassiveForceScaling(Controller):
             self._dref = raw if tau <= 0.0 else self._dref + dt / (tau + dt) * (raw - self._dref)
         self._ref_prev, self._t_prev = ref, t
         return self._dref
+
+    def lag_time(self) -> float:
+        """``tau`` s: how long the realised force trails its reference.
+
+        The spool's configured lag, one hold interval and the servo's own time constant
+        ``1/lambda`` (docs/physics.md §6, §9): ``tau = tau_spool + Ts + 1/lambda``.
+        """
+        pl = self.plant
+        return pl.spool_lag + pl.period + 1.0 / self.config.force_gain
+
+    def human_stiffness(self, m: Measurement) -> float:
+        """``K_h`` N/m: the stiffness the human's force shows against the motion.
+
+        Least squares of the sample-to-sample changes ``dFh = -K_h dx`` with exponential
+        forgetting (time constant ``stiffness_memory`` s); 0 until the motion says more,
+        never negative (a human whose force grows along the motion feeds no lag energy).
+        """
+        if math.isfinite(self._x_prev) and m.t > self._t_k:
+            f = math.exp(-(m.t - self._t_k) / self.config.stiffness_memory)
+            dx, dF = m.x - self._x_prev, m.Fh - self._fh_prev
+            self._sxx = f * self._sxx + dx * dx
+            self._sxf = f * self._sxf + dx * dF
+        self._x_prev, self._fh_prev, self._t_k = m.x, m.Fh, m.t
+        return max(0.0, -self._sxf / self._sxx) if self._sxx > 1e-12 else 0.0
+
+    def lag_damping(self, m: Measurement) -> float:
+        """``b`` N s/m of the lag damper: ``s_b rho K_h tau`` (module docstring)."""
+        return self.config.lag_damping * self.rho * self.human_stiffness(m) * self.lag_time()
 
     def servo(self, m: Measurement, T: float, ref: float, dref: float) -> tuple[float, float]:
         """Valve command and force error N: the backstepping flow of the module docstring."""
@@ -206,7 +270,11 @@ class PassiveForceScaling(Controller):
 
     def sample(self, m: Measurement) -> float:
         T = self.temperature(m)
-        ref = self.desired_force(m)
+        target = self.desired_force(m)
+        self._damping = b = self.lag_damping(m)
+        lo, hi = self.force_range()
+        ref = min(max(target - b * m.v, lo), hi)
+        derated = abs(ref - target) > 0.05 * abs(target) + 1.0
         self.force_reference = ref
         dref = self._reference_rate(ref, m.t)
         u, e = self.servo(m, T, ref, dref)
@@ -220,12 +288,15 @@ class PassiveForceScaling(Controller):
                 self.tank.initial = self.config.tank_initial + 0.5 * self.virtual_mass * m.v * m.v
             G = self.tank.update(m, T)
             dt = self.plant.period if self.plant.period > 0.0 else 1.0e-4
-            u = self.tank.gate(u, m, T, dt)
+            u_gated = self.tank.gate(u, m, T, dt)
+            derated = derated or u_gated != u
+            u = u_gated
             self._storage = G - 0.5 * self.virtual_mass * m.v * m.v
         else:
             self._storage = ee
         if abs(u) >= 1.0:
             self._n_sat += 1
+        self._n_derated += derated
         return u
 
     def storage(self, m: Measurement) -> float:
@@ -243,7 +314,8 @@ class PassiveForceScaling(Controller):
         n = max(self._n, 1)
         d = {"force_error_rms_sampled": math.sqrt(self._e2 / n),
              "error_energy_final": self._ee, "error_energy_max": self._ee_max,
-             "saturated_fraction": self._n_sat / n}
+             "saturated_fraction": self._n_sat / n,
+             "derated_fraction": self._n_derated / n, "lag_damping_final": self._damping}
         if self.config.tank:
             d.update(self.tank.diagnostics())
         return d

@@ -209,10 +209,11 @@ def test_force_scaling_violation_is_detected_on_wall_contact():
 
 def test_both_layers_are_needed_on_wall_contact():
     """The §6 error dynamics alone violate at the stiff contact (saturation and sampling break
-    the identity, PHYSICS.md §6); with the exergy tank's gate the same servo is passive."""
+    the identity, PHYSICS.md §6); with the exergy tank's gate the same servo is passive.
+    (The lag damper is off in the servo-only run: on this contact it alone also suffices.)"""
     s = sc.load(SCENARIOS / "wall-contact.yaml")
     base = {"type": "passive_force_scaling", "rho": 10.0, "virtual_mass": 1.0}
-    _, servo_only = run(s, {**base, "tank": False})
+    _, servo_only = run(s, {**base, "tank": False, "lag_damping": 0.0})
     _, both = run(s, base)
     assert servo_only.main.min_margin < -1.0
     assert both.passive and both.main.min_margin > servo_only.main.min_margin + 3.0

@@ -163,8 +163,10 @@ def base_text(box: str) -> str:
     return (BOXES_DIR / f"{box}.yaml").read_text(encoding="utf-8")
 
 
-def build(box: str, p: dict[str, float], controller: str, duration: float | None = None):
-    """The validated scenario of one run (raises ``ScenarioError`` if invalid)."""
+def build(box: str, p: dict[str, float], controller: str, duration: float | None = None,
+          settings: dict | None = None):
+    """The validated scenario of one run (raises ``ScenarioError`` if invalid) and its
+    overrides; ``settings`` are extra keys of the controller's config."""
     from amplifier import scenario
 
     text = base_text(box)
@@ -174,7 +176,8 @@ def build(box: str, p: dict[str, float], controller: str, duration: float | None
     if duration is not None:
         sets.append(f"simulation.duration={_fmt(duration)}")
     s = scenario.loads(text, source=source, base_dir=BOXES_DIR, overrides=sets)
-    return scenario.with_controller(s, controller_config(controller, p["rho"])), sets
+    config = {**controller_config(controller, p["rho"]), **(settings or {})}
+    return scenario.with_controller(s, config), sets
 
 
 def run_one(task: tuple) -> dict:

@@ -94,7 +94,7 @@ tank's human-port drain of docs/physics.md §6b). The reference therefore carrie
 
 with ``K_h`` estimated on line (least squares of ``dFh = -K_h dx`` with forgetting,
 :meth:`PassiveForceScaling.human_stiffness`) and the safety factor ``s_b`` (config
-``lag_damping``, default 2.5) covering what the first-order estimate misses (saturation,
+``lag_damping``, default 4) covering what the first-order estimate misses (saturation,
 the hold's staircase). With ``b >= rho K_h tau`` the lag's power ``rho K_h tau v^2`` is
 paid by the damper's ``b v^2``. The damper costs amplification where it acts: the share of
 samples where it (or the gate) moved the reference by more than 5 % + 1 N is reported as
@@ -152,7 +152,7 @@ class PassiveForceScalingConfig(Strict):
                                "error), on top of the quadrature-error bound", default=0.02,
                                ge=0.0, allow_inf_nan=False)
     lag_damping: float = unit("1", "safety factor s_b of the lag damper b = s_b rho K_h tau "
-                              "(0: no damper; see the module docstring)", default=2.5, ge=0.0,
+                              "(0: no damper; see the module docstring)", default=4.0, ge=0.0,
                               allow_inf_nan=False)
     stiffness_memory: float = unit("s", "forgetting time of the estimate K_h of the human's "
                                    "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)

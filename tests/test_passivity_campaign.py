@@ -1,0 +1,128 @@
+"""passive_force_scaling over the operating boxes of issue 10 (benchmarks/campaign.py).
+
+The variants are built by the campaign's own code (the boxes' base scenarios under
+benchmarks/boxes/, overridden through :func:`amplifier.scenario.loads`), so these tests
+check the campaign's machinery as well. Runs are short (1.5-3 s simulated).
+
+- a hypothesis property over the ``release`` box (the human lets go mid-stroke, the
+  chamber starts at atmospheric pressure, ``c2 = 0``): always passive;
+- regression tests for the failure modes of issue 10, each on a variant that violated
+  before the lag damper (numbers in the docstrings) and with the damper switched off still
+  does, so the test can fail: human braking, spool lag, 100 Hz control;
+- the ``derated_fraction`` diagnostic reaches the trajectory's diagnostics, in ``[0, 1]``;
+- the campaign script's outputs and its bad-input exit code.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from amplifier import runner
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load_campaign():
+    """benchmarks/campaign.py as a module (benchmarks/ is not a package)."""
+    name = "benchmarks_campaign"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / "campaign.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # dataclasses look their module up while the class is built
+    spec.loader.exec_module(mod)
+    return mod
+
+
+campaign = _load_campaign()
+EXAMPLES = 8 if settings.default.max_examples <= 60 else 100
+"""Property budget: a few examples in CI, 100 behind ``--slow`` (each is a simulation)."""
+
+
+def verdict(box: str, params: dict, duration: float, **config):
+    """``(trajectory, verdict)`` of passive_force_scaling on one variant of ``box``."""
+    s, _ = campaign.build(box, params, "passive_force_scaling", duration, config)
+    res = runner.run(s, None, plots=False)
+    assert res.trajectory.status == "ok", res.trajectory.reason
+    return res.trajectory, res.verdict
+
+
+def _box_param(box: str, key: str):
+    r = campaign.BOXES[box][key]
+    if r.lo == r.hi:
+        return st.just(r.lo)
+    if r.log:
+        return st.floats(math.log(r.lo), math.log(r.hi)).map(math.exp)
+    return st.floats(r.lo, r.hi)
+
+
+def box_variants(box: str):
+    """Hypothesis strategy: a parameter dict drawn from ``box``'s ranges."""
+    return st.fixed_dictionaries({k: _box_param(box, k) for k in campaign.BOXES[box]})
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(box_variants("release"))
+def test_release_box_is_always_passive(params):
+    """Let go mid-stroke, c2 = 0: the machine never gives back more than it was given."""
+    tr, v = verdict("release", params, 1.5)
+    assert v.main.c2 == pytest.approx(0.0, abs=1e-9)
+    assert v.passive, f"{params}: min margin {v.main.min_margin:.4g} J"
+
+
+# Variants that violated with the previous passive_force_scaling (tank gate only), run
+# 3 s from rest at the static equilibrium.
+SPOOL_LAG = {"rho": 15.54, "control_rate": 619.1, "lag": 0.00995, "load": 25.37,
+             "arm": 4812.0, "frequency": 0.4954}
+"""Lifting 25 kg, rho 15.5 through a 10 ms spool lag: -114 J before (force_scaling -711 J)."""
+SLOW_CONTROL = {"rho": 7.496, "control_rate": 100.0, "lag": 0.00459, "load": 9.12,
+                "arm": 4438.0, "frequency": 0.8836}
+"""Lifting 9 kg at 100 Hz control (rho 7.5, 4.6 ms lag): -79 J before at 107 Hz."""
+BRAKING = {"rho": 7.368, "control_rate": 1027.0, "lag": 0.00827, "load": 13.25,
+           "arm": 4823.0, "frequency": 1.344}
+"""A stiff arm (4800 N/m) braking every 1.3 Hz stroke of a 13 kg load, rho 7.4: the human
+port rho Fh v drains the tank; -19.7 J before (force_scaling -150 J)."""
+
+
+@pytest.mark.parametrize("params", [SPOOL_LAG, SLOW_CONTROL, BRAKING],
+                         ids=["spool_lag", "100Hz", "human_braking"])
+def test_failure_modes_of_issue_10_are_passive(params):
+    _, v = verdict("lifting", params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+    _, off = verdict("lifting", params, 3.0, lag_damping=0.0)
+    assert not off.passive and off.main.min_margin < -1.0  # the damper is what fixes it
+
+
+def test_derated_fraction_is_reported():
+    tr, _ = verdict("lifting", SPOOL_LAG, 1.0)
+    d = tr.diagnostics["derated_fraction"]
+    assert 0.0 < d <= 1.0  # a stiff arm behind a 10 ms lag: the damper acts
+    assert tr.diagnostics["lag_damping_final"] >= 0.0
+    tr, _ = verdict("lifting", {**SPOOL_LAG, "lag": 0.0, "arm": 500.0, "rho": 1.0}, 1.0,
+                    tank=False, lag_damping=0.0)
+    assert tr.diagnostics["derated_fraction"] == 0.0  # neither damper nor gate
+
+
+def test_campaign_writes_its_table(tmp_path):
+    out = tmp_path / "c"
+    code = campaign.main(["--n", "1", "--boxes", "release,lifting", "--controllers",
+                          "passive_force_scaling", "--duration", "0.3", "--out", str(out)])
+    assert code == 0
+    md = (out / "campaign.md").read_text()
+    assert "| release | passive_force_scaling |" in md and "| lifting |" in md
+    rows = (out / "variants.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 2  # header, 2 boxes x (passive_force_scaling + reference)
+
+
+def test_campaign_bad_options_exit_2(tmp_path, capsys):
+    assert campaign.main(["--boxes", "nowhere", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "--boxes" in err and "nowhere" in err
+    assert not (tmp_path / "x").exists()

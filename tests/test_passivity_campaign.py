@@ -58,6 +58,11 @@ def _box_param(box: str, key: str):
     r = campaign.BOXES[box][key]
     if r.lo == r.hi:
         return st.just(r.lo)
+    if key == "lag" and r.lo == 0.0:
+        # 0 (no lag) or at least 10 us: a spool time constant of 1e-9 s makes every run
+        # fail in the solver (more than 100000 steps in one hold interval), whatever the
+        # controller: a simulator limit, not a verdict
+        return st.one_of(st.just(0.0), st.floats(1e-5, r.hi))
     if r.log:
         return st.floats(math.log(r.lo), math.log(r.hi)).map(math.exp)
     return st.floats(r.lo, r.hi)

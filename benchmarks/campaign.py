@@ -32,9 +32,10 @@ at the static equilibrium of the variant (``Fa = rho Fh``), so no start-up jolt 
 the verdict.
 
 Outputs in ``--out`` (each written whole, or not at all): ``campaign.md`` (the table),
-``campaign.csv`` (the same numbers), ``variants.csv`` (one row per run, with the
-overrides that replay it: ``hpa run benchmarks/boxes/<box>.yaml --controller NAME --set
-...``). Columns of the table, per box and controller:
+``campaign.csv`` (the same numbers), ``variants.csv`` (one row per run: the parameters,
+the verdict and the ``--set`` overrides of ``benchmarks/boxes/<box>.yaml``; the controller
+runs at the row's ``rho``, so :func:`build` with the row's parameters replays it).
+Columns of the table, per box and controller:
 
 - ``violating``: fraction of the variants whose verdict is not passive (exergy storage);
 - ``worst margin J``: the smallest ``min_margin`` over the variants (negative: violated);

@@ -65,6 +65,10 @@ def size_words(n_bytes: float) -> str:
     return f"{n_bytes / 1e3:.3g} kB"
 
 
+MIN_SPOOL_LAG = 1.0e-6
+"""Smallest non-zero ``valve.time_constant``, s: a shorter lag is stiff beyond what the
+explicit integrator can step in a hold interval (docs/physics.md §9); 0 is the ideal spool."""
+
 MAX_VARIANTS = 1_000_000
 """Most variants in one sweep (the product of the ``--vary`` counts times controllers)."""
 

@@ -35,8 +35,8 @@ from pydantic import (BaseModel, Field, PrivateAttr, SerializationInfo, Validati
 from amplifier.limits import (BYTES_PER_OUTPUT_SAMPLE, CONTINUOUS_CONTROL_RATE,
                               MAX_CONTROL_STEPS, MAX_CONTROLLER_DEPTH, MAX_DELAY_SAMPLES,
                               MAX_ENVIRONMENTS, MAX_NAME_LENGTH, MAX_OUTPUT_SAMPLES,
-                              MAX_SCENARIO_BYTES, MAX_SET_PARTS, InputTooLarge, read_limited,
-                              size_words)
+                              MAX_SCENARIO_BYTES, MAX_SET_PARTS, MIN_SPOOL_LAG, InputTooLarge,
+                              read_limited, size_words)
 from amplifier.scenario_errors import converted, converted_one, dotted, fmt, show, suggest
 from amplifier.scenario_yaml import Dumper, parse_value, parse_yaml, yaml_problem
 from amplifier.schema import Profile, Strict, Table, read_table, table_path, unit
@@ -205,6 +205,14 @@ class Actuator(Strict):
         return self.A1 if self.atmosphere_area is None else self.atmosphere_area
 
 
+def _spool_lag(tau: float) -> float:
+    """``tau`` s if 0 or at least :data:`~amplifier.limits.MIN_SPOOL_LAG` (docs/physics.md §9)."""
+    if 0.0 < tau < MIN_SPOOL_LAG:
+        raise ValueError(f"must be 0 (an ideal spool) or >= {MIN_SPOOL_LAG:g} s: a shorter lag "
+                         f"is too stiff to integrate, got {tau!r}")
+    return tau
+
+
 class OrificeValve(Strict):
     """A 3-way proportional valve as an orifice of area ``|u| area_max`` (docs/physics.md §3, P5)."""
 
@@ -214,8 +222,13 @@ class OrificeValve(Strict):
     p_critical: Optional[float] = _num(
         "1", "critical pressure ratio; null means (2/(gamma+1))^(gamma/(gamma-1))", None,
         gt=0.0, lt=1.0)
-    time_constant: float = _num("s", "first-order lag of the spool; 0 is instantaneous", 0.0,
-                                ge=0.0)
+    time_constant: float = _num("s", "first-order lag of the spool; 0 is instantaneous, else "
+                                "at least 1e-6 s", 0.0, ge=0.0)
+
+    @field_validator("time_constant")
+    @classmethod
+    def _resolvable_lag(cls, v: float) -> float:
+        return _spool_lag(v)
 
     def critical_ratio(self, gamma: float) -> float:
         """``p_critical``, or the ratio at which the two flow branches meet for ``gamma``."""
@@ -230,8 +243,13 @@ class Iso6358Valve(Strict):
     model: Literal["iso6358"] = "iso6358"
     C: float = _num("m^3/(s Pa)", "sonic conductance at full opening", 1.0e-8, gt=0.0)
     b: float = _num("1", "critical pressure ratio", 0.3, ge=0.0, lt=1.0)
-    time_constant: float = _num("s", "first-order lag of the spool; 0 is instantaneous", 0.0,
-                                ge=0.0)
+    time_constant: float = _num("s", "first-order lag of the spool; 0 is instantaneous, else "
+                                "at least 1e-6 s", 0.0, ge=0.0)
+
+    @field_validator("time_constant")
+    @classmethod
+    def _resolvable_lag(cls, v: float) -> float:
+        return _spool_lag(v)
 
 
 Valve = Annotated[Union[OrificeValve, Iso6358Valve], Field(discriminator="model")]

@@ -342,6 +342,18 @@ def test_requests_beyond_the_limits_are_refused_at_validation(folder, capsys, ov
     nothing_written(folder)
 
 
+@pytest.mark.parametrize("tau, ok", [(0.0, True), (limits.MIN_SPOOL_LAG, True), (5e-3, True),
+                                     (1e-9, False), (0.5 * limits.MIN_SPOOL_LAG, False)])
+def test_a_spool_lag_too_short_to_integrate_is_refused(folder, capsys, tau, ok):
+    """A lag of 1 ns once made every run fail after 100000 steps in a hold interval."""
+    if ok:
+        assert sc.load("scenario.yaml", [f"valve.time_constant={tau!r}"]).valve.time_constant == tau
+    else:
+        refused(capsys, "run", "scenario.yaml", "--set", f"valve.time_constant={tau!r}",
+                expect="valve.time_constant: must be 0 (an ideal spool) or >= 1e-06 s")
+        nothing_written(folder)
+
+
 def test_the_longest_name_is_valid(folder):
     assert sc.load("scenario.yaml", ["name=" + "n" * limits.MAX_NAME_LENGTH]).name == \
         "n" * limits.MAX_NAME_LENGTH

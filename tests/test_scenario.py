@@ -10,6 +10,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from amplifier import limits
 from amplifier import scenario as sc
 from amplifier.scenario import ScenarioError
 
@@ -412,7 +413,8 @@ def scenarios(draw) -> dict:
             "area_max": st.floats(1e-9, 1e-3, **pos),
             "p_critical": st.one_of(st.none(), st.floats(0.0, 1.0, exclude_min=True,
                                                          exclude_max=True, **pos)),
-            "time_constant": st.floats(0.0, 1.0, **pos)}),
+            "time_constant": st.one_of(st.just(0.0),  # 0 or a lag the integrator can step
+                                       st.floats(limits.MIN_SPOOL_LAG, 1.0, **pos))}),
         st.fixed_dictionaries({
             "model": st.just("iso6358"),
             "C": st.floats(1e-12, 1e-6, **pos),

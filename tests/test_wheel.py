@@ -106,18 +106,30 @@ def test_scenarios_and_init(venv, empty):
     assert "exists" in again.stderr
     unknown = _check(venv("hpa", "init", "nope", cwd=empty), 2)
     assert all(n in unknown.stderr for n in BUNDLED)
-    _check(venv("hpa", "run", "paper-sinusoid.yaml", "--set", "simulation.duration=0.3",
-                "--no-plots", cwd=empty))
-    assert json.loads((empty / "runs" / "paper-sinusoid" / "report.json").read_text())["passive"]
+    ran = _check(venv("hpa", "run", "paper-sinusoid.yaml", "--set", "simulation.duration=0.3",
+                      "--no-plots", cwd=empty))
+    folder = _run_folder(ran.stdout, empty)
+    assert folder == empty / "runs" / "paper-sinusoid" / "force_scaling"  # runs/<name>/<controller>
+    assert json.loads((folder / "report.json").read_text())["passive"]
+
+
+def _run_folder(stdout: str, cwd: Path) -> Path:
+    """The folder ``hpa run`` says it wrote (its ``run folder: DIR`` line)."""
+    lines = [line for line in stdout.splitlines() if line.startswith("run folder: ")]
+    assert len(lines) == 1, stdout
+    return cwd / lines[0].removeprefix("run folder: ")
 
 
 def test_run_a_bundled_name(venv, empty):
     proc = _check(venv("hpa", "run", "wall-contact", "--set", "simulation.duration=0.3",
                        cwd=empty), 0, 1)
-    report = json.loads((empty / "runs" / "wall-contact" / "report.json").read_text())
+    folder = _run_folder(proc.stdout, empty)
+    assert folder.parent == empty / "runs" / "wall-contact"
+    report = json.loads((folder / "report.json").read_text())
     assert report["scenario"] == "wall-contact" and report["status"] == "ok"
+    assert folder.name == report["controller"]
     assert proc.returncode == (0 if report["passive"] else 1)
-    assert list((empty / "runs" / "wall-contact").glob("*.png"))
+    assert list(folder.glob("*.png"))
 
 
 def test_paper_fast(venv, empty):

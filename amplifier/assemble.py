@@ -25,40 +25,27 @@ def piston_area(bore: float) -> float:
 
 def plant_model(s, rho: float = 0.0) -> plant.PlantModel:
     """The :class:`~amplifier.plant.PlantModel` of scenario ``s`` for supply-rate gain ``rho``."""
-    act = s.actuator
+    act, vm, h, ht = s.actuator, s.valve, s.human, s.actuator.heat_transfer
     A1 = piston_area(act.bore)
-    P = np.zeros(plant.N_PARAMS)
-    P[plant.P_R], P[plant.P_GAMMA] = s.gas.R, s.gas.gamma
-    P[plant.P_T0], P[plant.P_PATM] = s.ambient.T, s.ambient.p
-    P[plant.P_PS], P[plant.P_TS] = s.supply.p, s.supply.T
-    P[plant.P_A1] = A1
-    P[plant.P_AP] = A1 if act.atmosphere_area is None else act.atmosphere_area
-    P[plant.P_BORE], P[plant.P_L0], P[plant.P_STROKE] = act.bore, act.dead_length, act.stroke
-    ht = act.heat_transfer
-    P[plant.P_HEAT_MODEL] = chamber.HEAT_MODELS[ht.model]
-    P[plant.P_HEAT_K] = getattr(ht, "K", getattr(ht, "h", 0.0))
-    P[plant.P_VISCOUS], P[plant.P_COULOMB] = act.friction.viscous, act.friction.coulomb
-    P[plant.P_VCOUL] = act.friction.coulomb_velocity
-    P[plant.P_STOP_K], P[plant.P_STOP_C] = act.end_stop.stiffness, act.end_stop.damping
-    vm = s.valve
-    P[plant.P_VALVE_MODEL] = VALVE_MODELS[vm.model]
     if vm.model == "orifice":
-        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = vm.Cf, vm.area_max
-        P[plant.P_PCR] = valve.critical_ratio(s.gas.gamma) if vm.p_critical is None else vm.p_critical
+        c1, c2 = vm.Cf, vm.area_max
+        pcr = valve.critical_ratio(s.gas.gamma) if vm.p_critical is None else vm.p_critical
     else:
-        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = vm.C, vm.b
-        P[plant.P_PCR] = vm.b
-    P[plant.P_PSI] = valve.choked_flow_function(s.gas.gamma)
-    P[plant.P_TAU] = vm.time_constant
-    P[plant.P_MP] = s.load.mass
-    P[plant.P_RHO] = rho
-    h = s.human
-    P[plant.P_HUMAN_MODEL] = human.MODELS[h.model]
-    if h.model == "impedance":
-        P[plant.P_HUMAN_K], P[plant.P_HUMAN_B] = h.stiffness, h.damping
-        hp = encode_profile(h.motion, s.base_dir)
-    else:
-        hp = encode_profile(h.force, s.base_dir)
+        c1, c2, pcr = vm.C, vm.b, vm.b
+    P = plant.make_params(
+        R=s.gas.R, gamma=s.gas.gamma, T0=s.ambient.T, patm=s.ambient.p,
+        ps=s.supply.p, Ts=s.supply.T,
+        A1=A1, Ap=A1 if act.atmosphere_area is None else act.atmosphere_area,
+        bore=act.bore, L0=act.dead_length, stroke=act.stroke,
+        heat_model=chamber.HEAT_MODELS[ht.model], heat_K=getattr(ht, "K", getattr(ht, "h", 0.0)),
+        viscous=act.friction.viscous, coulomb=act.friction.coulomb,
+        coulomb_velocity=act.friction.coulomb_velocity,
+        stop_k=act.end_stop.stiffness, stop_c=act.end_stop.damping,
+        valve_model=VALVE_MODELS[vm.model], valve_c1=c1, valve_c2=c2, pcr=pcr,
+        psi=valve.choked_flow_function(s.gas.gamma), tau=vm.time_constant,
+        Mp=s.load.mass, rho=rho, human_model=human.MODELS[h.model],
+        **({"human_K": h.stiffness, "human_B": h.damping} if h.model == "impedance" else {}))
+    hp = encode_profile(h.motion if h.model == "impedance" else h.force, s.base_dir)
     return plant.PlantModel(params=P, human_profile=hp, environment=environment_rows(s.environment))
 
 

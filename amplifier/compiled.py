@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amplifier import environment, human, integrate, plant, profiles
+from amplifier import environment, human, integrate, layout, plant, profiles
 from amplifier.physics import chamber, gas, mechanics, storage, valve
 from controllers import base as controller_base
 from controllers import force_scaling, pi_force
@@ -61,6 +61,10 @@ PREFIX = "amplifier._compiled."
 SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
                   plant, integrate, controller_base, force_scaling, pi_force)
 """Modules whose functions are compiled, callees first."""
+
+STAMPED = (layout,)
+"""Modules not compiled here whose code decides constants that the kernels fold in (the
+layout tables number the plant's ``X``, ``P_*``, ``O_*``): part of the cache stamp."""
 
 KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_batch",
            "_profile_series")
@@ -236,7 +240,7 @@ def available() -> bool:
 
 
 def _source_files() -> list[Path]:
-    return [Path(m.__file__) for m in SOURCE_MODULES] + [Path(__file__)]
+    return [Path(m.__file__) for m in SOURCE_MODULES + STAMPED] + [Path(__file__)]
 
 
 def source_stamp() -> str:
@@ -446,12 +450,11 @@ def warmup() -> float:
     if k is None:
         return 0.0
     t0 = time.perf_counter()
-    P = np.zeros(plant.N_PARAMS)
-    P[plant.P_R], P[plant.P_GAMMA], P[plant.P_T0], P[plant.P_PATM] = 287.05, 1.4, 293.15, 1e5
-    P[plant.P_PS], P[plant.P_TS], P[plant.P_A1], P[plant.P_AP] = 6e5, 293.15, 1e-3, 1e-3
-    P[plant.P_L0], P[plant.P_STROKE], P[plant.P_MP], P[plant.P_PCR] = 0.01, 0.2, 1.0, 0.5
-    P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = 0.8, 1e-6
-    P[plant.P_VCOUL], P[plant.P_HEAT_MODEL] = 1e-3, chamber.CONDUCTIVE
+    # a small cylinder (1e-3 m^2 piston), any numbers: only the signatures matter here
+    P = plant.make_params(R=287.05, gamma=1.4, T0=293.15, patm=1e5, ps=6e5, Ts=293.15,
+                          A1=1e-3, Ap=1e-3, bore=0.0357, L0=0.01, stroke=0.2,
+                          heat_model=chamber.CONDUCTIVE, valve_model=0, valve_c1=0.8,
+                          valve_c2=1e-6, pcr=0.5, Mp=1.0, human_model=human.IMPEDANCE)
     hp = profiles.encode("constant", {"value": 0.0})
     env = np.zeros((1, 4))
     y = plant.initial_state(0.05, 0.0, 2e5, 293.15, 0.0, P)

@@ -20,29 +20,116 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from amplifier import environment, human
+from amplifier.layout import Layout, Named
 from amplifier.physics import chamber, mechanics, storage, valve
 
-# --- state layout -----------------------------------------------------------------------
-X, V, M, TEMP, SPOOL, SUPPLIED, MECH, FLOW, HEAT, AIR_IN, FRICTION, HEAT_IN = range(12)
-N_STATES = 12
-STATE_NAMES = ("x", "v", "m", "T", "a", "supplied", "mech", "flow", "heat", "air_in",
-               "friction", "heat_in")
-STATE_UNITS = ("m", "m/s", "kg", "K", "1", "J", "J", "J", "J", "kg", "J", "J")
+# --- layouts -----------------------------------------------------------------------------
+# Each flat array is declared once, as a table (amplifier.layout): a row's index is its
+# position, and every index constant, count and name/unit tuple below derives from the table.
+# The constants are plain module-level ints: numba folds them into the compiled kernels.
 
-# --- parameter layout -------------------------------------------------------------------
-(P_R, P_GAMMA, P_T0, P_PATM, P_PS, P_TS, P_A1, P_AP, P_BORE, P_L0, P_STROKE, P_HEAT_MODEL,
- P_HEAT_K, P_VISCOUS, P_COULOMB, P_VCOUL, P_STOP_K, P_STOP_C, P_VALVE_MODEL, P_VALVE_C1,
- P_VALVE_C2, P_PCR, P_TAU, P_MP, P_RHO, P_HUMAN_MODEL, P_HUMAN_K, P_HUMAN_B, P_PSI) = range(29)
-N_PARAMS = 29
-"""``P_PSI`` is :func:`amplifier.physics.valve.choked_flow_function` of ``gamma`` (0: the valve
-computes it at every call)."""
+STATES = Layout("state")
+X = STATES.add("x", "m", "piston position, 0 at the cap end (§5)")
+V = STATES.add("v", "m/s", "piston velocity (§5)")
+M = STATES.add("m", "kg", "air mass in the chamber (§4)")
+TEMP = STATES.add("T", "K", "air temperature in the chamber (§4)")
+SPOOL = STATES.add("a", "1", "spool opening -1..1; a state only with a spool lag (§3)")
+SUPPLIED = STATES.add("supplied", "J", "integral of the supply rate s (§6)")
+MECH = STATES.add("mech", "J", "integral of -Fa v: mechanical work into the chamber (§8)")
+FLOW = STATES.add("flow", "J", "integral of Pi_flow: flow exergy into the chamber (§8)")
+HEAT = STATES.add("heat", "J", "integral of Q (1 - T0/T): heat exergy, <= 0 (§8)")
+AIR_IN = STATES.add("air_in", "kg", "integral of mdot_in: air taken from the supply")
+FRICTION = STATES.add("friction", "J", "integral of -Ff v: friction dissipation, >= 0 (§5)")
+HEAT_IN = STATES.add("heat_in", "J", "integral of Q: heat into the gas (§4)")
+STATES.freeze()
+N_STATES = STATES.count
+STATE_NAMES = STATES.names
+STATE_UNITS = STATES.units
 
-# --- output layout ----------------------------------------------------------------------
-(O_P, O_FA, O_FH, O_FE, O_FF, O_FSTOP, O_MDOT_IN, O_MDOT_OUT, O_T_IN, O_Q, O_S, O_PI_FLOW,
- O_HEAT_EX, O_ACC, O_A, O_KH) = range(16)
-N_OUTPUTS = 16
-OUTPUT_NAMES = ("p", "Fa", "Fh", "Fe", "Ff", "Fstop", "mdot_in", "mdot_out", "T_in", "Q",
-                "s", "Pi_flow", "heat_exergy", "acc", "spool", "Kh")
+PARAMS = Layout("parameter")
+P_R = PARAMS.add("R", "J/(kg K)", "specific gas constant (§2)")
+P_GAMMA = PARAMS.add("gamma", "1", "ratio of specific heats cp/cv (§2)")
+P_T0 = PARAMS.add("T0", "K", "ambient temperature (§2)")
+P_PATM = PARAMS.add("patm", "Pa", "ambient (exhaust) pressure (§3)")
+P_PS = PARAMS.add("ps", "Pa", "supply pressure (§3)")
+P_TS = PARAMS.add("Ts", "K", "supply temperature (§3)")
+P_A1 = PARAMS.add("A1", "m^2", "cap-side piston area pi bore^2 / 4 (§2)")
+P_AP = PARAMS.add("Ap", "m^2", "area the ambient pressure acts on, on the other side (§5)")
+P_BORE = PARAMS.add("bore", "m", "cylinder bore (the wall heat-transfer area, §4)")
+P_L0 = PARAMS.add("L0", "m", "dead length: chamber volume at x = 0 over A1 (§2)")
+P_STROKE = PARAMS.add("stroke", "m", "stroke: the end stops sit at 0 and here (§5)")
+P_HEAT_MODEL = PARAMS.add("heat_model", "1",
+                          "heat-transfer model code, amplifier.physics.chamber.HEAT_MODELS (§4)")
+P_HEAT_K = PARAMS.add("heat_K", "W/K or W/(m^2 K)",
+                      "conductance Kh W/K (conductive) or film coefficient h W/(m^2 K) (wall)",
+                      0.0)
+P_VISCOUS = PARAMS.add("viscous", "N s/m", "viscous friction coefficient (§5)", 0.0)
+P_COULOMB = PARAMS.add("coulomb", "N", "Coulomb friction force (§5)", 0.0)
+P_VCOUL = PARAMS.add("coulomb_velocity", "m/s", "velocity scale of the Coulomb tanh (§5)",
+                     mechanics.V_COULOMB)
+P_STOP_K = PARAMS.add("stop_k", "N/m", "end-stop stiffness (§5)", 0.0)
+P_STOP_C = PARAMS.add("stop_c", "N s/m", "end-stop damping (§5)", 0.0)
+P_VALVE_MODEL = PARAMS.add("valve_model", "1", "valve model code: 0 orifice, 1 ISO 6358 (§3)")
+P_VALVE_C1 = PARAMS.add("valve_c1", "1 or m^3/(s Pa)",
+                        "orifice discharge coefficient Cf, or ISO 6358 conductance C (§3)")
+P_VALVE_C2 = PARAMS.add("valve_c2", "m^2 or 1",
+                        "orifice full-open area, or ISO 6358 critical ratio b (§3)")
+P_PCR = PARAMS.add("pcr", "1", "critical pressure ratio of the valve (§3)")
+P_TAU = PARAMS.add("tau", "s", "spool time constant; 0: no lag, the spool is the command (§3)",
+                   0.0)
+P_MP = PARAMS.add("Mp", "kg", "moving mass of piston and load (§5)")
+P_RHO = PARAMS.add("rho", "1", "supply-rate gain: s = ((rho + 1) Fh + Fe) v (§6)", 0.0)
+P_HUMAN_MODEL = PARAMS.add("human_model", "1", "human model code, amplifier.human.MODELS (§5)")
+P_HUMAN_K = PARAMS.add("human_K", "N/m", "human arm stiffness (impedance model, §5)", 0.0)
+P_HUMAN_B = PARAMS.add("human_B", "N s/m", "human arm damping (impedance model, §5)", 0.0)
+P_PSI = PARAMS.add("psi", "1",
+                   "choked-flow function of gamma (valve.choked_flow_function); 0: the valve "
+                   "computes it at every call (§3)", 0.0)
+PARAMS.freeze()
+N_PARAMS = PARAMS.count
+PARAM_NAMES = PARAMS.names
+PARAM_UNITS = PARAMS.units
+
+OUTPUTS = Layout("output")
+O_P = OUTPUTS.add("p", "Pa", "chamber pressure (§2)")
+O_FA = OUTPUTS.add("Fa", "N", "actuator force on the piston (§5)")
+O_FH = OUTPUTS.add("Fh", "N", "human force on the machine (§5)")
+O_FE = OUTPUTS.add("Fe", "N", "environment force on the machine (§5)")
+O_FF = OUTPUTS.add("Ff", "N", "friction force (§5)")
+O_FSTOP = OUTPUTS.add("Fstop", "N", "end-stop force (§5)")
+O_MDOT_IN = OUTPUTS.add("mdot_in", "kg/s", "mass flow into the chamber (§3)")
+O_MDOT_OUT = OUTPUTS.add("mdot_out", "kg/s", "mass flow out of the chamber (§3)")
+O_T_IN = OUTPUTS.add("T_in", "K", "temperature of the entering air (§3)")
+O_Q = OUTPUTS.add("Q", "W", "heat into the gas (§4)")
+O_S = OUTPUTS.add("s", "W", "supply rate ((rho + 1) Fh + Fe) v (§6)")
+O_PI_FLOW = OUTPUTS.add("Pi_flow", "W", "flow exergy power into the chamber (§8)")
+O_HEAT_EX = OUTPUTS.add("heat_exergy", "W", "heat exergy power Q (1 - T0/T) (§8)")
+O_ACC = OUTPUTS.add("acc", "m/s^2", "piston acceleration (§5)")
+O_A = OUTPUTS.add("spool", "1", "spool opening -1..1 after the clamp (§3)")
+O_KH = OUTPUTS.add("Kh", "W/K", "heat-transfer conductance; -1 for the isothermal model (§4)")
+OUTPUTS.freeze()
+N_OUTPUTS = OUTPUTS.count
+OUTPUT_NAMES = OUTPUTS.names
+OUTPUT_UNITS = OUTPUTS.units
+
+
+def make_params(**named: float) -> np.ndarray:
+    """The plant's parameter array from one keyword per :data:`PARAMS` row (SI units).
+
+    The one way to build a parameter array (assembly, warm-up, benchmarks and tests use
+    it). Rows with a default (friction, end stop, spool lag, ``rho``, the human's stiffness
+    and damping, ``psi``, the heat coefficient) may be left out; leaving out a required row
+    or passing an unknown name raises ``TypeError`` naming them.
+
+    >>> import math
+    >>> P = make_params(R=287.05, gamma=1.4, T0=293.15, patm=1e5, ps=6e5, Ts=293.15,
+    ...                 A1=1e-3, Ap=1e-3, bore=math.sqrt(4e-3 / math.pi), L0=0.01,
+    ...                 stroke=0.2, heat_model=0, valve_model=0, valve_c1=0.8,
+    ...                 valve_c2=1e-6, pcr=0.5, Mp=1.0, human_model=1)
+    >>> P.shape == (N_PARAMS,), float(P[P_PS])
+    (True, 600000.0)
+    """
+    return PARAMS.make(**named)
 
 
 @dataclass(frozen=True)
@@ -52,7 +139,8 @@ class PlantModel:
     Attributes
     ----------
     params : ndarray, shape (N_PARAMS,)
-        Scalar parameters, SI units, indexed by the ``P_*`` constants.
+        Scalar parameters, SI units, indexed by the ``P_*`` constants (the :data:`PARAMS`
+        table; build it with :func:`make_params`).
     human_profile : ndarray
         Encoded motion (m) or force (N) profile of the human (:mod:`amplifier.profiles`).
     environment : ndarray, shape (n, 4)
@@ -63,9 +151,14 @@ class PlantModel:
     human_profile: np.ndarray
     environment: np.ndarray = field(default_factory=lambda: np.zeros((1, 4)))
 
-    def p(self, index: int) -> float:
-        """One scalar parameter by its ``P_*`` index."""
-        return float(self.params[index])
+    def p(self, key: int | str) -> float:
+        """One scalar parameter, SI units, by its :data:`PARAMS` row name or ``P_*`` index."""
+        return float(self.params[PARAMS.index(key) if isinstance(key, str) else key])
+
+    @property
+    def named(self) -> Named:
+        """The parameters by row name (``model.named.A1`` m^2; :meth:`Layout.view`)."""
+        return PARAMS.view(self.params)
 
 
 def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,

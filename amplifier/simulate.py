@@ -92,14 +92,13 @@ def sample_times(duration: float, output_rate: float, control_rate: float | None
 
 def tolerances(model: plant.PlantModel, y0: np.ndarray, rtol: float) -> np.ndarray:
     """Absolute tolerance per state, ``rtol`` times the state's natural scale (SI units)."""
-    P = model.params
-    A1, stroke, L0 = P[plant.P_A1], P[plant.P_STROKE], P[plant.P_L0]
-    m_ref = P[plant.P_PS] * A1 * (L0 + stroke) / (P[plant.P_R] * P[plant.P_T0])
-    e_ref = P[plant.P_PS] * A1 * stroke
-    scale = np.full(plant.N_STATES, e_ref)
-    scale[plant.X], scale[plant.V] = stroke, 1.0
-    scale[plant.M], scale[plant.TEMP], scale[plant.SPOOL] = m_ref, P[plant.P_T0], 1.0
-    scale[plant.AIR_IN] = m_ref
+    p = model.named
+    A1, stroke, L0 = p.A1, p.stroke, p.L0
+    m_ref = p.ps * A1 * (L0 + stroke) / (p.R * p.T0)
+    e_ref = p.ps * A1 * stroke
+    scale = np.full(plant.N_STATES, e_ref)  # the energies (J) of the books, and by row:
+    named = plant.STATES.view(scale)
+    named.x, named.v, named.m, named.T, named.a, named.air_in = stroke, 1.0, m_ref, p.T0, 1.0, m_ref
     return rtol * scale
 
 
@@ -176,7 +175,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
         # f(t, y) with the new command (the first stage of the next interval and the
         # recorded outputs), integrate the interval. The batch kernel does the same.
         fresh = False  # scratch holds the outputs at (t, y)
-        lag = P[plant.P_TAU] > 0.0
+        lag = model.p("tau") > 0.0  # a spool lag: the spool is a state
         grid, ctl_at, out_at = ((times.tolist(), is_ctl.tolist(), is_out.tolist())  # fast indexing
                                 if batch is None else ((), (), ()))
         last_i = len(grid) - 1
@@ -265,6 +264,7 @@ def measurement(t: float, y: np.ndarray, out: np.ndarray) -> Measurement:
 
     These outputs (``p``, ``Fh``, ``Fe``) do not depend on the valve command (the tests hold
     :func:`amplifier.plant.evaluate` to that), so any evaluation at ``(t, y)`` serves.
+    Called at every control sample: the plant's index constants, not named views.
     """
     return Measurement(t=t, x=y[plant.X], v=y[plant.V], p=out[plant.O_P], T=y[plant.TEMP],
                        Fh=out[plant.O_FH], Fe=out[plant.O_FE])
@@ -284,7 +284,9 @@ def hold_interval(step, t0: float, t1: float, y: np.ndarray, h: float, rtol: flo
 
 
 def unphysical(y: np.ndarray, P: np.ndarray) -> str:
-    """Why state ``y`` is not physical ('' if it is): non-finite, ``m, T <= 0``, ``L0 + x <= 0``."""
+    """Why state ``y`` is not physical ('' if it is): non-finite, ``m, T <= 0``, ``L0 + x <= 0``.
+
+    Called after every hold interval: the plant's index constants, not named views."""
     vals = y.tolist()  # the common case, cheaply: a finite sum has no nan or inf in it
     if (math.isfinite(sum(vals)) and vals[plant.M] > 0.0 and vals[plant.TEMP] > 0.0
             and P[plant.P_L0] + vals[plant.X] > 0.0):
@@ -302,40 +304,37 @@ def unphysical(y: np.ndarray, P: np.ndarray) -> str:
 
 def state_text(y: np.ndarray) -> str:
     """The physical states as ``x=... m, v=... m/s, m=... kg, T=... K``."""
-    return (f"x={y[plant.X]:.6g} m, v={y[plant.V]:.6g} m/s, m={y[plant.M]:.6g} kg, "
-            f"T={y[plant.TEMP]:.6g} K")
+    n = plant.STATES.view(y)
+    return f"x={n.x:.6g} m, v={n.v:.6g} m/s, m={n.m:.6g} kg, T={n.T:.6g} K"
 
 
 def columns(s, model: plant.PlantModel, controller: Controller, t, states, outputs, u, ref,
             ctrl, fast=None) -> dict[str, np.ndarray]:
     """Time-series columns of :data:`amplifier.trajectory.COLUMNS` (but ``S``, ``margin``)."""
-    P = model.params
+    p = model.named
+    st, o = plant.STATES.view(states), plant.OUTPUTS.view(outputs)
     # contiguous copies: the storage functions run several times faster on them than on
     # the strided columns of the record
-    x, v, m, T = (np.ascontiguousarray(states[:, i]) for i in (plant.X, plant.V, plant.M,
-                                                               plant.TEMP))
-    kw = dict(R=P[plant.P_R], F0=P[plant.P_PATM] * P[plant.P_AP], L0=P[plant.P_L0])
-    Fa = outputs[:, plant.O_FA]
+    x, v, m, T = (np.ascontiguousarray(c) for c in (st.x, st.v, st.m, st.T))
+    kw = dict(R=p.R, F0=p.patm * p.Ap, L0=p.L0)
+    Fa = o.Fa
     if s.human.model == "impedance":
         x_ref = (np.array([profiles.evaluate(model.human_profile, ti)[0] for ti in t])
                  if fast is None else fast.profile_series(model.human_profile, t))
     else:
         x_ref = x.copy()
-    ML = P[plant.P_MP] + controller.virtual_mass
+    ML = p.Mp + controller.virtual_mass
     return {
-        "t": t, "x": x, "v": v, "p": outputs[:, plant.O_P], "T": T, "m": m, "u": u,
-        "spool": outputs[:, plant.O_A],
-        "mdot_in": outputs[:, plant.O_MDOT_IN], "mdot_out": outputs[:, plant.O_MDOT_OUT],
-        "Q": outputs[:, plant.O_Q], "Fh": outputs[:, plant.O_FH], "Fe": outputs[:, plant.O_FE],
-        "Fa": Fa, "Fa_ref": np.where(np.isfinite(ref), ref, Fa), "Ff": outputs[:, plant.O_FF],
-        "x_ref": x_ref, "s": outputs[:, plant.O_S], "supplied": states[:, plant.SUPPLIED],
-        "W_ex": storage.exergy(m, T, x, gamma=P[plant.P_GAMMA], T0=P[plant.P_T0], **kw),
-        "W_adb": storage.adiabatic(m, T, x, gamma=P[plant.P_GAMMA], **kw),
+        "t": t, "x": x, "v": v, "p": o.p, "T": T, "m": m, "u": u, "spool": o.spool,
+        "mdot_in": o.mdot_in, "mdot_out": o.mdot_out, "Q": o.Q, "Fh": o.Fh, "Fe": o.Fe,
+        "Fa": Fa, "Fa_ref": np.where(np.isfinite(ref), ref, Fa), "Ff": o.Ff,
+        "x_ref": x_ref, "s": o.s, "supplied": st.supplied,
+        "W_ex": storage.exergy(m, T, x, gamma=p.gamma, T0=p.T0, **kw),
+        "W_adb": storage.adiabatic(m, T, x, gamma=p.gamma, **kw),
         "W_iso": storage.isothermal(m, T, x, **kw),
         "S_kinetic": 0.5 * ML * v * v, "S_controller": ctrl,
-        "mech": states[:, plant.MECH], "flow": states[:, plant.FLOW],
-        "heat": states[:, plant.HEAT], "air_in": states[:, plant.AIR_IN],
-        "friction": states[:, plant.FRICTION],
+        "mech": st.mech, "flow": st.flow, "heat": st.heat, "air_in": st.air_in,
+        "friction": st.friction,
     }
 
 

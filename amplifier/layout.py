@@ -221,10 +221,14 @@ class Named:
             i = self._layout.index(name)
         except KeyError as exc:
             raise AttributeError(exc.args[0]) from None
-        return self._array[..., i]
+        return self._get(i)
 
     def __getitem__(self, name: str):
-        return self._array[..., self._layout.index(name)]
+        return self._get(self._layout.index(name))
+
+    def _get(self, i: int):
+        # a vector gives a numpy scalar (``a[..., i]`` would be a 0-d array), a block a column
+        return self._array[i] if self._array.ndim == 1 else self._array[..., i]
 
     def __setattr__(self, name: str, value) -> None:
         try:
@@ -238,4 +242,4 @@ class Named:
 
     def as_dict(self) -> dict:
         """``{name: value or column}`` for every row."""
-        return {n: self._array[..., i] for i, n in enumerate(self._layout.names)}
+        return {n: self._get(i) for i, n in enumerate(self._layout.names)}

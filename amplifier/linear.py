@@ -198,8 +198,10 @@ def _fe_sensor(model: plant.PlantModel):
     import control
 
     P = model.params.copy()
-    P[plant.P_HUMAN_MODEL] = human.EXTERNAL
+    par = plant.PARAMS.view(P)
+    par.human_model = human.EXTERNAL
     hp, env = model.human_profile, model.environment
+    A1, L0, R = par.A1, par.L0, par.R  # m^2, m, J/(kg K)
 
     def output(t, xs, u, params):
         x, v, p, T, Fh, Fe_ext = u
@@ -207,7 +209,7 @@ def _fe_sensor(model: plant.PlantModel):
         # stay finite there (T = 0) so the iteration can go on
         y = np.zeros(plant.N_STATES)
         y[plant.X], y[plant.V], y[plant.TEMP] = x, v, T
-        y[plant.M] = p * P[plant.P_A1] * max(P[plant.P_L0] + x, 1e-9) / (P[plant.P_R] * max(T, 1e-6))
+        y[plant.M] = p * A1 * max(L0 + x, 1e-9) / (R * max(T, 1e-6))
         dy = np.empty(plant.N_STATES)
         out = np.empty(plant.N_OUTPUTS)
         plant.evaluate(t, y, 0.0, P, hp, env, Fh, Fe_ext, dy, out)
@@ -329,8 +331,8 @@ class OperatingPoint:
 
 def _state_scales(loop: ClosedLoop, m_ref: float) -> np.ndarray:
 
-    P = loop.model.params
-    sc = [P[plant.P_STROKE], 1.0, m_ref, P[plant.P_T0]]
+    par = loop.model.named
+    sc = [par.stroke, 1.0, m_ref, par.T0]
     if loop.n_plant > 4:
         sc.append(1.0)
     return np.concatenate([np.array(sc), loop.controller.scales])
@@ -352,15 +354,15 @@ def operating_point(s, loop: ClosedLoop | None = None, x_op: float | None = None
     from amplifier.physics import mechanics
 
     loop = closed_loop(s) if loop is None else loop
-    P = loop.model.params
-    A1, Ap, patm, ps = P[plant.P_A1], P[plant.P_AP], P[plant.P_PATM], P[plant.P_PS]
-    T0, R, L0 = P[plant.P_T0], P[plant.P_R], P[plant.P_L0]
+    par = loop.model.named
+    A1, Ap, patm, ps = par.A1, par.Ap, par.patm, par.ps
+    T0, R, L0 = par.T0, par.R, par.L0
     x = float(s.actuator.initial.x if x_op is None else x_op)
-    if not 0.0 <= x <= P[plant.P_STROKE]:
+    if not 0.0 <= x <= par.stroke:
         raise LinearisationError(f"operating position x = {x:g} m is outside the stroke "
-                                 f"[0, {P[plant.P_STROKE]:g}] m")
+                                 f"[0, {par.stroke:g}] m")
     fe_free, m_env, w_env = environment.forces(loop.model.environment, x, 0.0)
-    stop = mechanics.end_stop(x, 0.0, P[plant.P_STROKE], P[plant.P_STOP_K], P[plant.P_STOP_C])
+    stop = mechanics.end_stop(x, 0.0, par.stroke, par.stop_k, par.stop_c)
     Fe = fe_free - w_env  # at rest: no inertial part
     if s.controller.type == "closed":
         ini = s.actuator.initial
@@ -530,9 +532,9 @@ def _ideal(model: plant.PlantModel, x: float, rho: float, ML: float) -> dict:
     """Parameters of the ideal admittance (module docstring) at position ``x``."""
     from amplifier import environment, plant
 
-    P = model.params
-    Mp = P[plant.P_MP]
-    c = P[plant.P_VISCOUS] + (P[plant.P_COULOMB] / P[plant.P_VCOUL] if P[plant.P_COULOMB] > 0 else 0.0)
+    par = model.named
+    Mp = par.Mp
+    c = par.viscous + (par.coulomb / par.coulomb_velocity if par.coulomb > 0 else 0.0)
     Me = be = ke = 0.0
     for row in model.environment:
         kind = int(row[0])
@@ -643,13 +645,13 @@ def analyse(s, x_op: float | None = None, freqs=None, indices: bool = True,
 
     loop = closed_loop(s, period)
     op = operating_point(s, loop, x_op)
-    P = loop.model.params
+    par = loop.model.named
     x_sc = _state_scales(loop, op.m)
     A, B, C, D = jacobians(loop.sys, op.state, op.inputs, x_sc, np.array([10.0, 10.0]))
     ss = control.ss(A, B, C, D, states=list(loop.sys.state_labels), inputs=["Fh", "Fe_ext"],
                     outputs=["v", "x", "p", "T", "Fa", "Fe", "u"], name="closed_loop_lin")
     rho = loop.controller.rho
-    ML = P[plant.P_MP] + loop.controller.virtual_mass
+    ML = par.Mp + loop.controller.virtual_mass
     Y_h = control.ss(A, B[:, :1], C[:1, :], D[:1, :1], name="Y_h")
     Y = control.ss(A, B[:, :1] / (rho + 1.0), C[:1, :], D[:1, :1] / (rho + 1.0), name="Y")
     f = (np.logspace(math.log10(FREQ_RANGE_HZ[0]), math.log10(FREQ_RANGE_HZ[1]), 400)
@@ -723,9 +725,9 @@ def sine_scenario(s, res: LinearResult, f_hz: float, amplitude: float, periods: 
     from amplifier import scenario
 
     x0 = _steady_initial(res, f_hz, amplitude)
-    P = assemble.plant_model(s).params
+    par = assemble.plant_model(s).named
     x, v, m, T = x0[0], x0[1], x0[2], x0[3]
-    p = m * P[plant.P_R] * T / (P[plant.P_A1] * (P[plant.P_L0] + x))
+    p = m * par.R * T / (par.A1 * (par.L0 + x))
     data = scenario.to_dict(s)
     data["human"] = {"model": "force", "force": {"type": "sine", "amplitude": float(amplitude),
                                                  "frequency": float(f_hz),

@@ -98,12 +98,13 @@ def baseline_b1(s, duration: float, rtol: float = 1e-6, atol_factor: float = 1.0
         plant.evaluate(t, yy, u[0], P, hp, env, 0.0, 0.0, d, scratch)
         return d
 
+    lag = model.p("tau") > 0.0  # s: a spool lag makes the spool a state
     wall0 = time.perf_counter()
     evals = 0
     for i, t in enumerate(times):
         if is_ctl[i]:
             u[0] = float(ctl.sample(_measurement(t, y, u[0], P, hp, env, dy, out)))
-            if P[plant.P_TAU] <= 0.0:
+            if not lag:
                 y[plant.SPOOL] = min(max(u[0], -1.0), 1.0)
         if is_out[i]:
             plant.evaluate(t, y, u[0], P, hp, env, 0.0, 0.0, dy, out)
@@ -140,7 +141,7 @@ def baseline_b2(s, duration: float) -> dict:
     sysp = plant.to_nlsys(model)
     loop = control.interconnect([sysp, hum], inputs=["u", "Fe"],
                                 outputs=["x", "v", "p", "T", "Fa"], name="closed_loop")
-    lag = P[plant.P_TAU] > 0.0
+    lag = model.p("tau") > 0.0  # s: a spool lag makes the spool a state
     idx = [plant.X, plant.V, plant.M, plant.TEMP] + ([plant.SPOOL] if lag else [])
     y = assemble.initial_state(s, model)
     atol = simulate.tolerances(model, y, 1e-6)[idx]

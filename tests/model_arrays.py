@@ -1,7 +1,8 @@
 """Hand-built model arrays shared by the tests of the compiled core and the integrator.
 
 A 40 mm bore cylinder with chosen heat, valve, human and environment models, as the flat
-arrays of :mod:`amplifier.plant` (SI units). A plain module, not a test file: test files
+arrays of :mod:`amplifier.plant` (SI units), the parameters by
+:func:`amplifier.plant.make_params`. A plain module, not a test file: test files
 import it as ``from model_arrays import model_arrays``.
 """
 
@@ -39,25 +40,17 @@ ENV_ROWS = {
 
 def model_arrays(heat, valve_model, tau, human_model, profile, envs, coulomb):
     """``(P, hp, env)`` of a 40 mm bore cylinder with the given model choices (SI units)."""
-    P = np.zeros(plant.N_PARAMS)
-    P[plant.P_R], P[plant.P_GAMMA], P[plant.P_T0], P[plant.P_PATM] = 287.05, 1.4, 293.15, 101325.0
-    P[plant.P_PS], P[plant.P_TS] = 6e5, 310.0
-    P[plant.P_A1], P[plant.P_AP], P[plant.P_BORE] = A1, 0.9 * A1, 0.04
-    P[plant.P_L0], P[plant.P_STROKE] = 0.01, 0.2
-    P[plant.P_HEAT_MODEL] = heat
-    P[plant.P_HEAT_K] = {chamber.CONDUCTIVE: 0.5, chamber.WALL: 20.0}.get(heat, 0.0)
-    P[plant.P_VISCOUS], P[plant.P_COULOMB], P[plant.P_VCOUL] = 5.0, coulomb, 1e-3
-    P[plant.P_STOP_K], P[plant.P_STOP_C] = 1e6, 2000.0
-    P[plant.P_VALVE_MODEL] = valve_model
     if valve_model == 0:
-        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = 0.8, 2e-6
-        P[plant.P_PCR] = valve.critical_ratio(1.4)
+        c1, c2, pcr = 0.8, 2e-6, valve.critical_ratio(1.4)
     else:
-        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2], P[plant.P_PCR] = 3e-9, 0.3, 0.3
-    P[plant.P_TAU] = tau
-    P[plant.P_MP], P[plant.P_RHO] = 2.0, 4.0
-    P[plant.P_HUMAN_MODEL] = human_model
-    P[plant.P_HUMAN_K], P[plant.P_HUMAN_B] = 2000.0, 50.0
+        c1, c2, pcr = 3e-9, 0.3, 0.3
+    P = plant.make_params(
+        R=287.05, gamma=1.4, T0=293.15, patm=101325.0, ps=6e5, Ts=310.0,
+        A1=A1, Ap=0.9 * A1, bore=0.04, L0=0.01, stroke=0.2,
+        heat_model=heat, heat_K={chamber.CONDUCTIVE: 0.5, chamber.WALL: 20.0}.get(heat, 0.0),
+        viscous=5.0, coulomb=coulomb, coulomb_velocity=1e-3, stop_k=1e6, stop_c=2000.0,
+        valve_model=valve_model, valve_c1=c1, valve_c2=c2, pcr=pcr, tau=tau, Mp=2.0, rho=4.0,
+        human_model=human_model, human_K=2000.0, human_B=50.0)
     hp = PROFILES[profile]()
     env = np.array([ENV_ROWS[e] for e in envs], dtype=float)
     return P, hp, env

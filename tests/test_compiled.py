@@ -65,7 +65,8 @@ def _agree(ref: np.ndarray, got: np.ndarray) -> np.ndarray:
        p=st.floats(2e3, 1.2e6), T=st.floats(-10.0, 600.0),
        spool=st.floats(-1.3, 1.3), u=st.floats(-1.3, 1.3), t=st.floats(0.0, 12.0),
        fh=st.floats(-300.0, 300.0), fe=st.floats(-300.0, 300.0),
-       extra=st.lists(st.floats(-1e3, 1e3), min_size=7, max_size=7))
+       extra=st.lists(st.floats(-1e3, 1e3), min_size=plant.N_STATES - plant.SUPPLIED,
+                      max_size=plant.N_STATES - plant.SUPPLIED))
 def test_compiled_rhs_equals_reference(heat, valve_model, tau, human_model, profile, envs,
                                        coulomb, x, v, p, T, spool, u, t, fh, fe, extra):
     k = compiled.kernels()
@@ -291,9 +292,10 @@ def test_batch_kernel_in_python_reproduces_the_loop(name, controller, method):
     assert (k, status, evals, steps) == (ref.n, ref.status, ref.solver["rhs_evaluations"],
                                          ref.solver["steps"])
     np.testing.assert_array_equal(rec[0], ref["t"])
-    np.testing.assert_array_equal(rec[1][:, plant.X], ref["x"])
-    np.testing.assert_array_equal(rec[1][:, plant.SUPPLIED], ref["supplied"])
-    np.testing.assert_array_equal(rec[2][:, plant.O_P], ref["p"])
+    states, outputs = plant.STATES.view(rec[1]), plant.OUTPUTS.view(rec[2])
+    np.testing.assert_array_equal(states.x, ref["x"])
+    np.testing.assert_array_equal(states.supplied, ref["supplied"])
+    np.testing.assert_array_equal(outputs.p, ref["p"])
     np.testing.assert_array_equal(rec[3], ref["u"])
     assert has_ref == ref.has_force_reference
 
@@ -330,6 +332,7 @@ def test_sensors_other_than_ideal_disable_the_batch():
 def test_source_stamp_covers_every_compiled_module():
     names = {p.name for p in compiled._source_files()}
     for mod in ("plant.py", "integrate.py", "valve.py", "storage.py", "chamber.py",
-                "mechanics.py", "profiles.py", "environment.py", "human.py", "compiled.py"):
+                "mechanics.py", "profiles.py", "environment.py", "human.py", "compiled.py",
+                "layout.py"):
         assert mod in names
     assert len(compiled.source_stamp()) == 64

@@ -3,8 +3,8 @@
 The plant (:func:`amplifier.plant.evaluate`) is integrated with
 :func:`amplifier.integrate.hold_interval` one 1 ms hold interval at a time, with the valve
 command held over each interval, as the simulator does (PHYSICS.md §8-9). The models are
-built by hand from the ``P_*`` parameter layout, so nothing here depends on the scenario
-schema.
+built by hand with :func:`amplifier.plant.make_params`, so nothing here depends on the
+scenario schema.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from amplifier import environment, human, integrate, plant, profiles
+from amplifier.layout import Row
 from amplifier.physics import chamber, storage, valve
 
 BORE = 0.04
@@ -42,25 +43,16 @@ def make_model(heat=chamber.ADIABATIC, K=0.0, viscous=0.0, coulomb=0.0, env=None
                force=None, Ap=A1, rho=0.0, valve_model=0, tau=0.0, L0_=L0, stop_k=1e6,
                stop_c=2000.0):
     """A PlantModel of a 40 mm bore, 200 mm stroke cylinder with a 2 kg load (SI units)."""
-    P = np.zeros(plant.N_PARAMS)
-    P[plant.P_R], P[plant.P_GAMMA], P[plant.P_T0], P[plant.P_PATM] = 287.05, 1.4, T0, PATM
-    P[plant.P_PS], P[plant.P_TS] = PS, T0
-    P[plant.P_A1], P[plant.P_AP], P[plant.P_BORE] = A1, Ap, BORE
-    P[plant.P_L0], P[plant.P_STROKE] = L0_, STROKE
-    P[plant.P_HEAT_MODEL], P[plant.P_HEAT_K] = heat, K
-    P[plant.P_VISCOUS], P[plant.P_COULOMB], P[plant.P_VCOUL] = viscous, coulomb, 1e-3
-    P[plant.P_STOP_K], P[plant.P_STOP_C] = stop_k, stop_c
-    P[plant.P_VALVE_MODEL] = valve_model
     if valve_model == 0:
-        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = 0.8, 2e-6
-        P[plant.P_PCR] = valve.critical_ratio(1.4)
+        c1, c2, pcr = 0.8, 2e-6, valve.critical_ratio(1.4)
     else:  # ISO 6358 with about the same sonic flow as the orifice
-        P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = 3e-9, 0.3
-        P[plant.P_PCR] = 0.3
-    P[plant.P_TAU] = tau
-    P[plant.P_MP] = MP
-    P[plant.P_RHO] = rho
-    P[plant.P_HUMAN_MODEL] = human.FORCE
+        c1, c2, pcr = 3e-9, 0.3, 0.3
+    P = plant.make_params(R=287.05, gamma=1.4, T0=T0, patm=PATM, ps=PS, Ts=T0, A1=A1, Ap=Ap,
+                          bore=BORE, L0=L0_, stroke=STROKE, heat_model=heat, heat_K=K,
+                          viscous=viscous, coulomb=coulomb, coulomb_velocity=1e-3,
+                          stop_k=stop_k, stop_c=stop_c, valve_model=valve_model, valve_c1=c1,
+                          valve_c2=c2, pcr=pcr, tau=tau, Mp=MP, rho=rho,
+                          human_model=human.FORCE)
     if force is None:
         force = ("sine", {"amplitude": 50.0, "frequency": 2.0, "offset": 0.0})
     hp = profiles.encode(*force)
@@ -69,15 +61,17 @@ def make_model(heat=chamber.ADIABATIC, K=0.0, viscous=0.0, coulomb=0.0, env=None
 
 
 def W_ex(model, Y):
-    P = model.params
-    return storage.exergy(Y[:, plant.M], Y[:, plant.TEMP], Y[:, plant.X], R=P[plant.P_R],
-                          gamma=P[plant.P_GAMMA], T0=P[plant.P_T0],
-                          F0=P[plant.P_PATM] * P[plant.P_AP], L0=P[plant.P_L0])
+    p, y = model.named, plant.STATES.view(Y[:, :plant.N_STATES])
+    return storage.exergy(y.m, y.T, y.x, R=p.R, gamma=p.gamma, T0=p.T0, F0=p.patm * p.Ap,
+                          L0=p.L0)
 
 
-# extra quadratures kept by the test itself: int Fh v, int Fe v, int Fstop v
-FH_WORK, FE_WORK, STOP_WORK = plant.N_STATES, plant.N_STATES + 1, plant.N_STATES + 2
-N_AUG = plant.N_STATES + 3
+# extra quadratures kept by the test itself, as rows added to the plant's state table
+AUG = plant.STATES.extended([Row("fh_work", "J", "integral of Fh v"),
+                             Row("fe_work", "J", "integral of Fe v"),
+                             Row("stop_work", "J", "integral of Fstop v")])
+FH_WORK, FE_WORK, STOP_WORK = (AUG.index(n) for n in ("fh_work", "fe_work", "stop_work"))
+N_AUG = AUG.count
 
 
 def run(model, y0, commands, rtol=RTOL, dt=DT):
@@ -98,11 +92,11 @@ def run(model, y0, commands, rtol=RTOL, dt=DT):
         d[FE_WORK] = out[plant.O_FE] * v
         d[STOP_WORK] = out[plant.O_FSTOP] * v
 
-    m_ref = PS * A1 * (P[plant.P_L0] + STROKE) / (P[plant.P_R] * T0)
+    m_ref = PS * A1 * (model.p("L0") + STROKE) / (model.p("R") * T0)
     e_ref = PS * A1 * STROKE
     scale = np.full(N_AUG, e_ref)
-    scale[plant.X], scale[plant.V], scale[plant.M] = STROKE, 1.0, m_ref
-    scale[plant.TEMP], scale[plant.SPOOL], scale[plant.AIR_IN] = T0, 1.0, m_ref
+    sc = AUG.view(scale)
+    sc.x, sc.v, sc.m, sc.T, sc.a, sc.air_in = STROKE, 1.0, m_ref, T0, 1.0, m_ref
     atol = rtol * scale
     y = np.zeros(N_AUG)
     y[:plant.N_STATES] = y0
@@ -164,7 +158,7 @@ def test_valve_shut_keeps_mass_and_conserves_energy_without_losses():
     # the environment's work is the spring energy it gave up
     assert np.abs(Y[:, FE_WORK] + spring - spring[0]).max() <= 1e-8 * scale
     # the supply-rate quadrature: int ((rho + 1) Fh + Fe) v
-    rho = model.p(plant.P_RHO)
+    rho = model.p("rho")
     assert np.abs(Y[:, plant.SUPPLIED] - (rho + 1.0) * Y[:, FH_WORK] - Y[:, FE_WORK]).max() \
         <= 1e-8 * scale
 
@@ -330,7 +324,7 @@ def nl_models():
 def test_nlsys_matches_evaluate(nl_models, lag, x, v, p, T, a, u, fh, fe, t):
     model, sys = nl_models[lag]
     P = model.params.copy()
-    P[plant.P_HUMAN_MODEL] = human.EXTERNAL
+    plant.PARAMS.view(P).human_model = human.EXTERNAL
     y = plant.initial_state(x, v, p, T, a, P)
     idx = [plant.X, plant.V, plant.M, plant.TEMP] + ([plant.SPOOL] if lag else [])
     dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)

@@ -10,6 +10,35 @@ that the books are kept by the integrator, not by differencing samples (PHYSICS.
 
 The physics lives in :mod:`amplifier.physics`; :func:`evaluate` only couples the kernels.
 Everything it reads is a flat float array, so a compiled path can reuse it unchanged.
+
+The three arrays (states, parameters, outputs) are each declared once below, as a table of
+rows of :class:`amplifier.layout.Layout` (name, SI unit, meaning); every index constant,
+count and name/unit tuple derives from its table, and :func:`make_params` is the one way to
+build a parameter array. High-level code reads the arrays by name (``model.named.A1``,
+``STATES.view(states).x``); the hot loops keep the index constants, which numba folds in.
+
+Adding the rod-side chamber of a double-acting actuator (docs/physics.md §10) is a matter of
+rows: ``m_rod`` kg and ``T_rod`` K (and the books' quadratures of that chamber) in
+:data:`STATES`, ``A2`` m^2, ``L0_rod`` m, the rod side's heat coefficient and an actuator-type
+code in :data:`PARAMS`, ``p_rod`` Pa and the rod side's flows and heat in :data:`OUTPUTS`, each
+one ``NAME = TABLE.add(name, unit, meaning)`` line. Append them at the end of each table: the
+single-chamber indices then stay as they are, and a single-acting run integrates only the
+first rows of the state vector, as many as the single-chamber table has (keep that count as
+a constant of its own): the integrators loop over ``y.shape[0]``, and their error norm is an
+RMS over the states, so inert extra rows would change the steps and the numbers.
+:func:`make_params` then asks every caller for the new required rows by name (assembly,
+warm-up, the tests' ``model_arrays``), the record and the compiled kernels size themselves
+from the counts, and the compiled cache is stamped with this file and ``layout.py``.
+
+What the rows do not bring is the physics: :func:`evaluate` calls
+:func:`amplifier.physics.chamber.balance` a second time for the rod side (with its own valve
+port, :mod:`amplifier.physics.valve`), the actuator force becomes ``p A1 - p_rod A2 - patm Ar``
+with the rod area ``Ar = A1 - A2`` and the rod side's volume ``A2 (L0_rod + stroke - x)``
+(§10), :func:`initial_state` takes ``p_rod`` and ``T_rod``,
+:func:`amplifier.simulate.tolerances` gives the new states their scales by name, and the
+run folder's columns (:func:`amplifier.simulate.columns`) gain the rod side's. The test
+``tests/test_layout.py`` extends the three tables by such rows and checks that the
+indices, counts and names stay consistent.
 """
 
 from __future__ import annotations

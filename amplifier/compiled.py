@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from amplifier import environment, human, integrate, layout, plant, profiles
+from amplifier.layout import Layout
 from amplifier.physics import chamber, gas, mechanics, storage, valve
 from controllers import base as controller_base
 from controllers import force_scaling, pi_force
@@ -90,9 +91,18 @@ H_MIN, MAX_STEPS = 1e-12, 100000
 NONFINITE_COMMAND, UNPHYSICAL = 10, 11
 # compiled controller laws
 LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = 0, 1, 2, 3
-# batch state layout (in/out between calls)
-S_U, S_FREF, S_H, S_K, S_EVALS, S_STEPS, S_FAIL_T, S_FRESH = range(8)
-N_BSTATE = 8
+# batch state layout (in/out between calls), a table as the plant's (amplifier.layout)
+BSTATE = Layout("batch state")
+S_U = BSTATE.add("u", "1", "valve command held now")
+S_FREF = BSTATE.add("F_ref", "N", "the law's force reference at the last control sample")
+S_H = BSTATE.add("h", "s", "next trial step of the integrator")
+S_K = BSTATE.add("k", "1", "samples recorded so far")
+S_EVALS = BSTATE.add("evals", "1", "right-hand-side evaluations so far")
+S_STEPS = BSTATE.add("steps", "1", "integrator steps so far")
+S_FAIL_T = BSTATE.add("fail_t", "s", "where the integrator gave up")
+S_FRESH = BSTATE.add("fresh", "1", "1: scratch holds the outputs at the current (t, y)")
+BSTATE.freeze()
+N_BSTATE = BSTATE.count
 
 
 # ----------------------------------------------------------------------- kernels

@@ -1,7 +1,8 @@
 """Benchmarks of the simulator on one scenario, as ratios against baselines of the same run.
 
     python benchmarks/bench.py [--scenario scenarios/paper-sinusoid.yaml] [--b2-duration 2]
-                               [--repeat 3] [--sweep 16] [--json results.json] [--quick]
+                               [--repeat 3] [--sweep 16] [--sweep-duration S] [--dask N]
+                               [--json results.json] [--quick]
 
 Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz):
 
@@ -23,7 +24,8 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
 - the compiled path's first call in a fresh process: with an empty disk cache (compile
   included) and with the cache filled (load included);
 - ``hpa run`` wall time in a fresh process (with and without the figures);
-- sweep rate: ``hpa sweep`` variants per second on all cores.
+- sweep rate: ``hpa sweep`` variants per second on all cores; with ``--dask N``, the same
+  sweep on a Dask ``LocalCluster`` of N workers against a local pool of N processes.
 
 For each simulation row: the wall time (best of ``--repeat`` where cheap), the speed-up
 against B1 and B2, the exergy residual of PHYSICS.md §8 and the largest relative
@@ -264,18 +266,36 @@ def hpa_run(scenario_path: str, plots: bool) -> float:
         return wall
 
 
-def sweep_rate(scenario_path: str, n: int) -> dict:
-    """Variants per second of ``hpa sweep`` on all cores over ``n`` variants (the carried
-    mass from 5 to 15 kg), the pool's start included."""
+def sweep_rate(scenario_path: str, n: int, duration: float | None = None,
+               executor: str = "local", scheduler: str | None = None, jobs: int = 0) -> dict:
+    """Variants per second of ``hpa sweep`` over ``n`` variants (the carried mass from 5 to
+    15 kg, ``duration`` s each, default the scenario's), the workers' start and warm-up
+    included: on a local pool of ``jobs`` processes (0: all cores) or on the Dask scheduler
+    at ``scheduler``."""
     from amplifier import sweep
 
-    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"])
+    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"], (), duration)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False)
+        res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False,
+                              executor=executor, scheduler=scheduler, jobs=jobs)
         wall = time.perf_counter() - t0
         assert res.computed == n and res.counts["ok"] == n, res.counts
-    return {"n": n, "wall": wall, "rate": n / wall, "jobs": os.cpu_count()}
+    return {"n": n, "wall": wall, "rate": n / wall, "executor": executor,
+            "jobs": jobs or os.cpu_count()}
+
+
+def dask_sweep_rate(scenario_path: str, n: int, workers: int = 2,
+                    duration: float | None = None) -> dict:
+    """:func:`sweep_rate` on a ``dask.distributed.LocalCluster`` of ``workers`` processes
+    (one thread each, loopback only); the cluster's own start is not counted."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                      host="127.0.0.1", dashboard_address=None) as cluster:
+        out = sweep_rate(scenario_path, n, duration, "dask", cluster.scheduler_address)
+    out["jobs"] = workers
+    return out
 
 
 SWEEP_MEMORY_PROBE = """
@@ -315,6 +335,11 @@ def main(argv=None) -> int:
                     help="repeats of the compiled rows (best of; the Python-controller row "
                          "gets a quarter of them)")
     ap.add_argument("--sweep", type=int, default=600, help="variants of the sweep row")
+    ap.add_argument("--sweep-duration", type=float, metavar="S",
+                    help="simulated seconds of each sweep variant (default: the scenario's)")
+    ap.add_argument("--dask", type=int, default=0, metavar="WORKERS",
+                    help="also run the sweep row on a Dask LocalCluster of this many workers "
+                         "against a local pool of as many processes (0: skip)")
     ap.add_argument("--quick", action="store_true", help="B1 and pure over 2 s, extrapolated")
     ap.add_argument("--json", type=Path, help="also write the numbers to this file")
     ap.add_argument("--child", help=argparse.SUPPRESS)
@@ -411,8 +436,14 @@ def main(argv=None) -> int:
                                   note="fresh process, run folder and figures")
     rows["hpa run --no-plots, total"] = dict(wall=hpa_run(args.scenario, False), diff=None,
                                              residual=None, note="fresh process, no figures")
-    sw = sweep_rate(args.scenario, args.sweep)
+    sw = sweep_rate(args.scenario, args.sweep, args.sweep_duration)
     mem = sweep_memory(args.scenario)
+    dk = None
+    if args.dask:
+        dk = {"local": sweep_rate(args.scenario, args.sweep, args.sweep_duration,
+                                  jobs=args.dask),
+              "dask": dask_sweep_rate(args.scenario, args.sweep, args.dask,
+                                      args.sweep_duration)}
 
     # ---- print
     print(f"scenario {s.name}: {D:g} s simulated, control {s.simulation.control_rate:g} Hz, "
@@ -438,9 +469,14 @@ def main(argv=None) -> int:
     print(f"compile (empty cache, fresh process): first call {cold['first']:.2f} s, then "
           f"{cold['warm'] * 1e3:.1f} ms; with the disk cache: first call {disk['first']:.2f} s "
           f"(imports {disk['imports']:.2f} s)")
-    print(f"sweep ({sw['jobs']} processes, {D:g} s variants, rows in results.csv): "
+    print(f"sweep ({sw['jobs']} processes, {args.sweep_duration or D:g} s variants, rows in results.csv): "
           f"{sw['n']} variants in {sw['wall']:.2f} s, {sw['rate']:.1f} variants/s with the pool's "
           f"start: 10,000 variants in about {10000 / sw['rate']:.0f} s")
+    if dk is not None:
+        lo, da = dk["local"], dk["dask"]
+        print(f"sweep, Dask against the local pool ({args.dask} workers each, {sw['n']} "
+              f"variants): local {lo['rate']:.1f} variants/s, Dask LocalCluster "
+              f"{da['rate']:.1f} variants/s ({da['rate'] / lo['rate']:.2f}x)")
     print("sweep memory (peak RSS, fresh processes): " + "; ".join(
         f"{m['n']} variants: parent {m['parent_kib'] / 1024:.0f} MiB, largest worker "
         f"{m['worker_kib'] / 1024:.0f} MiB" for m in mem))
@@ -466,6 +502,7 @@ def main(argv=None) -> int:
         doc = {name: {k: v for k, v in r.items()} for name, r in rows.items()}
         doc["sweep"] = sw
         doc["sweep_memory"] = mem
+        doc["sweep_dask"] = dk
         doc["compile"] = {"cold": cold, "disk": disk}
         doc["B1"], doc["B2"] = B1, B2
         args.json.write_text(json.dumps(doc, indent=2, default=str) + "\n")

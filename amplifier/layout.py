@@ -22,6 +22,7 @@ second actuator chamber would be added (docs/physics.md §9).
 
 from __future__ import annotations
 
+import inspect
 import keyword
 import math
 from collections.abc import Iterable, Mapping
@@ -182,6 +183,14 @@ class Layout:
                 raise ValueError(f"{self.kind} {row.name} ({row.unit}): expected a number, "
                                  f"got {value!r}") from None
         return out
+
+    def signature(self) -> inspect.Signature:
+        """The keyword-only signature of :meth:`make` (for ``help()`` and editors)."""
+        empty = inspect.Parameter.empty
+        return inspect.Signature([
+            inspect.Parameter(r.name, inspect.Parameter.KEYWORD_ONLY,
+                              default=empty if r.required else r.default, annotation=float)
+            for r in self._rows], return_annotation=np.ndarray)
 
     def view(self, array: np.ndarray) -> Named:
         """Read (and write) ``array`` by row name along its last axis (:class:`Named`)."""

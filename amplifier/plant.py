@@ -161,6 +161,9 @@ def make_params(**named: float) -> np.ndarray:
     return PARAMS.make(**named)
 
 
+make_params.__signature__ = PARAMS.signature()  # help(make_params) lists every row
+
+
 @dataclass(frozen=True)
 class PlantModel:
     """Everything the right-hand side reads: flat arrays, no Python objects inside.
@@ -290,8 +293,8 @@ def to_nlsys(model: PlantModel, name: str = "amplifier_plant"):
     import control
 
     P = model.params.copy()
-    P[P_HUMAN_MODEL] = human.EXTERNAL
-    lag = P[P_TAU] > 0.0
+    PARAMS.view(P).human_model = human.EXTERNAL
+    lag = model.p("tau") > 0.0
     idx = [X, V, M, TEMP] + ([SPOOL] if lag else [])
     names = [STATE_NAMES[i] for i in idx]
     env = model.environment

@@ -195,3 +195,12 @@ def test_model_arrays_helper_builds_through_make_params():
     P, _, _ = model_arrays(1, 0, 0.0, 0, "sine", ["free"], 0.0)
     assert P.shape == (plant.N_PARAMS,)
     assert plant.PARAMS.view(P).human_K == 2000.0
+
+
+def test_make_params_signature_lists_every_row():
+    import inspect
+
+    sig = inspect.signature(plant.make_params).parameters
+    assert tuple(sig) == plant.PARAM_NAMES
+    for r in plant.PARAMS.rows:
+        assert (sig[r.name].default is inspect.Parameter.empty) == r.required, r.name

@@ -17,7 +17,7 @@ costs nothing in a hot loop). :meth:`Layout.make` builds an array from keyword a
 (one per row, missing required rows and unknown names are errors that name them), and
 :meth:`Layout.view` reads an array by row name (``view.x`` is ``array[..., X]``), for code
 that is not a hot loop. :meth:`Layout.extended` gives a new table with more rows, the way a
-second actuator chamber would be added (docs/physics.md §9).
+second actuator chamber would be added (docs/physics.md §10; amplifier/plant.py).
 """
 
 from __future__ import annotations

@@ -46,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from amplifier import environment, human, integrate, plant, profiles
+from amplifier import environment, human, integrate, layout, plant, profiles
+from amplifier.layout import Layout
 from amplifier.physics import chamber, gas, mechanics, storage, valve
 from controllers import base as controller_base
 from controllers import force_scaling, pi_force
@@ -61,6 +62,10 @@ PREFIX = "amplifier._compiled."
 SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
                   plant, integrate, controller_base, force_scaling, pi_force)
 """Modules whose functions are compiled, callees first."""
+
+STAMPED = (layout,)
+"""Modules not compiled here whose code decides constants that the kernels fold in (the
+layout tables number the plant's ``X``, ``P_*``, ``O_*``): part of the cache stamp."""
 
 KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_batch",
            "_profile_series")
@@ -86,9 +91,18 @@ H_MIN, MAX_STEPS = 1e-12, 100000
 NONFINITE_COMMAND, UNPHYSICAL = 10, 11
 # compiled controller laws
 LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = 0, 1, 2, 3
-# batch state layout (in/out between calls)
-S_U, S_FREF, S_H, S_K, S_EVALS, S_STEPS, S_FAIL_T, S_FRESH = range(8)
-N_BSTATE = 8
+# batch state layout (in/out between calls), a table as the plant's (amplifier.layout)
+BSTATE = Layout("batch state")
+S_U = BSTATE.add("u", "1", "valve command held now")
+S_FREF = BSTATE.add("F_ref", "N", "the law's force reference at the last control sample")
+S_H = BSTATE.add("h", "s", "next trial step of the integrator")
+S_K = BSTATE.add("k", "1", "samples recorded so far")
+S_EVALS = BSTATE.add("evals", "1", "right-hand-side evaluations so far")
+S_STEPS = BSTATE.add("steps", "1", "integrator steps so far")
+S_FAIL_T = BSTATE.add("fail_t", "s", "where the integrator gave up")
+S_FRESH = BSTATE.add("fresh", "1", "1: scratch holds the outputs at the current (t, y)")
+BSTATE.freeze()
+N_BSTATE = BSTATE.count
 
 
 # ----------------------------------------------------------------------- kernels
@@ -236,7 +250,7 @@ def available() -> bool:
 
 
 def _source_files() -> list[Path]:
-    return [Path(m.__file__) for m in SOURCE_MODULES] + [Path(__file__)]
+    return [Path(m.__file__) for m in SOURCE_MODULES + STAMPED] + [Path(__file__)]
 
 
 def source_stamp() -> str:
@@ -446,12 +460,11 @@ def warmup() -> float:
     if k is None:
         return 0.0
     t0 = time.perf_counter()
-    P = np.zeros(plant.N_PARAMS)
-    P[plant.P_R], P[plant.P_GAMMA], P[plant.P_T0], P[plant.P_PATM] = 287.05, 1.4, 293.15, 1e5
-    P[plant.P_PS], P[plant.P_TS], P[plant.P_A1], P[plant.P_AP] = 6e5, 293.15, 1e-3, 1e-3
-    P[plant.P_L0], P[plant.P_STROKE], P[plant.P_MP], P[plant.P_PCR] = 0.01, 0.2, 1.0, 0.5
-    P[plant.P_VALVE_C1], P[plant.P_VALVE_C2] = 0.8, 1e-6
-    P[plant.P_VCOUL], P[plant.P_HEAT_MODEL] = 1e-3, chamber.CONDUCTIVE
+    # a small cylinder (1e-3 m^2 piston), any numbers: only the signatures matter here
+    P = plant.make_params(R=287.05, gamma=1.4, T0=293.15, patm=1e5, ps=6e5, Ts=293.15,
+                          A1=1e-3, Ap=1e-3, bore=0.0357, L0=0.01, stroke=0.2,
+                          heat_model=chamber.CONDUCTIVE, valve_model=0, valve_c1=0.8,
+                          valve_c2=1e-6, pcr=0.5, Mp=1.0, human_model=human.IMPEDANCE)
     hp = profiles.encode("constant", {"value": 0.0})
     env = np.zeros((1, 4))
     y = plant.initial_state(0.05, 0.0, 2e5, 293.15, 0.0, P)

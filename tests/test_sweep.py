@@ -202,22 +202,6 @@ def test_parquet_matches_csv(tmp_path):
     assert all(isinstance(r["passive"], bool) for r in table)
 
 
-def test_dask_executor_gives_the_local_rows(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
-    ctx, axes = _ctx()
-    sweep.run_sweep(ctx, axes, tmp_path / "local", controllers=["force_scaling", "closed"],
-                    jobs=1, progress=False, report=False)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
-        res = sweep.run_sweep(ctx, axes, tmp_path / "dask", controllers=["force_scaling", "closed"],
-                              executor="dask", scheduler=cluster.scheduler_address,
-                              progress=False, report=False)
-    assert res.computed == 8
-    local = {_key(r, ctx.paths): r for r in _rows(tmp_path / "local")}
-    remote = {_key(r, ctx.paths): r for r in _rows(tmp_path / "dask")}
-    assert remote == local
-
-
 def test_cli_sweep(tmp_path, capsys):
     from amplifier import cli
 

@@ -138,7 +138,7 @@ def simulate(scenario: Scenario | str | Path, controller: Any = None, *,
     amplifier.scenario.ScenarioError
         If the scenario or the controller is not valid.
     """
-    from amplifier import recording, report
+    from amplifier import passivity, report
     from amplifier import simulate as _simulate
 
     s = _scenario(scenario)
@@ -148,7 +148,8 @@ def simulate(scenario: Scenario | str | Path, controller: Any = None, *,
         s = _with_controller(s, controller)
         traj = _simulate.simulate(s, progress=progress)
     traj.tolerance = s.monitor.tolerance
-    verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
+    verdict = passivity.judge(traj, s.monitor.storage, s.monitor.tolerance,
+                              s.monitor.residual_tolerance)
     traj.columns = report.timeseries_columns(traj, verdict)
     return traj
 
@@ -182,7 +183,7 @@ def judge(trajectory: Trajectory, storage: str = "exergy", tolerance: float | No
     """
     import math
 
-    from amplifier import passivity, recording
+    from amplifier import passivity
 
     if storage not in passivity.STORAGES:
         raise ValueError(f"storage: unknown storage function {storage!r}; expected one of "
@@ -195,7 +196,7 @@ def judge(trajectory: Trajectory, storage: str = "exergy", tolerance: float | No
         tolerance = Monitor().tolerance
     if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0):
         raise ValueError(f"tolerance: must be a number >= 0 J, got {tolerance!r}")
-    return recording.judge(trajectory, storage, float(tolerance))
+    return passivity.judge(trajectory, storage, float(tolerance))
 
 
 def _check_out(out: Path, overwrite: bool, s, what: str) -> None:

@@ -1,4 +1,4 @@
-"""The passivity monitor: any :class:`~amplifier.trajectory.Trajectory` in, a verdict out.
+"""The passivity monitor: a run in, block by block (:class:`Monitor`), a verdict out.
 
 Against each storage function ``S`` (docs/physics.md §6-7; docs/reference.md, run folder):
 
@@ -15,7 +15,9 @@ chamber's available work (``W_ex``, ``W_adb`` or ``W_iso``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Mapping
 
 import numpy as np
 
@@ -112,63 +114,258 @@ class Verdict:
         return self.main.max_generation
 
 
+# ---------------------------------------------------------------- the streaming monitor
+
+COLUMNS_NEEDED = ("t", "supplied", "S_kinetic", "S_controller", "W_ex", "W_adb", "W_iso",
+                  "mech", "flow", "heat", "friction", "air_in")
+"""Columns :meth:`Monitor.feed` reads from every block (plus ``Fa``, ``Fa_ref`` with a
+force reference and ``x``, ``x_ref`` with a position reference)."""
+
+
+class _Violations:
+    """Violation intervals (``margin < -tolerance``) of one storage, found block by block.
+
+    ``t`` s, ``margin`` J; an interval open at the end of one block continues in the next.
+    """
+
+    def __init__(self, tolerance: float):
+        self.tolerance = tolerance
+        self.found: list[dict] = []
+        self.open: dict | None = None
+
+    def add(self, t: np.ndarray, margin: np.ndarray) -> None:
+        """Take the next block of samples."""
+        bad = margin < -self.tolerance
+        if np.any(bad):
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(np.int8), [0]])))
+            for start, stop in zip(edges[::2], edges[1::2]):
+                worst = float(np.min(margin[start:stop]))
+                if start == 0 and self.open is not None:
+                    self.open["worst"] = min(self.open["worst"], worst)
+                else:
+                    self._close()
+                    self.open = {"t_start": float(t[start]), "t_end": math.nan, "worst": worst}
+                if stop < len(bad):
+                    self.open["t_end"] = float(t[stop - 1])
+                    self._close()
+                else:
+                    self.open["t_end"] = float(t[-1])
+        elif len(bad):
+            self._close()
+
+    def _close(self) -> None:
+        if self.open is not None:
+            self.found.append(self.open)
+            self.open = None
+
+    def result(self) -> list[dict]:
+        """``[{"t_start", "t_end", "worst"}]`` (s, s, J), in time order."""
+        self._close()
+        return self.found
+
+
+class _Generation:
+    """``max over t1 <= t2 of gap(t2) - gap(t1)`` (J), block by block (NaN propagates)."""
+
+    def __init__(self):
+        self.run_min = math.inf
+        self.best = -math.inf
+
+    def add(self, gap: np.ndarray) -> None:
+        """Take the next block of ``gap = S - supplied`` J."""
+        if len(gap):
+            cm = np.minimum(np.minimum.accumulate(gap), self.run_min)
+            self.best = float(np.maximum(self.best, np.max(gap - cm)))
+            self.run_min = float(cm[-1])
+
+
 def violation_intervals(t: np.ndarray, margin: np.ndarray, tolerance: float) -> list[dict]:
     """Intervals where ``margin < -tolerance``: ``[{"t_start", "t_end", "worst"}]`` (s, s, J)."""
-    bad = margin < -tolerance
-    out = []
-    if not np.any(bad):
-        return out
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(np.int8), [0]])))
-    for start, stop in zip(edges[::2], edges[1::2]):
-        out.append({"t_start": float(t[start]), "t_end": float(t[stop - 1]),
-                    "worst": float(np.min(margin[start:stop]))})
-    return out
+    v = _Violations(tolerance)
+    v.add(np.asarray(t), np.asarray(margin))
+    return v.result()
 
 
 def max_generation(S: np.ndarray, supplied: np.ndarray) -> float:
     """Largest rise of ``S - supplied`` over any interval ``[t1, t2]``, ``t1 <= t2`` (J)."""
-    gap = S - supplied
-    return float(np.max(gap - np.minimum.accumulate(gap)))
+    g = _Generation()
+    g.add(np.asarray(S) - np.asarray(supplied))
+    return g.best if len(S) else math.nan
 
 
-def judge_storage(traj: Trajectory, storage: str, tolerance: float) -> StorageVerdict:
-    """The verdict of P11 under one storage function."""
-    column = STORAGES[storage][0]
-    S = traj["S_kinetic"] + traj["S_controller"] + traj[column]
-    supplied = traj["supplied"]
-    c2 = float(S[0])
-    margin = supplied + c2
-    min_margin = float(np.min(margin))
-    return StorageVerdict(storage=storage, c2=c2, min_margin=min_margin,
-                          passive=bool(min_margin >= -tolerance),
-                          max_generation=max_generation(S, supplied),
-                          violations=violation_intervals(traj["t"], margin, tolerance),
-                          S=S, margin=margin)
+class _MemorySeries:
+    """Where :class:`Monitor` keeps each storage's ``S`` and ``margin`` (J) by default: in
+    memory (the same ``write``/``view`` as :class:`amplifier.recording.ColumnStore`)."""
+
+    def __init__(self):
+        self.parts: dict[str, list[np.ndarray]] = {}
+
+    def write(self, name: str, start: int, values: np.ndarray) -> None:
+        self.parts.setdefault(name, []).append(values)
+
+    def view(self, name: str, n: int) -> np.ndarray:
+        parts = self.parts.get(name, [])
+        if len(parts) == 1:
+            return parts[0]
+        return np.concatenate(parts) if parts else np.empty(0)
 
 
-def exergy_balance(traj: Trajectory) -> dict:
-    """Closure of the exergy books of docs/physics.md §8 along the run.
+def _nanmin(a: float, b) -> float:
+    return float(np.minimum(a, b))  # NaN propagates, as in np.min over the whole run
 
-    ``W_ex(t) - W_ex(0)`` against the integrated ports ``mech + flow + heat``; the residual
-    is the largest closure error divided by the scale of the books (the largest ``|W_ex|``
-    plus the largest magnitude reached by each port's integral). Energies in J.
+
+def _nanmax(a: float, b) -> float:
+    return float(np.maximum(a, b))
+
+
+class Monitor:
+    """The passivity monitor, fed a run block by block (docs/physics.md §6-8).
+
+    ``feed(block)`` takes the next consecutive samples (a mapping of column name to
+    equal-length arrays, the names of :data:`COLUMNS_NEEDED`); ``verdict()`` concludes. An
+    in-memory run is one block; a spilled one (:mod:`amplifier.recording`) is fed chunk by
+    chunk with its ``S`` and ``margin`` written to ``series``.
+
+    Every number is independent of how the run is split into blocks, exactly (minima,
+    maxima, ``c2``, the running minimum of ``max_generation``, the violation intervals, the
+    exergy closure and residual, the last values), except the root-mean-square tracking
+    errors, whose sums of squares are added block by block (equal to round-off; exact for
+    one block).
+
+    Parameters
+    ----------
+    storage : str
+        The storage function judged by (a key of :data:`STORAGES`; all are computed).
+    tolerance : float
+        J: a margin below ``-tolerance`` is a violation.
+    residual_tolerance : float
+        Relative exergy residual above which the verdict is not trusted.
+    force_reference, position_reference : bool
+        Whether ``Fa_ref`` / ``x_ref`` are real targets (their tracking errors are reported).
+    series : object, optional
+        Where each storage's ``S`` and ``margin`` go, as columns ``S:<storage>`` and
+        ``margin:<storage>``: anything with ``write(name, start, values)`` and
+        ``view(name, n)`` (an :class:`amplifier.recording.ColumnStore`); in memory if None.
     """
-    w = traj["W_ex"]
-    mech, flow, heat = traj["mech"], traj["flow"], traj["heat"]
-    closure = (w - w[0]) - (mech + flow + heat)
-    scale = float(np.max(np.abs(w)) + np.max(np.abs(mech)) + np.max(np.abs(flow))
-                  + np.max(np.abs(heat)))
-    return {"exergy_residual": float(np.max(np.abs(closure)) / scale) if scale > 0 else 0.0,
-            "exergy_closure_error": float(np.max(np.abs(closure))),
-            "heat_destroyed": float(-heat[-1]),
-            "flow_exergy_in": float(flow[-1]),
-            "mechanical_work_out": float(-mech[-1]),
-            "friction_dissipated": float(traj["friction"][-1]),
-            "exergy_change": float(w[-1] - w[0])}
+
+    def __init__(self, storage: str = "exergy", tolerance: float = 1e-6,
+                 residual_tolerance: float = 1e-6, *, force_reference: bool = False,
+                 position_reference: bool = False, series=None):
+        if storage not in STORAGES:
+            raise ValueError(f"storage: unknown storage function {storage!r}; expected one of "
+                             + ", ".join(repr(k) for k in STORAGES))
+        self.storage, self.tolerance = storage, tolerance
+        self.residual_tolerance = residual_tolerance
+        self.force_reference, self.position_reference = force_reference, position_reference
+        self.series = _MemorySeries() if series is None else series
+        self.n = 0
+        self._c2: dict[str, float] = {}
+        self._min_margin = dict.fromkeys(STORAGES, math.inf)
+        self._generation = {k: _Generation() for k in STORAGES}
+        self._violations = {k: _Violations(tolerance) for k in STORAGES}
+        self._min_supplied = math.inf
+        self._first: dict[str, float] = {}
+        self._last: dict[str, float] = {}
+        self._max_abs = dict.fromkeys(("W_ex", "mech", "flow", "heat"), 0.0)
+        self._max_closure = 0.0
+        self._sq_force = self._sq_pos = 0.0
+
+    def feed(self, block: Mapping[str, np.ndarray]) -> None:
+        """Take the next consecutive samples of the run (``block[name]``: 1-D arrays of one
+        length, SI units as in :data:`amplifier.trajectory.COLUMNS`)."""
+        col = lambda name: np.asarray(block[name], dtype=float)  # noqa: E731
+        t, supplied = col("t"), col("supplied")
+        rows = len(t)
+        if rows == 0:
+            return
+        a = self.n
+        base = col("S_kinetic") + col("S_controller")
+        self._min_supplied = _nanmin(self._min_supplied, np.min(supplied))
+        for k, (column, _) in STORAGES.items():
+            S = base + col(column)
+            if a == 0:
+                self._c2[k] = float(S[0])
+            margin = supplied + self._c2[k]
+            self.series.write(f"S:{k}", a, S)
+            self.series.write(f"margin:{k}", a, margin)
+            self._min_margin[k] = _nanmin(self._min_margin[k], np.min(margin))
+            self._generation[k].add(S - supplied)
+            self._violations[k].add(t, margin)
+        w, mech, flow, heat = col("W_ex"), col("mech"), col("flow"), col("heat")
+        if a == 0:
+            self._first = {"W_ex": float(w[0]), "air_in": float(col("air_in")[0])}
+        closure = (w - self._first["W_ex"]) - (mech + flow + heat)
+        self._max_closure = _nanmax(self._max_closure, np.max(np.abs(closure)))
+        for key, arr in (("W_ex", w), ("mech", mech), ("flow", flow), ("heat", heat)):
+            self._max_abs[key] = _nanmax(self._max_abs[key], np.max(np.abs(arr)))
+        if self.force_reference:
+            self._sq_force += float(np.sum((col("Fa") - col("Fa_ref")) ** 2))
+        if self.position_reference:
+            self._sq_pos += float(np.sum((col("x") - col("x_ref")) ** 2))
+        self._last = {name: float(col(name)[-1])
+                      for name in ("W_ex", "mech", "flow", "heat", "friction", "air_in")}
+        self.n += rows
+
+    def verdict(self) -> Verdict:
+        """The verdict on the samples fed so far: every number NaN (``null`` in
+        ``report.json``) and not passive when there were none."""
+        n, tol = self.n, self.tolerance
+        if n == 0:
+            return empty_verdict(self.storage, tol, self.residual_tolerance)
+        verdicts = {}
+        for k in STORAGES:
+            verdicts[k] = StorageVerdict(
+                storage=k, c2=self._c2[k], min_margin=self._min_margin[k],
+                passive=bool(self._min_margin[k] >= -tol),
+                max_generation=self._generation[k].best,
+                violations=self._violations[k].result(),
+                S=self.series.view(f"S:{k}", n), margin=self.series.view(f"margin:{k}", n))
+        last, m = self._last, self._max_abs
+        scale = m["W_ex"] + m["mech"] + m["flow"] + m["heat"]
+        energy_balance = {
+            "exergy_residual": self._max_closure / scale if scale > 0 else 0.0,
+            "exergy_closure_error": self._max_closure,
+            "heat_destroyed": -last["heat"],
+            "flow_exergy_in": last["flow"],
+            "mechanical_work_out": -last["mech"],
+            "friction_dissipated": last["friction"],
+            "exergy_change": last["W_ex"] - self._first["W_ex"],
+        }
+        tracking = {
+            "force_rms_error": math.sqrt(self._sq_force / n) if self.force_reference else None,
+            "position_rms_error": math.sqrt(self._sq_pos / n) if self.position_reference else None,
+        }
+        return Verdict(storage=self.storage, tolerance=tol, main=verdicts[self.storage],
+                       storages=verdicts, min_supplied=self._min_supplied,
+                       energy_balance=energy_balance, tracking=tracking,
+                       air={"mass_used": last["air_in"] - self._first["air_in"]},
+                       residual_tolerance=self.residual_tolerance)
 
 
-def _rms(a: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(a ** 2)))
+def empty_verdict(storage: str = "exergy", tolerance: float = 1e-6,
+                  residual_tolerance: float = 1e-6) -> Verdict:
+    """The verdict on a run that stopped before its first sample: every number NaN
+    (``null`` in ``report.json``), not passive."""
+    nan = math.nan
+    storages = {k: StorageVerdict(storage=k, c2=nan, min_margin=nan, passive=False,
+                                  max_generation=nan, violations=[],
+                                  S=np.empty(0), margin=np.empty(0))
+                for k in STORAGES}
+    balance = dict.fromkeys(("exergy_residual", "exergy_closure_error", "heat_destroyed",
+                             "flow_exergy_in", "mechanical_work_out", "friction_dissipated",
+                             "exergy_change"), nan)
+    return Verdict(storage=storage, tolerance=tolerance, main=storages[storage],
+                   storages=storages, min_supplied=nan, energy_balance=balance,
+                   tracking={"force_rms_error": None, "position_rms_error": None},
+                   air={"mass_used": nan}, residual_tolerance=residual_tolerance)
+
+
+def monitor_for(traj: Trajectory, storage: str = "exergy", tolerance: float = 1e-6,
+                residual_tolerance: float = 1e-6, series=None) -> Monitor:
+    """A :class:`Monitor` set up for ``traj`` (its references), not fed yet."""
+    return Monitor(storage, tolerance, residual_tolerance,
+                   force_reference=traj.has_force_reference,
+                   position_reference=traj.has_position_reference, series=series)
 
 
 def judge(traj: Trajectory, storage: str = "exergy", tolerance: float = 1e-6,
@@ -177,15 +374,25 @@ def judge(traj: Trajectory, storage: str = "exergy", tolerance: float = 1e-6,
 
     ``tolerance`` J is the margin below ``-tolerance`` that counts as a violation;
     ``residual_tolerance`` (relative) the exergy residual above which the verdict is
-    reported as not trusted (:attr:`Verdict.trusted`).
+    reported as not trusted (:attr:`Verdict.trusted`). An in-memory trajectory is fed to
+    the :class:`Monitor` as one block; a spilled one (:mod:`amplifier.recording`) block
+    by block from its store, into which each storage's ``S`` and ``margin`` are written
+    too, so memory stays bounded.
     """
-    verdicts = {name: judge_storage(traj, name, tolerance) for name in STORAGES}
-    tracking = {
-        "force_rms_error": _rms(traj["Fa"] - traj["Fa_ref"]) if traj.has_force_reference else None,
-        "position_rms_error": _rms(traj["x"] - traj["x_ref"]) if traj.has_position_reference else None,
-    }
-    air = {"mass_used": float(traj["air_in"][-1] - traj["air_in"][0])}
-    return Verdict(storage=storage, tolerance=tolerance, main=verdicts[storage],
-                   storages=verdicts, min_supplied=float(np.min(traj["supplied"])),
-                   energy_balance=exergy_balance(traj), tracking=tracking, air=air,
-                   residual_tolerance=residual_tolerance)
+    from amplifier import recording  # recording stores samples; it does not judge
+
+    cols = traj.columns
+    store = recording.stored(cols)
+    monitor = monitor_for(traj, storage, tolerance, residual_tolerance, series=store)
+    names = list(COLUMNS_NEEDED)
+    if traj.has_force_reference:
+        names += ["Fa", "Fa_ref"]
+    if traj.has_position_reference:
+        names += ["x", "x_ref"]
+    n = traj.n
+    if store is None:
+        monitor.feed({name: cols[name] for name in names})
+    else:
+        for a, b in recording.blocks(n):
+            monitor.feed({name: recording.read_block(cols[name], a, b) for name in names})
+    return monitor.verdict()

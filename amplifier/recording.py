@@ -19,14 +19,14 @@ are named ``.hpa-record-<pid>-*`` / ``.hpa-columns-<pid>-*`` for the instant bef
 are unlinked; :func:`remove_stale` deletes any such file whose process is gone, and every
 spilled record calls it on its folder.
 
-The heavy passes read stored columns block by block with plain file reads rather than
-through the maps, so they do not pull the whole file into the process's resident set:
+This module only stores samples and reads them back. The heavy passes read stored
+columns block by block with plain file reads rather than through the maps, so they do
+not pull the whole file into the process's resident set:
 
-- :func:`judge`, the passivity monitor of :mod:`amplifier.passivity` computed
-  chunk-wise (same numbers; root-mean-square errors to round-off), with each storage's
-  ``S`` and ``margin`` spilled to the store as well;
-- :func:`read_block`, used by :func:`amplifier.report.write_csv` to stream
-  ``timeseries.csv``;
+- :func:`read_block` and :func:`blocks`, used by :func:`amplifier.passivity.judge` to
+  feed the :class:`~amplifier.passivity.Monitor` chunk by chunk (each storage's ``S``
+  and ``margin`` go to the same store, :meth:`ColumnStore.write`) and by
+  :func:`amplifier.report.write_csv` to stream ``timeseries.csv``;
 - :func:`for_plotting`, a thinned copy of a long run for the figures.
 """
 
@@ -43,12 +43,14 @@ import threading
 import time
 import weakref
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import TYPE_CHECKING, Callable, Mapping
 
 import numpy as np
 
-from amplifier import passivity
 from amplifier.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from amplifier import passivity
 
 IN_MEMORY_ROWS = 20_000
 """Runs with at most this many output samples are recorded in memory (about 7 MB)."""
@@ -453,152 +455,6 @@ def _read_all(f, offset: int, view: memoryview) -> None:
         if not done:
             raise OSError("short read from a temporary record file")
         view = view[done:]
-
-
-# ---------------------------------------------------------------- monitor
-
-
-class _Violations:
-    """Violation intervals of one storage, found block by block."""
-
-    def __init__(self, tolerance: float):
-        self.tolerance = tolerance
-        self.found: list[dict] = []
-        self.open: dict | None = None
-
-    def add(self, t: np.ndarray, margin: np.ndarray) -> None:
-        bad = margin < -self.tolerance
-        if np.any(bad):
-            edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(np.int8), [0]])))
-            for start, stop in zip(edges[::2], edges[1::2]):
-                worst = float(np.min(margin[start:stop]))
-                if start == 0 and self.open is not None:
-                    self.open["worst"] = min(self.open["worst"], worst)
-                else:
-                    self._close()
-                    self.open = {"t_start": float(t[start]), "t_end": math.nan, "worst": worst}
-                if stop < len(bad):
-                    self.open["t_end"] = float(t[stop - 1])
-                    self._close()
-                else:
-                    self.open["t_end"] = float(t[-1])
-        elif len(bad):
-            self._close()
-
-    def _close(self) -> None:
-        if self.open is not None:
-            self.found.append(self.open)
-            self.open = None
-
-    def result(self) -> list[dict]:
-        self._close()
-        return self.found
-
-
-def judge(traj: Trajectory, storage: str = "exergy", tolerance: float = 1e-6) -> passivity.Verdict:
-    """:func:`amplifier.passivity.judge`, block by block for a spilled trajectory.
-
-    In-memory trajectories go to :func:`amplifier.passivity.judge` unchanged. For a
-    spilled one every number is the same (minima, maxima, the running minimum of
-    ``max_generation`` and the violation intervals are exact; the root-mean-square
-    tracking errors agree to round-off), and each storage's ``S`` and ``margin`` are
-    columns of the same store.
-    """
-    n = traj.n
-    if n == 0:
-        return empty_verdict(storage, tolerance)
-    store = stored(traj.columns)
-    if store is None:
-        return passivity.judge(traj, storage, tolerance)
-    cols = traj.columns
-    read = lambda name, a, b: read_block(cols[name], a, b)  # noqa: E731
-    names = list(passivity.STORAGES)
-    c2: dict[str, float] = {}
-    min_margin = {k: math.inf for k in names}
-    run_min = {k: math.inf for k in names}
-    max_gen = {k: -math.inf for k in names}
-    viol = {k: _Violations(tolerance) for k in names}
-    min_supplied = math.inf
-    w0 = math.nan
-    max_abs = {k: 0.0 for k in ("w", "mech", "flow", "heat")}
-    max_closure = 0.0
-    sq_force = sq_pos = 0.0
-    first: dict[str, float] = {}
-    for a, b in blocks(n):
-        t = read("t", a, b)
-        supplied = read("supplied", a, b)
-        base = read("S_kinetic", a, b) + read("S_controller", a, b)
-        min_supplied = min(min_supplied, float(np.min(supplied)))
-        for k in names:
-            S = base + read(passivity.STORAGES[k][0], a, b)
-            if a == 0:
-                c2[k] = float(S[0])
-            margin = supplied + c2[k]
-            store.write(f"S:{k}", a, S)
-            store.write(f"margin:{k}", a, margin)
-            min_margin[k] = min(min_margin[k], float(np.min(margin)))
-            gap = S - supplied
-            cm = np.minimum(np.minimum.accumulate(gap), run_min[k])
-            max_gen[k] = max(max_gen[k], float(np.max(gap - cm)))
-            run_min[k] = float(cm[-1])
-            viol[k].add(t, margin)
-        w = read("W_ex", a, b)
-        mech, flow, heat = read("mech", a, b), read("flow", a, b), read("heat", a, b)
-        if a == 0:
-            w0 = w[0]
-            first["air_in"] = float(read("air_in", 0, 1)[0])
-        closure = (w - w0) - (mech + flow + heat)
-        max_closure = max(max_closure, float(np.max(np.abs(closure))))
-        for key, arr in (("w", w), ("mech", mech), ("flow", flow), ("heat", heat)):
-            max_abs[key] = max(max_abs[key], float(np.max(np.abs(arr))))
-        if traj.has_force_reference:
-            sq_force += float(np.sum((read("Fa", a, b) - read("Fa_ref", a, b)) ** 2))
-        if traj.has_position_reference:
-            sq_pos += float(np.sum((read("x", a, b) - read("x_ref", a, b)) ** 2))
-    last = {name: float(read(name, n - 1, n)[0])
-            for name in ("W_ex", "mech", "flow", "heat", "friction", "air_in")}
-    verdicts = {}
-    for k in names:
-        verdicts[k] = passivity.StorageVerdict(
-            storage=k, c2=c2[k], min_margin=min_margin[k],
-            passive=bool(min_margin[k] >= -tolerance), max_generation=max_gen[k],
-            violations=viol[k].result(), S=store.view(f"S:{k}", n),
-            margin=store.view(f"margin:{k}", n))
-    scale = max_abs["w"] + max_abs["mech"] + max_abs["flow"] + max_abs["heat"]
-    energy_balance = {
-        "exergy_residual": max_closure / scale if scale > 0 else 0.0,
-        "exergy_closure_error": max_closure,
-        "heat_destroyed": -last["heat"],
-        "flow_exergy_in": last["flow"],
-        "mechanical_work_out": -last["mech"],
-        "friction_dissipated": last["friction"],
-        "exergy_change": last["W_ex"] - float(w0),
-    }
-    tracking = {
-        "force_rms_error": math.sqrt(sq_force / n) if traj.has_force_reference else None,
-        "position_rms_error": math.sqrt(sq_pos / n) if traj.has_position_reference else None,
-    }
-    air = {"mass_used": last["air_in"] - first["air_in"]}
-    return passivity.Verdict(storage=storage, tolerance=tolerance, main=verdicts[storage],
-                             storages=verdicts, min_supplied=min_supplied,
-                             energy_balance=energy_balance, tracking=tracking, air=air)
-
-
-def empty_verdict(storage: str = "exergy", tolerance: float = 1e-6) -> passivity.Verdict:
-    """The verdict on a run that stopped before its first sample: every number NaN
-    (``null`` in ``report.json``), not passive."""
-    nan = math.nan
-    storages = {k: passivity.StorageVerdict(storage=k, c2=nan, min_margin=nan, passive=False,
-                                            max_generation=nan, violations=[],
-                                            S=np.empty(0), margin=np.empty(0))
-                for k in passivity.STORAGES}
-    balance = dict.fromkeys(("exergy_residual", "exergy_closure_error", "heat_destroyed",
-                             "flow_exergy_in", "mechanical_work_out", "friction_dissipated",
-                             "exergy_change"), nan)
-    return passivity.Verdict(storage=storage, tolerance=tolerance, main=storages[storage],
-                             storages=storages, min_supplied=nan, energy_balance=balance,
-                             tracking={"force_rms_error": None, "position_rms_error": None},
-                             air={"mass_used": nan})
 
 
 # ---------------------------------------------------------------- figures

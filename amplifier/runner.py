@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from amplifier import passivity, recording, report, scenario, workers
+from amplifier import passivity, report, scenario, workers
 from amplifier.simulate import simulate
 from amplifier.trajectory import Trajectory
 
@@ -51,12 +51,12 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     A failed simulation is still judged on the part simulated and written with
     ``status: failed``; an interrupted one (Ctrl-C, SIGTERM) likewise with
     ``status: incomplete``. Long runs are judged and written block by block
-    (:mod:`amplifier.recording`), so memory stays bounded.
+    (:mod:`amplifier.recording`, :class:`amplifier.passivity.Monitor`), so memory stays bounded.
     """
     traj = simulate(s, progress=progress)
     with workers.finishing():  # in a worker process, a signal now no longer discards the run
-        verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
-        verdict.residual_tolerance = s.monitor.residual_tolerance
+        verdict = passivity.judge(traj, s.monitor.storage, s.monitor.tolerance,
+                                  s.monitor.residual_tolerance)
         folder = None
         if out is not None:
             folder = report.write_run(Path(out), traj, verdict,

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplifier import cli, integrate, output, recording, report, scenario
+from amplifier import cli, integrate, output, passivity, recording, report, scenario
 from amplifier import simulate as simulate_mod
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -406,12 +406,12 @@ def test_chunked_recording_is_identical(tmp_path, monkeypatch):
     """A run spilled to disk in chunks writes the same bytes and numbers as in memory."""
     s = scenario.load(ROOT / "scenarios" / "wall-contact.yaml", ["simulation.duration=3.0"])
     mem_traj = simulate_mod.simulate(s)
-    mem = recording.judge(mem_traj)
+    mem = passivity.judge(mem_traj)
     assert recording.stored(mem_traj.columns) is None
     _chunked(monkeypatch)
     disk_traj = simulate_mod.simulate(s)
     assert recording.stored(disk_traj.columns) is not None
-    disk = recording.judge(disk_traj)
+    disk = passivity.judge(disk_traj)
     assert mem.main.violations, "the scenario should violate passivity (a useful check)"
     a, b = _verdict_numbers(mem), _verdict_numbers(disk)
     rms_a, rms_b = a.pop("tracking"), b.pop("tracking")
@@ -428,15 +428,22 @@ def test_chunked_recording_is_identical(tmp_path, monkeypatch):
 
 def test_chunked_violations_across_chunk_edges():
     """Violation intervals found block by block equal those of the whole array."""
-    from amplifier import passivity
-
     rng = np.random.default_rng(3)
     for trial in range(200):
         n = int(rng.integers(1, 60))
         margin = rng.choice([-1.0, 1.0], size=n) * rng.uniform(0.5, 2.0, size=n)
         t = np.cumsum(rng.uniform(0.1, 1.0, size=n))
-        expected = passivity.violation_intervals(t, margin, 0.1)
-        v = recording._Violations(0.1)
+        expected, start = [], None  # sample by sample, the plain way
+        for i in range(n + 1):
+            bad = i < n and margin[i] < -0.1
+            if bad and start is None:
+                start = i
+            elif not bad and start is not None:
+                expected.append({"t_start": float(t[start]), "t_end": float(t[i - 1]),
+                                 "worst": float(min(margin[start:i]))})
+                start = None
+        assert passivity.violation_intervals(t, margin, 0.1) == expected
+        v = passivity._Violations(0.1)
         edges = sorted(set(rng.integers(0, n + 1, size=int(rng.integers(0, 6))).tolist()) | {0, n})
         for a, b in zip(edges[:-1], edges[1:]):
             v.add(t[a:b], margin[a:b])

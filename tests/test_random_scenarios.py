@@ -24,7 +24,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from amplifier import recording, scenario
+from amplifier import passivity, scenario
 from amplifier.simulate import simulate
 
 CI_EXAMPLES = 60
@@ -152,7 +152,7 @@ def test_random_scenarios_validate_run_and_keep_invariants(data):
     s = scenario.from_dict(data)
     assert scenario.from_dict(scenario.to_dict(s)) == s
     traj = simulate(s)
-    verdict = recording.judge(traj, s.monitor.storage, s.monitor.tolerance)
+    verdict = passivity.judge(traj, s.monitor.storage, s.monitor.tolerance)
     check_invariants(traj, verdict, s)
 
 
@@ -163,7 +163,7 @@ def test_random_scenarios_pure_python_path(data):
     """The same on the pure-Python loop (slow: the compiled path is the default)."""
     s = scenario.from_dict(data)
     traj = simulate(s, compiled=False)
-    check_invariants(traj, recording.judge(traj, s.monitor.storage, s.monitor.tolerance), s)
+    check_invariants(traj, passivity.judge(traj, s.monitor.storage, s.monitor.tolerance), s)
 
 
 LOW_ENERGY = {  # found by the property test: books of ~0.02 J on a 7.6 cm bore, valve shut
@@ -191,7 +191,7 @@ LOW_ENERGY = {  # found by the property test: books of ~0.02 J on a 7.6 cm bore,
 def test_exergy_books_close_in_low_energy_runs():
     s = scenario.from_dict(LOW_ENERGY)
     traj = simulate(s)
-    verdict = recording.judge(traj)
+    verdict = passivity.judge(traj)
     assert traj.status == "ok"
     assert books_close(s, verdict)  # the allowance covers it ...
     assert verdict.energy_balance["exergy_residual"] < 1e-6  # ... the contract's bound does not
@@ -228,7 +228,7 @@ def test_physical_limits(name, compiled):
     data, expect = LIMITS[name]
     s = scenario.from_dict(data)
     traj = simulate(s, compiled=compiled)
-    verdict = recording.judge(traj)
+    verdict = passivity.judge(traj)
     assert traj.status == "ok", traj.reason
     check_invariants(traj, verdict, s)
     p, x = np.asarray(traj.columns["p"]), np.asarray(traj.columns["x"])

@@ -1,0 +1,90 @@
+"""``hpa sweep``: one scenario over a grid or a random sample of its numeric fields.
+
+::
+
+    hpa sweep SCENARIO.yaml --vary environment.1.stiffness=1e3:1e7:log:50 \\
+        --vary actuator.heat_transfer.K=0:5:lin:6 [--controllers a,b] \\
+        [--samples N --seed S] [--duration D] [--set PATH=VALUE ...] --out DIR \\
+        [--executor local|dask --scheduler ADDRESS] [--jobs N] [--resume | --overwrite]
+
+A ``--vary`` names a field by the dotted path of ``--set`` and its values: ``LO:HI:lin:N``
+(N evenly spaced), ``LO:HI:log:N`` (N log-spaced, LO, HI > 0), ``LO:HI`` (a range, for
+``--samples``) or ``V1,V2,...`` (a list). Without ``--samples`` the variants are the full
+grid of the axes (their Cartesian product); with ``--samples N`` they are N points drawn
+uniformly in the box (log-uniformly on log axes, uniformly from the list on list axes),
+point ``i`` from ``numpy.random.default_rng([seed, i])``, so any point can be regenerated
+alone. Every variant runs once per controller (``--controllers``; default: the scenario's
+``controller:``), through :func:`amplifier.scenario.apply_overrides` and
+:func:`amplifier.scenario.from_dict`, then :func:`amplifier.runner.run` without a run folder
+(simulate and judge, no plots).
+
+The sweep folder (docs/reference.md):
+
+- ``results.csv``: one row per (variant, controller), written and flushed as each
+  finishes, in completion order. Columns: the varied paths, then ``controller``,
+  ``status`` (``ok``; ``failed`` when the simulation failed, judged on the part
+  simulated; ``invalid`` when the values make an invalid scenario; ``error`` for anything
+  else), ``passive``, ``passive_exergy``, ``passive_adiabatic``, ``passive_isothermal``,
+  ``min_margin`` J, ``force_rms_error`` N, ``air_mass_used`` kg and ``reason``. Floats are
+  written with ``repr`` (round-trip exact); an empty cell is a missing value.
+- ``results.parquet``: the same table, when ``pyarrow`` is importable.
+- ``sweep.md`` with ``verdict.png`` and ``margin.png``: maps of the verdict and the
+  margin (heat maps over two axes, lines over one, scatter of the first two otherwise).
+
+A failed variant is a row with its reason; it never stops the sweep. Memory does not grow
+with the number of variants: variants are generated lazily and at most a few per worker
+are in flight. ``--resume`` continues an interrupted sweep in the same folder, skipping
+every (variant, controller) already in ``results.csv``, keyed on the variant's values.
+
+SIGTERM or SIGINT (to the parent alone or to the whole process group) stops the sweep
+within seconds: the variants in flight are interrupted and not written (``--resume``
+redoes them), the rows already finished stay, ``sweep.md`` says so, and ``hpa`` exits 143
+or 130 with one line; the workers exit quietly, also when the parent is killed
+(:mod:`amplifier.workers`). A worker that crashes is replaced; its variants are retried
+once, each alone.
+
+Executors: ``local`` (default) is a pool of ``--jobs`` processes (default: all cores);
+``dask`` sends the same tasks to a Dask distributed scheduler at ``--scheduler ADDRESS``
+(``pip install 'dask[distributed]'``; the workers need the package and the scenario's table
+files at the same paths).
+Modules, one job each: :mod:`~amplifier.sweep.axes` (``--vary``, the variants),
+:mod:`~amplifier.sweep.variant` (one variant in a worker), :mod:`~amplifier.sweep.results`
+(``results.csv``/``.parquet``), :mod:`~amplifier.sweep.executors` (local pool, inline, Dask),
+:mod:`~amplifier.sweep.progress` (the progress line), :mod:`~amplifier.sweep.engine`
+(:func:`run_sweep`), :mod:`~amplifier.sweep.report` (``sweep.md`` and its maps) and
+:mod:`~amplifier.sweep.command` (``hpa sweep``). Their public names are re-exported here:
+``from amplifier import sweep; sweep.run_sweep(...)``. :func:`run_variant` is looked up
+here by the workers, so replacing it (``monkeypatch.setattr(sweep, "run_variant", f)``)
+reaches forked workers too.
+"""
+
+from __future__ import annotations
+
+from amplifier.sweep.axes import (Axis, _fmt, _number, count_variants, grid_variants,
+                                  integer_axis, parse_vary, sample_variant, variants)
+from amplifier.sweep.command import (EXIT_ALL_FAILED, EXIT_BAD_INPUT, EXIT_OK, HELP,
+                                     _check_controllers, add_parser, claim_folder, configure,
+                                     register_commands, run)
+from amplifier.sweep.engine import (Interrupted, SweepResult, _check_path, _error_row,
+                                    _field_value, _is_int_field, _record, _tkey, prepare,
+                                    run_sweep)
+from amplifier.sweep.executors import (BATCH_MAX, DaskExecutor, InlineExecutor,
+                                       LocalExecutor, batch_size)
+from amplifier.sweep.progress import Progress, _duration
+from amplifier.sweep.report import (VERDICT_CODES, VERDICT_COLORS, _plots, verdict_of,
+                                    write_report)
+from amplifier.sweep.results import (BOOL_COLUMNS, FLOAT_COLUMNS, RESULT_COLUMNS, STATUSES,
+                                     ResultWriter, _cell, format_row, header, key_of,
+                                     parse_row, read_results, write_parquet)
+from amplifier.sweep.variant import (Context, _dask_task, _init_worker, _task, _warm,
+                                     build_scenario, check_controller_keys, run_batch,
+                                     run_variant)
+
+__all__ = ["Axis", "count_variants", "grid_variants", "integer_axis", "parse_vary",
+           "sample_variant", "variants", "HELP", "add_parser", "claim_folder", "configure",
+           "register_commands", "run", "Interrupted", "SweepResult", "prepare", "run_sweep",
+           "BATCH_MAX", "DaskExecutor", "InlineExecutor", "LocalExecutor", "batch_size",
+           "Progress", "VERDICT_CODES", "VERDICT_COLORS", "verdict_of", "write_report",
+           "BOOL_COLUMNS", "FLOAT_COLUMNS", "RESULT_COLUMNS", "STATUSES", "ResultWriter",
+           "format_row", "header", "key_of", "parse_row", "read_results", "write_parquet",
+           "Context", "build_scenario", "check_controller_keys", "run_batch", "run_variant"]

@@ -1,0 +1,156 @@
+"""``hpa sweep``: its arguments and the command (:mod:`amplifier.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Sequence
+
+from amplifier import output
+from amplifier import progress as progress_cli
+from amplifier import workers
+from amplifier.sweep.axes import count_variants
+from amplifier.sweep.engine import prepare, run_sweep
+from amplifier.sweep.variant import Context, check_controller_keys
+
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_ALL_FAILED = 0, 2, 3
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``hpa sweep``."""
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--vary", action="append", default=[], metavar="PATH=SPEC", required=True,
+                   help="a field and its values: LO:HI:lin:N, LO:HI:log:N, V1,V2,... "
+                        "(or LO:HI with --samples); repeatable")
+    p.add_argument("--controllers", help="comma-separated controller names (default: the "
+                   "scenario's `controller:`)")
+    p.add_argument("--samples", type=int, metavar="N",
+                   help="N random points in the box instead of the grid")
+    p.add_argument("--seed", type=int, default=0, help="seed of --samples (default 0)")
+    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration, s")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override one field of the base scenario, repeatable")
+    p.add_argument("--out", type=Path, help="sweep folder, missing or empty (default "
+                   "runs/<scenario>/sweep)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local processes (default) or a Dask distributed cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (--executor dask)")
+    p.add_argument("--jobs", type=int, default=0,
+                   help="local processes (default: one per core; 1 runs in this process)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--resume", action="store_true",
+                   help="continue the sweep in --out, skipping the variants already done")
+    g.add_argument("--overwrite", action="store_true",
+                   help="replace an existing sweep folder (only a folder hpa wrote) and start again")
+    progress_cli.add_arguments(p)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``hpa sweep`` to an ``argparse`` subparsers object."""
+    p = subparsers.add_parser("sweep", help=HELP, description=HELP)
+    configure(p)
+    p.set_defaults(func=run)
+    return p
+
+
+HELP = "run a scenario over a grid or random sample of its fields (results.csv, sweep.md)"
+
+
+def run(args) -> int:
+    """``hpa sweep``: 0 done (whatever the verdicts), 2 bad input, 3 no variant ran."""
+    from amplifier.limits import MAX_VARIANTS
+    from amplifier.scenario import ScenarioError
+
+    if args.samples is not None and args.samples < 1:
+        raise ScenarioError([f"{args.scenario}: --samples: must be >= 1, got {args.samples}"])
+    if args.samples is not None and args.samples > MAX_VARIANTS:
+        raise ScenarioError([f"{args.scenario}: --samples: {args.samples} is more than the "
+                             f"limit of {MAX_VARIANTS} variants of a sweep"])
+    if args.seed < 0:
+        raise ScenarioError([f"{args.scenario}: --seed: must be >= 0, got {args.seed}"])
+    if args.jobs < 0:
+        raise ScenarioError([f"{args.scenario}: --jobs: must be >= 0 (0: one per core), "
+                             f"got {args.jobs}"])
+    if args.scheduler and args.executor != "dask":
+        raise ScenarioError([f"{args.scenario}: --scheduler: needs --executor dask"])
+    if args.duration is not None and not args.duration > 0:
+        raise ScenarioError([f"{args.scenario}: --duration: must be > 0 s, got {args.duration}"])
+    ctx, axes = prepare(args.scenario, args.vary, args.overrides, args.duration)
+    if args.samples is None:
+        bad = [a.path for a in axes if a.scale != "list" and a.n <= 0]
+        if bad:
+            raise ScenarioError([f"{args.scenario}: --vary {p}: a grid needs a count "
+                                 f"(LO:HI:lin|log:N), or pass --samples N" for p in bad])
+    controllers = [c.strip() for c in (args.controllers or "").split(",") if c.strip()]
+    if args.controllers is not None and not controllers:
+        raise ScenarioError([f"{args.scenario}: --controllers: give at least one name"])
+    total = count_variants(axes, args.samples) * max(1, len(controllers))
+    if total > MAX_VARIANTS:
+        what = "--samples" if args.samples is not None else "--vary"
+        raise ScenarioError([f"{args.scenario}: {what}: the sweep has {total} variants "
+                             f"(times the --controllers), more than the limit of "
+                             f"{MAX_VARIANTS}"])
+    if controllers:
+        _check_controllers(ctx, controllers)
+        check_controller_keys(ctx, controllers, axes)
+    out = args.out or Path("runs") / ctx.data["name"] / "sweep"
+    claim_folder(out, args, ctx)
+    try:
+        res = run_sweep(ctx, axes, out, controllers=controllers, samples=args.samples,
+                        seed=args.seed, executor=args.executor, scheduler=args.scheduler,
+                        jobs=args.jobs, resume=args.resume, overwrite=args.overwrite,
+                        progress=progress_cli.wanted(args))
+    except (FileExistsError, ValueError, ImportError) as exc:
+        raise ScenarioError([f"hpa sweep: {exc}"]) from None
+    except KeyboardInterrupt as exc:
+        raise workers.Stopped(workers.interrupt_name(exc),
+                              f"the finished variants are in {Path(out) / 'results.csv'}; "
+                              f"rerun with --resume to finish") from None
+    c = res.counts
+    ran = res.skipped + res.computed
+    print(f"sweep: {ran}/{res.total} runs ({res.skipped} from an earlier run), "
+          f"{c.get('ok', 0)} ok, {c.get('failed', 0)} failed, {c.get('invalid', 0)} invalid, "
+          f"{c.get('error', 0)} errors in this session")
+    print(f"sweep folder: {res.folder}")
+    if res.computed and not c.get("ok", 0) and not res.skipped:
+        return EXIT_ALL_FAILED
+    return EXIT_OK
+
+
+def claim_folder(out: Path, args, ctx: Context) -> None:
+    """Check the sweep folder ``out`` (:func:`amplifier.output.check`) and make it ready:
+    a missing or empty one, or a marked one with ``--overwrite``, becomes an empty marked
+    sweep folder now; with ``--resume`` a marked sweep folder is continued as it is.
+
+    Raises
+    ------
+    amplifier.output.OutputError
+        A refused folder (exit code 2), nothing touched.
+    """
+    resume = bool(getattr(args, "resume", False))
+    state = output.check(out, overwrite=bool(args.overwrite) or resume,
+                         protect=[output.scenario_file(ctx.source, args.scenario)],
+                         what="sweep folder", option=output.option_name(args),
+                         hint="pass --resume to continue it or --overwrite to start again")
+    if state == "marked" and resume:
+        kind = (output.marker_of(out) or {}).get("kind")
+        if kind != "sweep":
+            raise output.OutputError(f"{out}: --resume: is a {kind} folder, not a sweep "
+                                     f"folder; give the sweep's --out")
+        return
+    output.replace_with_empty(out, "sweep", overwrite=state == "marked")
+
+
+def _check_controllers(ctx: Context, names: Sequence[str]) -> None:
+    from amplifier import scenario
+
+    s = scenario.from_dict(ctx.data, source=ctx.source, base_dir=ctx.base_dir)
+    for n in names:
+        if s.controller.type != n:
+            scenario.controller_by_name(s, n)  # raises ScenarioError for an unknown name
+
+
+def register_commands(register) -> None:
+    """Hook of :mod:`amplifier.cli` (``COMMAND_MODULES``): adds ``hpa sweep``."""
+    register("sweep", run, HELP, configure)

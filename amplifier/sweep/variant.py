@@ -1,0 +1,168 @@
+"""One variant of a sweep: what a worker process runs (simulate and judge, no run folder).
+
+:class:`Context` travels to the workers once (the process pool's initializer, or scattered
+to Dask); :func:`run_variant` makes the ``results.csv`` row of one variant, never raising.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+from amplifier import workers
+from amplifier.sweep.axes import Axis, _fmt
+from amplifier.sweep.results import RESULT_COLUMNS, STATUSES
+
+
+@dataclass
+class Context:
+    """What every task needs: the base scenario as plain data and how to name things."""
+
+    data: dict
+    base_dir: Path
+    source: str
+    paths: tuple[str, ...]
+    default_controller: str
+    compiled: bool | None = None
+    integer_paths: tuple[str, ...] = ()
+    """The varied paths that are integer fields: their values are written as ints."""
+
+
+_CONTEXT: Context | None = None
+
+
+def _init_worker(ctx: Context) -> None:
+    """Process-pool initializer (after :func:`amplifier.workers.init`, which makes signals
+    stop the running variant quietly): keep the context, load the compiled kernels once."""
+    global _CONTEXT
+    _CONTEXT = ctx
+    _warm(ctx)
+
+
+def _warm(ctx: Context) -> None:
+    """Prepare this process for many variants: keep freed memory, load the compiled code."""
+    from amplifier import heap
+
+    heap.keep_freed_memory()
+    if ctx.compiled is False:
+        return
+    from amplifier import compiled
+
+    if compiled.kernels(ctx.compiled) is not None:
+        compiled.warmup()
+
+
+def build_scenario(ctx: Context, values: Sequence[float], controller: str | None):
+    """The validated scenario of one variant (raises ``ScenarioError`` if invalid)."""
+    from amplifier import scenario
+
+    overrides = [f"{p}={_fmt(int(round(v)) if p in ctx.integer_paths else v)}"
+                 for p, v in zip(ctx.paths, values)]
+    own: list[str] = []
+    if controller and controller != ctx.default_controller:
+        # varied controller.* keys go to the controller that runs, not only to the
+        # scenario's own `controller:` (its `controllers:` entry or defaults otherwise)
+        own = [o for o in overrides if o.startswith("controller.")]
+        overrides = [o for o in overrides if not o.startswith("controller.")]
+    data = scenario.apply_overrides(ctx.data, overrides)
+    s = scenario.from_dict(data, source=ctx.source, base_dir=ctx.base_dir)
+    if controller and s.controller.type != controller:
+        s = scenario.with_named_controller(s, controller, own, "--controllers")
+    return s
+
+
+def check_controller_keys(ctx: Context, names: Sequence[str], axes: Sequence[Axis],
+                          option: str = "--controllers") -> None:
+    """Every controller of ``names`` takes every varied ``controller.*`` key.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the ``--vary`` and ``option`` (``--controllers``, ``--controller``) for a
+        controller that has no such key, or an unknown controller name.
+    """
+    from amplifier import scenario
+    from amplifier.scenario import ScenarioError
+
+    s = scenario.from_dict(ctx.data, source=ctx.source, base_dir=ctx.base_dir)
+    own = [f"{a.path}={_fmt(a.grid()[0] if a.scale == 'list' or a.n > 0 else a.at(0.0))}"
+           for a in axes if a.path.startswith("controller.")]
+    problems: list[str] = []
+    for n in names:
+        if s.controller.type != n:
+            try:
+                scenario.with_named_controller(s, n, own, option)
+            except ScenarioError as exc:
+                problems += [p.replace("--set ", "--vary ") for p in exc.problems]
+    if problems:
+        raise ScenarioError(problems)
+
+
+def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -> dict:
+    """Simulate and judge one variant; the ``results.csv`` row (never raises)."""
+    from amplifier import runner
+    from amplifier.scenario import ScenarioError
+
+    row: dict = {p: float(v) for p, v in zip(ctx.paths, values)}
+    row.update({c: None for c in RESULT_COLUMNS})
+    row["controller"] = controller or ctx.default_controller
+    try:
+        s = build_scenario(ctx, values, controller)
+        result = runner.run(s, None, plots=False)
+    except ScenarioError as exc:
+        row["status"], row["reason"] = "invalid", " / ".join(exc.problems)
+        return row
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # an internal error in one variant must not stop the sweep
+        row["status"], row["reason"] = "error", f"{type(exc).__name__}: {exc}"
+        return row
+    tr, v = result.trajectory, result.verdict
+    if tr.status == "incomplete":  # interrupted (Ctrl-C, SIGTERM): not a result
+        return {"status": "incomplete", "interrupted_by": tr.solver.get("interrupted_by", "SIGINT")}
+    row["status"] = tr.status
+    row["reason"] = tr.reason
+    row["passive"] = bool(v.passive)
+    for name in ("exergy", "adiabatic", "isothermal"):
+        row[f"passive_{name}"] = bool(v.storages[name].passive)
+    row["min_margin"] = float(v.main.min_margin)
+    fr = v.tracking.get("force_rms_error")
+    row["force_rms_error"] = None if fr is None else float(fr)
+    row["air_mass_used"] = float(v.air["mass_used"])
+    return row
+
+
+def run_batch(ctx: Context, batch) -> list[dict]:
+    """The rows of a batch of ``(values, controller)`` tasks, in order; it stops after an
+    interrupted run (whose row says ``incomplete``), also one interrupted outside its
+    simulation."""
+    from amplifier import sweep  # run_variant looked up on the package: a replacement
+    #                              (a test's monkeypatch) reaches forked workers too
+    rows = []
+    for values, controller in batch:
+        try:
+            rows.append(sweep.run_variant(ctx, values, controller))
+        except KeyboardInterrupt as exc:
+            rows.append({"status": "incomplete", "interrupted_by": workers.interrupt_name(exc)})
+        if rows[-1].get("status") not in STATUSES:
+            break
+    return rows
+
+
+def _task(batch) -> list[dict]:
+    """Pool entry point: a batch of ``(values, controller)`` with the initializer's context;
+    nothing once the sweep is stopping (:func:`amplifier.workers.stopping`)."""
+    with workers.task():
+        if workers.stopping():
+            return []
+        return run_batch(_CONTEXT, batch)
+
+
+def _dask_task(ctx: Context, batch) -> list[dict]:
+    """Dask entry point: the context travels with the task (scattered once)."""
+    global _CONTEXT
+    if _CONTEXT is not ctx:
+        _CONTEXT = ctx
+        _warm(ctx)
+    return run_batch(ctx, batch)

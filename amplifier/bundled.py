@@ -9,7 +9,6 @@ exists), and brings the commands ``hpa scenarios`` and ``hpa init NAME [DIR]``.
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 from importlib import resources
@@ -91,82 +90,3 @@ def not_found_hint(name: str | os.PathLike) -> str:
     if not _NAME.fullmatch(text) or not names():
         return ""
     return f", and no bundled scenario of that name (available: {', '.join(names())})"
-
-
-# ---------------------------------------------------------------- commands
-
-
-def cmd_scenarios(args: argparse.Namespace) -> int:
-    """``hpa scenarios``: one line per bundled scenario, its name and what it shows."""
-    found = names()
-    width = max((len(n) for n in found), default=0)
-    for n in found:
-        print(f"{n:<{width}}  {describe(n)}")
-    return 0
-
-
-def _init_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("name", metavar="NAME", help="a bundled scenario (hpa scenarios lists them)")
-    p.add_argument("dir", metavar="DIR", nargs="?", type=Path, default=Path("."),
-                   help="folder to copy it to (default: the current folder; created if missing)")
-
-
-def cmd_init(args: argparse.Namespace) -> int:
-    """``hpa init NAME [DIR]``: copy bundled scenario NAME to ``DIR/NAME.yaml``.
-
-    Refuses (exit 2) an unknown name and an existing ``DIR/NAME.yaml``; the copy is
-    written whole or not at all (a temporary beside it, then linked into place).
-    """
-    from amplifier.cli import UsageError
-
-    src = resolve(args.name)
-    if src is None:
-        raise UsageError(unknown(args.name))
-    folder_ = Path(args.dir)
-    if folder_.exists() and not folder_.is_dir():
-        raise UsageError(f"{folder_}: not a folder")
-    dest = folder_ / f"{args.name}{SUFFIX}"
-    if dest.exists() or dest.is_symlink():
-        raise UsageError(f"{dest}: exists; hpa init never replaces a file (remove it or "
-                         f"choose another folder)")
-    text = src.read_bytes()
-    tmp = folder_ / f".{args.name}{SUFFIX}.tmp-{os.getpid()}"
-    try:
-        folder_.mkdir(parents=True, exist_ok=True)
-        tmp.write_bytes(text)
-        try:
-            os.link(tmp, dest)  # fails if dest appeared meanwhile: never replaces a file
-        except FileExistsError:
-            raise UsageError(f"{dest}: exists; hpa init never replaces a file") from None
-        except OSError:  # no hard links on this filesystem: an exclusive create instead
-            _create_exclusive(dest, text)
-    except OSError as exc:
-        raise UsageError(f"{exc.filename or folder_}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    print(dest)
-    return 0
-
-
-def _create_exclusive(dest: Path, data: bytes) -> None:
-    """Write ``dest`` whole or not at all, refusing an existing file."""
-    from amplifier.cli import UsageError
-
-    try:
-        f = open(dest, "xb")
-    except FileExistsError:
-        raise UsageError(f"{dest}: exists; hpa init never replaces a file") from None
-    try:
-        with f:
-            f.write(data)
-    except BaseException:
-        dest.unlink(missing_ok=True)
-        raise
-
-
-def register_commands(register) -> None:
-    """Hook of :mod:`amplifier.cli` (``COMMAND_MODULES``): adds ``hpa scenarios`` and
-    ``hpa init``."""
-    register("scenarios", cmd_scenarios, "list the bundled scenarios, one line each")
-    register("init", cmd_init, "copy a bundled scenario to DIR/NAME.yaml (never replaces a file)",
-             _init_args)

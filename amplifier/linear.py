@@ -71,7 +71,6 @@ control), about ``x = 0.0902 m`` with ``Fh = 19.62 N``:
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from dataclasses import dataclass, field
@@ -894,85 +893,3 @@ def write(res: LinearResult, out: Path) -> list[Path]:
     pm = out / "linear.md"
     pm.write_text(markdown(res), encoding="utf-8")
     return [pj, pm, plot_admittance(res, out / "admittance.png")]
-
-
-# ----------------------------------------------------------------------------- CLI
-
-
-HELP = "linearise the closed loop about an equilibrium and check the passivity of the human's port"
-
-
-def configure(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``hpa linear SCENARIO.yaml [--out DIR] [--x X] [--set ...]``."""
-    p.add_argument("scenario", help="scenario YAML file")
-    p.add_argument("--out", type=Path, help="output folder, missing or empty (default "
-                   "runs/<scenario>/linear)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace an existing linear folder (only a folder hpa wrote)")
-    p.add_argument("--x", dest="x_op", type=float, help="operating position m (default: initial x)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
-                   help="override one field by its dotted path (value parsed as YAML), repeatable")
-    p.add_argument("--frequencies", default="0.2,1,5",
-                   help="comma-separated Hz of the nonlinear sine check (default 0.2,1,5)")
-    p.add_argument("--no-check", action="store_true", help="skip the nonlinear sine check")
-    from amplifier import progress
-
-    progress.add_arguments(p)
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Add ``hpa linear`` to an ``argparse`` sub-parser collection (sets ``func=run``)."""
-    p = subparsers.add_parser("linear", help=HELP, description=HELP)
-    configure(p)
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-    p.set_defaults(func=run)
-    return p
-
-
-def register_commands(register) -> None:
-    """Hook of :mod:`amplifier.cli` (``COMMAND_MODULES``): adds ``hpa linear``."""
-    register("linear", run, HELP, configure)
-
-
-def run(args) -> int:
-    """``hpa linear``: write the analysis folder; 0 on success.
-
-    Errors raise (``ScenarioError``; ``amplifier.cli.UsageError`` for a scenario that
-    cannot be linearised), which ``amplifier.cli.main`` turns into exit code 2.
-    """
-    from amplifier import output, progress, scenario
-
-    s = scenario.load(args.scenario, getattr(args, "overrides", []) or [])
-    out = getattr(args, "out", None) or Path("runs") / s.name / "linear"
-    overwrite = bool(getattr(args, "overwrite", False))
-    output.check(out, overwrite=overwrite, what="linear folder", option=output.option_name(args),
-                 protect=[output.scenario_file(s.source, args.scenario)])
-    printer = progress.Printer("hpa linear", every=5.0) if progress.wanted(args) else None
-    with progress.Heartbeat(printer, "linearising") as beat:
-        try:
-            res = analyse(s, x_op=getattr(args, "x_op", None))
-        except LinearisationError as exc:  # bad input for this command: exit 2 under hpa
-            try:
-                from amplifier.cli import UsageError
-            except ImportError:  # pragma: no cover
-                raise exc from None
-            raise UsageError(str(exc)) from None
-        if not getattr(args, "no_check", False):
-            beat.stage("nonlinear sine check (simulations)")
-            freqs = [float(v) for v in str(getattr(args, "frequencies", "0.2,1,5")).split(",")
-                     if v.strip()]
-            check_nonlinear(s, res, freqs)
-        beat.stage("writing")
-        with output.building(out, "linear", overwrite=overwrite) as tmp:  # whole or nothing
-            write(res, tmp)
-    paths = [out / "linear.json", out / "linear.md", out / "admittance.png"]
-    pr = res.positive_real
-    print(f"{s.name} / {res.controller}: scaled port positive real: "
-          f"{'yes' if pr['passes'] else 'NO'} (min Re Y = {pr['min_re']:.4g} m/(N s) at "
-          f"{pr['f_min']:.4g} Hz); ispassive: "
-          f"{res.passivity['ispassive'] if res.passivity.get('available') else 'skipped (no cvxopt)'}")
-    for r in res.nonlinear:
-        print(f"  {r['f']:g} Hz: gain error {100 * r['gain_error']:+.2f} %, "
-              f"phase error {r['phase_error_deg']:+.2f} deg")
-    print(f"linear folder: {paths[0].parent}")
-    return 0

@@ -1,4 +1,5 @@
-"""``hpa worst``: search a box of parameters for the smallest passivity margin.
+"""The worst-case search of ``hpa worst`` (:mod:`amplifier.cli.worst`): a box of parameters
+searched for the smallest passivity margin.
 
 ::
 
@@ -29,24 +30,21 @@ finished and ``"interrupted_by"``.
 
 from __future__ import annotations
 
-import argparse
 import inspect
 import json
 import math
 import shutil
-import sys
 import time
 from pathlib import Path
 from typing import Sequence
 
-from amplifier import output, sweep, workers
+from amplifier import sweep, workers
 from amplifier import progress as progress_cli
 
 PENALTY = 1.0e12
 """Objective of a variant that did not run, J (larger than any margin)."""
 
 METHODS = ("differential_evolution", "dual_annealing", "direct")
-HELP = "search a box of parameters for the worst passivity margin (worst.yaml, worst.json)"
 
 
 def de_settings(budget: int, dims: int) -> tuple[int, int]:
@@ -282,105 +280,3 @@ def _json_default(o):
     if isinstance(o, float) and not math.isfinite(o):
         return None
     raise TypeError(type(o).__name__)
-
-
-# ------------------------------------------------------------------ command line
-
-
-def configure(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``hpa worst``."""
-    p.add_argument("scenario", help="scenario YAML file")
-    p.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI[:lin|log]",
-                   required=True, help="a field and its range; repeatable")
-    p.add_argument("--controller", help="the controller to search (default: the scenario's)")
-    p.add_argument("--budget", type=int, default=60, help="simulations to spend (default 60)")
-    p.add_argument("--method", choices=METHODS, default="differential_evolution",
-                   help="scipy global optimiser (default differential_evolution)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the optimiser (default 0)")
-    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration, s")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
-                   help="override one field of the base scenario, repeatable")
-    p.add_argument("--jobs", type=int, default=0,
-                   help="processes for differential evolution (default: one per core)")
-    p.add_argument("--out", type=Path, help="folder, missing or empty (default "
-                   "runs/<scenario>/worst)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace an existing worst folder (only a folder hpa wrote)")
-    progress_cli.add_arguments(p)
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Add ``hpa worst`` to an ``argparse`` subparsers object."""
-    p = subparsers.add_parser("worst", help=HELP, description=HELP)
-    configure(p)
-    p.set_defaults(func=run)
-    return p
-
-
-def run(args) -> int:
-    """``hpa worst``: 0 worst case passive, 1 a violation found, 2 bad input, 3 none ran."""
-    from amplifier.limits import MAX_VARIANTS
-    from amplifier.scenario import ScenarioError
-
-    problems = []
-    if args.budget < 1:
-        problems.append(f"{args.scenario}: --budget: must be >= 1, got {args.budget}")
-    if args.budget > MAX_VARIANTS:
-        problems.append(f"{args.scenario}: --budget: {args.budget} is more than the limit of "
-                        f"{MAX_VARIANTS} simulations")
-    if not 0 <= args.seed < 2 ** 32:
-        problems.append(f"{args.scenario}: --seed: must be >= 0 and < 2**32, got {args.seed}")
-    if args.jobs < 0:
-        problems.append(f"{args.scenario}: --jobs: must be >= 0 (0: one per core), got "
-                        f"{args.jobs}")
-    if args.duration is not None and not args.duration > 0:
-        problems.append(f"{args.scenario}: --duration: must be > 0 s, got {args.duration}")
-    if problems:
-        raise ScenarioError(problems)
-    ctx, axes = sweep.prepare(args.scenario, args.vary, args.overrides, args.duration)
-    lists = [a.path for a in axes if a.scale == "list"]
-    if lists:
-        raise ScenarioError([f"{args.scenario}: --vary {p}: hpa worst needs a range LO:HI"
-                             for p in lists])
-    if args.controller:
-        sweep._check_controllers(ctx, [args.controller])
-        sweep.check_controller_keys(ctx, [args.controller], axes, "--controller")
-    out = args.out or Path("runs") / ctx.data["name"] / "worst"
-    output.check(out, overwrite=args.overwrite, what="worst folder", option=output.option_name(args),
-                 protect=[output.scenario_file(ctx.source, args.scenario)])
-    t0 = time.perf_counter()
-    try:
-        best, history, summary = search(ctx, axes, controller=args.controller,
-                                        method=args.method, budget=args.budget, seed=args.seed,
-                                        jobs=args.jobs, progress=progress_cli.wanted(args))
-    except SearchStopped as exc:  # what ran is written, without the replay
-        best, history, summary = exc.partial
-        with output.building(out, "worst", overwrite=args.overwrite) as tmp:
-            write(tmp, ctx, axes, args.controller, best, history, summary, args.budget,
-                  args.seed, time.perf_counter() - t0, replay=False)
-        raise workers.Stopped(exc.signal_name, f"the {len(history)} runs so far are in "
-                                               f"{Path(out) / 'worst.json'}") from None
-    with output.building(out, "worst", overwrite=args.overwrite) as tmp:  # whole or nothing
-        doc = write(tmp, ctx, axes, args.controller, best, history, summary, args.budget,
-                    args.seed, time.perf_counter() - t0)
-    if best is None:
-        print(f"worst: none of {len(history)} runs finished; see {Path(out) / 'worst.json'}")
-        return 3
-    w = doc["worst"]
-    at = ", ".join(f"{p}={v:.6g}" for p, v in w["values"].items())
-    verdict = "passive" if w["passive"] else "NOT passive"
-    print(f"worst: min margin {w['min_margin']:.6g} J ({verdict}) at {at} after {len(history)} runs")
-    if "replay_min_margin" in w and not _same(w["replay_min_margin"], w["min_margin"]):
-        print(f"worst: warning: replaying worst.yaml gives min margin {w['replay_min_margin']:.9g} J",
-              file=sys.stderr)
-    print(f"worst case: {Path(out) / 'worst.yaml'} (hpa run replays it)")
-    return 0 if w["passive"] else 1
-
-
-def _same(a: float, b: float) -> bool:
-    return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
-
-
-def register_commands(register) -> None:
-    """Hook of :mod:`amplifier.cli` (``COMMAND_MODULES``): adds ``hpa worst``."""
-    register("worst", run, HELP, configure)

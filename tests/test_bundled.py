@@ -151,7 +151,8 @@ def test_every_bundled_scenario_loads_by_name_from_an_empty_folder(name, tmp_pat
 
 
 def test_hpa_paper_defaults_to_the_bundled_task():
-    from amplifier.paper import cli as paper_cli, figures
+    from amplifier.cli import paper as paper_cli
+    from amplifier.paper import figures
 
     default = bundled.resolve(paper_cli.DEFAULT_SCENARIO)
     assert default is not None and default.is_file()

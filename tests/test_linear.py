@@ -9,7 +9,6 @@ law (with the piston friction felt ``ML/Mp`` times at low frequency).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
@@ -82,11 +81,9 @@ def test_positive_real_checks(paper):
 
 
 def test_linear_command_writes_its_folder(tmp_path):
-    ap = argparse.ArgumentParser()
-    sub = ap.add_subparsers(dest="command")
-    linear.add_parser(sub)
-    args = ap.parse_args(["linear", str(SCEN), "--out", str(tmp_path), "--frequencies", "2"])
-    assert linear.run(args) == 0
+    from amplifier import cli
+
+    assert cli.main(["linear", str(SCEN), "--out", str(tmp_path), "--frequencies", "2"]) == 0
     data = json.loads((tmp_path / "linear.json").read_text())
     assert data["operating_point"]["Fh"] == pytest.approx(19.62)
     assert len(data["nonlinear_check"]) == 1

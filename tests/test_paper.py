@@ -143,15 +143,9 @@ def test_isothermal_start_needs_no_adiabatic_leg():
 
 
 def test_paper_command_fast(tmp_path):
-    import argparse
+    from amplifier import cli
 
-    from amplifier.paper import cli
-
-    ap = argparse.ArgumentParser()
-    sub = ap.add_subparsers(dest="command")
-    cli.add_parser(sub)
-    args = ap.parse_args(["paper", "--out", str(tmp_path), "--fast"])
-    assert cli.run(args) == 0
+    assert cli.main(["paper", "--out", str(tmp_path), "--fast"]) == 0
     names = {p.name for p in tmp_path.iterdir()}
     for stem in ("fig3_pv_hot", "fig4_pv_cold", "fig5_phase", "fig6_temperature", "fig7_storage"):
         assert f"{stem}.png" in names and f"{stem}.svg" in names

@@ -224,7 +224,6 @@ def test_cli_sweep(tmp_path, capsys):
     out = tmp_path / "sw"
     argv = ["sweep", str(SCENARIO), "--vary", "environment.0.mass=5:15", "--samples", "3",
             "--seed", "7", "--duration", str(DURATION), "--jobs", "1", "--out", str(out)]
-    cli.register("sweep", sweep.run, sweep.HELP, sweep.configure)
     assert cli.main(argv) == 0
     assert "sweep folder" in capsys.readouterr().out
     values = [r["environment.0.mass"] for r in _rows(out)]
@@ -268,7 +267,6 @@ def test_worst_case_replays_exactly(tmp_path, method):
 def test_cli_worst(tmp_path, capsys):
     from amplifier import cli
 
-    cli.register("worst", worst.run, worst.HELP, worst.configure)
     argv = ["worst", str(SCENARIO), "--vary", "human.damping=0:200", "--budget", "6",
             "--duration", str(DURATION), "--jobs", "1", "--out", str(tmp_path), "--no-progress"]
     code = cli.main(argv)

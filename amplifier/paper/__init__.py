@@ -3,5 +3,5 @@
 - :mod:`amplifier.paper.optimal`: Theorem 1 (the exergy is the maximal work of a closed
   chamber) checked by numerical optimal control, and the processes of Propositions 2, 3.
 - :mod:`amplifier.paper.figures`: Figures 3-7 and the Theorem-1 table, ``make_all``.
-- :mod:`amplifier.paper.cli`: ``hpa paper --out DIR [--fast]``.
+- :mod:`amplifier.cli.paper`: ``hpa paper --out DIR [--fast]``.
 """

@@ -51,8 +51,8 @@ Modules, one job each: :mod:`~amplifier.sweep.axes` (``--vary``, the variants),
 :mod:`~amplifier.sweep.variant` (one variant in a worker), :mod:`~amplifier.sweep.results`
 (``results.csv``/``.parquet``), :mod:`~amplifier.sweep.executors` (local pool, inline, Dask),
 :mod:`~amplifier.sweep.progress` (the progress line), :mod:`~amplifier.sweep.engine`
-(:func:`run_sweep`), :mod:`~amplifier.sweep.report` (``sweep.md`` and its maps) and
-:mod:`~amplifier.sweep.command` (``hpa sweep``). Their public names are re-exported here:
+(:func:`run_sweep`) and :mod:`~amplifier.sweep.report` (``sweep.md`` and its maps); the
+command line is :mod:`amplifier.cli.sweep`. Their public names are re-exported here:
 ``from amplifier import sweep; sweep.run_sweep(...)``. :func:`run_variant` is looked up
 here by the workers, so replacing it (``monkeypatch.setattr(sweep, "run_variant", f)``)
 reaches forked workers too.
@@ -62,9 +62,6 @@ from __future__ import annotations
 
 from amplifier.sweep.axes import (Axis, _fmt, _number, count_variants, grid_variants,
                                   integer_axis, parse_vary, sample_variant, variants)
-from amplifier.sweep.command import (EXIT_ALL_FAILED, EXIT_BAD_INPUT, EXIT_OK, HELP,
-                                     _check_controllers, add_parser, claim_folder, configure,
-                                     register_commands, run)
 from amplifier.sweep.engine import (Interrupted, SweepResult, _check_path, _error_row,
                                     _field_value, _is_int_field, _record, _tkey, prepare,
                                     run_sweep)
@@ -76,13 +73,12 @@ from amplifier.sweep.report import (VERDICT_CODES, VERDICT_COLORS, _plots, verdi
 from amplifier.sweep.results import (BOOL_COLUMNS, FLOAT_COLUMNS, RESULT_COLUMNS, STATUSES,
                                      ResultWriter, _cell, format_row, header, key_of,
                                      parse_row, read_results, write_parquet)
-from amplifier.sweep.variant import (Context, _dask_task, _init_worker, _task, _warm,
+from amplifier.sweep.variant import (Context, _check_controllers, _dask_task, _init_worker, _task, _warm,
                                      build_scenario, check_controller_keys, run_batch,
                                      run_variant)
 
 __all__ = ["Axis", "count_variants", "grid_variants", "integer_axis", "parse_vary",
-           "sample_variant", "variants", "HELP", "add_parser", "claim_folder", "configure",
-           "register_commands", "run", "Interrupted", "SweepResult", "prepare", "run_sweep",
+           "sample_variant", "variants", "Interrupted", "SweepResult", "prepare", "run_sweep",
            "BATCH_MAX", "DaskExecutor", "InlineExecutor", "LocalExecutor", "batch_size",
            "Progress", "VERDICT_CODES", "VERDICT_COLORS", "verdict_of", "write_report",
            "BOOL_COLUMNS", "FLOAT_COLUMNS", "RESULT_COLUMNS", "STATUSES", "ResultWriter",

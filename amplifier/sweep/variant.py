@@ -72,6 +72,16 @@ def build_scenario(ctx: Context, values: Sequence[float], controller: str | None
     return s
 
 
+def _check_controllers(ctx: Context, names: Sequence[str]) -> None:
+    """Raise ``ScenarioError`` for a controller name the scenario does not know."""
+    from amplifier import scenario
+
+    s = scenario.from_dict(ctx.data, source=ctx.source, base_dir=ctx.base_dir)
+    for n in names:
+        if s.controller.type != n:
+            scenario.controller_by_name(s, n)  # raises ScenarioError for an unknown name
+
+
 def check_controller_keys(ctx: Context, names: Sequence[str], axes: Sequence[Axis],
                           option: str = "--controllers") -> None:
     """Every controller of ``names`` takes every varied ``controller.*`` key.

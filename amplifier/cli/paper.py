@@ -1,4 +1,4 @@
-"""``hpa paper --out DIR [--fast]``: regenerate the paper's figures (amplifier.paper.figures)."""
+"""``hpa paper --out DIR [--fast]``: regenerate the paper's figures (:mod:`amplifier.paper.figures`)."""
 
 from __future__ import annotations
 
@@ -27,15 +27,6 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", type=Path, default=None,
                    help="task of Figures 6-7 and actuator of 3-5: a file or a bundled name "
                         "(default: the bundled paper-sinusoid)")
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Add ``hpa paper`` to an ``argparse`` sub-parser collection (sets ``func=run``)."""
-    p = subparsers.add_parser("paper", help=HELP, description=HELP)
-    configure(p)
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-    p.set_defaults(func=run)
-    return p
 
 
 def register_commands(register) -> None:

@@ -1,17 +1,18 @@
-"""``hpa sweep``: its arguments and the command (:mod:`amplifier.cli`)."""
+"""``hpa sweep``: its arguments, the sweep folder's claim and the command (:mod:`amplifier.sweep`
+does the work)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Sequence
+
 
 from amplifier import output
 from amplifier import progress as progress_cli
 from amplifier import workers
 from amplifier.sweep.axes import count_variants
 from amplifier.sweep.engine import prepare, run_sweep
-from amplifier.sweep.variant import Context, check_controller_keys
+from amplifier.sweep.variant import Context, _check_controllers, check_controller_keys
 
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_ALL_FAILED = 0, 2, 3
@@ -44,14 +45,6 @@ def configure(p: argparse.ArgumentParser) -> None:
     g.add_argument("--overwrite", action="store_true",
                    help="replace an existing sweep folder (only a folder hpa wrote) and start again")
     progress_cli.add_arguments(p)
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Add ``hpa sweep`` to an ``argparse`` subparsers object."""
-    p = subparsers.add_parser("sweep", help=HELP, description=HELP)
-    configure(p)
-    p.set_defaults(func=run)
-    return p
 
 
 HELP = "run a scenario over a grid or random sample of its fields (results.csv, sweep.md)"
@@ -140,15 +133,6 @@ def claim_folder(out: Path, args, ctx: Context) -> None:
                                      f"folder; give the sweep's --out")
         return
     output.replace_with_empty(out, "sweep", overwrite=state == "marked")
-
-
-def _check_controllers(ctx: Context, names: Sequence[str]) -> None:
-    from amplifier import scenario
-
-    s = scenario.from_dict(ctx.data, source=ctx.source, base_dir=ctx.base_dir)
-    for n in names:
-        if s.controller.type != n:
-            scenario.controller_by_name(s, n)  # raises ScenarioError for an unknown name
 
 
 def register_commands(register) -> None:

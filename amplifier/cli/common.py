@@ -1,0 +1,61 @@
+"""What several commands share: the scenario arguments, the ``--out`` check and the
+progress line of one simulation."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from amplifier.cli import UsageError
+
+
+def scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override one field by its dotted path (value parsed as YAML), repeatable")
+
+
+def progress_printer(duration: float, show: bool):
+    """A progress callback of ``hpa run`` (:mod:`amplifier.progress`), or None: called with
+    the simulated time (s); ``.finish()`` prints the final line."""
+    if not show:
+        return None
+    from amplifier.progress import Printer
+
+    printer = Printer("hpa", every=0.0)  # simulate() calls at most every 0.5 s
+    state = {"t": 0.0}
+
+    def show_t(t: float) -> None:
+        state["t"] = t
+        pct = 100.0 * t / duration if duration > 0 else 100.0
+        wall = printer.elapsed()
+        eta = f", about {wall * (duration - t) / t:.0f} s to go" if t > 0 and wall > 2 else ""
+        printer.update(f"simulated {t:.3f} / {duration:.6g} s ({pct:.0f}%{eta})")
+
+    def finish(t_end: float | None = None, written: bool = True) -> None:
+        t = state["t"] if t_end is None else t_end
+        what = "and written" if written else "(nothing written)"
+        printer.done(f"simulated {t:.6g} / {duration:.6g} s {what} in {printer.elapsed():.1f} s")
+
+    show_t.finish = finish
+    show_t.printer = printer
+    printer.update(f"simulating {duration:.6g} s", force=True)
+    return show_t
+
+
+def end_progress(progress, t_end: float | None = None, written: bool = True) -> None:
+    if progress is not None:
+        progress.finish(t_end, written)
+
+
+def check_out(out: Path, args, s, what: str) -> None:
+    """Refuse an ``--out`` (or default) folder that must not be written (exit 2)."""
+    from amplifier import output
+
+    try:
+        output.check(out, overwrite=bool(getattr(args, "overwrite", False)),
+                     protect=[output.scenario_file(getattr(s, "source", None),
+                                                   getattr(args, "scenario", None))],
+                     what=what, option=output.option_name(args))
+    except output.OutputError as exc:
+        raise UsageError(str(exc)) from None

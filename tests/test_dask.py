@@ -15,7 +15,7 @@ import distributed  # the test extra brings it: a missing one is a failure, not 
 
 from amplifier import cli, sweep
 
-SCENARIO = Path(sweep.__file__).resolve().parent / "scenarios" / "paper-sinusoid.yaml"
+SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper-sinusoid.yaml"
 ARGS = ["--vary", "environment.0.mass=5:15", "--vary", "actuator.heat_transfer.K=0.1:10:log",
         "--samples", "5", "--seed", "3", "--controllers", "force_scaling,closed",
         "--duration", "0.2", "--no-progress"]
@@ -31,7 +31,7 @@ def _rows(folder: Path) -> dict[tuple, dict]:
 
 def _worker_ran_a_task() -> bool:
     """On a worker: whether a sweep task ran there (it leaves its context behind)."""
-    mod = sys.modules.get("amplifier.sweep")
+    mod = sys.modules.get("amplifier.sweep.variant")  # where the worker keeps its context
     return mod is not None and getattr(mod, "_CONTEXT", None) is not None
 
 

@@ -497,3 +497,16 @@ def test_compare_controllers_get_the_set_controller_values(folder, capsys):
             expect="controller.rho: unknown key; valid keys are 'type' (from --set "
                    "controller.rho=2) with --controllers closed")
     assert not (folder / "cmp").exists()
+
+
+@pytest.mark.parametrize("text", ["a,b", "1,,2", "0", "-1", "inf", "nan", ""])
+def test_linear_frequencies_that_are_not_positive_numbers_name_the_option(folder, capsys, text):
+    refused(capsys, "linear", "scenario.yaml", "--frequencies", text,
+            expect="--frequencies: expected comma-separated frequencies > 0 Hz")
+    nothing_written(folder)
+
+
+def test_linear_frequencies_are_read_as_given():
+    from amplifier.cli.linear import frequencies
+
+    assert frequencies("0.2, 1,5e0") == [0.2, 1.0, 5.0]

@@ -363,8 +363,9 @@ def test_sweep_sigterm_is_quiet_and_resumable(tmp_path, group):
     rc, out, err, took = _finish(proc, 20.0)
     assert rc == 143, err
     _quiet(err)
-    assert err.splitlines() == ["hpa sweep: interrupted by SIGTERM; the finished variants are "
-                                "in sw/results.csv; rerun with --resume to finish"]
+    assert [line for line in err.splitlines() if not line.startswith("sweep: ")] == [
+        "hpa sweep: interrupted by SIGTERM; the finished variants are in sw/results.csv; "
+        "rerun with --resume to finish"]  # after the progress lines, one line
     assert took < 15.0
     _all_gone(kids)
     rows = _rows(tmp_path / "sw" / "results.csv")

@@ -9,8 +9,12 @@ from pathlib import Path
 from amplifier.cli import UsageError
 
 
+SCENARIO_HELP = "scenario YAML file, or the name of a bundled scenario (hpa scenarios)"
+"""Help of every command's ``SCENARIO`` argument (docs/reference.md)."""
+
+
 def scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help=SCENARIO_HELP)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override one field by its dotted path (value parsed as YAML), repeatable")
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from amplifier.cli import UsageError
+from amplifier.cli.common import SCENARIO_HELP
 from amplifier.linear import LinearisationError, analyse, check_nonlinear, write
 
 HELP = "linearise the closed loop about an equilibrium and check the passivity of the human's port"
@@ -13,7 +15,7 @@ HELP = "linearise the closed loop about an equilibrium and check the passivity o
 
 def configure(p: argparse.ArgumentParser) -> None:
     """The arguments of ``hpa linear SCENARIO.yaml [--out DIR] [--x X] [--set ...]``."""
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help=SCENARIO_HELP)
     p.add_argument("--out", type=Path, help="output folder, missing or empty (default "
                    "runs/<scenario>/linear)")
     p.add_argument("--overwrite", action="store_true",
@@ -34,6 +36,27 @@ def register_commands(register) -> None:
     register("linear", run, HELP, configure)
 
 
+def frequencies(text: str) -> list[float]:
+    """The ``--frequencies`` list, Hz: finite positive numbers, comma-separated.
+
+    Raises
+    ------
+    UsageError
+        One line naming the option, for anything else.
+    """
+    values = []
+    for part in (p.strip() for p in text.split(",")):
+        try:
+            f = float(part)
+        except ValueError:
+            f = math.nan
+        if not (math.isfinite(f) and f > 0.0):
+            raise UsageError(f"--frequencies: expected comma-separated frequencies > 0 Hz "
+                             f"(e.g. 0.2,1,5), got {text!r}")
+        values.append(f)
+    return values
+
+
 def run(args) -> int:
     """``hpa linear``: write the analysis folder; 0 on success.
 
@@ -42,6 +65,7 @@ def run(args) -> int:
     """
     from amplifier import output, progress, scenario
 
+    freqs = frequencies(str(getattr(args, "frequencies", "0.2,1,5")))
     s = scenario.load(args.scenario, getattr(args, "overrides", []) or [])
     out = getattr(args, "out", None) or Path("runs") / s.name / "linear"
     overwrite = bool(getattr(args, "overwrite", False))
@@ -55,8 +79,6 @@ def run(args) -> int:
             raise UsageError(str(exc)) from None
         if not getattr(args, "no_check", False):
             beat.stage("nonlinear sine check (simulations)")
-            freqs = [float(v) for v in str(getattr(args, "frequencies", "0.2,1,5")).split(",")
-                     if v.strip()]
             check_nonlinear(s, res, freqs)
         beat.stage("writing")
         with output.building(out, "linear", overwrite=overwrite) as tmp:  # whole or nothing

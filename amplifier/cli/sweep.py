@@ -9,6 +9,7 @@ from pathlib import Path
 
 from amplifier import output
 from amplifier import progress as progress_cli
+from amplifier.cli.common import SCENARIO_HELP
 from amplifier import workers
 from amplifier.sweep.axes import count_variants
 from amplifier.sweep.engine import prepare, run_sweep
@@ -20,7 +21,7 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_ALL_FAILED = 0, 2, 3
 
 def configure(p: argparse.ArgumentParser) -> None:
     """The arguments of ``hpa sweep``."""
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help=SCENARIO_HELP)
     p.add_argument("--vary", action="append", default=[], metavar="PATH=SPEC", required=True,
                    help="a field and its values: LO:HI:lin:N, LO:HI:log:N, V1,V2,... "
                         "(or LO:HI with --samples); repeatable")

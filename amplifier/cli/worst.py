@@ -9,6 +9,7 @@ from pathlib import Path
 
 from amplifier import output, sweep, workers
 from amplifier import progress as progress_cli
+from amplifier.cli.common import SCENARIO_HELP
 from amplifier.worst import METHODS, SearchStopped, search, write
 
 HELP = "search a box of parameters for the worst passivity margin (worst.yaml, worst.json)"
@@ -16,7 +17,7 @@ HELP = "search a box of parameters for the worst passivity margin (worst.yaml, w
 
 def configure(p: argparse.ArgumentParser) -> None:
     """The arguments of ``hpa worst``."""
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help=SCENARIO_HELP)
     p.add_argument("--vary", action="append", default=[], metavar="PATH=LO:HI[:lin|log]",
                    required=True, help="a field and its range; repeatable")
     p.add_argument("--controller", help="the controller to search (default: the scenario's)")

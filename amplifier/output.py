@@ -210,14 +210,16 @@ def temporary_name(target: Path, tag: str = "tmp") -> Path:
     return target.parent / f".{_stem(target.name)}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` may still be running (this one, or one that exists or that
+    we may not signal); the test behind every stale-temporary clean-up."""
     if pid == os.getpid():
         return True
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, OSError):
+    except (OSError, OverflowError):  # not ours to signal, or not a pid at all: keep its files
         return True
     return True
 
@@ -239,7 +241,7 @@ def remove_stale(target: Path) -> list[Path]:
         return removed
     for entry in entries:
         m = _TEMP.match(entry.name)
-        if not m or m.group("stem") != stem or _alive(int(m.group("pid"))):
+        if not m or m.group("stem") != stem or alive(int(m.group("pid"))):
             continue
         try:
             if entry.is_dir(follow_symlinks=False):

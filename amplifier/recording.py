@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING, Callable, Mapping
 
 import numpy as np
 
+from amplifier.output import alive
 from amplifier.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -152,16 +153,6 @@ def reserve(f, size: int, directory: str | Path | None = None) -> None:
         raise _spill_error(exc, directory) from exc
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError):
-        return True
-    return True
-
-
 def remove_stale(directory: str | Path | None = None) -> list[str]:
     """Delete the spill files in ``directory`` (default ``$TMPDIR``) left by processes
     that are gone (``.hpa-record-<pid>-*``, ``.hpa-columns-<pid>-*``, docs/reference.md: the
@@ -179,7 +170,7 @@ def remove_stale(directory: str | Path | None = None) -> list[str]:
     now = time.time()
     for entry in entries:
         m = _STALE.match(entry.name)
-        if m is None or _alive(int(m.group(1))):
+        if m is None or alive(int(m.group(1))):
             continue
         try:
             if (entry.is_file(follow_symlinks=False)

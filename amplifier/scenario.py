@@ -29,8 +29,9 @@ from typing import Annotated, Any, Iterator, Literal, Optional, Union
 
 import numpy as np
 import yaml
-from pydantic import (BaseModel, Field, PrivateAttr, SerializationInfo, ValidationError,
-                      ValidationInfo, field_serializer, field_validator, model_validator)
+from pydantic import (AfterValidator, BaseModel, Field, PrivateAttr, SerializationInfo,
+                      ValidationError, ValidationInfo, field_serializer, field_validator,
+                      model_validator)
 
 from amplifier.limits import (BYTES_PER_OUTPUT_SAMPLE, CONTINUOUS_CONTROL_RATE,
                               MAX_CONTROL_STEPS, MAX_CONTROLLER_DEPTH, MAX_DELAY_SAMPLES,
@@ -213,6 +214,10 @@ def _spool_lag(tau: float) -> float:
     return tau
 
 
+SpoolLag = Annotated[float, AfterValidator(_spool_lag)]
+"""``valve.time_constant``, s: 0 or at least :data:`~amplifier.limits.MIN_SPOOL_LAG`."""
+
+
 class OrificeValve(Strict):
     """A 3-way proportional valve as an orifice of area ``|u| area_max`` (docs/physics.md §3, P5)."""
 
@@ -222,13 +227,8 @@ class OrificeValve(Strict):
     p_critical: Optional[float] = _num(
         "1", "critical pressure ratio; null means (2/(gamma+1))^(gamma/(gamma-1))", None,
         gt=0.0, lt=1.0)
-    time_constant: float = _num("s", "first-order lag of the spool; 0 is instantaneous, else "
-                                "at least 1e-6 s", 0.0, ge=0.0)
-
-    @field_validator("time_constant")
-    @classmethod
-    def _resolvable_lag(cls, v: float) -> float:
-        return _spool_lag(v)
+    time_constant: SpoolLag = _num("s", "first-order lag of the spool; 0 is instantaneous, "
+                                   "else at least 1e-6 s", 0.0, ge=0.0)
 
     def critical_ratio(self, gamma: float) -> float:
         """``p_critical``, or the ratio at which the two flow branches meet for ``gamma``."""
@@ -243,13 +243,8 @@ class Iso6358Valve(Strict):
     model: Literal["iso6358"] = "iso6358"
     C: float = _num("m^3/(s Pa)", "sonic conductance at full opening", 1.0e-8, gt=0.0)
     b: float = _num("1", "critical pressure ratio", 0.3, ge=0.0, lt=1.0)
-    time_constant: float = _num("s", "first-order lag of the spool; 0 is instantaneous, else "
-                                "at least 1e-6 s", 0.0, ge=0.0)
-
-    @field_validator("time_constant")
-    @classmethod
-    def _resolvable_lag(cls, v: float) -> float:
-        return _spool_lag(v)
+    time_constant: SpoolLag = _num("s", "first-order lag of the spool; 0 is instantaneous, "
+                                   "else at least 1e-6 s", 0.0, ge=0.0)
 
 
 Valve = Annotated[Union[OrificeValve, Iso6358Valve], Field(discriminator="model")]

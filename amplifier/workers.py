@@ -28,6 +28,8 @@ import os
 import signal
 import threading
 import time
+
+from amplifier.output import alive
 from concurrent.futures import Future, ProcessPoolExecutor, wait
 from typing import Callable, Iterable
 
@@ -112,21 +114,11 @@ def init(parent_pid: int | None = None, event=None) -> None:
                      name="hpa-parent-watch").start()
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _watch_parent(parent_pid: int, ppid: int) -> None:
     """Exit silently once the parent is gone (this process reparented, or no parent)."""
     while True:
         time.sleep(PARENT_POLL)
-        if os.getppid() != ppid or not _alive(parent_pid):
+        if os.getppid() != ppid or not alive(parent_pid):
             os._exit(0)
 
 

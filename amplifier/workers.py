@@ -28,10 +28,10 @@ import os
 import signal
 import threading
 import time
-
-from amplifier.output import alive
 from concurrent.futures import Future, ProcessPoolExecutor, wait
 from typing import Callable, Iterable
+
+from amplifier.output import alive
 
 PARENT_POLL = 0.25
 """Seconds between two checks that a worker's parent still lives."""

@@ -431,3 +431,19 @@ def render_table() -> str:
 
 if __name__ == "__main__":
     sys.stdout.write(render_table())
+
+
+def test_a_closed_pipe_on_stdout_is_not_an_error():
+    """``hpa scenarios | head -1``: the reader leaves early; hpa says nothing and exits 0."""
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)  # every write to w now fails with EPIPE
+    try:
+        proc = subprocess.run([sys.executable, "-m", "amplifier", "scenarios"], stdout=w,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr

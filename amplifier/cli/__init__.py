@@ -158,7 +158,9 @@ def main(argv: list[str] | None = None) -> int:
         # run that goes wrong says so in its status and reason
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            return COMMANDS[args.command].run(args)
+            code = COMMANDS[args.command].run(args)
+            sys.stdout.flush()  # a reader that left (a closed pipe) is met here, not at exit
+            return code
         except ScenarioError as exc:
             for line in exc.problems:
                 print(line, file=sys.stderr)
@@ -184,6 +186,12 @@ def main(argv: list[str] | None = None) -> int:
                 what = "; no run folder was written" if args.command == "run" else ""
             print(f"hpa {args.command}: interrupted by {by}{what}", file=sys.stderr)
             return getattr(exc, "exit_code", EXIT_SIGTERM if by == "SIGTERM" else EXIT_SIGINT)
+        except BrokenPipeError:  # `hpa scenarios | head`: the reader left; nothing to say
+            try:
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            except (OSError, ValueError):
+                pass
+            return 0
         except OSError as exc:
             if args.debug:
                 traceback.print_exc()

@@ -255,7 +255,7 @@ def test_cli_worst(tmp_path, capsys):
             "--duration", str(DURATION), "--jobs", "1", "--out", str(tmp_path), "--no-progress"]
     code = cli.main(argv)
     doc = json.loads((tmp_path / "worst.json").read_text())
-    assert code == (0 if doc["worst"]["passive"] else 1)
+    assert code == 0  # ran, whatever the worst case's verdict (docs/reference.md)
     assert doc["evaluations"] == len(doc["history"]) <= 6
     assert math.isfinite(doc["worst"]["min_margin"])
     assert "worst.yaml" in capsys.readouterr().out

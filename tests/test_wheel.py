@@ -144,7 +144,7 @@ def test_worst_with_the_default_jobs(venv, empty):
                        cwd=empty), 0, 1)
     doc = json.loads((empty / "w" / "worst.json").read_text())
     assert 0 < doc["evaluations"] <= 6
-    assert proc.returncode == (0 if doc["worst"]["passive"] else 1)
+    assert proc.returncode == 0  # ran, whatever the verdict
     assert (empty / "w" / "worst.yaml").is_file()
 
 

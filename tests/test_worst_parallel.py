@@ -29,7 +29,7 @@ def test_worst_default_jobs_runs_and_matches_one_process(tmp_path, capsys):
     doc = json.loads((tmp_path / "parallel" / "worst.json").read_text())
     assert doc["evaluations"] == len(doc["history"]) <= 12
     assert all(h["status"] == "ok" for h in doc["history"])
-    assert code == (0 if doc["worst"]["passive"] else 1)
+    assert code == 0  # ran, whatever the verdict
 
     assert cli.main(ARGS + ["--jobs", "1", "--out", str(tmp_path / "serial")]) == code
     serial = json.loads((tmp_path / "serial" / "worst.json").read_text())

@@ -94,7 +94,7 @@ def run(args) -> int:
         print(f"worst: warning: replaying worst.yaml gives min margin {w['replay_min_margin']:.9g} J",
               file=sys.stderr)
     print(f"worst case: {Path(out) / 'worst.yaml'} (hpa run replays it)")
-    return 0 if w["passive"] else 1
+    return 0  # it ran: the verdict is in the line above and worst.json (docs/reference.md)
 
 
 def _same(a: float, b: float) -> bool:

@@ -356,7 +356,7 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
     rows = []
     for name, cfg in zip(names, configs):
         result = runner.run(_scenario_module.with_controller(s, cfg), None, plots=False)
-        row = _compare.comparison_row(name, result)
+        row = _compare.comparison_row(name, result, s)
         row["inner"] = getattr(getattr(cfg, "inner", None), "type", None)
         runs[name] = result
         rows.append(row)

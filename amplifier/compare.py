@@ -15,7 +15,7 @@ import shutil
 from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
-from amplifier import output, passivity, report, runner, scenario, workers
+from amplifier import amplification, output, passivity, report, runner, scenario, workers
 
 
 def folder_names(configs) -> list[str]:
@@ -28,8 +28,13 @@ def folder_names(configs) -> list[str]:
     return names
 
 
-def comparison_row(label: str, result: runner.RunResult) -> dict:
-    """The comparison row of docs/reference.md for one controller (energies J, forces N, kg)."""
+def comparison_row(label: str, result: runner.RunResult, s=None) -> dict:
+    """The comparison row of docs/reference.md for one controller (energies J, forces N, kg).
+
+    ``s`` is the scenario it ran: the amplification is measured at its human profile's
+    frequency when that is a sine, else at ``Fh``'s dominant one
+    (:func:`amplifier.amplification.of_trajectory`).
+    """
     tr, v = result.trajectory, result.verdict
     main = v.main
     return {
@@ -49,6 +54,8 @@ def comparison_row(label: str, result: runner.RunResult) -> dict:
         "air_mass_used": v.air["mass_used"],
         "heat_destroyed": v.energy_balance["heat_destroyed"],
         "exergy_residual": v.energy_balance["exergy_residual"],
+        **amplification.of_trajectory(tr, s).row(),
+        "derated_fraction": (tr.diagnostics or {}).get("derated_fraction"),
         "diagnostics": tr.diagnostics,
     }
 
@@ -181,7 +188,7 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
             rows = []
             for name, cfg, result in zip(names, configs, results):
                 if isinstance(result, runner.RunResult):
-                    rows.append(comparison_row(name, result))
+                    rows.append(comparison_row(name, result, s))
                 elif result is None:
                     rows.append(not_run_row(name, cfg, f"not run: interrupted by {by} before "
                                                        f"it started"))
@@ -249,8 +256,32 @@ COLUMN_DEFINITIONS: tuple[tuple[str, str], ...] = (
     ("air g", "supply air taken through the valve, `air_in(end) - air_in(0)`"),
     ("heat destroyed J", "exergy destroyed by heat transfer, `-heat(end)` (>= 0, "
      "docs/physics.md §8)"),
+    ("gain", "the dynamic gain of the amplification: `|Fa| / |rho Fh|` at the task's "
+     "frequency (below the table), from a least-squares fit of an offset, a cosine and a sine "
+     "at it over the whole periods after the first; 1 is the law `Fa = rho Fh` of "
+     "docs/physics.md §6 exactly (– for rho 0 or `Fh` ~0)"),
+    ("phase deg", "the phase of `Fa` against `rho Fh` at that frequency, degrees; negative "
+     "when `Fa` lags"),
 )
 """The columns of the table in ``comparison.md`` and what each means (written under it)."""
+
+
+def _frequency_lines(rows: list[dict]) -> list[str]:
+    """The sentence saying at which frequency, and why, the gain and phase were measured."""
+    measured = [r for r in rows if r.get("amplification_frequency") is not None]
+    if not measured:
+        return ["", "No amplification frequency: no controller ran long enough to measure one."]
+    sources = {r["amplification_frequency_source"] for r in measured}
+    if sources == {amplification.FFT_SOURCE}:
+        each = ", ".join(f"`{r['controller']}` {r['amplification_frequency']:.4g} Hz"
+                         for r in measured)
+        return ["", f"The gain and phase are measured at the {amplification.FFT_SOURCE} of "
+                    f"each run (the human's profile is not a sine): {each}."]
+    parts = sorted({(r["amplification_frequency"], r["amplification_frequency_source"])
+                    for r in measured})
+    return ["", "The gain and phase are measured at "
+            + "; ".join(f"{f:.4g} Hz, the frequency of the scenario's `{src}`" for f, src in parts)
+            + "."]
 
 
 def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
@@ -274,8 +305,9 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
              "Verdict under each storage function (passive when the margin `supplied + c2` never "
              "falls below `-tolerance`); energies in J, forces in N, air in g.", "",
              "| controller | status | exergy | adiabatic | isothermal | min margin J | first violation s "
-             "| extracted J | force RMS N | position RMS mm | air g | heat destroyed J |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| extracted J | force RMS N | position RMS mm | air g | heat destroyed J | gain "
+             "| phase deg |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         st = r["storages"]
         pos = None if r["position_rms_error"] is None else 1e3 * r["position_rms_error"]
@@ -286,8 +318,16 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
             _fmt(r["min_margin"]), _fmt(r["first_violation"]), _fmt(r["energy_extracted"]),
             _fmt(r["force_rms_error"]), _fmt(pos),
             _fmt(None if r["air_mass_used"] is None else 1e3 * r["air_mass_used"]),
-            _fmt(r["heat_destroyed"]) + " |"]))
+            _fmt(r["heat_destroyed"]), _fmt(r.get("amplification_gain"), ".3g"),
+            _fmt(r.get("amplification_phase_deg"), ".3g") + " |"]))
     lines += [""] + [f"- **{name}**: {meaning}" for name, meaning in COLUMN_DEFINITIONS]
+    lines += _frequency_lines(rows)
+    derated = [r for r in rows if r.get("derated_fraction") is not None]
+    if derated:
+        lines += ["", "Share of the control steps the controller held its force target off the "
+                      "amplification law (`derated_fraction`): " + ", ".join(
+                          f"`{r['controller']}` {r['derated_fraction']:.1%}" for r in derated)
+                  + "."]
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
         lines += ["", f"- `{r['controller']}` {r['status']}: {r['reason']}"]

@@ -365,6 +365,16 @@ def _headline(traj: Trajectory, verdict: Verdict) -> str:
     return f"# {_verdict_word(main.passive)} {numbers}"
 
 
+def _derated_rows(traj) -> list[tuple[str, str]]:
+    """The key-number row of the ``derated_fraction`` diagnostic, for a controller with it."""
+    frac = (traj.diagnostics or {}).get("derated_fraction")
+    if frac is None:
+        return []
+    return [("derated fraction", f"{frac:.1%} of the control steps held the force target off "
+                                 f"the amplification law (clamped, damped, or the valve "
+                                 f"gated by the tank)")]
+
+
 def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str:
     """``report.md``: the verdict in its first line, then tables, a reading guide, figures.
 
@@ -436,6 +446,7 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
         ("force RMS error", _num(tracking.get("force_rms_error"), "N")),
         ("position RMS error", _num(tracking.get("position_rms_error"), "m")),
         ("air used", _num((verdict.air or {}).get("mass_used"), "kg")),
+        *_derated_rows(traj),
         ("solver", f"{solver.get('method', 'n/a')}, "
                    f"{_num(solver.get('rhs_evaluations'))} right-hand-side evaluations, "
                    f"wall time {_num(solver.get('wall_time'), 's', 3)}"),

@@ -1,0 +1,158 @@
+"""The dynamic gain of the amplification (amplifier.amplification) and its columns in ``hpa
+compare``: the sine fit recovers what a synthetic signal holds, the FFT finds its frequency,
+and on the bundled paper-sinusoid ``force_scaling`` delivers what the law itself predicts.
+"""
+
+from __future__ import annotations
+
+import cmath
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from amplifier import amplification
+from amplifier import scenario as sc
+from amplifier.cli import main
+
+
+def _record(frequency_hz: float, periods: float, per_period: int = 200) -> np.ndarray:
+    """Sample times, s, covering ``periods`` periods at ``per_period`` samples each."""
+    return np.linspace(0.0, periods / frequency_hz, int(periods * per_period) + 1)
+
+
+@given(gain=st.floats(0.05, 20.0), phase=st.floats(-179.0, 179.0),
+       frequency=st.floats(0.1, 10.0), rho=st.floats(0.5, 20.0),
+       periods=st.floats(2.0, 8.0), start=st.floats(0.0, 2.0 * math.pi),
+       offsets=st.tuples(st.floats(-100.0, 100.0), st.floats(-100.0, 100.0)))
+def test_fit_recovers_gain_and_phase(gain, phase, frequency, rho, periods, start, offsets):
+    """Any offset, any starting phase, a record that does not end on a whole period, and a
+    transient confined to the first period (which the fit leaves out)."""
+    t = _record(frequency, periods)
+    w = 2.0 * math.pi * frequency
+    amp_h = 7.0
+    Fh = offsets[0] + amp_h * np.sin(w * t + start)
+    Fa = offsets[1] + gain * rho * amp_h * np.sin(w * t + start + math.radians(phase))
+    Fa = Fa + np.where(t < 0.95 / frequency, 500.0 * np.sin(7.3 * w * t), 0.0)
+    got = amplification.measure(t, Fa, Fh, rho, frequency, "test")
+    assert got.gain == pytest.approx(gain, rel=1e-6)
+    assert got.phase_deg == pytest.approx(phase, abs=1e-5)
+    assert (got.frequency, got.frequency_source) == (frequency, "test")
+
+
+def test_phase_wraps_into_half_open_interval():
+    """A sign flip is +180 degrees, never -180."""
+    t = _record(1.0, 4.0)
+    Fh = np.sin(2.0 * math.pi * t)
+    got = amplification.measure(t, -3.0 * Fh, Fh, 3.0, 1.0, "test")
+    assert got.gain == pytest.approx(1.0) and got.phase_deg == pytest.approx(180.0)
+    assert -180.0 < got.phase_deg <= 180.0
+
+
+def test_undefined_gain_is_none():
+    """rho 0, a constant Fh, and a record shorter than two periods give no gain."""
+    t = _record(1.0, 4.0)
+    Fh = 5.0 + np.sin(2.0 * math.pi * t)
+    assert amplification.measure(t, Fh, Fh, 0.0, 1.0, "x").gain is None
+    flat = amplification.measure(t, Fh, np.full_like(t, 40.0), 4.0, 1.0, "x")
+    assert flat.gain is None and flat.phase_deg is None
+    short = _record(1.0, 1.9)
+    assert amplification.measure(short, short, short, 4.0, 1.0, "x").gain is None
+
+
+@given(frequency=st.floats(0.3, 20.0), harmonic=st.floats(0.0, 0.5),
+       offset=st.floats(-50.0, 50.0), start=st.floats(0.0, 2.0 * math.pi))
+def test_fft_finds_the_dominant_frequency(frequency, harmonic, offset, start):
+    """A 10 s record at 1 kHz: the peak of the windowed spectrum, refined, within 1 % of the
+    true frequency (the bin is 0.1 Hz, 0.5 % to 33 % of it), whatever the offset and a
+    weaker second harmonic; ``measure`` without a frequency says it used the FFT."""
+    t = np.arange(0.0, 10.0, 1e-3)
+    w = 2.0 * math.pi * frequency
+    Fh = offset + np.sin(w * t + start) + harmonic * np.sin(2.0 * w * t)
+    f = amplification.dominant_frequency(t, Fh)
+    assert f == pytest.approx(frequency, rel=0.01)
+    got = amplification.measure(t, 2.0 * Fh, Fh, 2.0)
+    assert got.frequency == f and got.frequency_source == amplification.FFT_SOURCE
+    assert got.gain == pytest.approx(1.0, rel=1e-9) and got.phase_deg == pytest.approx(0.0, abs=1e-6)
+
+
+def test_fft_of_a_constant_has_no_frequency():
+    t = np.arange(0.0, 2.0, 1e-3)
+    assert amplification.dominant_frequency(t, np.full_like(t, 3.0)) is None
+    assert amplification.measure(t, t, np.full_like(t, 3.0), 4.0).gain is None
+
+
+def _law_gain(s, cfg) -> complex:
+    """``Fa*/(rho Fh)`` at the human's frequency when ``force_scaling`` tracks its law exactly.
+
+    The law (docs/physics.md §6) is ``Fa* = (Mp/ML)((rho+1) Fh + Fe) - Fh - Fe``; with it,
+    ``Mp a = Fa* + Fh + Fe + Ff`` gives ``ML a = (rho+1) Fh + Fe + (ML/Mp) Ff``. With the
+    load ``Fe = -M g - M a`` and viscous friction ``Ff = -c v``, each force is a multiple of
+    the motion's phasor ``X`` (``a = -w^2 X``, ``v = i w X``), whatever the human, so the
+    ratio of the oscillating parts is a number.
+    """
+    w = 2.0 * math.pi * s.human.motion.frequency
+    Mp, Mv, rho = s.load.mass, cfg.virtual_mass, cfg.rho
+    M = sum(e.mass for e in s.environment if e.model == "mass")
+    c = s.actuator.friction.viscous
+    ML = Mp + Mv
+    Fe = M * w * w  # -M a per unit X
+    Fh = (-(ML + M) * w * w + ML / Mp * c * 1j * w) / (rho + 1.0)
+    Fa = Mp / ML * ((rho + 1.0) * Fh + Fe) - Fh - Fe
+    return Fa / (rho * Fh)
+
+
+@pytest.fixture(scope="module")
+def sinusoid(tmp_path_factory):
+    """paper-sinusoid shortened to 4 s (two periods of its 0.5 Hz sine), compared through the
+    CLI over force_scaling, passive_force_scaling and closed."""
+    out = tmp_path_factory.mktemp("gain") / "cmp"
+    code = main(["compare", "paper-sinusoid", "--set", "simulation.duration=4",
+                 "--controllers", "force_scaling,passive_force_scaling,closed",
+                 "--out", str(out), "--jobs", "2"])
+    assert code == 0
+    rows = json.loads((out / "comparison.json").read_text())["controllers"]
+    return {r["controller"]: r for r in rows}, (out / "comparison.md").read_text(), out
+
+
+def test_force_scaling_gain_is_the_laws(sinusoid):
+    """The law is not ``Fa = rho Fh`` dynamically: its virtual-mass and load terms give
+    0.896 at +3.6 degrees here (:func:`_law_gain`); force_scaling tracks its target to
+    0.02 N RMS, so it must land within 0.02 and 2 degrees of that (measured 0.890, +3.4)."""
+    rows, _, _ = sinusoid
+    s = sc.load("paper-sinusoid")
+    cfg = next(c for c in sc.controller_configs(s) if c.type == "force_scaling")
+    law = _law_gain(s, cfg)
+    r = rows["force_scaling"]
+    assert r["amplification_frequency"] == 0.5
+    assert r["amplification_frequency_source"] == "human.motion sine"
+    assert r["amplification_gain"] == pytest.approx(abs(law), abs=0.02)
+    assert r["amplification_phase_deg"] == pytest.approx(math.degrees(cmath.phase(law)), abs=2.0)
+    assert 0.8 < r["amplification_gain"] < 1.0
+    assert r["derated_fraction"] is None
+
+
+def test_rho_zero_is_null_and_the_table_shows_the_columns(sinusoid):
+    rows, md, out = sinusoid
+    closed = rows["closed"]
+    assert closed["amplification_gain"] is None and closed["amplification_phase_deg"] is None
+    assert closed["derated_fraction"] is None
+    header = next(line for line in md.splitlines() if line.startswith("| controller |"))
+    assert header.rstrip().endswith("| gain | phase deg |")
+    assert "- **gain**:" in md and "- **phase deg**:" in md
+    assert "measured at 0.5 Hz, the frequency of the scenario's `human.motion sine`" in md
+    line = next(x for x in md.splitlines() if x.startswith("| closed |"))
+    assert line.rstrip().endswith("| – | – |")
+
+
+def test_derated_fraction_in_row_and_report(sinusoid):
+    rows, md, out = sinusoid
+    frac = rows["passive_force_scaling"]["derated_fraction"]
+    assert 0.0 <= frac <= 1.0
+    report = (out / "passive_force_scaling" / "report.md").read_text()
+    assert sum("| derated fraction |" in line for line in report.splitlines()) == 1
+    assert f"{frac:.1%}" in report and f"`passive_force_scaling` {frac:.1%}" in md
+    assert "derated fraction" not in (out / "force_scaling" / "report.md").read_text()

@@ -8,12 +8,14 @@ from __future__ import annotations
 import cmath
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import amplifier
 from amplifier import amplification
 from amplifier import scenario as sc
 from amplifier.cli import main
@@ -120,7 +122,7 @@ def sinusoid(tmp_path_factory):
 
 def test_force_scaling_gain_is_the_laws(sinusoid):
     """The law is not ``Fa = rho Fh`` dynamically: its virtual-mass and load terms give
-    0.896 at +3.6 degrees here (:func:`_law_gain`); force_scaling tracks its target to
+    0.895 at +3.6 degrees here (:func:`_law_gain`); force_scaling tracks its target to
     0.02 N RMS, so it must land within 0.02 and 2 degrees of that (measured 0.890, +3.4)."""
     rows, _, _ = sinusoid
     s = sc.load("paper-sinusoid")
@@ -156,3 +158,28 @@ def test_derated_fraction_in_row_and_report(sinusoid):
     assert sum("| derated fraction |" in line for line in report.splitlines()) == 1
     assert f"{frac:.1%}" in report and f"`passive_force_scaling` {frac:.1%}" in md
     assert "derated fraction" not in (out / "force_scaling" / "report.md").read_text()
+
+
+def test_without_a_sine_the_fft_frequency_gives_the_same_gain(sinusoid, tmp_path):
+    """paper-sinusoid with its 0.5 Hz sine written as a chirp from 0.5 to 0.5 Hz (the same
+    motion, not a ``sine``): the gain is measured at ``Fh``'s dominant frequency, which the
+    output names, and matches the sine's within 2 % and 2 degrees."""
+    rows, _, _ = sinusoid
+    text = (Path(amplifier.__file__).parent / "scenarios" / "paper-sinusoid.yaml").read_text()
+    sine = "motion: {type: sine, amplitude: 0.05, frequency: 0.5, offset: 0.1}"
+    assert sine in text
+    path = tmp_path / "chirp.yaml"
+    path.write_text(text.replace(sine, "motion: {type: chirp, amplitude: 0.05, f0: 0.5, "
+                                       "f1: 0.5, duration: 1.0, offset: 0.1}"))
+    out = tmp_path / "cmp"
+    assert main(["compare", str(path), "--set", "simulation.duration=4", "--controllers",
+                 "force_scaling", "--out", str(out), "--jobs", "1"]) == 0
+    (row,) = json.loads((out / "comparison.json").read_text())["controllers"]
+    assert row["amplification_frequency_source"] == amplification.FFT_SOURCE
+    assert row["amplification_frequency"] == pytest.approx(0.5, rel=0.02)
+    sine_row = rows["force_scaling"]
+    assert row["amplification_gain"] == pytest.approx(sine_row["amplification_gain"], rel=0.02)
+    assert row["amplification_phase_deg"] == pytest.approx(sine_row["amplification_phase_deg"],
+                                                           abs=2.0)
+    md = (out / "comparison.md").read_text()
+    assert f"{amplification.FFT_SOURCE} of each run" in md

@@ -124,10 +124,9 @@ def test_force_scaling_gain_is_the_laws(sinusoid):
     """The law is not ``Fa = rho Fh`` dynamically: its virtual-mass and load terms give
     0.895 at +3.6 degrees here (:func:`_law_gain`); force_scaling tracks its target to
     0.02 N RMS, so it must land within 0.02 and 2 degrees of that (measured 0.890, +3.4)."""
-    rows, _, _ = sinusoid
-    s = sc.load("paper-sinusoid")
-    cfg = next(c for c in sc.controller_configs(s) if c.type == "force_scaling")
-    law = _law_gain(s, cfg)
+    rows, _, out = sinusoid
+    s = sc.load(out / "force_scaling" / "scenario.yaml")  # the scenario as it ran
+    law = _law_gain(s, s.controller)
     r = rows["force_scaling"]
     assert r["amplification_frequency"] == 0.5
     assert r["amplification_frequency_source"] == "human.motion sine"

@@ -1082,11 +1082,19 @@ def with_controller(s: Scenario, config: BaseModel | Mapping[str, Any]) -> Scena
     return new
 
 
+SHARED_CONTROLLER_KEYS = ("rho", "virtual_mass")
+"""Keys a controller not listed in a scenario takes from its ``controller:`` (the task's
+amplification ``rho`` and virtual mass ``Mv``, docs/physics.md §6)."""
+
+
 def controller_by_name(s: Scenario, name: str, option: str = "--controller") -> BaseModel:
     """The config of controller ``name`` for ``hpa run --controller NAME``.
 
     The entry of ``s.controllers`` (or ``s.controller``) of that type, else ``name``'s
-    defaults. ``option`` is the command-line option named in the messages.
+    defaults with the task's amplification (:data:`SHARED_CONTROLLER_KEYS`, e.g. ``rho``
+    and ``virtual_mass``) taken from ``s.controller`` where both have the key, so that
+    controllers compared on one scenario amplify alike. ``option`` is the command-line
+    option named in the messages.
 
     Raises
     ------
@@ -1104,8 +1112,12 @@ def controller_by_name(s: Scenario, name: str, option: str = "--controller") -> 
         if cfg.type == name:
             return cfg
     model = reg.config_model(name)
+    raw: dict[str, Any] = {"type": name}
+    for key in SHARED_CONTROLLER_KEYS:  # the task's amplification, not the defaults'
+        if key in model.model_fields and hasattr(s.controller, key):
+            raw[key] = getattr(s.controller, key)
     try:
-        return model.model_validate({"type": name})
+        return model.model_validate(raw)
     except ValidationError as exc:
         missing = [dotted(p) for p, _ in converted(exc, model)]
         raise ScenarioError([f"{s.source}: {option} {name}: controller {name!r} needs "

@@ -521,3 +521,22 @@ def test_no_cross_field_problem_is_made_up_by_a_default():
     problems = err.value.problems
     assert any("supply.p" in p and "expected a number" in p for p in problems)
     assert not any("actuator.initial.p" in p for p in problems), problems
+
+
+def test_an_unlisted_controller_takes_the_tasks_amplification():
+    """``hpa run/compare --controller(s) NAME`` with NAME not in ``controllers:``: its
+    defaults, but the scenario's rho and virtual mass, so compared controllers amplify alike;
+    a listed entry keeps its own."""
+    text = BASE_YAML_FOR_CONTROLLERS + "controllers: [{type: pi_force, rho: 7.0}]\n"
+    s = sc.loads(text)
+    unlisted = sc.controller_by_name(s, "passive_force_scaling")
+    assert (unlisted.rho, unlisted.virtual_mass) == (3.0, 0.5)
+    assert sc.controller_by_name(s, "pi_force").rho == 7.0
+    assert sc.controller_by_name(s, "closed").type == "closed"  # has neither key
+
+
+BASE_YAML_FOR_CONTROLLERS = """\
+name: t
+human: {model: impedance, motion: {type: sine, amplitude: 0.05, frequency: 0.5, offset: 0.1}}
+controller: {type: force_scaling, rho: 3.0, virtual_mass: 0.5}
+"""

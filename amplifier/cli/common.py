@@ -19,6 +19,14 @@ def scenario_args(p: argparse.ArgumentParser) -> None:
                    help="override one field by its dotted path (value parsed as YAML), repeatable")
 
 
+def base_scenario_args(p: argparse.ArgumentParser) -> None:
+    """``--duration`` and ``--set`` of the commands that run many variants of one base
+    scenario (``hpa sweep``, ``hpa worst``)."""
+    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration, s")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override one field of the base scenario, repeatable")
+
+
 def progress_printer(duration: float, show: bool):
     """A progress callback of ``hpa run`` (:mod:`amplifier.progress`), or None: called with
     the simulated time (s); ``.finish()`` prints the final line."""

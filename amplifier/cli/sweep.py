@@ -9,7 +9,7 @@ from pathlib import Path
 
 from amplifier import output
 from amplifier import progress as progress_cli
-from amplifier.cli.common import SCENARIO_HELP
+from amplifier.cli.common import SCENARIO_HELP, base_scenario_args
 from amplifier import workers
 from amplifier.sweep.axes import count_variants
 from amplifier.sweep.engine import prepare, run_sweep
@@ -30,9 +30,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, metavar="N",
                    help="N random points in the box instead of the grid")
     p.add_argument("--seed", type=int, default=0, help="seed of --samples (default 0)")
-    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration, s")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
-                   help="override one field of the base scenario, repeatable")
+    base_scenario_args(p)
     p.add_argument("--out", type=Path, help="sweep folder, missing or empty (default "
                    "runs/<scenario>/sweep)")
     p.add_argument("--executor", choices=("local", "dask"), default="local",

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from amplifier import output, sweep, workers
 from amplifier import progress as progress_cli
-from amplifier.cli.common import SCENARIO_HELP
+from amplifier.cli.common import SCENARIO_HELP, base_scenario_args
 from amplifier.worst import METHODS, SearchStopped, search, write
 
 HELP = "search a box of parameters for the worst passivity margin (worst.yaml, worst.json)"
@@ -25,9 +25,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=METHODS, default="differential_evolution",
                    help="scipy global optimiser (default differential_evolution)")
     p.add_argument("--seed", type=int, default=0, help="seed of the optimiser (default 0)")
-    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration, s")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
-                   help="override one field of the base scenario, repeatable")
+    base_scenario_args(p)
     p.add_argument("--jobs", type=int, default=0,
                    help="processes for differential evolution (default: one per core)")
     p.add_argument("--out", type=Path, help="folder, missing or empty (default "

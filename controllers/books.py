@@ -256,6 +256,7 @@ class ExergyTank(_Tank):
         self._t_last = math.nan
         self._ref_t = math.nan
         self.pushed = 0
+        self.held = 0
 
     def books(self, m: Measurement, T: float) -> float:
         """``Mp v^2/2 + W_ex`` J at the measured state."""
@@ -284,13 +285,23 @@ class ExergyTank(_Tank):
         base = self._ref_books if self._ref_t == self._t_last else self._books_last
         return self.level + self._s_last * (m.t - self._t_last) - (self.books(m, T) - base), m.v
 
-    def gate(self, u: float, m: Measurement, T: float, dt: float) -> float:
-        """The valve command nearest ``u`` that keeps the predicted level above the reserve."""
+    def gate(self, u: float, m: Measurement, T: float, dt: float,
+             braking_reserve: float = 0.0) -> float:
+        """The valve command nearest ``u`` that keeps the predicted level above the reserve.
+
+        ``braking_reserve`` J (>= 0) is held on top of the fixed reserve before any filling
+        is let in: what the human's braking of the motion and the lagging spool will still
+        cost the tank (docs/physics.md §6b, :meth:`PassiveForceScaling.braking_reserve`). It
+        only throttles filling; the pushed-back and empty-tank branches ignore it.
+        """
         self.samples += 1
         pl = self.plant
         drain = min(0.0, self.rho * m.Fh * m.v) * dt  # human-port drain the valve cannot stop
-        avail = self.level - self.reserve - self.supply.error + drain
-        if self.pushed_back and m.v < 0.0 and m.Fh > 0.0 and avail < 0.0:
+        avail0 = self.level - self.reserve - self.supply.error + drain
+        avail = avail0 - braking_reserve if u > 0.0 else avail0
+        if avail < avail0 and avail < 0.0 <= avail0:
+            self.held += 1
+        if self.pushed_back and m.v < 0.0 and m.Fh > 0.0 and avail0 < 0.0:
             # The machine is pushed back against the human: the drain rho Fh v is not the
             # valve's, and throttling would make it worse (the human would carry more of
             # the load while it moves back). Filling only moves exergy from G to W_ex,
@@ -326,7 +337,8 @@ class ExergyTank(_Tank):
 
     def diagnostics(self, prefix: str = "tank_") -> dict[str, float]:
         return {**super().diagnostics(prefix),
-                f"{prefix}pushed_back_fraction": self.pushed / max(self.samples, 1)}
+                f"{prefix}pushed_back_fraction": self.pushed / max(self.samples, 1),
+                f"{prefix}braking_held_fraction": self.held / max(self.samples, 1)}
 
 
 class MechanicalTank(_Tank):

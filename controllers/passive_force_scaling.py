@@ -154,6 +154,9 @@ class PassiveForceScalingConfig(Strict):
     lag_damping: float = unit("1", "safety factor s_b of the lag damper b = s_b rho K_h tau "
                               "(0: no damper; see the module docstring)", default=4.0, ge=0.0,
                               allow_inf_nan=False)
+    braking_reserve: bool = unit("-", "hold in the tank, before filling while the machine "
+                                 "drives the motion (v > 0), what the human's braking and the "
+                                 "lagging spool will cost it (docs/physics.md §6b)", default=True)
     stiffness_memory: float = unit("s", "forgetting time of the estimate K_h of the human's "
                                    "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)
 
@@ -193,6 +196,14 @@ class PassiveForceScaling(Controller):
         self._sxf = 0.0
         self._damping = 0.0
         self._n_derated = 0
+        self._v_prev = math.nan
+        self._fe_prev = math.nan
+        self._t_m = math.nan
+        self._svv = 0.0
+        self._svf = 0.0
+        self._spool = 0.0
+        self._reserve = 0.0
+        self._reserve_max = 0.0
 
     # ----------------------------------------------------------------- the tracking layer
 
@@ -244,6 +255,57 @@ class PassiveForceScaling(Controller):
         """``b`` N s/m of the lag damper: ``s_b rho K_h tau`` (module docstring)."""
         return self.config.lag_damping * self.rho * self.human_stiffness(m) * self.lag_time()
 
+    def carried_mass(self, m: Measurement) -> float:
+        """``Me`` kg: the inertia the environment force shows, ``dFe = -Me dv``.
+
+        Least squares of sample-to-sample changes with the forgetting time
+        ``stiffness_memory`` s, never negative. A load carried on the machine (docs/physics.md
+        §5 ``mass`` environment) moves with it, and its kinetic energy is braked through the
+        human port like the machine's own; a wall in contact inflates the estimate (a
+        conservative error for :meth:`braking_reserve`).
+        """
+        if math.isfinite(self._v_prev) and m.t > self._t_m:
+            f = math.exp(-(m.t - self._t_m) / self.config.stiffness_memory)
+            dv, dF = m.v - self._v_prev, m.Fe - self._fe_prev
+            self._svv = f * self._svv + dv * dv
+            self._svf = f * self._svf + dv * dF
+        self._v_prev, self._fe_prev, self._t_m = m.v, m.Fe, m.t
+        return max(0.0, -self._svf / self._svv) if self._svv > 1e-12 else 0.0
+
+    def braking_reserve(self, m: Measurement, T: float, e: float, Me: float) -> float:
+        r"""``R`` J the tank must hold before the valve may fill (docs/physics.md §6b).
+
+        While the machine drives the motion (``v > 0``, the single chamber pushes along
+        ``+x`` and cannot brake it), the human brakes it alone: the kinetic energy
+        ``(Mp + max(Mv, 0) + Me) v^2/2`` J goes out through the human port, and the tank
+        pays it ``rho`` times (``dG/dt`` holds ``rho Fh v``). On top, the force the chamber
+        keeps pushing while it vents, above the target (the force error ``e`` N, if
+        positive), over the time the push takes to go (``tau_spool + Ts`` s, the spool's
+        configured lag and one hold), also rho times; and the exergy the spool, still open
+        at its estimated opening ``a``, lets in after the command closes
+        (:func:`controllers.books.hold_cost` over ``tau_spool``)::
+
+            R = rho [(Mp + Mv+ + Me) v^2/2 + max(e, 0) v (tau_spool + Ts)] + cost(a, tau_spool)
+
+        0 for ``v <= 0`` (there the chamber's push brakes the motion).
+        """
+        if m.v <= 0.0:
+            return 0.0
+        pl = self.plant
+        M = pl.Mp + max(self.virtual_mass, 0.0) + Me
+        t_close = pl.spool_lag + pl.period
+        r = self.rho * (0.5 * M * m.v * m.v + max(e, 0.0) * m.v * t_close)
+        if pl.spool_lag > 0.0 and self._spool > 0.0:
+            r += max(0.0, books.hold_cost(self._spool, m, T, pl, pl.spool_lag))
+        return r
+
+    def _advance_spool(self, u: float, dt: float) -> None:
+        """Advance the estimated spool opening (first-order lag, docs/physics.md §3) over a
+        hold interval ``dt`` s at the applied command ``u``."""
+        lag = self.plant.spool_lag
+        u = min(max(u, -1.0), 1.0)
+        self._spool = u if lag <= 0.0 else u + (self._spool - u) * math.exp(-dt / lag)
+
     def servo(self, m: Measurement, T: float, ref: float, dref: float) -> tuple[float, float]:
         """Valve command and force error N: the backstepping flow of the module docstring."""
         pl, c = self.plant, self.config
@@ -288,7 +350,12 @@ class PassiveForceScaling(Controller):
                 self.tank.initial = self.config.tank_initial + 0.5 * self.virtual_mass * m.v * m.v
             G = self.tank.update(m, T)
             dt = self.plant.period if self.plant.period > 0.0 else 1.0e-4
-            u_gated = self.tank.gate(u, m, T, dt)
+            Me = self.carried_mass(m)
+            R = self.braking_reserve(m, T, e, Me) if self.config.braking_reserve else 0.0
+            self._reserve = R
+            self._reserve_max = max(self._reserve_max, R)
+            u_gated = self.tank.gate(u, m, T, dt, R)
+            self._advance_spool(u_gated, dt)
             derated = derated or u_gated != u
             u = u_gated
             self._storage = G - 0.5 * self.virtual_mass * m.v * m.v
@@ -318,4 +385,6 @@ class PassiveForceScaling(Controller):
              "derated_fraction": self._n_derated / n, "lag_damping_final": self._damping}
         if self.config.tank:
             d.update(self.tank.diagnostics())
+            d.update({"braking_reserve_max": self._reserve_max,
+                      "braking_reserve_final": self._reserve})
         return d

@@ -131,3 +131,27 @@ def test_campaign_bad_options_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--boxes" in err and "nowhere" in err
     assert not (tmp_path / "x").exists()
+
+
+# Variants of the campaign (seed 0) that violated with the lag damper and the gate alone:
+# the human brakes a motion the machine drove, and the tank pays it rho times through the
+# human port (docs/physics.md §6b). The gate's braking reserve (config ``braking_reserve``)
+# holds that cost in the tank before it lets the valve fill while v > 0.
+BRAKING_LIFT = {"rho": 18.75, "control_rate": 1295.0, "lag": 0.005296, "load": 6.777,
+                "arm": 3785.0, "frequency": 0.9163}
+"""Lifting 6.8 kg at rho 18.7 with a stiff arm (3800 N/m): -124 J without the reserve."""
+BRAKING_WALL = {"rho": 12.47, "control_rate": 128.7, "lag": 0.0, "wall": 3.683e6,
+                "load": 17.96, "arm": 3445.0, "frequency": 0.235}
+"""An 18 kg load carried into a 3.7e6 N/m wall, rho 12.5, 129 Hz: -19 J without it."""
+
+
+@pytest.mark.parametrize(("box", "params"), [("lifting", BRAKING_LIFT),
+                                             ("contact_stiff", BRAKING_WALL)],
+                         ids=["lifting", "wall"])
+def test_human_braking_reserve_keeps_it_passive(box, params):
+    tr, v = verdict(box, params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+    assert tr.diagnostics["braking_reserve_max"] > 0.0
+    assert 0.0 < tr.diagnostics["tank_braking_held_fraction"] <= 1.0  # the reserve acted
+    _, off = verdict(box, params, 3.0, braking_reserve=False)
+    assert not off.passive and off.main.min_margin < -1.0  # the reserve is what fixes it

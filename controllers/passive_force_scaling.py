@@ -79,6 +79,22 @@ damper (``beta v``, slowing every motion the machine drives) matters as much as 
 The guarantee is therefore by construction against the valve, the heat transfer and the
 environment, and measured, not proved, against the human port (docs/controllers.md).
 
+The braking reserve
+-------------------
+What the gate can do against the human port is not let the motion build beyond what the
+tank can pay back (docs/physics.md §6b). While the machine drives the motion (``v > 0``:
+the single chamber pushes along ``+x`` and cannot brake it), the human brakes it alone, and
+the tank pays ``rho`` times what the human absorbs: the kinetic energy of the machine and
+of the load it carries, the push the chamber keeps up while it vents (the force error
+above the target over ``tau_spool + Ts``), and the exergy the lagging spool still lets in
+after the command closes (the controller integrates its own command through the
+configured lag). The gate holds that reserve, :meth:`PassiveForceScaling.braking_reserve`,
+on top of ``tank_reserve`` before it lets the valve fill while ``v > 0`` (config
+``braking_reserve``, default on). The carried load's inertia is estimated on line from
+``dFe = -Me dv`` (:meth:`PassiveForceScaling.carried_mass`). Reported: ``braking_reserve_max``
+J, ``braking_reserve_final`` J and ``tank_braking_held_fraction`` (the share of samples
+where the reserve, and only it, put the level the gate may spend below zero: filling shut).
+
 The lag damper
 --------------
 The realised force trails its reference by about ``tau = tau_spool + Ts + 1/lambda`` (the

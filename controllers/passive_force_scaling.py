@@ -177,6 +177,31 @@ class PassiveForceScalingConfig(Strict):
                                    "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)
 
 
+class ForgettingSlope:
+    """On-line least squares of ``dy = -k dx`` over sample-to-sample changes, with
+    exponential forgetting of time constant ``memory`` s; ``k`` is never negative and 0
+    until the changes say more (``sum dx^2 <= floor``). Estimates the human's stiffness
+    ``K_h`` N/m from ``(x, Fh)`` and the carried inertia ``Me`` kg from ``(v, Fe)``."""
+
+    def __init__(self, memory: float, floor: float = 1e-12) -> None:
+        self.memory, self.floor = memory, floor
+        self.reset()
+
+    def reset(self) -> None:
+        self._x = self._y = self._t = math.nan
+        self._sxx = self._sxy = 0.0
+
+    def update(self, t: float, x: float, y: float) -> float:
+        """Take the sample ``(x, y)`` at time ``t`` s; the estimate ``k`` after it."""
+        if math.isfinite(self._x) and t > self._t:
+            f = math.exp(-(t - self._t) / self.memory)
+            dx, dy = x - self._x, y - self._y
+            self._sxx = f * self._sxx + dx * dx
+            self._sxy = f * self._sxy + dx * dy
+        self._x, self._y, self._t = x, y, t
+        return max(0.0, -self._sxy / self._sxx) if self._sxx > self.floor else 0.0
+
+
 class PassiveForceScaling(Controller):
     """Force scaling whose force-error energy is booked, gated by an exergy tank."""
 
@@ -191,6 +216,8 @@ class PassiveForceScaling(Controller):
         self.rho = config.rho
         self.virtual_mass = config.virtual_mass
         self.tank = books.ExergyTank(plant, config.rho, 0.0, config.tank_reserve)
+        self._stiffness = ForgettingSlope(config.stiffness_memory)  # K_h N/m from (x, Fh)
+        self._inertia = ForgettingSlope(config.stiffness_memory)    # Me kg from (v, Fe)
         self.reset()
 
     def reset(self) -> None:
@@ -205,18 +232,10 @@ class PassiveForceScaling(Controller):
         self._e2 = 0.0
         self._ee_max = 0.0
         self._ee = 0.0
-        self._x_prev = math.nan
-        self._fh_prev = math.nan
-        self._t_k = math.nan
-        self._sxx = 0.0
-        self._sxf = 0.0
+        self._stiffness.reset()
+        self._inertia.reset()
         self._damping = 0.0
         self._n_derated = 0
-        self._v_prev = math.nan
-        self._fe_prev = math.nan
-        self._t_m = math.nan
-        self._svv = 0.0
-        self._svf = 0.0
         self._spool = 0.0
         self._reserve = 0.0
         self._reserve_max = 0.0
@@ -259,13 +278,7 @@ class PassiveForceScaling(Controller):
         forgetting (time constant ``stiffness_memory`` s); 0 until the motion says more,
         never negative (a human whose force grows along the motion feeds no lag energy).
         """
-        if math.isfinite(self._x_prev) and m.t > self._t_k:
-            f = math.exp(-(m.t - self._t_k) / self.config.stiffness_memory)
-            dx, dF = m.x - self._x_prev, m.Fh - self._fh_prev
-            self._sxx = f * self._sxx + dx * dx
-            self._sxf = f * self._sxf + dx * dF
-        self._x_prev, self._fh_prev, self._t_k = m.x, m.Fh, m.t
-        return max(0.0, -self._sxf / self._sxx) if self._sxx > 1e-12 else 0.0
+        return self._stiffness.update(m.t, m.x, m.Fh)
 
     def lag_damping(self, m: Measurement) -> float:
         """``b`` N s/m of the lag damper: ``s_b rho K_h tau`` (module docstring)."""
@@ -280,13 +293,7 @@ class PassiveForceScaling(Controller):
         human port like the machine's own; a wall in contact inflates the estimate (a
         conservative error for :meth:`braking_reserve`).
         """
-        if math.isfinite(self._v_prev) and m.t > self._t_m:
-            f = math.exp(-(m.t - self._t_m) / self.config.stiffness_memory)
-            dv, dF = m.v - self._v_prev, m.Fe - self._fe_prev
-            self._svv = f * self._svv + dv * dv
-            self._svf = f * self._svf + dv * dF
-        self._v_prev, self._fe_prev, self._t_m = m.v, m.Fe, m.t
-        return max(0.0, -self._svf / self._svv) if self._svv > 1e-12 else 0.0
+        return self._inertia.update(m.t, m.v, m.Fe)
 
     def braking_reserve(self, m: Measurement, T: float, e: float, Me: float) -> float:
         r"""``R`` J the tank must hold before the valve may fill (docs/physics.md §6b).

@@ -18,11 +18,11 @@ Two compiled paths serve :func:`amplifier.simulate.simulate`:
   :func:`amplifier.plant.evaluate` for the first stage and the output samples, and
   :func:`_plant_step`, one call into compiled code per hold interval (the integrator of
   :func:`amplifier.integrate.interval` with the compiled right-hand side);
-- controllers whose law is a compiled function (``closed``, ``open_loop``, and
-  ``force_scaling`` and ``pi_force``, exactly those classes, which keep their laws as
-  functions over flat arrays, :func:`controllers.force_scaling.force_scaling_law` and
-  :func:`controllers.pi_force.pi_law`, compiled here unchanged): :class:`Batch` runs many
-  control periods per call, the law included. It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
+- controllers whose law is a compiled function (every bundled controller, exactly those
+  classes, which keep their laws as functions over flat arrays, dispatched by
+  :func:`controllers.laws.apply_law` and compiled here unchanged; a wrapper around a
+  wrapper is not): :class:`Batch` runs many control periods per call, the law and the
+  controller's own storage (:func:`controllers.laws.law_storage`) included. It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
   other than its default) or the controller is a subclass.
 
 Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
@@ -50,7 +50,8 @@ from amplifier import environment, human, integrate, layout, plant, profiles
 from amplifier.layout import Layout
 from amplifier.physics import chamber, gas, mechanics, storage, valve
 from controllers import base as controller_base
-from controllers import force_scaling, pi_force
+from controllers import books, energy_tank, force_scaling, laws, passive_force_scaling
+from controllers import passivity_observer, pi_force
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
 """Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
@@ -60,7 +61,8 @@ PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
 SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
-                  plant, integrate, controller_base, force_scaling, pi_force)
+                  plant, integrate, controller_base, force_scaling, pi_force, books,
+                  passive_force_scaling, energy_tank, passivity_observer, laws)
 """Modules whose functions are compiled, callees first."""
 
 STAMPED = (layout,)
@@ -90,7 +92,11 @@ H_MIN, MAX_STEPS = 1e-12, 100000
 # batch status codes (0 is integrate.OK; 1, 2 are the integrator's)
 NONFINITE_COMMAND, UNPHYSICAL = 10, 11
 # compiled controller laws
-LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = 0, 1, 2, 3
+# compiled controller laws (controllers.laws numbers them and dispatches on the number)
+LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = (
+    laws.LAW_CLOSED, laws.LAW_OPEN_LOOP, laws.LAW_FORCE_SCALING, laws.LAW_PI_FORCE)
+LAW_PASSIVE, LAW_ENERGY_TANK, LAW_OBSERVER = (laws.LAW_PASSIVE, laws.LAW_ENERGY_TANK,
+                                              laws.LAW_OBSERVER)
 # batch state layout (in/out between calls), a table as the plant's (amplifier.layout)
 BSTATE = Layout("batch state")
 S_U = BSTATE.add("u", "1", "valve command held now")
@@ -144,7 +150,8 @@ def _profile_series(code, t, out):
 
 
 def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
-           cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, work, out, scratch):
+           cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, rec_ctrl, work, out,
+           scratch):
     """Grid points ``i0 .. i1-1`` of the loop of :func:`amplifier.simulate.simulate`.
 
     Same order of operations as the Python loop: at a control sample, measure (the outputs
@@ -154,10 +161,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
     sample, record; then integrate the hold interval to the next grid point. ``y``, ``st``
     (``S_*``) and ``scratch`` are updated in place. Returns ``(status, i)``: 0 and ``i1``
     when done, else the code and the grid index where the run stopped (``y`` is then the
-    last good state). ``law`` picks the controller law (``LAW_*``); ``cp`` holds its
-    numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps its own
-    (:func:`controllers.pi_force.pi_law`, :func:`controllers.force_scaling.force_scaling_law`;
-    updated in place).
+    last good state). ``law`` picks the controller law (``LAW_*``,
+    :func:`controllers.laws.apply_law`); ``cp`` holds its numbers, ``cprof`` the open-loop
+    profile, ``cst`` its state (updated in place). At an output sample ``rec_ctrl`` gets the
+    controller's own storage (:func:`controllers.laws.law_storage`).
     """
     n = times.shape[0]
     u = st[S_U]
@@ -169,20 +176,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
         if is_ctl[i]:
             # the measurement is in scratch (fresh): the kernel evaluates the plant at one
             # place only, the one copy of the right-hand side inlined here
-            if law == LAW_CLOSED:
-                u = 0.0
-            elif law == LAW_OPEN_LOOP:
-                c = profiles.evaluate(cprof, t)[0]
-                u = min(max(c, -1.0), 1.0)
-            elif law == LAW_PI_FORCE:
-                u = pi_force.pi_law(cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P],
-                                    y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
-                st[S_FREF] = cst[pi_force.S_REF]
-            else:
-                u = force_scaling.force_scaling_law(
-                    cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P], y[plant.TEMP],
-                    scratch[plant.O_FH], scratch[plant.O_FE])
-                st[S_FREF] = cst[force_scaling.S_REF]
+            u = laws.apply_law(law, cp, cst, cprof, t, y[plant.X], y[plant.V],
+                               scratch[plant.O_P], y[plant.TEMP], scratch[plant.O_FH],
+                               scratch[plant.O_FE])
+            st[S_FREF] = laws.law_reference(law, cp, cst)
             st[S_U] = u
             if not math.isfinite(u):
                 st[S_H] = h
@@ -205,6 +202,9 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
                 rec_outputs[k, j] = out[j]
             rec_u[k] = u
             rec_ref[k] = st[S_FREF]
+            rec_ctrl[k] = laws.law_storage(law, cp, cst, t, y[plant.X], y[plant.V],
+                                           out[plant.O_P], y[plant.TEMP], out[plant.O_FH],
+                                           out[plant.O_FE])
             rec_t[k] = t  # last, as in the Python loop: a row counts once its time is written
             k += 1
         if i + 1 == n:
@@ -482,7 +482,7 @@ def warmup() -> float:
     k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
                    LAW_FORCE_SCALING, np.ones(force_scaling.N_K), hp, np.zeros(force_scaling.N_S), st,
                    np.empty(2), rec[0], rec[1],
-                   np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
+                   np.empty(2), np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
                    np.empty(plant.N_OUTPUTS))
     return time.perf_counter() - t0
 
@@ -523,29 +523,12 @@ class Batch:
 
         ``evaluate`` is the plant's right-hand side for the first measurement (the compiled
         one with the compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
-        from controllers.closed import Closed
-        from controllers.open_loop import OpenLoop
-
         if not _ideal_measurement(s):
             return None
-        kind = type(controller)
-        cp = np.zeros(1)
-        cprof = profiles.encode("constant", {"value": 0.0})
-        cst = None
-        if kind is Closed:
-            law = LAW_CLOSED
-        elif kind is OpenLoop:
-            law, cprof = LAW_OPEN_LOOP, np.ascontiguousarray(controller._code, dtype=float)
-        elif kind is force_scaling.ForceScaling or kind is pi_force.PIForce:
-            # the law's own numbers and state: the kernel runs it on them in place
-            law = LAW_FORCE_SCALING if kind is force_scaling.ForceScaling else LAW_PI_FORCE
-            cp, cst = controller.law_numbers, controller.law_state
-            cp[force_scaling.K_OFFSET if law == LAW_FORCE_SCALING else pi_force.K_OFFSET] = (
-                controller.force_offset)
-        else:
+        found = laws.flat_law(controller)  # exactly the bundled classes (a subclass: None)
+        if found is None:
             return None
-        if type(controller).storage is not _base_storage():
-            return None
+        law, cp, cprof, cst = found[0], found[1], found[3], found[2]
         return cls(kernel, controller, law, cp, cprof, evaluate, cst)
 
     def run(self, model, y, h, atol, rtol, method, times, is_out, is_ctl, rec_t, rec_states,
@@ -581,8 +564,8 @@ class Batch:
             i1 = min(n, i + self.CHUNK)
             code, i_stop = self.kernel(i, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp,
                                        env, self.law, self.cp, self.cprof, self.cst, st, rec_t,
-                                       rec_states, rec_outputs, rec_u, rec_ref, work, out,
-                                       scratch)
+                                       rec_states, rec_outputs, rec_u, rec_ref, rec_ctrl, work,
+                                       out, scratch)
             if code != 0:
                 status = "failed"
                 if code == NONFINITE_COMMAND:
@@ -602,14 +585,8 @@ class Batch:
                 progress(float(times[i - 1]))
                 last = time.perf_counter()
         k = int(st[S_K])
-        rec_ctrl[:k] = 0.0
         ref = rec_ref[:k]
         self.controller.force_reference = float(st[S_FREF])
         return (k, status, reason, int(st[S_EVALS]), int(st[S_STEPS]),
                 bool(np.any(np.isfinite(ref))), y)
 
-
-def _base_storage():
-    from controllers.base import Controller
-
-    return Controller.storage

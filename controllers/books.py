@@ -5,24 +5,86 @@ Everything here reads only what a :class:`~controllers.base.Measurement` holds (
 T, Fh, Fe``) and the nominal plant (:class:`~controllers.base.PlantInfo`); nothing reads
 the simulator's true state.
 
-- :func:`actuator_force`, :func:`supply_rate`, :func:`chamber_exergy` and
-  :func:`flow_exergy_rate` evaluate measured quantities (N, W, J, W);
-- :class:`SupplyIntegral` integrates the supply rate ``s`` from its samples (trapezoid) and
-  keeps a running bound on the quadrature error, the reserve a tank must hold for it;
-- :class:`ExergyTank` is the exergy tank of docs/physics.md §6a,
-  ``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``, with the gate that throttles
-  filling when ``G`` nears empty (venting is the safe action when ``Ap = A1``);
-- :class:`MechanicalTank` is the tank of Franken et al. (2011) on the mechanical port,
-  ``E(t) = E(0) + integral of s - [ML v^2/2](0..t)``, with the gate that lets the actuator
-  spend only what the tank holds.
+The books are flat laws (functions over two float arrays, the numbers ``k`` and the state
+``st``), so :mod:`amplifier.compiled` compiles them unchanged and the Python controllers
+call the very same code:
+
+- the *plant numbers* ``K_*`` (:func:`plant_numbers`): the common numbers of
+  :mod:`controllers.base` followed by the rest of :class:`~controllers.base.PlantInfo`;
+  every law that keeps books starts its numbers with them;
+- :func:`supply_add` integrates the supply rate ``s`` from its samples (trapezoid) into a
+  block of five state entries (``SI_*`` from an offset) and keeps a running bound on the
+  quadrature error, the reserve a tank must hold for it;
+- the *tank* (``T_*``, the first :data:`N_TANK_S` entries of a law's state; its numbers
+  ``K_RESERVE``, ``K_SAFETY``, ``K_PUSHED_BACK`` after the plant numbers):
+  :func:`exergy_update`, :func:`exergy_level_at` and :func:`exergy_gate` are the exergy
+  tank of docs/physics.md §6a, ``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``,
+  with the gate that throttles filling when ``G`` nears empty (venting is the safe action
+  when ``Ap = A1``); :func:`mechanical_update` and :func:`mechanical_gate` the tank of
+  Franken et al. (2011) on the mechanical port, ``E(t) = E(0) + integral of s - [ML
+  v^2/2](0..t)``, with the gate that lets the actuator spend only what the tank holds;
+- :func:`slope_update` is an on-line least squares of ``dy = -k dx`` with forgetting (five
+  state entries from an offset).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from amplifier.physics import mechanics, storage, valve
+from controllers import base
 from controllers.base import Measurement, PlantInfo
+
+# ------------------------------------------------------------------ the plant numbers
+# the common numbers of controllers.base (Mp kg, Mv kg, rho, Patm Pa, Ap m^2, A1 m^2,
+# Ps Pa), then: Ts K, L0 m, gamma, R J/(kg K), T0 K, valve model, c1, c2, pcr, control
+# period s (0: continuous), spool lag s; then the tank's: reserve J, safety, pushed-back
+# rule (1 on).
+K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO, base.K_PATM,
+                                               base.K_AP, base.K_A1, base.K_PS)
+(K_TS, K_L0, K_GAMMA, K_R, K_T0, K_VALVE, K_C1, K_C2, K_PCR, K_PERIOD,
+ K_LAG) = range(base.N_COMMON, base.N_COMMON + 11)
+N_PLANT = base.N_COMMON + 11
+K_RESERVE, K_SAFETY, K_PUSHED_BACK = range(N_PLANT, N_PLANT + 3)
+N_TANK_K = N_PLANT + 3
+
+# ------------------------------------------------------------------ the supply integral
+# five entries from an offset: the integral J, its error bound J, the last sample's time s,
+# its supply rate W and the one before W
+SI_VALUE, SI_ERROR, SI_T, SI_S, SI_S2 = range(5)
+N_SUPPLY = 5
+
+# ------------------------------------------------------------------ the tank's state
+# the supply integral, then the level J, the books at the first sample J, the lowest level
+# J, samples throttled, samples gated, energy spent J, energy filled J, the level at the
+# sample before J, G(0) J, the last supply rate W, time s, books J and velocity m/s of the
+# last sample, the books a reporting call took at that sample J and its time s, samples
+# let through pushed back, samples where the braking reserve held the filling
+(T_LEVEL, T_BOOKS0, T_LEVEL_MIN, T_THROTTLED, T_SAMPLES, T_SPENT, T_FILLED, T_PREV_LEVEL,
+ T_INITIAL, T_S_LAST, T_T_LAST, T_BOOKS_LAST, T_V_LAST, T_REF_BOOKS, T_REF_T, T_PUSHED,
+ T_HELD) = range(N_SUPPLY, N_SUPPLY + 17)
+N_TANK_S = N_SUPPLY + 17
+
+# ------------------------------------------------------------------ a forgetting slope
+# five entries from an offset: the last sample's x, y and time s, sum dx^2, sum dx dy
+SL_X, SL_Y, SL_T, SL_XX, SL_XY = range(5)
+N_SLOPE = 5
+
+
+def plant_numbers(n: int, plant: PlantInfo, rho: float, virtual_mass: float) -> np.ndarray:
+    """``n`` numbers with the plant numbers (``K_*`` up to :data:`N_PLANT`) filled in."""
+    k = base.law_numbers(n, plant, rho, virtual_mass)
+    k[K_TS], k[K_L0], k[K_GAMMA], k[K_R], k[K_T0] = plant.Ts, plant.L0, plant.gamma, plant.R, plant.T0
+    k[K_VALVE], k[K_C1], k[K_C2], k[K_PCR] = plant.valve_model, plant.valve_c1, plant.valve_c2, plant.pcr
+    k[K_PERIOD], k[K_LAG] = plant.period, plant.spool_lag
+    return k
+
+
+def hold_period(k) -> float:
+    """The hold interval s the gates predict over: the control period, 1e-4 s if continuous."""
+    return k[K_PERIOD] if k[K_PERIOD] > 0.0 else 1.0e-4
 
 
 def actuator_force(m: Measurement, pl: PlantInfo) -> float:
@@ -65,43 +127,80 @@ def flow_exergy_rate(u: float, m: Measurement, T: float, pl: PlantInfo) -> float
                                            L0=pl.L0))
 
 
-class SupplyIntegral:
-    """The integral of the sampled supply rate ``s`` W, by the trapezoid rule, in J.
 
-    ``error`` J is a running bound on the quadrature error: each interval adds
-    ``dt |s_k - 2 s_(k-1) + s_(k-2)| / 8`` (the trapezoid's error on a kink of the size of
-    the second difference; smooth stretches add ``O(dt^3)``). A tank keeps it in reserve.
+# ------------------------------------------------------------------ flat books
+
+
+def exergy_at(k, x, p, T) -> float:
+    """Exergy ``W_ex`` J of the chamber air at the measured ``x`` m, ``p`` Pa, ``T`` K
+    (docs/physics.md §7): :func:`chamber_exergy` over the plant numbers ``k``."""
+    mass = p * k[K_A1] * max(k[K_L0] + x, 1e-9) / (k[K_R] * T)
+    xx = max(x, 1e-9 - k[K_L0])
+    return float(storage.exergy(mass, T, xx, R=k[K_R], gamma=k[K_GAMMA], T0=k[K_T0],
+                                F0=k[K_PATM] * k[K_AP], L0=k[K_L0]))
+
+
+def supply_reset(st, o) -> None:
+    """Empty the supply integral at offset ``o`` of the state ``st``."""
+    st[o + SI_VALUE] = 0.0
+    st[o + SI_ERROR] = 0.0
+    st[o + SI_T] = math.nan
+    st[o + SI_S] = math.nan
+    st[o + SI_S2] = math.nan
+
+
+def supply_add(st, o, t, s) -> float:
+    """Add the supply-rate sample ``s`` W at time ``t`` s to the integral at offset ``o``;
+    return the increment J.
+
+    Trapezoid rule; the error bound ``st[o + SI_ERROR]`` J adds ``dt |s_k - 2 s_(k-1) +
+    s_(k-2)| / 8`` per interval (the trapezoid's error on a kink of the size of the second
+    difference; smooth stretches add ``O(dt^3)``). A tank keeps it in reserve.
     """
-
-    def __init__(self):
-        self.reset()
-
-    def reset(self) -> None:
-        self.value = 0.0
-        self.error = 0.0
-        self._t = math.nan
-        self._s = math.nan
-        self._s2 = math.nan
-
-    def add(self, t: float, s: float) -> float:
-        """Add the sample ``s`` W at time ``t`` s; return the increment J."""
-        inc = 0.0
-        if math.isfinite(self._t) and t > self._t:
-            dt = t - self._t
-            inc = 0.5 * (self._s + s) * dt
-            self.value += inc
-            if math.isfinite(self._s2):
-                self.error += dt * abs(s - 2.0 * self._s + self._s2) / 8.0
-            else:
-                self.error += dt * abs(s - self._s) / 8.0
-            self._s2 = self._s
-        self._t, self._s = t, s
-        return inc
+    inc = 0.0
+    if math.isfinite(st[o + SI_T]) and t > st[o + SI_T]:
+        dt = t - st[o + SI_T]
+        inc = 0.5 * (st[o + SI_S] + s) * dt
+        st[o + SI_VALUE] += inc
+        if math.isfinite(st[o + SI_S2]):
+            st[o + SI_ERROR] += dt * abs(s - 2.0 * st[o + SI_S] + st[o + SI_S2]) / 8.0
+        else:
+            st[o + SI_ERROR] += dt * abs(s - st[o + SI_S]) / 8.0
+        st[o + SI_S2] = st[o + SI_S]
+    st[o + SI_T] = t
+    st[o + SI_S] = s
+    return inc
 
 
-def hold_cost(u: float, m: Measurement, T: float, pl: PlantInfo, dt: float,
-              max_step: float = 1.0e-3) -> float:
-    """Predicted exergy J the valve lets in over a hold interval ``dt`` s at opening ``u``.
+def slope_reset(st, o) -> None:
+    """Forget the slope estimate at offset ``o``."""
+    st[o + SL_X] = math.nan
+    st[o + SL_Y] = math.nan
+    st[o + SL_T] = math.nan
+    st[o + SL_XX] = 0.0
+    st[o + SL_XY] = 0.0
+
+
+def slope_update(st, o, memory, floor, t, x, y) -> float:
+    """On-line least squares of ``dy = -k dx`` over sample-to-sample changes, with
+    exponential forgetting of time constant ``memory`` s (state at offset ``o``): take the
+    sample ``(x, y)`` at time ``t`` s and return the estimate ``k`` after it, never negative
+    and 0 until the changes say more (``sum dx^2 <= floor``). Estimates the human's
+    stiffness ``K_h`` N/m from ``(x, Fh)`` and the carried inertia ``Me`` kg from ``(v, Fe)``."""
+    if math.isfinite(st[o + SL_X]) and t > st[o + SL_T]:
+        f = math.exp(-(t - st[o + SL_T]) / memory)
+        dx, dy = x - st[o + SL_X], y - st[o + SL_Y]
+        st[o + SL_XX] = f * st[o + SL_XX] + dx * dx
+        st[o + SL_XY] = f * st[o + SL_XY] + dx * dy
+    st[o + SL_X] = x
+    st[o + SL_Y] = y
+    st[o + SL_T] = t
+    return max(0.0, -st[o + SL_XY] / st[o + SL_XX]) if st[o + SL_XX] > floor else 0.0
+
+
+def hold_cost(k, u, x, v, p, T, dt, max_step=1.0e-3) -> float:
+    """Predicted exergy J the valve lets in over a hold interval ``dt`` s at opening ``u``,
+    from the measured ``x`` m, ``v`` m/s, ``p`` Pa, ``T`` K (plant numbers ``k``).
 
     Integrates ``Pi_flow`` (docs/physics.md §8) along the nominal adiabatic chamber model
     (docs/physics.md §4, no heat, the velocity held) from the measured state, by the trapezoid
@@ -113,273 +212,219 @@ def hold_cost(u: float, m: Measurement, T: float, pl: PlantInfo, dt: float,
         return 0.0
     n = max(1, int(math.ceil(dt / max_step)))
     h = dt / n
-    F0 = pl.patm * pl.Ap
-    x, v = m.x, m.v
-    mass = chamber_mass(m, T, pl)
-    p = m.p
+    L0, A1, R, gamma = k[K_L0], k[K_A1], k[K_R], k[K_GAMMA]
+    F0 = k[K_PATM] * k[K_AP]
+    mass = p * A1 * max(L0 + x, 1e-9) / (R * T)
     cost = 0.0
-    prev = None
+    prev = 0.0
     for i in range(n + 1):
-        xx = max(x, 1e-9 - pl.L0)
-        mdot_in, mdot_out, T_in = valve.three_way(u, p, T, pl.ps, pl.Ts, pl.patm, pl.T0,
-                                                  pl.valve_model, pl.valve_c1, pl.valve_c2,
-                                                  pl.gamma, pl.R, pl.pcr)
-        pi = float(storage.flow_exergy_power(mdot_in, mdot_out, T_in, mass, T, xx, R=pl.R,
-                                             gamma=pl.gamma, T0=pl.T0, F0=F0, L0=pl.L0))
-        if prev is not None:
+        xx = max(x, 1e-9 - L0)
+        mdot_in, mdot_out, T_in = valve.three_way(u, p, T, k[K_PS], k[K_TS], k[K_PATM],
+                                                  k[K_T0], int(k[K_VALVE]), k[K_C1],
+                                                  k[K_C2], gamma, R, k[K_PCR])
+        pi = float(storage.flow_exergy_power(mdot_in, mdot_out, T_in, mass, T, xx, R=R,
+                                             gamma=gamma, T0=k[K_T0], F0=F0, L0=L0))
+        if i > 0:
             cost += 0.5 * (prev + pi) * h
         prev = pi
         if i == n:
             break
-        length = max(pl.L0 + xx, 1e-9)
-        dT = ((mdot_in * (pl.gamma * T_in - T) - mdot_out * (pl.gamma - 1.0) * T) / mass
-              - (pl.gamma - 1.0) * T * v / length)
+        length = max(L0 + xx, 1e-9)
+        dT = ((mdot_in * (gamma * T_in - T) - mdot_out * (gamma - 1.0) * T) / mass
+              - (gamma - 1.0) * T * v / length)
         mass = max(mass + (mdot_in - mdot_out) * h, 1e-12)
         T = max(T + dT * h, 1.0)
         x = x + v * h
-        p = mass * pl.R * T / (pl.A1 * max(pl.L0 + x, 1e-9))
+        p = mass * R * T / (A1 * max(L0 + x, 1e-9))
     return cost
 
 
-def _largest_affordable(cost, lo: float, hi: float, avail: float, iters: int = 12) -> float:
-    """Bisection for the opening in ``[lo, hi]`` nearest ``hi`` with ``cost <= avail``
-    (``cost(lo) <= avail`` assumed; ``cost`` taken monotone on the interval)."""
+def gate_cost(k, u, x, v, p, T, dt) -> float:
+    """:func:`hold_cost` as the exergy gate charges it: times ``k[K_SAFETY]`` when it costs,
+    divided by it when it credits (J)."""
+    c = hold_cost(k, u, x, v, p, T, dt)
+    return c * k[K_SAFETY] if c > 0.0 else c / k[K_SAFETY]
+
+
+def largest_affordable(k, sign, lo, hi, avail, x, v, p, T, dt, iters=12) -> float:
+    """Bisection for the ``w`` in ``[lo, hi]`` nearest ``hi`` with ``gate_cost(sign w) <=
+    avail`` J (``gate_cost(sign lo) <= avail`` assumed; the cost taken monotone there)."""
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        if cost(mid) <= avail:
+        if gate_cost(k, sign * mid, x, v, p, T, dt) <= avail:
             lo = mid
         else:
             hi = mid
     return lo
 
 
-class _Tank:
-    """Bookkeeping shared by the tanks: ``level = initial + integral of s - (books - books(0))``.
-
-    Subclasses give :meth:`books` (J at the measured state) and a ``gate``; this class
-    keeps the level, its minimum and the energy filled into and spent from it (J).
-    """
-
-    def __init__(self, plant: PlantInfo, rho: float, initial: float, reserve: float):
-        self.plant = plant
-        self.rho = rho
-        self.initial = initial
-        self.reserve = reserve
-        self.supply = SupplyIntegral()
-        self.reset()
-
-    def reset(self) -> None:
-        self.supply.reset()
-        self.level = math.nan
-        self._books0 = math.nan
-        self.level_min = math.inf
-        self.throttled = 0
-        self.samples = 0
-        self.spent = 0.0
-        self.filled = 0.0
-        self._prev_level = math.nan
-
-    def books(self, m: Measurement, T: float) -> float:
-        """The stored energy J the tank is the complement of, at the measured state."""
-        raise NotImplementedError
-
-    def _book(self, m: Measurement, b: float) -> float:
-        """Add the sample's supply rate, set the level from the books ``b`` J; return it."""
-        if not math.isfinite(self._books0):
-            self._books0 = b
-        self.level = self.initial + self.supply.value - (b - self._books0)
-        if math.isfinite(self._prev_level):
-            d = self.level - self._prev_level
-            if d >= 0.0:
-                self.filled += d
-            else:
-                self.spent -= d
-        self._prev_level = self.level
-        self.level_min = min(self.level_min, self.level)
-        return self.level
-
-    def diagnostics(self, prefix: str = "tank_") -> dict[str, float]:
-        n = max(self.samples, 1)
-        return {f"{prefix}level_final": self.level, f"{prefix}level_min": self.level_min,
-                f"{prefix}filled": self.filled, f"{prefix}spent": self.spent,
-                f"{prefix}quadrature_reserve": self.supply.error,
-                f"{prefix}throttled_fraction": self.throttled / n}
+def tank_reset(st, initial) -> None:
+    """Reset the tank (the first :data:`N_TANK_S` entries of ``st``) to ``G(0) = initial`` J."""
+    supply_reset(st, 0)
+    for i in range(N_SUPPLY, N_TANK_S):
+        st[i] = 0.0
+    st[T_LEVEL] = math.nan
+    st[T_BOOKS0] = math.nan
+    st[T_LEVEL_MIN] = math.inf
+    st[T_PREV_LEVEL] = math.nan
+    st[T_INITIAL] = initial
+    st[T_S_LAST] = math.nan
+    st[T_T_LAST] = math.nan
+    st[T_BOOKS_LAST] = math.nan
+    st[T_V_LAST] = math.nan
+    st[T_REF_BOOKS] = math.nan
+    st[T_REF_T] = math.nan
 
 
-class ExergyTank(_Tank):
-    """The exergy tank of docs/physics.md §6a, kept from measured signals only.
+def tank_book(st, b) -> float:
+    """Set the level from the books ``b`` J (``level = G(0) + integral of s - (b - b(0))``),
+    book what was filled and spent; return the level J."""
+    if not math.isfinite(st[T_BOOKS0]):
+        st[T_BOOKS0] = b
+    level = st[T_INITIAL] + st[SI_VALUE] - (b - st[T_BOOKS0])
+    st[T_LEVEL] = level
+    if math.isfinite(st[T_PREV_LEVEL]):
+        d = level - st[T_PREV_LEVEL]
+        if d >= 0.0:
+            st[T_FILLED] += d
+        else:
+            st[T_SPENT] -= d
+    st[T_PREV_LEVEL] = level
+    st[T_LEVEL_MIN] = min(st[T_LEVEL_MIN], level)
+    return level
 
-    ``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``. With ``S_A = Mp v^2/2 + W_ex
-    + G`` the books give ``dS_A/dt = s`` exactly, so the amplifier is passive with
-    ``c^2 = S_A(0)`` while ``G >= 0``. ``dG/dt = rho Fh v - Ff v - Pi_flow - Q (1 - T0/T)``:
-    friction and heat only credit it; the valve debits it when filling (and, with
-    ``Ap = A1``, credits it when venting). The valve moves exergy between ``G`` and
-    ``W_ex`` but never changes their sum: only the human port (``rho Fh v < 0``) and the
-    sampling error can empty the tank behind the gate's back.
 
-    :meth:`gate` predicts the exergy the command would let in over the next hold interval
+def exergy_books(k, x, v, p, T) -> float:
+    """``Mp v^2/2 + W_ex`` J at the measured state (the exergy tank's books)."""
+    return 0.5 * k[K_MP] * v * v + exergy_at(k, x, p, T)
+
+
+def exergy_update(k, st, t, x, v, p, T, Fh, Fe) -> float:
+    """Book the sample in the exergy tank (temperature ``T`` K, finite); return ``G`` J."""
+    s = ((k[K_RHO] + 1.0) * Fh + Fe) * v  # the supply rate W (docs/physics.md §6)
+    st[T_S_LAST] = s
+    supply_add(st, 0, t, s)
+    b = exergy_books(k, x, v, p, T)
+    st[T_T_LAST] = t
+    st[T_BOOKS_LAST] = b
+    st[T_V_LAST] = v
+    return tank_book(st, b)
+
+
+def exergy_level_at(k, st, t, x, v, p, T):
+    """``(G J, v m/s)`` for reporting the storage at the (true) state: at a control sample
+    the booked level and the velocity the controller measured; between samples the level
+    extrapolated (the last supply rate held, the books' change since the sample taken from
+    the reporting calls themselves where one fell on the sample, so sensor noise does not
+    enter, else from the sample's books) and ``v``."""
+    if not math.isfinite(st[T_LEVEL]):
+        return st[T_INITIAL], v
+    if t <= st[T_T_LAST]:
+        st[T_REF_BOOKS] = exergy_books(k, x, v, p, T)
+        st[T_REF_T] = st[T_T_LAST]
+        return st[T_LEVEL], st[T_V_LAST]
+    ref = st[T_REF_BOOKS] if st[T_REF_T] == st[T_T_LAST] else st[T_BOOKS_LAST]
+    return (st[T_LEVEL] + st[T_S_LAST] * (t - st[T_T_LAST])
+            - (exergy_books(k, x, v, p, T) - ref)), v
+
+
+def exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve) -> float:
+    """The valve command nearest ``u`` that keeps the predicted level above the reserve.
+
+    Predicts the exergy the command would let in over the hold interval ``dt`` s
     (:func:`hold_cost`, the nominal valve and adiabatic chamber) and keeps the level above
-    a reserve (the fixed ``reserve`` J, the quadrature-error bound of the supply integral
-    and the human-port drain expected over the interval):
+    a reserve (``k[K_RESERVE]`` J, the quadrature-error bound of the supply integral and
+    the human-port drain expected over the interval):
 
     - near the reserve it shrinks the filling to what the tank affords, below it it shuts
       the filling; it never vents more than the controller asked, unless the tank is
       really empty (a deficit beyond the error bound), where it vents just enough to pay
       the deficit back (with ``Ap = A1`` venting always credits the tank);
-    - except while the machine is pushed back against the human (``v < 0`` with
-      ``Fh > 0``): there the drain ``rho Fh v`` is not the valve's, throttling would let
-      the load come back harder onto the human, and filling only moves exergy from ``G``
-      into ``W_ex``, which the margin ``G + Mp v^2/2 + W_ex`` still holds, so the command
-      passes unchanged.
+    - except while the machine is pushed back against the human (``v < 0`` with ``Fh >
+      0``, ``k[K_PUSHED_BACK]`` on): there the drain ``rho Fh v`` is not the valve's,
+      throttling would let the load come back harder onto the human, and filling only
+      moves exergy from ``G`` into ``W_ex``, which the margin ``G + Mp v^2/2 + W_ex`` still
+      holds, so the command passes unchanged.
 
-    Parameters
-    ----------
-    plant : PlantInfo
-    rho : float
-        Supply-rate gain of the controller.
-    initial : float
-        ``G(0)`` J.
-    reserve : float
-        Fixed reserve J (measurement noise, delay, the hold-interval prediction error).
-    safety : float
-        Factor on the predicted cost of the next hold interval (>= 1).
+    ``braking_reserve`` J (>= 0) is held on top of the fixed reserve before any filling is
+    let in: what the human's braking of the motion and the lagging spool will still cost
+    the tank (docs/physics.md §6b, :func:`controllers.passive_force_scaling.braking_reserve`).
+    It only throttles filling; the pushed-back and empty-tank branches ignore it.
     """
-
-    def __init__(self, plant: PlantInfo, rho: float, initial: float, reserve: float,
-                 safety: float = 1.5, pushed_back: bool = True):
-        self.pushed_back = pushed_back
-        self.safety = safety
-        super().__init__(plant, rho, initial, reserve)
-
-    def reset(self) -> None:
-        super().reset()
-        self._t_last = math.nan
-        self._ref_t = math.nan
-        self.pushed = 0
-        self.held = 0
-
-    def books(self, m: Measurement, T: float) -> float:
-        """``Mp v^2/2 + W_ex`` J at the measured state."""
-        return 0.5 * self.plant.Mp * m.v * m.v + chamber_exergy(m, T, self.plant)
-
-    def update(self, m: Measurement, T: float) -> float:
-        """Book the sample ``m`` (temperature ``T`` K); return the tank level ``G`` J."""
-        self._s_last = supply_rate(m, self.rho)
-        self.supply.add(m.t, self._s_last)
-        b = self.books(m, T)
-        self._t_last, self._books_last, self._v_last = m.t, b, m.v
-        return self._book(m, b)
-
-    def level_at(self, m: Measurement, T: float) -> tuple[float, float]:
-        """``(G, v)`` for reporting the storage at the (true) state ``m``: at a control
-        sample the booked level and the velocity the controller measured; between samples
-        the level extrapolated (the last supply rate held, the books' change since the
-        sample taken from the reporting calls themselves where one fell on the sample, so
-        sensor noise does not enter, else from the sample's books) and ``m.v``. Energies J,
-        velocity m/s."""
-        if not math.isfinite(self.level):
-            return self.initial, m.v
-        if m.t <= self._t_last:
-            self._ref_books, self._ref_t = self.books(m, T), self._t_last
-            return self.level, self._v_last
-        base = self._ref_books if self._ref_t == self._t_last else self._books_last
-        return self.level + self._s_last * (m.t - self._t_last) - (self.books(m, T) - base), m.v
-
-    def gate(self, u: float, m: Measurement, T: float, dt: float,
-             braking_reserve: float = 0.0) -> float:
-        """The valve command nearest ``u`` that keeps the predicted level above the reserve.
-
-        ``braking_reserve`` J (>= 0) is held on top of the fixed reserve before any filling
-        is let in: what the human's braking of the motion and the lagging spool will still
-        cost the tank (docs/physics.md §6b, :meth:`PassiveForceScaling.braking_reserve`). It
-        only throttles filling; the pushed-back and empty-tank branches ignore it.
-        """
-        self.samples += 1
-        pl = self.plant
-        drain = min(0.0, self.rho * m.Fh * m.v) * dt  # human-port drain the valve cannot stop
-        avail0 = self.level - self.reserve - self.supply.error + drain
-        avail = avail0 - braking_reserve if u > 0.0 else avail0
-        if avail < avail0 and avail < 0.0 <= avail0:
-            self.held += 1
-        if self.pushed_back and m.v < 0.0 and m.Fh > 0.0 and avail0 < 0.0:
-            # The machine is pushed back against the human: the drain rho Fh v is not the
-            # valve's, and throttling would make it worse (the human would carry more of
-            # the load while it moves back). Filling only moves exergy from G to W_ex,
-            # which the margin G + Mp v^2/2 + W_ex still holds: the servo goes on.
-            self.pushed += 1
-            return u
-        def cost(uu: float) -> float:
-            c = hold_cost(uu, m, T, pl, dt)
-            return c * self.safety if c > 0.0 else c / self.safety
-
-        c_u = cost(u)
-        if c_u <= avail or (u <= 0.0 and c_u <= 0.0):
-            return u
-        if cost(0.0) <= avail:
-            # Near the reserve: shrink the filling (or, where venting costs exergy, Ap < A1
-            # near atmospheric pressure, the venting) to what the tank affords.
-            u_g = _largest_affordable(cost, 0.0, u, avail)
-        elif self.level - self.supply.error >= 0.0:
-            u_g = 0.0   # below the reserve, not empty: no filling, no added venting
-        else:
-            # Empty (a deficit the books are sure of): vent just enough to pay it back, if
-            # venting credits the tank (always with Ap = A1), else shut.
-            lo = min(u, 0.0)
-            c_full = cost(-1.0)
-            if c_full <= avail:
-                u_g = -_largest_affordable(lambda w: cost(-w), 1.0, -lo, avail)
-            elif c_full < min(cost(lo), 0.0):
-                u_g = -1.0
-            else:
-                u_g = lo if cost(lo) <= 0.0 else 0.0
-        self.throttled += 1
-        return u_g
-
-    def diagnostics(self, prefix: str = "tank_") -> dict[str, float]:
-        return {**super().diagnostics(prefix),
-                f"{prefix}pushed_back_fraction": self.pushed / max(self.samples, 1),
-                f"{prefix}braking_held_fraction": self.held / max(self.samples, 1)}
-
-
-class MechanicalTank(_Tank):
-    """The energy tank of Franken et al. (2011) on the amplifier's mechanical port.
-
-    ``E(t) = E(0) + integral of s - [ML v^2/2](0..t)``: with ``S = ML v^2/2 + E`` the books
-    give ``dS/dt = s``, passive while ``E >= 0``. Expanded with the mechanics of
-    docs/physics.md §5, ``dE/dt = (rho - Mv/Mp) Fh v - (Mv/Mp) Fe v - (ML/Mp) (Fa + Ff) v``: the
-    tank is filled by the scaled human input and by friction, and the actuator spends
-    ``(ML/Mp) Fa v`` from it. :meth:`gate` lets the actuator spend only what the tank holds:
-    when the predicted level falls below the reserve while the actuator pushes along the
-    motion, it vents (a pneumatic actuator cannot drop its force at once: the gas spring
-    keeps pushing after the gate closes, which is where this tank leaks).
-    """
-
-    def __init__(self, plant: PlantInfo, rho: float, virtual_mass: float, initial: float,
-                 reserve: float):
-        self.virtual_mass = virtual_mass
-        super().__init__(plant, rho, initial, reserve)
-
-    def books(self, m: Measurement, T: float) -> float:
-        """``ML v^2/2`` J, the locked system's kinetic energy at the measured velocity."""
-        return 0.5 * (self.plant.Mp + self.virtual_mass) * m.v * m.v
-
-    def update(self, m: Measurement, T: float) -> float:
-        """Book the sample ``m``; return the tank level ``E`` J."""
-        self.supply.add(m.t, supply_rate(m, self.rho))
-        return self._book(m, self.books(m, T))
-
-    def gate(self, u: float, m: Measurement, T: float, dt: float) -> float:
-        """``u``, or a full vent where the actuator would spend more than the tank holds."""
-        self.samples += 1
-        pl = self.plant
-        Mv = self.virtual_mass
-        ML = pl.Mp + Mv
-        rate = ((self.rho - Mv / pl.Mp) * m.Fh * m.v - Mv / pl.Mp * m.Fe * m.v
-                - ML / pl.Mp * actuator_force(m, pl) * m.v)
-        avail = self.level - self.reserve - self.supply.error + min(rate, 0.0) * dt
-        if avail >= 0.0:
-            return u
-        self.throttled += 1
-        if m.v > 0.0:
-            return -1.0 if m.p > pl.patm else min(u, 0.0)
+    st[T_SAMPLES] += 1.0
+    drain = min(0.0, k[K_RHO] * Fh * v) * dt  # human-port drain the valve cannot stop
+    avail0 = st[T_LEVEL] - k[K_RESERVE] - st[SI_ERROR] + drain
+    avail = avail0 - braking_reserve if u > 0.0 else avail0
+    if avail < avail0 and avail < 0.0 <= avail0:
+        st[T_HELD] += 1.0
+    if k[K_PUSHED_BACK] != 0.0 and v < 0.0 and Fh > 0.0 and avail0 < 0.0:
+        # The machine is pushed back against the human: the drain rho Fh v is not the
+        # valve's, and throttling would make it worse (the human would carry more of the
+        # load while it moves back). Filling only moves exergy from G to W_ex, which the
+        # margin G + Mp v^2/2 + W_ex still holds: the servo goes on.
+        st[T_PUSHED] += 1.0
         return u
+    c_u = gate_cost(k, u, x, v, p, T, dt)
+    if c_u <= avail or (u <= 0.0 and c_u <= 0.0):
+        return u
+    if gate_cost(k, 0.0, x, v, p, T, dt) <= avail:
+        # Near the reserve: shrink the filling (or, where venting costs exergy, Ap < A1
+        # near atmospheric pressure, the venting) to what the tank affords.
+        u_g = largest_affordable(k, 1.0, 0.0, u, avail, x, v, p, T, dt)
+    elif st[T_LEVEL] - st[SI_ERROR] >= 0.0:
+        u_g = 0.0   # below the reserve, not empty: no filling, no added venting
+    else:
+        # Empty (a deficit the books are sure of): vent just enough to pay it back, if
+        # venting credits the tank (always with Ap = A1), else shut.
+        lo = min(u, 0.0)
+        c_full = gate_cost(k, -1.0, x, v, p, T, dt)
+        if c_full <= avail:
+            u_g = -largest_affordable(k, -1.0, 1.0, -lo, avail, x, v, p, T, dt)
+        elif c_full < min(gate_cost(k, lo, x, v, p, T, dt), 0.0):
+            u_g = -1.0
+        else:
+            u_g = lo if gate_cost(k, lo, x, v, p, T, dt) <= 0.0 else 0.0
+    st[T_THROTTLED] += 1.0
+    return u_g
+
+
+def mechanical_update(k, st, t, x, v, p, T, Fh, Fe) -> float:
+    """Book the sample in the mechanical tank (books ``ML v^2/2`` J); return ``E`` J."""
+    supply_add(st, 0, t, ((k[K_RHO] + 1.0) * Fh + Fe) * v)
+    return tank_book(st, 0.5 * (k[K_MP] + k[K_MV]) * v * v)
+
+
+def mechanical_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt) -> float:
+    """``u``, or a full vent where the actuator would spend more than the tank holds.
+
+    ``dE/dt = (rho - Mv/Mp) Fh v - (Mv/Mp) Fe v - (ML/Mp) (Fa + Ff) v`` (docs/physics.md
+    §5): when the level predicted over ``dt`` s falls below the reserve while the actuator
+    pushes along the motion (``v > 0``), the valve vents.
+    """
+    st[T_SAMPLES] += 1.0
+    Mp, Mv = k[K_MP], k[K_MV]
+    ML = Mp + Mv
+    Fa = mechanics.actuator_force(p, k[K_A1], k[K_PATM], k[K_AP])
+    rate = ((k[K_RHO] - Mv / Mp) * Fh * v - Mv / Mp * Fe * v - ML / Mp * Fa * v)
+    avail = st[T_LEVEL] - k[K_RESERVE] - st[SI_ERROR] + min(rate, 0.0) * dt
+    if avail >= 0.0:
+        return u
+    st[T_THROTTLED] += 1.0
+    if v > 0.0:
+        return -1.0 if p > k[K_PATM] else min(u, 0.0)
+    return u
+
+
+def tank_diagnostics(st, exergy: bool, prefix: str = "tank_") -> dict[str, float]:
+    """The tank's numbers for the report: final and lowest level J, energy filled and
+    spent J, the quadrature reserve J, the fractions of gated samples throttled (and, for
+    the exergy tank, let through pushed back and held by the braking reserve)."""
+    n = max(st[T_SAMPLES], 1.0)
+    d = {f"{prefix}level_final": float(st[T_LEVEL]), f"{prefix}level_min": float(st[T_LEVEL_MIN]),
+         f"{prefix}filled": float(st[T_FILLED]), f"{prefix}spent": float(st[T_SPENT]),
+         f"{prefix}quadrature_reserve": float(st[SI_ERROR]),
+         f"{prefix}throttled_fraction": float(st[T_THROTTLED] / n)}
+    if exergy:
+        d[f"{prefix}pushed_back_fraction"] = float(st[T_PUSHED] / n)
+        d[f"{prefix}braking_held_fraction"] = float(st[T_HELD] / n)
+    return d

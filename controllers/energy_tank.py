@@ -33,16 +33,77 @@ Both are kept from measured signals only (the supply rate integrated by the trap
 rule, with its error bound held in reserve). ``storage()`` adds the inner controller's
 own storage. ``diagnostics()`` reports the energy filled into and spent from the tank, its
 minimum and final level, and the fraction of samples the gate overrode the inner command.
+
+The wrapper's own part is the flat law :func:`tank_law` (books and gate on the inner
+command) with :func:`tank_storage`; its numbers are the plant and tank numbers of
+:mod:`controllers.books` followed by ``K_BOOKS``, ``K_INITIAL``, ``K_INNER`` (``N_K`` in
+all), its state the tank's ``T_*`` followed by ``S_FIRST``, ``S_LEVEL`` (``N_S``). Where
+the inner controller has a compiled law too, :func:`controllers.laws.flat_law` puts the
+inner law's numbers and state right after the wrapper's (``k[N_K:]``, ``st[N_S:]``) and
+the compiled loop runs both (:func:`controllers.laws.apply_law`).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Literal
+
+import numpy as np
 
 from amplifier.schema import unit
 from controllers import books
 from controllers.base import Measurement, PlantInfo
 from controllers.wrapper import Wrapper, WrapperConfig
+
+# numbers: books.N_TANK_K plant and tank numbers (K_RHO, K_MV the inner controller's), then
+# the books (0 exergy, 1 mechanical), the initial level J, the inner law (controllers.laws
+# LAW_*, -1: none)
+K_BOOKS, K_INITIAL, K_INNER = range(books.N_TANK_K, books.N_TANK_K + 3)
+N_K = books.N_TANK_K + 3
+# state: the tank's (books.T_*), then 1 before the first sample, the level J reported
+S_FIRST, S_LEVEL = range(books.N_TANK_S, books.N_TANK_S + 2)
+N_S = books.N_TANK_S + 2
+
+
+def tank_reset(k, st) -> None:
+    """Forget the wrapper's own state (the first :data:`N_S` entries of ``st``)."""
+    exergy = k[K_BOOKS] == 0.0
+    books.tank_reset(st, 0.0 if exergy else k[K_INITIAL])
+    st[S_FIRST] = 1.0
+    st[S_LEVEL] = k[K_INITIAL]
+
+
+def tank_law(k, st, t, x, v, p, T, Fh, Fe, u) -> float:
+    """The command the tank lets through for the inner controller's command ``u`` (in
+    ``[-1, 1]``) at the sample ``(t s, x m, v m/s, p Pa, T K, Fh N, Fe N)``: books the
+    sample, gates ``u``; updates ``st`` in place. ``T`` nan: ambient assumed."""
+    T = T if math.isfinite(T) else k[books.K_T0]
+    exergy = k[K_BOOKS] == 0.0
+    Mv = k[books.K_MV]
+    if st[S_FIRST] != 0.0 and exergy:
+        st[books.T_INITIAL] = k[K_INITIAL] + 0.5 * Mv * v * v
+    st[S_FIRST] = 0.0
+    dt = books.hold_period(k)
+    if exergy:
+        level = books.exergy_update(k, st, t, x, v, p, T, Fh, Fe)
+        u = books.exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, 0.0)
+        level -= 0.5 * Mv * v * v
+    else:
+        level = books.mechanical_update(k, st, t, x, v, p, T, Fh, Fe)
+        u = books.mechanical_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt)
+    st[S_LEVEL] = level
+    return u
+
+
+def tank_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
+    """The tank level J at the state ``(t, x, v, p, T, Fh, Fe)`` (``G - Mv v^2/2`` for
+    exergy books, extrapolated between samples), without the inner controller's storage."""
+    level = st[S_LEVEL]
+    if k[K_BOOKS] == 0.0 and st[S_FIRST] == 0.0:
+        T = T if math.isfinite(T) else k[books.K_T0]
+        G, vv = books.exergy_level_at(k, st, t, x, v, p, T)
+        level = G - 0.5 * k[books.K_MV] * vv * vv
+    return level
 
 
 class EnergyTankConfig(WrapperConfig):
@@ -64,7 +125,8 @@ class EnergyTankConfig(WrapperConfig):
 
 
 class EnergyTank(Wrapper):
-    """Franken et al.'s energy tank (passivity layer) around another controller."""
+    """Franken et al.'s energy tank (passivity layer) around another controller: a thin
+    wrapper around :func:`tank_law` and :func:`tank_storage`."""
 
     name = "energy_tank"
     description = ("wraps a controller with an energy tank (Franken et al. 2011): the actuator "
@@ -73,45 +135,36 @@ class EnergyTank(Wrapper):
 
     def __init__(self, config: EnergyTankConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
-        if config.books == "exergy":
-            self.tank = books.ExergyTank(plant, self.rho, 0.0, config.reserve,
-                                         safety=config.safety)
-        else:
-            self.tank = books.MechanicalTank(plant, self.rho, self.virtual_mass,
-                                             config.initial, config.reserve)
+        k = books.plant_numbers(N_K, plant, self.rho, self.virtual_mass)
+        k[books.K_RESERVE], k[books.K_SAFETY] = config.reserve, config.safety
+        k[books.K_PUSHED_BACK] = 1.0
+        k[K_BOOKS] = 0.0 if config.books == "exergy" else 1.0
+        k[K_INITIAL], k[K_INNER] = config.initial, -1.0
+        self.law_numbers = k
+        """What :func:`tank_law` reads (``K_*``)."""
+        self.law_state = np.zeros(N_S)
+        """The state of :func:`tank_law` (``S_*``, the tank's ``T_*``)."""
         self.reset()
 
     def reset(self) -> None:
         super().reset()
-        self.tank.reset()
-        self._first = True
-        self._level = self.config.initial
+        tank_reset(self.law_numbers, self.law_state)
 
     def sample(self, m: Measurement) -> float:
-        T = self.temperature(m)
         u = self.run_inner(m)
-        if self._first and self.config.books == "exergy":
-            self.tank.initial = self.config.initial + 0.5 * self.virtual_mass * m.v * m.v
-        self._first = False
-        level = self.tank.update(m, T)
-        dt = self.plant.period if self.plant.period > 0.0 else 1.0e-4
-        u = self.tank.gate(u, m, T, dt)
+        u = float(tank_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh,
+                           m.Fe, u))
         self.inner.applied(u)
-        if self.config.books == "exergy":
-            level -= 0.5 * self.virtual_mass * m.v * m.v
-        self._level = level
         return u
 
     def storage(self, m: Measurement) -> float:
         """Tank level J (``G - Mv v^2/2`` for exergy books, extrapolated between samples)
         plus the inner controller's storage."""
-        level = self._level
-        if self.config.books == "exergy" and not self._first:
-            G, v = self.tank.level_at(m, self.temperature(m))
-            level = G - 0.5 * self.virtual_mass * v * v
+        level = float(tank_storage(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T,
+                                   m.Fh, m.Fe))
         return level + self.inner.storage(m)
 
     def diagnostics(self) -> dict[str, float]:
-        d = self.tank.diagnostics()
+        d = books.tank_diagnostics(self.law_state, self.config.books == "exergy")
         d.update(super().diagnostics())
         return d

@@ -88,10 +88,10 @@ the tank pays ``rho`` times what the human absorbs: the kinetic energy of the ma
 of the load it carries, the push the chamber keeps up while it vents (the force error
 above the target over ``tau_spool + Ts``), and the exergy the lagging spool still lets in
 after the command closes (the controller integrates its own command through the
-configured lag). The gate holds that reserve, :meth:`PassiveForceScaling.braking_reserve`,
+configured lag). The gate holds that reserve, :func:`braking_reserve`,
 on top of ``tank_reserve`` before it lets the valve fill while ``v > 0`` (config
 ``braking_reserve``, default on). The carried load's inertia is estimated on line from
-``dFe = -Me dv`` (:meth:`PassiveForceScaling.carried_mass`). Reported: ``braking_reserve_max``
+``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported: ``braking_reserve_max``
 J, ``braking_reserve_final`` J and ``tank_braking_held_fraction`` (the share of samples
 where the reserve, and only it, put the level the gate may spend below zero: filling shut).
 
@@ -109,7 +109,7 @@ tank's human-port drain of docs/physics.md §6b). The reference therefore carrie
     Fa_ref = clip(Fa* - b v),     b = s_b rho K_h tau
 
 with ``K_h`` estimated on line (least squares of ``dFh = -K_h dx`` with forgetting,
-:meth:`PassiveForceScaling.human_stiffness`) and the safety factor ``s_b`` (config
+:func:`controllers.books.slope_update` of ``(x, Fh)``) and the safety factor ``s_b`` (config
 ``lag_damping``, default 4) covering what the first-order estimate misses (saturation,
 the hold's staircase). With ``b >= rho K_h tau`` the lag's power ``rho K_h tau v^2`` is
 paid by the damper's ``b v^2``. The damper costs amplification where it acts: the share of
@@ -133,10 +133,32 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from amplifier.physics import valve
+import numpy as np
+
+from amplifier.physics import mechanics, valve
 from amplifier.schema import Strict, unit
-from controllers import books
+from controllers import base, books
 from controllers.base import Controller, Measurement, PlantInfo
+
+# The law's numbers: the plant and tank numbers of controllers.books (K_RHO is rho, K_MV
+# Mv kg, K_RESERVE tank_reserve J, K_SAFETY the gate's factor 1.5, K_PUSHED_BACK on), then
+# lambda 1/s, beta N/m, kappa m^2/(K^2 s), kappa_v s/N^2, the feed-forward filter s, tank
+# (1 on), tank_initial J, s_b, braking_reserve (1 on), stiffness_memory s, the wrapper's
+# force offset N.
+(K_FORCE_GAIN, K_BETA, K_KAPPA, K_KAPPA_V, K_FF_FILTER, K_TANK, K_TANK_INITIAL,
+ K_LAG_DAMPING, K_BRAKING, K_MEMORY, K_OFFSET) = range(books.N_TANK_K, books.N_TANK_K + 11)
+N_K = books.N_TANK_K + 11
+# The law's state: the exergy tank of controllers.books (T_*), then Fa_ref N and its time s
+# at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
+# saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
+# samples, the estimated spool opening, the braking reserve J (last, largest), the force
+# reference N; then the forgetting slopes K_h (x, Fh) and Me (v, Fe).
+(S_REF_PREV, S_T_PREV, S_DREF, S_STORAGE, S_N, S_N_SAT, S_E2, S_EE_MAX, S_EE, S_DAMPING,
+ S_N_DERATED, S_SPOOL, S_RESERVE, S_RESERVE_MAX, S_REF) = range(books.N_TANK_S,
+                                                                books.N_TANK_S + 15)
+S_STIFFNESS = books.N_TANK_S + 15
+S_INERTIA = S_STIFFNESS + books.N_SLOPE
+N_S = S_INERTIA + books.N_SLOPE
 
 
 class PassiveForceScalingConfig(Strict):
@@ -177,33 +199,173 @@ class PassiveForceScalingConfig(Strict):
                                    "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)
 
 
-class ForgettingSlope:
-    """On-line least squares of ``dy = -k dx`` over sample-to-sample changes, with
-    exponential forgetting of time constant ``memory`` s; ``k`` is never negative and 0
-    until the changes say more (``sum dx^2 <= floor``). Estimates the human's stiffness
-    ``K_h`` N/m from ``(x, Fh)`` and the carried inertia ``Me`` kg from ``(v, Fe)``."""
 
-    def __init__(self, memory: float, floor: float = 1e-12) -> None:
-        self.memory, self.floor = memory, floor
-        self.reset()
 
-    def reset(self) -> None:
-        self._x = self._y = self._t = math.nan
-        self._sxx = self._sxy = 0.0
+def passive_reset(k, st) -> None:
+    """Forget all the law's state (``st``, ``S_*`` and the tank's ``T_*``)."""
+    books.tank_reset(st, 0.0)
+    for i in range(books.N_TANK_S, N_S):
+        st[i] = 0.0
+    st[S_REF_PREV] = math.nan
+    st[S_T_PREV] = math.nan
+    st[S_REF] = math.nan
+    books.slope_reset(st, S_STIFFNESS)
+    books.slope_reset(st, S_INERTIA)
 
-    def update(self, t: float, x: float, y: float) -> float:
-        """Take the sample ``(x, y)`` at time ``t`` s; the estimate ``k`` after it."""
-        if math.isfinite(self._x) and t > self._t:
-            f = math.exp(-(t - self._t) / self.memory)
-            dx, dy = x - self._x, y - self._y
-            self._sxx = f * self._sxx + dx * dx
-            self._sxy = f * self._sxy + dx * dy
-        self._x, self._y, self._t = x, y, t
-        return max(0.0, -self._sxy / self._sxx) if self._sxx > self.floor else 0.0
+
+def error_energy(k, e) -> float:
+    """``Ee = (ML/(Mp beta)) e^2/2`` J for force error ``e`` N."""
+    ML = k[books.K_MP] + k[books.K_MV]
+    return 0.5 * ML / (k[books.K_MP] * k[K_BETA]) * e * e
+
+
+def lag_time(k) -> float:
+    """``tau`` s: how long the realised force trails its reference.
+
+    The spool's configured lag, one hold interval and the servo's own time constant
+    ``1/lambda`` (docs/physics.md §6, §9): ``tau = tau_spool + Ts + 1/lambda``.
+    """
+    return k[books.K_LAG] + k[books.K_PERIOD] + 1.0 / k[K_FORCE_GAIN]
+
+
+def reference_rate(k, st, ref, t) -> float:
+    """Backward difference of ``Fa*`` N/s, through a first-order filter if configured."""
+    if math.isfinite(st[S_REF_PREV]) and t > st[S_T_PREV]:
+        dt = t - st[S_T_PREV]
+        raw = (ref - st[S_REF_PREV]) / dt
+        tau = k[K_FF_FILTER]
+        st[S_DREF] = raw if tau <= 0.0 else st[S_DREF] + dt / (tau + dt) * (raw - st[S_DREF])
+    st[S_REF_PREV] = ref
+    st[S_T_PREV] = t
+    return st[S_DREF]
+
+
+def braking_reserve(k, st, x, v, p, T, e, Me) -> float:
+    r"""``R`` J the tank must hold before the valve may fill (docs/physics.md §6b).
+
+    While the machine drives the motion (``v > 0``, the single chamber pushes along
+    ``+x`` and cannot brake it), the human brakes it alone: the kinetic energy
+    ``(Mp + max(Mv, 0) + Me) v^2/2`` J goes out through the human port, and the tank
+    pays it ``rho`` times (``dG/dt`` holds ``rho Fh v``). On top, the force the chamber
+    keeps pushing while it vents, above the target (the force error ``e`` N, if
+    positive), over the time the push takes to go (``tau_spool + Ts`` s, the spool's
+    configured lag and one hold), also rho times; and the exergy the spool, still open
+    at its estimated opening ``a`` (``st[S_SPOOL]``), lets in after the command closes
+    (:func:`controllers.books.hold_cost` over ``tau_spool``)::
+
+        R = rho [(Mp + Mv+ + Me) v^2/2 + max(e, 0) v (tau_spool + Ts)] + cost(a, tau_spool)
+
+    0 for ``v <= 0`` (there the chamber's push brakes the motion). ``Me`` kg is the carried
+    inertia, ``x`` m, ``v`` m/s, ``p`` Pa, ``T`` K the measurement.
+    """
+    if v <= 0.0:
+        return 0.0
+    lag = k[books.K_LAG]
+    M = k[books.K_MP] + max(k[books.K_MV], 0.0) + Me
+    t_close = lag + k[books.K_PERIOD]
+    r = k[books.K_RHO] * (0.5 * M * v * v + max(e, 0.0) * v * t_close)
+    if lag > 0.0 and st[S_SPOOL] > 0.0:
+        r += max(0.0, books.hold_cost(k, st[S_SPOOL], x, v, p, T, lag))
+    return r
+
+
+def advance_spool(k, st, u, dt) -> None:
+    """Advance the estimated spool opening (first-order lag, docs/physics.md §3) over a
+    hold interval ``dt`` s at the applied command ``u``."""
+    lag = k[books.K_LAG]
+    u = min(max(u, -1.0), 1.0)
+    st[S_SPOOL] = u if lag <= 0.0 else u + (st[S_SPOOL] - u) * math.exp(-dt / lag)
+
+
+def servo(k, x, v, p, T, ref, dref):
+    """``(valve command, force error N)``: the backstepping flow of the module docstring
+    at the measured ``x`` m, ``v`` m/s, ``p`` Pa, ``T`` K for the reference ``ref`` N and
+    its rate ``dref`` N/s."""
+    A1, gamma, period = k[books.K_A1], k[books.K_GAMMA], k[books.K_PERIOD]
+    lam0, beta = k[K_FORCE_GAIN], k[K_BETA]
+    V = A1 * max(k[books.K_L0] + x, 1e-9)
+    e = mechanics.actuator_force(p, A1, k[books.K_PATM], k[books.K_AP]) - ref
+    # nominal flow (no nonlinear damping) for the valve-error regressor psi
+    rate0 = dref - lam0 * e - beta * v
+    need0 = V * rate0 / A1 + gamma * p * A1 * v                     # = gamma R Tf mdot
+    psi = A1 * need0 / V                                            # N/s
+    phi = A1 * (gamma - 1.0) * (k[books.K_T0] - T) / V              # K/m
+    lam = lam0 + k[K_KAPPA] * phi * phi + k[K_KAPPA_V] * psi * psi
+    if period > 0.0:
+        lam = min(lam, max(lam0, 1.0 / period))
+    rate = dref - lam * e - beta * v                                # target dFa/dt
+    need = V * rate / A1 + gamma * p * A1 * v
+    T_f = k[books.K_TS] if need > 0.0 else T
+    mdot = need / (gamma * k[books.K_R] * T_f)
+    u = valve.opening_for_flow(mdot, p, T, k[books.K_PS], k[books.K_TS], k[books.K_PATM],
+                               k[books.K_T0], int(k[books.K_VALVE]), k[books.K_C1],
+                               k[books.K_C2], gamma, k[books.K_R], k[books.K_PCR])
+    return u, e
+
+
+def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
+    """The valve command at the sample ``(t s, x m, v m/s, p Pa, T K, Fh N, Fe N)``; updates
+    the state ``st`` (``S_*``, the tank's ``T_*``) in place. ``T`` nan means no temperature
+    sensor: ambient is assumed. The tracking layer, the lag damper, the exergy tank with its
+    gate and braking reserve of the module docstring, in that order."""
+    T = T if math.isfinite(T) else k[books.K_T0]
+    Mp, Mv, rho = k[books.K_MP], k[books.K_MV], k[books.K_RHO]
+    lo, hi = base.force_range(k[books.K_PATM], k[books.K_A1], k[books.K_AP], k[books.K_PS])
+    target = min(max(base.amplified_force(Mp, Mv, rho, Fh, Fe) + k[K_OFFSET], lo), hi)
+    K_h = books.slope_update(st, S_STIFFNESS, k[K_MEMORY], 1e-12, t, x, Fh)
+    b = k[K_LAG_DAMPING] * rho * K_h * lag_time(k)
+    st[S_DAMPING] = b
+    ref = min(max(target - b * v, lo), hi)
+    derated = abs(ref - target) > 0.05 * abs(target) + 1.0
+    st[S_REF] = ref
+    dref = reference_rate(k, st, ref, t)
+    u, e = servo(k, x, v, p, T, ref, dref)
+    ee = error_energy(k, e)
+    st[S_EE] = ee
+    st[S_N] += 1.0
+    st[S_E2] += e * e
+    st[S_EE_MAX] = max(st[S_EE_MAX], ee)
+    if k[K_TANK] != 0.0:
+        if st[S_N] == 1.0:
+            st[books.T_INITIAL] = k[K_TANK_INITIAL] + 0.5 * Mv * v * v
+        G = books.exergy_update(k, st, t, x, v, p, T, Fh, Fe)
+        dt = books.hold_period(k)
+        Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
+        R = braking_reserve(k, st, x, v, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
+        st[S_RESERVE] = R
+        st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
+        u_gated = books.exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, R)
+        advance_spool(k, st, u_gated, dt)
+        derated = derated or u_gated != u
+        u = u_gated
+        st[S_STORAGE] = G - 0.5 * Mv * v * v
+    else:
+        st[S_STORAGE] = ee
+    if abs(u) >= 1.0:
+        st[S_N_SAT] += 1.0
+    if derated:
+        st[S_N_DERATED] += 1.0
+    return u
+
+
+def passive_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
+    """``G - Mv v^2/2`` (tank level plus error energy) J at the state ``(t, x, v, p, T,
+    Fh, Fe)``; ``Ee`` without the tank. Between control samples the tank level is
+    extrapolated (the last supply rate held, :func:`controllers.books.exergy_level_at`),
+    so the monitor's ``S`` follows the design storage at every output sample."""
+    if k[K_TANK] != 0.0 and st[S_N] > 0.0:
+        T = T if math.isfinite(T) else k[books.K_T0]
+        G, vv = books.exergy_level_at(k, st, t, x, v, p, T)
+        return G - 0.5 * k[books.K_MV] * vv * vv
+    return st[S_STORAGE]
 
 
 class PassiveForceScaling(Controller):
-    """Force scaling whose force-error energy is booked, gated by an exergy tank."""
+    """Force scaling whose force-error energy is booked, gated by an exergy tank.
+
+    A thin wrapper around :func:`passive_law`: :attr:`law_numbers` and :attr:`law_state`
+    hold everything; :meth:`storage` and :meth:`diagnostics` read them.
+    """
 
     name = "passive_force_scaling"
     description = ("force scaling with passive force-error dynamics (docs/physics.md §6), a "
@@ -215,32 +377,22 @@ class PassiveForceScaling(Controller):
         super().__init__(config, plant, base_dir)
         self.rho = config.rho
         self.virtual_mass = config.virtual_mass
-        self.tank = books.ExergyTank(plant, config.rho, 0.0, config.tank_reserve)
-        self._stiffness = ForgettingSlope(config.stiffness_memory)  # K_h N/m from (x, Fh)
-        self._inertia = ForgettingSlope(config.stiffness_memory)    # Me kg from (v, Fe)
+        c = config
+        k = books.plant_numbers(N_K, plant, c.rho, c.virtual_mass)
+        k[books.K_RESERVE], k[books.K_SAFETY], k[books.K_PUSHED_BACK] = c.tank_reserve, 1.5, 1.0
+        k[K_FORCE_GAIN], k[K_BETA] = c.force_gain, c.velocity_coupling
+        k[K_KAPPA], k[K_KAPPA_V], k[K_FF_FILTER] = c.heat_damping, c.valve_damping, c.feedforward_filter
+        k[K_TANK], k[K_TANK_INITIAL] = float(c.tank), c.tank_initial
+        k[K_LAG_DAMPING], k[K_BRAKING], k[K_MEMORY] = c.lag_damping, float(c.braking_reserve), c.stiffness_memory
+        self.law_numbers = k
+        """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
+        self.law_state = np.zeros(N_S)
+        """The state of :func:`passive_law` (``S_*``, the tank's ``T_*``)."""
         self.reset()
 
     def reset(self) -> None:
         super().reset()
-        self.tank.reset()
-        self._ref_prev = math.nan
-        self._t_prev = math.nan
-        self._dref = 0.0
-        self._storage = 0.0
-        self._n = 0
-        self._n_sat = 0
-        self._e2 = 0.0
-        self._ee_max = 0.0
-        self._ee = 0.0
-        self._stiffness.reset()
-        self._inertia.reset()
-        self._damping = 0.0
-        self._n_derated = 0
-        self._spool = 0.0
-        self._reserve = 0.0
-        self._reserve_max = 0.0
-
-    # ----------------------------------------------------------------- the tracking layer
+        passive_reset(self.law_numbers, self.law_state)
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N (docs/physics.md §6) plus any wrapper's offset, clipped to :meth:`force_range`."""
@@ -249,165 +401,34 @@ class PassiveForceScaling(Controller):
 
     def error_energy(self, e: float) -> float:
         """``Ee = (ML/(Mp beta)) e^2/2`` J for force error ``e`` N."""
-        ML = self.plant.Mp + self.virtual_mass
-        return 0.5 * ML / (self.plant.Mp * self.config.velocity_coupling) * e * e
-
-    def _reference_rate(self, ref: float, t: float) -> float:
-        """Backward difference of ``Fa*`` N/s, through a first-order filter if configured."""
-        if math.isfinite(self._ref_prev) and t > self._t_prev:
-            dt = t - self._t_prev
-            raw = (ref - self._ref_prev) / dt
-            tau = self.config.feedforward_filter
-            self._dref = raw if tau <= 0.0 else self._dref + dt / (tau + dt) * (raw - self._dref)
-        self._ref_prev, self._t_prev = ref, t
-        return self._dref
+        return error_energy(self.law_numbers, e)
 
     def lag_time(self) -> float:
-        """``tau`` s: how long the realised force trails its reference.
-
-        The spool's configured lag, one hold interval and the servo's own time constant
-        ``1/lambda`` (docs/physics.md §6, §9): ``tau = tau_spool + Ts + 1/lambda``.
-        """
-        pl = self.plant
-        return pl.spool_lag + pl.period + 1.0 / self.config.force_gain
-
-    def human_stiffness(self, m: Measurement) -> float:
-        """``K_h`` N/m: the stiffness the human's force shows against the motion.
-
-        Least squares of the sample-to-sample changes ``dFh = -K_h dx`` with exponential
-        forgetting (time constant ``stiffness_memory`` s); 0 until the motion says more,
-        never negative (a human whose force grows along the motion feeds no lag energy).
-        """
-        return self._stiffness.update(m.t, m.x, m.Fh)
-
-    def lag_damping(self, m: Measurement) -> float:
-        """``b`` N s/m of the lag damper: ``s_b rho K_h tau`` (module docstring)."""
-        return self.config.lag_damping * self.rho * self.human_stiffness(m) * self.lag_time()
-
-    def carried_mass(self, m: Measurement) -> float:
-        """``Me`` kg: the inertia the environment force shows, ``dFe = -Me dv``.
-
-        Least squares of sample-to-sample changes with the forgetting time
-        ``stiffness_memory`` s, never negative. A load carried on the machine (docs/physics.md
-        §5 ``mass`` environment) moves with it, and its kinetic energy is braked through the
-        human port like the machine's own; a wall in contact inflates the estimate (a
-        conservative error for :meth:`braking_reserve`).
-        """
-        return self._inertia.update(m.t, m.v, m.Fe)
-
-    def braking_reserve(self, m: Measurement, T: float, e: float, Me: float) -> float:
-        r"""``R`` J the tank must hold before the valve may fill (docs/physics.md §6b).
-
-        While the machine drives the motion (``v > 0``, the single chamber pushes along
-        ``+x`` and cannot brake it), the human brakes it alone: the kinetic energy
-        ``(Mp + max(Mv, 0) + Me) v^2/2`` J goes out through the human port, and the tank
-        pays it ``rho`` times (``dG/dt`` holds ``rho Fh v``). On top, the force the chamber
-        keeps pushing while it vents, above the target (the force error ``e`` N, if
-        positive), over the time the push takes to go (``tau_spool + Ts`` s, the spool's
-        configured lag and one hold), also rho times; and the exergy the spool, still open
-        at its estimated opening ``a``, lets in after the command closes
-        (:func:`controllers.books.hold_cost` over ``tau_spool``)::
-
-            R = rho [(Mp + Mv+ + Me) v^2/2 + max(e, 0) v (tau_spool + Ts)] + cost(a, tau_spool)
-
-        0 for ``v <= 0`` (there the chamber's push brakes the motion).
-        """
-        if m.v <= 0.0:
-            return 0.0
-        pl = self.plant
-        M = pl.Mp + max(self.virtual_mass, 0.0) + Me
-        t_close = pl.spool_lag + pl.period
-        r = self.rho * (0.5 * M * m.v * m.v + max(e, 0.0) * m.v * t_close)
-        if pl.spool_lag > 0.0 and self._spool > 0.0:
-            r += max(0.0, books.hold_cost(self._spool, m, T, pl, pl.spool_lag))
-        return r
-
-    def _advance_spool(self, u: float, dt: float) -> None:
-        """Advance the estimated spool opening (first-order lag, docs/physics.md §3) over a
-        hold interval ``dt`` s at the applied command ``u``."""
-        lag = self.plant.spool_lag
-        u = min(max(u, -1.0), 1.0)
-        self._spool = u if lag <= 0.0 else u + (self._spool - u) * math.exp(-dt / lag)
-
-    def servo(self, m: Measurement, T: float, ref: float, dref: float) -> tuple[float, float]:
-        """Valve command and force error N: the backstepping flow of the module docstring."""
-        pl, c = self.plant, self.config
-        V = pl.A1 * max(pl.L0 + m.x, 1e-9)
-        e = books.actuator_force(m, pl) - ref
-        # nominal flow (no nonlinear damping) for the valve-error regressor psi
-        rate0 = dref - c.force_gain * e - c.velocity_coupling * m.v
-        need0 = V * rate0 / pl.A1 + pl.gamma * m.p * pl.A1 * m.v       # = gamma R Tf mdot
-        psi = pl.A1 * need0 / V                                         # N/s
-        phi = pl.A1 * (pl.gamma - 1.0) * (pl.T0 - T) / V                # K/m
-        lam = c.force_gain + c.heat_damping * phi * phi + c.valve_damping * psi * psi
-        if pl.period > 0.0:
-            lam = min(lam, max(c.force_gain, 1.0 / pl.period))
-        rate = dref - lam * e - c.velocity_coupling * m.v               # target dFa/dt
-        need = V * rate / pl.A1 + pl.gamma * m.p * pl.A1 * m.v
-        T_f = pl.Ts if need > 0.0 else T
-        mdot = need / (pl.gamma * pl.R * T_f)
-        u = valve.opening_for_flow(mdot, m.p, T, pl.ps, pl.Ts, pl.patm, pl.T0,
-                                         pl.valve_model, pl.valve_c1, pl.valve_c2, pl.gamma,
-                                         pl.R, pl.pcr)
-        return u, e
-
-    # ------------------------------------------------------------------ the controller
+        """``tau = tau_spool + Ts + 1/lambda`` s (:func:`lag_time`)."""
+        return lag_time(self.law_numbers)
 
     def sample(self, m: Measurement) -> float:
-        T = self.temperature(m)
-        target = self.desired_force(m)
-        self._damping = b = self.lag_damping(m)
-        lo, hi = self.force_range()
-        ref = min(max(target - b * m.v, lo), hi)
-        derated = abs(ref - target) > 0.05 * abs(target) + 1.0
-        self.force_reference = ref
-        dref = self._reference_rate(ref, m.t)
-        u, e = self.servo(m, T, ref, dref)
-        ee = self.error_energy(e)
-        self._ee = ee
-        self._n += 1
-        self._e2 += e * e
-        self._ee_max = max(self._ee_max, ee)
-        if self.config.tank:
-            if self._n == 1:
-                self.tank.initial = self.config.tank_initial + 0.5 * self.virtual_mass * m.v * m.v
-            G = self.tank.update(m, T)
-            dt = self.plant.period if self.plant.period > 0.0 else 1.0e-4
-            Me = self.carried_mass(m)
-            R = self.braking_reserve(m, T, e, Me) if self.config.braking_reserve else 0.0
-            self._reserve = R
-            self._reserve_max = max(self._reserve_max, R)
-            u_gated = self.tank.gate(u, m, T, dt, R)
-            self._advance_spool(u_gated, dt)
-            derated = derated or u_gated != u
-            u = u_gated
-            self._storage = G - 0.5 * self.virtual_mass * m.v * m.v
-        else:
-            self._storage = ee
-        if abs(u) >= 1.0:
-            self._n_sat += 1
-        self._n_derated += derated
-        return u
+        self.law_numbers[K_OFFSET] = self.force_offset
+        u = passive_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe)
+        self.force_reference = float(self.law_state[S_REF])
+        return float(u)
 
     def storage(self, m: Measurement) -> float:
-        """``G - Mv v^2/2`` (tank level plus error energy) J; ``Ee`` without the tank.
-
-        Between control samples the tank level is extrapolated to ``m`` (the last supply
-        rate held), so the monitor's ``S`` follows the design storage at every output sample.
-        """
-        if self.config.tank and self._n > 0:
-            G, v = self.tank.level_at(m, self.temperature(m))
-            return G - 0.5 * self.virtual_mass * v * v
-        return self._storage
+        """``G - Mv v^2/2`` (tank level plus error energy) J; ``Ee`` without the tank
+        (:func:`passive_storage`)."""
+        return float(passive_storage(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p,
+                                     m.T, m.Fh, m.Fe))
 
     def diagnostics(self) -> dict[str, float]:
-        n = max(self._n, 1)
-        d = {"force_error_rms_sampled": math.sqrt(self._e2 / n),
-             "error_energy_final": self._ee, "error_energy_max": self._ee_max,
-             "saturated_fraction": self._n_sat / n,
-             "derated_fraction": self._n_derated / n, "lag_damping_final": self._damping}
+        st = self.law_state
+        n = max(st[S_N], 1.0)
+        d = {"force_error_rms_sampled": math.sqrt(st[S_E2] / n),
+             "error_energy_final": float(st[S_EE]), "error_energy_max": float(st[S_EE_MAX]),
+             "saturated_fraction": float(st[S_N_SAT] / n),
+             "derated_fraction": float(st[S_N_DERATED] / n),
+             "lag_damping_final": float(st[S_DAMPING])}
         if self.config.tank:
-            d.update(self.tank.diagnostics())
-            d.update({"braking_reserve_max": self._reserve_max,
-                      "braking_reserve_final": self._reserve})
+            d.update(books.tank_diagnostics(st, True))
+            d.update({"braking_reserve_max": float(st[S_RESERVE_MAX]),
+                      "braking_reserve_final": float(st[S_RESERVE])})
         return d

@@ -22,6 +22,14 @@ the damping force through its pressure servo with a lag: the PO/PC bounds the vi
 rather than preventing it. ``diagnostics()`` reports the damping energy the PC commanded
 (``pc_energy = sum alpha v^2 dt``), the fraction of samples it was active and the
 observer's minimum. It keeps no energy of its own: ``storage()`` is the inner controller's.
+
+The wrapper's own part is two flat functions around the inner controller's sample,
+:func:`observer_before` (the observer and the damper's offset) and :func:`observer_after`
+(the first sample's ``c2_est`` and the vent); its numbers are the plant numbers of
+:mod:`controllers.books` followed by ``K_MAX_DAMPING``, ``K_THRESHOLD``, ``K_TRACKS``,
+``K_INNER`` (``N_K``), its state the supply integral followed by ``S_*`` (``N_S``). Where
+the inner controller has a compiled law too, :func:`controllers.laws.flat_law` puts the
+inner law's numbers and state right after the wrapper's (``k[N_K:]``, ``st[N_S:]``).
 """
 
 from __future__ import annotations
@@ -29,10 +37,85 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numpy as np
+
 from amplifier.schema import unit
 from controllers import books
 from controllers.base import Measurement, PlantInfo
 from controllers.wrapper import Wrapper, WrapperConfig
+
+# numbers: books.N_PLANT plant numbers (K_RHO, K_MV the inner controller's), then the
+# largest damping N s/m, the threshold J, 1 if the inner controller tracks a force, the
+# inner law (controllers.laws LAW_*, -1: none)
+K_MAX_DAMPING, K_THRESHOLD, K_TRACKS, K_INNER = range(books.N_PLANT, books.N_PLANT + 4)
+N_K = books.N_PLANT + 4
+# state: the supply integral (books.SI_*), then c2_est J, the observed energy J (last,
+# lowest), the damping energy commanded J, the damping alpha N s/m set at the last sample,
+# its time s, samples, samples active, samples vented, 1 if this sample vents
+(S_C2, S_OBSERVED, S_OBSERVED_MIN, S_PC_ENERGY, S_ALPHA, S_T_PREV, S_N, S_N_ACTIVE, S_N_VENT,
+ S_VENT) = range(books.N_SUPPLY, books.N_SUPPLY + 10)
+N_S = books.N_SUPPLY + 10
+
+
+def observer_reset(k, st) -> None:
+    """Forget the wrapper's own state (the first :data:`N_S` entries of ``st``)."""
+    books.supply_reset(st, 0)
+    for i in range(books.N_SUPPLY, N_S):
+        st[i] = 0.0
+    st[S_C2] = math.nan
+    st[S_OBSERVED] = math.nan
+    st[S_OBSERVED_MIN] = math.inf
+    st[S_T_PREV] = math.nan
+
+
+def observer_before(k, st, t, x, v, p, T, Fh, Fe) -> float:
+    """The observer at the sample ``(t s, x m, v m/s, p Pa, T K, Fh N, Fe N)``, before the
+    inner controller runs: books the supply rate and the damping energy, and returns the
+    offset N the passivity controller adds to the inner force reference (``-alpha v``; for
+    an inner controller that tracks no force it marks the sample to vent instead)."""
+    st[S_N] += 1.0
+    books.supply_add(st, 0, t, ((k[books.K_RHO] + 1.0) * Fh + Fe) * v)
+    dt = t - st[S_T_PREV] if math.isfinite(st[S_T_PREV]) else books.hold_period(k)
+    st[S_T_PREV] = t
+    st[S_PC_ENERGY] += st[S_ALPHA] * v * v * dt  # the damper set at the last sample
+    vent = False
+    offset = 0.0
+    st[S_ALPHA] = 0.0
+    if math.isfinite(st[S_C2]):
+        observed = st[S_C2] + st[books.SI_VALUE]
+        st[S_OBSERVED] = observed
+        st[S_OBSERVED_MIN] = min(st[S_OBSERVED_MIN], observed)
+        deficit = k[K_THRESHOLD] - observed
+        if deficit > 0.0:
+            st[S_N_ACTIVE] += 1.0
+            if k[K_TRACKS] != 0.0:
+                h = books.hold_period(k)
+                v2 = v * v
+                alpha = k[K_MAX_DAMPING] if v2 * h <= 0.0 else deficit / (v2 * h)
+                st[S_ALPHA] = min(alpha, k[K_MAX_DAMPING])
+                offset = -st[S_ALPHA] * v
+            else:
+                vent = True
+    st[S_VENT] = 1.0 if vent else 0.0
+    return offset
+
+
+def observer_after(k, st, t, x, v, p, T, Fh, Fe, u, inner_storage) -> float:
+    """The command after the inner controller's ``u``: at the first sample ``c2_est`` from
+    the measured state and the inner controller's storage ``inner_storage`` J (read only
+    while ``st[S_C2]`` is nan), then the vent the observer asked for (``u = -1`` while the
+    chamber is above atmospheric pressure)."""
+    if not math.isfinite(st[S_C2]):
+        T = T if math.isfinite(T) else k[books.K_T0]
+        ML = k[books.K_MP] + k[books.K_MV]
+        st[S_C2] = 0.5 * ML * v * v + books.exergy_at(k, x, p, T) + inner_storage
+        observed = st[S_C2] + st[books.SI_VALUE]
+        st[S_OBSERVED] = observed
+        st[S_OBSERVED_MIN] = min(st[S_OBSERVED_MIN], observed)
+    if st[S_VENT] != 0.0 and p > k[books.K_PATM]:
+        st[S_N_VENT] += 1.0
+        u = -1.0
+    return u
 
 
 class PassivityObserverConfig(WrapperConfig):
@@ -46,7 +129,8 @@ class PassivityObserverConfig(WrapperConfig):
 
 
 class PassivityObserver(Wrapper):
-    """Hannaford & Ryu's passivity observer/controller around another controller."""
+    """Hannaford & Ryu's passivity observer/controller around another controller: a thin
+    wrapper around :func:`observer_before` and :func:`observer_after`."""
 
     name = "passivity_observer"
     description = ("wraps a controller with the time-domain passivity observer/controller "
@@ -55,64 +139,39 @@ class PassivityObserver(Wrapper):
 
     def __init__(self, config: PassivityObserverConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
-        self.supply = books.SupplyIntegral()
+        k = books.plant_numbers(N_K, plant, self.rho, self.virtual_mass)
+        k[K_MAX_DAMPING], k[K_THRESHOLD] = config.max_damping, config.threshold
+        k[K_TRACKS], k[K_INNER] = 1.0 if self.inner.tracks_force else 0.0, -1.0
+        self.law_numbers = k
+        """What the observer reads (``K_*``)."""
+        self.law_state = np.zeros(N_S)
+        """The observer's state (``S_*``, the supply integral's ``SI_*``)."""
         self.reset()
 
     def reset(self) -> None:
         super().reset()
-        self.supply.reset()
-        self.c2_estimate = math.nan
-        self.observed = math.nan
-        self.observed_min = math.inf
-        self.pc_energy = 0.0
-        self._alpha = 0.0
-        self._t_prev = math.nan
-        self._n = 0
-        self._n_active = 0
-        self._n_vent = 0
+        observer_reset(self.law_numbers, self.law_state)
+
+    @property
+    def c2_estimate(self) -> float:
+        """``c2_est`` J: the monitor's ``c2`` estimated at the first sample (nan before)."""
+        return float(self.law_state[S_C2])
 
     def sample(self, m: Measurement) -> float:
-        pl = self.plant
-        self._n += 1
-        self.supply.add(m.t, books.supply_rate(m, self.rho))
-        dt = m.t - self._t_prev if math.isfinite(self._t_prev) else (pl.period or 1e-4)
-        self._t_prev = m.t
-        self.pc_energy += self._alpha * m.v * m.v * dt  # the damper set at the last sample
-        vent = False
-        offset = 0.0
-        self._alpha = 0.0
-        if math.isfinite(self.c2_estimate):
-            self.observed = self.c2_estimate + self.supply.value
-            self.observed_min = min(self.observed_min, self.observed)
-            deficit = self.config.threshold - self.observed
-            if deficit > 0.0:
-                self._n_active += 1
-                if self.inner.tracks_force:
-                    h = pl.period if pl.period > 0.0 else 1e-4
-                    v2 = m.v * m.v
-                    alpha = self.config.max_damping if v2 * h <= 0.0 else deficit / (v2 * h)
-                    self._alpha = min(alpha, self.config.max_damping)
-                    offset = -self._alpha * m.v
-                else:
-                    vent = True
+        k, st = self.law_numbers, self.law_state
+        offset = observer_before(k, st, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe)
         u = self.run_inner(m, offset)
-        if not math.isfinite(self.c2_estimate):
-            ML = pl.Mp + self.virtual_mass
-            T = self.temperature(m)
-            self.c2_estimate = (0.5 * ML * m.v * m.v + books.chamber_exergy(m, T, pl)
-                                + self.inner.storage(m))
-            self.observed = self.c2_estimate + self.supply.value
-            self.observed_min = min(self.observed_min, self.observed)
-        if vent and m.p > pl.patm:
-            self._n_vent += 1
-            u = -1.0
+        inner_storage = 0.0 if math.isfinite(st[S_C2]) else self.inner.storage(m)
+        u = float(observer_after(k, st, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe, u, inner_storage))
         self.inner.applied(u)
         return u
 
     def diagnostics(self) -> dict[str, float]:
-        n = max(self._n, 1)
-        d = {"pc_energy": self.pc_energy, "pc_active_fraction": self._n_active / n,
-             "pc_vent_fraction": self._n_vent / n, "observed_energy_min": self.observed_min,
-             "observed_energy_final": self.observed, "c2_estimate": self.c2_estimate}
+        st = self.law_state
+        n = max(st[S_N], 1.0)
+        d = {"pc_energy": float(st[S_PC_ENERGY]), "pc_active_fraction": float(st[S_N_ACTIVE] / n),
+             "pc_vent_fraction": float(st[S_N_VENT] / n),
+             "observed_energy_min": float(st[S_OBSERVED_MIN]),
+             "observed_energy_final": float(st[S_OBSERVED]), "c2_estimate": float(st[S_C2])}
         d.update(super().diagnostics())
         return d

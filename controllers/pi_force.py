@@ -44,8 +44,9 @@ K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO,
                                                base.K_AP, base.K_A1, base.K_PS)
 K_KP, K_KI, K_OFFSET = range(base.N_COMMON, base.N_COMMON + 3)
 N_K = base.N_COMMON + 3
-(S_INTEGRAL, S_T_PREV, S_ERR_PREV, S_N, S_N_SAT, S_N_HOLD, S_U, S_REF) = range(8)
-N_S = 8
+(S_INTEGRAL, S_T_PREV, S_ERR_PREV, S_N, S_N_SAT, S_N_HOLD, S_U, S_REF,
+ S_N_OVERRIDE) = range(9)
+N_S = 9
 
 
 def pi_law(k, st, t, x, v, p, T, Fh, Fe):
@@ -86,6 +87,20 @@ def pi_law(k, st, t, x, v, p, T, Fh, Fe):
     return u
 
 
+def pi_applied(k, st, u) -> None:
+    """Back-calculation against windup when a wrapper overrode the command with ``u``:
+    where the applied command is smaller than asked in the direction of the error, the
+    integral is set so that the PI law gives the applied command (``st`` in place)."""
+    kp, ki = k[K_KP], k[K_KI]
+    asked, err = st[S_U], st[S_ERR_PREV]
+    if ki <= 0.0 or u == asked:
+        return
+    if (u < asked and err > 0.0) or (u > asked and err < 0.0):
+        st[S_N_OVERRIDE] += 1.0
+        lim = 1.0 / ki
+        st[S_INTEGRAL] = min(max((u - kp * err) / ki, -lim), lim)
+
+
 class PIForceConfig(Strict):
     """Keys of the ``pi_force`` controller."""
 
@@ -123,7 +138,6 @@ class PIForce(Controller):
         super().reset()
         self.law_state[:] = 0.0
         self.law_state[S_T_PREV] = math.nan
-        self._n_override = 0
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N plus any wrapper's offset, clipped to the reachable forces."""
@@ -137,22 +151,14 @@ class PIForce(Controller):
         return float(u)
 
     def applied(self, u: float) -> None:
-        """Back-calculation against windup when a wrapper overrode the command: where the
-        applied command is smaller than asked in the direction of the error, the integral is
-        set so that the PI law gives the applied command."""
-        c, st = self.config, self.law_state
-        asked, err = st[S_U], st[S_ERR_PREV]
-        if c.ki <= 0.0 or u == asked:
-            return
-        if (u < asked and err > 0.0) or (u > asked and err < 0.0):
-            self._n_override += 1
-            lim = 1.0 / c.ki
-            st[S_INTEGRAL] = min(max((u - c.kp * err) / c.ki, -lim), lim)
+        """Back-calculation against windup when a wrapper overrode the command
+        (:func:`pi_applied`)."""
+        pi_applied(self.law_numbers, self.law_state, u)
 
     def diagnostics(self) -> dict[str, float]:
         st = self.law_state
         n = max(st[S_N], 1.0)
         return {"saturated_fraction": float(st[S_N_SAT] / n),
                 "integrator_held_fraction": float(st[S_N_HOLD] / n),
-                "overridden_fraction": float(self._n_override / n),
+                "overridden_fraction": float(st[S_N_OVERRIDE] / n),
                 "integral_final": float(st[S_INTEGRAL] * self.config.ki)}

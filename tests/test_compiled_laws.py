@@ -1,0 +1,114 @@
+"""Every bundled controller's compiled law gives the verdicts of the same law run by its
+Python class (docs/reference.md, ``AMPLIFIER_COMPILED``).
+
+``AMPLIFIER_COMPILED=interval`` keeps the controller in Python (its class calls the flat
+law through the interpreter, one compiled call per hold interval); the default runs the
+law inside the compiled batch loop (:func:`controllers.laws.apply_law`). Both must give the
+same trajectory, the same controller storage per output row (``S_controller``), the same
+margin and the same diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from amplifier import api, compiled
+
+needs_numba = pytest.mark.skipif(compiled.kernels() is None, reason="numba not available")
+
+FS = {"type": "force_scaling"}
+PI = {"type": "pi_force"}
+PFS = {"type": "passive_force_scaling"}
+OPEN = {"type": "open_loop", "command": {"type": "sine", "amplitude": 0.5, "frequency": 2.0}}
+INNERS = {"force_scaling": FS, "pi_force": PI, "passive_force_scaling": PFS,
+          "closed": {"type": "closed"}, "open_loop": OPEN}
+
+
+def _run(monkeypatch, scenario_name, controller, overrides, python: bool):
+    if python:
+        monkeypatch.setenv(compiled.ENV_SWITCH, "interval")
+    else:
+        monkeypatch.delenv(compiled.ENV_SWITCH, raising=False)
+    s = api.load(scenario_name, overrides)
+    tr = api.simulate(s, controller)
+    return tr, api.judge(tr)
+
+
+def assert_same_run(monkeypatch, scenario_name, controller, overrides=()):
+    """The compiled law and the Python class agree: margin within 1e-9 J, storage and
+    diagnostics within 1e-9 relative."""
+    overrides = list(overrides)
+    ref, v_ref = _run(monkeypatch, scenario_name, controller, overrides, python=True)
+    got, v_got = _run(monkeypatch, scenario_name, controller, overrides, python=False)
+    assert "with the controller law" in got.solver["method"], controller
+    assert "with the controller law" not in ref.solver["method"]
+    assert got.status == ref.status and got.reason == ref.reason
+    assert v_got.min_margin == pytest.approx(v_ref.min_margin, abs=1e-9), controller
+    assert v_got.passive == v_ref.passive
+    for name in ("S_controller", "u", "x", "p"):
+        a, b = np.asarray(ref[name]), np.asarray(got[name])
+        scale = max(float(np.max(np.abs(a))), 1e-12)
+        assert float(np.max(np.abs(a - b))) <= 1e-9 * scale, (controller, name)
+    assert got.diagnostics.keys() == ref.diagnostics.keys()
+    for key, value in ref.diagnostics.items():
+        if math.isfinite(value):
+            assert got.diagnostics[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+        else:
+            assert got.diagnostics[key] == value or math.isnan(got.diagnostics[key]), key
+    return ref, got
+
+
+@needs_numba
+@pytest.mark.parametrize("controller", [
+    PFS, dict(PFS, tank=False), dict(PFS, feedforward_filter=0.01, braking_reserve=False),
+    {"type": "energy_tank", "inner": FS}, {"type": "energy_tank", "inner": PI},
+    {"type": "energy_tank", "books": "mechanical", "initial": 0.5, "inner": PI},
+    {"type": "energy_tank", "inner": PFS}, {"type": "energy_tank", "inner": OPEN},
+    {"type": "passivity_observer", "inner": FS}, {"type": "passivity_observer", "inner": PI},
+    {"type": "passivity_observer", "inner": PFS},
+    {"type": "passivity_observer", "inner": {"type": "closed"}},
+], ids=lambda c: c["type"] + ("-" + c["inner"]["type"] if "inner" in c else ""))
+def test_compiled_law_equals_the_class(monkeypatch, controller):
+    ref, got = assert_same_run(monkeypatch, "wall-contact", controller,
+                               ["simulation.duration=0.4"])
+    if controller.get("tank", True) and controller["type"] != "passivity_observer":
+        # the kernel records the controller's storage (a tank level), not zeros
+        assert np.any(np.asarray(got["S_controller"]) != 0.0)
+
+
+@needs_numba
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(scenario_name=st.sampled_from(["wall-contact", "heavy-mass", "human-lets-go",
+                                      "hot-supply", "slow-control"]),
+       wrapper=st.sampled_from([None, "energy_tank", "passivity_observer"]),
+       inner=st.sampled_from(sorted(INNERS)),
+       rho=st.floats(1.0, 15.0), lag=st.sampled_from([0.0, 1e-3, 5e-3]),
+       rate=st.sampled_from([150.0, 500.0, 1000.0]))
+def test_compiled_laws_on_drawn_variants(monkeypatch, scenario_name, wrapper, inner, rho, lag,
+                                         rate):
+    """Hypothesis-drawn variants (rho, spool lag, control rate, inner law): same verdict."""
+    base = dict(INNERS[inner])
+    if inner not in ("closed", "open_loop"):
+        base["rho"] = rho
+    if wrapper is None and inner in ("closed", "open_loop"):
+        base = dict(PFS, rho=rho)
+    controller = base if wrapper is None else {"type": wrapper, "inner": base}
+    assert_same_run(monkeypatch, scenario_name, controller,
+                    ["simulation.duration=0.25", f"simulation.control_rate={rate}",
+                     f"valve.time_constant={lag}"])
+
+
+@needs_numba
+def test_wrapper_around_a_wrapper_stays_in_python(monkeypatch):
+    """No compiled law for a wrapper of a wrapper: the class runs it (same results)."""
+    monkeypatch.delenv(compiled.ENV_SWITCH, raising=False)
+    s = api.load("wall-contact", ["simulation.duration=0.1"])
+    tr = api.simulate(s, {"type": "energy_tank",
+                          "inner": {"type": "passivity_observer", "inner": FS}})
+    assert "with the controller law" not in tr.solver["method"]
+    assert tr.status == "ok"

@@ -25,7 +25,10 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
   included) and with the cache filled (load included);
 - ``hpa run`` wall time in a fresh process (with and without the figures);
 - sweep rate: ``hpa sweep`` variants per second on all cores; with ``--dask N``, the same
-  sweep on a Dask ``LocalCluster`` of N workers against a local pool of N processes.
+  sweep on a Dask ``LocalCluster`` of N workers against a local pool of N processes;
+- controller timing (:func:`controller_timings`; ``--timings-only`` prints only it): every
+  bundled controller's simulation time and sweep time (``--timing-sweep`` variants) on the
+  paper task and on a 20 s lift (``hot-supply``), as ratios against ``force_scaling``'s.
 
 For each simulation row: the wall time (best of ``--repeat`` where cheap), the speed-up
 against B1 and B2, the exergy residual of docs/physics.md §8 and the largest relative
@@ -267,14 +270,16 @@ def hpa_run(scenario_path: str, plots: bool) -> float:
 
 
 def sweep_rate(scenario_path: str, n: int, duration: float | None = None,
-               executor: str = "local", scheduler: str | None = None, jobs: int = 0) -> dict:
+               executor: str = "local", scheduler: str | None = None, jobs: int = 0,
+               overrides=()) -> dict:
     """Variants per second of ``hpa sweep`` over ``n`` variants (the carried mass from 5 to
     15 kg, ``duration`` s each, default the scenario's), the workers' start and warm-up
     included: on a local pool of ``jobs`` processes (0: all cores) or on the Dask scheduler
     at ``scheduler``."""
     from amplifier import sweep
 
-    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"], (), duration)
+    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"],
+                              list(overrides), duration)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False,
@@ -283,6 +288,64 @@ def sweep_rate(scenario_path: str, n: int, duration: float | None = None,
         assert res.computed == n and res.counts["ok"] == n, res.counts
     return {"n": n, "wall": wall, "rate": n / wall, "executor": executor,
             "jobs": jobs or os.cpu_count()}
+
+
+TIMED_CONTROLLERS = {
+    "force_scaling": "{type: force_scaling, rho: 4.0}",
+    "pi_force": "{type: pi_force, rho: 4.0}",
+    "passive_force_scaling": "{type: passive_force_scaling, rho: 4.0}",
+    "energy_tank": "{type: energy_tank, inner: {type: force_scaling, rho: 4.0}}",
+    "passivity_observer": "{type: passivity_observer, inner: {type: force_scaling, rho: 4.0}}",
+}
+"""The controllers of :func:`controller_timings` (the scenario's ``controller`` replaced)."""
+
+
+def controller_timings(tasks, repeat: int = 5, sweep_n: int = 0, sweep_duration: float = 2.0,
+                       controllers=TIMED_CONTROLLERS) -> list[dict]:
+    """Simulation time of every bundled controller against ``force_scaling``'s on the same
+    tasks, in one run (docs/reference.md: ``solver.wall_time``).
+
+    ``tasks`` are ``(scenario path or name, duration s)``. Per task and controller: the best
+    of ``repeat`` compiled simulations (``solver.wall_time`` of report.json, the loop and
+    the columns) and, with ``sweep_n > 0``, the wall time of a :func:`sweep_rate` sweep of
+    ``sweep_n`` variants of ``sweep_duration`` s (the pool's start included). Rows carry
+    the ratios against ``force_scaling``'s row of the same task.
+    """
+    from amplifier import compiled, scenario, simulate
+
+    compiled.warmup()
+    rows = []
+    for path, duration in tasks:
+        base = None
+        for name, spec in controllers.items():
+            sets = [f"controller={spec}", f"simulation.duration={duration}"]
+            s = scenario.load(path, sets)
+            simulate.simulate(s)  # warm: any first-call cost out of the timing
+            wall = min(simulate.simulate(s).solver["wall_time"] for _ in range(repeat))
+            row = {"task": f"{s.name} {duration:g} s", "controller": name, "wall": wall,
+                   "method": simulate.simulate(s).solver["method"]}
+            if sweep_n:
+                row["sweep_wall"] = sweep_rate(path, sweep_n, sweep_duration,
+                                               overrides=[f"controller={spec}"])["wall"]
+            if base is None:
+                base = row
+            row["ratio"] = wall / base["wall"]
+            if sweep_n:
+                row["sweep_ratio"] = row["sweep_wall"] / base["sweep_wall"]
+            rows.append(row)
+    return rows
+
+
+def print_controller_timings(rows: list[dict]) -> None:
+    """The table of :func:`controller_timings`."""
+    sweep = "sweep_wall" in rows[0] if rows else False
+    print(f"{'controller timing':24} {'controller':22} {'sim wall':>10} {'x fs':>6}"
+          + (f" {'sweep wall':>10} {'x fs':>6}" if sweep else "") + "  path")
+    for r in rows:
+        line = f"{r['task']:24} {r['controller']:22} {r['wall'] * 1e3:8.1f} ms {r['ratio']:6.2f}"
+        if sweep:
+            line += f" {r['sweep_wall']:8.2f} s  {r['sweep_ratio']:6.2f}"
+        print(line + "  " + ("compiled law" if "controller law" in r["method"] else "Python"))
 
 
 def dask_sweep_rate(scenario_path: str, n: int, workers: int = 2,
@@ -342,6 +405,10 @@ def main(argv=None) -> int:
                          "against a local pool of as many processes (0: skip)")
     ap.add_argument("--quick", action="store_true", help="B1 and pure over 2 s, extrapolated")
     ap.add_argument("--json", type=Path, help="also write the numbers to this file")
+    ap.add_argument("--timings-only", action="store_true",
+                    help="only the controller-timing table (paper task and a 20 s lift)")
+    ap.add_argument("--timing-sweep", type=int, default=100, metavar="N",
+                    help="variants of each controller's sweep in the timing table (0: none)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -354,6 +421,12 @@ def main(argv=None) -> int:
         print("numba is not installed (pip install numba): only the baselines and the "
               "pure-Python path can run", file=sys.stderr)
         return 1
+    tasks = [(args.scenario, scenario.load(args.scenario).simulation.duration),
+             (str(ROOT / "scenarios" / "hot-supply.yaml"), 20.0)]
+    timings = controller_timings(tasks, sweep_n=args.timing_sweep)
+    if args.timings_only:
+        print_controller_timings(timings)
+        return 0
     s = scenario.load(args.scenario)
     D = s.simulation.duration
     rows = {}
@@ -480,6 +553,7 @@ def main(argv=None) -> int:
     print("sweep memory (peak RSS, fresh processes): " + "; ".join(
         f"{m['n']} variants: parent {m['parent_kib'] / 1024:.0f} MiB, largest worker "
         f"{m['worker_kib'] / 1024:.0f} MiB" for m in mem))
+    print_controller_timings(timings)
     t_best = rows["compiled, controller law compiled"]["wall"]
     r_res = rows["compiled, controller law compiled"]["residual"]
     d_best = rows["compiled, controller law compiled"]["diff"][0]
@@ -505,6 +579,7 @@ def main(argv=None) -> int:
         doc["sweep_dask"] = dk
         doc["compile"] = {"cold": cold, "disk": disk}
         doc["B1"], doc["B2"] = B1, B2
+        doc["controller_timings"] = timings
         args.json.write_text(json.dumps(doc, indent=2, default=str) + "\n")
     return 0
 

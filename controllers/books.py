@@ -1,8 +1,8 @@
 """Energy books a controller keeps from its own samples (docs/physics.md §6, §6a, §8).
 
 Not a controller: the pieces that the passive controllers and the passivity wrappers share.
-Everything here reads only what a :class:`~controllers.base.Measurement` holds (``x, v, p,
-T, Fh, Fe``) and the nominal plant (:class:`~controllers.base.PlantInfo`); nothing reads
+Everything here reads only what a :class:`~controllers.base.Measurement` holds (``t, x, v,
+p, T, Fh, Fe``, passed as floats) and the nominal plant (:class:`~controllers.base.PlantInfo`); nothing reads
 the simulator's true state.
 
 The books are flat laws (functions over two float arrays, the numbers ``k`` and the state
@@ -35,7 +35,7 @@ import numpy as np
 
 from amplifier.physics import mechanics, storage, valve
 from controllers import base
-from controllers.base import Measurement, PlantInfo
+from controllers.base import PlantInfo
 
 # ------------------------------------------------------------------ the plant numbers
 # the common numbers of controllers.base (Mp kg, Mv kg, rho, Patm Pa, Ap m^2, A1 m^2,
@@ -76,8 +76,10 @@ N_SLOPE = 5
 def plant_numbers(n: int, plant: PlantInfo, rho: float, virtual_mass: float) -> np.ndarray:
     """``n`` numbers with the plant numbers (``K_*`` up to :data:`N_PLANT`) filled in."""
     k = base.law_numbers(n, plant, rho, virtual_mass)
-    k[K_TS], k[K_L0], k[K_GAMMA], k[K_R], k[K_T0] = plant.Ts, plant.L0, plant.gamma, plant.R, plant.T0
-    k[K_VALVE], k[K_C1], k[K_C2], k[K_PCR] = plant.valve_model, plant.valve_c1, plant.valve_c2, plant.pcr
+    k[K_TS], k[K_L0], k[K_GAMMA] = plant.Ts, plant.L0, plant.gamma
+    k[K_R], k[K_T0] = plant.R, plant.T0
+    k[K_VALVE], k[K_C1], k[K_C2] = plant.valve_model, plant.valve_c1, plant.valve_c2
+    k[K_PCR] = plant.pcr
     k[K_PERIOD], k[K_LAG] = plant.period, plant.spool_lag
     return k
 
@@ -87,53 +89,12 @@ def hold_period(k) -> float:
     return k[K_PERIOD] if k[K_PERIOD] > 0.0 else 1.0e-4
 
 
-def actuator_force(m: Measurement, pl: PlantInfo) -> float:
-    """Measured actuator force ``P A1 - Patm Ap`` N (docs/physics.md §5)."""
-    return mechanics.actuator_force(m.p, pl.A1, pl.patm, pl.Ap)
-
-
-def supply_rate(m: Measurement, rho: float) -> float:
-    """Measured supply rate ``((rho+1) Fh + Fe) v`` W (docs/physics.md §6, P10)."""
-    return ((rho + 1.0) * m.Fh + m.Fe) * m.v
-
-
-def chamber_mass(m: Measurement, T: float, pl: PlantInfo) -> float:
-    """Air mass kg from the measured ``p``, ``x`` and temperature ``T`` K (P1)."""
-    return m.p * pl.A1 * max(pl.L0 + m.x, 1e-9) / (pl.R * T)
-
-
-def chamber_exergy(m: Measurement, T: float, pl: PlantInfo) -> float:
-    """Exergy ``W_ex`` J of the chamber air at the measured state (docs/physics.md §7)."""
-    x = max(m.x, 1e-9 - pl.L0)
-    return float(storage.exergy(chamber_mass(m, T, pl), T, x, R=pl.R, gamma=pl.gamma,
-                                T0=pl.T0, F0=pl.patm * pl.Ap, L0=pl.L0))
-
-
-def flow_exergy_rate(u: float, m: Measurement, T: float, pl: PlantInfo) -> float:
-    """Predicted exergy power ``Pi_flow`` W the valve lets in at opening ``u`` (docs/physics.md §8).
-
-    Uses the nominal valve model at the measured state; linear in ``u`` on each side of 0
-    (the flow is proportional to the opening), so ``u * flow_exergy_rate(1)`` for ``u > 0``.
-    """
-    if u == 0.0:
-        return 0.0
-    mass = chamber_mass(m, T, pl)
-    mdot_in, mdot_out, T_in = valve.three_way(u, m.p, T, pl.ps, pl.Ts, pl.patm, pl.T0,
-                                              pl.valve_model, pl.valve_c1, pl.valve_c2,
-                                              pl.gamma, pl.R, pl.pcr)
-    x = max(m.x, 1e-9 - pl.L0)
-    return float(storage.flow_exergy_power(mdot_in, mdot_out, T_in, mass, T, x, R=pl.R,
-                                           gamma=pl.gamma, T0=pl.T0, F0=pl.patm * pl.Ap,
-                                           L0=pl.L0))
-
-
-
 # ------------------------------------------------------------------ flat books
 
 
 def exergy_at(k, x, p, T) -> float:
     """Exergy ``W_ex`` J of the chamber air at the measured ``x`` m, ``p`` Pa, ``T`` K
-    (docs/physics.md §7): :func:`chamber_exergy` over the plant numbers ``k``."""
+    (docs/physics.md §7), the air mass from the gas law (P1), over the plant numbers ``k``."""
     mass = p * k[K_A1] * max(k[K_L0] + x, 1e-9) / (k[K_R] * T)
     xx = max(x, 1e-9 - k[K_L0])
     return float(storage.exergy(mass, T, xx, R=k[K_R], gamma=k[K_GAMMA], T0=k[K_T0],

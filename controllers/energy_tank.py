@@ -9,7 +9,8 @@ input). The tank level is part of the storage function (``storage()``).
 
 Books (``books``):
 
-- ``exergy`` (default): the exergy tank of docs/physics.md §6a (:class:`controllers.books.ExergyTank`),
+- ``exergy`` (default): the exergy tank of docs/physics.md §6a
+  (:func:`controllers.books.exergy_update`, :func:`controllers.books.exergy_gate`),
   ``G = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``: filled by the scaled human input
   ``rho Fh v``, by friction and by the heat transfer (both only destroy exergy), spent by
   the exergy the valve lets in. The gate throttles the inner controller's filling to what

@@ -57,7 +57,8 @@ saturates. Each breaks the identity above, hence the second layer.
 
 The passivity layer
 -------------------
-``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)`` (:class:`controllers.books.ExergyTank`)
+``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``
+(:func:`controllers.books.exergy_update`, :func:`controllers.books.exergy_gate`)
 from the sampled ``s`` (trapezoid), the measured ``v`` and the exergy of the measured
 ``x, p, T``. ``S_A = Mp v^2/2 + W_ex + G`` has ``dS_A/dt = s`` exactly, whatever the heat
 transfer, and ``dG/dt = rho Fh v - Ff v - Pi_flow - Q (1 - T0/T)``: friction and heat only
@@ -91,7 +92,8 @@ after the command closes (the controller integrates its own command through the
 configured lag). The gate holds that reserve, :func:`braking_reserve`,
 on top of ``tank_reserve`` before it lets the valve fill while ``v > 0`` (config
 ``braking_reserve``, default on). The carried load's inertia is estimated on line from
-``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported: ``braking_reserve_max``
+``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported:
+``braking_reserve_max``
 J, ``braking_reserve_final`` J and ``tank_braking_held_fraction`` (the share of samples
 where the reserve, and only it, put the level the gate may spend below zero: filling shut).
 
@@ -381,9 +383,11 @@ class PassiveForceScaling(Controller):
         k = books.plant_numbers(N_K, plant, c.rho, c.virtual_mass)
         k[books.K_RESERVE], k[books.K_SAFETY], k[books.K_PUSHED_BACK] = c.tank_reserve, 1.5, 1.0
         k[K_FORCE_GAIN], k[K_BETA] = c.force_gain, c.velocity_coupling
-        k[K_KAPPA], k[K_KAPPA_V], k[K_FF_FILTER] = c.heat_damping, c.valve_damping, c.feedforward_filter
+        k[K_KAPPA], k[K_KAPPA_V] = c.heat_damping, c.valve_damping
+        k[K_FF_FILTER] = c.feedforward_filter
         k[K_TANK], k[K_TANK_INITIAL] = float(c.tank), c.tank_initial
-        k[K_LAG_DAMPING], k[K_BRAKING], k[K_MEMORY] = c.lag_damping, float(c.braking_reserve), c.stiffness_memory
+        k[K_LAG_DAMPING], k[K_BRAKING] = c.lag_damping, float(c.braking_reserve)
+        k[K_MEMORY] = c.stiffness_memory
         self.law_numbers = k
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)
@@ -395,7 +399,8 @@ class PassiveForceScaling(Controller):
         passive_reset(self.law_numbers, self.law_state)
 
     def desired_force(self, m: Measurement) -> float:
-        """``Fa*`` N (docs/physics.md §6) plus any wrapper's offset, clipped to :meth:`force_range`."""
+        """``Fa*`` N (docs/physics.md §6) plus any wrapper's offset, clipped to
+        :meth:`force_range`."""
         lo, hi = self.force_range()
         return min(max(self.amplified_force(m) + self.force_offset, lo), hi)
 

@@ -82,7 +82,8 @@ def test_compiled_law_equals_the_class(monkeypatch, controller):
 
 
 @needs_numba
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=6, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(scenario_name=st.sampled_from(["wall-contact", "heavy-mass", "human-lets-go",
                                       "hot-supply", "slow-control"]),
        wrapper=st.sampled_from([None, "energy_tank", "passivity_observer"]),

@@ -22,8 +22,9 @@ Two compiled paths serve :func:`amplifier.simulate.simulate`:
   classes, which keep their laws as functions over flat arrays, dispatched by
   :func:`controllers.laws.apply_law` and compiled here unchanged; a wrapper around a
   wrapper is not): :class:`Batch` runs many control periods per call, the law and the
-  controller's own storage (:func:`controllers.laws.law_storage`) included. It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
-  other than its default) or the controller is a subclass.
+  controller's own storage (:func:`controllers.laws.law_storage`) included. It is
+  bypassed when the scenario's measurements are not ideal (a ``sensors`` section other
+  than its default) or the controller is a subclass.
 
 Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
 ``$NUMBA_CACHE_DIR/amplifier``, or the user's cache folder when the package folder is not
@@ -91,7 +92,6 @@ H_MIN, MAX_STEPS = 1e-12, 100000
 
 # batch status codes (0 is integrate.OK; 1, 2 are the integrator's)
 NONFINITE_COMMAND, UNPHYSICAL = 10, 11
-# compiled controller laws
 # compiled controller laws (controllers.laws numbers them and dispatches on the number)
 LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = (
     laws.LAW_CLOSED, laws.LAW_OPEN_LOOP, laws.LAW_FORCE_SCALING, laws.LAW_PI_FORCE)

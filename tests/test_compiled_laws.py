@@ -113,3 +113,65 @@ def test_wrapper_around_a_wrapper_stays_in_python(monkeypatch):
                           "inner": {"type": "passivity_observer", "inner": FS}})
     assert "with the controller law" not in tr.solver["method"]
     assert tr.status == "ok"
+
+
+# ------------------------------------------------------------------ the laws on samples
+
+MEASUREMENTS = st.lists(st.tuples(st.floats(0.0, 0.15), st.floats(-0.5, 0.5),
+                                  st.floats(0.9e5, 6e5), st.floats(250.0, 350.0),
+                                  st.floats(-300.0, 300.0), st.floats(-300.0, 100.0)),
+                        min_size=2, max_size=30)
+LAW_CONFIGS = [
+    dict(PFS, rho=8.0), dict(PFS, rho=8.0, tank=False), dict(PFS, feedforward_filter=0.01),
+    {"type": "energy_tank", "inner": dict(FS, rho=8.0)},
+    {"type": "energy_tank", "inner": dict(PI, rho=8.0)},
+    {"type": "energy_tank", "books": "mechanical", "initial": 0.2, "inner": dict(PI, rho=8.0)},
+    {"type": "energy_tank", "inner": PFS},
+    {"type": "passivity_observer", "inner": dict(FS, rho=8.0)},
+    {"type": "passivity_observer", "inner": dict(PI, rho=8.0)},
+    {"type": "passivity_observer", "inner": PFS},
+    {"type": "passivity_observer", "inner": {"type": "closed"}},
+]
+
+
+@needs_numba
+@settings(max_examples=25, deadline=None)
+@given(index=st.integers(0, len(LAW_CONFIGS) - 1), ms=MEASUREMENTS, lag=st.sampled_from([0.0, 2e-3]),
+       period=st.sampled_from([0.0, 1e-3, 1e-2]))
+def test_compiled_law_on_drawn_samples(index, ms, lag, period):
+    """On arbitrary measurements (every gate branch: throttled, empty, pushed back), the
+    compiled :func:`controllers.laws.apply_law` gives the class's command, state, force
+    reference and storage (between samples too)."""
+    from controllers import laws, registry
+    from controllers.base import Measurement, PlantInfo
+
+    info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=101325.0, ps=6e5, Ts=300.0,
+                     A1=1.26e-3, Ap=1.26e-3, L0=0.01, stroke=0.2, Mp=2.0, valve_model=0,
+                     valve_c1=0.8, valve_c2=2e-6, pcr=0.528, period=period, spool_lag=lag)
+    cfg = registry.config_model(LAW_CONFIGS[index]["type"]).model_validate(LAW_CONFIGS[index])
+    ref, twin = registry.build(cfg, info), registry.build(cfg, info)
+    law, k, state, prof = laws.flat_law(twin)
+    fn = compiled.kernels().modules["controllers.laws"]
+    h = period or 1e-4
+    for i, (x, v, p, T, Fh, Fe) in enumerate(ms):
+        t = h * i
+        u_ref = ref.sample(Measurement(t=t, x=x, v=v, p=p, T=T, Fh=Fh, Fe=Fe))
+        u = fn.apply_law(law, k, state, prof, t, x, v, p, T, Fh, Fe)
+        assert u == pytest.approx(u_ref, rel=1e-12, abs=1e-15)
+        parts = [ref.law_state] + ([ref.inner.law_state] if hasattr(getattr(ref, "inner", None),
+                                                                      "law_state") else [])
+        np.testing.assert_allclose(state[:sum(len(a) for a in parts)], np.concatenate(parts),
+                                   rtol=1e-12, atol=1e-12)
+        ref_f = fn.law_reference(law, k, state)
+        assert (math.isnan(ref_f) and math.isnan(ref.force_reference)) or ref_f == pytest.approx(
+            ref.force_reference, rel=1e-12, abs=1e-12)
+        # the storage at the sample and half a period later (another state)
+        for dt, (xs, vs) in ((0.0, (x, v)), (0.5 * h, (x + 0.001, 0.9 * v))):
+            m = Measurement(t=t + dt, x=xs, v=vs, p=p, T=T, Fh=Fh, Fe=Fe)
+            s_ref = ref.storage(m)
+            s_got = fn.law_storage(law, k, state, t + dt, xs, vs, p, T, Fh, Fe)
+            assert s_got == pytest.approx(s_ref, rel=1e-12, abs=1e-12)
+    d_ref, d_twin = ref.diagnostics(), twin.diagnostics()  # the twin's views of the arrays
+    assert d_twin.keys() == d_ref.keys()
+    for key, value in d_ref.items():
+        assert d_twin[key] == pytest.approx(value, rel=1e-12, abs=1e-12, nan_ok=True), key

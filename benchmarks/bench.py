@@ -300,38 +300,44 @@ TIMED_CONTROLLERS = {
 """The controllers of :func:`controller_timings` (the scenario's ``controller`` replaced)."""
 
 
-def controller_timings(tasks, repeat: int = 5, sweep_n: int = 0, sweep_duration: float = 2.0,
-                       controllers=TIMED_CONTROLLERS) -> list[dict]:
+def controller_timings(tasks, repeat: int = 7, sweep_n: int = 0, sweep_duration: float = 2.0,
+                       sweep_repeat: int = 2, controllers=TIMED_CONTROLLERS) -> list[dict]:
     """Simulation time of every bundled controller against ``force_scaling``'s on the same
     tasks, in one run (docs/reference.md: ``solver.wall_time``).
 
-    ``tasks`` are ``(scenario path or name, duration s)``. Per task and controller: the best
-    of ``repeat`` compiled simulations (``solver.wall_time`` of report.json, the loop and
-    the columns) and, with ``sweep_n > 0``, the wall time of a :func:`sweep_rate` sweep of
-    ``sweep_n`` variants of ``sweep_duration`` s (the pool's start included). Rows carry
-    the ratios against ``force_scaling``'s row of the same task.
+    ``tasks`` are ``(scenario path or name, duration s)``. Per task and controller: the
+    least ``solver.wall_time`` (report.json: the loop and the columns) of ``repeat``
+    compiled simulations and, with ``sweep_n > 0``, the least wall time of ``sweep_repeat``
+    :func:`sweep_rate` sweeps of ``sweep_n`` variants of ``sweep_duration`` s (the pool's
+    start included). The repetitions go round the controllers (a shared machine's load
+    then falls on all of them alike). Rows carry the ratios against ``force_scaling``'s row
+    of the same task.
     """
     from amplifier import compiled, scenario, simulate
 
     compiled.warmup()
     rows = []
     for path, duration in tasks:
-        base = None
-        for name, spec in controllers.items():
-            sets = [f"controller={spec}", f"simulation.duration={duration}"]
-            s = scenario.load(path, sets)
-            simulate.simulate(s)  # warm: any first-call cost out of the timing
-            wall = min(simulate.simulate(s).solver["wall_time"] for _ in range(repeat))
-            row = {"task": f"{s.name} {duration:g} s", "controller": name, "wall": wall,
-                   "method": simulate.simulate(s).solver["method"]}
+        runs = {name: scenario.load(path, [f"controller={spec}",
+                                           f"simulation.duration={duration}"])
+                for name, spec in controllers.items()}
+        walls = {name: math.inf for name in controllers}
+        sweeps = {name: math.inf for name in controllers}
+        methods = {name: simulate.simulate(s).solver["method"] for name, s in runs.items()}
+        for _ in range(repeat):
+            for name, s in runs.items():
+                walls[name] = min(walls[name], simulate.simulate(s).solver["wall_time"])
+        for _ in range(sweep_repeat if sweep_n else 0):
+            for name, spec in controllers.items():
+                sweeps[name] = min(sweeps[name], sweep_rate(
+                    path, sweep_n, sweep_duration, overrides=[f"controller={spec}"])["wall"])
+        first = next(iter(controllers))
+        for name, s in runs.items():
+            row = {"task": f"{s.name} {duration:g} s", "controller": name, "wall": walls[name],
+                   "ratio": walls[name] / walls[first], "method": methods[name]}
             if sweep_n:
-                row["sweep_wall"] = sweep_rate(path, sweep_n, sweep_duration,
-                                               overrides=[f"controller={spec}"])["wall"]
-            if base is None:
-                base = row
-            row["ratio"] = wall / base["wall"]
-            if sweep_n:
-                row["sweep_ratio"] = row["sweep_wall"] / base["sweep_wall"]
+                row["sweep_wall"] = sweeps[name]
+                row["sweep_ratio"] = sweeps[name] / sweeps[first]
             rows.append(row)
     return rows
 

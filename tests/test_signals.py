@@ -35,14 +35,18 @@ name: long-gas-spring
 description: valve shut, a sinusoidal push; long enough to be interrupted
 human: {model: force, force: {type: sine, amplitude: 20.0, frequency: 1.0, offset: -40.0}}
 controller: {type: closed}
-controllers:  # none with a compiled loop: each takes minutes over COMPARED's duration
+controllers:  # kept in Python by COMPARED's sensors: each takes minutes over its duration
   - {type: passive_force_scaling, rho: 5.0, virtual_mass: 0.0}
   - {type: passivity_observer, inner: {type: force_scaling, rho: 5.0, virtual_mass: 0.0}}
   - {type: energy_tank, inner: {type: force_scaling, rho: 5.0, virtual_mass: 0.0}}
 simulation: {duration: 600.0, output_rate: 1000.0, control_rate: 1000.0}
 """
-COMPARED = ["--set", "simulation.duration=3000", "--set", "simulation.output_rate=100"]
-"""Each controller of the comparison simulates for minutes, its record stays small."""
+COMPARED = ["--set", "simulation.duration=3000", "--set", "simulation.output_rate=100",
+            "--set", "sensors.seed=1"]
+"""Each controller of the comparison simulates for minutes, its record stays small. Every
+bundled controller has a compiled law, which would finish (or record) far more in the same
+time; a ``sensors`` section other than the default (here only the seed of a noise that is
+zero) keeps each in Python (:class:`amplifier.compiled.Batch` is bypassed)."""
 
 linux_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
                                 reason="finds worker processes through Linux's /proc")

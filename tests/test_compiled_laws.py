@@ -82,17 +82,18 @@ def test_compiled_law_equals_the_class(monkeypatch, controller):
 
 
 @needs_numba
-@settings(max_examples=6, deadline=None,
+@settings(max_examples=8, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(scenario_name=st.sampled_from(["wall-contact", "heavy-mass", "human-lets-go",
                                       "hot-supply", "slow-control"]),
        wrapper=st.sampled_from([None, "energy_tank", "passivity_observer"]),
        inner=st.sampled_from(sorted(INNERS)),
        rho=st.floats(1.0, 15.0), lag=st.sampled_from([0.0, 1e-3, 5e-3]),
-       rate=st.sampled_from([150.0, 500.0, 1000.0]))
+       rate=st.sampled_from([150.0, 500.0, 1000.0, "null"]))
 def test_compiled_laws_on_drawn_variants(monkeypatch, scenario_name, wrapper, inner, rho, lag,
                                          rate):
-    """Hypothesis-drawn variants (rho, spool lag, control rate, inner law): same verdict."""
+    """Hypothesis-drawn variants (rho, spool lag, control rate or continuous control, inner
+    law): same verdict."""
     base = dict(INNERS[inner])
     if inner not in ("closed", "open_loop"):
         base["rho"] = rho

@@ -182,7 +182,7 @@ def hold_cost(k, u, x, v, p, T, dt, max_step=1.0e-3) -> float:
         xx = max(x, 1e-9 - L0)
         mdot_in, mdot_out, T_in = valve.three_way(u, p, T, k[K_PS], k[K_TS], k[K_PATM],
                                                   k[K_T0], int(k[K_VALVE]), k[K_C1],
-                                                  k[K_C2], gamma, R, k[K_PCR])
+                                                  k[K_C2], gamma, R, k[K_PCR], 0.0)
         pi = float(storage.flow_exergy_power(mdot_in, mdot_out, T_in, mass, T, xx, R=R,
                                              gamma=gamma, T0=k[K_T0], F0=F0, L0=L0))
         if i > 0:

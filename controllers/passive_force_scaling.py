@@ -301,7 +301,8 @@ def servo(k, x, v, p, T, ref, dref):
     mdot = need / (gamma * k[books.K_R] * T_f)
     u = valve.opening_for_flow(mdot, p, T, k[books.K_PS], k[books.K_TS], k[books.K_PATM],
                                k[books.K_T0], int(k[books.K_VALVE]), k[books.K_C1],
-                               k[books.K_C2], gamma, k[books.K_R], k[books.K_PCR])
+                               k[books.K_C2], gamma, k[books.K_R], k[books.K_PCR],
+                               0.0)
     return u, e
 
 

@@ -48,7 +48,7 @@ import numpy as np
 
 from amplifier import environment, human, integrate, layout, plant, profiles
 from amplifier.layout import Layout
-from amplifier.physics import chamber, gas, mechanics, storage, valve
+from amplifier.physics import chamber, gas, joint_storage, mechanics, storage, valve
 from controllers import base as controller_base
 from controllers import force_scaling, pi_force
 
@@ -59,7 +59,7 @@ ENV_SWITCH = "AMPLIFIER_COMPILED"
 PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
-SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
+SOURCE_MODULES = (gas, chamber, mechanics, storage, joint_storage, valve, profiles, environment, human,
                   plant, integrate, controller_base, force_scaling, pi_force)
 """Modules whose functions are compiled, callees first."""
 
@@ -224,6 +224,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
         for j in range(y.shape[0]):
             if not math.isfinite(y[j]):
                 bad = True
+        if y.shape[0] > plant.N_STATES_SINGLE and (  # the rod side (§10)
+                y[plant.M2] <= 0.0 or y[plant.TEMP2] <= 0.0
+                or P[plant.P_L2] + P[plant.P_STROKE] - y[plant.X] <= 0.0):
+            bad = True
         if bad or y[plant.M] <= 0.0 or y[plant.TEMP] <= 0.0 or P[plant.P_L0] + y[plant.X] <= 0.0:
             st[S_H] = h
             st[S_K] = k
@@ -391,7 +395,7 @@ class Kernels:
         (C-contiguous float64) is updated in place and returned; it is left as it was
         when the integration fails.
         """
-        work = integrate.workspace(plant.N_STATES)
+        work = integrate.workspace(y.shape[0])
         self.evaluate(t0, y, u, P, hp, env, 0.0, 0.0, work[0], self._scratch)
         h, evals, steps, status, t = self.plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env,
                                                      self._scratch, method, work)
@@ -526,8 +530,8 @@ class Batch:
         from controllers.closed import Closed
         from controllers.open_loop import OpenLoop
 
-        if not _ideal_measurement(s):
-            return None
+        if not _ideal_measurement(s) or s.actuator.type == "double_acting":
+            return None  # double-acting (docs/physics.md §10): the Python loop, compiled plant
         kind = type(controller)
         cp = np.zeros(1)
         cprof = profiles.encode("constant", {"value": 0.0})
@@ -565,7 +569,7 @@ class Batch:
         y = np.ascontiguousarray(y, dtype=float).copy()
         st = np.zeros(N_BSTATE)
         st[S_U], st[S_FREF], st[S_H] = 0.0, math.nan, h
-        work = integrate.workspace(plant.N_STATES)
+        work = integrate.workspace(y.shape[0])
         out, scratch = np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
         n = len(times)
         is_out = np.ascontiguousarray(is_out, dtype=bool)

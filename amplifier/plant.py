@@ -50,7 +50,7 @@ import numpy as np
 
 from amplifier import environment, human
 from amplifier.layout import Layout, Named
-from amplifier.physics import chamber, mechanics, storage, valve
+from amplifier.physics import chamber, joint_storage, mechanics, storage, valve
 
 # --- layouts -----------------------------------------------------------------------------
 # Each flat array is declared once, as a table (amplifier.layout): a row's index is its
@@ -70,6 +70,14 @@ HEAT = STATES.add("heat", "J", "integral of Q (1 - T0/T): heat exergy, <= 0 (§8
 AIR_IN = STATES.add("air_in", "kg", "integral of mdot_in: air taken from the supply")
 FRICTION = STATES.add("friction", "J", "integral of -Ff v: friction dissipation, >= 0 (§5)")
 HEAT_IN = STATES.add("heat_in", "J", "integral of Q: heat into the gas (§4)")
+N_STATES_SINGLE = STATES.count
+"""States a single-acting run integrates: the rows above (its numbers do not depend on the
+rod-side rows below, which it neither integrates nor weighs in the error norm)."""
+# the rod side of a double-acting actuator (docs/physics.md §10); on a double-acting actuator
+# the books' quadratures above are the sums over both chambers (mech is -Fa v with the joint Fa)
+M2 = STATES.add("m2", "kg", "air mass in the rod-side chamber 2 (§10)")
+TEMP2 = STATES.add("T2", "K", "air temperature in the rod-side chamber 2 (§10)")
+SPOOL2 = STATES.add("a2", "1", "rod-side spool opening -1..1 of dual_three_way with a spool lag (§10)")
 STATES.freeze()
 N_STATES = STATES.count
 STATE_NAMES = STATES.names
@@ -114,6 +122,16 @@ P_HUMAN_B = PARAMS.add("human_B", "N s/m", "human arm damping (impedance model, 
 P_PSI = PARAMS.add("psi", "1",
                    "choked-flow function of gamma (valve.choked_flow_function); 0: the valve "
                    "computes it at every call (§3)", 0.0)
+P_ACTUATOR = PARAMS.add("actuator", "1", "actuator type: 0 single_acting, 1 double_acting (§10)",
+                        0.0)
+P_A2 = PARAMS.add("A2", "m^2", "rod-side annulus area A1 - Ar (§10; 0 single-acting)", 0.0)
+P_L2 = PARAMS.add("L2", "m", "rod-side dead length (§10)", 0.0)
+P_ROD = PARAMS.add("rod", "m", "rod diameter (the rod side's wall heat-transfer area, §10)", 0.0)
+P_VALVE_CONFIG = PARAMS.add("valve_config", "1",
+                            "valve configuration: 0 three_way, 1 five_three, 2 dual_three_way (§10)",
+                            0.0)
+P_U2 = PARAMS.add("u2", "1", "rod-side valve command of dual_three_way, held over the control "
+                  "period (written by the loop at each control sample, §10)", 0.0)
 PARAMS.freeze()
 N_PARAMS = PARAMS.count
 PARAM_NAMES = PARAMS.names
@@ -136,6 +154,16 @@ O_HEAT_EX = OUTPUTS.add("heat_exergy", "W", "heat exergy power Q (1 - T0/T) (§8
 O_ACC = OUTPUTS.add("acc", "m/s^2", "piston acceleration (§5)")
 O_A = OUTPUTS.add("spool", "1", "spool opening -1..1 after the clamp (§3)")
 O_KH = OUTPUTS.add("Kh", "W/K", "heat-transfer conductance; -1 for the isothermal model (§4)")
+O_P2 = OUTPUTS.add("p2", "Pa", "rod-side chamber pressure (§10; 0 single-acting)")
+O_MDOT_IN2 = OUTPUTS.add("mdot_in2", "kg/s", "mass flow into the rod-side chamber (§10)")
+O_MDOT_OUT2 = OUTPUTS.add("mdot_out2", "kg/s", "mass flow out of the rod-side chamber (§10)")
+O_T_IN2 = OUTPUTS.add("T_in2", "K", "temperature of the air entering the rod side (§10)")
+O_Q2 = OUTPUTS.add("Q2", "W", "heat into the rod-side gas (§10)")
+O_PI_FLOW2 = OUTPUTS.add("Pi_flow2", "W", "flow exergy power into the rod side (§10)")
+O_HEAT_EX2 = OUTPUTS.add("heat_exergy2", "W", "heat exergy power Q2 (1 - T0/T2) (§10)")
+O_A2 = OUTPUTS.add("spool2", "1", "rod-side valve opening -1..1 after the clamp (§10)")
+O_KH2 = OUTPUTS.add("Kh2", "W/K", "rod-side heat conductance; -1 isothermal (§10)")
+O_U2 = OUTPUTS.add("u2", "1", "rod-side valve command held now (dual_three_way, §10)")
 OUTPUTS.freeze()
 N_OUTPUTS = OUTPUTS.count
 OUTPUT_NAMES = OUTPUTS.names
@@ -202,6 +230,13 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     ``fe_ext`` N are forces added to the human's and environment's (used by the
     python-control export). Stays finite at unphysical trial states (``m, T <= 0``,
     ``L0 + x <= 0``) so a solver rejects the step instead of raising (docs/physics.md §9).
+
+    A single-acting actuator (``P[P_ACTUATOR] == 0``) reads and writes only the first
+    :data:`N_STATES_SINGLE` rows of ``y`` and ``dy``. A double-acting one (docs/physics.md
+    §10) adds the rod-side chamber: its own valve port (``five_three``: the opening ``-a`` of
+    the one spool; ``dual_three_way``: the command ``P[P_U2]``), §4 balance and heat, the
+    force ``p A1 - p2 A2 - patm Ar`` (``Ap`` holds ``Ar``), and the books summed over both
+    chambers with each chamber's ``e_m`` taken at the joint dead state ``xbar``.
     """
     R, gamma, T0 = P[P_R], P[P_GAMMA], P[P_T0]
     A1, L0 = P[P_A1], P[P_L0]
@@ -210,6 +245,7 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     T = max(y[TEMP], 1e-6)
     length = max(L0 + x, 1e-9)
     p = m * R * T / (A1 * length)  # §2, P1
+    double = P[P_ACTUATOR] != 0.0
 
     # valve (§3): the spool follows the command, with a first-order lag if tau > 0
     tau = P[P_TAU]
@@ -225,8 +261,33 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     dm, dT, Q = chamber.balance(m, T, x, v, mdot_in, mdot_out, T_in, Kh,
                                 model == chamber.ISOTHERMAL, T0, A1, L0, R, gamma)
 
-    # mechanics (§5)
+    # the rod side (§10): chamber 2 of volume A2 (L2 + stroke - x), dV2/dt = -A2 v
+    p2 = 0.0
+    a2 = 0.0
+    mdot_in2, mdot_out2, T_in2, Q2, Kh2, dm2, dT2 = 0.0, 0.0, T0, 0.0, 0.0, 0.0, 0.0
+    m2, T2, length2 = 1.0, T0, 1.0
+    if double:
+        A2, L2, stroke = P[P_A2], P[P_L2], P[P_STROKE]
+        m2 = max(y[M2], 1e-300)
+        T2 = max(y[TEMP2], 1e-6)
+        length2 = max(L2 + stroke - x, 1e-9)
+        p2 = m2 * R * T2 / (A2 * length2)
+        if P[P_VALVE_CONFIG] == 2.0:  # dual_three_way: a command of its own
+            a2 = y[SPOOL2] if tau > 0.0 else P[P_U2]
+            a2 = min(max(a2, -1.0), 1.0)
+        else:  # five_three: one spool, the rod side opens the other way
+            a2 = -a
+        mdot_in2, mdot_out2, T_in2 = valve.three_way(
+            a2, p2, T2, P[P_PS], P[P_TS], P[P_PATM], T0, int(P[P_VALVE_MODEL]), P[P_VALVE_C1],
+            P[P_VALVE_C2], gamma, R, P[P_PCR], P[P_PSI])
+        Kh2 = chamber.conductance_rod(model, P[P_HEAT_K], length2, A2, P[P_BORE], P[P_ROD])
+        dm2, dT2, Q2 = chamber.balance(m2, T2, stroke - x, -v, mdot_in2, mdot_out2, T_in2, Kh2,
+                                       model == chamber.ISOTHERMAL, T0, A2, L2, R, gamma)
+
+    # mechanics (§5; §10: minus the rod side's p2 A2, Ap = Ar)
     Fa = mechanics.actuator_force(p, A1, P[P_PATM], P[P_AP])
+    if double:
+        Fa -= p2 * P[P_A2]
     Fh = human.force(int(P[P_HUMAN_MODEL]), P[P_HUMAN_K], P[P_HUMAN_B], hp, t, x, v, fh_ext)
     fe_free, m_env, w_env = environment.forces(env, x, v)
     fe_free += fe_ext
@@ -235,11 +296,25 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     acc = (Fa + Fh + fe_free - w_env + Ff + Fstop) / (P[P_MP] + m_env)
     Fe = fe_free - m_env * acc - w_env
 
-    # supply rate (§6) and exergy power flow (§8)
+    # supply rate (§6) and exergy power flow (§8; §10 per chamber at the joint dead state)
     s = ((P[P_RHO] + 1.0) * Fh + Fe) * v
-    F0 = P[P_PATM] * P[P_AP]
-    pi_flow = storage.flow_exergy_power(mdot_in, mdot_out, T_in, m, T, length - L0, R=R, gamma=gamma,
-                                        T0=T0, F0=F0, L0=L0)
+    pi_flow2 = 0.0
+    heat_ex2 = 0.0
+    if double:
+        total = L0 + P[P_L2] + P[P_STROKE]
+        lbar1 = joint_storage.balance_length(m * R * T0, m2 * R * T0, P[P_PATM] * P[P_AP],
+                                             total)
+        lbar2 = total - lbar1
+        # e_m of each chamber needs only its dead length: F0 = m R T0 / (its length at xbar)
+        pi_flow = storage.flow_exergy_power(mdot_in, mdot_out, T_in, m, T, length - L0, R=R,
+                                            gamma=gamma, T0=T0, F0=m * R * T0 / lbar1, L0=L0)
+        pi_flow2 = storage.flow_exergy_power(mdot_in2, mdot_out2, T_in2, m2, T2, length2, R=R,
+                                             gamma=gamma, T0=T0, F0=m2 * R * T0 / lbar2, L0=0.0)
+        heat_ex2 = storage.heat_exergy_power(Q2, T2, T0)
+    else:
+        F0 = P[P_PATM] * P[P_AP]
+        pi_flow = storage.flow_exergy_power(mdot_in, mdot_out, T_in, m, T, length - L0, R=R,
+                                            gamma=gamma, T0=T0, F0=F0, L0=L0)
     heat_ex = storage.heat_exergy_power(Q, T, T0)
 
     dy[X] = v
@@ -249,11 +324,15 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     dy[SPOOL] = (u - y[SPOOL]) / tau if tau > 0.0 else 0.0
     dy[SUPPLIED] = s
     dy[MECH] = -Fa * v
-    dy[FLOW] = pi_flow
-    dy[HEAT] = heat_ex
-    dy[AIR_IN] = mdot_in
+    dy[FLOW] = pi_flow + pi_flow2
+    dy[HEAT] = heat_ex + heat_ex2
+    dy[AIR_IN] = mdot_in + mdot_in2
     dy[FRICTION] = -Ff * v
-    dy[HEAT_IN] = Q
+    dy[HEAT_IN] = Q + Q2
+    if double:
+        dy[M2] = dm2
+        dy[TEMP2] = dT2
+        dy[SPOOL2] = (P[P_U2] - y[SPOOL2]) / tau if (tau > 0.0 and P[P_VALVE_CONFIG] == 2.0) else 0.0
 
     out[O_P] = p
     out[O_FA] = Fa
@@ -271,14 +350,35 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     out[O_ACC] = acc
     out[O_A] = a
     out[O_KH] = Kh if math.isfinite(Kh) else -1.0
+    out[O_P2] = p2
+    out[O_MDOT_IN2] = mdot_in2
+    out[O_MDOT_OUT2] = mdot_out2
+    out[O_T_IN2] = T_in2
+    out[O_Q2] = Q2
+    out[O_PI_FLOW2] = pi_flow2
+    out[O_HEAT_EX2] = heat_ex2
+    out[O_A2] = a2
+    out[O_KH2] = Kh2 if math.isfinite(Kh2) else -1.0
+    out[O_U2] = P[P_U2]
 
 
-def initial_state(x: float, v: float, p: float, T: float, spool: float, P: np.ndarray
-                  ) -> np.ndarray:
-    """State vector at ``x`` m, ``v`` m/s, pressure ``p`` Pa, temperature ``T`` K (P1)."""
-    y = np.zeros(N_STATES)
+def initial_state(x: float, v: float, p: float, T: float, spool: float, P: np.ndarray,
+                  p2: float = math.nan, T2: float = math.nan) -> np.ndarray:
+    """State vector at ``x`` m, ``v`` m/s, pressure ``p`` Pa, temperature ``T`` K (P1).
+
+    A single-acting ``P`` gives the :data:`N_STATES_SINGLE` rows a single-acting run
+    integrates; a double-acting one all :data:`N_STATES`, the rod side at ``p2`` Pa and
+    ``T2`` K (docs/physics.md §10; nan: ambient pressure and temperature).
+    """
+    double = P[P_ACTUATOR] != 0.0
+    y = np.zeros(N_STATES if double else N_STATES_SINGLE)
     y[X], y[V], y[TEMP], y[SPOOL] = x, v, T, spool
     y[M] = p * P[P_A1] * (P[P_L0] + x) / (P[P_R] * T)
+    if double:
+        p2 = P[P_PATM] if math.isnan(p2) else p2
+        T2 = P[P_T0] if math.isnan(T2) else T2
+        y[TEMP2] = T2
+        y[M2] = p2 * P[P_A2] * (P[P_L2] + P[P_STROKE] - x) / (P[P_R] * T2)
     return y
 
 
@@ -296,6 +396,8 @@ def to_nlsys(model: PlantModel, name: str = "amplifier_plant"):
     PARAMS.view(P).human_model = human.EXTERNAL
     lag = model.p("tau") > 0.0
     idx = [X, V, M, TEMP] + ([SPOOL] if lag else [])
+    if model.p("actuator") != 0.0:  # the rod side (docs/physics.md §10)
+        idx += [M2, TEMP2] + ([SPOOL2] if lag and model.p("valve_config") == 2.0 else [])
     names = [STATE_NAMES[i] for i in idx]
     env = model.environment
     hp = model.human_profile

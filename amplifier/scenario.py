@@ -175,12 +175,33 @@ class Initial(Strict):
     v: float = _num("m/s", "initial piston velocity", 0.0)
     p: float = _num("Pa", "initial absolute chamber pressure", 1.5e5, gt=0.0)
     T: Optional[float] = _num("K", "initial gas temperature; null means ambient.T", None, gt=0.0)
+    p_rod: Optional[float] = _num(
+        "Pa", "initial absolute rod-side pressure (double_acting only); null means ambient.p",
+        None, gt=0.0)
+    T_rod: Optional[float] = _num(
+        "K", "initial rod-side gas temperature (double_acting only); null means ambient.T",
+        None, gt=0.0)
+
+
+ROD_FRACTION = 0.4
+"""``rod_diameter`` of a double-acting actuator where it is not given: this times the bore."""
 
 
 class Actuator(Strict):
-    """The single-acting cylinder: geometry, heat transfer, friction, end stops, initial state."""
+    """The cylinder: single-acting (the paper's one chamber) or double-acting (a rod-side
+    chamber too, docs/physics.md §10); geometry, heat transfer, friction, end stops, initial
+    state."""
 
+    type: Literal["single_acting", "double_acting"] = Field(
+        "single_acting", description="single_acting: one chamber, the atmosphere on the other "
+        "side; double_acting: a rod-side chamber of its own (docs/physics.md §10)")
     bore: float = _num("m", "cap-side diameter D (A1 = pi D^2/4)", 0.04, gt=0.0)
+    rod_diameter: Optional[float] = _num(
+        "m", "rod diameter d (Ar = pi d^2/4, rod side A2 = A1 - Ar; double_acting only; "
+        f"not given: {ROD_FRACTION} bore)", None, gt=0.0)
+    dead_length_rod: Optional[float] = _num(
+        "m", "rod-side dead length L2 (dead volume / A2; double_acting only; not given: "
+        "dead_length)", None, gt=0.0)
     atmosphere_area: Optional[float] = _num(
         "m^2", "area Ap the atmosphere pushes back on; null means A1", None, gt=0.0)
     stroke: float = _num("m", "stroke; 0 <= x <= stroke", 0.2, gt=0.0)
@@ -194,6 +215,38 @@ class Actuator(Strict):
     @classmethod
     def _heat_default_model(cls, v: Any) -> Any:
         return _default_tag(v, "model", "conductive")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _rod_defaults(cls, data: Any) -> Any:
+        """A double-acting actuator's rod side where not given (docs/reference.md):
+        ``rod_diameter`` ``ROD_FRACTION`` bore, ``dead_length_rod`` the dead length."""
+        if not isinstance(data, Mapping) or data.get("type") != "double_acting":
+            return data
+        data = dict(data)
+        bore = data.get("bore", 0.04)
+        if "rod_diameter" not in data and isinstance(bore, (int, float)) and not isinstance(bore, bool):
+            data["rod_diameter"] = ROD_FRACTION * bore
+        if "dead_length_rod" not in data:
+            dead = data.get("dead_length", 0.01)
+            if isinstance(dead, (int, float)) and not isinstance(dead, bool):
+                data["dead_length_rod"] = dead
+        return data
+
+    @property
+    def double(self) -> bool:
+        """Whether the actuator is double-acting (docs/physics.md §10)."""
+        return self.type == "double_acting"
+
+    @property
+    def Ar(self) -> float:
+        """Rod area ``pi d^2 / 4`` m^2 (0 single-acting)."""
+        return math.pi * self.rod_diameter ** 2 / 4.0 if self.double else 0.0
+
+    @property
+    def A2(self) -> float:
+        """Rod-side annulus ``A1 - Ar`` m^2 (0 single-acting)."""
+        return self.A1 - self.Ar if self.double else 0.0
 
     @property
     def A1(self) -> float:
@@ -222,6 +275,11 @@ class OrificeValve(Strict):
     """A 3-way proportional valve as an orifice of area ``|u| area_max`` (docs/physics.md §3, P5)."""
 
     model: Literal["orifice"] = "orifice"
+    configuration: Literal["three_way", "five_three", "dual_three_way"] = Field(
+        "three_way", description="three_way: one chamber (single_acting); five_three: one "
+        "command u, u > 0 opens the cap side to the supply and the rod side to the exhaust, "
+        "u < 0 the reverse; dual_three_way: a 3-way valve per chamber, commands u and u2 "
+        "(double_acting; the default there is five_three)")
     Cf: float = _num("1", "discharge coefficient", 0.8, gt=0.0, le=1.0)
     area_max: float = _num("m^2", "largest opening area", 2.0e-6, gt=0.0)
     p_critical: Optional[float] = _num(
@@ -241,6 +299,11 @@ class Iso6358Valve(Strict):
     """A 3-way proportional valve in the ISO 6358 form: sonic conductance and critical ratio."""
 
     model: Literal["iso6358"] = "iso6358"
+    configuration: Literal["three_way", "five_three", "dual_three_way"] = Field(
+        "three_way", description="three_way: one chamber (single_acting); five_three: one "
+        "command u, u > 0 opens the cap side to the supply and the rod side to the exhaust, "
+        "u < 0 the reverse; dual_three_way: a 3-way valve per chamber, commands u and u2 "
+        "(double_acting; the default there is five_three)")
     C: float = _num("m^3/(s Pa)", "sonic conductance at full opening", 1.0e-8, gt=0.0)
     b: float = _num("1", "critical pressure ratio", 0.3, ge=0.0, lt=1.0)
     time_constant: SpoolLag = _num("s", "first-order lag of the spool; 0 is instantaneous, "
@@ -437,7 +500,14 @@ class Scenario(Strict):
 
     @field_validator("valve", mode="before")
     @classmethod
-    def _valve_default_model(cls, v: Any) -> Any:
+    def _valve_default_model(cls, v: Any, info: ValidationInfo) -> Any:
+        act = info.data.get("actuator")
+        if (isinstance(v, Mapping) and "configuration" not in v
+                and isinstance(act, Actuator) and act.double):
+            v = {**v, "configuration": "five_three"}  # the double-acting default
+        elif (isinstance(v, BaseModel) and isinstance(act, Actuator) and act.double
+              and "configuration" not in v.model_fields_set):
+            v = v.model_copy(update={"configuration": "five_three"})
         return _default_tag(v, "model", "orifice")
 
     @field_validator("environment", mode="before")
@@ -530,6 +600,7 @@ def _cross_checks_with_fields(s: Scenario, base_dir: Path | None, tables: bool =
                        f"must be within the stroke, 0 <= x <= actuator.stroke "
                        f"({fmt(act.stroke)} m), got {show(act.initial.x)}",
                        (("actuator", "initial", "x"), ("actuator", "stroke"))))
+    issues += _actuator_checks(s)
     if (isinstance(act.heat_transfer, IsothermalHeat) and act.initial.T is not None
             and not math.isclose(act.initial.T, s.ambient.T, rel_tol=1e-12, abs_tol=0.0)):
         issues.append((("actuator", "initial", "T"),
@@ -563,6 +634,58 @@ def _cross_checks_with_fields(s: Scenario, base_dir: Path | None, tables: bool =
                 read_table(table_path(base_dir, table.file))
             except ValueError as exc:
                 issues.append((path + ("file",), str(exc), (path,)))
+    return issues
+
+
+DOUBLE_KEYS = (("actuator", "rod_diameter"), ("actuator", "dead_length_rod"),
+               ("actuator", "initial", "p_rod"), ("actuator", "initial", "T_rod"))
+"""The keys that only a double-acting actuator takes (docs/physics.md §10)."""
+
+
+def _actuator_checks(s: Scenario) -> list[tuple[tuple, str, tuple[tuple, ...]]]:
+    """The single/double-acting consistency of actuator, valve and open-loop commands."""
+    issues: list[tuple[tuple, str, tuple[tuple, ...]]] = []
+    act = s.actuator
+    kind = ("actuator", "type")
+    config = ("valve", "configuration")
+    if not act.double:
+        for path in DOUBLE_KEYS:
+            owner = act.initial if len(path) == 3 else act
+            if getattr(owner, path[-1]) is not None:
+                issues.append((path, "applies to actuator.type double_acting only (this "
+                               "actuator is single_acting); remove it or set actuator.type: "
+                               "double_acting", (path, kind)))
+        if s.valve.configuration != "three_way":
+            issues.append((config, f"{s.valve.configuration} needs actuator.type "
+                           "double_acting; a single chamber takes three_way",
+                           (config, kind)))
+    else:
+        if act.atmosphere_area is not None:
+            issues.append((("actuator", "atmosphere_area"), "does not apply to a double-acting "
+                           "actuator (the rod in the atmosphere is pi rod_diameter^2/4); "
+                           "remove it", (("actuator", "atmosphere_area"), kind)))
+        if act.rod_diameter is not None and act.rod_diameter >= act.bore:
+            issues.append((("actuator", "rod_diameter"), f"must be < actuator.bore "
+                           f"({fmt(act.bore)} m): the rod side needs an annulus, got "
+                           f"{show(act.rod_diameter)}",
+                           (("actuator", "rod_diameter"), ("actuator", "bore"))))
+        if act.initial.p_rod is not None and act.initial.p_rod > s.supply.p:
+            issues.append((("actuator", "initial", "p_rod"), f"must be <= supply.p "
+                           f"({fmt(s.supply.p)} Pa): the valve cannot fill the rod side above "
+                           f"the supply, got {show(act.initial.p_rod)}",
+                           (("actuator", "initial", "p_rod"), ("supply", "p"))))
+        if s.valve.configuration == "three_way":
+            issues.append((config, "three_way serves one chamber; a double_acting actuator "
+                           "takes five_three (the default) or dual_three_way",
+                           (config, kind)))
+    entries: list[tuple[tuple, BaseModel]] = [(("controller",), s.controller)]
+    entries += [(("controllers", i), c) for i, c in enumerate(s.controllers or ())]
+    for prefix, cfg in entries:
+        if (getattr(cfg, "command_rod", None) is not None
+                and s.valve.configuration != "dual_three_way"):
+            issues.append((prefix + ("command_rod",), "needs valve.configuration "
+                           "dual_three_way (a rod-side valve of its own), got "
+                           f"{s.valve.configuration}", (prefix + ("command_rod",), config)))
     return issues
 
 

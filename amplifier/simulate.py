@@ -22,7 +22,7 @@ import numpy as np
 from amplifier import assemble, integrate, plant, profiles, recording
 from amplifier import compiled as _compiled
 from amplifier.integrate import IntegrationError, failure_message
-from amplifier.physics import storage
+from amplifier.physics import joint_storage, storage
 from amplifier.trajectory import Trajectory
 from controllers import registry
 from controllers.base import Controller, Measurement
@@ -91,7 +91,10 @@ def sample_times(duration: float, output_rate: float, control_rate: float | None
 
 
 def tolerances(model: plant.PlantModel, y0: np.ndarray, rtol: float) -> np.ndarray:
-    """Absolute tolerance per state, ``rtol`` times the state's natural scale (SI units)."""
+    """Absolute tolerance per state, ``rtol`` times the state's natural scale (SI units).
+
+    As many entries as ``y0`` has: a single-acting run integrates only the first
+    :data:`amplifier.plant.N_STATES_SINGLE` states."""
     p = model.named
     A1, stroke, L0 = p.A1, p.stroke, p.L0
     m_ref = p.ps * A1 * (L0 + stroke) / (p.R * p.T0)
@@ -99,7 +102,9 @@ def tolerances(model: plant.PlantModel, y0: np.ndarray, rtol: float) -> np.ndarr
     scale = np.full(plant.N_STATES, e_ref)  # the energies (J) of the books, and by row:
     named = plant.STATES.view(scale)
     named.x, named.v, named.m, named.T, named.a, named.air_in = stroke, 1.0, m_ref, p.T0, 1.0, m_ref
-    return rtol * scale
+    m2_ref = p.ps * p.A2 * (p.L2 + stroke) / (p.R * p.T0)  # the rod side (§10)
+    named.m2, named.T2, named.a2 = m2_ref if m2_ref > 0.0 else m_ref, p.T0, 1.0
+    return rtol * scale[:len(y0)]
 
 
 def simulate(s, controller: Controller | None = None, progress=None, *,
@@ -127,7 +132,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     n_out = int(np.count_nonzero(is_out))
 
     # the samples: arrays, or memory-mapped temporary files for long runs (bounded memory)
-    raw = recording.RawRecord(n_out, {"t": 1, "states": plant.N_STATES,
+    raw = recording.RawRecord(n_out, {"t": 1, "states": len(y),
                                       "outputs": plant.N_OUTPUTS, "u": 1, "ref": 1, "ctrl": 1})
     rec_t, rec_states, rec_outputs = raw.arrays["t"], raw.arrays["states"], raw.arrays["outputs"]
     rec_u, rec_ref, rec_ctrl = raw.arrays["u"], raw.arrays["ref"], raw.arrays["ctrl"]
@@ -135,7 +140,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
 
     out = np.empty(plant.N_OUTPUTS)
     scratch = np.empty(plant.N_OUTPUTS)  # the stages' outputs: the last is at the interval's end
-    work = integrate.workspace(plant.N_STATES)  # work[0]: f(t, y) with the command held now
+    work = integrate.workspace(len(y))  # work[0]: f(t, y) with the command held now
     method = integrate.METHODS[sim.method]
     u_box = [0.0]
     evals = 0
@@ -176,6 +181,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
         # recorded outputs), integrate the interval. The batch kernel does the same.
         fresh = False  # scratch holds the outputs at (t, y)
         lag = model.p("tau") > 0.0  # a spool lag: the spool is a state
+        dual = model.p("valve_config") == 2.0  # dual_three_way: a second command
         grid, ctl_at, out_at = ((times.tolist(), is_ctl.tolist(), is_out.tolist())  # fast indexing
                                 if batch is None else ((), (), ()))
         last_i = len(grid) - 1
@@ -190,6 +196,8 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
                 if not math.isfinite(u_box[0]):
                     status, reason = "failed", f"controller returned a non-finite command at t = {t:.6g} s"
                     break
+                if dual:  # the rod-side valve's own command, held as u is (§10)
+                    P[plant.P_U2] = float(controller.rod_command(u_box[0]))
                 if not lag:
                     y[plant.SPOOL] = min(max(u_box[0], -1.0), 1.0)
             if fresh and not ctl_at[i]:  # same command: f(t, y) is the last stage's
@@ -267,7 +275,8 @@ def measurement(t: float, y: np.ndarray, out: np.ndarray) -> Measurement:
     Called at every control sample: the plant's index constants, not named views.
     """
     return Measurement(t=t, x=y[plant.X], v=y[plant.V], p=out[plant.O_P], T=y[plant.TEMP],
-                       Fh=out[plant.O_FH], Fe=out[plant.O_FE])
+                       Fh=out[plant.O_FH], Fe=out[plant.O_FE],
+                       p2=out[plant.O_P2] if y.shape[0] > plant.N_STATES_SINGLE else math.nan)
 
 
 def hold_interval(step, t0: float, t1: float, y: np.ndarray, h: float, rtol: float,
@@ -284,12 +293,16 @@ def hold_interval(step, t0: float, t1: float, y: np.ndarray, h: float, rtol: flo
 
 
 def unphysical(y: np.ndarray, P: np.ndarray) -> str:
-    """Why state ``y`` is not physical ('' if it is): non-finite, ``m, T <= 0``, ``L0 + x <= 0``.
+    """Why state ``y`` is not physical ('' if it is): non-finite, ``m, T <= 0``, ``L0 + x <= 0``
+    (and on a double-acting actuator ``m2, T2 <= 0``, ``L2 + stroke - x <= 0``, §10).
 
     Called after every hold interval: the plant's index constants, not named views."""
     vals = y.tolist()  # the common case, cheaply: a finite sum has no nan or inf in it
+    double = len(vals) > plant.N_STATES_SINGLE
     if (math.isfinite(sum(vals)) and vals[plant.M] > 0.0 and vals[plant.TEMP] > 0.0
-            and P[plant.P_L0] + vals[plant.X] > 0.0):
+            and P[plant.P_L0] + vals[plant.X] > 0.0
+            and (not double or (vals[plant.M2] > 0.0 and vals[plant.TEMP2] > 0.0
+                                and P[plant.P_L2] + P[plant.P_STROKE] - vals[plant.X] > 0.0))):
         return ""
     if not np.all(np.isfinite(y)):
         return "non-finite state"
@@ -299,19 +312,31 @@ def unphysical(y: np.ndarray, P: np.ndarray) -> str:
         return "temperature <= 0 K"
     if P[plant.P_L0] + y[plant.X] <= 0.0:
         return "chamber volume <= 0 (piston through the dead volume)"
+    if double and y[plant.M2] <= 0.0:
+        return "rod-side chamber mass <= 0"
+    if double and y[plant.TEMP2] <= 0.0:
+        return "rod-side temperature <= 0 K"
+    if double and P[plant.P_L2] + P[plant.P_STROKE] - y[plant.X] <= 0.0:
+        return "rod-side chamber volume <= 0 (piston through the rod-side dead volume)"
     return ""
 
 
 def state_text(y: np.ndarray) -> str:
-    """The physical states as ``x=... m, v=... m/s, m=... kg, T=... K``."""
-    n = plant.STATES.view(y)
-    return f"x={n.x:.6g} m, v={n.v:.6g} m/s, m={n.m:.6g} kg, T={n.T:.6g} K"
+    """The physical states as ``x=... m, v=... m/s, m=... kg, T=... K`` (and ``m2``, ``T2``)."""
+    text = (f"x={y[plant.X]:.6g} m, v={y[plant.V]:.6g} m/s, m={y[plant.M]:.6g} kg, "
+            f"T={y[plant.TEMP]:.6g} K")
+    if len(y) > plant.N_STATES_SINGLE:
+        text += f", m2={y[plant.M2]:.6g} kg, T2={y[plant.TEMP2]:.6g} K"
+    return text
 
 
 def columns(s, model: plant.PlantModel, controller: Controller, t, states, outputs, u, ref,
             ctrl, fast=None) -> dict[str, np.ndarray]:
     """Time-series columns of :data:`amplifier.trajectory.COLUMNS` (but ``S``, ``margin``)."""
     p = model.named
+    double = p.actuator != 0.0
+    if states.shape[1] < plant.N_STATES:  # a single-acting record: the rod-side rows unused
+        states = np.pad(states, ((0, 0), (0, plant.N_STATES - states.shape[1])))
     st, o = plant.STATES.view(states), plant.OUTPUTS.view(outputs)
     # contiguous copies: the storage functions run several times faster on them than on
     # the strided columns of the record
@@ -324,17 +349,31 @@ def columns(s, model: plant.PlantModel, controller: Controller, t, states, outpu
     else:
         x_ref = x.copy()
     ML = p.Mp + controller.virtual_mass
+    if double:  # the joint storages and the rod side's columns (docs/physics.md §10)
+        m2, T2 = np.ascontiguousarray(st.m2), np.ascontiguousarray(st.T2)
+        geo = dict(R=p.R, patm=p.patm, Ar=p.A1 - p.A2, L1=p.L0, L2=p.L2, stroke=p.stroke)
+        storages = {
+            "W_ex": joint_storage.exergy(m, T, m2, T2, x, gamma=p.gamma, T0=p.T0, **geo),
+            "W_adb": joint_storage.adiabatic(m, T, m2, T2, x, gamma=p.gamma, **geo),
+            "W_iso": joint_storage.isothermal(m, T, m2, T2, x, **geo)}
+        rod = {"p2": o.p2, "T2": T2, "m2": m2, "mdot_in2": o.mdot_in2,
+               "mdot_out2": o.mdot_out2, "Q2": o.Q2}
+        if p.valve_config == 2.0:
+            rod["u2"] = o.u2
+    else:
+        storages = {"W_ex": storage.exergy(m, T, x, gamma=p.gamma, T0=p.T0, **kw),
+                    "W_adb": storage.adiabatic(m, T, x, gamma=p.gamma, **kw),
+                    "W_iso": storage.isothermal(m, T, x, **kw)}
+        rod = {}
     return {
         "t": t, "x": x, "v": v, "p": o.p, "T": T, "m": m, "u": u, "spool": o.spool,
         "mdot_in": o.mdot_in, "mdot_out": o.mdot_out, "Q": o.Q, "Fh": o.Fh, "Fe": o.Fe,
         "Fa": Fa, "Fa_ref": np.where(np.isfinite(ref), ref, Fa), "Ff": o.Ff,
         "x_ref": x_ref, "s": o.s, "supplied": st.supplied,
-        "W_ex": storage.exergy(m, T, x, gamma=p.gamma, T0=p.T0, **kw),
-        "W_adb": storage.adiabatic(m, T, x, gamma=p.gamma, **kw),
-        "W_iso": storage.isothermal(m, T, x, **kw),
+        **storages,
         "S_kinetic": 0.5 * ML * v * v, "S_controller": ctrl,
         "mech": st.mech, "flow": st.flow, "heat": st.heat, "air_in": st.air_in,
-        "friction": st.friction,
+        "friction": st.friction, **rod,
     }
 
 

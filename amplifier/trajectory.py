@@ -38,6 +38,15 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "heat": ("J", "integral of Q (1 - T0/T) (thermal exergy port, <= 0)"),
     "air_in": ("kg", "integral of mdot_in"),
     "friction": ("J", "integral of -Ff v, energy dissipated by friction"),
+    # the rod side of a double-acting actuator (docs/physics.md §10): only on such a run,
+    # whose W_ex, W_adb, W_iso are the joint storages and flow, heat, air_in both chambers'
+    "p2": ("Pa", "rod-side chamber pressure (absolute)"),
+    "T2": ("K", "rod-side chamber air temperature"),
+    "m2": ("kg", "rod-side chamber air mass"),
+    "mdot_in2": ("kg/s", "mass flow into the rod-side chamber"),
+    "mdot_out2": ("kg/s", "mass flow out of the rod-side chamber"),
+    "Q2": ("W", "heat into the rod-side gas"),
+    "u2": ("1", "rod-side valve command (dual_three_way), -1..1"),
 }
 """Every time-series column: ``name -> (unit, meaning)``; CSV order follows this dict.
 

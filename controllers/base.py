@@ -59,6 +59,9 @@ class Measurement:
         ``sensors.temperature_measured`` is false: use :meth:`Controller.temperature`).
     Fh, Fe : float
         Human and environment forces on the machine, N (+x positive).
+    p2 : float
+        Rod-side chamber pressure Pa of a double-acting actuator (docs/physics.md §10);
+        nan on a single chamber.
     """
 
     t: float
@@ -68,6 +71,7 @@ class Measurement:
     T: float
     Fh: float
     Fe: float
+    p2: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,13 @@ class PlantInfo:
         Control period s (0 for continuous control).
     spool_lag : float
         Time constant s of the valve spool's first-order lag (0: instantaneous).
+    double : bool
+        Whether the actuator is double-acting (docs/physics.md §10); then ``Ap`` is the rod
+        area ``Ar`` m^2 and the force is ``p A1 - p2 A2 - patm Ar``.
+    A2, L2 : float
+        Rod-side annulus m^2 and dead length m (0 on a single chamber).
+    valve_config : int
+        0 three_way, 1 five_three, 2 dual_three_way.
     """
 
     R: float
@@ -117,6 +128,10 @@ class PlantInfo:
     pcr: float
     period: float
     spool_lag: float = 0.0
+    double: bool = False
+    A2: float = 0.0
+    L2: float = 0.0
+    valve_config: int = 0
 
 
 class Controller:
@@ -175,6 +190,15 @@ class Controller:
     def sample(self, m: Measurement) -> float:
         """Return the valve command in ``[-1, 1]`` for measurement ``m``."""
         raise NotImplementedError
+
+    def rod_command(self, u: float) -> float:
+        """The rod-side valve's command in ``[-1, 1]`` after :meth:`sample` returned ``u``,
+        for a double-acting actuator with ``dual_three_way`` valves (docs/physics.md §10).
+
+        By default ``-u``: the rod side vents while the cap side fills and the reverse, as
+        one 5/3 valve would. Controllers that use the second degree of freedom override it.
+        """
+        return -u
 
     def applied(self, u: float) -> None:
         """The command actually applied after this controller's last :meth:`sample` (a

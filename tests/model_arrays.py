@@ -38,8 +38,23 @@ ENV_ROWS = {
 }
 
 
+ROD = 0.016
+"""Rod diameter m of the double-acting variant (docs/physics.md §10)."""
+
+
+def double_acting(P, config=1, u2=0.0):
+    """``P`` made double-acting in place: a 16 mm rod, rod-side dead length 12 mm, the
+    ``config`` valve (1 five_three, 2 dual_three_way, rod-side command ``u2``); ``Ap = Ar``."""
+    named = plant.PARAMS.view(P)
+    Ar = math.pi * ROD ** 2 / 4.0
+    named.actuator, named.A2, named.L2, named.rod = 1.0, A1 - Ar, 0.012, ROD
+    named.Ap, named.valve_config, named.u2 = Ar, float(config), u2
+    return P
+
+
 def model_arrays(heat, valve_model, tau, human_model, profile, envs, coulomb):
-    """``(P, hp, env)`` of a 40 mm bore cylinder with the given model choices (SI units)."""
+    """``(P, hp, env)`` of a 40 mm bore cylinder with the given model choices (SI units);
+    :func:`double_acting` turns ``P`` into the double-acting actuator."""
     if valve_model == 0:
         c1, c2, pcr = 0.8, 2e-6, valve.critical_ratio(1.4)
     else:

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from amplifier import compiled, human, plant, profiles, scenario, simulate
 from amplifier.physics import chamber, valve
 from controllers.force_scaling import ForceScaling
-from model_arrays import A1, ENV_ROWS, PROFILES, model_arrays  # tests/model_arrays.py
+from model_arrays import double_acting, A1, ENV_ROWS, PROFILES, model_arrays  # tests/model_arrays.py
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -66,17 +66,27 @@ def _agree(ref: np.ndarray, got: np.ndarray) -> np.ndarray:
        spool=st.floats(-1.3, 1.3), u=st.floats(-1.3, 1.3), t=st.floats(0.0, 12.0),
        fh=st.floats(-300.0, 300.0), fe=st.floats(-300.0, 300.0),
        extra=st.lists(st.floats(-1e3, 1e3), min_size=plant.N_STATES - plant.SUPPLIED,
-                      max_size=plant.N_STATES - plant.SUPPLIED))
+                      max_size=plant.N_STATES - plant.SUPPLIED),
+       config=st.sampled_from([0, 1, 2]), u2=st.floats(-1.3, 1.3),
+       p2=st.floats(2e3, 1.2e6), T2=st.floats(-10.0, 600.0))
 def test_compiled_rhs_equals_reference(heat, valve_model, tau, human_model, profile, envs,
-                                       coulomb, x, v, p, T, spool, u, t, fh, fe, extra):
+                                       coulomb, x, v, p, T, spool, u, t, fh, fe, extra,
+                                       config, u2, p2, T2):
     k = compiled.kernels()
     P, hp, env = model_arrays(heat, valve_model, tau, human_model, profile, envs, coulomb)
+    if config:  # the double-acting actuator (docs/physics.md §10)
+        double_acting(P, config, u2)
     y = np.zeros(plant.N_STATES)
     y[plant.X], y[plant.V], y[plant.TEMP], y[plant.SPOOL] = x, v, T, spool
     y[plant.M] = p * A1 * (0.01 + x) / (287.05 * max(T, 1.0))  # <= 0 through the dead volume
     y[plant.SUPPLIED:] = extra[: plant.N_STATES - plant.SUPPLIED]
-    dy_ref, out_ref = np.full(plant.N_STATES, -7.0), np.full(plant.N_OUTPUTS, -7.0)
-    dy, out = np.full(plant.N_STATES, 7.0), np.full(plant.N_OUTPUTS, 7.0)
+    if config:
+        y[plant.TEMP2] = T2
+        y[plant.M2] = p2 * P[plant.P_A2] * (0.212 - x) / (287.05 * max(T2, 1.0))
+    else:  # a single chamber writes only its own rows
+        y = y[:plant.N_STATES_SINGLE].copy()
+    dy_ref, out_ref = np.full(len(y), -7.0), np.full(plant.N_OUTPUTS, -7.0)
+    dy, out = np.full(len(y), 7.0), np.full(plant.N_OUTPUTS, 7.0)
     with np.errstate(all="ignore"):
         plant.evaluate(t, y, u, P, hp, env, fh, fe, dy_ref, out_ref)
     k.evaluate(t, y, u, P, hp, env, fh, fe, dy, out)

@@ -85,6 +85,7 @@ def run(model, y0, commands, rtol=RTOL, dt=DT):
     u_box = [0.0]
 
     def f(t, y, d):
+        d[:plant.N_STATES] = 0.0  # the rows a single chamber does not write (§10) stay put
         plant.evaluate(t, y[:plant.N_STATES], u_box[0], P, hp, env, 0.0, 0.0,
                        d[:plant.N_STATES], out)
         v = y[plant.V]
@@ -99,7 +100,7 @@ def run(model, y0, commands, rtol=RTOL, dt=DT):
     sc.x, sc.v, sc.m, sc.T, sc.a, sc.air_in = STROKE, 1.0, m_ref, T0, 1.0, m_ref
     atol = rtol * scale
     y = np.zeros(N_AUG)
-    y[:plant.N_STATES] = y0
+    y[:len(y0)] = y0
     Y = np.empty((len(commands) + 1, N_AUG))
     Y[0] = y
     h = 1e-4
@@ -386,7 +387,7 @@ def _evaluate_at(x, m, T, u, v=0.3):
     model = make_model(heat=chamber.CONDUCTIVE, K=1.0, viscous=10.0, coulomb=2.0)
     y = np.zeros(plant.N_STATES)
     y[plant.X], y[plant.V], y[plant.M], y[plant.TEMP] = x, v, m, T
-    dy, out = np.full(plant.N_STATES, np.nan), np.full(plant.N_OUTPUTS, np.nan)
+    dy, out = np.full(plant.N_STATES_SINGLE, np.nan), np.full(plant.N_OUTPUTS, np.nan)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a numpy warning here is a raise under -W error
         plant.evaluate(0.0, y, u, model.params, model.human_profile, model.environment, 0.0,

@@ -23,12 +23,12 @@ LAYOUTS = {"state": plant.STATES, "parameter": plant.PARAMS, "output": plant.OUT
 
 # rows a double-acting actuator would add (docs in amplifier/plant.py): states and outputs
 # of the rod-side chamber go right after the cap side's, its parameters at the end
-ROD_STATES = [Row("m_rod", "kg", "air mass in the rod-side chamber"),
-              Row("T_rod", "K", "air temperature in the rod-side chamber")]
-ROD_PARAMS = [Row("A2", "m^2", "rod-side piston area"),
-              Row("L0_rod", "m", "rod-side dead length"),
-              Row("heat_K_rod", "W/K", "rod-side heat coefficient", 0.0)]
-ROD_OUTPUTS = [Row("p_rod", "Pa", "rod-side pressure"),
+ROD_STATES = [Row("m_extra", "kg", "air mass in the rod-side chamber"),
+              Row("T_extra", "K", "air temperature in the rod-side chamber")]
+ROD_PARAMS = [Row("A_extra", "m^2", "rod-side piston area"),
+              Row("L0_extra", "m", "rod-side dead length"),
+              Row("heat_K_extra", "W/K", "rod-side heat coefficient", 0.0)]
+ROD_OUTPUTS = [Row("p_extra", "Pa", "rod-side pressure"),
                Row("mdot_in_rod", "kg/s", "mass flow into the rod side")]
 
 
@@ -69,7 +69,10 @@ def test_state_constants_name_their_rows():
              "heat": plant.HEAT, "air_in": plant.AIR_IN, "friction": plant.FRICTION,
              "heat_in": plant.HEAT_IN}
     assert {n: plant.STATES.index(n) for n in pairs} == pairs
-    assert sorted(pairs.values()) == list(range(plant.N_STATES))
+    assert sorted(pairs.values()) == list(range(plant.N_STATES_SINGLE))
+    rod = {"m2": plant.M2, "T2": plant.TEMP2, "a2": plant.SPOOL2}  # appended (§10)
+    assert {n: plant.STATES.index(n) for n in rod} == rod
+    assert sorted({**pairs, **rod}.values()) == list(range(plant.N_STATES))
 
 
 def test_index_constants_are_plain_ints():
@@ -133,7 +136,7 @@ def test_named_view_reads_columns_and_writes_through():
 
 def test_frozen_tables_and_bad_rows_are_refused():
     with pytest.raises(RuntimeError, match="frozen"):
-        plant.STATES.add("m_rod", "kg", "rod-side mass")
+        plant.STATES.add("m_extra", "kg", "rod-side mass")
     lay = Layout("state")
     lay.add("x", "m", "position")
     for bad in (Row("x", "m", "twice"), Row("not a name", "m", "?"), Row("y", "", "no unit"),
@@ -166,11 +169,11 @@ def test_a_table_extended_by_rows_stays_consistent(base, extra, after):
 
 def test_extended_parameter_table_requires_its_new_rows():
     ext = plant.PARAMS.extended(ROD_PARAMS)
-    with pytest.raises(TypeError, match=r"missing required parameter\(s\): A2, L0_rod$"):
+    with pytest.raises(TypeError, match=r"missing required parameter\(s\): A_extra, L0_extra$"):
         ext.make(**_required())
-    P = ext.make(**_required(), A2=1e-3, L0_rod=0.02)
+    P = ext.make(**_required(), A_extra=1e-3, L0_extra=0.02)
     named = ext.view(P)
-    assert (named.A2, named.L0_rod, named.heat_K_rod) == (1e-3, 0.02, 0.0)
+    assert (named.A_extra, named.L0_extra, named.heat_K_extra) == (1e-3, 0.02, 0.0)
     # the single-chamber part of the array is the single-chamber table's
     np.testing.assert_array_equal(P[:plant.N_PARAMS], plant.make_params(**_required()))
 

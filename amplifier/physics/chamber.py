@@ -43,6 +43,29 @@ def conductance(model: int, k: float, x: float, A1: float, bore: float, L0: floa
     return 0.0
 
 
+def rod_wall_area(length: float, A2: float, bore: float, rod: float) -> float:
+    """Wetted wall area ``2 A2 + pi (D + d) length`` m^2 of the rod-side chamber (§10):
+    the annulus ``A2`` m^2 on piston and head, the bore ``D`` m and the rod ``d`` m over the
+    chamber's own length ``L2 + stroke - x`` m (docs/physics.md §4, §10)."""
+    return 2.0 * A2 + math.pi * (bore + rod) * length
+
+
+def conductance_rod(model: int, k: float, length: float, A2: float, bore: float,
+                    rod: float) -> float:
+    """Heat-transfer conductance Kh W/K of the rod-side chamber (docs/physics.md §10).
+
+    The same model and coefficient ``k`` as :func:`conductance` (W/K conductive, W/(m^2 K)
+    wall over :func:`rod_wall_area`); ``length`` m is the chamber's own length.
+    """
+    if model == CONDUCTIVE:
+        return k
+    if model == WALL:
+        return k * rod_wall_area(length, A2, bore, rod)
+    if model == ISOTHERMAL:
+        return math.inf
+    return 0.0
+
+
 def balance(m: float, T: float, x: float, v: float, mdot_in: float, mdot_out: float,
             T_in: float, Kh: float, isothermal: bool, T0: float, A1: float, L0: float,
             R: float, gamma: float):

@@ -304,6 +304,7 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
         total = L0 + P[P_L2] + P[P_STROKE]
         lbar1 = joint_storage.balance_length(m * R * T0, m2 * R * T0, P[P_PATM] * P[P_AP],
                                              total)
+        lbar1 = min(max(lbar1, 1e-12 * total), total * (1.0 - 1e-12))  # finite at trial states
         lbar2 = total - lbar1
         # e_m of each chamber needs only its dead length: F0 = m R T0 / (its length at xbar)
         pi_flow = storage.flow_exergy_power(mdot_in, mdot_out, T_in, m, T, length - L0, R=R,

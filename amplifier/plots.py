@@ -308,7 +308,11 @@ def plot_pressure(traj: Trajectory, ax=None, *, ambient_p: float | None = None,
     ax, fig = _axes(ax)
     t = _col(traj, "t")
     p = _col(traj, "p")
-    _line(ax, t, None if p is None else p / 1e5, color="C0", lw=1.4, label="p (chamber)")
+    p2 = _col(traj, "p2")  # the rod side of a double-acting actuator (docs/physics.md §10)
+    _line(ax, t, None if p is None else p / 1e5, color="C0", lw=1.4,
+          label="p (chamber)" if p2 is None else "p (cap side, chamber 1)")
+    if p2 is not None:
+        _line(ax, t, p2 / 1e5, color="C2", lw=1.4, label="p2 (rod side, chamber 2)")
     if ambient_p is not None:
         ax.axhline(ambient_p / 1e5, color="0.4", ls=":", lw=1.2,
                    label=f"ambient {ambient_p / 1e5:.3g} bar")
@@ -339,7 +343,11 @@ def plot_temperature(traj: Trajectory, ax=None, *, ambient_T: float | None = Non
     """
     ax, fig = _axes(ax)
     t = _col(traj, "t")
-    _line(ax, t, _col(traj, "T"), color="C1", lw=1.4, label="T (chamber air)")
+    T2 = _col(traj, "T2")  # the rod side of a double-acting actuator (docs/physics.md §10)
+    _line(ax, t, _col(traj, "T"), color="C1", lw=1.4,
+          label="T (chamber air)" if T2 is None else "T (cap side, chamber 1)")
+    if T2 is not None:
+        _line(ax, t, T2, color="C4", lw=1.4, label="T2 (rod side, chamber 2)")
     if ambient_T is not None:
         ax.axhline(ambient_T, color="0.4", ls=":", lw=1.2, label=f"ambient {ambient_T:.5g} K")
     ax.set_title("Temperature", fontsize=10)
@@ -367,6 +375,10 @@ def plot_flows(traj: Trajectory, ax=None) -> Figure:
     for name, color in (("mdot_in", "C0"), ("mdot_out", "C3")):
         y = _col(traj, name)
         _line(ax, t, None if y is None else 1e3 * y, color=color, lw=1.2, label=name)
+    for name, color in (("mdot_in2", "C2"), ("mdot_out2", "C1")):  # the rod side (§10)
+        y = _col(traj, name)
+        if y is not None:
+            _line(ax, t, 1e3 * y, color=color, lw=1.0, ls="--", label=name + " (rod side)")
     ax.set_ylabel("mass flow [g/s]")
     ax.set_xlabel("time t [s]")
     ax.set_title("Valve mass flows (and command)", fontsize=10)

@@ -61,7 +61,10 @@ class SensorModel:
         n = self.rng.standard_normal(len(self.CHANNELS)) * self.std
         return Measurement(t=m.t, x=src.x + n[0], v=src.v + n[1], p=src.p + n[2],
                            T=src.T + n[3] if self.temperature else math.nan,
-                           Fh=src.Fh + n[4], Fe=src.Fe + n[5])
+                           Fh=src.Fh + n[4], Fe=src.Fe + n[5],
+                           # the rod side (§10): a draw of its own, the pressure channel's std
+                           p2=(src.p2 + self.rng.standard_normal() * self.std[2]
+                               if math.isfinite(src.p2) else src.p2))
 
 
 def sample_times(duration: float, output_rate: float, control_rate: float | None):

@@ -44,6 +44,14 @@ def law_numbers(n, plant, rho, virtual_mass):
     return k
 
 
+def force_range_double(patm, A1, A2, ps):
+    """Actuator forces N a double-acting actuator reaches (docs/physics.md §10): from the cap
+    side vented and the rod side at ``Ps`` Pa to the reverse, ``Ar = A1 - A2`` m^2 in the
+    atmosphere: ``(Patm A1 - Ps A2 - Patm Ar, Ps A1 - Patm A2 - Patm Ar)``."""
+    Ar = A1 - A2
+    return patm * A1 - ps * A2 - patm * Ar, ps * A1 - patm * A2 - patm * Ar
+
+
 @dataclass(frozen=True)
 class Measurement:
     """What the controller's sensors read at one sample (SI units).
@@ -182,14 +190,24 @@ class Controller:
     def force_range(self) -> tuple[float, float]:
         """Actuator forces N the valve can reach: venting to ``Patm`` up to filling to ``Ps``.
 
-        ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (docs/physics.md §5, §6).
+        ``[Patm (A1 - Ap), Ps A1 - Patm Ap]`` (docs/physics.md §5, §6); on a double-acting
+        actuator :func:`force_range_double` (§10).
         """
         pl = self.plant
+        if pl.double:  # both directions (docs/physics.md §10)
+            return force_range_double(pl.patm, pl.A1, pl.A2, pl.ps)
         return force_range(pl.patm, pl.A1, pl.Ap, pl.ps)
 
     def sample(self, m: Measurement) -> float:
         """Return the valve command in ``[-1, 1]`` for measurement ``m``."""
         raise NotImplementedError
+
+    def actuator_force(self, m: Measurement) -> float:
+        """The measured actuator force N: ``p A1 - Patm Ap``, or ``p A1 - p2 A2 - Patm Ar``
+        on a double-acting actuator (docs/physics.md §5, §10)."""
+        pl = self.plant
+        f = m.p * pl.A1 - pl.patm * pl.Ap
+        return f - m.p2 * pl.A2 if pl.double else f
 
     def rod_command(self, u: float) -> float:
         """The rod-side valve's command in ``[-1, 1]`` after :meth:`sample` returned ``u``,

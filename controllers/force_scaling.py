@@ -83,6 +83,43 @@ def force_scaling_law(k, st, t, x, v, p, T, Fh, Fe):
     return valve_command(k, p, T_m, flow_for_pressure_rate(k, x, v, p, T_m, dp_dt))
 
 
+def port_pressure_rate(p, T, V, opening, ps, Ts, patm, T0, model, c1, c2, gamma, R, pcr, psi):
+    """``dP/dt`` Pa/s of an adiabatic chamber at ``p`` Pa, ``T`` K, volume ``V`` m^3 from the
+    flow of one 3-way port at ``opening`` in ``[-1, 1]`` (§3, §4; the volume change apart):
+    ``gamma R T_f q / V`` with ``T_f`` the entering air's temperature on inflow, ``T`` on
+    outflow."""
+    mi, mo, T_in = valve.three_way(opening, p, T, ps, Ts, patm, T0, model, c1, c2, gamma, R,
+                                   pcr, psi)
+    return gamma * R * (T_in * mi - T * mo) / V
+
+
+def double_acting_command(pl, force, rate, x, v, p1, T1, p2, T2):
+    """The one command ``u`` in ``[-1, 1]`` of a 5/3 valve (docs/physics.md §10) whose flows
+    change the actuator force at ``rate`` N/s, or as near as the valve allows.
+
+    The flow inversion of both chambers at once: with each chamber adiabatic (§4),
+    ``dFa/dt = A1 dP1/dt - A2 dP2/dt`` is, for either sign of ``u``, affine in ``|u|``
+    (the flow of a port is proportional to its opening, §3): ``c0 + |u| g(sign u)`` with
+    ``c0 = -gamma v (P1 A1^2/V1 + P2 A2^2/V2)`` from the motion and ``g`` from both ports
+    fully open (``u = +1`` fills the cap side and vents the rod side). ``pl`` is the
+    :class:`~controllers.base.PlantInfo`; ``force`` N is unused here but kept for callers'
+    symmetry with the single-chamber law.
+    """
+    A1, A2, g, R = pl.A1, pl.A2, pl.gamma, pl.R
+    V1 = A1 * (pl.L0 + x)
+    V2 = A2 * (pl.L2 + pl.stroke - x)
+    c0 = -g * v * (p1 * A1 * A1 / V1 + p2 * A2 * A2 / V2)
+    args = (pl.ps, pl.Ts, pl.patm, pl.T0, pl.valve_model, pl.valve_c1, pl.valve_c2, g, R,
+            pl.pcr, valve.choked_flow_function(g))
+    need = rate - c0
+    side = 1.0 if need > 0.0 else -1.0
+    gain = (A1 * port_pressure_rate(p1, T1, V1, side, *args)
+            - A2 * port_pressure_rate(p2, T2, V2, -side, *args))
+    if need == 0.0 or gain * side <= 0.0:  # nothing to do, or the valve cannot push that way
+        return 0.0
+    return side * min(need / gain, 1.0)
+
+
 class ForceScalingConfig(Strict):
     """Keys of the ``force_scaling`` controller."""
 
@@ -143,8 +180,29 @@ class ForceScaling(Controller):
         return valve_command(self.law_numbers, m.p, self.temperature(m), mdot)
 
     def sample(self, m: Measurement) -> float:
+        if self.plant.double:
+            return self._sample_double(m)
         self.law_numbers[K_OFFSET] = self.force_offset
         u = force_scaling_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh,
                               m.Fe)
         self.force_reference = float(self.law_state[S_REF])
         return float(u)
+
+    def _sample_double(self, m: Measurement) -> float:
+        """The double-acting law (docs/physics.md §10, docs/controllers.md): ``Fa*`` clipped
+        to :func:`controllers.base.force_range_double` is tracked as a force, not a
+        pressure: ``dFa/dt = dFa*/dt - lambda (Fa - Fa*)``, realised through both chambers'
+        flows by :func:`double_acting_command` (one 5/3 command; on ``dual_three_way``
+        valves the rod side takes ``-u`` as a 5/3 would, :meth:`Controller.rod_command`).
+        The rod side's temperature is not measured: ambient is assumed there."""
+        st = self.law_state
+        lo, hi = self.force_range()
+        ref = min(max(self.desired_force(m), lo), hi)
+        self.force_reference = ref
+        rate = 0.0
+        if self.config.feedforward and math.isfinite(st[S_P_REF]) and m.t > st[S_T_PREV]:
+            rate = (ref - st[S_P_REF]) / (m.t - st[S_T_PREV])
+        st[S_P_REF], st[S_T_PREV], st[S_REF] = ref, m.t, ref  # here S_P_REF holds Fa* N
+        rate -= self.config.pressure_gain * (self.actuator_force(m) - ref)
+        return float(double_acting_command(self.plant, ref, rate, m.x, m.v, m.p,
+                                           self.temperature(m), m.p2, self.plant.T0))

@@ -62,6 +62,12 @@ def pi_law(k, st, t, x, v, p, T, Fh, Fe):
     ref = min(max(amplified + k[K_OFFSET], lo), hi)
     st[S_REF] = ref
     err = ref - mechanics.actuator_force(p, k[K_A1], k[K_PATM], k[K_AP])
+    return pi_update(k, st, t, err)
+
+
+def pi_update(k, st, t, err):
+    """The PI step of :func:`pi_law` on the force error ``err`` N at ``t`` s: the integral
+    with conditional anti-windup, the saturated command (returned), the counters."""
     kp, ki = k[K_KP], k[K_KI]
     if math.isfinite(st[S_T_PREV]) and t > st[S_T_PREV]:
         dt = t - st[S_T_PREV]
@@ -131,6 +137,12 @@ class PIForce(Controller):
         return min(max(self.amplified_force(m) + self.force_offset, lo), hi)
 
     def sample(self, m: Measurement) -> float:
+        if self.plant.double:  # docs/physics.md §10: the force of both chambers, both ways
+            ref = self.desired_force(m)
+            self.law_state[S_REF] = ref
+            self.force_reference = ref
+            return float(pi_update(self.law_numbers, self.law_state, m.t,
+                                   ref - self.actuator_force(m)))
         self.law_numbers[K_OFFSET] = self.force_offset
         u = pi_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe)
         self.force_reference = float(self.law_state[S_REF])

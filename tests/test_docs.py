@@ -99,12 +99,19 @@ def test_physics_has_every_section_heading():
     assert not missing, f"docs/physics.md lacks headings for § {', '.join(missing)}"
 
 
-def test_physics_says_the_double_acting_actuator_is_not_implemented():
-    """§10 is kept as equations only, and says so at its top."""
+def test_physics_double_acting_section_names_modules_that_exist():
+    """§10 is implemented: its top says how it is switched on and which module does what,
+    and every module it names is a file of the project."""
+    import re
+
     text = _text(PHYSICS)
     start = text.index(_headings()["10"])
-    top = text[start:start + 600].lower()
-    assert "single chamber only" in top and "not implemented" in top
+    top = text[start:start + 3000]
+    assert "actuator.type: double_acting" in top and "not implemented" not in top.lower()
+    modules = set(re.findall(r"`((?:amplifier|controllers)/[\w/]+\.py)`", top))
+    assert len(modules) >= 6
+    root = PHYSICS.parent.parent
+    assert all((root / m).is_file() for m in modules), modules
 
 
 def test_citation_parser_reads_ranges_and_lists():

@@ -674,6 +674,14 @@ def _actuator_checks(s: Scenario) -> list[tuple[tuple, str, tuple[tuple, ...]]]:
                            f"({fmt(s.supply.p)} Pa): the valve cannot fill the rod side above "
                            f"the supply, got {show(act.initial.p_rod)}",
                            (("actuator", "initial", "p_rod"), ("supply", "p"))))
+        T_rod = act.initial.T_rod
+        if (isinstance(act.heat_transfer, IsothermalHeat) and T_rod is not None
+                and not math.isclose(T_rod, s.ambient.T, rel_tol=1e-12, abs_tol=0.0)):
+            issues.append((("actuator", "initial", "T_rod"),
+                           f"with heat_transfer isothermal must equal ambient.T "
+                           f"({fmt(s.ambient.T)} K) or be null, got {show(T_rod)}",
+                           (("actuator", "initial", "T_rod"), ("actuator", "heat_transfer"),
+                            ("ambient", "T"))))
         if s.valve.configuration == "three_way":
             issues.append((config, "three_way serves one chamber; a double_acting actuator "
                            "takes five_three (the default) or dual_three_way",

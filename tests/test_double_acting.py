@@ -233,3 +233,78 @@ def test_rod_side_stays_finite_at_unphysical_trial_states():
             plant.evaluate(0.0, y, 0.5, P, hp, env, 0.0, 0.0, dy, out)
         assert np.all(np.isfinite(dy)) and np.all(np.isfinite(out))
         assert simulate.unphysical(y, P) != ""
+
+
+# ---------------------------------------------------------------- whole runs
+
+
+@pytest.mark.parametrize("valve, heat", [
+    ("{model: orifice, configuration: dual_three_way, area_max: 3.0e-6, time_constant: 0.005}",
+     "{model: isothermal}"),
+    ("{model: iso6358, configuration: five_three, C: 1.0e-8, b: 0.3, time_constant: 0.003}",
+     "{model: wall, h: 25.0}"),
+    ("{model: iso6358, configuration: dual_three_way, C: 1.0e-8, b: 0.3}", "{model: adiabatic}"),
+])
+def test_books_close_for_every_valve_and_heat_model(valve, heat):
+    from amplifier import passivity
+
+    ctrl = ("{type: open_loop, command: {type: sine, amplitude: 0.7, frequency: 1.0}"
+            + (", command_rod: {type: sine, amplitude: 0.5, frequency: 2.0}}"
+               if "dual" in valve else "}"))
+    text = f"""
+name: da-books
+actuator:
+  type: double_acting
+  heat_transfer: {heat}
+  initial: {{x: 0.1, p: 2.0e5, p_rod: 2.5e5}}
+valve: {valve}
+human: {{model: force, force: {{type: constant, value: 0.0}}}}
+environment: {{model: spring, stiffness: 1000.0, rest: 0.1}}
+controller: {ctrl}
+simulation: {{duration: 1.0}}
+"""
+    s = sc.loads(text)
+    traj = simulate.simulate(s)
+    assert traj.status == "ok", traj.reason
+    verdict = passivity.judge(traj, "exergy", 1e-6)
+    assert verdict.energy_balance["exergy_residual"] < 1e-6
+    assert np.all(np.diff(traj["heat"]) <= 1e-12 * max(1.0, np.abs(traj["W_ex"]).max()))
+    assert np.ptp(traj["m2"]) > 0.05 * traj["m2"][0]  # the rod side's valve moved air
+    if "isothermal" in heat:
+        assert np.allclose(traj["T2"], s.ambient.T) and np.allclose(traj["T"], s.ambient.T)
+    if "dual" in valve:
+        assert "u2" in traj.columns and np.ptp(traj["u2"]) > 0.5
+
+
+@pytest.mark.parametrize("kind, tolerance", [("force_scaling", 0.15), ("pi_force", 0.5)])
+def test_force_controllers_realise_fa_in_both_directions(kind, tolerance):
+    """On push-pull the forces are a few N: the model-based inversion tracks them within
+    15 %, the model-free PI (default gains, tuned for the paper's tens of N) within 50 %."""
+    s = sc.load("push-pull", [f"controller.type={kind}", "simulation.duration=3.0"])
+    traj = simulate.simulate(s)
+    assert traj.status == "ok", traj.reason
+    fa, ref, fh = traj["Fa"], traj["Fa_ref"], traj["Fh"]
+    later = traj["t"] > 0.5
+    assert fh[later].min() < -0.5 and fh[later].max() > 0.5  # the human pushes and pulls
+    assert fa[later].min() < -3.0 and fa[later].max() > 3.0  # and so does the actuator
+    err = np.sqrt(np.mean((fa - ref)[later] ** 2)) / np.sqrt(np.mean(ref[later] ** 2))
+    assert err < tolerance, err
+
+
+def test_every_controller_runs_on_a_switched_single_acting_task(tmp_path, capsys):
+    """``hpa compare`` of a single-acting task switched by one option: every controller
+    runs (or fails with a line), none raises."""
+    from amplifier import cli
+
+    code = cli.main(["compare", "human-lets-go", "--set", "actuator.type=double_acting",
+                     "--set", "simulation.duration=0.4", "--out", str(tmp_path / "cmp")])
+    captured = capsys.readouterr()
+    assert code in (0, 1), captured.err
+    assert "Traceback" not in captured.err
+    reports = sorted((tmp_path / "cmp").glob("*/report.json"))
+    assert len(reports) == 5
+    import json
+
+    for r in reports:
+        rep = json.loads(r.read_text())
+        assert rep["status"] == "ok" and rep["energy_balance"]["exergy_residual"] < 1e-6

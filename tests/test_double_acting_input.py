@@ -32,6 +32,8 @@ CASES = [
      + CLOSED, "actuator.rod_diameter", "must be < actuator.bore"),
     ("p-rod-above-supply", DOUBLE % ", initial: {p_rod: 9.0e5}" + "supply: {p: 6.0e5}\n" + CLOSED,
      "actuator.initial.p_rod", "must be <= supply.p"),
+    ("isothermal-T-rod", DOUBLE % ", heat_transfer: {model: isothermal}, initial: {T_rod: 330.0}"
+     + CLOSED, "actuator.initial.T_rod", "with heat_transfer isothermal must equal ambient.T"),
     ("five-three-on-single", "valve: {configuration: five_three}\n" + CLOSED,
      "valve.configuration", "needs actuator.type double_acting"),
     ("dual-on-single", "valve: {model: iso6358, configuration: dual_three_way}\n" + CLOSED,

@@ -472,21 +472,22 @@ def warmup() -> float:
     hp = profiles.encode("constant", {"value": 0.0})
     env = np.zeros((1, 4))
     y = plant.initial_state(0.05, 0.0, 2e5, 293.15, 0.0, P)
-    dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
+    n = y.shape[0]  # the single chamber's states: every array below as long as y
+    dy, out = np.empty(n), np.empty(plant.N_OUTPUTS)
     k.evaluate(0.0, y, 0.0, P, hp, env, 0.0, 0.0, dy, out)
-    atol = np.full(plant.N_STATES, 1e-8)
+    atol = np.full(n, 1e-8)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env, integrate.RK4)
     times = np.array([0.0, 1e-3])
     flags = np.ones(2, dtype=bool)
     st = np.zeros(N_BSTATE)
     st[S_H] = 1e-4
-    rec = np.empty((2, plant.N_STATES)), np.empty((2, plant.N_OUTPUTS))
+    rec = np.empty((2, n)), np.empty((2, plant.N_OUTPUTS))
     k.profile_series(hp, times)
     k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
                    LAW_FORCE_SCALING, np.ones(force_scaling.N_K), hp, np.zeros(force_scaling.N_S), st,
                    np.empty(2), rec[0], rec[1],
-                   np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
+                   np.empty(2), np.empty(2), integrate.workspace(n), out,
                    np.empty(plant.N_OUTPUTS))
     return time.perf_counter() - t0
 

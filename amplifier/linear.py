@@ -122,8 +122,64 @@ class ControllerBlock:
 
 
 def _meas(t, u) -> Measurement:
-    """The controller's measurement from the block input ``(x, v, p, T, Fh, Fe)`` at ``t`` s."""
-    return Measurement(t=t, x=u[0], v=u[1], p=u[2], T=u[3], Fh=u[4], Fe=u[5])
+    """The controller's measurement from the block input ``(x, v, p, T, Fh, Fe)`` at ``t`` s
+    (and ``p2`` Pa last on a double-acting actuator, docs/physics.md §10)."""
+    return Measurement(t=t, x=u[0], v=u[1], p=u[2], T=u[3], Fh=u[4], Fe=u[5],
+                       p2=u[6] if len(u) > 6 else math.nan)
+
+
+def _inputs(ctrl) -> list[str]:
+    """The controller block's inputs: the measurement, with ``p2`` on a double-acting
+    actuator."""
+    return ["x", "v", "p", "T", "Fh", "Fe"] + (["p2"] if ctrl.plant.double else [])
+
+
+def _force_scaling_double_block(ctrl, period: float) -> ControllerBlock:
+    """``force_scaling`` on a double-acting actuator in continuous form (docs/physics.md §10).
+
+    The sampled law tracks ``Fa*`` as a force (``dFa/dt = dFa*/dt - lambda (Fa - Fa*)``)
+    through both chambers' flows (:func:`controllers.force_scaling.double_acting_command`).
+    States: ``Fa_ref_filtered`` N (the filtered derivative of ``Fa*``, as ``p_ref_filtered``
+    of the single chamber) and ``rate_held`` N/s, the desired force rate after the hold
+    lag; the output is the command that gives ``rate_held`` at the current state, so the
+    valve and its inverse compose to the identity, as in the single-chamber block.
+    """
+    import control
+
+    from controllers.force_scaling import double_acting_command
+
+    tau = 0.5 * period
+    ff = bool(ctrl.config.feedforward)
+    lam = float(ctrl.config.pressure_gain)
+    pl = ctrl.plant
+    lo, hi = ctrl.force_range()
+
+    def ref_of(meas):
+        return min(max(ctrl.desired_force(meas), lo), hi)
+
+    def update(t, xs, u, params):
+        meas = _meas(t, u)
+        ref = ref_of(meas)
+        dref = (ref - xs[0]) / tau if ff else 0.0
+        rate = dref - lam * (ctrl.actuator_force(meas) - ref)
+        return np.array([(ref - xs[0]) / tau, (rate - xs[1]) / tau])
+
+    def output(t, xs, u, params):
+        meas = _meas(t, u)
+        if not (meas.T > 0.0 and meas.p > 0.0 and meas.p2 > 0.0):  # the first static pass
+            return np.array([0.0])
+        return np.array([double_acting_command(pl, 0.0, xs[1], meas.x, meas.v, meas.p,
+                                               ctrl.temperature(meas), meas.p2, pl.T0)])
+
+    sys = control.nlsys(update, output, states=["Fa_ref_filtered", "rate_held"],
+                        inputs=_inputs(ctrl), outputs=["u"], name="controller")
+
+    def x0(meas):
+        return np.array([ref_of(meas), 0.0])
+
+    scale = pl.ps * pl.A1
+    return ControllerBlock(sys, x0, np.array([scale, scale / max(period, 1e-3)]), ctrl.rho,
+                           ctrl.virtual_mass)
 
 
 def _force_scaling_block(ctrl, period: float) -> ControllerBlock:
@@ -141,6 +197,8 @@ def _force_scaling_block(ctrl, period: float) -> ControllerBlock:
     from amplifier.physics import valve
     import control
 
+    if ctrl.plant.double:
+        return _force_scaling_double_block(ctrl, period)
     tau = 0.5 * period
     ff = bool(ctrl.config.feedforward)
     lam = float(ctrl.config.pressure_gain)
@@ -180,8 +238,7 @@ def _closed_block(ctrl, period: float) -> ControllerBlock:
     import control
 
     sys = control.nlsys(None, lambda t, xs, u, params: np.array([0.0]),
-                        inputs=["x", "v", "p", "T", "Fh", "Fe"], outputs=["u"],
-                        name="controller")
+                        inputs=_inputs(ctrl), outputs=["u"], name="controller")
     return ControllerBlock(sys, lambda meas: np.zeros(0), np.zeros(0), 0.0, 0.0)
 
 
@@ -201,21 +258,25 @@ def _fe_sensor(model: plant.PlantModel):
     par.human_model = human.EXTERNAL
     hp, env = model.human_profile, model.environment
     A1, L0, R = par.A1, par.L0, par.R  # m^2, m, J/(kg K)
+    double = par.actuator != 0.0  # the rod side's pressure is an input too (§10)
 
     def output(t, xs, u, params):
-        x, v, p, T, Fh, Fe_ext = u
+        x, v, p, T, Fh, Fe_ext = u[:6]
         # python-control resolves the static signals by iteration, starting from zeros:
         # stay finite there (T = 0) so the iteration can go on
         y = np.zeros(plant.N_STATES)
         y[plant.X], y[plant.V], y[plant.TEMP] = x, v, T
         y[plant.M] = p * A1 * max(L0 + x, 1e-9) / (R * max(T, 1e-6))
+        if double:  # p2 at T0: the force, and so Fe, depends on p2 alone
+            y[plant.TEMP2] = par.T0
+            y[plant.M2] = u[6] * par.A2 * max(par.L2 + par.stroke - x, 1e-9) / (R * par.T0)
         dy = np.empty(plant.N_STATES)
         out = np.empty(plant.N_OUTPUTS)
         plant.evaluate(t, y, 0.0, P, hp, env, Fh, Fe_ext, dy, out)
         return np.array([out[plant.O_FE]])
 
-    return control.nlsys(None, output, inputs=["x", "v", "p", "T", "Fh", "Fe_ext"],
-                         outputs=["Fe"], name="fe_sensor")
+    return control.nlsys(None, output, inputs=["x", "v", "p", "T", "Fh", "Fe_ext"]
+                         + (["p2"] if double else []), outputs=["Fe"], name="fe_sensor")
 
 
 @dataclass
@@ -281,7 +342,8 @@ def closed_loop(s, period: float | None = None) -> ClosedLoop:
             ["controller.x", "plant.x"], ["controller.v", "plant.v"],
             ["controller.p", "plant.p"], ["controller.T", "plant.T"],
             ["controller.Fe", "fe_sensor.Fe"],
-        ],
+        ] + ([["controller.p2", "plant.p2"], ["fe_sensor.p2", "plant.p2"]]
+             if ctrl.plant.double else []),
         inplist=[["plant.Fh", "fe_sensor.Fh", "controller.Fh"], ["fe_sensor.Fe_ext", "plant.Fe"]],
         inputs=["Fh", "Fe_ext"],
         outlist=["plant.v", "plant.x", "plant.p", "plant.T", "plant.Fa", "fe_sensor.Fe",
@@ -322,18 +384,28 @@ class OperatingPoint:
     state: np.ndarray
     inputs: np.ndarray
     residual: float
+    p2: float | None = None
+    """Rod-side pressure Pa of a double-acting actuator (None on a single chamber)."""
+    m2: float | None = None
+    """Rod-side mass kg of a double-acting actuator (None on a single chamber)."""
 
     def to_json(self) -> dict:
-        return {"x": self.x, "v": self.v, "p": self.p, "T": self.T, "m": self.m,
-                "Fh": self.Fh, "Fe": self.Fe, "Fa": self.Fa, "residual": self.residual}
+        out = {"x": self.x, "v": self.v, "p": self.p, "T": self.T, "m": self.m,
+               "Fh": self.Fh, "Fe": self.Fe, "Fa": self.Fa, "residual": self.residual}
+        if self.p2 is not None:
+            out.update(p2=self.p2, m2=self.m2)
+        return out
 
 
 def _state_scales(loop: ClosedLoop, m_ref: float) -> np.ndarray:
 
     par = loop.model.named
     sc = [par.stroke, 1.0, m_ref, par.T0]
-    if loop.n_plant > 4:
+    if par.tau > 0.0:
         sc.append(1.0)
+    if par.actuator != 0.0:  # the rod side (docs/physics.md §10)
+        sc += [m_ref * par.A2 / par.A1, par.T0] + ([1.0] if par.tau > 0.0 and
+                                                    par.valve_config == 2.0 else [])
     return np.concatenate([np.array(sc), loop.controller.scales])
 
 
@@ -363,6 +435,8 @@ def operating_point(s, loop: ClosedLoop | None = None, x_op: float | None = None
     fe_free, m_env, w_env = environment.forces(loop.model.environment, x, 0.0)
     stop = mechanics.end_stop(x, 0.0, par.stroke, par.stop_k, par.stop_c)
     Fe = fe_free - w_env  # at rest: no inertial part
+    if par.actuator != 0.0:
+        return _operating_point_double(s, loop, x, Fe, stop)
     if s.controller.type == "closed":
         ini = s.actuator.initial
         Ti = s.initial_temperature if hasattr(s, "initial_temperature") else (ini.T or T0)
@@ -390,6 +464,53 @@ def operating_point(s, loop: ClosedLoop | None = None, x_op: float | None = None
     y = loop.sys.output(0.0, state, inputs)
     return OperatingPoint(x=x, v=0.0, p=p, T=T0, m=m, Fh=Fh, Fe=float(y[5]), Fa=float(y[4]),
                           state=state, inputs=inputs, residual=res)
+
+
+def _operating_point_double(s, loop: ClosedLoop, x: float, Fe: float, stop: float
+                            ) -> OperatingPoint:
+    """:func:`operating_point` of a double-acting actuator (docs/physics.md §10).
+
+    ``closed``: both chambers' initial masses at ``T0``. ``force_scaling``: the force
+    ``Fa = -Fh - Fe`` leaves one degree of freedom, the pressure level; the cap side keeps
+    the scenario's initial pressure and the rod side takes ``p2 = (p A1 - Patm Ar - Fa)/A2``.
+    """
+    par = loop.model.named
+    A1, A2, patm, ps, T0, R = par.A1, par.A2, par.patm, par.ps, par.T0, par.R
+    Ar = A1 - A2
+    L1, L2 = par.L0 + x, par.L2 + par.stroke - x
+    ini = s.actuator.initial
+    if s.controller.type == "closed":
+        T1i = s.initial_temperature
+        T2i = s.ambient.T if ini.T_rod is None else ini.T_rod
+        p2i = s.ambient.p if ini.p_rod is None else ini.p_rod
+        m = ini.p * A1 * (par.L0 + ini.x) / (R * T1i)
+        m2 = p2i * A2 * (par.L2 + par.stroke - ini.x) / (R * T2i)
+        p, p2 = m * R * T0 / (A1 * L1), m2 * R * T0 / (A2 * L2)
+        Fa = p * A1 - p2 * A2 - patm * Ar
+        Fh = -Fa - Fe - stop
+    else:
+        rho = loop.controller.rho
+        Fh = -(Fe + stop) / (rho + 1.0)
+        Fa = -Fh - Fe - stop
+        p = ini.p
+        p2 = (p * A1 - patm * Ar - Fa) / A2
+        if not patm * (1.0 - 1e-9) <= p2 < ps:  # at Patm to round-off: a vented rod side
+            raise LinearisationError(
+                f"equilibrium at x = {x:g} m with the cap side at p = {p:.6g} Pa needs the rod "
+                f"side at p2 = {p2:.6g} Pa, outside (Patm, Ps) = ({patm:g}, {ps:g}) Pa: "
+                f"change actuator.initial.p")
+        m, m2 = p * A1 * L1 / (R * T0), p2 * A2 * L2 / (R * T0)
+    meas = Measurement(t=0.0, x=x, v=0.0, p=p, T=T0, Fh=Fh, Fe=Fe, p2=p2)
+    lag = par.tau > 0.0
+    xs = ([x, 0.0, m, T0] + ([0.0] if lag else []) + [m2, T0]
+          + ([0.0] if lag and par.valve_config == 2.0 else []))
+    state = np.concatenate([np.array(xs), loop.controller.x0(meas)])
+    inputs = np.array([Fh, 0.0])
+    d = loop.sys.dynamics(0.0, state, inputs)
+    res = float(np.max(np.abs(d) / np.maximum(_state_scales(loop, m), 1e-300)))
+    y = loop.sys.output(0.0, state, inputs)
+    return OperatingPoint(x=x, v=0.0, p=p, T=T0, m=m, Fh=Fh, Fe=float(y[5]), Fa=float(y[4]),
+                          state=state, inputs=inputs, residual=res, p2=p2, m2=m2)
 
 
 def jacobians(sys, x0: np.ndarray, u0: np.ndarray, x_scales: np.ndarray,
@@ -732,6 +853,11 @@ def sine_scenario(s, res: LinearResult, f_hz: float, amplitude: float, periods: 
                                                  "frequency": float(f_hz),
                                                  "offset": float(res.op.Fh), "phase": 0.0}}
     data["actuator"]["initial"] = {"x": float(x), "v": float(v), "p": float(p), "T": float(T)}
+    if par.actuator != 0.0:  # the rod side's states follow the plant's (docs/physics.md §10)
+        i = 5 if par.tau > 0.0 else 4
+        m2, T2 = x0[i], x0[i + 1]
+        p2 = m2 * par.R * T2 / (par.A2 * (par.L2 + par.stroke - x))
+        data["actuator"]["initial"].update(p_rod=float(p2), T_rod=float(T2))
     data["simulation"]["duration"] = float(periods / f_hz)
     rate = max(float(data["simulation"]["output_rate"]), 200.0 * f_hz)
     data["simulation"]["output_rate"] = rate

@@ -386,7 +386,9 @@ def initial_state(x: float, v: float, p: float, T: float, spool: float, P: np.nd
 def to_nlsys(model: PlantModel, name: str = "amplifier_plant"):
     """The plant as a python-control nonlinear I/O system (``control.nlsys``).
 
-    States ``x, v, m, T`` (and ``a`` with a spool lag); inputs ``u`` (valve command),
+    States ``x, v, m, T`` (and ``a`` with a spool lag; a double-acting actuator adds
+    ``m2, T2``, and ``a2`` for dual_three_way with a lag, and the output ``p2``, §10);
+    inputs ``u`` (valve command),
     ``Fh`` N and ``Fe`` N (external forces, added to the scenario's human and environment;
     the returned system has the human model switched to ``external``); outputs ``x, v, p,
     T, Fa``. Linearise with ``control.linearize(sys, xeq, ueq)``.
@@ -414,12 +416,17 @@ def to_nlsys(model: PlantModel, name: str = "amplifier_plant"):
         evaluate(t, full(xs), us[0], P, hp, env, us[1], us[2], dy, out)
         return dy[idx]
 
+    double = model.p("actuator") != 0.0
+
     def output(t, xs, us, params):
         dy = np.empty(N_STATES)
         out = np.empty(N_OUTPUTS)
         y = full(xs)
         evaluate(t, y, us[0], P, hp, env, us[1], us[2], dy, out)
+        if double:
+            return np.array([y[X], y[V], out[O_P], y[TEMP], out[O_FA], out[O_P2]])
         return np.array([y[X], y[V], out[O_P], y[TEMP], out[O_FA]])
 
     return control.nlsys(update, output, states=names, inputs=["u", "Fh", "Fe"],
-                         outputs=["x", "v", "p", "T", "Fa"], name=name)
+                         outputs=["x", "v", "p", "T", "Fa"] + (["p2"] if double else []),
+                         name=name)

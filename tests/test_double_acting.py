@@ -308,3 +308,19 @@ def test_every_controller_runs_on_a_switched_single_acting_task(tmp_path, capsys
     for r in reports:
         rep = json.loads(r.read_text())
         assert rep["status"] == "ok" and rep["energy_balance"]["exergy_residual"] < 1e-6
+
+
+def test_linearised_double_acting_loop_matches_the_sampled_one():
+    """``hpa linear`` on the double-acting loop: the force-rate inversion of both chambers
+    linearised about the push-pull rest point predicts the sampled nonlinear loop."""
+    from amplifier import linear
+
+    s = sc.load("push-pull")
+    res = linear.analyse(s, indices=False, continuous_limit=False)
+    assert res.op.p2 is not None and res.op.residual < 1e-9
+    assert np.all(np.real(res.poles) < 1e-6)  # stable (the neutral position pole aside)
+    assert res.ideal_deviation["max_rel_magnitude"] < 0.05
+    rows = linear.check_nonlinear(s, res, frequencies=(1.0,), settle_periods=0.5,
+                                  fit_periods=1.0)
+    assert rows[0]["status"] == "ok"
+    assert abs(rows[0]["gain_error"]) < 0.01 and abs(rows[0]["phase_error_deg"]) < 1.0

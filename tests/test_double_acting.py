@@ -324,3 +324,49 @@ def test_linearised_double_acting_loop_matches_the_sampled_one():
                                   fit_periods=1.0)
     assert rows[0]["status"] == "ok"
     assert abs(rows[0]["gain_error"]) < 0.01 and abs(rows[0]["phase_error_deg"]) < 1.0
+
+
+@settings(max_examples=12, deadline=None)
+@given(config=st.sampled_from(["five_three", "dual_three_way"]),
+       heat=st.sampled_from(["{model: adiabatic}", "{model: conductive, K: 0.8}",
+                             "{model: wall, h: 30.0}", "{model: isothermal}"]),
+       valve=st.sampled_from(["orifice", "iso6358"]),
+       rod=st.floats(0.005, 0.03), p1=st.floats(1.05e5, 5.5e5), p2=st.floats(1.05e5, 5.5e5),
+       x0=st.floats(0.03, 0.17), amp=st.floats(0.1, 1.0), freq=st.floats(0.5, 4.0))
+def test_random_double_acting_runs_keep_the_invariants(config, heat, valve, rod, p1, p2, x0,
+                                                       amp, freq):
+    """Random rods, pressures, valves and heat models: the run ends, both chambers obey the
+    gas law, W_ex2 >= W_adb2 >= 0 and the books close (docs/physics.md §10)."""
+    from amplifier import passivity
+
+    rod_cmd = (f", command_rod: {{type: sine, amplitude: {amp}, frequency: {2 * freq}}}"
+               if config == "dual_three_way" else "")
+    text = f"""
+name: da-random
+actuator:
+  type: double_acting
+  bore: 0.04
+  rod_diameter: {rod}
+  heat_transfer: {heat}
+  initial: {{x: {x0}, p: {p1}, p_rod: {p2}}}
+valve: {{model: {valve}, configuration: {config}}}
+human: {{model: force, force: {{type: constant, value: 0.0}}}}
+environment: {{model: spring, stiffness: 3000.0, damping: 20.0, rest: 0.1}}
+controller: {{type: open_loop, command: {{type: sine, amplitude: {amp}, frequency: {freq}}}{rod_cmd}}}
+simulation: {{duration: 0.5, output_rate: 500.0}}
+"""
+    s = sc.loads(text)
+    traj = simulate.simulate(s)
+    assert traj.status == "ok", traj.reason
+    A1 = s.actuator.A1
+    A2 = s.actuator.A2
+    R = s.gas.R
+    np.testing.assert_allclose(traj["p"] * A1 * (0.01 + traj["x"]), traj["m"] * R * traj["T"],
+                               rtol=1e-12)
+    np.testing.assert_allclose(traj["p2"] * A2 * (0.21 - traj["x"]), traj["m2"] * R * traj["T2"],
+                               rtol=1e-12)
+    scale = max(1.0, float(np.abs(traj["W_ex"]).max()))
+    assert np.all(traj["W_adb"] >= -1e-12 * scale)
+    assert np.all(traj["W_ex"] >= traj["W_adb"] - 1e-9 * scale)
+    verdict = passivity.judge(traj, "exergy", 1e-6)
+    assert verdict.energy_balance["exergy_residual"] < 1e-6

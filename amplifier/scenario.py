@@ -198,10 +198,10 @@ class Actuator(Strict):
     bore: float = _num("m", "cap-side diameter D (A1 = pi D^2/4)", 0.04, gt=0.0)
     rod_diameter: Optional[float] = _num(
         "m", "rod diameter d (Ar = pi d^2/4, rod side A2 = A1 - Ar; double_acting only; "
-        f"not given: {ROD_FRACTION} bore)", None, gt=0.0)
+        f"null or not given: {ROD_FRACTION} bore)", None, gt=0.0)
     dead_length_rod: Optional[float] = _num(
-        "m", "rod-side dead length L2 (dead volume / A2; double_acting only; not given: "
-        "dead_length)", None, gt=0.0)
+        "m", "rod-side dead length L2 (dead volume / A2; double_acting only; null or not "
+        "given: dead_length)", None, gt=0.0)
     atmosphere_area: Optional[float] = _num(
         "m^2", "area Ap the atmosphere pushes back on; null means A1", None, gt=0.0)
     stroke: float = _num("m", "stroke; 0 <= x <= stroke", 0.2, gt=0.0)
@@ -225,9 +225,10 @@ class Actuator(Strict):
             return data
         data = dict(data)
         bore = data.get("bore", 0.04)
-        if "rod_diameter" not in data and isinstance(bore, (int, float)) and not isinstance(bore, bool):
+        if (data.get("rod_diameter") is None and isinstance(bore, (int, float))
+                and not isinstance(bore, bool)):
             data["rod_diameter"] = ROD_FRACTION * bore
-        if "dead_length_rod" not in data:
+        if data.get("dead_length_rod") is None:
             dead = data.get("dead_length", 0.01)
             if isinstance(dead, (int, float)) and not isinstance(dead, bool):
                 data["dead_length_rod"] = dead

@@ -84,3 +84,18 @@ def test_double_acting_defaults_are_filled_in():
     assert s.actuator.dead_length_rod == 0.02
     assert s.valve.configuration == "five_three"
     assert sc.loads(sc.dump(s)) == s  # the dump repeats the run
+
+
+def test_a_dumped_single_acting_scenario_switches_to_double_acting(tmp_path, capsys):
+    """The run folder's scenario.yaml of a single-acting run (nulls for the rod side) takes
+    ``--set actuator.type=double_acting`` with the valve configuration set alongside."""
+    from amplifier import scenario as sc
+
+    f = tmp_path / "dumped.yaml"
+    f.write_text(sc.dump(sc.loads(HEAD + CLOSED)))
+    s = sc.load(f, ["actuator.type=double_acting", "valve.configuration=five_three"])
+    assert s.actuator.rod_diameter == pytest.approx(0.4 * s.actuator.bore)
+    assert s.actuator.dead_length_rod == s.actuator.dead_length
+    assert cli.main(["validate", str(f), "--set", "actuator.type=double_acting"]) == 2
+    err = capsys.readouterr().err
+    assert "valve.configuration" in err and "Traceback" not in err

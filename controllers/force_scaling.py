@@ -161,6 +161,9 @@ class ForceScaling(Controller):
     def reset(self) -> None:
         super().reset()
         self.law_state[:] = math.nan
+        self._dual = [math.nan] * 5
+        """dual_three_way (docs/physics.md §10): the p1 + p2 target Pa, the last p1*, p2*
+        Pa and their time s, the rod side's command."""
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N for the measured human and environment forces (docs/physics.md §6)."""
@@ -188,17 +191,63 @@ class ForceScaling(Controller):
         self.force_reference = float(self.law_state[S_REF])
         return float(u)
 
+    def rod_command(self, u: float) -> float:
+        """The rod side's own valve command on ``dual_three_way`` (its pressure servo,
+        :meth:`_sample_dual`); ``-u`` otherwise."""
+        if self.plant.double and self.plant.valve_config == 2 and math.isfinite(self._dual[4]):
+            return self._dual[4]
+        return -u
+
+    def _sample_dual(self, m: Measurement, ref: float) -> float:
+        """Two 3-way valves (docs/controllers.md): a pressure reference per chamber from
+        ``Fa*`` with the second degree of freedom fixed by the pressure sum ``p1 + p2`` at
+        the first sample (the actuator's stiffness, ``gamma (p1 A1^2/V1 + p2 A2^2/V2)``,
+        stays near its starting value and no air is spent on raising both sides):
+        ``p1* A1 - p2* A2 = Fa* + Patm Ar``, ``p1* + p2* = S``, each within ``[Patm, Ps]``;
+        then each chamber's own flow-inversion servo of :func:`force_scaling_law`."""
+        pl, k, d = self.plant, self.law_numbers, self._dual
+        A1, A2, patm, ps = pl.A1, pl.A2, pl.patm, pl.ps
+        Ar = A1 - A2
+        if not math.isfinite(d[0]):
+            d[0] = m.p + m.p2
+        f = ref + patm * Ar
+        p1 = (f + d[0] * A2) / (A1 + A2)
+        p1 = min(max(p1, patm), ps)
+        p2 = (p1 * A1 - f) / A2
+        if not patm <= p2 <= ps:  # the rod side at its bound, the cap side takes the force
+            p2 = min(max(p2, patm), ps)
+            p1 = min(max((f + p2 * A2) / A1, patm), ps)
+        dp1 = dp2 = 0.0
+        if self.config.feedforward and math.isfinite(d[3]) and m.t > d[3]:
+            dp1, dp2 = (p1 - d[1]) / (m.t - d[3]), (p2 - d[2]) / (m.t - d[3])
+        d[1], d[2], d[3] = p1, p2, m.t
+        lam = self.config.pressure_gain
+        T1 = self.temperature(m)
+        u1 = valve_command(k, m.p, T1, flow_for_pressure_rate(
+            k, m.x, m.v, m.p, T1, dp1 - lam * (m.p - p1)))
+        # the rod side (§10): V2 = A2 (L2 + stroke - x), dV2/dt = -A2 v; T2 assumed ambient
+        V2 = A2 * (pl.L2 + pl.stroke - m.x)
+        need = (dp2 - lam * (m.p2 - p2)) * V2 - pl.gamma * m.p2 * A2 * m.v
+        T_f = pl.Ts if need > 0.0 else pl.T0
+        d[4] = valve.opening_for_flow(need / (pl.gamma * pl.R * T_f), m.p2, pl.T0, ps, pl.Ts,
+                                      patm, pl.T0, pl.valve_model, pl.valve_c1, pl.valve_c2,
+                                      pl.gamma, pl.R, pl.pcr, k[K_PSI])
+        return float(u1)
+
     def _sample_double(self, m: Measurement) -> float:
         """The double-acting law (docs/physics.md §10, docs/controllers.md): ``Fa*`` clipped
         to :func:`controllers.base.force_range_double` is tracked as a force, not a
         pressure: ``dFa/dt = dFa*/dt - lambda (Fa - Fa*)``, realised through both chambers'
-        flows by :func:`double_acting_command` (one 5/3 command; on ``dual_three_way``
-        valves the rod side takes ``-u`` as a 5/3 would, :meth:`Controller.rod_command`).
+        flows by :func:`double_acting_command` (one 5/3 command); on ``dual_three_way``
+        valves a pressure servo per chamber, :meth:`_sample_dual`.
         The rod side's temperature is not measured: ambient is assumed there."""
         st = self.law_state
         lo, hi = self.force_range()
         ref = min(max(self.desired_force(m), lo), hi)
         self.force_reference = ref
+        if self.plant.valve_config == 2:
+            st[S_REF] = ref
+            return self._sample_dual(m, ref)
         rate = 0.0
         if self.config.feedforward and math.isfinite(st[S_P_REF]) and m.t > st[S_T_PREV]:
             rate = (ref - st[S_P_REF]) / (m.t - st[S_T_PREV])

@@ -370,3 +370,21 @@ simulation: {{duration: 0.5, output_rate: 500.0}}
     assert np.all(traj["W_ex"] >= traj["W_adb"] - 1e-9 * scale)
     verdict = passivity.judge(traj, "exergy", 1e-6)
     assert verdict.energy_balance["exergy_residual"] < 1e-6
+
+
+def test_dual_three_way_force_scaling_holds_the_pressure_sum():
+    """force_scaling on two 3-way valves fixes the second degree of freedom: the pressure
+    sum stays at its start while Fa* is tracked both ways, with less air than one 5/3."""
+    runs = {}
+    for config in ("five_three", "dual_three_way"):
+        s = sc.load("push-pull", [f"valve.configuration={config}", "simulation.duration=3.0"])
+        runs[config] = simulate.simulate(s)
+    dual, five = runs["dual_three_way"], runs["five_three"]
+    total = dual["p"] + dual["p2"]
+    assert np.ptp(total) < 0.02 * total[0]
+    assert np.ptp(five["p"] + five["p2"]) > 0.3 * total[0]  # the 5/3 leaves it free
+    later = dual["t"] > 0.5
+    err = np.sqrt(np.mean((dual["Fa"] - dual["Fa_ref"])[later] ** 2))
+    assert err < 0.15 * np.sqrt(np.mean(dual["Fa_ref"][later] ** 2))
+    assert dual["air_in"][-1] < five["air_in"][-1]
+    assert "u2" in dual.columns and np.ptp(dual["u2"]) > 0.05

@@ -4,8 +4,9 @@
 # atmospheric pressure and ambient temperature, the joint dead state of docs/physics.md
 # §10, so c2 = 0: the amplifier may never give back more than it was given. When the human
 # lets go the wanted force drops to zero at once; the cap-side air keeps pushing while the
-# 5/3 valve vents it, but unlike the single chamber the valve also fills the rod side,
-# which brakes the cart (two separate 3-way valves, the second command being -u).
+# valves vent it, but unlike the single chamber the rod side can be filled, which brakes
+# the cart. Two 3-way valves: force_scaling holds the pressure sum at its start and servoes
+# each chamber to its own reference (docs/controllers.md); pi_force gives the rod side -u.
 name: release
 description: A cart shoved through a double-acting amplifier and let go mid-stroke; the rod side can brake what the cap side drove (c2 = 0).
 actuator:

@@ -49,7 +49,7 @@ import numpy as np
 
 from amplifier import environment, human, integrate, layout, plant, profiles
 from amplifier.layout import Layout
-from amplifier.physics import chamber, gas, mechanics, storage, valve
+from amplifier.physics import chamber, gas, joint_storage, mechanics, storage, valve
 from controllers import base as controller_base
 from controllers import books, energy_tank, force_scaling, laws, passive_force_scaling
 from controllers import passivity_observer, pi_force
@@ -61,8 +61,8 @@ ENV_SWITCH = "AMPLIFIER_COMPILED"
 PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
-SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
-                  plant, integrate, controller_base, force_scaling, pi_force, books,
+SOURCE_MODULES = (gas, chamber, mechanics, storage, joint_storage, valve, profiles, environment,
+                  human, plant, integrate, controller_base, force_scaling, pi_force, books,
                   passive_force_scaling, energy_tank, passivity_observer, laws)
 """Modules whose functions are compiled, callees first."""
 
@@ -224,6 +224,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
         for j in range(y.shape[0]):
             if not math.isfinite(y[j]):
                 bad = True
+        if y.shape[0] > plant.N_STATES_SINGLE and (  # the rod side (§10)
+                y[plant.M2] <= 0.0 or y[plant.TEMP2] <= 0.0
+                or P[plant.P_L2] + P[plant.P_STROKE] - y[plant.X] <= 0.0):
+            bad = True
         if bad or y[plant.M] <= 0.0 or y[plant.TEMP] <= 0.0 or P[plant.P_L0] + y[plant.X] <= 0.0:
             st[S_H] = h
             st[S_K] = k
@@ -391,7 +395,7 @@ class Kernels:
         (C-contiguous float64) is updated in place and returned; it is left as it was
         when the integration fails.
         """
-        work = integrate.workspace(plant.N_STATES)
+        work = integrate.workspace(y.shape[0])
         self.evaluate(t0, y, u, P, hp, env, 0.0, 0.0, work[0], self._scratch)
         h, evals, steps, status, t = self.plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env,
                                                      self._scratch, method, work)
@@ -468,21 +472,22 @@ def warmup() -> float:
     hp = profiles.encode("constant", {"value": 0.0})
     env = np.zeros((1, 4))
     y = plant.initial_state(0.05, 0.0, 2e5, 293.15, 0.0, P)
-    dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
+    n = y.shape[0]  # the single chamber's states: every array below as long as y
+    dy, out = np.empty(n), np.empty(plant.N_OUTPUTS)
     k.evaluate(0.0, y, 0.0, P, hp, env, 0.0, 0.0, dy, out)
-    atol = np.full(plant.N_STATES, 1e-8)
+    atol = np.full(n, 1e-8)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env, integrate.RK4)
     times = np.array([0.0, 1e-3])
     flags = np.ones(2, dtype=bool)
     st = np.zeros(N_BSTATE)
     st[S_H] = 1e-4
-    rec = np.empty((2, plant.N_STATES)), np.empty((2, plant.N_OUTPUTS))
+    rec = np.empty((2, n)), np.empty((2, plant.N_OUTPUTS))
     k.profile_series(hp, times)
     k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
                    LAW_FORCE_SCALING, np.ones(force_scaling.N_K), hp, np.zeros(force_scaling.N_S), st,
                    np.empty(2), rec[0], rec[1],
-                   np.empty(2), np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
+                   np.empty(2), np.empty(2), np.empty(2), integrate.workspace(n), out,
                    np.empty(plant.N_OUTPUTS))
     return time.perf_counter() - t0
 
@@ -523,8 +528,8 @@ class Batch:
 
         ``evaluate`` is the plant's right-hand side for the first measurement (the compiled
         one with the compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
-        if not _ideal_measurement(s):
-            return None
+        if not _ideal_measurement(s) or s.actuator.type == "double_acting":
+            return None  # double-acting (docs/physics.md §10): the Python loop, compiled plant
         found = laws.flat_law(controller)  # exactly the bundled classes (a subclass: None)
         if found is None:
             return None
@@ -548,7 +553,7 @@ class Batch:
         y = np.ascontiguousarray(y, dtype=float).copy()
         st = np.zeros(N_BSTATE)
         st[S_U], st[S_FREF], st[S_H] = 0.0, math.nan, h
-        work = integrate.workspace(plant.N_STATES)
+        work = integrate.workspace(y.shape[0])
         out, scratch = np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
         n = len(times)
         is_out = np.ascontiguousarray(is_out, dtype=bool)

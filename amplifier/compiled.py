@@ -51,6 +51,8 @@ from amplifier.layout import Layout
 from amplifier.physics import chamber, gas, mechanics, storage, valve
 from controllers import base as controller_base
 from controllers import force_scaling, pi_force
+from controllers.closed import Closed
+from controllers.open_loop import OpenLoop
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
 """Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
@@ -67,8 +69,8 @@ STAMPED = (layout,)
 """Modules not compiled here whose code decides constants that the kernels fold in (the
 layout tables number the plant's ``X``, ``P_*``, ``O_*``): part of the cache stamp."""
 
-KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_batch",
-           "_profile_series")
+KERNELS = ("_plant_rhs", "_plant_adaptive", "_law_interval", "_plant_step",
+           "_continuous_command", "_apply_law", "_batch", "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
 INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_error_norm", "_copy",
@@ -88,9 +90,21 @@ H_MIN, MAX_STEPS = 1e-12, 100000
 """The defaults of :func:`amplifier.integrate.hold_interval`."""
 
 # batch status codes (0 is integrate.OK; 1, 2 are the integrator's)
-NONFINITE_COMMAND, UNPHYSICAL = 10, 11
-# compiled controller laws
-LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = 0, 1, 2, 3
+NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND = 10, 11, 12
+"""Why :func:`_batch` returned before its last grid point: the law's command is not finite;
+the state left the physical region; a control sample of a controller sampled in Python
+(``LAW_PYTHON``): Python sets the command in ``st[S_U]`` and ``st[S_GIVEN]`` and calls
+again from the same grid index."""
+# compiled controller laws (``LAW_PYTHON``: the controller is sampled in Python)
+LAW_PYTHON, LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = -1, 0, 1, 2, 3
+HELD = -2
+"""The right-hand side's law code for a command held over the interval (sample-and-hold)."""
+CONTINUOUS_LAWS = (LAW_CLOSED, LAW_OPEN_LOOP)
+"""Laws that are functions of time alone (:func:`_continuous_command`): with
+``control_rate: null`` they run inside the right-hand side (docs/physics.md §9). The laws
+with a state of their own (the derivative filter of ``force_scaling``, the integrator of
+``pi_force``) and the Python controllers are sampled every
+:data:`amplifier.simulate.CONTINUOUS_PERIOD` s instead."""
 # batch state layout (in/out between calls), a table as the plant's (amplifier.layout)
 BSTATE = Layout("batch state")
 S_U = BSTATE.add("u", "1", "valve command held now")
@@ -101,6 +115,11 @@ S_EVALS = BSTATE.add("evals", "1", "right-hand-side evaluations so far")
 S_STEPS = BSTATE.add("steps", "1", "integrator steps so far")
 S_FAIL_T = BSTATE.add("fail_t", "s", "where the integrator gave up")
 S_FRESH = BSTATE.add("fresh", "1", "1: scratch holds the outputs at the current (t, y)")
+S_GIVEN = BSTATE.add("given", "1", "1: st[S_U] is the command at the first grid point, "
+                     "set by Python (a controller sampled in Python)")
+S_CONTINUOUS = BSTATE.add("continuous", "1", "1: the law runs inside the right-hand side "
+                          "(a law of CONTINUOUS_LAWS with control_rate null)")
+S_T = BSTATE.add("t", "s", "the grid time of the point in progress (a failure's time)")
 BSTATE.freeze()
 N_BSTATE = BSTATE.count
 
@@ -112,8 +131,12 @@ N_BSTATE = BSTATE.count
 
 def _plant_rhs(t, y, dy, args):
     """``dy/dt`` of the plant in the ``f(t, y, dy, args)`` form of the integrator, ``args``
-    being ``(u, P, hp, env, scratch)``."""
-    u, P, hp, env, scratch = args
+    being ``(u, P, hp, env, scratch, law, cprof)``: the command ``u`` held, or with ``law``
+    one of :data:`CONTINUOUS_LAWS` the law's command at ``t`` (:func:`_continuous_command`
+    over the open-loop profile ``cprof``)."""
+    u, P, hp, env, scratch, law, cprof = args
+    if law != HELD:
+        u = _continuous_command(law, cprof, t)
     plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
 
 
@@ -124,17 +147,52 @@ def _plant_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
                                     args, work)
 
 
-def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
-    """One hold interval of the plant with command ``u`` (:func:`integrate.interval`;
-    ``work[0]`` holds ``f(t0, y)``, ``scratch`` ends with the outputs at ``(t1, y1)``)."""
+def _law_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work, law, cprof):
+    """One interval of the plant (:func:`integrate.interval`; ``work[0]`` holds
+    ``f(t0, y)``, ``scratch`` ends with the outputs at ``(t1, y1)``): the command ``u`` held
+    (``law`` = :data:`HELD`), or ``law``'s inside the right-hand side."""
     return integrate.interval(_plant_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS, method,
-                              (u, P, hp, env, scratch), work, _plant_adaptive)
+                              (u, P, hp, env, scratch, law, cprof), work, _plant_adaptive)
 
 
 def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
-    """:func:`_plant_interval` (``y`` becomes ``y(t1)``, left as it is on failure);
-    returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand back to Python."""
-    return _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work)
+    """One hold interval of the plant with command ``u`` (``y`` becomes ``y(t1)``, left as
+    it is on failure); returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand
+    back to Python."""
+    return _law_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work,
+                         HELD, hp)
+
+
+def _continuous_command(law, cprof, t):
+    """The command of a law of :data:`CONTINUOUS_LAWS` at ``t`` s: shut (``closed``) or the
+    open-loop profile ``cprof`` clamped to -1..1."""
+    if law == LAW_OPEN_LOOP:
+        c = profiles.evaluate(cprof, t)[0]
+        return min(max(c, -1.0), 1.0)
+    return 0.0
+
+
+def _apply_law(law, cp, cst, cprof, t, y, scratch, st):
+    """The compiled law ``law`` (``LAW_*``) sampled at ``t`` s: the command.
+
+    The measurement is ``y`` and the outputs at ``(t, y)`` in ``scratch``; ``cp`` holds the
+    law's numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps
+    one (updated in place); the force reference N goes to ``st[S_FREF]``. The one place
+    where laws are dispatched: a new compiled law is a branch here and a case in
+    :meth:`Batch.build`.
+    """
+    if law == LAW_CLOSED or law == LAW_OPEN_LOOP:
+        return _continuous_command(law, cprof, t)
+    if law == LAW_PI_FORCE:
+        u = pi_force.pi_law(cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P],
+                            y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
+        st[S_FREF] = cst[pi_force.S_REF]
+        return u
+    u = force_scaling.force_scaling_law(
+        cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P], y[plant.TEMP],
+        scratch[plant.O_FH], scratch[plant.O_FE])
+    st[S_FREF] = cst[force_scaling.S_REF]
+    return u
 
 
 def _profile_series(code, t, out):
@@ -145,44 +203,48 @@ def _profile_series(code, t, out):
 
 def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
            cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, work, out, scratch):
-    """Grid points ``i0 .. i1-1`` of the loop of :func:`amplifier.simulate.simulate`.
+    """Grid points ``i0 .. i1-1`` of the simulation loop: the one integrator loop.
 
-    Same order of operations as the Python loop: at a control sample, measure (the outputs
-    at ``(t, y)`` in ``scratch``, left there by the interval before, or by :meth:`Batch.run`
-    before the first sample: ``st[S_FRESH]`` says they are there) and apply the law;
-    evaluate ``f(t, y)`` with the new command into ``work[0]`` and ``out``; at an output
-    sample, record; then integrate the hold interval to the next grid point. ``y``, ``st``
-    (``S_*``) and ``scratch`` are updated in place. Returns ``(status, i)``: 0 and ``i1``
-    when done, else the code and the grid index where the run stopped (``y`` is then the
-    last good state). ``law`` picks the controller law (``LAW_*``); ``cp`` holds its
-    numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps its own
-    (:func:`controllers.pi_force.pi_law`, :func:`controllers.force_scaling.force_scaling_law`;
-    updated in place).
+    Per grid point: at a control sample, measure (the outputs at ``(t, y)`` in ``scratch``,
+    left there by the interval before, or by :meth:`Batch.run` before the first sample:
+    ``st[S_FRESH]`` says they are there) and sample the controller: the compiled law
+    ``law`` (:func:`_apply_law`), or for ``LAW_PYTHON`` return ``NEED_COMMAND`` and let
+    Python sample it (it calls again from the same point with the command in ``st[S_U]``
+    and ``st[S_GIVEN]`` set); without a spool lag the spool is the clamped command. Then
+    evaluate ``f(t, y)`` with the new command into ``work[0]`` and ``out`` (between control
+    samples the last stage's, first-same-as-last); at an output sample, record; integrate
+    the interval to the next grid point and check the state is physical.
+
+    With ``st[S_CONTINUOUS]`` set (a law of :data:`CONTINUOUS_LAWS`, ``control_rate:
+    null``) the grid holds the output samples only, the law runs inside the right-hand side
+    and the integrator steps freely between them; the command is recorded at each sample.
+
+    ``y``, ``st`` (``S_*``), ``cst`` and ``scratch`` are updated in place. Returns
+    ``(status, i)``: 0 and ``i1`` when done, else the code and the grid index where the run
+    stopped (``y`` is then the last good state).
     """
     n = times.shape[0]
     u = st[S_U]
     h = st[S_H]
     k = int(st[S_K])
     fresh = st[S_FRESH] != 0.0
+    continuous = st[S_CONTINUOUS] != 0.0
+    rhs_law = law if continuous else HELD
     for i in range(i0, i1):
         t = times[i]
-        if is_ctl[i]:
-            # the measurement is in scratch (fresh): the kernel evaluates the plant at one
-            # place only, the one copy of the right-hand side inlined here
-            if law == LAW_CLOSED:
-                u = 0.0
-            elif law == LAW_OPEN_LOOP:
-                c = profiles.evaluate(cprof, t)[0]
-                u = min(max(c, -1.0), 1.0)
-            elif law == LAW_PI_FORCE:
-                u = pi_force.pi_law(cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P],
-                                    y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
-                st[S_FREF] = cst[pi_force.S_REF]
-            else:
-                u = force_scaling.force_scaling_law(
-                    cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P], y[plant.TEMP],
-                    scratch[plant.O_FH], scratch[plant.O_FE])
-                st[S_FREF] = cst[force_scaling.S_REF]
+        st[S_T] = t
+        sample = is_ctl[i] or continuous
+        if st[S_GIVEN] != 0.0:  # Python sampled the controller at this point
+            st[S_GIVEN] = 0.0
+            u = st[S_U]
+        elif is_ctl[i] and law == LAW_PYTHON:
+            st[S_H] = h
+            st[S_K] = k
+            st[S_FRESH] = 1.0 if fresh else 0.0
+            return NEED_COMMAND, i
+        elif sample:
+            u = _apply_law(law, cp, cst, cprof, t, y, scratch, st)
+        if sample:
             st[S_U] = u
             if not math.isfinite(u):
                 st[S_H] = h
@@ -205,12 +267,14 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
                 rec_outputs[k, j] = out[j]
             rec_u[k] = u
             rec_ref[k] = st[S_FREF]
-            rec_t[k] = t  # last, as in the Python loop: a row counts once its time is written
+            rec_t[k] = t  # last: a row counts once its time is written
             k += 1
+            st[S_K] = k
         if i + 1 == n:
             break
-        h, n_eval, n_step, status, t_stop = _plant_interval(
-            t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work)
+        h, n_eval, n_step, status, t_stop = _law_interval(
+            t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work, rhs_law,
+            cprof)
         if status != 0:
             st[S_H] = h
             st[S_K] = k
@@ -408,11 +472,9 @@ class Kernels:
         self.own._profile_series(np.ascontiguousarray(code, dtype=float), t, out)
         return out
 
-    def batch(self, s, controller, model):
-        """A :class:`Batch` for this run, or ``None`` where the law is not compiled."""
-        if os.environ.get(ENV_SWITCH, "").strip().lower() == "interval":
-            return None
-        return Batch.build(self.batch_kernel, s, controller, model, self.evaluate)
+    def batch(self, s, controller, model, sense=None):
+        """The compiled :class:`Batch` for this run (:func:`batch_for`)."""
+        return batch_for(self, s, controller, model, sense)
 
 
 _KERNELS: Kernels | None = None
@@ -501,14 +563,39 @@ def _ideal_measurement(s) -> bool:
         return False
 
 
+def batch_for(fast: Kernels | None, s, controller, model, sense=None) -> Batch:
+    """The :class:`Batch` that runs ``controller`` on scenario ``s``: compiled with the
+    kernels ``fast``, or :func:`_batch` interpreted when ``fast`` is ``None``.
+
+    ``sense`` (:class:`amplifier.simulate.SensorModel`) is what a controller sampled in
+    Python sees; ``AMPLIFIER_COMPILED=interval`` samples every controller in Python."""
+    python = os.environ.get(ENV_SWITCH, "").strip().lower() == "interval"
+    if fast is None:
+        return Batch.build(_batch, s, controller, model, plant.evaluate, sense=sense,
+                           python=python)
+    return Batch.build(fast.batch_kernel, s, controller, model, fast.evaluate, sense=sense,
+                       python=python)
+
+
 class Batch:
-    """Many control periods per compiled call for a controller law known to :func:`_batch`."""
+    """The simulation loop of one run: :func:`_batch` called chunk by chunk, and the
+    controller sampled in Python at each control sample when its law is not compiled.
+
+    Attributes
+    ----------
+    law : int
+        ``LAW_*``; ``LAW_PYTHON`` for a controller sampled in Python.
+    continuous : bool
+        The law runs inside the right-hand side (``control_rate: null`` and a law of
+        :data:`CONTINUOUS_LAWS`): the grid is the output samples only.
+    """
 
     CHUNK = 2000
     """Grid points per compiled call (progress is reported between calls)."""
 
     def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray,
-                 evaluate=plant.evaluate, cst: np.ndarray | None = None):
+                 evaluate=plant.evaluate, cst: np.ndarray | None = None, sense=None,
+                 continuous: bool = False):
         self.kernel = kernel
         self.evaluate = evaluate
         self.cst = np.zeros(1) if cst is None else cst
@@ -516,23 +603,35 @@ class Batch:
         self.law = law
         self.cp = cp
         self.cprof = cprof
+        self.sense = sense
+        self.continuous = continuous
+        self._stored = 0  # rows whose controller storage is recorded
+        self._meas = None  # the measurement of the last control sample (Python controllers)
+        self.st = np.zeros(N_BSTATE)  # the kernel's state of the last run (S_*)
+
+    def counts(self) -> tuple[int, int]:
+        """Right-hand-side evaluations and integrator steps of the run so far."""
+        return int(self.st[S_EVALS]), int(self.st[S_STEPS])
 
     @classmethod
-    def build(cls, kernel, s, controller, model, evaluate=plant.evaluate) -> Batch | None:
-        """The batch for ``controller`` on scenario ``s``; ``None`` when not supported.
+    def build(cls, kernel, s, controller, model, evaluate=plant.evaluate, *, sense=None,
+              python: bool = False) -> Batch:
+        """The batch for ``controller`` on scenario ``s``.
 
-        ``evaluate`` is the plant's right-hand side for the first measurement (the compiled
-        one with the compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
-        from controllers.closed import Closed
-        from controllers.open_loop import OpenLoop
-
-        if not _ideal_measurement(s):
-            return None
+        The law is compiled (``LAW_*``) for exactly the classes that keep it as a flat
+        function, with ideal sensors and the base class's (zero) storage; any other
+        controller (or ``python``) is sampled in Python (``LAW_PYTHON``). ``evaluate`` is
+        the plant's right-hand side for the first measurement (the compiled one with the
+        compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
         kind = type(controller)
         cp = np.zeros(1)
         cprof = profiles.encode("constant", {"value": 0.0})
         cst = None
-        if kind is Closed:
+        own = _OWN_SAMPLE.get(kind, kind.sample)
+        if (python or not _ideal_measurement(s) or kind.storage is not _base_storage()
+                or kind.sample is not own):  # e.g. a test's replaced sample
+            law = LAW_PYTHON
+        elif kind is Closed:
             law = LAW_CLOSED
         elif kind is OpenLoop:
             law, cprof = LAW_OPEN_LOOP, np.ascontiguousarray(controller._code, dtype=float)
@@ -543,28 +642,58 @@ class Batch:
             cp[force_scaling.K_OFFSET if law == LAW_FORCE_SCALING else pi_force.K_OFFSET] = (
                 controller.force_offset)
         else:
-            return None
-        if type(controller).storage is not _base_storage():
-            return None
-        return cls(kernel, controller, law, cp, cprof, evaluate, cst)
+            law = LAW_PYTHON
+        sim = getattr(s, "simulation", None)
+        continuous = (law in CONTINUOUS_LAWS and sim is not None
+                      and getattr(sim, "control_rate", 0.0) is None)
+        return cls(kernel, controller, law, cp, cprof, evaluate, cst, sense, continuous)
+
+    def store(self, k: int, rec_t, rec_states, rec_outputs, rec_ctrl) -> None:
+        """Record the controller's storage J of rows ``.. k-1`` not recorded yet.
+
+        A controller changes only when sampled, so the rows since its last sample are
+        recorded before the next one (or at the end): with the measurement of that sample
+        on a row at the sample, else the measurement of the row's state and outputs, as
+        at the row's own time (docs/physics.md §8). Zero for the base class's storage."""
+        ctl = self.controller
+        if type(ctl).storage is _base_storage():
+            rec_ctrl[self._stored:k] = 0.0
+        else:
+            from amplifier.simulate import measurement
+
+            meas = self._meas
+            for r in range(self._stored, k):
+                t = float(rec_t[r])
+                m = (meas if meas is not None and t == meas.t
+                     else measurement(t, rec_states[r], rec_outputs[r]))
+                rec_ctrl[r] = ctl.storage(m)
+        self._stored = max(self._stored, k)
 
     def run(self, model, y, h, atol, rtol, method, times, is_out, is_ctl, rec_t, rec_states,
             rec_outputs, rec_u, rec_ref, rec_ctrl, progress=None, release=None):
-        """Run the whole grid; fills the ``rec_*`` arrays as the Python loop does.
+        """Run the whole grid, filling the ``rec_*`` arrays (one row per output sample).
 
         ``progress(t)`` is called about every 0.5 s, ``release()`` (if given) after every
         chunk of :data:`CHUNK` grid points (a spilled record gives its pages back there).
+        An interrupt (``KeyboardInterrupt``) propagates; rows are complete once their time
+        is written, and :meth:`store` records the storage of those left.
 
         Returns ``(k, status, reason, evals, steps, has_ref, y)``: samples recorded, ``ok``
-        or ``failed`` with the reason worded as :func:`amplifier.simulate.simulate` words
-        it, the integrator's counts, whether a force reference was recorded, the last state.
+        or ``failed`` with the reason, the integrator's counts, whether a force reference
+        was recorded, the last state.
         """
         from amplifier import simulate as sim_mod
 
         P, hp, env = model.params, model.human_profile, model.environment
         y = np.ascontiguousarray(y, dtype=float).copy()
-        st = np.zeros(N_BSTATE)
-        st[S_U], st[S_FREF], st[S_H] = 0.0, math.nan, h
+        ctl = self.controller
+        python = self.law == LAW_PYTHON
+        sense = self.sense if self.sense is not None else (lambda m: m)
+        self.st = st = np.zeros(N_BSTATE)
+        st[S_U], st[S_H] = 0.0, h
+        st[S_FREF] = float(ctl.force_reference) if python else math.nan
+        st[S_CONTINUOUS] = 1.0 if self.continuous else 0.0
+        self._stored, self._meas = 0, None
         work = integrate.workspace(plant.N_STATES)
         out, scratch = np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
         n = len(times)
@@ -577,12 +706,30 @@ class Batch:
             st[S_EVALS], st[S_FRESH] = 1.0, 1.0
         last = time.perf_counter()
         i = 0
+        end = min(n, self.CHUNK)
         while i < n:
-            i1 = min(n, i + self.CHUNK)
-            code, i_stop = self.kernel(i, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp,
-                                       env, self.law, self.cp, self.cprof, self.cst, st, rec_t,
-                                       rec_states, rec_outputs, rec_u, rec_ref, work, out,
-                                       scratch)
+            try:
+                code, i_stop = self.kernel(i, end, times, is_out, is_ctl, y, rtol, atol, method,
+                                           P, hp, env, self.law, self.cp, self.cprof, self.cst,
+                                           st, rec_t, rec_states, rec_outputs, rec_u, rec_ref,
+                                           work, out, scratch)
+            except (ArithmeticError, ValueError) as exc:  # interpreted: a math domain error
+                status, reason = "failed", (
+                    f"solver: {type(exc).__name__}: {exc} in the step from t = {st[S_T]:.6g} s;"
+                    f" state {sim_mod.state_text(y)}")
+                break
+            if code == NEED_COMMAND:  # a control sample of a controller in Python
+                t = float(times[i_stop])
+                self.store(int(st[S_K]), rec_t, rec_states, rec_outputs, rec_ctrl)
+                self._meas = meas = sim_mod.measurement(t, y, scratch)
+                st[S_U] = float(ctl.sample(sense(meas)))
+                st[S_FREF] = float(ctl.force_reference)
+                st[S_GIVEN] = 1.0
+                i = i_stop
+                if progress is not None and time.perf_counter() - last > 0.5:
+                    progress(t)
+                    last = time.perf_counter()
+                continue
             if code != 0:
                 status = "failed"
                 if code == NONFINITE_COMMAND:
@@ -595,18 +742,25 @@ class Batch:
                     msg = integrate.failure_message(int(code), st[S_FAIL_T], H_MIN, MAX_STEPS)
                     reason = f"solver: {msg}; state {sim_mod.state_text(y)}"
                 break
-            i = i1
+            i = end
+            end = min(n, i + self.CHUNK)
             if release is not None:
                 release()
             if progress is not None and i < n and time.perf_counter() - last > 0.5:
                 progress(float(times[i - 1]))
                 last = time.perf_counter()
         k = int(st[S_K])
-        rec_ctrl[:k] = 0.0
-        ref = rec_ref[:k]
-        self.controller.force_reference = float(st[S_FREF])
+        self.store(k, rec_t, rec_states, rec_outputs, rec_ctrl)
+        if not python:
+            ctl.force_reference = float(st[S_FREF])
         return (k, status, reason, int(st[S_EVALS]), int(st[S_STEPS]),
-                bool(np.any(np.isfinite(ref))), y)
+                bool(np.any(np.isfinite(rec_ref[:k]))), y)
+
+
+_OWN_SAMPLE = {cls: cls.__dict__["sample"] for cls in (Closed, OpenLoop, force_scaling.ForceScaling,
+                                                     pi_force.PIForce)}
+"""The ``sample`` of each class with a compiled law, as defined: a class whose ``sample``
+was replaced since is sampled in Python."""
 
 
 def _base_storage():

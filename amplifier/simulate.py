@@ -1,14 +1,23 @@
-"""The integrator loop: plant + controller + human + environment -> :class:`Trajectory`.
+"""One simulation: plant + controller + human + environment -> :class:`Trajectory`.
 
-The controller is sampled with sample-and-hold at ``simulation.control_rate``; the plant
-is integrated one hold interval at a time by :func:`amplifier.integrate.interval` (one
-RK4 step checked by its embedded estimate, or adaptive Dormand-Prince: ``simulation.method``),
-so every step ends on a control or output sample (docs/physics.md §9). The measurement at a
-sample is the last stage of the interval before; the evaluation with the new command is
-both the recorded outputs and the first stage of the next interval. A ``null`` control rate
-samples the controller every ``CONTINUOUS_PERIOD`` s, continuous for the plant's bandwidth.
-The exergy books and the supply-rate integral are quadrature states of the plant
-(:mod:`amplifier.plant`), integrated with the same steps.
+This module prepares a run (the controller, the sensor model, the plant model, the grid of
+sample times, the record) and hands it to the one integrator loop, the kernel
+:func:`amplifier.compiled._batch` driven by :class:`amplifier.compiled.Batch` (compiled by
+numba, or the same source interpreted: ``AMPLIFIER_COMPILED=0`` or numba missing). There
+the controller is sampled with sample-and-hold at ``simulation.control_rate``, as a
+compiled law or, for any other controller, in Python at each control sample (the kernel
+returns to :class:`~amplifier.compiled.Batch`, which builds the :func:`measurement`,
+applies the :class:`SensorModel` and calls the controller), and the plant is integrated
+one hold interval at a time by :func:`amplifier.integrate.interval` (one RK4 step checked
+by its embedded estimate, or adaptive Dormand-Prince: ``simulation.method``), so every step
+ends on a control or output sample (docs/physics.md §9).
+
+``control_rate: null`` is continuous control: a law that is a function of time alone
+(``closed``, ``open_loop``) is evaluated inside the right-hand side and the integrator
+steps freely between output samples; any other controller (a law with a state of its own,
+a Python controller) is sampled every :data:`CONTINUOUS_PERIOD` s, continuous for the
+plant's bandwidth. The exergy books and the supply-rate integral are quadrature states of
+the plant (:mod:`amplifier.plant`), integrated with the same steps.
 """
 
 from __future__ import annotations
@@ -21,7 +30,6 @@ import numpy as np
 
 from amplifier import assemble, integrate, plant, profiles, recording
 from amplifier import compiled as _compiled
-from amplifier.integrate import IntegrationError, failure_message
 from amplifier.physics import storage
 from amplifier.trajectory import Trajectory
 from controllers import registry
@@ -108,8 +116,10 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
 
     ``controller`` defaults to the scenario's. ``progress``, if given, is called with the
     simulated time s now and then. A solver failure or a non-physical state ends the run
-    with ``status = "failed"`` and what was simulated up to then. ``compiled``: use the numba
-    kernels of :mod:`amplifier.compiled` (None: when numba is installed; False: never).
+    with ``status = "failed"`` and what was simulated up to then; an interrupt (Ctrl-C, or
+    SIGTERM turned into one) with ``"incomplete"`` and the rows complete up to then.
+    ``compiled``: use the numba kernels of :mod:`amplifier.compiled` (None: when numba is
+    installed; False: never, the same loop interpreted).
     """
     wall0 = time.perf_counter()
     sim = s.simulation
@@ -120,136 +130,44 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     controller.reset()
     sense = SensorModel(getattr(s, "sensors", None), period or CONTINUOUS_PERIOD)
     model = assemble.plant_model(s, rho=controller.rho)
-    P, hp, env = model.params, model.human_profile, model.environment
     y = assemble.initial_state(s, model)
     atol = tolerances(model, y, sim.rtol)
-    times, is_out, is_ctl = sample_times(sim.duration, sim.output_rate, sim.control_rate)
-    n_out = int(np.count_nonzero(is_out))
+    fast = _compiled.kernels(compiled)  # None: the pure-Python path
+    batch = _compiled.batch_for(fast, s, controller, model, None if sense.ideal else sense)
+    if batch.continuous:  # the law in the right-hand side: the grid is the output samples
+        times, is_out, is_ctl = sample_times(sim.duration, sim.output_rate, sim.output_rate)
+        is_ctl[1:] = False
+    else:
+        times, is_out, is_ctl = sample_times(sim.duration, sim.output_rate, sim.control_rate)
 
     # the samples: arrays, or memory-mapped temporary files for long runs (bounded memory)
-    raw = recording.RawRecord(n_out, {"t": 1, "states": plant.N_STATES,
-                                      "outputs": plant.N_OUTPUTS, "u": 1, "ref": 1, "ctrl": 1})
-    rec_t, rec_states, rec_outputs = raw.arrays["t"], raw.arrays["states"], raw.arrays["outputs"]
-    rec_u, rec_ref, rec_ctrl = raw.arrays["u"], raw.arrays["ref"], raw.arrays["ctrl"]
-    progress = raw.ticker(progress)  # a long run also releases recorded pages on each tick
-
-    out = np.empty(plant.N_OUTPUTS)
-    scratch = np.empty(plant.N_OUTPUTS)  # the stages' outputs: the last is at the interval's end
-    work = integrate.workspace(plant.N_STATES)  # work[0]: f(t, y) with the command held now
-    method = integrate.METHODS[sim.method]
-    u_box = [0.0]
-    evals = 0
-    steps = 0
-
-    fast = _compiled.kernels(compiled)  # None: the pure-Python path
-    evaluate = plant.evaluate if fast is None else fast.evaluate
-
-    if fast is None:
-        def rhs(t, yy, d, args):
-            plant.evaluate(t, yy, u_box[0], P, hp, env, 0.0, 0.0, d, scratch)
-
-        adaptive = integrate.adaptive_for(rhs)
-
-        def step(t0, t1, yy, h, rtol, atol, method, work):
-            return integrate.interval(rhs, t0, t1, yy, h, rtol, atol, _compiled.H_MIN,
-                                      _compiled.MAX_STEPS, method, (), work, adaptive)
-    else:
-        def step(t0, t1, yy, h, rtol, atol, method, work):
-            return fast.plant_step(t0, t1, yy, h, rtol, atol, u_box[0], P, hp, env, scratch,
-                                   method, work)
-
-    status, reason = "ok", None
-    k = 0
+    raw = recording.RawRecord(int(np.count_nonzero(is_out)),
+                              {"t": 1, "states": plant.N_STATES, "outputs": plant.N_OUTPUTS,
+                               "u": 1, "ref": 1, "ctrl": 1})
+    rec = [raw.arrays[name] for name in ("t", "states", "outputs", "u", "ref", "ctrl")]
     h = min(1e-4, times[1] - times[0]) if len(times) > 1 else 1e-4
-    has_ref = False
-    last_progress = wall0
-    batch = None if fast is None else fast.batch(s, controller, model)
     interrupted_by = None
-    try:  # an interrupt (Ctrl-C, or SIGTERM turned into one) ends the run as "incomplete"
-        if batch is not None:  # the loop below, compiled with the controller law
-            k, status, reason, evals, steps, has_ref, y = batch.run(
-                model, y, h, atol, sim.rtol, method, times, is_out, is_ctl, rec_t, rec_states,
-                rec_outputs, rec_u, rec_ref, rec_ctrl, progress, raw.release)
-        # Per grid point: measure (the outputs at (t, y) that the interval before left in
-        # ``scratch``; they do not depend on the command), sample the controller, evaluate
-        # f(t, y) with the new command (the first stage of the next interval and the
-        # recorded outputs), integrate the interval. The batch kernel does the same.
-        fresh = False  # scratch holds the outputs at (t, y)
-        lag = model.p("tau") > 0.0  # a spool lag: the spool is a state
-        grid, ctl_at, out_at = ((times.tolist(), is_ctl.tolist(), is_out.tolist())  # fast indexing
-                                if batch is None else ((), (), ()))
-        last_i = len(grid) - 1
-        for i, t in enumerate(grid if batch is None else ()):
-            meas = None
-            if ctl_at[i]:
-                if not fresh:
-                    evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, work[0], scratch)
-                    evals += 1
-                meas = measurement(t, y, scratch)
-                u_box[0] = float(controller.sample(sense(meas)))
-                if not math.isfinite(u_box[0]):
-                    status, reason = "failed", f"controller returned a non-finite command at t = {t:.6g} s"
-                    break
-                if not lag:
-                    y[plant.SPOOL] = min(max(u_box[0], -1.0), 1.0)
-            if fresh and not ctl_at[i]:  # same command: f(t, y) is the last stage's
-                work[0] = work[integrate.FSAL]
-                out[:] = scratch
-            else:
-                evaluate(t, y, u_box[0], P, hp, env, 0.0, 0.0, work[0], out)
-                evals += 1
-            if out_at[i]:
-                rec_states[k] = y
-                rec_outputs[k] = out
-                rec_u[k] = u_box[0]
-                ref = controller.force_reference
-                has_ref = has_ref or math.isfinite(ref)
-                rec_ref[k] = ref
-                rec_ctrl[k] = controller.storage(meas if meas is not None else measurement(t, y, out))
-                rec_t[k] = t  # last: a row counts once its time is written
-                k += 1
-            if i == last_i:
-                break
-            try:
-                y, h, n_eval, n_step = hold_interval(step, t, grid[i + 1], y, h, sim.rtol,
-                                                     atol, method, work)
-            except IntegrationError as exc:
-                status, reason = "failed", f"solver: {exc}; state {state_text(y)}"
-                break
-            except (ArithmeticError, ValueError) as exc:  # e.g. a math domain error in a trial step
-                status, reason = "failed", (f"solver: {type(exc).__name__}: {exc} in the step from "
-                                            f"t = {t:.6g} s; state {state_text(y)}")
-                break
-            fresh = True
-            evals += n_eval
-            steps += n_step
-            bad = unphysical(y, P)
-            if bad:
-                status, reason = "failed", f"non-physical state at t = {times[i + 1]:.6g} s: {bad}; state {state_text(y)}"
-                break
-            if progress is not None and time.perf_counter() - last_progress > 0.5:
-                progress(float(times[i + 1]))
-                last_progress = time.perf_counter()
-    except KeyboardInterrupt as exc:
-        # rows are complete once their time is written (both loops write it last or at once)
+    try:
+        k, status, reason, evals, steps, has_ref, y = batch.run(
+            model, y, h, atol, sim.rtol, integrate.METHODS[sim.method], times, is_out, is_ctl,
+            *rec, raw.ticker(progress), raw.release)
+    except KeyboardInterrupt as exc:  # rows are complete once their time is written
         k = raw.recorded()
-        if batch is not None:
-            rec_ctrl[:k] = 0.0  # what batch.run fills in when it returns
-            has_ref = bool(np.any(np.isfinite(rec_ref[:k])))
+        batch.store(k, *rec[:3], rec[5])
+        has_ref = bool(np.any(np.isfinite(rec[4][:k])))
         if k:
-            y = np.array(rec_states[k - 1])
-        by = getattr(exc, "signal_name", "SIGINT")
-        t_end = float(rec_t[k - 1]) if k else 0.0
-        status, reason = "incomplete", (f"interrupted by {by} at t = {t_end:.6g} s of "
-                                        f"{sim.duration:.6g} s; state {state_text(y)}")
-        interrupted_by = by
-
+            y = np.array(rec[1][k - 1])
+        interrupted_by = getattr(exc, "signal_name", "SIGINT")
+        t_end = float(rec[0][k - 1]) if k else 0.0
+        status, reason = "incomplete", (f"interrupted by {interrupted_by} at t = {t_end:.6g} s "
+                                        f"of {sim.duration:.6g} s; state {state_text(y)}")
+        evals, steps = batch.counts()
     cols = raw.columns(k, lambda t, states, outputs, u, ref, ctrl: columns(
         s, model, controller, t, states, outputs, u, ref, ctrl, fast=fast))
     raw.close()
-    solver = {"method": f"{sim.method} per hold interval" + ("" if fast is None else ", compiled")
-              + ("" if batch is None else " with the controller law"), "rtol": sim.rtol, "rhs_evaluations": evals,
-              "steps": steps, "wall_time": time.perf_counter() - wall0}
+    solver = {"method": _method_text(sim.method, fast is not None, batch), "rtol": sim.rtol,
+              "rhs_evaluations": evals, "steps": steps,
+              "wall_time": time.perf_counter() - wall0}
     if interrupted_by is not None:
         solver["interrupted_by"] = interrupted_by
     return Trajectory(scenario=s.name, controller=controller.name, columns=cols,
@@ -257,6 +175,19 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
                       has_force_reference=has_ref,
                       has_position_reference=s.human.model == "impedance",
                       solver=solver, diagnostics=controller.diagnostics())
+
+
+def _method_text(method: str, fast: bool, batch) -> str:
+    """The report's ``solver.method``: the method, how the command enters, which path."""
+    if batch.continuous:
+        text = f"{method} between output samples, the command in the right-hand side"
+    else:
+        text = f"{method} per hold interval"
+    if fast:
+        text += ", compiled"
+        if batch.law != _compiled.LAW_PYTHON:
+            text += " with the controller law"
+    return text
 
 
 def measurement(t: float, y: np.ndarray, out: np.ndarray) -> Measurement:
@@ -268,19 +199,6 @@ def measurement(t: float, y: np.ndarray, out: np.ndarray) -> Measurement:
     """
     return Measurement(t=t, x=y[plant.X], v=y[plant.V], p=out[plant.O_P], T=y[plant.TEMP],
                        Fh=out[plant.O_FH], Fe=out[plant.O_FE])
-
-
-def hold_interval(step, t0: float, t1: float, y: np.ndarray, h: float, rtol: float,
-                  atol: np.ndarray, method: int, work: np.ndarray):
-    """One hold interval by ``step`` (the path's integrator call, which updates ``y``).
-
-    Returns ``(y(t1), next trial step s, evaluations, steps)``; raises
-    :class:`amplifier.integrate.IntegrationError` when the integrator gives up.
-    """
-    h, n_eval, n_step, code, t_stop = step(t0, t1, y, h, rtol, atol, method, work)
-    if code != integrate.OK:
-        raise IntegrationError(failure_message(code, t_stop, _compiled.H_MIN, _compiled.MAX_STEPS))
-    return y, h, n_eval, n_step
 
 
 def unphysical(y: np.ndarray, P: np.ndarray) -> str:

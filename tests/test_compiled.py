@@ -339,3 +339,77 @@ def test_source_stamp_covers_every_compiled_module():
                 "layout.py"):
         assert mod in names
     assert len(compiled.source_stamp()) == 64
+
+
+# ------------------------------------------------------------------ the one loop
+
+
+class _Counting(ForceScaling):
+    """A Python controller (a subclass) with a storage of its own: the number of samples
+    taken so far and the measured position, so that each row shows which sample's state
+    and which measurement the loop recorded it with."""
+
+    def reset(self):
+        super().reset()
+        self.n_samples = 0
+
+    def sample(self, m):
+        self.n_samples += 1
+        return super().sample(m)
+
+    def storage(self, m):
+        return 1000.0 * self.n_samples + m.x
+
+
+def _counting(s):
+    from amplifier import assemble
+
+    period = 1.0 / s.simulation.control_rate
+    return _Counting(s.controller, assemble.plant_info(assemble.plant_model(s), period))
+
+
+@pytest.mark.parametrize("use_numba", [False, pytest.param(True, marks=needs_numba)])
+def test_python_controller_storage_is_recorded_per_row(use_numba):
+    """Through the kernel's returns to Python: each output row records the storage of the
+    controller as it was after the last control sample at or before the row, evaluated at
+    the row's own measurement; rows between samples (control at 250 Hz, output at 1 kHz)
+    see the state of the sample before them."""
+    s = _load("paper-sinusoid.yaml", duration=0.1, overrides=["simulation.control_rate=250"])
+    tr = simulate.simulate(s, _counting(s), compiled=use_numba)
+    assert tr.status == "ok" and tr.n == 101
+    n_before = np.floor(tr["t"] * 250.0 + 1e-9) + 1.0  # samples at or before each row
+    np.testing.assert_array_equal(tr["S_controller"], 1000.0 * n_before + tr["x"])
+
+
+@needs_numba
+@pytest.mark.parametrize("name,controller,overrides", [
+    ("paper-sinusoid.yaml", "passive_force_scaling", ()),
+    ("wall-contact.yaml", "energy_tank", ()),
+    ("paper-sinusoid.yaml", None, ("sensors.delay=0.002", "sensors.noise.p=100.0")),
+])
+def test_python_controllers_compiled_equal_pure(kernels, name, controller, overrides):
+    """Controllers sampled in Python (no compiled law, or sensors other than ideal): the
+    compiled loop and the interpreted one give the same numbers to 1e-9."""
+    s = _load(name, controller, duration=0.3, overrides=list(overrides))
+    ref = simulate.simulate(s, compiled=False)
+    got = simulate.simulate(s, compiled=True)
+    assert got.solver["method"].endswith(", compiled")
+    assert_same_trajectory(ref, got)
+    assert got.solver["rhs_evaluations"] == ref.solver["rhs_evaluations"]
+
+
+@needs_numba
+def test_continuous_law_compiled_equals_pure(kernels):
+    """``control_rate: null`` with a law of ``CONTINUOUS_LAWS``: the law in the right-hand
+    side, compiled and interpreted alike; a law with a state of its own keeps sampling."""
+    s = _load("gas-spring.yaml", duration=0.5, overrides=["simulation.control_rate=null",
+                                                          "simulation.output_rate=100"])
+    ref = simulate.simulate(s, compiled=False)
+    got = simulate.simulate(s, compiled=True)
+    assert "the command in the right-hand side" in got.solver["method"]
+    assert got.n == 51 and got.solver["steps"] < 1000
+    assert_same_trajectory(ref, got)
+    fs = _load("free-motion.yaml", duration=0.05, overrides=["simulation.control_rate=null"])
+    tr = simulate.simulate(fs)
+    assert "per hold interval" in tr.solver["method"]
+    assert tr.solver["steps"] >= 0.05 / simulate.CONTINUOUS_PERIOD

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplifier import cli, integrate, output, passivity, recording, report, scenario
+from amplifier import cli, compiled, integrate, output, passivity, recording, report, scenario
 from amplifier import simulate as simulate_mod
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -194,7 +194,7 @@ def test_interrupt_in_process_marks_incomplete(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("AMPLIFIER_COMPILED", "0")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.yaml").write_text(SHORT)
-    real, calls = simulate_mod.hold_interval, [0]
+    real, calls = compiled._law_interval, [0]  # the loop's interval, interpreted
 
     def interrupting(*args, **kw):
         calls[0] += 1
@@ -202,7 +202,7 @@ def test_interrupt_in_process_marks_incomplete(tmp_path, monkeypatch, capsys):
             raise KeyboardInterrupt
         return real(*args, **kw)
 
-    monkeypatch.setattr(simulate_mod, "hold_interval", interrupting)
+    monkeypatch.setattr(compiled, "_law_interval", interrupting)
     assert cli.main(["run", "s.yaml", "--out", "out", "--no-plots"]) == 130
     err = capsys.readouterr().err
     assert "interrupted by SIGINT" in err and "Traceback" not in err
@@ -329,14 +329,16 @@ def test_failing_integrator(tmp_path, monkeypatch, capsys, error, expect):
     monkeypatch.setenv("AMPLIFIER_COMPILED", "0")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.yaml").write_text(SHORT)
-    real = simulate_mod.hold_interval
+    real = compiled._law_interval  # the loop's interval, interpreted
 
-    def failing(f, t0, t1, *args, **kw):
+    def failing(t0, t1, *args):
         if t0 >= 0.03 - 1e-12:
+            if isinstance(error, integrate.IntegrationError):  # the integrator's status
+                return args[1], 0, 0, integrate.STEP_FLOOR, t0 + 5e-4
             raise error
-        return real(f, t0, t1, *args, **kw)
+        return real(t0, t1, *args)
 
-    monkeypatch.setattr(simulate_mod, "hold_interval", failing)
+    monkeypatch.setattr(compiled, "_law_interval", failing)
     assert cli.main(["run", "s.yaml", "--out", "out", "--no-plots"]) == 3
     out, err = capsys.readouterr()
     assert "Traceback" not in err and "simulation failed" in err
@@ -351,16 +353,15 @@ def test_non_physical_state(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("AMPLIFIER_COMPILED", "0")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.yaml").write_text(SHORT)
-    real = simulate_mod.hold_interval
+    real = compiled._law_interval  # the loop's interval, interpreted: y is its third argument
 
-    def leaking(f, t0, t1, *args, **kw):
-        y, h, n_eval, n_step = real(f, t0, t1, *args, **kw)
+    def leaking(t0, t1, y, *args):
+        result = real(t0, t1, y, *args)
         if t1 >= 0.02 - 1e-12:
-            y = y.copy()
             y[2] = -1e-9  # chamber mass
-        return y, h, n_eval, n_step
+        return result
 
-    monkeypatch.setattr(simulate_mod, "hold_interval", leaking)
+    monkeypatch.setattr(compiled, "_law_interval", leaking)
     assert cli.main(["run", "s.yaml", "--out", "out", "--no-plots"]) == 3
     rep = check_run_folder(tmp_path / "out", "failed")
     assert rep["reason"].startswith("non-physical state at t = 0.02 s: chamber mass <= 0")

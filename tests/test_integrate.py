@@ -168,3 +168,95 @@ def test_rk4_and_dopri5_runs_agree(name, controller, duration):
         assert a.solver["steps"] == intervals
         # five per interval, the first measurement and the last sample's record
         assert a.solver["rhs_evaluations"] <= 5 * intervals + 2
+
+
+# ------------------------------------------------------------------ continuous control
+
+VALVE_SPRING = """\
+name: valve-spring-test
+description: open-loop sine valve command against a spring, continuous control
+actuator:
+  heat_transfer: {model: conductive, K: 0.5}
+  initial: {x: 0.05, v: 0.0, p: 1.5e5}
+load: {mass: 2.0}
+human: {model: force, force: {type: constant, value: 0.0}}
+environment: {model: spring, stiffness: 20000.0, damping: 20.0, rest: 0.1}
+controller:
+  type: open_loop
+  command: {type: sine, amplitude: 0.2, frequency: 1.0, offset: 0.0}
+simulation: {duration: 1.0, output_rate: 100.0, control_rate: null, rtol: 1.0e-7}
+"""
+
+
+def _valve_spring(*overrides):
+    return scenario.loads(VALVE_SPRING, source="valve-spring-test.yaml",
+                          overrides=list(overrides))
+
+
+def _solve_ivp_reference(s, rtol: float):
+    """The same plant and command under scipy's LSODA: ``plant.evaluate`` as the right-hand
+    side, the open-loop command evaluated at each call (the bench's baseline's way)."""
+    from scipy.integrate import solve_ivp
+
+    from amplifier import assemble, profiles
+    from controllers import registry
+
+    model = assemble.plant_model(s)
+    ctl = registry.build(s.controller, assemble.plant_info(model, simulate.CONTINUOUS_PERIOD))
+    P, hp, env = model.params, model.human_profile, model.environment
+    y0 = assemble.initial_state(s, model)
+    scratch = np.empty(plant.N_OUTPUTS)
+
+    def f(t, y):
+        dy = np.empty(plant.N_STATES)
+        u = min(max(profiles.evaluate(ctl._code, t)[0], -1.0), 1.0)
+        plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
+        return dy
+
+    t_out = simulate.sample_times(s.simulation.duration, s.simulation.output_rate,
+                                  s.simulation.output_rate)[0]
+    sol = solve_ivp(f, (0.0, s.simulation.duration), y0, method="LSODA", rtol=rtol,
+                    atol=simulate.tolerances(model, y0, rtol), t_eval=t_out)
+    assert sol.success
+    return sol
+
+
+def _largest_relative_difference(tr, y: np.ndarray) -> float:
+    """Over ``x, v, m, T``: each channel's largest deviation over its largest magnitude."""
+    worst = 0.0
+    for name, row in (("x", plant.X), ("v", plant.V), ("m", plant.M), ("T", plant.TEMP)):
+        worst = max(worst, float(np.max(np.abs(tr[name] - y[row])) / np.max(np.abs(y[row]))))
+    return worst
+
+
+def test_continuous_open_loop_is_integrated_in_the_right_hand_side():
+    """``control_rate: null`` with an open-loop law: the command is evaluated inside the
+    right-hand side, the integrator steps freely between output samples (far fewer steps
+    than 0.1 ms holds), the result agrees with a tight LSODA solution of the same plant to
+    1e-5 (a global error; the run's local rtol is 1e-7) and with the 0.1 ms sample-and-hold run to 5e-4 (the
+    hold's own error, first order in the period), and the exergy books close."""
+    s = _valve_spring()
+    tr = simulate.simulate(s)
+    assert tr.status == "ok"
+    assert "the command in the right-hand side" in tr.solver["method"]
+    assert tr.n == 101
+    assert tr.solver["steps"] < s.simulation.duration / simulate.CONTINUOUS_PERIOD / 5
+    ref = _solve_ivp_reference(s, rtol=1e-10)
+    np.testing.assert_array_equal(tr["t"], ref.t)
+    assert _largest_relative_difference(tr, ref.y) < 1e-5
+    # the command recorded at each sample is the law's at that time
+    np.testing.assert_allclose(tr["u"], 0.2 * np.sin(2 * np.pi * tr["t"]), atol=1e-12)
+    verdict = passivity.judge(tr, s.monitor.storage, s.monitor.tolerance)
+    assert verdict.energy_balance["exergy_residual"] < 1e-6
+    held = simulate.simulate(_valve_spring(f"simulation.control_rate={1 / simulate.CONTINUOUS_PERIOD}"))
+    assert "per hold interval" in held.solver["method"]
+    np.testing.assert_array_equal(held["t"], tr["t"])
+    assert _largest_relative_difference(held, _rows(tr)) < 5e-4
+
+
+def _rows(tr) -> np.ndarray:
+    """A trajectory's ``x, v, m, T`` as rows indexed like the plant's states."""
+    y = np.zeros((plant.N_STATES, tr.n))
+    for name, row in (("x", plant.X), ("v", plant.V), ("m", plant.M), ("T", plant.TEMP)):
+        y[row] = tr[name]
+    return y

@@ -8,22 +8,28 @@ same defaults) whose module globals point at each other's compiled copies instea
 Python modules. The Python modules are left untouched, so the pure-Python path is the
 same code, run by the interpreter.
 
-numba is a dependency of the project, but the pure path never needs it. Without it, or with the environment variable
-``AMPLIFIER_COMPILED=0``, :func:`kernels` returns ``None`` and :func:`amplifier.simulate.simulate`
-runs the pure-Python path unchanged.
+numba is a dependency of the project, but the pure path never needs it. Without it, or
+with the environment variable ``AMPLIFIER_COMPILED=0``, :func:`kernels` returns ``None``
+and :func:`amplifier.simulate.simulate` runs the same loop interpreted.
 
-Two compiled paths serve :func:`amplifier.simulate.simulate`:
+The one simulation loop is :func:`_batch`, driven by :class:`Batch` from
+:func:`amplifier.simulate.simulate`: compiled here with the compiled plant and integrator,
+or run as it is by the interpreter on the pure path. It runs the controller in one of two
+ways:
 
-- any controller (Python, sampled once per control period): the compiled
-  :func:`amplifier.plant.evaluate` for the first stage and the output samples, and
-  :func:`_plant_step`, one call into compiled code per hold interval (the integrator of
-  :func:`amplifier.integrate.interval` with the compiled right-hand side);
-- controllers whose law is a compiled function (``closed``, ``open_loop``, and
-  ``force_scaling`` and ``pi_force``, exactly those classes, which keep their laws as
-  functions over flat arrays, :func:`controllers.force_scaling.force_scaling_law` and
-  :func:`controllers.pi_force.pi_law`, compiled here unchanged): :class:`Batch` runs many
-  control periods per call, the law included. It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
-  other than its default) or the controller is a subclass.
+- a compiled law (``LAW_*``, dispatched by :func:`_apply_law`): ``closed``, ``open_loop``,
+  and ``force_scaling`` and ``pi_force``, exactly those classes, which keep their laws as
+  functions over flat arrays (:func:`controllers.force_scaling.force_scaling_law`,
+  :func:`controllers.pi_force.pi_law`, compiled here unchanged), with ideal sensors and no
+  storage of their own; the kernel runs many control periods per call;
+- any other controller (``LAW_PYTHON``: the other classes, subclasses, wrappers, sensors
+  other than ideal): the kernel returns ``NEED_COMMAND`` at each control sample, and
+  :meth:`Batch.run` builds the measurement, applies the sensor model, samples the
+  controller in Python and calls the kernel again from the same point.
+
+With ``control_rate: null`` a law of :data:`CONTINUOUS_LAWS` (a function of time alone) is
+evaluated inside the right-hand side (:func:`_plant_rhs`) and the integrator steps freely
+between output samples (docs/physics.md §9).
 
 Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
 ``$NUMBA_CACHE_DIR/amplifier``, or the user's cache folder when the package folder is not
@@ -56,7 +62,7 @@ from controllers.open_loop import OpenLoop
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
 """Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
-``interval`` to keep every controller in Python (one compiled call per hold interval)."""
+``interval`` to sample every controller in Python (one compiled call per control period)."""
 
 PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""

@@ -321,7 +321,9 @@ class Simulation(Strict):
     duration: float = _num("s", "simulated time", 10.0, gt=0.0)
     output_rate: float = _num("Hz", "rate of the output samples", 1000.0, gt=0.0)
     control_rate: Optional[float] = _num(
-        "Hz", "controller sample rate (sample-and-hold); null means continuous", 1000.0, gt=0.0)
+        "Hz", "controller sample rate (sample-and-hold); null means continuous: closed and "
+        "open_loop inside the right-hand side, other controllers held every 1e-4 s "
+        "(docs/physics.md §9)", 1000.0, gt=0.0)
     rtol: float = _num("1", "relative tolerance of the integrator", 1.0e-8, gt=0.0, le=1.0e-2)
     method: Literal["rk4", "dopri5"] = Field(
         "rk4", description="integrator of each hold interval: rk4 (one RK4 step, checked by "

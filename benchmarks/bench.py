@@ -2,7 +2,8 @@
 
     python benchmarks/bench.py [--scenario scenarios/paper-sinusoid.yaml] [--b2-duration 2]
                                [--repeat 3] [--sweep 16] [--sweep-duration S] [--dask N]
-                               [--json results.json] [--quick]
+                               [--continuous benchmarks/valve-spring.yaml]
+                               [--json results.json] [--quick] [--only-continuous]
 
 Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz):
 
@@ -17,7 +18,7 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
   off a converged solution, so matching it to 1e-4 says nothing; the tightened B1 is
   what the 1e-4 match is checked against as well;
 - the project's pure-Python path (``simulate(compiled=False)``);
-- compiled, the controller in Python (one compiled call per hold interval);
+- compiled, the controller in Python (the loop returns to Python at each control sample);
 - compiled with the controller law (``force_scaling`` in compiled code, the whole loop
   in a few compiled calls), with the default ``simulation.method: rk4`` and with
   ``dopri5`` (the adaptive pair on every interval) for comparison;
@@ -25,7 +26,13 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
   included) and with the cache filled (load included);
 - ``hpa run`` wall time in a fresh process (with and without the figures);
 - sweep rate: ``hpa sweep`` variants per second on all cores; with ``--dask N``, the same
-  sweep on a Dask ``LocalCluster`` of N workers against a local pool of N processes.
+  sweep on a Dask ``LocalCluster`` of N workers against a local pool of N processes;
+- continuous control (``--continuous``, default ``benchmarks/valve-spring.yaml``: 30 s of
+  an open-loop sine valve command against a spring, ``control_rate: null``, the command in
+  the right-hand side): the project against the same plant in plain Python under one
+  ``solve_ivp`` call (LSODA at the scenario's rtol, the open-loop command evaluated in the
+  right-hand side, ``t_eval`` at the output samples), as a ratio measured in this run
+  (:func:`continuous_row`; ``--only-continuous`` runs that row alone).
 
 For each simulation row: the wall time (best of ``--repeat`` where cheap), the speed-up
 against B1 and B2, the exergy residual of docs/physics.md §8 and the largest relative
@@ -120,6 +127,85 @@ def baseline_b1(s, duration: float, rtol: float = 1e-6, atol_factor: float = 1.0
         y = sol.y[:, -1].copy()
     wall = time.perf_counter() - wall0
     return {"wall": wall, "samples": np.array(rec), "rhs_evaluations": evals}
+
+
+def baseline_continuous(s, rtol: float | None = None) -> dict:
+    """One ``solve_ivp`` (LSODA) of a continuous open-loop scenario in plain Python.
+
+    The right-hand side is :func:`amplifier.plant.evaluate` with the open-loop command
+    clamped to -1..1 evaluated at each call; ``atol`` is ``rtol`` times each state's scale
+    (:func:`amplifier.simulate.tolerances`); the solution at the output samples.
+    """
+    from scipy.integrate import solve_ivp
+
+    from amplifier import assemble, plant, profiles, simulate
+    from controllers import registry
+
+    rtol = s.simulation.rtol if rtol is None else rtol
+    model = assemble.plant_model(s)
+    ctl = registry.build(s.controller, assemble.plant_info(model, simulate.CONTINUOUS_PERIOD),
+                         s.base_dir)
+    if ctl.name != "open_loop":
+        raise RuntimeError("the continuous baseline is written for an open-loop command")
+    P, hp, env = model.params, model.human_profile, model.environment
+    y0 = assemble.initial_state(s, model)
+    scratch = np.empty(plant.N_OUTPUTS)
+    code = ctl._code
+
+    def f(t, y):
+        dy = np.empty(plant.N_STATES)
+        u = min(max(profiles.evaluate(code, t)[0], -1.0), 1.0)
+        plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
+        return dy
+
+    D = s.simulation.duration
+    t_out = simulate.sample_times(D, s.simulation.output_rate, s.simulation.output_rate)[0]
+    wall0 = time.perf_counter()
+    sol = solve_ivp(f, (0.0, D), y0, method="LSODA", rtol=rtol,
+                    atol=simulate.tolerances(model, y0, rtol), t_eval=t_out)
+    wall = time.perf_counter() - wall0
+    if not sol.success:
+        raise RuntimeError(f"continuous baseline: solve_ivp failed: {sol.message}")
+    rows = [sol.t, sol.y[plant.X], sol.y[plant.V], sol.y[plant.M], sol.y[plant.TEMP]]
+    return {"wall": wall, "samples": np.column_stack(rows), "rhs_evaluations": int(sol.nfev)}
+
+
+def continuous_row(path: str, repeat: int) -> dict:
+    """The continuous-control measurement: the project (best of ``repeat``, all of
+    :func:`amplifier.simulate.simulate`) against :func:`baseline_continuous` (best of 2) in
+    this process; their ratio, counts, the largest relative difference of ``x, v, m, T``
+    and the exergy residual."""
+    from amplifier import compiled, passivity, scenario, simulate
+
+    compiled.warmup()
+    s = scenario.load(path)
+    simulate.simulate(s)
+    t_proj, tr = best_of(lambda: simulate.simulate(s), repeat)
+    t_lsoda, base = best_of(lambda: baseline_continuous(s), 2)
+    s_held = scenario.load(path, [f"simulation.control_rate={1 / simulate.CONTINUOUS_PERIOD}"])
+    t_held, tr_held = best_of(lambda: simulate.simulate(s_held), max(1, repeat // 4))
+    mine = np.column_stack([tr[c] for c in ("t", "x", "v", "m", "T")])
+    ref = base["samples"]
+    diff = max(float(np.max(np.abs(mine[:, j] - ref[:, j])) / np.max(np.abs(ref[:, j])))
+               for j in range(1, ref.shape[1]))
+    res = passivity.judge(tr, s.monitor.storage, s.monitor.tolerance).energy_balance[
+        "exergy_residual"]
+    return {"scenario": s.name, "duration": s.simulation.duration, "project": t_proj,
+            "lsoda": t_lsoda, "ratio": t_lsoda / t_proj, "method": tr.solver["method"],
+            "evaluations": tr.solver["rhs_evaluations"], "steps": tr.solver["steps"],
+            "lsoda_evaluations": base["rhs_evaluations"], "diff": diff, "residual": res,
+            "held": t_held, "held_evaluations": tr_held.solver["rhs_evaluations"]}
+
+
+def print_continuous(c: dict) -> None:
+    ok = "yes" if c["ratio"] >= 20 else "NO"
+    print(f"continuous control ({c['scenario']}, {c['duration']:g} s, {c['method']}): "
+          f"project {c['project'] * 1e3:.1f} ms ({c['evaluations']} evaluations, {c['steps']} "
+          f"steps), plain-Python LSODA {c['lsoda'] * 1e3:.0f} ms ({c['lsoda_evaluations']} "
+          f"evaluations): {c['ratio']:.0f}x (target >= 20x: {ok}); rel diff {c['diff']:.1e}, "
+          f"exergy residual {c['residual']:.1e}; held every 0.1 ms instead: "
+          f"{c['held'] * 1e3:.0f} ms ({c['held_evaluations']} evaluations, "
+          f"{c['lsoda'] / c['held']:.1f}x LSODA)")
 
 
 def baseline_b2(s, duration: float) -> dict:
@@ -341,6 +427,10 @@ def main(argv=None) -> int:
                     help="also run the sweep row on a Dask LocalCluster of this many workers "
                          "against a local pool of as many processes (0: skip)")
     ap.add_argument("--quick", action="store_true", help="B1 and pure over 2 s, extrapolated")
+    ap.add_argument("--continuous", default=str(ROOT / "benchmarks" / "valve-spring.yaml"),
+                    help="continuous open-loop scenario of the continuous-control row")
+    ap.add_argument("--only-continuous", action="store_true",
+                    help="run the continuous-control row only")
     ap.add_argument("--json", type=Path, help="also write the numbers to this file")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -354,6 +444,12 @@ def main(argv=None) -> int:
         print("numba is not installed (pip install numba): only the baselines and the "
               "pure-Python path can run", file=sys.stderr)
         return 1
+    if args.only_continuous:
+        c = continuous_row(args.continuous, args.repeat)
+        print_continuous(c)
+        if args.json:
+            args.json.write_text(json.dumps({"continuous": c}, indent=2, default=str) + "\n")
+        return 0
     s = scenario.load(args.scenario)
     D = s.simulation.duration
     rows = {}
@@ -445,6 +541,8 @@ def main(argv=None) -> int:
               "dask": dask_sweep_rate(args.scenario, args.sweep, args.dask,
                                       args.sweep_duration)}
 
+    cont = continuous_row(args.continuous, args.repeat)
+
     # ---- print
     print(f"scenario {s.name}: {D:g} s simulated, control {s.simulation.control_rate:g} Hz, "
           f"output {s.simulation.output_rate:g} Hz, rtol {s.simulation.rtol:g}, "
@@ -480,6 +578,7 @@ def main(argv=None) -> int:
     print("sweep memory (peak RSS, fresh processes): " + "; ".join(
         f"{m['n']} variants: parent {m['parent_kib'] / 1024:.0f} MiB, largest worker "
         f"{m['worker_kib'] / 1024:.0f} MiB" for m in mem))
+    print_continuous(cont)
     t_best = rows["compiled, controller law compiled"]["wall"]
     r_res = rows["compiled, controller law compiled"]["residual"]
     d_best = rows["compiled, controller law compiled"]["diff"][0]
@@ -503,6 +602,7 @@ def main(argv=None) -> int:
         doc["sweep"] = sw
         doc["sweep_memory"] = mem
         doc["sweep_dask"] = dk
+        doc["continuous"] = cont
         doc["compile"] = {"cold": cold, "disk": disk}
         doc["B1"], doc["B2"] = B1, B2
         args.json.write_text(json.dumps(doc, indent=2, default=str) + "\n")

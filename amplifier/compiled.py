@@ -28,7 +28,7 @@ ways:
   controller in Python and calls the kernel again from the same point.
 
 With ``control_rate: null`` a law of :data:`CONTINUOUS_LAWS` (a function of time alone) is
-evaluated inside the right-hand side (:func:`_plant_rhs`) and the integrator steps freely
+evaluated inside the right-hand side (:func:`_law_rhs`) and the integrator steps freely
 between output samples (docs/physics.md §9).
 
 Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
@@ -75,12 +75,13 @@ STAMPED = (layout,)
 """Modules not compiled here whose code decides constants that the kernels fold in (the
 layout tables number the plant's ``X``, ``P_*``, ``O_*``): part of the cache stamp."""
 
-KERNELS = ("_plant_rhs", "_plant_adaptive", "_law_interval", "_plant_step",
+KERNELS = ("_plant_rhs", "_law_rhs", "_plant_adaptive", "_law_adaptive", "_plant_interval",
+           "_law_interval", "_plant_step",
            "_continuous_command", "_apply_law", "_batch", "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
-INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_error_norm", "_copy",
-                    "evaluate"})
+INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm",
+                    "_copy", "evaluate", "_apply_law"})
 """Functions inlined into their compiled callers (numba IR inlining). The integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
 function that is not inlined makes numba embed its address, which disables caching. The
@@ -89,7 +90,7 @@ call passes five arrays field by field and counts their references: on the paper
 that was a quarter of the run (10.5 ms against 8.0). Each call site is a copy to compile,
 so the integrator and the batch loop call it from one place each."""
 
-OVERRIDES = {"amplifier.integrate": {"LOOPS": True}}
+OVERRIDES = {"amplifier.integrate": {"LOOPS": True}, "amplifier.compiled": {"TRACE": False}}
 """Module constants that differ in the compiled copies (numba folds them at compile time)."""
 
 H_MIN, MAX_STEPS = 1e-12, 100000
@@ -103,8 +104,9 @@ the state left the physical region; a control sample of a controller sampled in 
 again from the same grid index."""
 # compiled controller laws (``LAW_PYTHON``: the controller is sampled in Python)
 LAW_PYTHON, LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = -1, 0, 1, 2, 3
-HELD = -2
-"""The right-hand side's law code for a command held over the interval (sample-and-hold)."""
+TRACE = True
+"""The loop writes the grid time and the row count into its state at every point, for an
+exception's message (only the interpreter raises one); the compiled copy sets it False."""
 CONTINUOUS_LAWS = (LAW_CLOSED, LAW_OPEN_LOOP)
 """Laws that are functions of time alone (:func:`_continuous_command`): with
 ``control_rate: null`` they run inside the right-hand side (docs/physics.md §9). The laws
@@ -137,13 +139,18 @@ N_BSTATE = BSTATE.count
 
 def _plant_rhs(t, y, dy, args):
     """``dy/dt`` of the plant in the ``f(t, y, dy, args)`` form of the integrator, ``args``
-    being ``(u, P, hp, env, scratch, law, cprof)``: the command ``u`` held, or with ``law``
-    one of :data:`CONTINUOUS_LAWS` the law's command at ``t`` (:func:`_continuous_command`
-    over the open-loop profile ``cprof``)."""
-    u, P, hp, env, scratch, law, cprof = args
-    if law != HELD:
-        u = _continuous_command(law, cprof, t)
+    being ``(u, P, hp, env, scratch)``: the command ``u`` held."""
+    u, P, hp, env, scratch = args
     plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
+
+
+def _law_rhs(t, y, dy, args):
+    """:func:`_plant_rhs` with the command of the law ``law`` (one of
+    :data:`CONTINUOUS_LAWS`) at ``t`` (:func:`_continuous_command` over the open-loop
+    profile ``cprof``), ``args`` being ``(law, cprof, P, hp, env, scratch)``."""
+    law, cprof, P, hp, env, scratch = args
+    plant.evaluate(t, y, _continuous_command(law, cprof, t), P, hp, env, 0.0, 0.0, dy,
+                   scratch)
 
 
 def _plant_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
@@ -153,20 +160,31 @@ def _plant_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
                                     args, work)
 
 
-def _law_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work, law, cprof):
-    """One interval of the plant (:func:`integrate.interval`; ``work[0]`` holds
-    ``f(t0, y)``, ``scratch`` ends with the outputs at ``(t1, y1)``): the command ``u`` held
-    (``law`` = :data:`HELD`), or ``law``'s inside the right-hand side."""
+def _law_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
+    """:func:`_plant_adaptive` over :func:`_law_rhs`."""
+    return integrate.dopri_interval(_law_rhs, t0, t1, y, h, rtol, atol, h_min, max_steps,
+                                    args, work)
+
+
+def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
+    """One hold interval of the plant with command ``u`` (:func:`integrate.interval`;
+    ``work[0]`` holds ``f(t0, y)``, ``scratch`` ends with the outputs at ``(t1, y1)``)."""
     return integrate.interval(_plant_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS, method,
-                              (u, P, hp, env, scratch, law, cprof), work, _plant_adaptive)
+                              (u, P, hp, env, scratch), work, _plant_adaptive)
+
+
+def _law_interval(t0, t1, y, h, rtol, atol, law, cprof, P, hp, env, scratch, method, work):
+    """:func:`_plant_interval` with the law ``law`` of :data:`CONTINUOUS_LAWS` inside the
+    right-hand side (:func:`_law_rhs`). A copy of the integrator of its own: a branch on
+    the law in one shared right-hand side costs the held case 8 % (measured)."""
+    return integrate.interval(_law_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS, method,
+                              (law, cprof, P, hp, env, scratch), work, _law_adaptive)
 
 
 def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
-    """One hold interval of the plant with command ``u`` (``y`` becomes ``y(t1)``, left as
-    it is on failure); returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand
-    back to Python."""
-    return _law_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work,
-                         HELD, hp)
+    """:func:`_plant_interval` (``y`` becomes ``y(t1)``, left as it is on failure);
+    returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand back to Python."""
+    return _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work)
 
 
 def _continuous_command(law, cprof, t):
@@ -235,13 +253,15 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
     k = int(st[S_K])
     fresh = st[S_FRESH] != 0.0
     continuous = st[S_CONTINUOUS] != 0.0
-    rhs_law = law if continuous else HELD
+    given = st[S_GIVEN] != 0.0  # Python sampled the controller at the first point
+    st[S_GIVEN] = 0.0
     for i in range(i0, i1):
         t = times[i]
-        st[S_T] = t
+        if TRACE:
+            st[S_T] = t
         sample = is_ctl[i] or continuous
-        if st[S_GIVEN] != 0.0:  # Python sampled the controller at this point
-            st[S_GIVEN] = 0.0
+        if given:
+            given = False
             u = st[S_U]
         elif is_ctl[i] and law == LAW_PYTHON:
             st[S_H] = h
@@ -275,12 +295,16 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
             rec_ref[k] = st[S_FREF]
             rec_t[k] = t  # last: a row counts once its time is written
             k += 1
-            st[S_K] = k
+            if TRACE:
+                st[S_K] = k
         if i + 1 == n:
             break
-        h, n_eval, n_step, status, t_stop = _law_interval(
-            t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work, rhs_law,
-            cprof)
+        if continuous:
+            h, n_eval, n_step, status, t_stop = _law_interval(
+                t, times[i + 1], y, h, rtol, atol, law, cprof, P, hp, env, scratch, method, work)
+        else:
+            h, n_eval, n_step, status, t_stop = _plant_interval(
+                t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work)
         if status != 0:
             st[S_H] = h
             st[S_K] = k

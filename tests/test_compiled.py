@@ -2,10 +2,11 @@
 
 - the compiled right-hand side equals :func:`amplifier.plant.evaluate` to round-off on
   random states, over every branch of the models (hypothesis);
-- compiled simulations, per hold interval (any Python controller) and batched with the
-  controller law, equal the pure-Python simulation to 1e-9;
-- the batch kernel run by the interpreter reproduces the Python loop exactly (this part
-  needs no numba);
+- compiled simulations through the one loop, with the controller law compiled or the
+  controller sampled in Python (the kernel's returns), equal the interpreted loop to 1e-9;
+- the kernel run by the interpreter reproduces the loop exactly (this part needs no
+  numba); a Python controller's storage is recorded per row with the right sample's state;
+- continuous control runs a time-only law inside the right-hand side on both paths;
 - numba stays optional: switched off, everything runs the pure-Python path.
 
 No test asserts on timings.

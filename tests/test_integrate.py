@@ -8,7 +8,9 @@
   simulation loop takes its next measurement from there;
 - the measured outputs (``p``, ``Fh``, ``Fe``) do not depend on the valve command, so the
   last stage's outputs are the measurement whatever the command (hypothesis);
-- ``rk4`` and ``dopri5`` runs of bundled scenarios agree within the tolerance's reach.
+- ``rk4`` and ``dopri5`` runs of bundled scenarios agree within the tolerance's reach;
+- continuous control (``control_rate: null``) of an open-loop law agrees with scipy's LSODA
+  on the same right-hand side and with the 0.1 ms hold, and closes the exergy books.
 """
 
 from __future__ import annotations
@@ -233,8 +235,9 @@ def test_continuous_open_loop_is_integrated_in_the_right_hand_side():
     """``control_rate: null`` with an open-loop law: the command is evaluated inside the
     right-hand side, the integrator steps freely between output samples (far fewer steps
     than 0.1 ms holds), the result agrees with a tight LSODA solution of the same plant to
-    1e-5 (a global error; the run's local rtol is 1e-7) and with the 0.1 ms sample-and-hold run to 5e-4 (the
-    hold's own error, first order in the period), and the exergy books close."""
+    1e-5 (a global error; the run's local rtol is 1e-7) and with the 0.1 ms sample-and-hold
+    run to 5e-4 (the hold's own error, first order in the period), and the exergy books
+    close."""
     s = _valve_spring()
     tr = simulate.simulate(s)
     assert tr.status == "ok"
@@ -248,7 +251,8 @@ def test_continuous_open_loop_is_integrated_in_the_right_hand_side():
     np.testing.assert_allclose(tr["u"], 0.2 * np.sin(2 * np.pi * tr["t"]), atol=1e-12)
     verdict = passivity.judge(tr, s.monitor.storage, s.monitor.tolerance)
     assert verdict.energy_balance["exergy_residual"] < 1e-6
-    held = simulate.simulate(_valve_spring(f"simulation.control_rate={1 / simulate.CONTINUOUS_PERIOD}"))
+    held_rate = 1.0 / simulate.CONTINUOUS_PERIOD
+    held = simulate.simulate(_valve_spring(f"simulation.control_rate={held_rate}"))
     assert "per hold interval" in held.solver["method"]
     np.testing.assert_array_equal(held["t"], tr["t"])
     assert _largest_relative_difference(held, _rows(tr)) < 5e-4

@@ -77,7 +77,7 @@ layout tables number the plant's ``X``, ``P_*``, ``O_*``): part of the cache sta
 
 KERNELS = ("_plant_rhs", "_law_rhs", "_plant_adaptive", "_law_adaptive", "_plant_interval",
            "_law_interval", "_plant_step",
-           "_continuous_command", "_apply_law", "_batch", "_profile_series")
+           "_continuous_command", "_apply_law", "_law_storage", "_batch", "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
 INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm",
@@ -202,8 +202,8 @@ def _apply_law(law, cp, cst, cprof, t, y, scratch, st):
     The measurement is ``y`` and the outputs at ``(t, y)`` in ``scratch``; ``cp`` holds the
     law's numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps
     one (updated in place); the force reference N goes to ``st[S_FREF]``. The one place
-    where laws are dispatched: a new compiled law is a branch here and a case in
-    :meth:`Batch.build`.
+    where laws are dispatched: a new compiled law is a branch here, its storage (if it keeps
+    energy of its own) a branch in :func:`_law_storage`, and a case in :meth:`Batch.build`.
     """
     if law == LAW_CLOSED or law == LAW_OPEN_LOOP:
         return _continuous_command(law, cprof, t)
@@ -225,8 +225,16 @@ def _profile_series(code, t, out):
         out[i] = profiles.evaluate(code, t[i])[0]
 
 
+def _law_storage(law, cp, cst, cprof, t, y, out):
+    """The storage J of the compiled law ``law`` at an output sample (``t`` s, the state
+    ``y`` and the outputs ``out`` there; docs/physics.md §8): 0 for every law compiled now
+    (none keeps energy of its own). A law with a storage adds a branch here."""
+    return 0.0
+
+
 def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
-           cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, work, out, scratch):
+           cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, rec_ctrl, work, out,
+           scratch):
     """Grid points ``i0 .. i1-1`` of the simulation loop: the one integrator loop.
 
     Per grid point: at a control sample, measure (the outputs at ``(t, y)`` in ``scratch``,
@@ -236,8 +244,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
     Python sample it (it calls again from the same point with the command in ``st[S_U]``
     and ``st[S_GIVEN]`` set); without a spool lag the spool is the clamped command. Then
     evaluate ``f(t, y)`` with the new command into ``work[0]`` and ``out`` (between control
-    samples the last stage's, first-same-as-last); at an output sample, record; integrate
-    the interval to the next grid point and check the state is physical.
+    samples the last stage's, first-same-as-last); at an output sample, record (the
+    controller's storage by :func:`_law_storage`; :meth:`Batch.store` overwrites it for a
+    controller sampled in Python); integrate the interval to the next grid point and check
+    the state is physical.
 
     With ``st[S_CONTINUOUS]`` set (a law of :data:`CONTINUOUS_LAWS`, ``control_rate:
     null``) the grid holds the output samples only, the law runs inside the right-hand side
@@ -293,6 +303,7 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
                 rec_outputs[k, j] = out[j]
             rec_u[k] = u
             rec_ref[k] = st[S_FREF]
+            rec_ctrl[k] = _law_storage(law, cp, cst, cprof, t, y, out)
             rec_t[k] = t  # last: a row counts once its time is written
             k += 1
             if TRACE:
@@ -574,7 +585,8 @@ def warmup() -> float:
     k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
                    LAW_FORCE_SCALING, np.ones(force_scaling.N_K), hp, np.zeros(force_scaling.N_S), st,
                    np.empty(2), rec[0], rec[1],
-                   np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
+                   np.empty(2), np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES),
+                   out,
                    np.empty(plant.N_OUTPUTS))
     return time.perf_counter() - t0
 
@@ -684,9 +696,12 @@ class Batch:
         A controller changes only when sampled, so the rows since its last sample are
         recorded before the next one (or at the end): with the measurement of that sample
         on a row at the sample, else the measurement of the row's state and outputs, as
-        at the row's own time (docs/physics.md §8). Zero for the base class's storage."""
+        at the row's own time (docs/physics.md §8). Zero for the base class's storage; a
+        compiled law's rows are the kernel's (:func:`_law_storage`)."""
         ctl = self.controller
-        if type(ctl).storage is _base_storage():
+        if self.law != LAW_PYTHON:  # the kernel recorded them (_law_storage)
+            pass
+        elif type(ctl).storage is _base_storage():
             rec_ctrl[self._stored:k] = 0.0
         else:
             from amplifier.simulate import measurement
@@ -742,7 +757,7 @@ class Batch:
                 code, i_stop = self.kernel(i, end, times, is_out, is_ctl, y, rtol, atol, method,
                                            P, hp, env, self.law, self.cp, self.cprof, self.cst,
                                            st, rec_t, rec_states, rec_outputs, rec_u, rec_ref,
-                                           work, out, scratch)
+                                           rec_ctrl, work, out, scratch)
             except (ArithmeticError, ValueError) as exc:  # interpreted: a math domain error
                 status, reason = "failed", (
                     f"solver: {type(exc).__name__}: {exc} in the step from t = {st[S_T]:.6g} s;"

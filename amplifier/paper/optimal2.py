@@ -113,8 +113,12 @@ DEFAULT_THERMAL_NUMBER = 1.0e5
 """``Lambda = Kh_max t_max / ((m1 + m2) R)``."""
 ISOTHERMAL_DT = 1.0e-3
 """Chamber ``i`` is 'at T0' on an interval when ``|Ti - T0| <= ISOTHERMAL_DT * T0`` at both ends."""
+FEASIBILITY = 1.0e-9
+"""A point is feasible when every constraint residual is below this (nondimensional)."""
 BOUND_SCALE = 1.0
-"""Factor on the heat-bound constraints (SLSQP is sensitive to their scale)."""
+BOUND_POWER = 0.0
+"""The heat-bound constraints are scaled by ``BOUND_SCALE / B**BOUND_POWER`` (SLSQP is
+sensitive to their scale)."""
 HEAT_SHARE = 1.0e-3
 """An interval exchanges heat in chamber ``i`` when its heat exceeds this share of the
 chamber's total ``|heat|`` (for :meth:`OptimalWork2.legs`)."""
@@ -345,6 +349,15 @@ def candidate_nodes(pair: ClosedPair, T1: float, T2: float, x: float, N: int,
         cur, ref = th[k].copy(), np.array([a1, a2])
     th[-1] = 1.0
     xs_n[-1] = xb
+    # the transcription lets heat through an interval only if the chamber is off T0 at
+    # both its ends, so the last interval must be adiabatic for both chambers: the last
+    # leg overshoots xbar a little and returns along the dead state's isentropes
+    step = xs_n[-2] - xs_n[-3]
+    xo = min(max(xb + 0.5 * step, 0.0), pair.stroke)
+    if abs(xo - xb) > 0.0:
+        xs_n[-2] = xo
+        ao1, ao2 = pair.lengths(xo)
+        th[-2] = ((ao1 / pair.abar) ** -g, (ao2 / (pair.total - pair.abar)) ** -g)
     a1, a2 = pair.lengths(xs_n)
     l1 = a1 / pair.abar
     l2 = a2 / (pair.total - pair.abar)
@@ -389,7 +402,11 @@ class OptimalWork2:
     end_replay : tuple
         ``(T1 K, T2 K, x m)`` at the end of the replay.
     success : bool
+        SLSQP converged on the point kept (a feasible initial guess counts as converged
+        when no iterate beat it).
     message : str
+    violation : float
+        Largest residual of the constraints at the point kept (nondimensional heat).
     iterations : int
     wall_time : float
         s.
@@ -419,6 +436,7 @@ class OptimalWork2:
     end_replay: tuple
     success: bool
     message: str
+    violation: float
     iterations: int
     wall_time: float
     init: str
@@ -500,6 +518,7 @@ class OptimalWork2:
                 "heat_off_ambient": self.heat_off_ambient(), "process": self.describe(),
                 "N": len(self.v), "thermal_number": self.thermal_number,
                 "iterations": self.iterations, "success": self.success, "init": self.init,
+                "violation": self.violation,
                 "wall_time": self.wall_time}
 
 
@@ -522,6 +541,9 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps):
     s1, s2, sw, sq1, sq2 = (slice(0, n), slice(n, 2 * n), slice(2 * n, 3 * n),
                             slice(3 * n, 3 * n + N), slice(3 * n + N, nz))
     c2 = math.log(total - abar)
+    # the heat bound of chamber i scaled by BOUND_SCALE / B_i**BOUND_POWER
+    bscale = np.concatenate([np.full(2 * N, BOUND_SCALE / B1 ** BOUND_POWER),
+                             np.full(2 * N, BOUND_SCALE / B2 ** BOUND_POWER)])
 
     def full(z):
         U1 = np.concatenate([[u10], z[s1], [0.0]])
@@ -580,7 +602,7 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps):
         for U, q, B in ((U1, q1, B1), (U2, q2, B2)):
             th = np.exp(U)
             out += [B * q * (1.0 - th[:-1]) - q * q, B * q * (1.0 - th[1:]) - q * q]
-        return np.concatenate(out) * BOUND_SCALE
+        return np.concatenate(out) * bscale
 
     def bound_jac(z):
         U1, U2, _, q1, q2 = full(z)
@@ -597,7 +619,7 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps):
             J[rb, su] = Jb[:, 1:-1]
             J[ra, sq] = np.diag(B * (1.0 - th[:-1]) - 2.0 * q)
             J[rb, sq] = np.diag(B * (1.0 - th[1:]) - 2.0 * q)
-        return J * BOUND_SCALE
+        return J * bscale[:, None]
 
     return full, obj, obj_jac, entropy, entropy_jac, bound, bound_jac
 
@@ -617,7 +639,7 @@ def _naive_guess(th0, l10, N, cv, abar, total):
     return np.concatenate([U1[1:-1], U2[1:-1], W[1:-1], qs[0], qs[1]])
 
 
-def _feasible(th, l, q, B, cv, sweeps: int = 4):
+def _feasible(th, l, q, B, cv, sweeps: int = 30):
     """Move an initial guess into the heat bound: the nodes of a heated interval get
     ``|1 - theta| >= |q| / B`` (on the side the heat's sign needs), the heats are then
     re-balanced with the entropy equation; the start and end nodes stay."""
@@ -626,6 +648,8 @@ def _feasible(th, l, q, B, cv, sweeps: int = 4):
         need = np.zeros(len(th))
         sgn = np.zeros(len(th))
         for k in range(len(q)):
+            if abs(q[k]) <= 1e-12:  # adiabatic interval: no bound to meet
+                continue
             for j in (k, k + 1):
                 if abs(q[k]) / B * 1.05 > need[j]:
                     need[j], sgn[j] = 1.05 * abs(q[k]) / B, np.sign(q[k])
@@ -717,16 +741,40 @@ def solve(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 32,
             {"type": "ineq", "fun": bnd, "jac": bnd_jac}]
     wall0 = time.perf_counter()
     nit = 0
+    scale_b = np.concatenate([np.full(2 * N, B1 ** (1.0 - BOUND_POWER)),
+                              np.full(2 * N, B2 ** (1.0 - BOUND_POWER))]) * BOUND_SCALE
+
+    def violation(zz):
+        # largest residual of the entropy balances and of the heat bound (units of the heat)
+        return max(float(np.max(np.abs(ent(zz)))),
+                   float(np.max(np.maximum(0.0, -bnd(zz) / scale_b))))
+
+    def heat_work(zz):
+        _, _, _, a, b = full(zz)
+        return mu1 * float(np.sum(a)) + mu2 * float(np.sum(b))
+
     with single_thread(), np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         z = z0
+        # keep the feasible point of largest work seen (SLSQP is not monotone: a stalled
+        # run can end worse than a feasible warm start)
+        cands = [(z0, True, "initial guess")]
+        res = None
         for _attempt in range(1 + restarts):
             res = optimize.minimize(obj, z, jac=obj_jac, method="SLSQP", bounds=bounds,
                                     constraints=cons, options={"maxiter": maxiter, "ftol": ftol})
             nit += int(res.nit)
             if np.all(np.isfinite(res.x)):
                 z = res.x
+                cands.append((z, bool(res.success), str(res.message)))
             if res.success:
                 break
+        feas = [c for c in cands if violation(c[0]) <= FEASIBILITY]
+        if feas:
+            z, ok, msg = max(feas, key=lambda c: heat_work(c[0]))
+        else:
+            z, ok, msg = cands[-1]
+            ok, msg = False, "no feasible point: " + msg
+    viol = violation(z)
     wall = time.perf_counter() - wall0
     U1, U2, Wn, q1, q2 = full(z)
     t1, t2 = np.exp(U1), np.exp(U2)
@@ -752,8 +800,8 @@ def solve(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 32,
                        T1=T0 * t1, T2=T0 * t2, x=xn, Kh1=Khs[0], Kh2=Khs[1],
                        v=np.diff(xn) / h, heat1=E1 * q1, heat2=E2 * q2, Kh_max=Kh_max,
                        t_max=t_max, thermal_number=thermal_number,
-                       end_replay=(math.nan, math.nan, math.nan), success=bool(res.success),
-                       message=str(res.message), iterations=nit, wall_time=wall, init=init,
+                       end_replay=(math.nan, math.nan, math.nan), success=bool(ok),
+                       message=msg, violation=viol, iterations=nit, wall_time=wall, init=init,
                        z=np.asarray(z, dtype=float).copy())
     if replay:
         w, tt, TT1, TT2, xx = replay_schedule(pair, T1, T2, x, out.t, out.Kh1, out.Kh2, out.v)
@@ -873,12 +921,16 @@ class Ladder:
         the thermal numbers ``>= 1e4``.
     analytic : dict
         :func:`available_work` of the start state.
+    by_init : dict
+        ``{init: {Lambda: gap}}`` of each initial guess's ladder (``naive`` knows nothing
+        of the answer; ``path1``/``path2`` start from the semi-analytic process).
     """
 
     result: OptimalWork2
     gaps: dict
     gap_inf: float
     analytic: dict
+    by_init: dict = field(default_factory=dict)
 
     @property
     def analytic_gap(self) -> float:
@@ -891,6 +943,8 @@ class Ladder:
         for lam, g in sorted(self.gaps.items()):
             r[f"gap_L{int(round(math.log10(lam)))}"] = g
         r["gap_inf"] = self.gap_inf
+        if "naive" in self.by_init:
+            r["gap_naive"] = self.by_init["naive"].get(self.result.thermal_number, math.nan)
         r["structural"] = not self.analytic["reversible"]
         return r
 
@@ -909,13 +963,18 @@ def continuation(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 2
     etc. in :meth:`Ladder.row` are the gaps at ``Lambda = 1e4`` etc.
     """
     best: dict = {}
+    naive_gaps: dict = {}
     for init in inits:
         r = None
         for lam in sorted(thermal_numbers):
             r = solve(pair, T1, T2, x, N=N, init=init, thermal_number=lam, warm=r,
                       replay=False, **kw)
-            if lam not in best or r.work > best[lam].work:
+            feasible = r.violation <= FEASIBILITY
+            old = best.get(lam)
+            if (old is None or (feasible and old.violation > FEASIBILITY)
+                    or (feasible == (old.violation <= FEASIBILITY) and r.work > old.work)):
                 best[lam] = r
+            naive_gaps.setdefault(init, {})[lam] = r.gap
     gaps = {lam: best[lam].gap for lam in best}
     use = [lam for lam in sorted(gaps) if lam >= 1.0e4] or sorted(gaps)
     if len(use) >= 2:
@@ -929,7 +988,7 @@ def continuation(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 2
     rep.end_replay = (float(TT1[-1]), float(TT2[-1]), float(xx[-1]))
     rep.replay_t, rep.replay_T1, rep.replay_T2, rep.replay_x = tt, TT1, TT2, xx
     return Ladder(result=rep, gaps=gaps, gap_inf=float(g_inf),
-                  analytic=available_work(pair, T1, T2, x))
+                  analytic=available_work(pair, T1, T2, x), by_init=naive_gaps)
 
 
 FAST = {"N": 8, "thermal_numbers": (1.0e4, 1.0e5), "inits": ("naive",), "maxiter": 300,

@@ -18,6 +18,10 @@
   chamber temperature, and the exergy against the adiabatic storage along it.
 - ``theorem1.csv``/``theorem1.json`` and a table in ``index.md``: optimal-control work vs
   the closed-form exergy on a grid of start states, with the relative errors.
+- ``fig5_phase_double``, ``theorem1_double.csv``/``theorem1_double.json`` and a section in
+  ``index.md``: Theorem 1 for two chambers (beyond the paper, docs/physics.md §10): the
+  optimal processes of a closed double-acting actuator (:mod:`amplifier.paper.optimal2`)
+  and their gap to the joint exergy ``W_ex2``.
 
 Figures use the matplotlib object API on the Agg canvas (no pyplot state).
 """
@@ -33,7 +37,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from amplifier.paper import optimal
+from amplifier.paper import optimal, optimal2
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper-sinusoid.yaml"
 """The paper's task (Figures 6, 7) and the actuator of Figures 3-5: the bundled scenario
@@ -240,6 +244,110 @@ def _table_md(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+# ----------------------------------------------------- Theorem 1 for two chambers
+
+
+def phase_figure_double(pair: optimal2.ClosedPair, ladders: list) -> Figure:
+    """Position against both chambers' temperatures along the optimal processes of the
+    closed double-acting actuator (like Figure 5; docs/physics.md §10)."""
+    fig = _figure(11.0, 5.0)
+    axes = fig.subplots(1, 2, sharey=False)
+    xb, T0 = pair.x_dead, pair.T0
+    for L in ladders:
+        r = L.result
+        ls = "--" if not L.analytic["reversible"] else "-"
+        for ax, TT, Tn, Ts in ((axes[0], r.replay_T1, r.T1, r.T1_start),
+                               (axes[1], r.replay_T2, r.T2, r.T2_start)):
+            line, = ax.plot(r.replay_x - xb, TT - T0, ls, lw=1.1)
+            ax.plot(r.x - xb, Tn - T0, ".", ms=3.5, color=line.get_color())
+            ax.plot(r.x_start - xb, Ts - T0, "ks", ms=3.5)
+    for i, ax in enumerate(axes, 1):
+        ax.plot(0.0, 0.0, "r*", ms=12, label="dead state (x = xbar, T1 = T2 = T0)")
+        ax.axhline(0.0, color="tab:blue", lw=0.8, label=f"T{i} = T0")
+        for xs in (0.0, pair.stroke):
+            ax.axvline(xs - xb, color="k", lw=1.0, ls=":")
+        ax.plot([], [], "k-", lw=1.1, label="optimal schedule, replayed (dots: nodes)")
+        ax.plot([], [], "k--", lw=1.1, label="start beyond an adiabat's reach (structural gap)")
+        ax.plot([], [], "ks", ms=3.5, label="start states")
+        ax.set_xlabel("x - xbar [m] (dotted: end stops)")
+        ax.set_ylabel(f"T{i} - T0 [K] (chamber {i}, {'cap' if i == 1 else 'rod'} side)")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle("Theorem 1 for two chambers: optimal processes of a closed double-acting "
+                 "actuator (numerical optimal control)", fontsize=10)
+    return fig
+
+
+def _table_double_md(rows: list[dict]) -> str:
+    lams = sorted(k for k in rows[0] if k.startswith("gap_L"))
+    head = ("| T1/T0 | T2/T0 | x m | force N | W_ex2 J | W_opt J | gap | replay gap | "
+            + " | ".join(f"gap Lambda=1e{k[5:]}" for k in lams)
+            + " | gap Lambda->inf | analytic gap | naive-start gap | process |")
+    lines = [head, "|" + "---|" * (12 + len(lams))]
+    for r in rows:
+        lines.append(f"| {r['T1/T0']:.3g} | {r['T2/T0']:.3g} | {r['x']:.3f} | {r['force']:.1f} | "
+                     f"{r['W_ex2']:.5g} | {r['W_opt']:.5g} | {r['gap']:.2e} | "
+                     f"{r['replay_gap']:.2e} | "
+                     + " | ".join(f"{r[k]:.2e}" for k in lams)
+                     + f" | {r['gap_inf']:.2e} | {r['analytic_gap']:.2e} | "
+                     f"{r.get('gap_naive', float('nan')):.2e} | {r['process']} |")
+    return "\n".join(lines)
+
+
+def theorem1_double(out: Path, fast: bool = False, ladders=None) -> tuple[list[Path], str]:
+    """Solve (or take ``ladders``) and write ``fig5_phase_double``, ``theorem1_double.csv``
+    and ``.json``; returns the paths and the ``index.md`` section."""
+    if ladders is None:
+        pair, ladders = optimal2.theorem1_double_grid(fast=fast)
+    else:
+        pair = ladders[0].result.pair
+    rows = [L.row() for L in ladders]
+    paths = _save(phase_figure_double(pair, ladders), out, "fig5_phase_double")
+    with (out / "theorem1_double.csv").open("w", newline="", encoding="utf-8") as f:
+        wr = csv.DictWriter(f, fieldnames=list(rows[0]))
+        wr.writeheader()
+        wr.writerows(rows)
+    settings = dict(optimal2.FAST if fast else optimal2.FULL)
+    settings["thermal_numbers"] = list(settings["thermal_numbers"])
+    settings["inits"] = list(settings["inits"])
+    worst_replay = max(abs(r["replay_vs_opt"]) for r in rows)
+    (out / "theorem1_double.json").write_text(json.dumps({
+        "pair": {"m1": pair.m1, "m2": pair.m2, "R": pair.R, "gamma": pair.gamma,
+                 "T0": pair.T0, "patm": pair.patm, "A1": pair.A1, "Ar": pair.Ar,
+                 "L1": pair.L1, "L2": pair.L2, "stroke": pair.stroke, "xbar": pair.x_dead},
+        "settings": settings, "reported_thermal_number": optimal2.DEFAULT_THERMAL_NUMBER,
+        "rows": rows, "worst_replay_vs_opt": worst_replay,
+        "max_gap_reversible": max((r["gap"] for r in rows if not r["structural"]), default=None),
+        }, indent=2) + "\n", encoding="utf-8")
+    paths += [out / "theorem1_double.csv", out / "theorem1_double.json"]
+    n_struct = sum(r["structural"] for r in rows)
+    text = "\n".join([
+        "## Theorem 1 for two chambers (beyond the paper)", "",
+        "![fig5_phase_double](fig5_phase_double.png)", "",
+        f"Maximal work of a closed double-acting actuator (bore {2 * math.sqrt(pair.A1 / math.pi):.3g} m, "
+        f"rod {2 * math.sqrt(pair.Ar / math.pi):.3g} m, stroke {pair.stroke:g} m, "
+        f"{pair.m1 * 1e3:.4g} g and {pair.m2 * 1e3:.4g} g of air, dead state xbar = "
+        f"{pair.x_dead:.4f} m) by direct transcription and SLSQP (amplifier.paper.optimal2, "
+        f"N = {settings['N']}, a continuation over Lambda = Kh_max t_max/((m1+m2) R) in "
+        f"{settings['thermal_numbers']}, from the guesses {settings['inits']}; the reported "
+        f"solution is at Lambda = {optimal2.DEFAULT_THERMAL_NUMBER:g}), against the joint "
+        f"exergy W_ex2 (docs/physics.md §10). Left: chamber 1, right: chamber 2, position "
+        f"against temperature; dashed: the {n_struct} start states whose adiabat cannot "
+        f"reach T0 inside the stroke. 'gap' = (W_ex2 - W)/W_ex2 (never negative: the "
+        f"transcription obeys the two-chamber Gouy-Stodola identity exactly); 'analytic gap': "
+        f"the semi-analytic maximum as Kh_max -> inf (isochoric heat at the end stop for a "
+        f"chamber whose x* lies beyond it, optimal2.available_work); 'gap Lambda->inf': "
+        f"g_inf of g_inf + c/Lambda through the two highest Lambda. 'replay gap': the optimal "
+        f"schedule re-integrated with the chamber ODEs (largest |replay - optimum|/W_ex2: "
+        f"{worst_replay:.2e}). 'process': the legs (which chamber exchanges heat, * = away "
+        f"from T0) with the positions in m. "
+        f"Files: [theorem1_double.csv](theorem1_double.csv), "
+        f"[theorem1_double.json](theorem1_double.json), [fig5_phase_double.png]"
+        f"(fig5_phase_double.png), [fig5_phase_double.svg](fig5_phase_double.svg).", "",
+        _table_double_md(rows), ""])
+    return paths, text
+
+
 # ------------------------------------------------------------------------ make_all
 
 
@@ -327,6 +435,11 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None,
         "worst_rel_error": worst}, indent=2) + "\n", encoding="utf-8")
     paths += [out / "theorem1.csv", out / "theorem1.json"]
 
+    # Theorem 1 for two chambers (beyond the paper)
+    stage("Theorem 1 for two chambers (optimal control)")
+    p2, double_text = theorem1_double(out, fast)
+    paths += p2
+
     # Figures 6, 7
     stage("figures 6-7 (simulating the task)")
     s_task, tr = simulate_task(scenario_path, duration=2.0 if fast else None)
@@ -363,7 +476,7 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None,
               f"(docs/physics.md §7). 'replay': the optimal schedule re-integrated with the chamber "
               f"ODE (Radau). Largest relative error: {worst:.2e} (tolerance 1e-3). "
               f"Files: [theorem1.csv](theorem1.csv), [theorem1.json](theorem1.json).", "",
-              _table_md(rows), ""]
+              _table_md(rows), "", double_text]
     idx = out / "index.md"
     idx.write_text("\n".join(lines), encoding="utf-8")
     paths.append(idx)

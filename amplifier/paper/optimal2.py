@@ -482,12 +482,12 @@ class OptimalWork2:
         return out
 
     def describe(self) -> str:
-        """A one-line account of :meth:`legs`: ``adiabatic 0.050->0.083 | iso 1 ...``."""
+        """A one-line account of :meth:`legs`: ``adiabatic 0.050->0.083; heat 1 0.083->0.100; ...``."""
         parts = []
         for leg in self.legs():
             what = "adiabatic" if not leg["heat"] else "heat " + leg["heat"]
             parts.append(f"{what} {leg['x_from']:.3f}->{leg['x_to']:.3f}")
-        return " | ".join(parts)
+        return "; ".join(parts)
 
     def heat_off_ambient(self) -> float:
         """Share of the total ``|heat|`` let in while the chamber is not at ``T0``
@@ -525,12 +525,13 @@ class OptimalWork2:
 # ------------------------------------------------------------------------ optimiser
 
 
-def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps):
+def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps, wscale):
     """Objective, constraints and Jacobians of the nondimensional two-chamber problem.
 
     ``z = [ln theta1_1..N-1, ln theta2_1..N-1, ln l1_1..N-1, q1_0..N-1, q2_0..N-1]``;
     node 0 is the start, node N the dead state. ``cv`` is ``1/(gamma-1)``; ``mu_i =
-    m_i/(m1+m2)`` weigh the chambers' heats in the objective (units of ``(m1+m2) R T0``).
+    m_i/(m1+m2)`` weigh the chambers' heats; the objective is divided by ``wscale`` (the
+    start's ``W_ex2`` in units of ``(m1+m2) R T0``), so SLSQP's tolerance is relative to it.
     """
     n = N - 1
     u10, u20, w0 = start
@@ -555,10 +556,10 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps):
         a1 = abar * np.exp(W)
         return np.log(total - a1) - c2, -a1 / (total - a1)
 
-    def obj(z):
+    def obj(z):  # in units of W_ex2 (wscale = W_ex2 / ((m1 + m2) R T0))
         U1, U2, W, q1, q2 = full(z)
         reg = np.sum(np.diff(U1) ** 2) + np.sum(np.diff(U2) ** 2) + np.sum(np.diff(W) ** 2)
-        return -(mu1 * np.sum(q1) + mu2 * np.sum(q2)) + eps * N * reg
+        return (-(mu1 * np.sum(q1) + mu2 * np.sum(q2)) + eps * N * reg) / wscale
 
     def obj_jac(z):
         U1, U2, W, _, _ = full(z)
@@ -568,7 +569,7 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps):
         g[sw] = (2.0 * eps * N * (D.T @ np.diff(W)))[1:-1]
         g[sq1] = -mu1
         g[sq2] = -mu2
-        return g
+        return g / wscale
 
     def entropy(z):
         U1, U2, W, q1, q2 = full(z)
@@ -622,6 +623,37 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps):
         return J * bscale[:, None]
 
     return full, obj, obj_jac, entropy, entropy_jac, bound, bound_jac
+
+
+def discrete_work(pair: ClosedPair, theta1, theta2, l1, q1, q2) -> tuple[float, float]:
+    """Work and entropy generation of a discrete schedule (nondimensional nodes, module
+    docstring): the work ``W`` J by the first law of each interval (chamber works plus the
+    rod's ``-patm Ar dx``), and ``T0 S_gen = sum_i m_i R T0 sum_k q_ik (1 - theta~_ik) /
+    theta~_ik`` J. When every interval obeys the entropy balance and the schedule ends at
+    the dead state, ``W_ex2(start) - W = T0 S_gen`` (the discrete Gouy-Stodola identity)."""
+    cvn = 1.0 / (pair.gamma - 1.0)
+    theta1, theta2, l1 = (np.asarray(a, dtype=float) for a in (theta1, theta2, l1))
+    x = pair.abar * l1 - pair.L1
+    work = (pair.m1 * pair.R * pair.T0 * (np.sum(q1) - cvn * (theta1[-1] - theta1[0]))
+            + pair.m2 * pair.R * pair.T0 * (np.sum(q2) - cvn * (theta2[-1] - theta2[0]))
+            - pair.patm * pair.Ar * (x[-1] - x[0]))
+    sgen = 0.0
+    for m, th, q in ((pair.m1, theta1, q1), (pair.m2, theta2, q2)):
+        tm = 0.5 * (th[:-1] + th[1:])
+        sgen += m * pair.R * pair.T0 * float(np.sum(np.asarray(q) * (1.0 - tm) / tm))
+    return float(work), float(sgen)
+
+
+def entropy_heats(pair: ClosedPair, theta1, theta2, l1):
+    """The heats ``(q1, q2)`` (units of ``m_i R T0``) that make every interval of the node
+    path obey each chamber's entropy balance exactly (module docstring)."""
+    cvn = 1.0 / (pair.gamma - 1.0)
+    l1 = np.asarray(l1, dtype=float)
+    l2 = (pair.total - pair.abar * l1) / (pair.total - pair.abar)
+    out = []
+    for th, l in ((np.asarray(theta1, dtype=float), l1), (np.asarray(theta2, dtype=float), l2)):
+        out.append((cvn * np.diff(np.log(th)) + np.diff(np.log(l))) * 0.5 * (th[:-1] + th[1:]))
+    return out[0], out[1]
 
 
 def _naive_guess(th0, l10, N, cv, abar, total):
@@ -687,7 +719,7 @@ def solve(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 32,
         the semi-analytic process of :func:`candidate_nodes` with chamber 1 (``path1``) or
         2 (``path2``) brought to ``T0`` first.
     regularisation : float
-        Weight of the node-spacing regulariser (units of ``(m1+m2) R T0``).
+        Weight of the node-spacing regulariser (units of the start's ``W_ex2``).
     maxiter, ftol, restarts
         SLSQP settings; a stalled SLSQP is restarted ``restarts`` times from where it stopped.
     replay : bool
@@ -716,10 +748,11 @@ def solve(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 32,
         raise ValueError("the start state is the dead state: W_ex2 = 0")
     M = pair.m1 + pair.m2
     mu1, mu2 = pair.m1 / M, pair.m2 / M
+    wscale = float(pair.exergy(T1, T2, x)) / pair.energy_unit
     B1, B2 = thermal_number / (N * mu1), thermal_number / (N * mu2)
     full, obj, obj_jac, ent, ent_jac, bnd, bnd_jac = _transcription(
         (math.log(th0[0]), math.log(th0[1]), math.log(l10)), N, B1, B2, mu1, mu2, cvn, abar,
-        total, regularisation)
+        total, regularisation * wscale, wscale)
     if warm is not None:
         if len(warm.v) != N:
             raise ValueError("warm start needs the same N")
@@ -781,10 +814,8 @@ def solve(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 32,
     a1 = abar * np.exp(Wn)
     xn = a1 - pair.L1
     E1, E2 = pair.m1 * pair.R * T0, pair.m2 * pair.R * T0
-    work = (E1 * (np.sum(q1) + cvn * (th0[0] - 1.0)) + E2 * (np.sum(q2) + cvn * (th0[1] - 1.0))
-            - pair.patm * pair.Ar * (xb - x))
+    work, sgen = discrete_work(pair, t1, t2, np.exp(Wn), q1, q2)
     tm1, tm2 = 0.5 * (t1[:-1] + t1[1:]), 0.5 * (t2[:-1] + t2[1:])
-    sgen = E1 * np.sum(q1 * (1.0 - tm1) / tm1) + E2 * np.sum(q2 * (1.0 - tm2) / tm2)
     h = t_max / N
     Khs = []
     for q, tm, B, m in ((q1, tm1, B1, pair.m1), (q2, tm2, B2, pair.m2)):
@@ -895,7 +926,7 @@ GRID = [
 ]
 """Start states of the default table on :func:`paper_pair` (xbar = 0.1 m)."""
 
-FAST_GRID = [(1.0, 1.0, 0.05), (1.15, 0.87, 0.06), (1.25, 1.0, 0.17)]
+FAST_GRID = [(1.0, 1.0, 0.05), (1.15, 0.87, 0.06)]
 """Start states of ``hpa paper --fast``."""
 
 
@@ -917,8 +948,8 @@ class Ladder:
     gaps : dict
         ``{Lambda: relative gap (W_ex2 - W)/W_ex2}``, the best over the initial guesses.
     gap_inf : float
-        The gap extrapolated to ``Lambda -> inf``: least squares of ``g_inf + c/Lambda`` over
-        the thermal numbers ``>= 1e4``.
+        The gap extrapolated to ``Lambda -> inf``: ``g_inf + c/Lambda`` through the gaps at
+        the two highest thermal numbers.
     analytic : dict
         :func:`available_work` of the start state.
     by_init : dict
@@ -976,10 +1007,11 @@ def continuation(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 2
                 best[lam] = r
             naive_gaps.setdefault(init, {})[lam] = r.gap
     gaps = {lam: best[lam].gap for lam in best}
-    use = [lam for lam in sorted(gaps) if lam >= 1.0e4] or sorted(gaps)
-    if len(use) >= 2:
-        A = np.column_stack([np.ones(len(use)), 1.0 / np.asarray(use)])
-        (g_inf, _c), *_ = np.linalg.lstsq(A, np.asarray([gaps[lam] for lam in use]), rcond=None)
+    use = sorted(gaps)[-2:]
+    if len(use) == 2:
+        # g = g_inf + c / Lambda through the two highest thermal numbers
+        (la, lb), (ga, gb) = use, (gaps[use[0]], gaps[use[1]])
+        g_inf = (lb * gb - la * ga) / (lb - la)
     else:
         g_inf = gaps[use[0]]
     rep = best[min(best, key=lambda lam: abs(math.log(lam / report)))]

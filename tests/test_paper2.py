@@ -99,7 +99,7 @@ def test_semi_analytic_process_converges_to_available_work(k):
 
 def test_both_chambers_at_ambient_reach_the_joint_exergy():
     pair, _ = optimal2.default_grid()
-    r = optimal2.solve(pair, T0, T0, 0.05, N=8, thermal_number=1e5)
+    r = optimal2.solve(pair, T0, T0, 0.05, N=8, thermal_number=1e5, maxiter=300, restarts=0)
     assert r.work <= r.exergy
     assert 0.0 <= r.gap < 5e-4  # the finite-Lambda loss: 1.6e-5 measured
     assert r.exergy - r.work == pytest.approx(r.entropy_generation, rel=1e-6, abs=1e-12)
@@ -114,13 +114,12 @@ def test_both_chambers_at_ambient_reach_the_joint_exergy():
 
 
 def test_gap_scales_as_one_over_lambda_when_reversible():
+    # both chambers at T0: the only loss is the finite conductance, ~ q^2 / Lambda
     pair, _ = optimal2.default_grid()
-    L = optimal2.continuation(pair, T0, T0, 0.05, N=8, thermal_numbers=(1e3, 1e4, 1e5),
-                              inits=("naive",))
-    g = L.gaps
+    g = {lam: optimal2.solve(pair, T0, T0, 0.05, N=8, thermal_number=lam, maxiter=300,
+                             restarts=0, replay=False).gap for lam in (1e3, 1e4, 1e5)}
     assert g[1e4] == pytest.approx(g[1e3] / 10, rel=0.2)
     assert g[1e5] == pytest.approx(g[1e4] / 10, rel=0.2)
-    assert abs(L.gap_inf) < 0.05 * g[1e4]
 
 
 def test_single_chamber_limit():
@@ -158,3 +157,37 @@ def test_structural_gap_matches_the_semi_analytic_process():
     assert abs(r.work_replay - r.work) < 5e-3 * r.exergy
     assert float(np.max(r.x)) == pytest.approx(pair.stroke, abs=1e-9)
     assert any(leg["heat"].startswith("1*") for leg in r.legs())
+
+
+def _check_double_files(tmp_path):
+    import csv
+    import json
+
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"fig5_phase_double.png", "fig5_phase_double.svg", "theorem1_double.csv",
+            "theorem1_double.json"} <= names
+    rows = list(csv.DictReader((tmp_path / "theorem1_double.csv").open()))
+    data = json.loads((tmp_path / "theorem1_double.json").read_text())
+    assert len(rows) == len(data["rows"]) == len(optimal2.FAST_GRID)
+    for r in data["rows"]:
+        assert r["W_opt"] <= r["W_ex2"] and r["gap"] >= 0.0
+        assert abs(r["W_replay"] - r["W_opt"]) < 1e-3 * r["W_ex2"]
+
+
+def test_two_chamber_section_files(tmp_path):
+    from amplifier.paper import figures
+
+    paths, text = figures.theorem1_double(tmp_path, fast=True)
+    assert all(p.exists() for p in paths)
+    _check_double_files(tmp_path)
+    assert "Theorem 1 for two chambers" in text and "fig5_phase_double.png" in text
+
+
+@pytest.mark.slow
+def test_paper_command_writes_the_two_chamber_table(tmp_path):
+    from amplifier import cli
+
+    assert cli.main(["paper", "--out", str(tmp_path), "--fast"]) == 0
+    _check_double_files(tmp_path)
+    text = (tmp_path / "index.md").read_text()
+    assert "Theorem 1 for two chambers" in text and "fig5_phase_double.png" in text

@@ -949,12 +949,15 @@ class Ladder:
         ``{Lambda: relative gap (W_ex2 - W)/W_ex2}``, the best over the initial guesses.
     gap_inf : float
         The gap extrapolated to ``Lambda -> inf``: ``g_inf + c/Lambda`` through the gaps at
-        the two highest thermal numbers.
+        the two highest thermal numbers. Meaningful only when the optimiser found the same
+        local optimum at both; a negative value flags that it did not (a better one at the
+        higher ``Lambda``), and then the gap at the highest ``Lambda`` is the estimate.
     analytic : dict
         :func:`available_work` of the start state.
     by_init : dict
         ``{init: {Lambda: gap}}`` of each initial guess's ladder (``naive`` knows nothing
-        of the answer; ``path1``/``path2`` start from the semi-analytic process).
+        of the answer; ``path1``/``path2`` start from the semi-analytic process); NaN where
+        the point SLSQP ended on is infeasible.
     """
 
     result: OptimalWork2
@@ -975,7 +978,9 @@ class Ladder:
             r[f"gap_L{int(round(math.log10(lam)))}"] = g
         r["gap_inf"] = self.gap_inf
         if "naive" in self.by_init:
-            r["gap_naive"] = self.by_init["naive"].get(self.result.thermal_number, math.nan)
+            g = self.by_init["naive"].get(self.result.thermal_number, math.nan)
+            # a feasible schedule has gap >= 0 (Gouy-Stodola): a negative one was infeasible
+            r["gap_naive"] = g if g >= 0.0 else math.nan
         r["structural"] = not self.analytic["reversible"]
         return r
 
@@ -1005,7 +1010,7 @@ def continuation(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 2
             if (old is None or (feasible and old.violation > FEASIBILITY)
                     or (feasible == (old.violation <= FEASIBILITY) and r.work > old.work)):
                 best[lam] = r
-            naive_gaps.setdefault(init, {})[lam] = r.gap
+            naive_gaps.setdefault(init, {})[lam] = r.gap if feasible else math.nan
     gaps = {lam: best[lam].gap for lam in best}
     use = sorted(gaps)[-2:]
     if len(use) == 2:

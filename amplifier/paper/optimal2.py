@@ -91,9 +91,29 @@ The optimal schedule (piecewise-constant ``Kh1, Kh2, v`` on the N intervals) is
 re-integrated with the chamber model of :func:`amplifier.physics.chamber.balance` for each
 chamber (Radau, rtol 1e-10), the work a quadrature state: :func:`replay_schedule`.
 
-Measured (see :func:`default_grid`; the numbers are in docs/physics.md §10)
-----------------------------------------------------------------------------
-See ``docs/physics.md`` §10 "Theorem 1 for two chambers" for the table and the conclusion.
+Measured (:func:`default_grid`: 22 start states; the table is in docs/physics.md §10)
+--------------------------------------------------------------------------------------
+With :data:`FULL` (N = 24, three guesses, ``Lambda`` = 1e3..1e6, about 1 min per state on
+one core):
+
+- ``W <= W_ex2`` in every state, transcription and replay; the replayed work never
+  exceeds :func:`available_work`'s ``W_max``. Replay and transcription agree to 6e-5 of
+  ``W_ex2``, to 2.3e-3 where heat flows through a large temperature difference.
+- Both chambers at ``T0``: gap 1.2e-4, 1.2e-5, 1.2e-6 at ``Lambda`` = 1e4, 1e5, 1e6 (the
+  finite-conductance loss, exactly ``1/Lambda``); most other reversible states reach
+  1e-7..2e-5 at ``Lambda = 1e6``, with the derived structure (adiabatic to one ``x_i*``, its
+  isotherm, adiabatic to the other's, its isotherm).
+- States with an ``x_i*`` beyond a stop: the optimum goes to the stop and lets heat through
+  the finite temperature difference there; the gap stays at ``W_max``'s (3-6 % of
+  ``W_ex2`` for a chamber at 1.25 T0 near the far stop) as ``Lambda`` grows: a structural
+  gap, matched by the replay to 3e-5..2.3e-4 of ``W_ex2``.
+- SLSQP is local and the problem is not convex: on 3 of the 16 reversible states it ends
+  9e-5, 1.5e-3 and 7.8e-2 short of ``W_ex2`` at every ``Lambda``; the semi-analytic process
+  itself, discretised (:func:`candidate_nodes`), reaches ``W_max`` there.
+
+Conclusion: ``W_ex2`` is a storage function and an upper bound on the work everywhere; it
+is the available storage (the maximal work as ``Kh_max -> inf``) iff both ``x_i*`` lie in
+the stroke, and otherwise exceeds it by the isochoric loss above.
 """
 
 from __future__ import annotations

@@ -1009,9 +1009,10 @@ def continuation(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 2
                  thermal_numbers=(1.0e3, 1.0e4, 1.0e5, 1.0e6),
                  report: float = DEFAULT_THERMAL_NUMBER, inits=("naive", "path1", "path2"),
                  **kw) -> Ladder:
-    """Solve from each initial guess along increasing ``Lambda``, each step warm-started
+    """Solve from each initial guess at each ``Lambda``; keep the best feasible per
+    ``Lambda``. The ``naive`` guess walks up the thermal numbers, each step warm-started
     from the previous one (the low-``Lambda`` problem is smoother, and its solution is
-    feasible for the looser bound of the next); keep the best per ``Lambda``.
+    feasible for the looser bound of the next); ``path1``/``path2`` start afresh at each.
 
     SLSQP on the full problem from a cold start often stalls in a local optimum (e.g. a
     heat exchange away from ``T0`` at the end); the ladder and the three guesses remove
@@ -1023,8 +1024,10 @@ def continuation(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 2
     for init in inits:
         r = None
         for lam in sorted(thermal_numbers):
-            r = solve(pair, T1, T2, x, N=N, init=init, thermal_number=lam, warm=r,
-                      replay=False, **kw)
+            # the uninformed guess walks up the ladder (warm starts); the semi-analytic ones
+            # start afresh at each Lambda (measured: SLSQP keeps their structure better so)
+            r = solve(pair, T1, T2, x, N=N, init=init, thermal_number=lam,
+                      warm=r if init == "naive" else None, replay=False, **kw)
             feasible = r.violation <= FEASIBILITY
             old = best.get(lam)
             if (old is None or (feasible and old.violation > FEASIBILITY)

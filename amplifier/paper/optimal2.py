@@ -1005,6 +1005,17 @@ class Ladder:
         return r
 
 
+def _better(r: OptimalWork2, old: "OptimalWork2 | None") -> bool:
+    """Is ``r`` better than ``old``: feasible beats infeasible; among feasible the larger
+    work, among infeasible the smaller violation."""
+    if old is None:
+        return True
+    fr, fo = r.violation <= FEASIBILITY, old.violation <= FEASIBILITY
+    if fr != fo:
+        return fr
+    return r.work > old.work if fr else r.violation < old.violation
+
+
 def continuation(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 24,
                  thermal_numbers=(1.0e3, 1.0e4, 1.0e5, 1.0e6),
                  report: float = DEFAULT_THERMAL_NUMBER, inits=("naive", "path1", "path2"),
@@ -1028,12 +1039,16 @@ def continuation(pair: ClosedPair, T1: float, T2: float, x: float, *, N: int = 2
             # start afresh at each Lambda (measured: SLSQP keeps their structure better so)
             r = solve(pair, T1, T2, x, N=N, init=init, thermal_number=lam,
                       warm=r if init == "naive" else None, replay=False, **kw)
-            feasible = r.violation <= FEASIBILITY
-            old = best.get(lam)
-            if (old is None or (feasible and old.violation > FEASIBILITY)
-                    or (feasible == (old.violation <= FEASIBILITY) and r.work > old.work)):
+            if _better(r, best.get(lam)):
                 best[lam] = r
+            feasible = r.violation <= FEASIBILITY
             naive_gaps.setdefault(init, {})[lam] = r.gap if feasible else math.nan
+    # a feasible schedule at a lower Lambda is feasible at a higher one (Kh <= Kh_max is
+    # looser there): the best per Lambda is at least as good as the best below it
+    lams = sorted(best)
+    for lo, hi in zip(lams[:-1], lams[1:]):
+        if _better(best[lo], best[hi]):
+            best[hi] = best[lo]
     gaps = {lam: best[lam].gap for lam in best}
     use = sorted(gaps)[-2:]
     if len(use) == 2:

@@ -97,19 +97,21 @@ With :data:`FULL` (N = 24, three guesses, ``Lambda`` = 1e3..1e6, about 1 min per
 one core):
 
 - ``W <= W_ex2`` in every state, transcription and replay; the replayed work never
-  exceeds :func:`available_work`'s ``W_max``. Replay and transcription agree to 6e-5 of
-  ``W_ex2``, to 2.3e-3 where heat flows through a large temperature difference.
+  exceeds :func:`available_work`'s ``W_max``. Replay and transcription agree to 5e-5 of
+  ``W_ex2``, to 1.5e-3 where heat flows through a large temperature difference.
 - Both chambers at ``T0``: gap 1.2e-4, 1.2e-5, 1.2e-6 at ``Lambda`` = 1e4, 1e5, 1e6 (the
-  finite-conductance loss, exactly ``1/Lambda``); most other reversible states reach
-  1e-7..2e-5 at ``Lambda = 1e6``, with the derived structure (adiabatic to one ``x_i*``, its
-  isotherm, adiabatic to the other's, its isotherm).
-- States with an ``x_i*`` beyond a stop: the optimum goes to the stop and lets heat through
-  the finite temperature difference there; the gap stays at ``W_max``'s (3-6 % of
-  ``W_ex2`` for a chamber at 1.25 T0 near the far stop) as ``Lambda`` grows: a structural
-  gap, matched by the replay to 3e-5..2.3e-4 of ``W_ex2``.
-- SLSQP is local and the problem is not convex: on 3 of the 16 reversible states it ends
-  9e-5, 1.5e-3 and 7.8e-2 short of ``W_ex2`` at every ``Lambda``; the semi-analytic process
-  itself, discretised (:func:`candidate_nodes`), reaches ``W_max`` there.
+  finite-conductance loss, exactly ``1/Lambda``). Of the 12 other reversible states, 6
+  reach 2.4e-7..1.6e-5 at ``Lambda = 1e6`` and 5 reach 7e-5..1.5e-4, with the derived
+  structure (adiabatic to one ``x_i*``, its isotherm, adiabatic to the other's, its
+  isotherm; both isotherms together once they meet).
+- 8 states with an ``x_i*`` beyond a stop: the optimum goes to the stop and lets heat
+  through the finite temperature difference there; the gap stays at ``W_max``'s as
+  ``Lambda`` grows (3-6 % of ``W_ex2`` for a chamber at 1.25 or 0.7 T0 near the far stop;
+  the optimum at ``Lambda = 1e6`` is within 8e-5..2.4e-4 of it, 2.9e-4..5.3e-3 where the
+  analytic gap is only 1.7e-4): a structural gap.
+- SLSQP is local and the problem is not convex: on one reversible state (``W_ex2`` =
+  0.25 J) it ends 9.7e-3 short at every ``Lambda``; the semi-analytic process itself,
+  discretised (:func:`candidate_nodes`), reaches ``W_max``.
 
 Conclusion: ``W_ex2`` is a storage function and an upper bound on the work everywhere; it
 is the available storage (the maximal work as ``Kh_max -> inf``) iff both ``x_i*`` lie in

@@ -50,6 +50,7 @@ from amplifier import environment, human, integrate, layout, plant, profiles
 from amplifier.layout import Layout
 from amplifier.physics import chamber, gas, mechanics, storage, valve
 from controllers import base as controller_base
+from amplifier import summary
 from controllers import force_scaling, pi_force
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
@@ -60,7 +61,7 @@ PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
 SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
-                  plant, integrate, controller_base, force_scaling, pi_force)
+                  plant, integrate, controller_base, force_scaling, pi_force, summary)
 """Modules whose functions are compiled, callees first."""
 
 STAMPED = (layout,)
@@ -380,6 +381,8 @@ class Kernels:
         self.evaluate = modules[plant.__name__].evaluate
         self.plant_step = own._plant_step
         self.batch_kernel = own._batch
+        self.summary = modules[summary.__name__].accumulate
+        """:func:`amplifier.summary.accumulate`, compiled; same signature."""
         self._scratch = np.empty(plant.N_OUTPUTS)
 
     def hold_interval(self, t0, t1, y, h, rtol, atol, u, P, hp, env,
@@ -484,6 +487,8 @@ def warmup() -> float:
                    np.empty(2), rec[0], rec[1],
                    np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
                    np.empty(plant.N_OUTPUTS))
+    k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), 1.0, 287.05, 1.4,
+              293.15, 100.0, 0.01)
     return time.perf_counter() - t0
 
 

@@ -103,13 +103,17 @@ def tolerances(model: plant.PlantModel, y0: np.ndarray, rtol: float) -> np.ndarr
 
 
 def simulate(s, controller: Controller | None = None, progress=None, *,
-             compiled: bool | None = None) -> Trajectory:
+             compiled: bool | None = None, derive=None) -> Trajectory:
     """Simulate scenario ``s`` (a validated :class:`amplifier.scenario.Scenario`).
 
     ``controller`` defaults to the scenario's. ``progress``, if given, is called with the
     simulated time s now and then. A solver failure or a non-physical state ends the run
     with ``status = "failed"`` and what was simulated up to then. ``compiled``: use the numba
     kernels of :mod:`amplifier.compiled` (None: when numba is installed; False: never).
+    ``derive``: instead of :func:`columns`, ``derive(s, model, controller, fast)`` makes the
+    function of the raw record's fields (``t, states, outputs, u, ref, ctrl``) whose mapping
+    becomes the trajectory's columns, called once, or block by block for a long run (a
+    sweep's compiled summary, :mod:`amplifier.summary`, returns none).
     """
     wall0 = time.perf_counter()
     sim = s.simulation
@@ -244,8 +248,9 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
                                         f"{sim.duration:.6g} s; state {state_text(y)}")
         interrupted_by = by
 
-    cols = raw.columns(k, lambda t, states, outputs, u, ref, ctrl: columns(
+    cols = raw.columns(k, (lambda t, states, outputs, u, ref, ctrl: columns(
         s, model, controller, t, states, outputs, u, ref, ctrl, fast=fast))
+        if derive is None else derive(s, model, controller, fast))
     raw.close()
     solver = {"method": f"{sim.method} per hold interval" + ("" if fast is None else ", compiled")
               + ("" if batch is None else " with the controller law"), "rtol": sim.rtol, "rhs_evaluations": evals,

@@ -109,8 +109,59 @@ def check_controller_keys(ctx: Context, names: Sequence[str], axes: Sequence[Axi
         raise ScenarioError(problems)
 
 
+def _summary_kernel(ctx: Context):
+    """The compiled :func:`amplifier.summary.accumulate`, or None on the pure-Python path
+    (``ctx.compiled`` False, no numba, ``AMPLIFIER_COMPILED=0``), which judges as ``hpa run``
+    does (:func:`amplifier.runner.run`)."""
+    if ctx.compiled is False:
+        return None
+    from amplifier import compiled
+
+    k = compiled.kernels(ctx.compiled)
+    return None if k is None else k.summary
+
+
+def summarize(s, accumulate) -> tuple:
+    """Simulate scenario ``s`` keeping only the sweep's summary: ``(trajectory, numbers)``.
+
+    The trajectory has no columns (:func:`amplifier.simulate.simulate` with ``derive``);
+    ``numbers`` are :func:`amplifier.summary.result`'s (``passive``, ``passive_<storage>``,
+    ``min_margin`` J, ``force_rms_error`` N, ``air_mass_used`` kg), computed block by block
+    by ``accumulate`` (the compiled :func:`amplifier.summary.accumulate`) from the raw
+    record, equal to the monitor's verdict on the full trajectory (docs/physics.md §6-7).
+    """
+    import numpy as np
+
+    from amplifier import summary
+    from amplifier.simulate import simulate
+
+    acc = summary.new()
+
+    def derive(s, model, controller, fast):
+        p = model.named
+        consts = (float(p.Mp + controller.virtual_mass), float(p.R), float(p.gamma),
+                  float(p.T0), float(p.patm * p.Ap), float(p.L0))
+
+        def block(t, states, outputs, u, ref, ctrl):
+            accumulate(acc, np.ascontiguousarray(states), np.ascontiguousarray(outputs),
+                       np.ascontiguousarray(ref), np.ascontiguousarray(ctrl), *consts)
+            return {}
+
+        return block
+
+    tr = simulate(s, derive=derive)
+    numbers = summary.result(acc, s.monitor.storage, s.monitor.tolerance,
+                             tr.has_force_reference)
+    return tr, numbers
+
+
 def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -> dict:
-    """Simulate and judge one variant; the ``results.csv`` row (never raises)."""
+    """Simulate and judge one variant; the ``results.csv`` row (never raises).
+
+    On the compiled path the verdict is judged from the raw record in compiled code
+    (:func:`summarize`), without the time series; otherwise by :func:`amplifier.runner.run`
+    (no run folder). The rows are the same.
+    """
     from amplifier import runner
     from amplifier.scenario import ScenarioError
 
@@ -119,6 +170,15 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
     row["controller"] = controller or ctx.default_controller
     try:
         s = build_scenario(ctx, values, controller)
+        accumulate = _summary_kernel(ctx)
+        if accumulate is not None:
+            tr, numbers = summarize(s, accumulate)
+            if tr.status == "incomplete":
+                return {"status": "incomplete",
+                        "interrupted_by": tr.solver.get("interrupted_by", "SIGINT")}
+            row["status"], row["reason"] = tr.status, tr.reason
+            row.update({c: numbers[c] for c in RESULT_COLUMNS if c in numbers})
+            return row
         result = runner.run(s, None, plots=False)
     except ScenarioError as exc:
         row["status"], row["reason"] = "invalid", " / ".join(exc.problems)

@@ -1,0 +1,133 @@
+"""The summary of a run that a sweep keeps, judged from the raw record in compiled code.
+
+A sweep needs only the verdict and a few numbers per variant (a ``results.csv`` row:
+:data:`amplifier.sweep.results.RESULT_COLUMNS`), not the time series. :func:`accumulate`
+takes the simulation loop's raw record (the rows of :class:`amplifier.recording.RawRecord`:
+states, outputs, valve command, force reference, controller storage) block by block and
+keeps what the row is made of, per sample and without temporaries:
+
+- each storage function ``S = 0.5 (Mp + Mv) v^2 + S_controller + W`` J with ``W`` the
+  chamber's exergy, adiabatic or isothermal storage (:mod:`amplifier.physics.storage`,
+  docs/physics.md §7), its ``c2 = S(0)`` J and the minimum of ``margin = supplied + c2`` J
+  (docs/physics.md §6);
+- the sum of squares of the force tracking error ``Fa - Fa_ref`` N^2 (compensated), for
+  ``force_rms_error``;
+- the air taken from the supply (first and last ``air_in``, kg).
+
+Every number is the one :class:`amplifier.passivity.Monitor` computes from the columns of
+:func:`amplifier.simulate.columns` (same formulas, same order of operations; the storage
+functions are the same code, compiled by :mod:`amplifier.compiled`); the tests hold the two
+to 1e-9 J and 1e-12 relative. Plain Python over flat arrays: it runs as it is, and
+:mod:`amplifier.compiled` compiles it (``accumulate`` in :data:`amplifier.compiled.KERNELS`
+terms: a source module).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from amplifier import plant
+from amplifier.layout import Layout
+from amplifier.physics import storage
+
+STORAGE_CODES = {"exergy": 0, "adiabatic": 1, "isothermal": 2}
+"""Index of each storage function (:data:`amplifier.passivity.STORAGES`) in the summary."""
+
+ACC = Layout("summary")
+A_N = ACC.add("n", "1", "samples taken so far")
+A_C2 = ACC.add("c2_exergy", "J", "S(0) under the exergy storage")
+ACC.add("c2_adiabatic", "J", "S(0) under the adiabatic storage")
+ACC.add("c2_isothermal", "J", "S(0) under the isothermal storage")
+A_MIN = ACC.add("min_margin_exergy", "J", "minimum of supplied + c2, exergy storage")
+ACC.add("min_margin_adiabatic", "J", "minimum of supplied + c2, adiabatic storage")
+ACC.add("min_margin_isothermal", "J", "minimum of supplied + c2, isothermal storage")
+A_SQ_FORCE = ACC.add("sq_force", "N^2", "sum of (Fa - Fa_ref)^2 over the samples")
+A_SQ_FORCE_C = ACC.add("sq_force_c", "N^2", "compensation term of that sum (Neumaier)")
+A_AIR_FIRST = ACC.add("air_first", "kg", "air_in at the first sample")
+A_AIR_LAST = ACC.add("air_last", "kg", "air_in at the last sample")
+ACC.freeze()
+N_ACC = ACC.count
+
+
+def new() -> np.ndarray:
+    """An empty accumulator (:data:`ACC` rows; minima start at +inf)."""
+    acc = np.zeros(N_ACC)
+    acc[A_MIN:A_MIN + 3] = math.inf
+    return acc
+
+
+def _min(a, b):
+    """``np.minimum(a, b)`` of two floats: NaN propagates (as the monitor's minima)."""
+    if a != a or b != b:
+        return math.nan
+    return a if a < b else b
+
+
+def accumulate(acc, states, outputs, ref, ctrl, ML, R, gamma, T0, F0, L0):
+    """Take the next block of the raw record into ``acc`` (:func:`new`), in place.
+
+    ``states`` (rows by :data:`amplifier.plant.STATES`), ``outputs`` (rows by
+    :data:`amplifier.plant.OUTPUTS`), ``ref`` the force reference N (NaN: none, ``Fa`` is
+    its own reference as in :func:`amplifier.simulate.columns`), ``ctrl`` the controller's
+    storage J; ``ML`` kg the locked mass ``Mp + virtual_mass``, ``R`` J/(kg K), ``gamma``,
+    ``T0`` K, ``F0 = patm Ap`` N, ``L0`` m as in :mod:`amplifier.physics.storage`.
+    """
+    n0 = acc[A_N]
+    rows = states.shape[0]
+    for i in range(rows):
+        x = states[i, plant.X]
+        v = states[i, plant.V]
+        m = states[i, plant.M]
+        T = states[i, plant.TEMP]
+        supplied = states[i, plant.SUPPLIED]
+        base = 0.5 * ML * v * v + ctrl[i]
+        for k in range(3):
+            if k == 0:
+                w = storage.exergy(m, T, x, R=R, gamma=gamma, T0=T0, F0=F0, L0=L0)
+            elif k == 1:
+                w = storage.adiabatic(m, T, x, R=R, gamma=gamma, F0=F0, L0=L0)
+            else:
+                w = storage.isothermal(m, T, x, R=R, F0=F0, L0=L0)
+            S = base + w
+            if n0 == 0.0 and i == 0:
+                acc[A_C2 + k] = S
+            margin = supplied + acc[A_C2 + k]
+            acc[A_MIN + k] = _min(acc[A_MIN + k], margin)
+        fa = outputs[i, plant.O_FA]
+        r = ref[i]
+        e = fa - (r if math.isfinite(r) else fa)
+        sq = e * e
+        s = acc[A_SQ_FORCE]
+        total = s + sq
+        if abs(s) >= abs(sq):  # Neumaier: the low part lost in the sum
+            acc[A_SQ_FORCE_C] += (s - total) + sq
+        else:
+            acc[A_SQ_FORCE_C] += (sq - total) + s
+        acc[A_SQ_FORCE] = total
+        air = states[i, plant.AIR_IN]
+        if n0 == 0.0 and i == 0:
+            acc[A_AIR_FIRST] = air
+        acc[A_AIR_LAST] = air
+    acc[A_N] = n0 + rows
+
+
+def result(acc: np.ndarray, storage_name: str, tolerance: float,
+           force_reference: bool) -> dict:
+    """The row's numbers from an accumulator: ``passive``, ``passive_<storage>`` for each
+    storage function, ``min_margin`` J (of ``storage_name``), ``force_rms_error`` N (None
+    without a force reference) and ``air_mass_used`` kg; as the monitor's verdict gives them
+    (every number NaN, nothing passive, for a run without samples)."""
+    n = int(acc[A_N])
+    row: dict = {}
+    for name, k in STORAGE_CODES.items():
+        mm = float(acc[A_MIN + k]) if n else math.nan
+        row[f"passive_{name}"] = bool(mm >= -tolerance)
+        row[f"min_margin_{name}"] = mm
+    row["passive"] = row[f"passive_{storage_name}"]
+    row["min_margin"] = row[f"min_margin_{storage_name}"]
+    sq = float(acc[A_SQ_FORCE] + acc[A_SQ_FORCE_C])
+    row["force_rms_error"] = (math.sqrt(sq / n) if force_reference and n else None)
+    row["air_mass_used"] = float(acc[A_AIR_LAST] - acc[A_AIR_FIRST]) if n else math.nan
+    return row

@@ -53,10 +53,43 @@ def _warm(ctx: Context) -> None:
         compiled.warmup()
 
 
+_NUMERIC: tuple = (None, None)
+"""``(context, NumericVariants)`` of the context this process builds variants of."""
+
+
+def _numeric(ctx: Context):
+    """The :class:`~amplifier.sweep.numeric.NumericVariants` of ``ctx`` (made once per
+    process), or None when its base scenario does not validate."""
+    global _NUMERIC
+    if _NUMERIC[0] is not ctx:
+        from amplifier.scenario import ScenarioError
+        from amplifier.sweep.numeric import NumericVariants
+
+        try:
+            built = NumericVariants(ctx.data, ctx.paths, ctx.source, ctx.base_dir)
+        except ScenarioError:
+            built = None
+        _NUMERIC = (ctx, built)
+    return _NUMERIC[1]
+
+
 def build_scenario(ctx: Context, values: Sequence[float], controller: str | None):
-    """The validated scenario of one variant (raises ``ScenarioError`` if invalid)."""
+    """The validated scenario of one variant (raises ``ScenarioError`` if invalid).
+
+    With the scenario's own controller, built from the validated base by re-validating the
+    varied sections only (:mod:`amplifier.sweep.numeric`); an invalid variant, or one with
+    another controller, by applying the overrides and validating it all (the error lines
+    are those of ``--set``).
+    """
     from amplifier import scenario
 
+    if not controller or controller == ctx.default_controller:
+        numeric = _numeric(ctx)
+        if numeric is not None:
+            s = numeric.build([int(round(v)) if p in ctx.integer_paths else float(v)
+                               for p, v in zip(ctx.paths, values)])
+            if s is not None:
+                return s
     overrides = [f"{p}={_fmt(int(round(v)) if p in ctx.integer_paths else v)}"
                  for p, v in zip(ctx.paths, values)]
     own: list[str] = []

@@ -17,7 +17,10 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from amplifier import runner, scenario, sweep, worst
 
@@ -282,3 +285,110 @@ def test_sweep_processes_keep_freed_memory():
         sweep.run_variant(ctx, values, None)
     # without the setting, each 10 s run faults in ~780 pages (2,356 for these three, measured)
     assert resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before < 100
+
+
+# ------------------------------------------------------------------ the compiled summary
+
+
+def _close(a, b, rel):
+    """``a`` equals ``b`` to ``rel`` relative (both None, or both numbers)."""
+    if a is None or b is None:
+        return a is b
+    return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
+
+
+@pytest.mark.parametrize("controller", ["force_scaling", "passive_force_scaling"])
+def test_summary_rows_equal_the_monitor_on_the_full_trajectory(tmp_path, controller):
+    """A sweep's rows, judged from the raw record in compiled code (:mod:`amplifier.summary`),
+    equal the streaming :class:`amplifier.passivity.Monitor` on the run's full trajectory
+    (``hpa run``'s path): over two axes, for a compiled law and a Python controller (whose
+    own storage, the tank, enters every storage function)."""
+    from amplifier import passivity
+    from amplifier.simulate import simulate
+
+    ctx, axes = _ctx(["controller.rho=1:6:lin:2", "actuator.heat_transfer.K=0.05:5:log:2"])
+    res = sweep.run_sweep(ctx, axes, tmp_path / "sw", controllers=[controller], jobs=1,
+                          progress=False, report=False)
+    assert res.computed == 4
+    for r in _rows(tmp_path / "sw"):
+        sets = [f"simulation.duration={DURATION}"] + [f"{p}={r[p]!r}" for p in ctx.paths]
+        s = scenario.load(SCENARIO, sets)
+        if controller != s.controller.type:
+            s = scenario.with_named_controller(s, controller, [f"controller.rho={r['controller.rho']!r}"])
+        traj = simulate(s)
+        m = passivity.monitor_for(traj, s.monitor.storage, s.monitor.tolerance)
+        m.feed(traj.columns)
+        v = m.verdict()
+        assert r["status"] == traj.status == "ok"
+        assert r["passive"] == v.passive
+        for name in ("exergy", "adiabatic", "isothermal"):
+            assert r[f"passive_{name}"] == v.storages[name].passive
+        assert _close(r["min_margin"], v.main.min_margin, 1e-9)
+        assert _close(r["force_rms_error"], v.tracking["force_rms_error"], 1e-12)
+        assert _close(r["air_mass_used"], v.air["mass_used"], 1e-12)
+        if controller == "passive_force_scaling":
+            assert np.any(traj.columns["S_controller"] != 0.0)  # the tank is in S
+
+
+def test_summary_is_the_same_block_by_block():
+    """:func:`amplifier.summary.accumulate` fed a record in blocks (a spilled run) gives the
+    numbers of one block: the minima and ``c2`` exactly, the sum of squares to round-off."""
+    from amplifier import compiled, plant, summary
+    from amplifier.simulate import simulate
+
+    s = scenario.load(SCENARIO, [f"simulation.duration={DURATION}"])
+    traj = simulate(s)
+    c = traj.columns
+    n = traj.n
+    states = np.zeros((n, plant.N_STATES))
+    outputs = np.zeros((n, plant.N_OUTPUTS))
+    for name, col in (("x", "x"), ("v", "v"), ("m", "m"), ("T", "T"),
+                      ("supplied", "supplied"), ("air_in", "air_in")):
+        states[:, plant.STATES.index(name)] = c[col]
+    outputs[:, plant.O_FA] = c["Fa"]
+    ref = np.where(c["Fa_ref"] == c["Fa"], np.nan, c["Fa_ref"])
+    ctrl = np.ascontiguousarray(c["S_controller"])
+    k = compiled.kernels()
+    acc = k.summary if k is not None else summary.accumulate
+    p = s.actuator
+    consts = (s.load.mass + 0.0, 287.05, 1.4, 293.15, 1e5 * p.Ap, p.dead_length)
+    whole, parts = summary.new(), summary.new()
+    acc(whole, states, outputs, ref, ctrl, *consts)
+    for a, b in ((0, 7), (7, 8), (8, n)):
+        acc(parts, states[a:b].copy(), outputs[a:b].copy(), ref[a:b].copy(), ctrl[a:b].copy(),
+            *consts)
+    exact = [summary.A_N, summary.A_AIR_FIRST, summary.A_AIR_LAST] + [
+        summary.A_C2 + i for i in range(3)] + [summary.A_MIN + i for i in range(3)]
+    assert [whole[i] for i in exact] == [parts[i] for i in exact]
+    r1 = summary.result(whole, "exergy", 1e-6, True)
+    r2 = summary.result(parts, "exergy", 1e-6, True)
+    assert r1["force_rms_error"] == pytest.approx(r2["force_rms_error"], rel=1e-14)
+    assert summary.result(summary.new(), "exergy", 1e-6, True)["force_rms_error"] is None
+
+
+_NUMERIC_CTX = sweep.prepare(SCENARIO, ["actuator.stroke=0.05:0.3", "controller.rho=1:5",
+                                         "environment.0.mass=5:15"])
+
+
+@settings(max_examples=25, deadline=None)
+@given(stroke=st.floats(0.01, 0.4), rho=st.floats(-2.0, 30.0), mass=st.floats(-5.0, 50.0))
+def test_numeric_variants_equal_a_full_validation(stroke, rho, mass):
+    """A variant built from the validated base (:mod:`amplifier.sweep.numeric`) is the
+    scenario a full validation of the overridden data gives, and invalid exactly when that
+    validation refuses it (out-of-bounds numbers, cross-field checks such as the initial
+    position within the stroke)."""
+    from amplifier.sweep.numeric import NumericVariants
+
+    ctx, _ = _NUMERIC_CTX
+    nv = NumericVariants(ctx.data, ctx.paths, ctx.source, ctx.base_dir)
+    values = [stroke, rho, mass]
+    fast = nv.build(values)
+    data = scenario.apply_overrides(ctx.data, [f"{p}={v!r}" for p, v in zip(ctx.paths, values)])
+    try:
+        slow = scenario.from_dict(data, source=ctx.source, base_dir=ctx.base_dir)
+    except scenario.ScenarioError:
+        slow = None
+    assert (fast is None) == (slow is None)
+    if fast is not None:
+        assert fast == slow
+        assert (fast.source, fast.base_dir) == (slow.source, slow.base_dir)

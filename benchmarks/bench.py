@@ -36,6 +36,7 @@ deviation divided by its largest magnitude).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -267,18 +268,21 @@ def hpa_run(scenario_path: str, plots: bool) -> float:
 
 
 def sweep_rate(scenario_path: str, n: int, duration: float | None = None,
-               executor: str = "local", scheduler: str | None = None, jobs: int = 0) -> dict:
+               executor: str = "local", scheduler: str | None = None, jobs: int = 0,
+               vary=None) -> dict:
     """Variants per second of ``hpa sweep`` over ``n`` variants (the carried mass from 5 to
     15 kg, ``duration`` s each, default the scenario's), the workers' start and warm-up
     included: on a local pool of ``jobs`` processes (0: all cores) or on the Dask scheduler
     at ``scheduler``."""
     from amplifier import sweep
 
-    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"], (), duration)
+    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"]
+                              if vary is None else list(vary), (), duration)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False,
-                              executor=executor, scheduler=scheduler, jobs=jobs)
+                              executor=executor, scheduler=scheduler, jobs=jobs,
+                              samples=None if vary is None else n)
         wall = time.perf_counter() - t0
         assert res.computed == n and res.counts["ok"] == n, res.counts
     return {"n": n, "wall": wall, "rate": n / wall, "executor": executor,
@@ -286,14 +290,15 @@ def sweep_rate(scenario_path: str, n: int, duration: float | None = None,
 
 
 def dask_sweep_rate(scenario_path: str, n: int, workers: int = 2,
-                    duration: float | None = None) -> dict:
+                    duration: float | None = None, vary=None) -> dict:
     """:func:`sweep_rate` on a ``dask.distributed.LocalCluster`` of ``workers`` processes
     (one thread each, loopback only); the cluster's own start is not counted."""
     from distributed import LocalCluster
 
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       host="127.0.0.1", dashboard_address=None) as cluster:
-        out = sweep_rate(scenario_path, n, duration, "dask", cluster.scheduler_address)
+        out = sweep_rate(scenario_path, n, duration, "dask", cluster.scheduler_address,
+                         vary=vary)
     out["jobs"] = workers
     return out
 
@@ -323,6 +328,191 @@ def sweep_memory(scenario_path: str, sizes=(100, 800)) -> list[dict]:
     return out
 
 
+# ------------------------------------------------------------------ sweep speed (issue 12 item 5)
+
+
+def floor_rk4(s, repeat: int = 20) -> dict:
+    """The floor of a simulation of ``s``: a bare compiled RK4 loop over the same right-hand
+    side (the compiled :func:`amplifier.plant.evaluate`, inlined as in the kernel) with the
+    compiled ``force_scaling`` law, five evaluations per control interval (the measurement
+    at ``(t, y)``, then ``k1`` with the new command and ``k2, k3, k4``), nothing recorded,
+    no error estimate, no physical-state check. ``{"wall": s (best of repeat), "evals",
+    "intervals", "y": the last state}``; the compile is not counted."""
+    import numba
+
+    from amplifier import assemble, compiled, plant
+    from controllers import force_scaling
+
+    k = compiled.kernels(True)
+    ev = k.modules[plant.__name__].evaluate  # inline="always" (amplifier.compiled.INLINE)
+    law = k.modules[force_scaling.__name__].force_scaling_law
+    X, V, TEMP, SPOOL = plant.X, plant.V, plant.TEMP, plant.SPOOL
+    O_P, O_FH, O_FE, P_TAU = plant.O_P, plant.O_FH, plant.O_FE, plant.P_TAU
+
+    @numba.njit(error_model="numpy")
+    def loop(n, dt, y, P, hp, env, cp, cst, k1, k2, k3, k4, z, meas, out):
+        m = y.shape[0]
+        for i in range(n):
+            t = i * dt
+            ev(t, y, 0.0, P, hp, env, 0.0, 0.0, k4, meas)  # the measurement at (t, y)
+            u = law(cp, cst, t, y[X], y[V], meas[O_P], y[TEMP], meas[O_FH], meas[O_FE])
+            if P[P_TAU] <= 0.0:
+                y[SPOOL] = min(max(u, -1.0), 1.0)
+            ev(t, y, u, P, hp, env, 0.0, 0.0, k1, out)
+            for q in range(m):
+                z[q] = y[q] + 0.5 * dt * k1[q]
+            ev(t + 0.5 * dt, z, u, P, hp, env, 0.0, 0.0, k2, out)
+            for q in range(m):
+                z[q] = y[q] + 0.5 * dt * k2[q]
+            ev(t + 0.5 * dt, z, u, P, hp, env, 0.0, 0.0, k3, out)
+            for q in range(m):
+                z[q] = y[q] + dt * k3[q]
+            ev(t + dt, z, u, P, hp, env, 0.0, 0.0, k4, out)
+            for q in range(m):
+                y[q] = y[q] + (dt / 6.0) * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
+        return 5 * n
+
+    ctl = _controller(s)
+    model = assemble.plant_model(s, rho=ctl.rho)
+    y0 = assemble.initial_state(s, model)
+    dt = 1.0 / s.simulation.control_rate
+    n = int(round(s.simulation.duration / dt))
+    best, evals, y = math.inf, 0, None
+
+    def once():
+        cp = np.array(ctl.law_numbers, dtype=float)
+        cp[force_scaling.K_OFFSET] = ctl.force_offset
+        cst = np.zeros(force_scaling.N_S)
+        cst[:] = np.array(ctl.law_state, dtype=float)
+        yy = np.array(y0, dtype=float)
+        arrs = [np.zeros(plant.N_STATES) for _ in range(5)] + [np.zeros(plant.N_OUTPUTS)
+                                                               for _ in range(2)]
+        t0 = time.perf_counter()
+        e = loop(n, dt, yy, model.params, model.human_profile, model.environment, cp, cst,
+                 *arrs)
+        return time.perf_counter() - t0, e, yy
+
+    once()  # compile
+    for _ in range(repeat):
+        w, evals, y = once()
+        best = min(best, w)
+    return {"wall": best, "evals": evals, "intervals": n, "y": y}
+
+
+def kernel_times(fn):
+    """``(result of fn(), [seconds of each compiled-kernel run inside it])``: the time of
+    :meth:`amplifier.compiled.Batch.run` alone (the loop's compiled calls, no set-up, no
+    columns, no judge)."""
+    from amplifier import compiled
+
+    orig = compiled.Batch.run
+    seen: list[float] = []
+
+    def timed(self, *a, **kw):
+        t0 = time.perf_counter()
+        try:
+            return orig(self, *a, **kw)
+        finally:
+            seen.append(time.perf_counter() - t0)
+
+    compiled.Batch.run = timed
+    try:
+        return fn(), seen
+    finally:
+        compiled.Batch.run = orig
+
+
+SPEED_VARY = ("controller.rho=1:7:lin:100", "actuator.heat_transfer.K=0.05:5:log:100")
+"""The 10,000-variant sweep of the paper task (``hpa sweep --vary`` twice)."""
+
+
+def variant_cost(scenario_path: str, n: int = 200, repeat: int = 3) -> dict:
+    """One process, ``n`` variants of :data:`SPEED_VARY` run as a sweep's worker runs them
+    (:func:`amplifier.sweep.run_variant`: build, simulate, judge, the row), against the
+    compiled kernel's time on the same variants: ``{"variant": s, "kernel": s, "ratio"}``
+    per variant (best of ``repeat`` passes; the round trip to the pool is not in it)."""
+    from amplifier import sweep
+
+    ctx, axes = sweep.prepare(scenario_path, list(SPEED_VARY))
+    sweep._warm(ctx)
+    values = list(itertools.islice(sweep.variants(axes, None, 0), n))
+    for v in values[:5]:
+        sweep.run_variant(ctx, v, None)
+    best_v, best_k = math.inf, math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        rows, ks = kernel_times(lambda: [sweep.run_variant(ctx, v, None) for v in values])
+        wall = time.perf_counter() - t0
+        assert all(r["status"] == "ok" for r in rows), [r for r in rows if r["status"] != "ok"][:1]
+        best_v, best_k = min(best_v, wall / n), min(best_k, sum(ks) / n)
+    return {"n": n, "variant": best_v, "kernel": best_k, "ratio": best_v / best_k}
+
+
+def hpa_sweep_wall(scenario_path: str, jobs: int = 2, vary=SPEED_VARY,
+                   extra=()) -> dict:
+    """Wall time of ``hpa sweep SCENARIO --vary ... --jobs N`` in a fresh process (imports,
+    the pool, every variant, the report), with the 1-minute load average before and after."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "amplifier", "sweep", scenario_path, "--out",
+               str(Path(tmp) / "sw"), "--jobs", str(jobs), "--no-progress", *extra]
+        for v in vary:
+            cmd += ["--vary", v]
+        load0 = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=str(ROOT))
+        wall = time.perf_counter() - t0
+        if proc.returncode > 1:
+            raise RuntimeError(f"hpa sweep failed ({proc.returncode}): {proc.stderr.strip()}")
+        with open(Path(tmp) / "sw" / "results.csv") as fh:
+            n = sum(1 for _ in fh) - 1
+    return {"n": n, "wall": wall, "jobs": jobs, "load_before": load0,
+            "load_after": os.getloadavg()[0]}
+
+
+def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
+                  dask_n: int = 2000) -> dict:
+    """Issue 12 item 5, in one run: the floor ratio, a variant's cost over its kernel time,
+    the 10,000-variant ``hpa sweep --jobs 2`` and Dask (2 workers) against the local pool."""
+    from amplifier import compiled, scenario, simulate
+
+    compiled.warmup()
+    s = scenario.load(scenario_path)
+    floor = floor_rk4(s, repeat)
+    t_sim, (tr,) = math.inf, (None,)
+    t_kernel = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True))
+        t_sim = min(t_sim, time.perf_counter() - t0)
+        t_kernel = min(t_kernel, sum(ks))
+    cost = variant_cost(scenario_path, variants)
+    big = hpa_sweep_wall(scenario_path, 2)
+    local = sweep_rate(scenario_path, dask_n, None, jobs=2, vary=SPEED_VARY)
+    dk = dask_sweep_rate(scenario_path, dask_n, 2, None, vary=SPEED_VARY)
+    out = {"floor": {k: v for k, v in floor.items() if k != "y"}, "kernel": t_kernel,
+           "simulate": t_sim, "evals": tr.solver["rhs_evaluations"],
+           "floor_ratio_kernel": t_kernel / floor["wall"],
+           "floor_ratio_simulate": t_sim / floor["wall"], "variant_cost": cost,
+           "sweep_10k": big, "local": local, "dask": dk, "dask_ratio": dk["rate"] / local["rate"]}
+    ok = lambda c: "yes" if c else "NO"  # noqa: E731
+    print(f"floor (bare compiled RK4, 5 evaluations per interval, {floor['intervals']} "
+          f"intervals): {floor['wall'] * 1e3:.2f} ms; hpa's kernel {t_kernel * 1e3:.2f} ms "
+          f"({tr.solver['rhs_evaluations']} evaluations), simulate() {t_sim * 1e3:.2f} ms: "
+          f"kernel / floor {out['floor_ratio_kernel']:.2f}x (<= 1.3: "
+          f"{ok(out['floor_ratio_kernel'] <= 1.3)}), simulate / floor "
+          f"{out['floor_ratio_simulate']:.2f}x")
+    print(f"a sweep's variant ({cost['n']} variants, one process): {cost['variant'] * 1e3:.2f} ms "
+          f"against its kernel {cost['kernel'] * 1e3:.2f} ms: {cost['ratio']:.2f}x (<= 1.2: "
+          f"{ok(cost['ratio'] <= 1.2)})")
+    print(f"hpa sweep, {big['n']} variants, --jobs 2: {big['wall']:.1f} s (<= 40 s: "
+          f"{ok(big['wall'] <= 40.0 and big['n'] == 10000)}); load average "
+          f"{big['load_before']:.2f} before, {big['load_after']:.2f} after")
+    print(f"Dask LocalCluster of 2 workers against the local pool of 2 ({dask_n} variants): "
+          f"{dk['rate']:.1f} against {local['rate']:.1f} variants/s, {out['dask_ratio']:.2f}x "
+          f"(within 20 %: {ok(out['dask_ratio'] >= 0.8)})")
+    return out
+
+
 # ------------------------------------------------------------------ main
 
 
@@ -343,9 +533,17 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="B1 and pure over 2 s, extrapolated")
     ap.add_argument("--json", type=Path, help="also write the numbers to this file")
     ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--sweep-targets", action="store_true",
+                    help="only issue 12's sweep speed targets (sweep_targets): the floor "
+                         "ratio, a variant against its kernel, 10,000 variants on 2 cores, Dask")
     args = ap.parse_args(argv)
     if args.child:
         child(args.child)
+        return 0
+    if args.sweep_targets:
+        doc = sweep_targets(args.scenario, args.repeat)
+        if args.json:
+            args.json.write_text(json.dumps(doc, indent=2, default=str) + "\n")
         return 0
 
     from amplifier import compiled, passivity, scenario

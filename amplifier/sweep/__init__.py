@@ -14,9 +14,13 @@ grid of the axes (their Cartesian product); with ``--samples N`` they are N poin
 uniformly in the box (log-uniformly on log axes, uniformly from the list on list axes),
 point ``i`` from ``numpy.random.default_rng([seed, i])``, so any point can be regenerated
 alone. Every variant runs once per controller (``--controllers``; default: the scenario's
-``controller:``), through :func:`amplifier.scenario.apply_overrides` and
-:func:`amplifier.scenario.from_dict`, then :func:`amplifier.runner.run` without a run folder
-(simulate and judge, no plots).
+``controller:``). Its scenario is the validated base with the varied sections re-validated
+(:mod:`amplifier.sweep.numeric`; the same scenario as :func:`amplifier.scenario.apply_overrides`
+and :func:`amplifier.scenario.from_dict` give, which build an invalid variant or one with
+another controller, for their error lines). On the compiled path it is simulated without
+time series and judged from the raw record in compiled code (:mod:`amplifier.summary`: the
+numbers of the row, equal to the passivity monitor's on the full trajectory); on the pure
+path by :func:`amplifier.runner.run` without a run folder (simulate and judge, no plots).
 
 The sweep folder (docs/reference.md):
 

@@ -332,12 +332,23 @@ def sweep_memory(scenario_path: str, sizes=(100, 800)) -> list[dict]:
 
 
 def floor_rk4(s, repeat: int = 20) -> dict:
+    """The floor of a simulation of ``s`` (:func:`floor_runner`), best of ``repeat``:
+    ``{"wall": s, "evals", "intervals", "y": the last state}``; the compile not counted."""
+    once = floor_runner(s)
+    best, evals, y = math.inf, 0, None
+    for _ in range(repeat):
+        w, evals, y = once()
+        best = min(best, w)
+    return {"wall": best, "evals": evals, "intervals": once.intervals, "y": y}
+
+
+def floor_runner(s):
     """The floor of a simulation of ``s``: a bare compiled RK4 loop over the same right-hand
     side (the compiled :func:`amplifier.plant.evaluate`, inlined as in the kernel) with the
     compiled ``force_scaling`` law, five evaluations per control interval (the measurement
     at ``(t, y)``, then ``k1`` with the new command and ``k2, k3, k4``), nothing recorded,
-    no error estimate, no physical-state check. ``{"wall": s (best of repeat), "evals",
-    "intervals", "y": the last state}``; the compile is not counted."""
+    no error estimate, no physical-state check. Returns ``once()``, which runs it and gives
+    ``(wall s, evaluations, last state)`` (compiled before it is returned)."""
     import numba
 
     from amplifier import assemble, compiled, plant
@@ -377,7 +388,6 @@ def floor_rk4(s, repeat: int = 20) -> dict:
     y0 = assemble.initial_state(s, model)
     dt = 1.0 / s.simulation.control_rate
     n = int(round(s.simulation.duration / dt))
-    best, evals, y = math.inf, 0, None
 
     def once():
         cp = np.array(ctl.law_numbers, dtype=float)
@@ -393,10 +403,8 @@ def floor_rk4(s, repeat: int = 20) -> dict:
         return time.perf_counter() - t0, e, yy
 
     once()  # compile
-    for _ in range(repeat):
-        w, evals, y = once()
-        best = min(best, w)
-    return {"wall": best, "evals": evals, "intervals": n, "y": y}
+    once.intervals = n
+    return once
 
 
 def kernel_times(fn):
@@ -477,10 +485,12 @@ def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
 
     compiled.warmup()
     s = scenario.load(scenario_path)
-    floor = floor_rk4(s, repeat)
-    t_sim, (tr,) = math.inf, (None,)
-    t_kernel = math.inf
-    for _ in range(repeat):
+    once = floor_runner(s)
+    floor = {"wall": math.inf, "intervals": once.intervals}
+    t_sim, t_kernel, tr = math.inf, math.inf, None
+    for _ in range(repeat):  # interleaved: a shared machine's load hits both alike
+        w, floor["evals"], _y = once()
+        floor["wall"] = min(floor["wall"], w)
         t0 = time.perf_counter()
         tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True))
         t_sim = min(t_sim, time.perf_counter() - t0)
@@ -489,7 +499,7 @@ def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
     big = hpa_sweep_wall(scenario_path, 2)
     local = sweep_rate(scenario_path, dask_n, None, jobs=2, vary=SPEED_VARY)
     dk = dask_sweep_rate(scenario_path, dask_n, 2, None, vary=SPEED_VARY)
-    out = {"floor": {k: v for k, v in floor.items() if k != "y"}, "kernel": t_kernel,
+    out = {"floor": floor, "kernel": t_kernel,
            "simulate": t_sim, "evals": tr.solver["rhs_evaluations"],
            "floor_ratio_kernel": t_kernel / floor["wall"],
            "floor_ratio_simulate": t_sim / floor["wall"], "variant_cost": cost,

@@ -392,3 +392,35 @@ def test_numeric_variants_equal_a_full_validation(stroke, rho, mass):
     if fast is not None:
         assert fast == slow
         assert (fast.source, fast.base_dir) == (slow.source, slow.base_dir)
+
+
+def test_valid_variants_are_not_validated_whole_nor_judged_in_python(tmp_path, monkeypatch):
+    """The fast path is the one taken: with the scenario's own controller no valid variant
+    goes through :func:`amplifier.scenario.from_dict` or the Python monitor; an invalid one
+    does (for its error line). The pure-Python path judges as ``hpa run`` does."""
+    from amplifier import compiled, passivity
+
+    if compiled.kernels() is None:
+        pytest.skip("the pure-Python path (no numba, or AMPLIFIER_COMPILED=0)")
+
+    ctx, axes = _ctx(["controller.rho=1:6:lin:3", "actuator.stroke=0.05,0.2"])
+    calls = {"from_dict": 0, "judge": 0}
+    real_from_dict, real_judge = scenario.from_dict, passivity.judge
+
+    def counting_from_dict(*a, **kw):
+        calls["from_dict"] += 1
+        return real_from_dict(*a, **kw)
+
+    def counting_judge(*a, **kw):
+        calls["judge"] += 1
+        return real_judge(*a, **kw)
+
+    monkeypatch.setattr(scenario, "from_dict", counting_from_dict)
+    monkeypatch.setattr(passivity, "judge", counting_judge)
+    sweep.run_sweep(ctx, axes, tmp_path / "sw", jobs=1, progress=False, report=False)
+    rows = _rows(tmp_path / "sw")
+    bad = [r for r in rows if r["status"] == "invalid"]
+    assert len(rows) == 6 and len(bad) == 3  # the initial position is outside a 5 cm stroke
+    assert all("actuator.initial.x" in r["reason"] for r in bad)
+    # the base once (its validation for the fast path) and each invalid variant once
+    assert calls == {"from_dict": 1 + len(bad), "judge": 0}

@@ -459,21 +459,28 @@ def variant_cost(scenario_path: str, n: int = 200, repeat: int = 3) -> dict:
 def hpa_sweep_wall(scenario_path: str, jobs: int = 2, vary=SPEED_VARY,
                    extra=()) -> dict:
     """Wall time of ``hpa sweep SCENARIO --vary ... --jobs N`` in a fresh process (imports,
-    the pool, every variant, the report), with the 1-minute load average before and after."""
+    the pool, every variant, the report), with the 1-minute load average before and after
+    and the CPU seconds of the command and its workers (``cpu``: on a shared machine,
+    ``cpu / jobs`` is what the wall time would be on ``jobs`` idle cores)."""
+    import resource
+
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "amplifier", "sweep", scenario_path, "--out",
                str(Path(tmp) / "sw"), "--jobs", str(jobs), "--no-progress", *extra]
         for v in vary:
             cmd += ["--vary", v]
         load0 = os.getloadavg()[0]
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True, cwd=str(ROOT))
         wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         if proc.returncode > 1:
             raise RuntimeError(f"hpa sweep failed ({proc.returncode}): {proc.stderr.strip()}")
         with open(Path(tmp) / "sw" / "results.csv") as fh:
             n = sum(1 for _ in fh) - 1
-    return {"n": n, "wall": wall, "jobs": jobs, "load_before": load0,
+    return {"n": n, "wall": wall, "cpu": cpu, "jobs": jobs, "load_before": load0,
             "load_after": os.getloadavg()[0]}
 
 
@@ -516,7 +523,10 @@ def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
           f"{ok(cost['ratio'] <= 1.2)})")
     print(f"hpa sweep, {big['n']} variants, --jobs 2: {big['wall']:.1f} s (<= 40 s: "
           f"{ok(big['wall'] <= 40.0 and big['n'] == 10000)}); load average "
-          f"{big['load_before']:.2f} before, {big['load_after']:.2f} after")
+          f"{big['load_before']:.2f} before, {big['load_after']:.2f} after; "
+          f"{big['cpu']:.1f} CPU s, {big['cpu'] / big['jobs']:.1f} s on {big['jobs']} idle "
+          f"cores; per variant {big['cpu'] / big['n'] * 1e3:.2f} CPU ms against the "
+          f"kernel's {t_kernel * 1e3:.2f} ms ({big['cpu'] / big['n'] / t_kernel:.2f}x)")
     print(f"Dask LocalCluster of 2 workers against the local pool of 2 ({dask_n} variants): "
           f"{dk['rate']:.1f} against {local['rate']:.1f} variants/s, {out['dask_ratio']:.2f}x "
           f"(within 20 %: {ok(out['dask_ratio'] >= 0.8)})")

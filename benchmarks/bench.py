@@ -348,7 +348,9 @@ def floor_runner(s):
     compiled ``force_scaling`` law, five evaluations per control interval (the measurement
     at ``(t, y)``, then ``k1`` with the new command and ``k2, k3, k4``), nothing recorded,
     no error estimate, no physical-state check. Returns ``once()``, which runs it and gives
-    ``(wall s, evaluations, last state)`` (compiled before it is returned)."""
+    ``(wall s, evaluations, last state)`` (compiled before it is returned); ``once.cpu``
+    is then the thread's CPU seconds of that run (on a shared machine, what the wall time
+    would be on an idle core)."""
     import numba
 
     from amplifier import assemble, compiled, plant
@@ -397,9 +399,10 @@ def floor_runner(s):
         yy = np.array(y0, dtype=float)
         arrs = [np.zeros(plant.N_STATES) for _ in range(5)] + [np.zeros(plant.N_OUTPUTS)
                                                                for _ in range(2)]
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         e = loop(n, dt, yy, model.params, model.human_profile, model.environment, cp, cst,
                  *arrs)
+        once.cpu = time.thread_time() - c0
         return time.perf_counter() - t0, e, yy
 
     once()  # compile
@@ -407,21 +410,21 @@ def floor_runner(s):
     return once
 
 
-def kernel_times(fn):
+def kernel_times(fn, clock=time.perf_counter):
     """``(result of fn(), [seconds of each compiled-kernel run inside it])``: the time of
     :meth:`amplifier.compiled.Batch.run` alone (the loop's compiled calls, no set-up, no
-    columns, no judge)."""
+    columns, no judge); ``clock`` the clock (``time.thread_time``: CPU seconds)."""
     from amplifier import compiled
 
     orig = compiled.Batch.run
     seen: list[float] = []
 
     def timed(self, *a, **kw):
-        t0 = time.perf_counter()
+        t0 = clock()
         try:
             return orig(self, *a, **kw)
         finally:
-            seen.append(time.perf_counter() - t0)
+            seen.append(clock() - t0)
 
     compiled.Batch.run = timed
     try:
@@ -493,22 +496,27 @@ def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
     compiled.warmup()
     s = scenario.load(scenario_path)
     once = floor_runner(s)
-    floor = {"wall": math.inf, "intervals": once.intervals}
-    t_sim, t_kernel, tr = math.inf, math.inf, None
-    for _ in range(repeat):  # interleaved: a shared machine's load hits both alike
+    floor = {"wall": math.inf, "cpu": math.inf, "intervals": once.intervals}
+    t_sim, t_kernel, cpu_kernel, tr = math.inf, math.inf, math.inf, None
+    for i in range(2 * repeat):  # interleaved: a shared machine's load hits both alike
         w, floor["evals"], _y = once()
-        floor["wall"] = min(floor["wall"], w)
+        floor["wall"], floor["cpu"] = min(floor["wall"], w), min(floor["cpu"], once.cpu)
         t0 = time.perf_counter()
-        tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True))
-        t_sim = min(t_sim, time.perf_counter() - t0)
-        t_kernel = min(t_kernel, sum(ks))
+        if i % 2:  # the kernel's CPU seconds (thread_time) and its wall time, alternately
+            tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True), time.thread_time)
+            cpu_kernel = min(cpu_kernel, sum(ks))
+        else:
+            tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True))
+            t_sim = min(t_sim, time.perf_counter() - t0)
+            t_kernel = min(t_kernel, sum(ks))
     cost = variant_cost(scenario_path, variants)
     big = hpa_sweep_wall(scenario_path, 2)
     local = sweep_rate(scenario_path, dask_n, None, jobs=2, vary=SPEED_VARY)
     dk = dask_sweep_rate(scenario_path, dask_n, 2, None, vary=SPEED_VARY)
     out = {"floor": floor, "kernel": t_kernel,
            "simulate": t_sim, "evals": tr.solver["rhs_evaluations"],
-           "floor_ratio_kernel": t_kernel / floor["wall"],
+           "floor_ratio_kernel": t_kernel / floor["wall"], "kernel_cpu": cpu_kernel,
+           "floor_ratio_kernel_cpu": cpu_kernel / floor["cpu"],
            "floor_ratio_simulate": t_sim / floor["wall"], "variant_cost": cost,
            "sweep_10k": big, "local": local, "dask": dk, "dask_ratio": dk["rate"] / local["rate"]}
     ok = lambda c: "yes" if c else "NO"  # noqa: E731
@@ -517,7 +525,8 @@ def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
           f"({tr.solver['rhs_evaluations']} evaluations), simulate() {t_sim * 1e3:.2f} ms: "
           f"kernel / floor {out['floor_ratio_kernel']:.2f}x (<= 1.3: "
           f"{ok(out['floor_ratio_kernel'] <= 1.3)}), simulate / floor "
-          f"{out['floor_ratio_simulate']:.2f}x")
+          f"{out['floor_ratio_simulate']:.2f}x; in CPU seconds: floor {floor['cpu'] * 1e3:.2f} ms, "
+          f"kernel {cpu_kernel * 1e3:.2f} ms, {out['floor_ratio_kernel_cpu']:.2f}x")
     print(f"a sweep's variant ({cost['n']} variants, one process): {cost['variant'] * 1e3:.2f} ms "
           f"against its kernel {cost['kernel'] * 1e3:.2f} ms: {cost['ratio']:.2f}x (<= 1.2: "
           f"{ok(cost['ratio'] <= 1.2)})")

@@ -2,7 +2,7 @@
 
     python benchmarks/bench.py [--scenario scenarios/paper-sinusoid.yaml] [--b2-duration 2]
                                [--repeat 3] [--sweep 16] [--sweep-duration S] [--dask N]
-                               [--json results.json] [--quick]
+                               [--json results.json] [--quick] [--sweep-targets]
 
 Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz):
 
@@ -26,6 +26,13 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
 - ``hpa run`` wall time in a fresh process (with and without the figures);
 - sweep rate: ``hpa sweep`` variants per second on all cores; with ``--dask N``, the same
   sweep on a Dask ``LocalCluster`` of N workers against a local pool of N processes.
+
+``--sweep-targets`` runs only the sweep speed targets of issue 12 (:func:`sweep_targets`):
+the floor (:func:`floor_rk4`, a bare compiled RK4 loop over the same right-hand side, five
+evaluations per control interval) against the project's compiled kernel, in wall and CPU
+seconds; a sweep variant's cost against its kernel time (:func:`variant_cost`); 10,000
+variants of the paper task by ``hpa sweep --jobs 2`` (:func:`hpa_sweep_wall`, with the load
+average and the CPU seconds); Dask on a ``LocalCluster`` of 2 workers against the local pool.
 
 For each simulation row: the wall time (best of ``--repeat`` where cheap), the speed-up
 against B1 and B2, the exergy residual of docs/physics.md §8 and the largest relative

@@ -8,22 +8,29 @@ same defaults) whose module globals point at each other's compiled copies instea
 Python modules. The Python modules are left untouched, so the pure-Python path is the
 same code, run by the interpreter.
 
-numba is a dependency of the project, but the pure path never needs it. Without it, or with the environment variable
-``AMPLIFIER_COMPILED=0``, :func:`kernels` returns ``None`` and :func:`amplifier.simulate.simulate`
-runs the pure-Python path unchanged.
+numba is a dependency of the project, but the pure path never needs it. Without it, or
+with the environment variable ``AMPLIFIER_COMPILED=0``, :func:`kernels` returns ``None``
+and :func:`amplifier.simulate.simulate` runs the same loop interpreted.
 
-Two compiled paths serve :func:`amplifier.simulate.simulate`:
+The one simulation loop is :func:`_batch`, driven by :class:`Batch` from
+:func:`amplifier.simulate.simulate`: compiled here with the compiled plant and integrator,
+or run as it is by the interpreter on the pure path. It runs the controller in one of two
+ways:
 
-- any controller (Python, sampled once per control period): the compiled
-  :func:`amplifier.plant.evaluate` for the first stage and the output samples, and
-  :func:`_plant_step`, one call into compiled code per hold interval (the integrator of
-  :func:`amplifier.integrate.interval` with the compiled right-hand side);
-- controllers whose law is a compiled function (``closed``, ``open_loop``, and
-  ``force_scaling`` and ``pi_force``, exactly those classes, which keep their laws as
-  functions over flat arrays, :func:`controllers.force_scaling.force_scaling_law` and
-  :func:`controllers.pi_force.pi_law`, compiled here unchanged): :class:`Batch` runs many
-  control periods per call, the law included. It is bypassed when the scenario's measurements are not ideal (a ``sensors`` section
-  other than its default) or the controller is a subclass.
+- a compiled law (``LAW_*``, dispatched by :func:`_apply_law` through
+  :func:`controllers.laws.apply_law`): every bundled controller, exactly those classes,
+  which keep their laws as functions over flat arrays that their Python classes call too,
+  compiled here unchanged (a wrapper around a wrapper is not), with ideal sensors; the
+  kernel runs many control periods per call, the controller's own storage
+  (:func:`controllers.laws.law_storage`) included;
+- any other controller (``LAW_PYTHON``: other classes, subclasses, a wrapper around a
+  wrapper, sensors other than ideal, a double-acting actuator): the kernel returns ``NEED_COMMAND`` at each control sample, and
+  :meth:`Batch.run` builds the measurement, applies the sensor model, samples the
+  controller in Python and calls the kernel again from the same point.
+
+With ``control_rate: null`` a law of :data:`CONTINUOUS_LAWS` (a function of time alone) is
+evaluated inside the right-hand side (:func:`_law_rhs`) and the integrator steps freely
+between output samples (docs/physics.md §9).
 
 Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
 ``$NUMBA_CACHE_DIR/amplifier``, or the user's cache folder when the package folder is not
@@ -48,32 +55,37 @@ import numpy as np
 
 from amplifier import environment, human, integrate, layout, plant, profiles
 from amplifier.layout import Layout
-from amplifier.physics import chamber, gas, mechanics, storage, valve
+from amplifier.physics import chamber, gas, joint_storage, mechanics, storage, valve
 from controllers import base as controller_base
 from amplifier import summary
-from controllers import force_scaling, pi_force
+from controllers import books, energy_tank, force_scaling, laws, passive_force_scaling
+from controllers import passivity_observer, pi_force
+from controllers.closed import Closed
+from controllers.open_loop import OpenLoop
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
 """Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
-``interval`` to keep every controller in Python (one compiled call per hold interval)."""
+``interval`` to sample every controller in Python (one compiled call per control period)."""
 
 PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
-SOURCE_MODULES = (gas, chamber, mechanics, storage, valve, profiles, environment, human,
-                  plant, integrate, controller_base, force_scaling, pi_force, summary)
+SOURCE_MODULES = (gas, chamber, mechanics, storage, joint_storage, valve, profiles, environment,
+                  human, plant, integrate, controller_base, force_scaling, pi_force, books,
+                  passive_force_scaling, energy_tank, passivity_observer, laws, summary)
 """Modules whose functions are compiled, callees first."""
 
 STAMPED = (layout,)
 """Modules not compiled here whose code decides constants that the kernels fold in (the
 layout tables number the plant's ``X``, ``P_*``, ``O_*``): part of the cache stamp."""
 
-KERNELS = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_batch",
-           "_profile_series")
+KERNELS = ("_plant_rhs", "_law_rhs", "_plant_adaptive", "_law_adaptive", "_plant_interval",
+           "_law_interval", "_plant_step",
+           "_continuous_command", "_apply_law", "_law_storage", "_batch", "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
-INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_error_norm", "_copy",
-                    "evaluate"})
+INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm",
+                    "_copy", "evaluate", "_apply_law"})
 """Functions inlined into their compiled callers (numba IR inlining). The integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
 function that is not inlined makes numba embed its address, which disables caching. The
@@ -82,16 +94,34 @@ call passes five arrays field by field and counts their references: on the paper
 that was a quarter of the run (10.5 ms against 8.0). Each call site is a copy to compile,
 so the integrator and the batch loop call it from one place each."""
 
-OVERRIDES = {"amplifier.integrate": {"LOOPS": True}}
+OVERRIDES = {"amplifier.integrate": {"LOOPS": True}, "amplifier.compiled": {"TRACE": False}}
 """Module constants that differ in the compiled copies (numba folds them at compile time)."""
 
 H_MIN, MAX_STEPS = 1e-12, 100000
 """The defaults of :func:`amplifier.integrate.hold_interval`."""
 
 # batch status codes (0 is integrate.OK; 1, 2 are the integrator's)
-NONFINITE_COMMAND, UNPHYSICAL = 10, 11
-# compiled controller laws
-LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = 0, 1, 2, 3
+NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND = 10, 11, 12
+"""Why :func:`_batch` returned before its last grid point: the law's command is not finite;
+the state left the physical region; a control sample of a controller sampled in Python
+(``LAW_PYTHON``): Python sets the command in ``st[S_U]`` and ``st[S_GIVEN]`` and calls
+again from the same grid index."""
+# compiled controller laws (controllers.laws numbers them and dispatches on the number;
+# ``LAW_PYTHON``: the controller is sampled in Python)
+LAW_PYTHON = -1
+LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = (
+    laws.LAW_CLOSED, laws.LAW_OPEN_LOOP, laws.LAW_FORCE_SCALING, laws.LAW_PI_FORCE)
+LAW_PASSIVE, LAW_ENERGY_TANK, LAW_OBSERVER = (laws.LAW_PASSIVE, laws.LAW_ENERGY_TANK,
+                                              laws.LAW_OBSERVER)
+TRACE = True
+"""The loop writes the grid time and the row count into its state at every point, for an
+exception's message (only the interpreter raises one); the compiled copy sets it False."""
+CONTINUOUS_LAWS = (LAW_CLOSED, LAW_OPEN_LOOP)
+"""Laws that are functions of time alone (:func:`_continuous_command`): with
+``control_rate: null`` they run inside the right-hand side (docs/physics.md §9). The laws
+with a state of their own (the derivative filter of ``force_scaling``, the integrator of
+``pi_force``) and the Python controllers are sampled every
+:data:`amplifier.simulate.CONTINUOUS_PERIOD` s instead."""
 # batch state layout (in/out between calls), a table as the plant's (amplifier.layout)
 BSTATE = Layout("batch state")
 S_U = BSTATE.add("u", "1", "valve command held now")
@@ -102,6 +132,11 @@ S_EVALS = BSTATE.add("evals", "1", "right-hand-side evaluations so far")
 S_STEPS = BSTATE.add("steps", "1", "integrator steps so far")
 S_FAIL_T = BSTATE.add("fail_t", "s", "where the integrator gave up")
 S_FRESH = BSTATE.add("fresh", "1", "1: scratch holds the outputs at the current (t, y)")
+S_GIVEN = BSTATE.add("given", "1", "1: st[S_U] is the command at the first grid point, "
+                     "set by Python (a controller sampled in Python)")
+S_CONTINUOUS = BSTATE.add("continuous", "1", "1: the law runs inside the right-hand side "
+                          "(a law of CONTINUOUS_LAWS with control_rate null)")
+S_T = BSTATE.add("t", "s", "the grid time of the point in progress (a failure's time)")
 BSTATE.freeze()
 N_BSTATE = BSTATE.count
 
@@ -113,15 +148,30 @@ N_BSTATE = BSTATE.count
 
 def _plant_rhs(t, y, dy, args):
     """``dy/dt`` of the plant in the ``f(t, y, dy, args)`` form of the integrator, ``args``
-    being ``(u, P, hp, env, scratch)``."""
+    being ``(u, P, hp, env, scratch)``: the command ``u`` held."""
     u, P, hp, env, scratch = args
     plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
+
+
+def _law_rhs(t, y, dy, args):
+    """:func:`_plant_rhs` with the command of the law ``law`` (one of
+    :data:`CONTINUOUS_LAWS`) at ``t`` (:func:`_continuous_command` over the open-loop
+    profile ``cprof``), ``args`` being ``(law, cprof, P, hp, env, scratch)``."""
+    law, cprof, P, hp, env, scratch = args
+    plant.evaluate(t, y, _continuous_command(law, cprof, t), P, hp, env, 0.0, 0.0, dy,
+                   scratch)
 
 
 def _plant_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
     """:func:`integrate.dopri_interval` of the plant: the fallback of the RK4 step, compiled
     as a function of its own (see :func:`integrate.interval`)."""
     return integrate.dopri_interval(_plant_rhs, t0, t1, y, h, rtol, atol, h_min, max_steps,
+                                    args, work)
+
+
+def _law_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
+    """:func:`_plant_adaptive` over :func:`_law_rhs`."""
+    return integrate.dopri_interval(_law_rhs, t0, t1, y, h, rtol, atol, h_min, max_steps,
                                     args, work)
 
 
@@ -132,10 +182,42 @@ def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, wo
                               (u, P, hp, env, scratch), work, _plant_adaptive)
 
 
+def _law_interval(t0, t1, y, h, rtol, atol, law, cprof, P, hp, env, scratch, method, work):
+    """:func:`_plant_interval` with the law ``law`` of :data:`CONTINUOUS_LAWS` inside the
+    right-hand side (:func:`_law_rhs`). A copy of the integrator of its own: a branch on
+    the law in one shared right-hand side costs the held case 8 % (measured)."""
+    return integrate.interval(_law_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS, method,
+                              (law, cprof, P, hp, env, scratch), work, _law_adaptive)
+
+
 def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
     """:func:`_plant_interval` (``y`` becomes ``y(t1)``, left as it is on failure);
     returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand back to Python."""
     return _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work)
+
+
+def _continuous_command(law, cprof, t):
+    """The command of a law of :data:`CONTINUOUS_LAWS` at ``t`` s: shut (``closed``) or the
+    open-loop profile ``cprof`` clamped to -1..1."""
+    if law == LAW_OPEN_LOOP:
+        c = profiles.evaluate(cprof, t)[0]
+        return min(max(c, -1.0), 1.0)
+    return 0.0
+
+
+def _apply_law(law, cp, cst, cprof, t, y, scratch, st):
+    """The compiled law ``law`` (``LAW_*``) sampled at ``t`` s: the command.
+
+    The measurement is ``y`` and the outputs at ``(t, y)`` in ``scratch``; ``cp`` holds the
+    law's numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps
+    one (updated in place); the force reference N goes to ``st[S_FREF]``. The one place
+    where laws are dispatched: a new compiled law is a branch here, its storage (if it keeps
+    energy of its own) a branch in :func:`_law_storage`, and a case in :meth:`Batch.build`.
+    """
+    u = laws.apply_law(law, cp, cst, cprof, t, y[plant.X], y[plant.V], scratch[plant.O_P],
+                       y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
+    st[S_FREF] = laws.law_reference(law, cp, cst)
+    return u
 
 
 def _profile_series(code, t, out):
@@ -144,46 +226,63 @@ def _profile_series(code, t, out):
         out[i] = profiles.evaluate(code, t[i])[0]
 
 
-def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
-           cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, work, out, scratch):
-    """Grid points ``i0 .. i1-1`` of the loop of :func:`amplifier.simulate.simulate`.
+def _law_storage(law, cp, cst, cprof, t, y, out):
+    """The storage J of the compiled law ``law`` at an output sample (``t`` s, the state
+    ``y`` and the outputs ``out`` there; docs/physics.md §8):
+    :func:`controllers.laws.law_storage` (0 for a law without energy of its own)."""
+    return laws.law_storage(law, cp, cst, t, y[plant.X], y[plant.V], out[plant.O_P],
+                            y[plant.TEMP], out[plant.O_FH], out[plant.O_FE])
 
-    Same order of operations as the Python loop: at a control sample, measure (the outputs
-    at ``(t, y)`` in ``scratch``, left there by the interval before, or by :meth:`Batch.run`
-    before the first sample: ``st[S_FRESH]`` says they are there) and apply the law;
-    evaluate ``f(t, y)`` with the new command into ``work[0]`` and ``out``; at an output
-    sample, record; then integrate the hold interval to the next grid point. ``y``, ``st``
-    (``S_*``) and ``scratch`` are updated in place. Returns ``(status, i)``: 0 and ``i1``
-    when done, else the code and the grid index where the run stopped (``y`` is then the
-    last good state). ``law`` picks the controller law (``LAW_*``); ``cp`` holds its
-    numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps its own
-    (:func:`controllers.pi_force.pi_law`, :func:`controllers.force_scaling.force_scaling_law`;
-    updated in place).
+
+def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
+           cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, rec_ctrl, work, out,
+           scratch):
+    """Grid points ``i0 .. i1-1`` of the simulation loop: the one integrator loop.
+
+    Per grid point: at a control sample, measure (the outputs at ``(t, y)`` in ``scratch``,
+    left there by the interval before, or by :meth:`Batch.run` before the first sample:
+    ``st[S_FRESH]`` says they are there) and sample the controller: the compiled law
+    ``law`` (:func:`_apply_law`), or for ``LAW_PYTHON`` return ``NEED_COMMAND`` and let
+    Python sample it (it calls again from the same point with the command in ``st[S_U]``
+    and ``st[S_GIVEN]`` set); without a spool lag the spool is the clamped command. Then
+    evaluate ``f(t, y)`` with the new command into ``work[0]`` and ``out`` (between control
+    samples the last stage's, first-same-as-last); at an output sample, record (the
+    controller's storage by :func:`_law_storage`; :meth:`Batch.store` overwrites it for a
+    controller sampled in Python); integrate the interval to the next grid point and check
+    the state is physical.
+
+    With ``st[S_CONTINUOUS]`` set (a law of :data:`CONTINUOUS_LAWS`, ``control_rate:
+    null``) the grid holds the output samples only, the law runs inside the right-hand side
+    and the integrator steps freely between them; the command is recorded at each sample.
+
+    ``y``, ``st`` (``S_*``), ``cst`` and ``scratch`` are updated in place. Returns
+    ``(status, i)``: 0 and ``i1`` when done, else the code and the grid index where the run
+    stopped (``y`` is then the last good state).
     """
     n = times.shape[0]
     u = st[S_U]
     h = st[S_H]
     k = int(st[S_K])
     fresh = st[S_FRESH] != 0.0
+    continuous = st[S_CONTINUOUS] != 0.0
+    given = st[S_GIVEN] != 0.0  # Python sampled the controller at the first point
+    st[S_GIVEN] = 0.0
     for i in range(i0, i1):
         t = times[i]
-        if is_ctl[i]:
-            # the measurement is in scratch (fresh): the kernel evaluates the plant at one
-            # place only, the one copy of the right-hand side inlined here
-            if law == LAW_CLOSED:
-                u = 0.0
-            elif law == LAW_OPEN_LOOP:
-                c = profiles.evaluate(cprof, t)[0]
-                u = min(max(c, -1.0), 1.0)
-            elif law == LAW_PI_FORCE:
-                u = pi_force.pi_law(cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P],
-                                    y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
-                st[S_FREF] = cst[pi_force.S_REF]
-            else:
-                u = force_scaling.force_scaling_law(
-                    cp, cst, t, y[plant.X], y[plant.V], scratch[plant.O_P], y[plant.TEMP],
-                    scratch[plant.O_FH], scratch[plant.O_FE])
-                st[S_FREF] = cst[force_scaling.S_REF]
+        if TRACE:
+            st[S_T] = t
+        sample = is_ctl[i] or continuous
+        if given:
+            given = False
+            u = st[S_U]
+        elif is_ctl[i] and law == LAW_PYTHON:
+            st[S_H] = h
+            st[S_K] = k
+            st[S_FRESH] = 1.0 if fresh else 0.0
+            return NEED_COMMAND, i
+        elif sample:
+            u = _apply_law(law, cp, cst, cprof, t, y, scratch, st)
+        if sample:
             st[S_U] = u
             if not math.isfinite(u):
                 st[S_H] = h
@@ -206,12 +305,19 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
                 rec_outputs[k, j] = out[j]
             rec_u[k] = u
             rec_ref[k] = st[S_FREF]
-            rec_t[k] = t  # last, as in the Python loop: a row counts once its time is written
+            rec_ctrl[k] = _law_storage(law, cp, cst, cprof, t, y, out)
+            rec_t[k] = t  # last: a row counts once its time is written
             k += 1
+            if TRACE:
+                st[S_K] = k
         if i + 1 == n:
             break
-        h, n_eval, n_step, status, t_stop = _plant_interval(
-            t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work)
+        if continuous:
+            h, n_eval, n_step, status, t_stop = _law_interval(
+                t, times[i + 1], y, h, rtol, atol, law, cprof, P, hp, env, scratch, method, work)
+        else:
+            h, n_eval, n_step, status, t_stop = _plant_interval(
+                t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work)
         if status != 0:
             st[S_H] = h
             st[S_K] = k
@@ -225,6 +331,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law
         for j in range(y.shape[0]):
             if not math.isfinite(y[j]):
                 bad = True
+        if y.shape[0] > plant.N_STATES_SINGLE and (  # the rod side (§10)
+                y[plant.M2] <= 0.0 or y[plant.TEMP2] <= 0.0
+                or P[plant.P_L2] + P[plant.P_STROKE] - y[plant.X] <= 0.0):
+            bad = True
         if bad or y[plant.M] <= 0.0 or y[plant.TEMP] <= 0.0 or P[plant.P_L0] + y[plant.X] <= 0.0:
             st[S_H] = h
             st[S_K] = k
@@ -394,7 +504,7 @@ class Kernels:
         (C-contiguous float64) is updated in place and returned; it is left as it was
         when the integration fails.
         """
-        work = integrate.workspace(plant.N_STATES)
+        work = integrate.workspace(y.shape[0])
         self.evaluate(t0, y, u, P, hp, env, 0.0, 0.0, work[0], self._scratch)
         h, evals, steps, status, t = self.plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env,
                                                      self._scratch, method, work)
@@ -411,11 +521,9 @@ class Kernels:
         self.own._profile_series(np.ascontiguousarray(code, dtype=float), t, out)
         return out
 
-    def batch(self, s, controller, model):
-        """A :class:`Batch` for this run, or ``None`` where the law is not compiled."""
-        if os.environ.get(ENV_SWITCH, "").strip().lower() == "interval":
-            return None
-        return Batch.build(self.batch_kernel, s, controller, model, self.evaluate)
+    def batch(self, s, controller, model, sense=None):
+        """The compiled :class:`Batch` for this run (:func:`batch_for`)."""
+        return batch_for(self, s, controller, model, sense)
 
 
 _KERNELS: Kernels | None = None
@@ -471,21 +579,22 @@ def warmup() -> float:
     hp = profiles.encode("constant", {"value": 0.0})
     env = np.zeros((1, 4))
     y = plant.initial_state(0.05, 0.0, 2e5, 293.15, 0.0, P)
-    dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
+    n = y.shape[0]  # the single chamber's states: every array below as long as y
+    dy, out = np.empty(n), np.empty(plant.N_OUTPUTS)
     k.evaluate(0.0, y, 0.0, P, hp, env, 0.0, 0.0, dy, out)
-    atol = np.full(plant.N_STATES, 1e-8)
+    atol = np.full(n, 1e-8)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env, integrate.RK4)
     times = np.array([0.0, 1e-3])
     flags = np.ones(2, dtype=bool)
     st = np.zeros(N_BSTATE)
     st[S_H] = 1e-4
-    rec = np.empty((2, plant.N_STATES)), np.empty((2, plant.N_OUTPUTS))
+    rec = np.empty((2, n)), np.empty((2, plant.N_OUTPUTS))
     k.profile_series(hp, times)
     k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
                    LAW_FORCE_SCALING, np.ones(force_scaling.N_K), hp, np.zeros(force_scaling.N_S), st,
                    np.empty(2), rec[0], rec[1],
-                   np.empty(2), np.empty(2), integrate.workspace(plant.N_STATES), out,
+                   np.empty(2), np.empty(2), np.empty(2), integrate.workspace(n), out,
                    np.empty(plant.N_OUTPUTS))
     k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), 1.0, 287.05, 1.4,
               293.15, 100.0, 0.01)
@@ -506,14 +615,39 @@ def _ideal_measurement(s) -> bool:
         return False
 
 
+def batch_for(fast: Kernels | None, s, controller, model, sense=None) -> Batch:
+    """The :class:`Batch` that runs ``controller`` on scenario ``s``: compiled with the
+    kernels ``fast``, or :func:`_batch` interpreted when ``fast`` is ``None``.
+
+    ``sense`` (:class:`amplifier.simulate.SensorModel`) is what a controller sampled in
+    Python sees; ``AMPLIFIER_COMPILED=interval`` samples every controller in Python."""
+    python = os.environ.get(ENV_SWITCH, "").strip().lower() == "interval"
+    if fast is None:
+        return Batch.build(_batch, s, controller, model, plant.evaluate, sense=sense,
+                           python=python)
+    return Batch.build(fast.batch_kernel, s, controller, model, fast.evaluate, sense=sense,
+                       python=python)
+
+
 class Batch:
-    """Many control periods per compiled call for a controller law known to :func:`_batch`."""
+    """The simulation loop of one run: :func:`_batch` called chunk by chunk, and the
+    controller sampled in Python at each control sample when its law is not compiled.
+
+    Attributes
+    ----------
+    law : int
+        ``LAW_*``; ``LAW_PYTHON`` for a controller sampled in Python.
+    continuous : bool
+        The law runs inside the right-hand side (``control_rate: null`` and a law of
+        :data:`CONTINUOUS_LAWS`): the grid is the output samples only.
+    """
 
     CHUNK = 2000
     """Grid points per compiled call (progress is reported between calls)."""
 
     def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray,
-                 evaluate=plant.evaluate, cst: np.ndarray | None = None):
+                 evaluate=plant.evaluate, cst: np.ndarray | None = None, sense=None,
+                 continuous: bool = False):
         self.kernel = kernel
         self.evaluate = evaluate
         self.cst = np.zeros(1) if cst is None else cst
@@ -521,56 +655,93 @@ class Batch:
         self.law = law
         self.cp = cp
         self.cprof = cprof
+        self.sense = sense
+        self.continuous = continuous
+        self._stored = 0  # rows whose controller storage is recorded
+        self._meas = None  # the measurement of the last control sample (Python controllers)
+        self.st = np.zeros(N_BSTATE)  # the kernel's state of the last run (S_*)
+
+    def counts(self) -> tuple[int, int]:
+        """Right-hand-side evaluations and integrator steps of the run so far."""
+        return int(self.st[S_EVALS]), int(self.st[S_STEPS])
 
     @classmethod
-    def build(cls, kernel, s, controller, model, evaluate=plant.evaluate) -> Batch | None:
-        """The batch for ``controller`` on scenario ``s``; ``None`` when not supported.
+    def build(cls, kernel, s, controller, model, evaluate=plant.evaluate, *, sense=None,
+              python: bool = False) -> Batch:
+        """The batch for ``controller`` on scenario ``s``.
 
-        ``evaluate`` is the plant's right-hand side for the first measurement (the compiled
-        one with the compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
-        from controllers.closed import Closed
-        from controllers.open_loop import OpenLoop
-
-        if not _ideal_measurement(s):
-            return None
+        The law is compiled (``LAW_*``, :func:`controllers.laws.flat_law`) for exactly the
+        classes that keep it as a flat function, with ideal sensors on a single-acting
+        actuator; any other controller (or ``python``) is sampled in Python
+        (``LAW_PYTHON``). ``evaluate`` is
+        the plant's right-hand side for the first measurement (the compiled one with the
+        compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
         kind = type(controller)
-        cp = np.zeros(1)
+        cp, cst = np.zeros(1), None
         cprof = profiles.encode("constant", {"value": 0.0})
-        cst = None
-        if kind is Closed:
-            law = LAW_CLOSED
-        elif kind is OpenLoop:
-            law, cprof = LAW_OPEN_LOOP, np.ascontiguousarray(controller._code, dtype=float)
-        elif kind is force_scaling.ForceScaling or kind is pi_force.PIForce:
-            # the law's own numbers and state: the kernel runs it on them in place
-            law = LAW_FORCE_SCALING if kind is force_scaling.ForceScaling else LAW_PI_FORCE
-            cp, cst = controller.law_numbers, controller.law_state
-            cp[force_scaling.K_OFFSET if law == LAW_FORCE_SCALING else pi_force.K_OFFSET] = (
-                controller.force_offset)
+        law = LAW_PYTHON
+        own = _OWN_SAMPLE.get(kind, kind.sample)
+        double = s.actuator.type == "double_acting"  # docs/physics.md §10: sampled in Python
+        if not (python or double or not _ideal_measurement(s) or kind.sample is not own):
+            found = laws.flat_law(controller)  # exactly the bundled classes (a subclass: None)
+            if found is not None:
+                law, cp, cst, cprof = found
+        sim = getattr(s, "simulation", None)
+        continuous = (law in CONTINUOUS_LAWS and sim is not None
+                      and getattr(sim, "control_rate", 0.0) is None)
+        return cls(kernel, controller, law, cp, cprof, evaluate, cst, sense, continuous)
+
+    def store(self, k: int, rec_t, rec_states, rec_outputs, rec_ctrl) -> None:
+        """Record the controller's storage J of rows ``.. k-1`` not recorded yet.
+
+        A controller changes only when sampled, so the rows since its last sample are
+        recorded before the next one (or at the end): with the measurement of that sample
+        on a row at the sample, else the measurement of the row's state and outputs, as
+        at the row's own time (docs/physics.md §8). Zero for the base class's storage; a
+        compiled law's rows are the kernel's (:func:`_law_storage`)."""
+        ctl = self.controller
+        if self.law != LAW_PYTHON:  # the kernel recorded them (_law_storage)
+            pass
+        elif type(ctl).storage is _base_storage():
+            rec_ctrl[self._stored:k] = 0.0
         else:
-            return None
-        if type(controller).storage is not _base_storage():
-            return None
-        return cls(kernel, controller, law, cp, cprof, evaluate, cst)
+            from amplifier.simulate import measurement
+
+            meas = self._meas
+            for r in range(self._stored, k):
+                t = float(rec_t[r])
+                m = (meas if meas is not None and t == meas.t
+                     else measurement(t, rec_states[r], rec_outputs[r]))
+                rec_ctrl[r] = ctl.storage(m)
+        self._stored = max(self._stored, k)
 
     def run(self, model, y, h, atol, rtol, method, times, is_out, is_ctl, rec_t, rec_states,
             rec_outputs, rec_u, rec_ref, rec_ctrl, progress=None, release=None):
-        """Run the whole grid; fills the ``rec_*`` arrays as the Python loop does.
+        """Run the whole grid, filling the ``rec_*`` arrays (one row per output sample).
 
         ``progress(t)`` is called about every 0.5 s, ``release()`` (if given) after every
         chunk of :data:`CHUNK` grid points (a spilled record gives its pages back there).
+        An interrupt (``KeyboardInterrupt``) propagates; rows are complete once their time
+        is written, and :meth:`store` records the storage of those left.
 
         Returns ``(k, status, reason, evals, steps, has_ref, y)``: samples recorded, ``ok``
-        or ``failed`` with the reason worded as :func:`amplifier.simulate.simulate` words
-        it, the integrator's counts, whether a force reference was recorded, the last state.
+        or ``failed`` with the reason, the integrator's counts, whether a force reference
+        was recorded, the last state.
         """
         from amplifier import simulate as sim_mod
 
         P, hp, env = model.params, model.human_profile, model.environment
         y = np.ascontiguousarray(y, dtype=float).copy()
-        st = np.zeros(N_BSTATE)
-        st[S_U], st[S_FREF], st[S_H] = 0.0, math.nan, h
-        work = integrate.workspace(plant.N_STATES)
+        ctl = self.controller
+        python = self.law == LAW_PYTHON
+        dual = P[plant.P_VALVE_CONFIG] == 2.0  # dual_three_way: a second command
+        sense = self.sense if self.sense is not None else (lambda m: m)
+        self.st = st = np.zeros(N_BSTATE)
+        st[S_U], st[S_H] = 0.0, h
+        st[S_FREF] = float(ctl.force_reference) if python else math.nan
+        st[S_CONTINUOUS] = 1.0 if self.continuous else 0.0
+        self._stored, self._meas = 0, None
+        work = integrate.workspace(y.shape[0])
         out, scratch = np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
         n = len(times)
         is_out = np.ascontiguousarray(is_out, dtype=bool)
@@ -582,12 +753,32 @@ class Batch:
             st[S_EVALS], st[S_FRESH] = 1.0, 1.0
         last = time.perf_counter()
         i = 0
+        end = min(n, self.CHUNK)
         while i < n:
-            i1 = min(n, i + self.CHUNK)
-            code, i_stop = self.kernel(i, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp,
-                                       env, self.law, self.cp, self.cprof, self.cst, st, rec_t,
-                                       rec_states, rec_outputs, rec_u, rec_ref, work, out,
-                                       scratch)
+            try:
+                code, i_stop = self.kernel(i, end, times, is_out, is_ctl, y, rtol, atol, method,
+                                           P, hp, env, self.law, self.cp, self.cprof, self.cst,
+                                           st, rec_t, rec_states, rec_outputs, rec_u, rec_ref,
+                                           rec_ctrl, work, out, scratch)
+            except (ArithmeticError, ValueError) as exc:  # interpreted: a math domain error
+                status, reason = "failed", (
+                    f"solver: {type(exc).__name__}: {exc} in the step from t = {st[S_T]:.6g} s;"
+                    f" state {sim_mod.state_text(y)}")
+                break
+            if code == NEED_COMMAND:  # a control sample of a controller in Python
+                t = float(times[i_stop])
+                self.store(int(st[S_K]), rec_t, rec_states, rec_outputs, rec_ctrl)
+                self._meas = meas = sim_mod.measurement(t, y, scratch)
+                st[S_U] = float(ctl.sample(sense(meas)))
+                if dual:  # the rod-side valve's own command, held as u is (§10)
+                    P[plant.P_U2] = float(ctl.rod_command(st[S_U]))
+                st[S_FREF] = float(ctl.force_reference)
+                st[S_GIVEN] = 1.0
+                i = i_stop
+                if progress is not None and time.perf_counter() - last > 0.5:
+                    progress(t)
+                    last = time.perf_counter()
+                continue
             if code != 0:
                 status = "failed"
                 if code == NONFINITE_COMMAND:
@@ -600,18 +791,27 @@ class Batch:
                     msg = integrate.failure_message(int(code), st[S_FAIL_T], H_MIN, MAX_STEPS)
                     reason = f"solver: {msg}; state {sim_mod.state_text(y)}"
                 break
-            i = i1
+            i = end
+            end = min(n, i + self.CHUNK)
             if release is not None:
                 release()
             if progress is not None and i < n and time.perf_counter() - last > 0.5:
                 progress(float(times[i - 1]))
                 last = time.perf_counter()
         k = int(st[S_K])
-        rec_ctrl[:k] = 0.0
-        ref = rec_ref[:k]
-        self.controller.force_reference = float(st[S_FREF])
+        self.store(k, rec_t, rec_states, rec_outputs, rec_ctrl)
+        if not python:
+            ctl.force_reference = float(st[S_FREF])
         return (k, status, reason, int(st[S_EVALS]), int(st[S_STEPS]),
-                bool(np.any(np.isfinite(ref))), y)
+                bool(np.any(np.isfinite(rec_ref[:k]))), y)
+
+
+_OWN_SAMPLE = {cls: cls.__dict__["sample"] for cls in (
+    Closed, OpenLoop, force_scaling.ForceScaling, pi_force.PIForce,
+    passive_force_scaling.PassiveForceScaling, energy_tank.EnergyTank,
+    passivity_observer.PassivityObserver)}
+"""The ``sample`` of each class with a compiled law, as defined: a class whose ``sample``
+was replaced since is sampled in Python."""
 
 
 def _base_storage():

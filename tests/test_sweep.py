@@ -297,22 +297,26 @@ def _close(a, b, rel):
     return abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
 
 
-@pytest.mark.parametrize("controller", ["force_scaling", "passive_force_scaling"])
-def test_summary_rows_equal_the_monitor_on_the_full_trajectory(tmp_path, controller):
+@pytest.mark.parametrize("controller, sets", [("force_scaling", ()),
+                                              ("passive_force_scaling", ()),
+                                              ("force_scaling", ("actuator.type=double_acting",))])
+def test_summary_rows_equal_the_monitor_on_the_full_trajectory(tmp_path, controller, sets):
     """A sweep's rows, judged from the raw record in compiled code (:mod:`amplifier.summary`),
     equal the streaming :class:`amplifier.passivity.Monitor` on the run's full trajectory
     (``hpa run``'s path): over two axes, for a compiled law and a Python controller (whose
-    own storage, the tank, enters every storage function)."""
+    own storage, the tank, enters every storage function), and for a double-acting cylinder
+    (its joint storages, judged by the streaming monitor block by block)."""
     from amplifier import passivity
     from amplifier.simulate import simulate
 
-    ctx, axes = _ctx(["controller.rho=1:6:lin:2", "actuator.heat_transfer.K=0.05:5:log:2"])
+    ctx, axes = _ctx(["controller.rho=1:6:lin:2", "actuator.heat_transfer.K=0.05:5:log:2"],
+                     list(sets))
     res = sweep.run_sweep(ctx, axes, tmp_path / "sw", controllers=[controller], jobs=1,
                           progress=False, report=False)
     assert res.computed == 4
     for r in _rows(tmp_path / "sw"):
-        sets = [f"simulation.duration={DURATION}"] + [f"{p}={r[p]!r}" for p in ctx.paths]
-        s = scenario.load(SCENARIO, sets)
+        given = [*sets, f"simulation.duration={DURATION}"] + [f"{p}={r[p]!r}" for p in ctx.paths]
+        s = scenario.load(SCENARIO, given)
         if controller != s.controller.type:
             s = scenario.with_named_controller(s, controller, [f"controller.rho={r['controller.rho']!r}"])
         traj = simulate(s)

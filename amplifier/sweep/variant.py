@@ -168,10 +168,27 @@ def summarize(s, accumulate) -> tuple:
     from amplifier import summary
     from amplifier.simulate import simulate
 
+    from amplifier import passivity
+    from amplifier import simulate as sim_mod
+
     acc = summary.new()
+    monitor: list = []  # the Python monitor, for what the summary does not cover
 
     def derive(s, model, controller, fast):
         p = model.named
+        if getattr(p, "actuator", 0.0) != 0.0:
+            # a double-acting cylinder: its joint storages (docs/physics.md §10) are not in
+            # the compiled summary; the columns block by block into the streaming monitor
+            mon = passivity.Monitor(s.monitor.storage, s.monitor.tolerance,
+                                    s.monitor.residual_tolerance, force_reference=True)
+            monitor.append(mon)
+
+            def fed(t, states, outputs, u, ref, ctrl):
+                mon.feed(sim_mod.columns(s, model, controller, t, states, outputs, u, ref,
+                                         ctrl, fast=fast))
+                return {}
+
+            return fed
         consts = (float(p.Mp + controller.virtual_mass), float(p.R), float(p.gamma),
                   float(p.T0), float(p.patm * p.Ap), float(p.L0))
 
@@ -183,8 +200,15 @@ def summarize(s, accumulate) -> tuple:
         return block
 
     tr = simulate(s, derive=derive)
-    numbers = summary.result(acc, s.monitor.storage, s.monitor.tolerance,
-                             tr.has_force_reference)
+    if not monitor:
+        return tr, summary.result(acc, s.monitor.storage, s.monitor.tolerance,
+                                  tr.has_force_reference)
+    v = monitor[0].verdict()
+    numbers = {f"passive_{k}": bool(v.storages[k].passive) for k in passivity.STORAGES}
+    fr = v.tracking.get("force_rms_error")
+    numbers.update(passive=bool(v.passive), min_margin=float(v.main.min_margin),
+                   force_rms_error=None if fr is None or not tr.has_force_reference
+                   else float(fr), air_mass_used=float(v.air["mass_used"]))
     return tr, numbers
 
 

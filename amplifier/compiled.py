@@ -57,6 +57,7 @@ from amplifier import environment, human, integrate, layout, plant, profiles
 from amplifier.layout import Layout
 from amplifier.physics import chamber, gas, joint_storage, mechanics, storage, valve
 from controllers import base as controller_base
+from amplifier import summary
 from controllers import books, energy_tank, force_scaling, laws, passive_force_scaling
 from controllers import passivity_observer, pi_force
 from controllers.closed import Closed
@@ -71,7 +72,7 @@ PREFIX = "amplifier._compiled."
 
 SOURCE_MODULES = (gas, chamber, mechanics, storage, joint_storage, valve, profiles, environment,
                   human, plant, integrate, controller_base, force_scaling, pi_force, books,
-                  passive_force_scaling, energy_tank, passivity_observer, laws)
+                  passive_force_scaling, energy_tank, passivity_observer, laws, summary)
 """Modules whose functions are compiled, callees first."""
 
 STAMPED = (layout,)
@@ -490,6 +491,8 @@ class Kernels:
         self.evaluate = modules[plant.__name__].evaluate
         self.plant_step = own._plant_step
         self.batch_kernel = own._batch
+        self.summary = modules[summary.__name__].accumulate
+        """:func:`amplifier.summary.accumulate`, compiled; same signature."""
         self._scratch = np.empty(plant.N_OUTPUTS)
 
     def hold_interval(self, t0, t1, y, h, rtol, atol, u, P, hp, env,
@@ -593,6 +596,8 @@ def warmup() -> float:
                    np.empty(2), rec[0], rec[1],
                    np.empty(2), np.empty(2), np.empty(2), integrate.workspace(n), out,
                    np.empty(plant.N_OUTPUTS))
+    k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), 1.0, 287.05, 1.4,
+              293.15, 100.0, 0.01)
     return time.perf_counter() - t0
 
 

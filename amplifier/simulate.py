@@ -119,7 +119,7 @@ def tolerances(model: plant.PlantModel, y0: np.ndarray, rtol: float) -> np.ndarr
 
 
 def simulate(s, controller: Controller | None = None, progress=None, *,
-             compiled: bool | None = None) -> Trajectory:
+             compiled: bool | None = None, derive=None) -> Trajectory:
     """Simulate scenario ``s`` (a validated :class:`amplifier.scenario.Scenario`).
 
     ``controller`` defaults to the scenario's. ``progress``, if given, is called with the
@@ -128,6 +128,10 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     SIGTERM turned into one) with ``"incomplete"`` and the rows complete up to then.
     ``compiled``: use the numba kernels of :mod:`amplifier.compiled` (None: when numba is
     installed; False: never, the same loop interpreted).
+    ``derive``: instead of :func:`columns`, ``derive(s, model, controller, fast)`` makes the
+    function of the raw record's fields (``t, states, outputs, u, ref, ctrl``) whose mapping
+    becomes the trajectory's columns, called once, or block by block for a long run (a
+    sweep's compiled summary, :mod:`amplifier.summary`, returns none).
     """
     wall0 = time.perf_counter()
     sim = s.simulation
@@ -170,8 +174,9 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
         status, reason = "incomplete", (f"interrupted by {interrupted_by} at t = {t_end:.6g} s "
                                         f"of {sim.duration:.6g} s; state {state_text(y)}")
         evals, steps = batch.counts()
-    cols = raw.columns(k, lambda t, states, outputs, u, ref, ctrl: columns(
+    cols = raw.columns(k, (lambda t, states, outputs, u, ref, ctrl: columns(
         s, model, controller, t, states, outputs, u, ref, ctrl, fast=fast))
+        if derive is None else derive(s, model, controller, fast))
     raw.close()
     solver = {"method": _method_text(sim.method, fast is not None, batch), "rtol": sim.rtol,
               "rhs_evaluations": evals, "steps": steps,

@@ -4,6 +4,7 @@
                                [--repeat 3] [--sweep 16] [--sweep-duration S] [--dask N]
                                [--continuous benchmarks/valve-spring.yaml]
                                [--json results.json] [--quick] [--only-continuous]
+                               [--sweep-targets]
 
 Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz):
 
@@ -37,6 +38,13 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
   right-hand side, ``t_eval`` at the output samples), as a ratio measured in this run
   (:func:`continuous_row`; ``--only-continuous`` runs that row alone).
 
+``--sweep-targets`` runs only the sweep speed targets of issue 12 (:func:`sweep_targets`):
+the floor (:func:`floor_rk4`, a bare compiled RK4 loop over the same right-hand side, five
+evaluations per control interval) against the project's compiled kernel, in wall and CPU
+seconds; a sweep variant's cost against its kernel time (:func:`variant_cost`); 10,000
+variants of the paper task by ``hpa sweep --jobs 2`` (:func:`hpa_sweep_wall`, with the load
+average and the CPU seconds); Dask on a ``LocalCluster`` of 2 workers against the local pool.
+
 For each simulation row: the wall time (best of ``--repeat`` where cheap), the speed-up
 against B1 and B2, the exergy residual of docs/physics.md §8 and the largest relative
 difference from B1 over the samples of ``x, v, p, T, m`` (each channel's largest
@@ -46,6 +54,7 @@ deviation divided by its largest magnitude).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -357,19 +366,20 @@ def hpa_run(scenario_path: str, plots: bool) -> float:
 
 def sweep_rate(scenario_path: str, n: int, duration: float | None = None,
                executor: str = "local", scheduler: str | None = None, jobs: int = 0,
-               overrides=()) -> dict:
+               overrides=(), vary=None) -> dict:
     """Variants per second of ``hpa sweep`` over ``n`` variants (the carried mass from 5 to
     15 kg, ``duration`` s each, default the scenario's), the workers' start and warm-up
     included: on a local pool of ``jobs`` processes (0: all cores) or on the Dask scheduler
     at ``scheduler``."""
     from amplifier import sweep
 
-    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"],
-                              list(overrides), duration)
+    ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"]
+                              if vary is None else list(vary), list(overrides), duration)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = sweep.run_sweep(ctx, axes, Path(tmp) / "sw", progress=False, report=False,
-                              executor=executor, scheduler=scheduler, jobs=jobs)
+                              executor=executor, scheduler=scheduler, jobs=jobs,
+                              samples=None if vary is None else n)
         wall = time.perf_counter() - t0
         assert res.computed == n and res.counts["ok"] == n, res.counts
     return {"n": n, "wall": wall, "rate": n / wall, "executor": executor,
@@ -441,14 +451,15 @@ def print_controller_timings(rows: list[dict]) -> None:
 
 
 def dask_sweep_rate(scenario_path: str, n: int, workers: int = 2,
-                    duration: float | None = None) -> dict:
+                    duration: float | None = None, vary=None) -> dict:
     """:func:`sweep_rate` on a ``dask.distributed.LocalCluster`` of ``workers`` processes
     (one thread each, loopback only); the cluster's own start is not counted."""
     from distributed import LocalCluster
 
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       host="127.0.0.1", dashboard_address=None) as cluster:
-        out = sweep_rate(scenario_path, n, duration, "dask", cluster.scheduler_address)
+        out = sweep_rate(scenario_path, n, duration, "dask", cluster.scheduler_address,
+                         vary=vary)
     out["jobs"] = workers
     return out
 
@@ -475,6 +486,220 @@ def sweep_memory(scenario_path: str, sizes=(100, 800)) -> list[dict]:
         proc = subprocess.run([sys.executable, "-c", SWEEP_MEMORY_PROBE, scenario_path, str(n)],
                               capture_output=True, text=True, check=True, cwd=str(ROOT))
         out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    return out
+
+
+# ------------------------------------------------------------------ sweep speed (issue 12 item 5)
+
+
+def floor_rk4(s, repeat: int = 20) -> dict:
+    """The floor of a simulation of ``s`` (:func:`floor_runner`), best of ``repeat``:
+    ``{"wall": s, "evals", "intervals", "y": the last state}``; the compile not counted."""
+    once = floor_runner(s)
+    best, evals, y = math.inf, 0, None
+    for _ in range(repeat):
+        w, evals, y = once()
+        best = min(best, w)
+    return {"wall": best, "evals": evals, "intervals": once.intervals, "y": y}
+
+
+def floor_runner(s):
+    """The floor of a simulation of ``s``: a bare compiled RK4 loop over the same right-hand
+    side (the compiled :func:`amplifier.plant.evaluate`, inlined as in the kernel) with the
+    compiled ``force_scaling`` law, five evaluations per control interval (the measurement
+    at ``(t, y)``, then ``k1`` with the new command and ``k2, k3, k4``), nothing recorded,
+    no error estimate, no physical-state check. Returns ``once()``, which runs it and gives
+    ``(wall s, evaluations, last state)`` (compiled before it is returned); ``once.cpu``
+    is then the thread's CPU seconds of that run (on a shared machine, what the wall time
+    would be on an idle core)."""
+    import numba
+
+    from amplifier import assemble, compiled, plant
+    from controllers import force_scaling
+
+    k = compiled.kernels(True)
+    ev = k.modules[plant.__name__].evaluate  # inline="always" (amplifier.compiled.INLINE)
+    law = k.modules[force_scaling.__name__].force_scaling_law
+    X, V, TEMP, SPOOL = plant.X, plant.V, plant.TEMP, plant.SPOOL
+    O_P, O_FH, O_FE, P_TAU = plant.O_P, plant.O_FH, plant.O_FE, plant.P_TAU
+
+    @numba.njit(error_model="numpy")
+    def loop(n, dt, y, P, hp, env, cp, cst, k1, k2, k3, k4, z, meas, out):
+        m = y.shape[0]
+        for i in range(n):
+            t = i * dt
+            ev(t, y, 0.0, P, hp, env, 0.0, 0.0, k4, meas)  # the measurement at (t, y)
+            u = law(cp, cst, t, y[X], y[V], meas[O_P], y[TEMP], meas[O_FH], meas[O_FE])
+            if P[P_TAU] <= 0.0:
+                y[SPOOL] = min(max(u, -1.0), 1.0)
+            ev(t, y, u, P, hp, env, 0.0, 0.0, k1, out)
+            for q in range(m):
+                z[q] = y[q] + 0.5 * dt * k1[q]
+            ev(t + 0.5 * dt, z, u, P, hp, env, 0.0, 0.0, k2, out)
+            for q in range(m):
+                z[q] = y[q] + 0.5 * dt * k2[q]
+            ev(t + 0.5 * dt, z, u, P, hp, env, 0.0, 0.0, k3, out)
+            for q in range(m):
+                z[q] = y[q] + dt * k3[q]
+            ev(t + dt, z, u, P, hp, env, 0.0, 0.0, k4, out)
+            for q in range(m):
+                y[q] = y[q] + (dt / 6.0) * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
+        return 5 * n
+
+    ctl = _controller(s)
+    model = assemble.plant_model(s, rho=ctl.rho)
+    y0 = assemble.initial_state(s, model)
+    dt = 1.0 / s.simulation.control_rate
+    n = int(round(s.simulation.duration / dt))
+
+    def once():
+        cp = np.array(ctl.law_numbers, dtype=float)
+        cp[force_scaling.K_OFFSET] = ctl.force_offset
+        cst = np.zeros(force_scaling.N_S)
+        cst[:] = np.array(ctl.law_state, dtype=float)
+        yy = np.array(y0, dtype=float)
+        arrs = [np.zeros(plant.N_STATES) for _ in range(5)] + [np.zeros(plant.N_OUTPUTS)
+                                                               for _ in range(2)]
+        c0, t0 = time.thread_time(), time.perf_counter()
+        e = loop(n, dt, yy, model.params, model.human_profile, model.environment, cp, cst,
+                 *arrs)
+        once.cpu = time.thread_time() - c0
+        return time.perf_counter() - t0, e, yy
+
+    once()  # compile
+    once.intervals = n
+    return once
+
+
+def kernel_times(fn, clock=time.perf_counter):
+    """``(result of fn(), [seconds of each compiled-kernel run inside it])``: the time of
+    :meth:`amplifier.compiled.Batch.run` alone (the loop's compiled calls, no set-up, no
+    columns, no judge); ``clock`` the clock (``time.thread_time``: CPU seconds)."""
+    from amplifier import compiled
+
+    orig = compiled.Batch.run
+    seen: list[float] = []
+
+    def timed(self, *a, **kw):
+        t0 = clock()
+        try:
+            return orig(self, *a, **kw)
+        finally:
+            seen.append(clock() - t0)
+
+    compiled.Batch.run = timed
+    try:
+        return fn(), seen
+    finally:
+        compiled.Batch.run = orig
+
+
+SPEED_VARY = ("controller.rho=1:7:lin:100", "actuator.heat_transfer.K=0.05:5:log:100")
+"""The 10,000-variant sweep of the paper task (``hpa sweep --vary`` twice)."""
+
+
+def variant_cost(scenario_path: str, n: int = 200, repeat: int = 3) -> dict:
+    """One process, ``n`` variants of :data:`SPEED_VARY` run as a sweep's worker runs them
+    (:func:`amplifier.sweep.run_variant`: build, simulate, judge, the row), against the
+    compiled kernel's time on the same variants: ``{"variant": s, "kernel": s, "ratio"}``
+    per variant (best of ``repeat`` passes; the round trip to the pool is not in it)."""
+    from amplifier import sweep
+
+    ctx, axes = sweep.prepare(scenario_path, list(SPEED_VARY))
+    sweep._warm(ctx)
+    values = list(itertools.islice(sweep.variants(axes, None, 0), n))
+    for v in values[:5]:
+        sweep.run_variant(ctx, v, None)
+    best_v, best_k = math.inf, math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        rows, ks = kernel_times(lambda: [sweep.run_variant(ctx, v, None) for v in values])
+        wall = time.perf_counter() - t0
+        assert all(r["status"] == "ok" for r in rows), [r for r in rows if r["status"] != "ok"][:1]
+        best_v, best_k = min(best_v, wall / n), min(best_k, sum(ks) / n)
+    return {"n": n, "variant": best_v, "kernel": best_k, "ratio": best_v / best_k}
+
+
+def hpa_sweep_wall(scenario_path: str, jobs: int = 2, vary=SPEED_VARY,
+                   extra=()) -> dict:
+    """Wall time of ``hpa sweep SCENARIO --vary ... --jobs N`` in a fresh process (imports,
+    the pool, every variant, the report), with the 1-minute load average before and after
+    and the CPU seconds of the command and its workers (``cpu``: on a shared machine,
+    ``cpu / jobs`` is what the wall time would be on ``jobs`` idle cores)."""
+    import resource
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "amplifier", "sweep", scenario_path, "--out",
+               str(Path(tmp) / "sw"), "--jobs", str(jobs), "--no-progress", *extra]
+        for v in vary:
+            cmd += ["--vary", v]
+        load0 = os.getloadavg()[0]
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=str(ROOT))
+        wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+        if proc.returncode > 1:
+            raise RuntimeError(f"hpa sweep failed ({proc.returncode}): {proc.stderr.strip()}")
+        with open(Path(tmp) / "sw" / "results.csv") as fh:
+            n = sum(1 for _ in fh) - 1
+    return {"n": n, "wall": wall, "cpu": cpu, "jobs": jobs, "load_before": load0,
+            "load_after": os.getloadavg()[0]}
+
+
+def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
+                  dask_n: int = 2000) -> dict:
+    """Issue 12 item 5, in one run: the floor ratio, a variant's cost over its kernel time,
+    the 10,000-variant ``hpa sweep --jobs 2`` and Dask (2 workers) against the local pool."""
+    from amplifier import compiled, scenario, simulate
+
+    compiled.warmup()
+    s = scenario.load(scenario_path)
+    once = floor_runner(s)
+    floor = {"wall": math.inf, "cpu": math.inf, "intervals": once.intervals}
+    t_sim, t_kernel, cpu_kernel, tr = math.inf, math.inf, math.inf, None
+    for i in range(2 * repeat):  # interleaved: a shared machine's load hits both alike
+        w, floor["evals"], _y = once()
+        floor["wall"], floor["cpu"] = min(floor["wall"], w), min(floor["cpu"], once.cpu)
+        t0 = time.perf_counter()
+        if i % 2:  # the kernel's CPU seconds (thread_time) and its wall time, alternately
+            tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True), time.thread_time)
+            cpu_kernel = min(cpu_kernel, sum(ks))
+        else:
+            tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True))
+            t_sim = min(t_sim, time.perf_counter() - t0)
+            t_kernel = min(t_kernel, sum(ks))
+    cost = variant_cost(scenario_path, variants)
+    big = hpa_sweep_wall(scenario_path, 2)
+    local = sweep_rate(scenario_path, dask_n, None, jobs=2, vary=SPEED_VARY)
+    dk = dask_sweep_rate(scenario_path, dask_n, 2, None, vary=SPEED_VARY)
+    out = {"floor": floor, "kernel": t_kernel,
+           "simulate": t_sim, "evals": tr.solver["rhs_evaluations"],
+           "floor_ratio_kernel": t_kernel / floor["wall"], "kernel_cpu": cpu_kernel,
+           "floor_ratio_kernel_cpu": cpu_kernel / floor["cpu"],
+           "floor_ratio_simulate": t_sim / floor["wall"], "variant_cost": cost,
+           "sweep_10k": big, "local": local, "dask": dk, "dask_ratio": dk["rate"] / local["rate"]}
+    ok = lambda c: "yes" if c else "NO"  # noqa: E731
+    print(f"floor (bare compiled RK4, 5 evaluations per interval, {floor['intervals']} "
+          f"intervals): {floor['wall'] * 1e3:.2f} ms; hpa's kernel {t_kernel * 1e3:.2f} ms "
+          f"({tr.solver['rhs_evaluations']} evaluations), simulate() {t_sim * 1e3:.2f} ms: "
+          f"kernel / floor {out['floor_ratio_kernel']:.2f}x (<= 1.3: "
+          f"{ok(out['floor_ratio_kernel'] <= 1.3)}), simulate / floor "
+          f"{out['floor_ratio_simulate']:.2f}x; in CPU seconds: floor {floor['cpu'] * 1e3:.2f} ms, "
+          f"kernel {cpu_kernel * 1e3:.2f} ms, {out['floor_ratio_kernel_cpu']:.2f}x")
+    print(f"a sweep's variant ({cost['n']} variants, one process): {cost['variant'] * 1e3:.2f} ms "
+          f"against its kernel {cost['kernel'] * 1e3:.2f} ms: {cost['ratio']:.2f}x (<= 1.2: "
+          f"{ok(cost['ratio'] <= 1.2)})")
+    print(f"hpa sweep, {big['n']} variants, --jobs 2: {big['wall']:.1f} s (<= 40 s: "
+          f"{ok(big['wall'] <= 40.0 and big['n'] == 10000)}); load average "
+          f"{big['load_before']:.2f} before, {big['load_after']:.2f} after; "
+          f"{big['cpu']:.1f} CPU s, {big['cpu'] / big['jobs']:.1f} s on {big['jobs']} idle "
+          f"cores; per variant {big['cpu'] / big['n'] * 1e3:.2f} CPU ms against the "
+          f"kernel's {t_kernel * 1e3:.2f} ms ({big['cpu'] / big['n'] / t_kernel:.2f}x)")
+    print(f"Dask LocalCluster of 2 workers against the local pool of 2 ({dask_n} variants): "
+          f"{dk['rate']:.1f} against {local['rate']:.1f} variants/s, {out['dask_ratio']:.2f}x "
+          f"(within 20 %: {ok(out['dask_ratio'] >= 0.8)})")
     return out
 
 
@@ -506,9 +731,17 @@ def main(argv=None) -> int:
     ap.add_argument("--timing-sweep", type=int, default=100, metavar="N",
                     help="variants of each controller's sweep in the timing table (0: none)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--sweep-targets", action="store_true",
+                    help="only issue 12's sweep speed targets (sweep_targets): the floor "
+                         "ratio, a variant against its kernel, 10,000 variants on 2 cores, Dask")
     args = ap.parse_args(argv)
     if args.child:
         child(args.child)
+        return 0
+    if args.sweep_targets:
+        doc = sweep_targets(args.scenario, args.repeat)
+        if args.json:
+            args.json.write_text(json.dumps(doc, indent=2, default=str) + "\n")
         return 0
 
     from amplifier import compiled, passivity, scenario

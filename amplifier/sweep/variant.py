@@ -53,10 +53,43 @@ def _warm(ctx: Context) -> None:
         compiled.warmup()
 
 
+_NUMERIC: tuple = (None, None)
+"""``(context, NumericVariants)`` of the context this process builds variants of."""
+
+
+def _numeric(ctx: Context):
+    """The :class:`~amplifier.sweep.numeric.NumericVariants` of ``ctx`` (made once per
+    process), or None when its base scenario does not validate."""
+    global _NUMERIC
+    if _NUMERIC[0] is not ctx:
+        from amplifier.scenario import ScenarioError
+        from amplifier.sweep.numeric import NumericVariants
+
+        try:
+            built = NumericVariants(ctx.data, ctx.paths, ctx.source, ctx.base_dir)
+        except ScenarioError:
+            built = None
+        _NUMERIC = (ctx, built)
+    return _NUMERIC[1]
+
+
 def build_scenario(ctx: Context, values: Sequence[float], controller: str | None):
-    """The validated scenario of one variant (raises ``ScenarioError`` if invalid)."""
+    """The validated scenario of one variant (raises ``ScenarioError`` if invalid).
+
+    With the scenario's own controller, built from the validated base by re-validating the
+    varied sections only (:mod:`amplifier.sweep.numeric`); an invalid variant, or one with
+    another controller, by applying the overrides and validating it all (the error lines
+    are those of ``--set``).
+    """
     from amplifier import scenario
 
+    if not controller or controller == ctx.default_controller:
+        numeric = _numeric(ctx)
+        if numeric is not None:
+            s = numeric.build([int(round(v)) if p in ctx.integer_paths else float(v)
+                               for p, v in zip(ctx.paths, values)])
+            if s is not None:
+                return s
     overrides = [f"{p}={_fmt(int(round(v)) if p in ctx.integer_paths else v)}"
                  for p, v in zip(ctx.paths, values)]
     own: list[str] = []
@@ -109,8 +142,83 @@ def check_controller_keys(ctx: Context, names: Sequence[str], axes: Sequence[Axi
         raise ScenarioError(problems)
 
 
+def _summary_kernel(ctx: Context):
+    """The compiled :func:`amplifier.summary.accumulate`, or None on the pure-Python path
+    (``ctx.compiled`` False, no numba, ``AMPLIFIER_COMPILED=0``), which judges as ``hpa run``
+    does (:func:`amplifier.runner.run`)."""
+    if ctx.compiled is False:
+        return None
+    from amplifier import compiled
+
+    k = compiled.kernels(ctx.compiled)
+    return None if k is None else k.summary
+
+
+def summarize(s, accumulate) -> tuple:
+    """Simulate scenario ``s`` keeping only the sweep's summary: ``(trajectory, numbers)``.
+
+    The trajectory has no columns (:func:`amplifier.simulate.simulate` with ``derive``);
+    ``numbers`` are :func:`amplifier.summary.result`'s (``passive``, ``passive_<storage>``,
+    ``min_margin`` J, ``force_rms_error`` N, ``air_mass_used`` kg), computed block by block
+    by ``accumulate`` (the compiled :func:`amplifier.summary.accumulate`) from the raw
+    record, equal to the monitor's verdict on the full trajectory (docs/physics.md §6-7).
+    """
+    import numpy as np
+
+    from amplifier import summary
+    from amplifier.simulate import simulate
+
+    from amplifier import passivity
+    from amplifier import simulate as sim_mod
+
+    acc = summary.new()
+    monitor: list = []  # the Python monitor, for what the summary does not cover
+
+    def derive(s, model, controller, fast):
+        p = model.named
+        if getattr(p, "actuator", 0.0) != 0.0:
+            # a double-acting cylinder: its joint storages (docs/physics.md §10) are not in
+            # the compiled summary; the columns block by block into the streaming monitor
+            mon = passivity.Monitor(s.monitor.storage, s.monitor.tolerance,
+                                    s.monitor.residual_tolerance, force_reference=True)
+            monitor.append(mon)
+
+            def fed(t, states, outputs, u, ref, ctrl):
+                mon.feed(sim_mod.columns(s, model, controller, t, states, outputs, u, ref,
+                                         ctrl, fast=fast))
+                return {}
+
+            return fed
+        consts = (float(p.Mp + controller.virtual_mass), float(p.R), float(p.gamma),
+                  float(p.T0), float(p.patm * p.Ap), float(p.L0))
+
+        def block(t, states, outputs, u, ref, ctrl):
+            accumulate(acc, np.ascontiguousarray(states), np.ascontiguousarray(outputs),
+                       np.ascontiguousarray(ref), np.ascontiguousarray(ctrl), *consts)
+            return {}
+
+        return block
+
+    tr = simulate(s, derive=derive)
+    if not monitor:
+        return tr, summary.result(acc, s.monitor.storage, s.monitor.tolerance,
+                                  tr.has_force_reference)
+    v = monitor[0].verdict()
+    numbers = {f"passive_{k}": bool(v.storages[k].passive) for k in passivity.STORAGES}
+    fr = v.tracking.get("force_rms_error")
+    numbers.update(passive=bool(v.passive), min_margin=float(v.main.min_margin),
+                   force_rms_error=None if fr is None or not tr.has_force_reference
+                   else float(fr), air_mass_used=float(v.air["mass_used"]))
+    return tr, numbers
+
+
 def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -> dict:
-    """Simulate and judge one variant; the ``results.csv`` row (never raises)."""
+    """Simulate and judge one variant; the ``results.csv`` row (never raises).
+
+    On the compiled path the verdict is judged from the raw record in compiled code
+    (:func:`summarize`), without the time series; otherwise by :func:`amplifier.runner.run`
+    (no run folder). The rows are the same.
+    """
     from amplifier import runner
     from amplifier.scenario import ScenarioError
 
@@ -119,6 +227,15 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
     row["controller"] = controller or ctx.default_controller
     try:
         s = build_scenario(ctx, values, controller)
+        accumulate = _summary_kernel(ctx)
+        if accumulate is not None:
+            tr, numbers = summarize(s, accumulate)
+            if tr.status == "incomplete":
+                return {"status": "incomplete",
+                        "interrupted_by": tr.solver.get("interrupted_by", "SIGINT")}
+            row["status"], row["reason"] = tr.status, tr.reason
+            row.update({c: numbers[c] for c in RESULT_COLUMNS if c in numbers})
+            return row
         result = runner.run(s, None, plots=False)
     except ScenarioError as exc:
         row["status"], row["reason"] = "invalid", " / ".join(exc.problems)

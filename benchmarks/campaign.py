@@ -185,11 +185,12 @@ def run_one(task: tuple) -> dict:
     """Simulate and judge one ``(box, i, params, controller, duration)``; its row."""
     from amplifier import runner
 
-    box, i, p, name, duration = task
+    box, i, p, name, duration, *extra = task
+    settings = extra[0] if extra and name == "passive_force_scaling" else None
     row = {"box": box, "variant": i, "controller": name, **p}
     t0 = time.perf_counter()
     try:
-        s, sets = build(box, p, name, duration)
+        s, sets = build(box, p, name, duration, settings)
         res = runner.run(s, None, plots=False)
     except Exception as exc:  # one broken run must not stop the campaign; it is counted
         row.update(status="error", reason=f"{type(exc).__name__}: {exc}")
@@ -319,6 +320,9 @@ def main(argv=None) -> int:
     ap.add_argument("--boxes", default=",".join(BOXES))
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--out", type=Path, default=Path("runs/campaign"))
+    ap.add_argument("--pfs-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a key of passive_force_scaling's config for every run (repeatable; "
+                         "VALUE read as YAML), e.g. --pfs-set lag_damping=2")
     args = ap.parse_args(argv)
     if args.n < 1 or args.jobs < 1 or not args.duration > 0:
         print("campaign.py: --n and --jobs must be >= 1, --duration > 0", file=sys.stderr)
@@ -329,8 +333,22 @@ def main(argv=None) -> int:
     except SystemExit as exc:
         print(exc, file=sys.stderr)
         return 2
+    settings = {}
+    for item in args.pfs_set:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            print(f"campaign.py: --pfs-set {item!r}: expected KEY=VALUE", file=sys.stderr)
+            return 2
+        import yaml
+        settings[key.strip()] = yaml.safe_load(value)
+    if settings:
+        try:
+            build(boxes[0], draw(boxes[0], args.seed, 0), "passive_force_scaling", None, settings)
+        except Exception as exc:  # the scenario machinery names the bad key and value
+            print(f"campaign.py: --pfs-set: {exc}", file=sys.stderr)
+            return 2
     needed = controllers if "force_scaling" in controllers else controllers + ["force_scaling"]
-    tasks = [(box, i, draw(box, args.seed, i), name, args.duration)
+    tasks = [(box, i, draw(box, args.seed, i), name, args.duration, settings)
              for box in boxes for i in range(args.n) for name in needed]
     t0 = time.perf_counter()
     rows = []

@@ -172,9 +172,9 @@ class PassiveForceScalingConfig(Strict):
     virtual_mass: float = unit("kg", "virtual inertia Mv added to Mp (may be negative, Mp + Mv > 0)",
                                default=0.0, allow_inf_nan=False)
     force_gain: float = unit("1/s", "lambda: decay rate of the force error e = Fa - Fa*",
-                             default=100.0, gt=0.0, allow_inf_nan=False)
+                             default=150.0, gt=0.0, allow_inf_nan=False)
     velocity_coupling: float = unit("N/m", "beta in de/dt = -lambda e - beta v; error energy "
-                                    "(ML/(Mp beta)) e^2/2", default=1.0e4, gt=0.0,
+                                    "(ML/(Mp beta)) e^2/2", default=2.0e3, gt=0.0,
                                     allow_inf_nan=False)
     heat_damping: float = unit("m^2/(K^2 s)", "kappa: nonlinear damping -kappa phi^2 e for "
                                "unmodelled heat transfer, phi = A1 (gamma-1) (T0-T)/V",

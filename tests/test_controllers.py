@@ -48,7 +48,8 @@ environment:
   - {model: mass, mass: 3.0, gravity: 0.0}
   - {model: spring, stiffness: 1500.0, damping: 0.0, rest: 0.06}
 controller: {type: passive_force_scaling, rho: 3.0, virtual_mass: 1.0, tank: false,
-             heat_damping: 0.0, valve_damping: 0.0}
+             heat_damping: 0.0, valve_damping: 0.0, force_gain: 100.0,
+             velocity_coupling: 1.0e4}
 simulation: {duration: 1.0, control_rate: 10000.0, output_rate: 1000.0}
 """
 """At rest at t = 0 with Fa = Fa* (Fe = -(rho+1) Fh, e(0) = 0); Fa* stays in 24..67 N."""
@@ -124,7 +125,8 @@ def test_wrappers_take_rho_and_virtual_mass_from_inner_and_round_trip(wrapper):
 
 def test_wrapper_inner_errors_name_the_inner_field():
     base = NOMINAL.replace("controller: {type: passive_force_scaling, rho: 3.0, virtual_mass: 1.0, "
-                           "tank: false,\n             heat_damping: 0.0, valve_damping: 0.0}",
+                           "tank: false,\n             heat_damping: 0.0, valve_damping: 0.0, "
+                           "force_gain: 100.0,\n             velocity_coupling: 1.0e4}",
                            "controller: {type: energy_tank, inner: INNER}")
     with pytest.raises(sc.ScenarioError, match=r"controller\.inner\.rho: must be >= 0"):
         sc.loads(base.replace("INNER", "{type: force_scaling, rho: -1.0}"))

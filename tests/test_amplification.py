@@ -182,3 +182,28 @@ def test_without_a_sine_the_fft_frequency_gives_the_same_gain(sinusoid, tmp_path
                                                            abs=2.0)
     md = (out / "comparison.md").read_text()
     assert f"{amplification.FFT_SOURCE} of each run" in md
+
+
+def test_passive_force_scaling_keeps_the_dynamic_gain(sinusoid):
+    """Issue 10 item 3: ``passive_force_scaling``'s gain of ``Fa`` against ``rho Fh`` at the
+    task's frequency at least 0.7x ``force_scaling``'s (the paper task, 0.5 Hz, through
+    ``hpa compare``). With the old layer-1 defaults (``force_gain`` 100 /s,
+    ``velocity_coupling`` 1e4 N/m: a 150 N s/m damper) it was 0.35x (docs/controllers.md)."""
+    rows, _, _ = sinusoid
+    fs, pfs = rows["force_scaling"], rows["passive_force_scaling"]
+    assert pfs["amplification_gain"] >= 0.7 * fs["amplification_gain"]
+    assert abs(pfs["amplification_phase_deg"]) < 60.0
+
+
+def test_old_layer1_gains_lose_the_dynamic_gain(tmp_path):
+    """The same measurement can fail: the 150 N s/m damper of the old defaults."""
+    out = tmp_path / "cmp"
+    code = main(["compare", "paper-sinusoid", "--set", "simulation.duration=4",
+                 "--set", "controllers.1={type: passive_force_scaling, rho: 4.0, "
+                 "virtual_mass: 1.0, force_gain: 100.0, velocity_coupling: 1.0e4}",
+                 "--out", str(out), "--jobs", "1"])
+    assert code == 0
+    rows = {r["controller"]: r for r in
+            json.loads((out / "comparison.json").read_text())["controllers"]}
+    assert (rows["passive_force_scaling"]["amplification_gain"]
+            < 0.5 * rows["force_scaling"]["amplification_gain"])

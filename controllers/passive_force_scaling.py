@@ -149,7 +149,9 @@ from controllers.base import Controller, Measurement, PlantInfo
 # force offset N.
 (K_FORCE_GAIN, K_BETA, K_KAPPA, K_KAPPA_V, K_FF_FILTER, K_TANK, K_TANK_INITIAL,
  K_LAG_DAMPING, K_BRAKING, K_MEMORY, K_OFFSET) = range(books.N_TANK_K, books.N_TANK_K + 11)
-N_K = books.N_TANK_K + 11
+# appended: the servo's delay budget c (Lambda (Ts + tau_spool) <= c; 0: off)
+K_DELAY_BUDGET = books.N_TANK_K + 11
+N_K = books.N_TANK_K + 12
 # The law's state: the exergy tank of controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
@@ -197,6 +199,10 @@ class PassiveForceScalingConfig(Strict):
     braking_reserve: bool = unit("-", "hold in the tank, before filling while the machine "
                                  "drives the motion (v > 0), what the human's braking and the "
                                  "lagging spool will cost it (docs/physics.md §6b)", default=True)
+    delay_budget: float = unit("1", "c: the servo's decay rate Lambda is capped at c / (Ts + "
+                               "tau_spool), the hold interval and the spool's configured lag "
+                               "(0: no cap; docs/controllers.md)", default=0.15, ge=0.0,
+                               allow_inf_nan=False)
     stiffness_memory: float = unit("s", "forgetting time of the estimate K_h of the human's "
                                    "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)
 
@@ -295,6 +301,15 @@ def servo(k, x, v, p, T, ref, dref):
     lam = lam0 + k[K_KAPPA] * phi * phi + k[K_KAPPA_V] * psi * psi
     if period > 0.0:
         lam = min(lam, max(lam0, 1.0 / period))
+    # the error decays through the hold and the spool's lag: Lambda times that delay must
+    # stay small (delay budget, docs/controllers.md "Layer 1")
+    delay = period + k[books.K_LAG]
+    if delay > 0.0 and k[K_DELAY_BUDGET] > 0.0:
+        cap = k[K_DELAY_BUDGET] / delay
+        lam = min(lam, cap)
+        if cap < lam0 and k[K_TANK] != 0.0:
+            # keep the felt damper beta/Lambda: the tank's books do not depend on beta
+            beta = beta * cap / lam0
     rate = dref - lam * e - beta * v                                # target dFa/dt
     need = V * rate / A1 + gamma * p * A1 * v
     T_f = k[books.K_TS] if need > 0.0 else T
@@ -389,6 +404,7 @@ class PassiveForceScaling(Controller):
         k[K_TANK], k[K_TANK_INITIAL] = float(c.tank), c.tank_initial
         k[K_LAG_DAMPING], k[K_BRAKING] = c.lag_damping, float(c.braking_reserve)
         k[K_MEMORY] = c.stiffness_memory
+        k[K_DELAY_BUDGET] = c.delay_budget
         self.law_numbers = k
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)

@@ -101,8 +101,9 @@ port rho Fh v drains the tank; -19.7 J before (force_scaling -150 J)."""
 def test_failure_modes_of_issue_10_are_passive(params):
     _, v = verdict("lifting", params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
-    _, off = verdict("lifting", params, 3.0, lag_damping=0.0)
-    assert not off.passive and off.main.min_margin < -1.0  # the damper is what fixes it
+    # the lag damper and the servo's delay budget each fix it; without both it violates
+    _, off = verdict("lifting", params, 3.0, lag_damping=0.0, delay_budget=0.0)
+    assert not off.passive and off.main.min_margin < -1.0
 
 
 def test_derated_fraction_is_reported():
@@ -158,5 +159,19 @@ def test_human_braking_reserve_keeps_it_passive(box, params):
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     assert tr.diagnostics["braking_reserve_max"] > 0.0
     assert 0.0 < tr.diagnostics["tank_braking_held_fraction"] <= 1.0  # the reserve acted
-    _, off = verdict(box, params, 3.0, braking_reserve=False, **gains)
-    assert not off.passive and off.main.min_margin < -1.0  # the reserve is what fixes it
+    # the reserve and the servo's delay budget each fix it; without both it violates
+    _, off = verdict(box, params, 3.0, braking_reserve=False, delay_budget=0.0, **gains)
+    assert not off.passive and off.main.min_margin < -1.0
+
+
+# The worst violators of an unseen seed (7) before the servo's delay budget: a loop that
+# rings because its own decay rate Lambda outruns the hold and the spool's lag
+# (docs/controllers.md, "Layer 1"). Exact campaign draws, so they replay the table.
+@pytest.mark.parametrize(("box", "i"), [("lifting", 91), ("contact_stiff", 117)],
+                         ids=["lifting-746Hz-8ms", "wall-147Hz"])
+def test_delay_budget_keeps_the_ringing_loop_passive(box, i):
+    params = campaign.draw(box, 7, i)
+    _, v = verdict(box, params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+    _, off = verdict(box, params, 3.0, delay_budget=0.0)
+    assert not off.passive and off.main.min_margin < -5.0

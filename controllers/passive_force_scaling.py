@@ -199,8 +199,9 @@ class PassiveForceScalingConfig(Strict):
     braking_reserve: bool = unit("-", "hold in the tank, before filling while the machine "
                                  "drives the motion (v > 0), what the human's braking and the "
                                  "lagging spool will cost it (docs/physics.md §6b)", default=True)
-    delay_budget: float = unit("1", "c: the servo's decay rate Lambda is capped at c / (Ts + "
-                               "tau_spool), the hold interval and the spool's configured lag "
+    delay_budget: float = unit("1", "c: the servo's decay rate Lambda is capped at c / (Ts/2 + "
+                               "tau_spool), half the hold interval and the spool's configured "
+                               "lag "
                                "(0: no cap; docs/controllers.md)", default=0.15, ge=0.0,
                                allow_inf_nan=False)
     stiffness_memory: float = unit("s", "forgetting time of the estimate K_h of the human's "
@@ -301,9 +302,10 @@ def servo(k, x, v, p, T, ref, dref):
     lam = lam0 + k[K_KAPPA] * phi * phi + k[K_KAPPA_V] * psi * psi
     if period > 0.0:
         lam = min(lam, max(lam0, 1.0 / period))
-    # the error decays through the hold and the spool's lag: Lambda times that delay must
-    # stay small (delay budget, docs/controllers.md "Layer 1")
-    delay = period + k[books.K_LAG]
+    # the error decays through the hold (on average half an interval late) and the spool's
+    # lag: Lambda times that delay must stay small (delay budget, docs/controllers.md
+    # "Layer 1")
+    delay = 0.5 * period + k[books.K_LAG]
     if delay > 0.0 and k[K_DELAY_BUDGET] > 0.0:
         cap = k[K_DELAY_BUDGET] / delay
         lam = min(lam, cap)

@@ -167,11 +167,41 @@ def test_human_braking_reserve_keeps_it_passive(box, params):
 # The worst violators of an unseen seed (7) before the servo's delay budget: a loop that
 # rings because its own decay rate Lambda outruns the hold and the spool's lag
 # (docs/controllers.md, "Layer 1"). Exact campaign draws, so they replay the table.
-@pytest.mark.parametrize(("box", "i"), [("lifting", 91), ("contact_stiff", 117)],
-                         ids=["lifting-746Hz-8ms", "wall-147Hz"])
+@pytest.mark.parametrize(("box", "i"), [("lifting", 91), ("contact_lag", 47)],
+                         ids=["lifting-746Hz-8ms", "wall-169Hz-6ms"])
 def test_delay_budget_keeps_the_ringing_loop_passive(box, i):
     params = campaign.draw(box, 7, i)
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     _, off = verdict(box, params, 3.0, delay_budget=0.0)
     assert not off.passive and off.main.min_margin < -5.0
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(st.data())
+@pytest.mark.parametrize("box", list(campaign.BOXES))
+def test_every_box_is_passive(box, data):
+    """Issue 10 item 1: any variant of any box (3 s from the static equilibrium, the tank
+    empty, the same c2 as force_scaling) passes the exergy verdict.
+
+    Passes at the CI budget; with ``--slow`` (100 examples a box) hypothesis still finds the
+    open cases below (small, at 100-120 Hz control on a light load and a soft arm)."""
+    params = data.draw(box_variants(box), label="params")
+    tr, v = verdict(box, params, 3.0)
+    assert v.passive, f"{box} {params}: min margin {v.main.min_margin:.4g} J"
+
+
+# What the property finds with --slow (shrunk): still open, kept so a fix shows (strict).
+OPEN_CASES = [
+    ("contact_lag", {"rho": 16.0, "control_rate": 115.58428452718766, "lag": 0.0078125,
+                     "wall": 22026.465794806718, "load": 1.0, "arm": 500.0, "frequency": 0.25}),
+    ("lifting", {"rho": 11.0, "control_rate": 115.58428452718766, "lag": 0.0, "load": 1.0,
+                 "arm": 500.0, "frequency": 0.125}),
+]
+
+
+@pytest.mark.xfail(strict=True, reason="open: a 1 kg load at 116 Hz control (docs/controllers.md)")
+@pytest.mark.parametrize(("box", "params"), OPEN_CASES, ids=["contact_lag", "lifting"])
+def test_open_cases_found_by_the_property(box, params):
+    _, v = verdict(box, params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"

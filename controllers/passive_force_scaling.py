@@ -53,7 +53,12 @@ What a real controller cannot do exactly, it approximates: ``dFa*/dt`` is the (o
 filtered) backward difference of ``Fa*`` between samples, ``Fa*`` is clipped to the force
 range the valve can reach (``[Patm (A1 - Ap), Ps A1 - Patm Ap]``), the damping rate is
 capped at ``1/Ts`` (docs/physics.md §6: ``Lambda Ts`` must stay below about 1.5), and the valve
-saturates. Each breaks the identity above, hence the second layer.
+saturates. Each breaks the identity above, hence the second layer. The error also decays
+late, half a hold and the spool's lag ``d = Ts/2 + tau_spool`` s: ``de/dt = -Lambda e(t -
+d)`` rings for ``Lambda d > 1/e``, so ``Lambda`` is capped at ``c/d`` (config
+``delay_budget``, ``c = 0.15``) and, with the tank on (whose books do not depend on
+``beta``), ``beta`` scaled by the same factor so the felt damper ``beta/Lambda`` stays
+(docs/controllers.md, "Delay budget").
 
 The passivity layer
 -------------------

@@ -9,6 +9,9 @@ check the campaign's machinery as well. Runs are short (1.5-3 s simulated).
 - regression tests for the failure modes of issue 10, each on a variant that violated
   before the lag damper (numbers in the docstrings) and with the damper switched off still
   does, so the test can fail: human braking, spool lag, 100 Hz control;
+- a hypothesis property over all four boxes (passes at the CI budget; the cases it finds
+  with ``--slow`` are strict xfails), and the delay budget's regression on two draws of
+  seed 7;
 - the ``derated_fraction`` diagnostic reaches the trajectory's diagnostics, in ``[0, 1]``;
 - the campaign script's outputs and its bad-input exit code.
 """

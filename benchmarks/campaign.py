@@ -3,7 +3,7 @@
     python benchmarks/campaign.py [--n 20] [--seed 0] [--jobs 1] [--duration 3]
                                   [--boxes contact_lag,contact_stiff,lifting,release]
                                   [--controllers passive_force_scaling,force_scaling,...]
-                                  [--out runs/campaign]
+                                  [--out runs/campaign] [--pfs-set KEY=VALUE ...]
 
 Each *box* is a base scenario (``benchmarks/boxes/<box>.yaml``) and ranges for its
 parameters; a *variant* is one draw of every parameter (log-uniform where the range spans
@@ -30,6 +30,9 @@ The boxes (docs/controllers.md has the measured table):
 Every box draws ``rho`` in 1-20 and the control rate in 100-2000 Hz (log). The runs start
 at the static equilibrium of the variant (``Fa = rho Fh``), so no start-up jolt decides
 the verdict.
+
+``--pfs-set KEY=VALUE`` (repeatable) sets a key of ``passive_force_scaling``'s config in
+every run (bad keys or values: exit 2, nothing run), to measure an option over the boxes.
 
 Outputs in ``--out`` (each written whole, or not at all): ``campaign.md`` (the table),
 ``campaign.csv`` (the same numbers), ``variants.csv`` (one row per run: the parameters,

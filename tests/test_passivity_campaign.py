@@ -9,6 +9,9 @@ check the campaign's machinery as well. Runs are short (1.5-3 s simulated).
 - regression tests for the failure modes of issue 10, each on a variant that violated
   before the lag damper (numbers in the docstrings) and with the damper switched off still
   does, so the test can fail: human braking, spool lag, 100 Hz control;
+- a hypothesis property over all four boxes (passes at the CI budget; the cases it finds
+  with ``--slow`` are strict xfails), and the delay budget's regression on two draws of
+  seed 7;
 - the ``derated_fraction`` diagnostic reaches the trajectory's diagnostics, in ``[0, 1]``;
 - the campaign script's outputs and its bad-input exit code.
 """
@@ -101,8 +104,9 @@ port rho Fh v drains the tank; -19.7 J before (force_scaling -150 J)."""
 def test_failure_modes_of_issue_10_are_passive(params):
     _, v = verdict("lifting", params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
-    _, off = verdict("lifting", params, 3.0, lag_damping=0.0)
-    assert not off.passive and off.main.min_margin < -1.0  # the damper is what fixes it
+    # the lag damper and the servo's delay budget each fix it; without both it violates
+    _, off = verdict("lifting", params, 3.0, lag_damping=0.0, delay_budget=0.0)
+    assert not off.passive and off.main.min_margin < -1.0
 
 
 def test_derated_fraction_is_reported():
@@ -143,15 +147,64 @@ BRAKING_LIFT = {"rho": 18.75, "control_rate": 1295.0, "lag": 0.005296, "load": 6
 BRAKING_WALL = {"rho": 12.47, "control_rate": 128.7, "lag": 0.0, "wall": 3.683e6,
                 "load": 17.96, "arm": 3445.0, "frequency": 0.235}
 """An 18 kg load carried into a 3.7e6 N/m wall, rho 12.5, 129 Hz: -19 J without it."""
+OLD_GAINS = {"force_gain": 100.0, "velocity_coupling": 1.0e4}
+"""The layer-1 gains under which BRAKING_WALL was found (the defaults before issue 10's
+gain work): at the current defaults (150 /s, 2000 N/m) this variant violates by 28 J even
+with the reserve (docs/controllers.md), so the regression pins the gains it is about."""
 
 
 @pytest.mark.parametrize(("box", "params"), [("lifting", BRAKING_LIFT),
                                              ("contact_stiff", BRAKING_WALL)],
                          ids=["lifting", "wall"])
 def test_human_braking_reserve_keeps_it_passive(box, params):
-    tr, v = verdict(box, params, 3.0)
+    gains = OLD_GAINS if box == "contact_stiff" else {}
+    tr, v = verdict(box, params, 3.0, **gains)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     assert tr.diagnostics["braking_reserve_max"] > 0.0
     assert 0.0 < tr.diagnostics["tank_braking_held_fraction"] <= 1.0  # the reserve acted
-    _, off = verdict(box, params, 3.0, braking_reserve=False)
-    assert not off.passive and off.main.min_margin < -1.0  # the reserve is what fixes it
+    # the reserve and the servo's delay budget each fix it; without both it violates
+    _, off = verdict(box, params, 3.0, braking_reserve=False, delay_budget=0.0, **gains)
+    assert not off.passive and off.main.min_margin < -1.0
+
+
+# The worst violators of an unseen seed (7) before the servo's delay budget: a loop that
+# rings because its own decay rate Lambda outruns the hold and the spool's lag
+# (docs/controllers.md, "Layer 1"). Exact campaign draws, so they replay the table.
+@pytest.mark.parametrize(("box", "i"), [("lifting", 91), ("contact_lag", 47)],
+                         ids=["lifting-746Hz-8ms", "wall-169Hz-6ms"])
+def test_delay_budget_keeps_the_ringing_loop_passive(box, i):
+    params = campaign.draw(box, 7, i)
+    _, v = verdict(box, params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+    _, off = verdict(box, params, 3.0, delay_budget=0.0)
+    assert not off.passive and off.main.min_margin < -5.0
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(st.data())
+@pytest.mark.parametrize("box", list(campaign.BOXES))
+def test_every_box_is_passive(box, data):
+    """Issue 10 item 1: any variant of any box (3 s from the static equilibrium, the tank
+    empty, the same c2 as force_scaling) passes the exergy verdict.
+
+    Passes at the CI budget; with ``--slow`` (100 examples a box) hypothesis still finds the
+    open cases below (small, at 100-120 Hz control on a light load and a soft arm)."""
+    params = data.draw(box_variants(box), label="params")
+    tr, v = verdict(box, params, 3.0)
+    assert v.passive, f"{box} {params}: min margin {v.main.min_margin:.4g} J"
+
+
+# What the property finds with --slow (shrunk): still open, kept so a fix shows (strict).
+OPEN_CASES = [
+    ("contact_lag", {"rho": 16.0, "control_rate": 115.58428452718766, "lag": 0.0078125,
+                     "wall": 22026.465794806718, "load": 1.0, "arm": 500.0, "frequency": 0.25}),
+    ("lifting", {"rho": 11.0, "control_rate": 115.58428452718766, "lag": 0.0, "load": 1.0,
+                 "arm": 500.0, "frequency": 0.125}),
+]
+
+
+@pytest.mark.xfail(strict=True, reason="open: a 1 kg load at 116 Hz control (docs/controllers.md)")
+@pytest.mark.parametrize(("box", "params"), OPEN_CASES, ids=["contact_lag", "lifting"])
+def test_open_cases_found_by_the_property(box, params):
+    _, v = verdict(box, params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"

@@ -214,6 +214,12 @@ def _apply_law(law, cp, cst, cprof, t, y, scratch, st):
     where laws are dispatched: a new compiled law is a branch here, its storage (if it keeps
     energy of its own) a branch in :func:`_law_storage`, and a case in :meth:`Batch.build`.
     """
+    if law == LAW_FORCE_SCALING:  # the common law without the dispatch's two calls (-8 %)
+        u = force_scaling.force_scaling_law(cp, cst, t, y[plant.X], y[plant.V],
+                                            scratch[plant.O_P], y[plant.TEMP],
+                                            scratch[plant.O_FH], scratch[plant.O_FE])
+        st[S_FREF] = cst[force_scaling.S_REF]
+        return u
     u = laws.apply_law(law, cp, cst, cprof, t, y[plant.X], y[plant.V], scratch[plant.O_P],
                        y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
     st[S_FREF] = laws.law_reference(law, cp, cst)
@@ -230,6 +236,8 @@ def _law_storage(law, cp, cst, cprof, t, y, out):
     """The storage J of the compiled law ``law`` at an output sample (``t`` s, the state
     ``y`` and the outputs ``out`` there; docs/physics.md §8):
     :func:`controllers.laws.law_storage` (0 for a law without energy of its own)."""
+    if law <= LAW_PI_FORCE:  # closed, open_loop, force_scaling, pi_force: no storage
+        return 0.0
     return laws.law_storage(law, cp, cst, t, y[plant.X], y[plant.V], out[plant.O_P],
                             y[plant.TEMP], out[plant.O_FH], out[plant.O_FE])
 

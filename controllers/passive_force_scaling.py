@@ -393,11 +393,18 @@ class PassiveForceScaling(Controller):
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)
         """The state of :func:`passive_law` (``S_*``, the tank's ``T_*``)."""
+        self._double = None
+        if plant.double:  # docs/physics.md §10: the law of controllers.passive_double
+            from controllers import passive_double
+            self._double = (passive_double, passive_double.double_numbers(plant, c.force_gain),
+                            np.zeros(passive_double.N_E))
         self.reset()
 
     def reset(self) -> None:
         super().reset()
         passive_reset(self.law_numbers, self.law_state)
+        if self._double is not None:
+            self._double[0].double_reset(self._double[2])
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N (docs/physics.md §6) plus any wrapper's offset, clipped to
@@ -415,15 +422,34 @@ class PassiveForceScaling(Controller):
 
     def sample(self, m: Measurement) -> float:
         self.law_numbers[K_OFFSET] = self.force_offset
+        if self._double is not None:  # docs/physics.md §10
+            mod, k2, st2 = self._double
+            u = mod.double_law(self.law_numbers, k2, self.law_state, st2, m.t, m.x, m.v, m.p,
+                               m.T, m.p2, math.nan, m.Fh, m.Fe)
+            self.force_reference = float(self.law_state[S_REF])
+            return float(u)
         u = passive_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe)
         self.force_reference = float(self.law_state[S_REF])
         return float(u)
 
     def storage(self, m: Measurement) -> float:
         """``G - Mv v^2/2`` (tank level plus error energy) J; ``Ee`` without the tank
-        (:func:`passive_storage`)."""
+        (:func:`passive_storage`; :func:`controllers.passive_double.double_storage` on the
+        double-acting actuator)."""
+        if self._double is not None:
+            mod, k2, st2 = self._double
+            return float(mod.double_storage(self.law_numbers, k2, self.law_state, st2, m.t, m.x,
+                                            m.v, m.p, m.T, m.p2, math.nan))
         return float(passive_storage(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p,
                                      m.T, m.Fh, m.Fe))
+
+    def rod_command(self, u: float) -> float:
+        """The rod side's command on dual_three_way (the pressure-sum servo of
+        :mod:`controllers.passive_double`); ``-u`` otherwise."""
+        if self._double is not None and self.plant.valve_config == 2:
+            mod, _, st2 = self._double
+            return float(st2[mod.E_U2])
+        return -u
 
     def diagnostics(self) -> dict[str, float]:
         st = self.law_state

@@ -189,18 +189,7 @@ def test_with_the_tank_the_monitor_storage_is_the_design_storage():
 # ------------------------------------------------------- verdicts on the bundled scenarios
 
 
-def _single_chamber_law(path):
-    """A bundled scenario as a parameter; the double-acting ones are expected to fail until
-    passive_force_scaling uses the joint exergy (docs/physics.md §10)."""
-    if sc.load(path).actuator.double:
-        return pytest.param(path, marks=pytest.mark.xfail(
-            reason="passive_force_scaling is a single-chamber law (docs/physics.md §10)",
-            strict=False))
-    return path
-
-
-@pytest.mark.parametrize("path", [_single_chamber_law(p) for p in BUNDLED],
-                         ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", BUNDLED, ids=lambda p: p.stem)
 def test_passive_force_scaling_is_passive_on_every_bundled_scenario(path):
     s = sc.load(path)
     tr, v = run(s, passive_config(s))

@@ -1,0 +1,508 @@
+r"""``passive_force_scaling`` on the double-acting actuator (docs/physics.md §6, §6a, §6b, §10).
+
+The single-chamber law of :mod:`controllers.passive_force_scaling` with every layer carried
+to two chambers; :func:`double_law` is what the controller's class calls when
+``PlantInfo.double`` is set. Flat functions over the law's numbers ``k`` (those of
+:mod:`controllers.passive_force_scaling`, ``K_*``, with ``K_AP`` the rod area ``Ar`` m^2 and
+``K_L0`` the cap side's dead length ``L1`` m), the extra numbers ``k2`` (``D_*`` below) and
+the law's state ``st`` (the same ``S_*`` and tank ``T_*`` as the single chamber, so the
+diagnostics are the same) with ``st2`` (``E_*``).
+
+Layers
+------
+1. **Tracking both ways.** ``Fa* = (Mp/ML)((rho+1) Fh + Fe) - Fh - Fe`` clipped to the
+   double-acting range (:func:`controllers.base.force_range_double`), minus the lag damper
+   ``b v`` of the single chamber (``b = s_b rho K_h tau``). The force-error dynamics
+   ``de/dt = dFa_ref/dt - Lambda e - beta v`` (docs/physics.md §6) are realised through both
+   chambers: with each chamber adiabatic (§4, §10)
+   ``dFa/dt = A1 dP1/dt - A2 dP2/dt`` and
+
+       dP1/dt = gamma R Tf1 mdot1 / V1 - gamma P1 A1 v / V1,
+       dP2/dt = gamma R Tf2 mdot2 / V2 + gamma P2 A2 v / V2.
+
+   *five_three* (one spool, ``u > 0`` fills 1 and vents 2): ``dFa/dt`` is affine in
+   ``|u|`` for each sign of ``u``; the command is that affine map inverted
+   (:func:`command_five_three`, the same inversion as
+   :func:`controllers.force_scaling.double_acting_command`).
+   *dual_three_way* (two 3-way valves): the second degree of freedom is the **pressure
+   sum** ``P1 + P2``. It is held at its value at the first sample, ``Sigma0`` Pa, or moved
+   the least it must be for both pressures of the force reference to lie in ``[Patm,
+   Ps]``; its rate ``-lambda (P1 + P2 - Sigma*)`` and the force rate above fix both
+   chambers' pressure rates, each realised by its own flow inversion (:func:`command_dual`).
+   Why the sum: the actuator's stiffness ``gamma (P1 A1^2/V1 + P2 A2^2/V2)`` stays near its
+   starting value, so braking needs no chamber to be filled from atmospheric pressure first
+   (the 5/3 valve pays that lag at every reversal). Its exergy cost: holding a sum above
+   ``2 Patm`` keeps air in both chambers whose pressure is not needed for the force; that
+   air is in ``W_ex2`` (part of the books, not of the tank), and every change of force
+   fills one side and vents the other, the vent destroying the exergy of the air it lets
+   out (``-mdot_out e_m`` in ``Pi_flow``). A lower sum saves that air and costs stiffness.
+
+2. **The joint-exergy tank.** ``G = G(0) + integral of s - [Mp v^2/2 + W_ex2](0..t)``
+   (docs/physics.md §10: ``W_ex2`` of the measured ``x, p1, p2`` and the temperatures; the
+   rod side's is not measured and comes from an observer of its air mass,
+   :func:`rod_temperature`). Its rate is ``dG/dt = rho Fh v -
+   Ff v - Pi_flow1 - Pi_flow2 - Q1 (1 - T0/T1) - Q2 (1 - T0/T2)``: the valve debits both
+   fluid ports. The gate (:func:`gate`) predicts both ports' exergy over the hold
+   (:func:`hold_cost`, both chambers adiabatic with the velocity held, each ``e_m,i`` at the
+   joint dead state ``xbar``) and scales the command towards closed (all ports shut lets
+   no exergy in: the safe action on two chambers, where venting one side near the dead
+   state can add exergy) until it is affordable.
+
+3. **The braking reserve where the actuator can brake** (docs/physics.md §6b, §10). With one
+   chamber, the human brakes what the machine drove alone and the tank pays ``rho`` times
+   the kinetic energy ``K``. Here ``Fa*`` asks for ``rho Fh`` when the human brakes, and the
+   actuator can give it (the force range reaches below zero): the load's kinetic energy
+   ``K`` is shared, ``K/(rho+1)`` through the human and ``rho K/(rho+1)`` through the
+   actuator's port ``-Fa v``. The tank still pays ``rho Fh v``, i.e. ``rho K/(rho+1)``,
+   while the actuator's share goes into ``W_ex2`` (compressing the side the motion closes
+   on), which is in the books. So the factor ``rho`` of §6b becomes ``rho/(rho+1)`` on the
+   kinetic energy, in both directions of motion (the reserve is held before the valve
+   drives along ``v``, whatever its sign). What cannot brake at once still pays ``rho``
+   times: the force error along the motion over the spool lag and one hold, and the
+   exergy the lagging spool(s) still let in (:func:`braking_reserve`). This is derived for
+   the ideal loop and measured, not proved, with saturation and lag (docs/controllers.md).
+
+Storage reported to the monitor: ``G - Mv v^2/2``, as for the single chamber; the monitor's
+``S = ML v^2/2 + W_ex2 + storage()``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from amplifier.physics import joint_storage, valve
+from controllers import base, books
+from controllers import passive_force_scaling as pfs
+
+# the extra numbers: rod-side annulus A2 m^2, rod-side dead length L2 m, stroke m, valve
+# configuration (1 five_three, 2 dual_three_way), the pressure-sum gain 1/s
+D_A2, D_L2, D_STROKE, D_CONFIG, D_SUM_GAIN = range(5)
+N_D = 5
+# the extra state: the pressure-sum target Pa (nan before the first sample), the rod-side
+# command, the estimated rod-side spool opening; the rod-side temperature observer: the
+# estimated air mass kg, the net inflow kg/s at the start of the running hold, the
+# estimated temperature K, the last sample's time s
+E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST = range(7)
+N_E = 7
+
+
+def double_numbers(plant, sum_gain: float) -> np.ndarray:
+    """``k2`` (``D_*``) from the :class:`~controllers.base.PlantInfo` ``plant``."""
+    k2 = np.zeros(N_D)
+    k2[D_A2], k2[D_L2], k2[D_STROKE] = plant.A2, plant.L2, plant.stroke
+    k2[D_CONFIG], k2[D_SUM_GAIN] = float(plant.valve_config), sum_gain
+    return k2
+
+
+def double_reset(st2) -> None:
+    """Forget the extra state."""
+    st2[E_SUM] = math.nan
+    st2[E_U2] = 0.0
+    st2[E_SPOOL2] = 0.0
+    st2[E_M2] = math.nan
+    st2[E_Q2] = 0.0
+    st2[E_T2] = math.nan
+    st2[E_T_LAST] = math.nan
+
+
+def rod_temperature(k, k2, st, st2, t, x, p2) -> float:
+    """The rod side's temperature K, which is not measured, from an observer of its air
+    mass (docs/physics.md §4, §10): the mass starts from the gas law at ``T0`` (the rod
+    side starts at ambient unless configured otherwise) and integrates the nominal valve's
+    net inflow at the estimated rod-side opening (trapezoid over the hold); the temperature
+    is then ``p2 V2 / (R m2)`` from the measured ``p2`` Pa, kept within ``[T0/2, 2 T0]``.
+    Heat needs no model here: it changes ``p2``, which is measured. Without it the joint
+    books would take ``T2 = T0`` and the storage the controller reports would differ from
+    the true ``W_ex2`` by up to tenths of a joule (docs/controllers.md)."""
+    T0, R = k[books.K_T0], k[books.K_R]
+    _, a2 = lengths(k, k2, x)
+    V2 = k2[D_A2] * a2
+    if not math.isfinite(st2[E_M2]):
+        st2[E_M2] = p2 * V2 / (R * T0)
+        st2[E_T2] = T0
+    elif t > st2[E_T_LAST]:
+        opening = st2[E_SPOOL2] if k2[D_CONFIG] == 2.0 else -st[pfs.S_SPOOL]
+        mi, mo, _ = port_flow(k, opening, p2, st2[E_T2])
+        st2[E_M2] = max(st2[E_M2] + 0.5 * (st2[E_Q2] + mi - mo) * (t - st2[E_T_LAST]), 1e-12)
+        st2[E_T2] = min(max(p2 * V2 / (R * st2[E_M2]), 0.5 * T0), 2.0 * T0)
+    st2[E_T_LAST] = t
+    return st2[E_T2]
+
+
+def rod_temperature_at(k, k2, st2, t, x, p2) -> float:
+    """:func:`rod_temperature` between samples, without booking: the estimated mass
+    extrapolated at the hold's starting inflow."""
+    T0 = k[books.K_T0]
+    if not math.isfinite(st2[E_M2]):
+        return T0
+    m2 = max(st2[E_M2] + st2[E_Q2] * max(t - st2[E_T_LAST], 0.0), 1e-12)
+    _, a2 = lengths(k, k2, x)
+    return min(max(p2 * k2[D_A2] * a2 / (k[books.K_R] * m2), 0.5 * T0), 2.0 * T0)
+
+
+def rod_hold_start(k, k2, st, st2, u1, u2, p2, T2) -> None:
+    """Book the rod side's net inflow kg/s at the start of the hold at the applied
+    command ``(u1, u2)`` (before the spools are advanced), for :func:`rod_temperature`."""
+    if k[books.K_LAG] <= 0.0:
+        opening = rod_opening(k2, u1, u2)
+    else:
+        opening = st2[E_SPOOL2] if k2[D_CONFIG] == 2.0 else -st[pfs.S_SPOOL]
+    mi, mo, _ = port_flow(k, opening, p2, T2)
+    st2[E_Q2] = mi - mo
+
+
+def lengths(k, k2, x):
+    """``(L1 + x, L2 + stroke - x)`` m, each kept above 1e-9 m."""
+    return (max(k[books.K_L0] + x, 1e-9), max(k2[D_L2] + k2[D_STROKE] - x, 1e-9))
+
+
+def masses(k, k2, x, p1, T1, p2, T2):
+    """Air masses kg of both chambers from the gas law (P1)."""
+    a1, a2 = lengths(k, k2, x)
+    R = k[books.K_R]
+    return p1 * k[books.K_A1] * a1 / (R * T1), p2 * k2[D_A2] * a2 / (R * T2)
+
+
+def exergy2(k, k2, m1, T1, m2, T2, x) -> float:
+    """Joint exergy ``W_ex2`` J (docs/physics.md §10) of masses ``m1, m2`` kg at ``T1, T2`` K
+    and position ``x`` m."""
+    return float(joint_storage.exergy(m1, T1, m2, T2, x, R=k[books.K_R], gamma=k[books.K_GAMMA],
+                                      T0=k[books.K_T0], patm=k[books.K_PATM], Ar=k[books.K_AP],
+                                      L1=k[books.K_L0], L2=k2[D_L2], stroke=k2[D_STROKE]))
+
+
+def books2(k, k2, x, v, p1, T1, p2, T2) -> float:
+    """``Mp v^2/2 + W_ex2`` J at the measured state (the joint-exergy tank's books)."""
+    m1, m2 = masses(k, k2, x, p1, T1, p2, T2)
+    return 0.5 * k[books.K_MP] * v * v + exergy2(k, k2, m1, T1, m2, T2, x)
+
+
+def specific_exergies(k, k2, m1, T1, m2, T2, x):
+    """``(e_m1, e_m2)`` J/kg at the joint dead state (docs/physics.md §10)::
+
+        e_m,i = cv (Ti - T0) - T0 [cv ln(Ti/T0) + R ln(Vi(x)/Vi(xbar))]
+    """
+    R, T0 = k[books.K_R], k[books.K_T0]
+    cv = R / (k[books.K_GAMMA] - 1.0)
+    L1, L2, stroke = k[books.K_L0], k2[D_L2], k2[D_STROKE]
+    total = L1 + L2 + stroke
+    a = float(joint_storage.balance_length(m1 * R * T0, m2 * R * T0,
+                                           k[books.K_PATM] * k[books.K_AP], total))
+    a1, a2 = lengths(k, k2, x)
+    e1 = cv * (T1 - T0) - T0 * (cv * math.log(T1 / T0) + R * math.log(a1 / a))
+    e2 = cv * (T2 - T0) - T0 * (cv * math.log(T2 / T0) + R * math.log(a2 / (total - a)))
+    return e1, e2
+
+
+def port_exergy(k, mdot_in, mdot_out, T_in, T, e_m) -> float:
+    """``Pi_flow,i`` W of one chamber's port (docs/physics.md §8, §10)."""
+    R, T0 = k[books.K_R], k[books.K_T0]
+    cv = R / (k[books.K_GAMMA] - 1.0)
+    c = 1.0 - T0 / T
+    return mdot_in * (c * ((cv + R) * T_in - cv * T) + e_m) - mdot_out * (c * R * T + e_m)
+
+
+def port_flow(k, u, p, T):
+    """``(mdot_in, mdot_out, T_in)`` of one 3-way port at opening ``u`` (§3, nominal valve)."""
+    return valve.three_way(u, p, T, k[books.K_PS], k[books.K_TS], k[books.K_PATM],
+                           k[books.K_T0], int(k[books.K_VALVE]), k[books.K_C1], k[books.K_C2],
+                           k[books.K_GAMMA], k[books.K_R], k[books.K_PCR], 0.0)
+
+
+def hold_cost(k, k2, u1, u2, x, v, p1, T1, p2, T2, dt, max_step=1.0e-3) -> float:
+    """Predicted exergy J both ports let in over a hold of ``dt`` s at openings ``u1``
+    (cap side) and ``u2`` (rod side): ``Pi_flow1 + Pi_flow2`` integrated (trapezoid on Euler
+    sub-steps of at most ``max_step`` s) along both chambers adiabatic (§4, §10), the
+    velocity ``v`` m/s held, from the measured ``x`` m, ``p1, p2`` Pa, ``T1, T2`` K."""
+    if (u1 == 0.0 and u2 == 0.0) or dt <= 0.0:
+        return 0.0
+    n = max(1, int(math.ceil(dt / max_step)))
+    h = dt / n
+    g = k[books.K_GAMMA]
+    m1, m2 = masses(k, k2, x, p1, T1, p2, T2)
+    cost = 0.0
+    prev = 0.0
+    for i in range(n + 1):
+        i1, o1, Ti1 = port_flow(k, u1, p1, T1)
+        i2, o2, Ti2 = port_flow(k, u2, p2, T2)
+        e1, e2 = specific_exergies(k, k2, m1, T1, m2, T2, x)
+        pi = port_exergy(k, i1, o1, Ti1, T1, e1) + port_exergy(k, i2, o2, Ti2, T2, e2)
+        if i > 0:
+            cost += 0.5 * (prev + pi) * h
+        prev = pi
+        if i == n:
+            break
+        a1, a2 = lengths(k, k2, x)
+        dT1 = (i1 * (g * Ti1 - T1) - o1 * (g - 1.0) * T1) / m1 - (g - 1.0) * T1 * v / a1
+        dT2 = (i2 * (g * Ti2 - T2) - o2 * (g - 1.0) * T2) / m2 + (g - 1.0) * T2 * v / a2
+        m1 = max(m1 + (i1 - o1) * h, 1e-12)
+        m2 = max(m2 + (i2 - o2) * h, 1e-12)
+        T1 = max(T1 + dT1 * h, 1.0)
+        T2 = max(T2 + dT2 * h, 1.0)
+        x = x + v * h
+        a1, a2 = lengths(k, k2, x)
+        p1 = m1 * k[books.K_R] * T1 / (k[books.K_A1] * a1)
+        p2 = m2 * k[books.K_R] * T2 / (k2[D_A2] * a2)
+    return cost
+
+
+def rod_opening(k2, u1, u2) -> float:
+    """The rod side's opening: ``-u1`` on five_three (one spool), ``u2`` on dual_three_way."""
+    return u2 if k2[D_CONFIG] == 2.0 else -u1
+
+
+def gate_cost(k, k2, w, u1, u2, x, v, p1, T1, p2, T2, dt) -> float:
+    """:func:`hold_cost` of the command scaled by ``w`` in [0, 1], charged ``k[K_SAFETY]``
+    times when it costs, credited divided by it (J)."""
+    c = hold_cost(k, k2, w * u1, rod_opening(k2, w * u1, w * u2), x, v, p1, T1, p2, T2, dt)
+    return c * k[books.K_SAFETY] if c > 0.0 else c / k[books.K_SAFETY]
+
+
+def drive_direction(k2, u1, u2) -> float:
+    """The sign of the actuator force change the command drives (+1 along +x, -1, 0):
+    filling the cap side or venting the rod side raises ``Fa``."""
+    d = u1 - rod_opening(k2, u1, u2)
+    return 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
+
+
+def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve):
+    """The command ``(u1, u2)``, scaled towards closed as far as the tank requires.
+
+    The level available over the hold is ``G - tank_reserve - quadrature bound + min(rho Fh
+    v, 0) dt`` (as :func:`controllers.books.exergy_gate`), less ``reserve`` J (the braking
+    reserve) when the command drives along the motion. Affordable: unchanged. Else the
+    largest scale ``w`` in [0, 1] whose cost fits (bisection; ``w = 0`` shuts every port and
+    costs nothing). Pushed back (the human pushes against a motion the command opposes,
+    ``Fh v < 0`` with the command driving along ``Fh``): passes, as on one chamber (the
+    filling only moves exergy from ``G`` into ``W_ex2``). Empty (a deficit the books are
+    sure of): on dual_three_way both sides vent if that credits the tank, else shut.
+    """
+    st[books.T_SAMPLES] += 1.0
+    drain = min(0.0, k[books.K_RHO] * Fh * v) * dt
+    avail0 = st[books.T_LEVEL] - k[books.K_RESERVE] - st[books.SI_ERROR] + drain
+    d = drive_direction(k2, u1, u2)
+    avail = avail0 - reserve if d * v > 0.0 else avail0
+    if avail < avail0 and avail < 0.0 <= avail0:
+        st[books.T_HELD] += 1.0
+    if k[books.K_PUSHED_BACK] != 0.0 and Fh * v < 0.0 and d * Fh > 0.0 and avail0 < 0.0:
+        st[books.T_PUSHED] += 1.0
+        return u1, u2
+    if gate_cost(k, k2, 1.0, u1, u2, x, v, p1, T1, p2, T2, dt) <= avail:
+        return u1, u2
+    st[books.T_THROTTLED] += 1.0
+    if avail >= 0.0:
+        lo, hi = 0.0, 1.0
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            if gate_cost(k, k2, mid, u1, u2, x, v, p1, T1, p2, T2, dt) <= avail:
+                lo = mid
+            else:
+                hi = mid
+        return lo * u1, lo * u2
+    if (st[books.T_LEVEL] - st[books.SI_ERROR] < 0.0 and k2[D_CONFIG] == 2.0
+            and gate_cost(k, k2, 1.0, -1.0, -1.0, x, v, p1, T1, p2, T2, dt) < 0.0):
+        return -1.0, -1.0
+    return 0.0, 0.0
+
+
+def braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me) -> float:
+    r"""``R`` J the tank holds before the valve drives along the motion (module docstring,
+    layer 3)::
+
+        R = rho/(rho+1) (Mp + Mv+ + Me) v^2/2 + rho max(e sign v, 0) |v| (tau_spool + Ts)
+            + cost(spools, tau_spool)
+
+    ``e`` N the force error, ``Me`` kg the carried inertia; the last term the exergy the
+    lagging spool(s) let in at their estimated openings over ``tau_spool``
+    (:func:`hold_cost`)."""
+    if v == 0.0:
+        return 0.0
+    rho = k[books.K_RHO]
+    lag = k[books.K_LAG]
+    M = k[books.K_MP] + max(k[books.K_MV], 0.0) + Me
+    r = rho / (rho + 1.0) * 0.5 * M * v * v
+    r += rho * max(e * math.copysign(1.0, v), 0.0) * abs(v) * (lag + k[books.K_PERIOD])
+    if lag > 0.0:
+        a1 = st[pfs.S_SPOOL]
+        a2 = st2[E_SPOOL2] if k2[D_CONFIG] == 2.0 else -a1
+        if a1 != 0.0 or a2 != 0.0:
+            r += max(0.0, hold_cost(k, k2, a1, a2, x, v, p1, T1, p2, T2, lag))
+    return r
+
+
+def pressure_rate_gain(k, u, p, T, V):
+    """``dP/dt`` Pa/s one port at opening ``u`` gives an adiabatic chamber of volume ``V``
+    m^3 (§3, §4; the volume change apart)."""
+    mi, mo, T_in = port_flow(k, u, p, T)
+    return k[books.K_GAMMA] * k[books.K_R] * (T_in * mi - T * mo) / V
+
+
+def command_five_three(k, k2, rate, x, v, p1, T1, p2, T2) -> float:
+    """The 5/3 command ``u`` whose flows change ``Fa`` at ``rate`` N/s, or as near as the
+    valve allows (the inversion of :func:`controllers.force_scaling.double_acting_command`,
+    over the law's numbers)."""
+    A1, A2, g = k[books.K_A1], k2[D_A2], k[books.K_GAMMA]
+    a1, a2 = lengths(k, k2, x)
+    V1, V2 = A1 * a1, A2 * a2
+    c0 = -g * v * (p1 * A1 * A1 / V1 + p2 * A2 * A2 / V2)
+    need = rate - c0
+    if need == 0.0:
+        return 0.0
+    side = 1.0 if need > 0.0 else -1.0
+    gain = A1 * pressure_rate_gain(k, side, p1, T1, V1) - A2 * pressure_rate_gain(k, -side, p2, T2, V2)
+    if gain * side <= 0.0:
+        return 0.0
+    return side * min(need / gain, 1.0)
+
+
+def chamber_opening(k, need, p, T) -> float:
+    """The opening of one 3-way port passing ``need = gamma R Tf mdot`` W (§3)."""
+    T_f = k[books.K_TS] if need > 0.0 else T
+    mdot = need / (k[books.K_GAMMA] * k[books.K_R] * T_f)
+    return valve.opening_for_flow(mdot, p, T, k[books.K_PS], k[books.K_TS], k[books.K_PATM],
+                                  k[books.K_T0], int(k[books.K_VALVE]), k[books.K_C1],
+                                  k[books.K_C2], k[books.K_GAMMA], k[books.K_R],
+                                  k[books.K_PCR], 0.0)
+
+
+def sum_target(k, k2, st2, ref, p1, p2) -> float:
+    """The pressure-sum target ``Sigma*`` Pa: the sum at the first sample, moved the least
+    so that both pressures of ``ref`` N with that sum lie in ``[Patm, Ps]``."""
+    if not math.isfinite(st2[E_SUM]):
+        st2[E_SUM] = p1 + p2
+    A1, A2, patm, ps = k[books.K_A1], k2[D_A2], k[books.K_PATM], k[books.K_PS]
+    f = ref + patm * k[books.K_AP]                        # = p1 A1 - p2 A2
+    # p1 = (f + S A2)/(A1 + A2), p2 = (S A1 - f)/(A1 + A2): both in [patm, ps] for S in
+    s_lo = max(((A1 + A2) * patm - f) / A2, ((A1 + A2) * patm + f) / A1)
+    s_hi = min(((A1 + A2) * ps - f) / A2, ((A1 + A2) * ps + f) / A1)
+    return min(max(st2[E_SUM], s_lo), max(s_lo, s_hi))
+
+
+def command_dual(k, k2, st2, ref, rate, x, v, p1, T1, p2, T2):
+    """``(u1, u2)`` of two 3-way valves: ``A1 dP1/dt - A2 dP2/dt = rate`` N/s and ``dP1/dt +
+    dP2/dt = -lambda_s (P1 + P2 - Sigma*)`` (:func:`sum_target`), each chamber's pressure
+    rate by its own flow inversion (module docstring, layer 1)."""
+    A1, A2, g = k[books.K_A1], k2[D_A2], k[books.K_GAMMA]
+    rs = -k2[D_SUM_GAIN] * (p1 + p2 - sum_target(k, k2, st2, ref, p1, p2))
+    r1 = (rate + A2 * rs) / (A1 + A2)
+    r2 = (A1 * rs - rate) / (A1 + A2)
+    a1, a2 = lengths(k, k2, x)
+    V1, V2 = A1 * a1, A2 * a2
+    u1 = chamber_opening(k, V1 * r1 + g * p1 * A1 * v, p1, T1)
+    u2 = chamber_opening(k, V2 * r2 - g * p2 * A2 * v, p2, T2)
+    return u1, u2
+
+
+def advance_spools(k, k2, st, st2, u1, u2, dt) -> None:
+    """Advance the estimated spool opening(s) (first-order lag, §3) over a hold ``dt`` s."""
+    pfs.advance_spool(k, st, u1, dt)
+    lag = k[books.K_LAG]
+    u2 = min(max(u2, -1.0), 1.0)
+    st2[E_SPOOL2] = u2 if lag <= 0.0 else u2 + (st2[E_SPOOL2] - u2) * math.exp(-dt / lag)
+
+
+def tank_update(k, k2, st, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
+    """Book the sample in the joint-exergy tank; return ``G`` J."""
+    s = ((k[books.K_RHO] + 1.0) * Fh + Fe) * v  # the supply rate W (docs/physics.md §6)
+    st[books.T_S_LAST] = s
+    books.supply_add(st, 0, t, s)
+    b = books2(k, k2, x, v, p1, T1, p2, T2)
+    st[books.T_T_LAST] = t
+    st[books.T_BOOKS_LAST] = b
+    st[books.T_V_LAST] = v
+    return books.tank_book(st, b)
+
+
+def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
+    """The cap-side (or 5/3) command at the sample; the rod side's command is left in
+    ``st2[E_U2]`` (dual_three_way). ``T1`` nan: ambient assumed; ``T2`` is ambient (not
+    measured). The layers of the module docstring, in the order of
+    :func:`controllers.passive_force_scaling.passive_law`."""
+    T0 = k[books.K_T0]
+    T1 = T1 if math.isfinite(T1) else T0
+    T2 = T2 if math.isfinite(T2) else rod_temperature(k, k2, st, st2, t, x, p2)
+    Mp, Mv, rho = k[books.K_MP], k[books.K_MV], k[books.K_RHO]
+    A1, A2 = k[books.K_A1], k2[D_A2]
+    lo, hi = base.force_range_double(k[books.K_PATM], A1, A2, k[books.K_PS])
+    target = min(max(base.amplified_force(Mp, Mv, rho, Fh, Fe) + k[pfs.K_OFFSET], lo), hi)
+    K_h = books.slope_update(st, pfs.S_STIFFNESS, k[pfs.K_MEMORY], 1e-12, t, x, Fh)
+    b = k[pfs.K_LAG_DAMPING] * rho * K_h * pfs.lag_time(k)
+    st[pfs.S_DAMPING] = b
+    ref = min(max(target - b * v, lo), hi)
+    derated = abs(ref - target) > 0.05 * abs(target) + 1.0
+    st[pfs.S_REF] = ref
+    dref = pfs.reference_rate(k, st, ref, t)
+    # the force-error dynamics de/dt = dref - Lambda e - beta v (docs/physics.md §6)
+    e = p1 * A1 - p2 * A2 - k[books.K_PATM] * k[books.K_AP] - ref
+    a1, _ = lengths(k, k2, x)
+    phi = A1 * (k[books.K_GAMMA] - 1.0) * (T0 - T1) / (A1 * a1)
+    lam0 = k[pfs.K_FORCE_GAIN]
+    lam = lam0 + k[pfs.K_KAPPA] * phi * phi
+    period = k[books.K_PERIOD]
+    if period > 0.0:
+        lam = min(lam, max(lam0, 1.0 / period))
+    rate = dref - lam * e - k[pfs.K_BETA] * v
+    if k2[D_CONFIG] == 2.0:
+        u1, u2 = command_dual(k, k2, st2, ref, rate, x, v, p1, T1, p2, T2)
+    else:
+        u1 = command_five_three(k, k2, rate, x, v, p1, T1, p2, T2)
+        u2 = -u1
+    ee = pfs.error_energy(k, e)
+    st[pfs.S_EE] = ee
+    st[pfs.S_N] += 1.0
+    st[pfs.S_E2] += e * e
+    st[pfs.S_EE_MAX] = max(st[pfs.S_EE_MAX], ee)
+    if k[pfs.K_TANK] != 0.0:
+        if st[pfs.S_N] == 1.0:
+            st[books.T_INITIAL] = k[pfs.K_TANK_INITIAL] + 0.5 * Mv * v * v
+        G = tank_update(k, k2, st, t, x, v, p1, T1, p2, T2, Fh, Fe)
+        dt = books.hold_period(k)
+        Me = books.slope_update(st, pfs.S_INERTIA, k[pfs.K_MEMORY], 1e-12, t, v, Fe)
+        R = (braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me)
+             if k[pfs.K_BRAKING] != 0.0 else 0.0)
+        st[pfs.S_RESERVE] = R
+        st[pfs.S_RESERVE_MAX] = max(st[pfs.S_RESERVE_MAX], R)
+        g1, g2 = gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, R)
+        derated = derated or g1 != u1 or g2 != u2
+        u1, u2 = g1, g2
+        st[pfs.S_STORAGE] = G - 0.5 * Mv * v * v
+    else:
+        st[pfs.S_STORAGE] = ee
+    st2[E_U2] = u2
+    rod_hold_start(k, k2, st, st2, u1, u2, p2, T2)
+    advance_spools(k, k2, st, st2, u1, u2, books.hold_period(k))
+    if max(abs(u1), abs(u2)) >= 1.0:
+        st[pfs.S_N_SAT] += 1.0
+    if derated:
+        st[pfs.S_N_DERATED] += 1.0
+    return u1
+
+
+def level_at(k, k2, st, t, x, v, p1, T1, p2, T2):
+    """``(G J, v m/s)`` for reporting the storage at the state between samples
+    (:func:`controllers.books.exergy_level_at` on the joint books)."""
+    if not math.isfinite(st[books.T_LEVEL]):
+        return st[books.T_INITIAL], v
+    if t <= st[books.T_T_LAST]:
+        st[books.T_REF_BOOKS] = books2(k, k2, x, v, p1, T1, p2, T2)
+        st[books.T_REF_T] = st[books.T_T_LAST]
+        return st[books.T_LEVEL], st[books.T_V_LAST]
+    ref = (st[books.T_REF_BOOKS] if st[books.T_REF_T] == st[books.T_T_LAST]
+           else st[books.T_BOOKS_LAST])
+    return (st[books.T_LEVEL] + st[books.T_S_LAST] * (t - st[books.T_T_LAST])
+            - (books2(k, k2, x, v, p1, T1, p2, T2) - ref)), v
+
+
+def double_storage(k, k2, st, st2, t, x, v, p1, T1, p2, T2) -> float:
+    """``G - Mv v^2/2`` J (``Ee`` without the tank), as
+    :func:`controllers.passive_force_scaling.passive_storage` on the joint books."""
+    if k[pfs.K_TANK] != 0.0 and st[pfs.S_N] > 0.0:
+        T0 = k[books.K_T0]
+        T1 = T1 if math.isfinite(T1) else T0
+        if not math.isfinite(T2):
+            T2 = rod_temperature_at(k, k2, st2, t, x, p2)
+        G, vv = level_at(k, k2, st, t, x, v, p1, T1, p2, T2)
+        return G - 0.5 * k[books.K_MV] * vv * vv
+    return st[pfs.S_STORAGE]

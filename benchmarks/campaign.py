@@ -3,7 +3,7 @@
     python benchmarks/campaign.py [--n 20] [--seed 0] [--jobs 1] [--duration 3]
                                   [--boxes contact_lag,contact_stiff,lifting,release]
                                   [--controllers passive_force_scaling,force_scaling,...]
-                                  [--out runs/campaign]
+                                  [--out runs/campaign] [--actuator double_acting]
 
 Each *box* is a base scenario (``benchmarks/boxes/<box>.yaml``) and ranges for its
 parameters; a *variant* is one draw of every parameter (log-uniform where the range spans
@@ -26,6 +26,11 @@ The boxes (docs/controllers.md has the measured table):
 - ``release``: a prescribed push (5-40 N) on a cart (1-30 kg) on a return spring
   (500-5000 N/m), let go mid-stroke; spool lag 0-10 ms; the chamber starts at
   atmospheric pressure (``c2 = 0``).
+
+``--actuator double_acting`` runs every box on the double-acting actuator (docs/physics.md
+§10): ``actuator.type=double_acting`` is the first override of each base, with the rod
+side's documented defaults (rod diameter, rod-side dead length, ``p_rod = Patm``, so the
+same cap-side pressure gives the same force ``(p - Patm) A1`` and the same equilibrium).
 
 Every box draws ``rho`` in 1-20 and the control rate in 100-2000 Hz (log). The runs start
 at the static equilibrium of the variant (``Fa = rho Fh``), so no start-up jolt decides
@@ -164,16 +169,23 @@ def base_text(box: str) -> str:
     return (BOXES_DIR / f"{box}.yaml").read_text(encoding="utf-8")
 
 
+ACTUATORS = ("single_acting", "double_acting")
+"""The ``--actuator`` choices: the boxes' own single chamber, or ``actuator.type=double_acting``."""
+
+
 def build(box: str, p: dict[str, float], controller: str, duration: float | None = None,
-          settings: dict | None = None):
+          settings: dict | None = None, actuator: str = "single_acting"):
     """The validated scenario of one run (raises ``ScenarioError`` if invalid) and its
-    overrides; ``settings`` are extra keys of the controller's config."""
+    overrides; ``settings`` are extra keys of the controller's config; ``actuator``
+    ``double_acting`` adds ``actuator.type=double_acting`` first."""
     from amplifier import scenario
 
     text = base_text(box)
     source = str(BOXES_DIR / f"{box}.yaml")
     base = scenario.loads(text, source=source, base_dir=BOXES_DIR)
     sets = overrides(box, p, base)
+    if actuator == "double_acting":
+        sets.insert(0, "actuator.type=double_acting")
     if duration is not None:
         sets.append(f"simulation.duration={_fmt(duration)}")
     s = scenario.loads(text, source=source, base_dir=BOXES_DIR, overrides=sets)
@@ -185,11 +197,12 @@ def run_one(task: tuple) -> dict:
     """Simulate and judge one ``(box, i, params, controller, duration)``; its row."""
     from amplifier import runner
 
-    box, i, p, name, duration = task
+    box, i, p, name, duration, *rest = task
+    actuator = rest[0] if rest else "single_acting"
     row = {"box": box, "variant": i, "controller": name, **p}
     t0 = time.perf_counter()
     try:
-        s, sets = build(box, p, name, duration)
+        s, sets = build(box, p, name, duration, actuator=actuator)
         res = runner.run(s, None, plots=False)
     except Exception as exc:  # one broken run must not stop the campaign; it is counted
         row.update(status="error", reason=f"{type(exc).__name__}: {exc}")
@@ -252,10 +265,13 @@ def _num(x, fmt: str) -> str:
 
 def markdown(summary: list[dict], args, elapsed: float) -> str:
     """The campaign table as Markdown."""
-    lines = [f"Campaign: {args.n} variants per box, seed {args.seed}, "
+    actuator = getattr(args, "actuator", "single_acting")
+    extra = f" --actuator {actuator}" if actuator != "single_acting" else ""
+    on = f" on the {actuator.replace('_', '-')} actuator" if extra else ""
+    lines = [f"Campaign{on}: {args.n} variants per box, seed {args.seed}, "
              f"{args.duration:g} s per run, {elapsed / 60:.1f} min "
              f"(`python benchmarks/campaign.py --n {args.n} --seed {args.seed} "
-             f"--duration {args.duration:g}`).", "",
+             f"--duration {args.duration:g}{extra}`).", "",
              "| box | controller | violating | worst margin J | median violation J | "
              "median pos RMS mm | failed | Fa mean / fs (worst) | std Fh / fs (worst) | derated |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -319,6 +335,8 @@ def main(argv=None) -> int:
     ap.add_argument("--boxes", default=",".join(BOXES))
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--out", type=Path, default=Path("runs/campaign"))
+    ap.add_argument("--actuator", choices=ACTUATORS, default="single_acting",
+                    help="run every box on this actuator (docs/physics.md §10)")
     args = ap.parse_args(argv)
     if args.n < 1 or args.jobs < 1 or not args.duration > 0:
         print("campaign.py: --n and --jobs must be >= 1, --duration > 0", file=sys.stderr)
@@ -330,7 +348,7 @@ def main(argv=None) -> int:
         print(exc, file=sys.stderr)
         return 2
     needed = controllers if "force_scaling" in controllers else controllers + ["force_scaling"]
-    tasks = [(box, i, draw(box, args.seed, i), name, args.duration)
+    tasks = [(box, i, draw(box, args.seed, i), name, args.duration, args.actuator)
              for box in boxes for i in range(args.n) for name in needed]
     t0 = time.perf_counter()
     rows = []

@@ -145,14 +145,32 @@ class EnergyTank(Wrapper):
         """What :func:`tank_law` reads (``K_*``)."""
         self.law_state = np.zeros(N_S)
         """The state of :func:`tank_law` (``S_*``, the tank's ``T_*``)."""
+        self._double = None
+        if plant.double and config.books == "exergy":  # the joint exergy, docs/physics.md §10
+            from controllers import passive_double
+            self._double = (passive_double, passive_double.double_numbers(plant, 0.0),
+                            np.zeros(passive_double.N_E))
         self.reset()
 
     def reset(self) -> None:
         super().reset()
         tank_reset(self.law_numbers, self.law_state)
+        if self._double is not None:
+            self._double[0].double_reset(self._double[2])
 
     def sample(self, m: Measurement) -> float:
         u = self.run_inner(m)
+        if self._double is not None:
+            # the joint-exergy tank gates both ports (controllers.passive_double.tank_gate)
+            mod, k2, st2 = self._double
+            k, st = self.law_numbers, self.law_state
+            if st[S_FIRST] != 0.0:
+                st[books.T_INITIAL] = k[K_INITIAL] + 0.5 * k[books.K_MV] * m.v * m.v
+            st[S_FIRST] = 0.0
+            u, _ = mod.tank_gate(k, k2, st, st2, m.t, m.x, m.v, m.p, m.T, m.p2, m.Fh, m.Fe,
+                                 u, self.inner.rod_command(u))
+            self.inner.applied(u)
+            return float(u)
         u = float(tank_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh,
                            m.Fe, u))
         self.inner.applied(u)
@@ -160,10 +178,24 @@ class EnergyTank(Wrapper):
 
     def storage(self, m: Measurement) -> float:
         """Tank level J (``G - Mv v^2/2`` for exergy books, extrapolated between samples)
-        plus the inner controller's storage."""
+        plus the inner controller's storage; the joint-exergy tank's on the double-acting
+        actuator."""
+        if self._double is not None:
+            mod, k2, st2 = self._double
+            level = (float(mod.tank_level(self.law_numbers, k2, self.law_state, st2, m.t, m.x,
+                                          m.v, m.p, m.T, m.p2))
+                     if self.law_state[S_FIRST] == 0.0 else float(self.law_state[S_LEVEL]))
+            return level + self.inner.storage(m)
         level = float(tank_storage(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T,
                                    m.Fh, m.Fe))
         return level + self.inner.storage(m)
+
+    def rod_command(self, u: float) -> float:
+        """The rod side's gated command on dual_three_way; ``-u`` otherwise."""
+        if self._double is not None and self.plant.valve_config == 2:
+            mod, _, st2 = self._double
+            return float(st2[mod.E_U2])
+        return -u
 
     def diagnostics(self) -> dict[str, float]:
         d = books.tank_diagnostics(self.law_state, self.config.books == "exergy")

@@ -107,7 +107,7 @@ def double_reset(st2) -> None:
     st2[E_T_LAST] = math.nan
 
 
-def rod_temperature(k, k2, st, st2, t, x, p2) -> float:
+def rod_temperature(k, k2, st2, t, x, p2) -> float:
     """The rod side's temperature K, which is not measured, from an observer of its air
     mass (docs/physics.md §4, §10): the mass starts from the gas law at ``T0`` (the rod
     side starts at ambient unless configured otherwise) and integrates the nominal valve's
@@ -123,8 +123,7 @@ def rod_temperature(k, k2, st, st2, t, x, p2) -> float:
         st2[E_M2] = p2 * V2 / (R * T0)
         st2[E_T2] = T0
     elif t > st2[E_T_LAST]:
-        opening = st2[E_SPOOL2] if k2[D_CONFIG] == 2.0 else -st[pfs.S_SPOOL]
-        mi, mo, _ = port_flow(k, opening, p2, st2[E_T2])
+        mi, mo, _ = port_flow(k, st2[E_SPOOL2], p2, st2[E_T2])
         st2[E_M2] = max(st2[E_M2] + 0.5 * (st2[E_Q2] + mi - mo) * (t - st2[E_T_LAST]), 1e-12)
         st2[E_T2] = min(max(p2 * V2 / (R * st2[E_M2]), 0.5 * T0), 2.0 * T0)
     st2[E_T_LAST] = t
@@ -142,15 +141,20 @@ def rod_temperature_at(k, k2, st2, t, x, p2) -> float:
     return min(max(p2 * k2[D_A2] * a2 / (k[books.K_R] * m2), 0.5 * T0), 2.0 * T0)
 
 
-def rod_hold_start(k, k2, st, st2, u1, u2, p2, T2) -> None:
+def rod_hold_start(k, k2, st2, u1, u2, p2, T2) -> None:
     """Book the rod side's net inflow kg/s at the start of the hold at the applied
     command ``(u1, u2)`` (before the spools are advanced), for :func:`rod_temperature`."""
-    if k[books.K_LAG] <= 0.0:
-        opening = rod_opening(k2, u1, u2)
-    else:
-        opening = st2[E_SPOOL2] if k2[D_CONFIG] == 2.0 else -st[pfs.S_SPOOL]
+    opening = rod_opening(k2, u1, u2) if k[books.K_LAG] <= 0.0 else st2[E_SPOOL2]
     mi, mo, _ = port_flow(k, opening, p2, T2)
     st2[E_Q2] = mi - mo
+
+
+def advance_rod_spool(k, k2, st2, u1, u2, dt) -> None:
+    """Advance the estimated rod-side opening (first-order lag, §3) over a hold ``dt`` s:
+    ``u2`` on dual_three_way, ``-u1`` on five_three (one spool)."""
+    lag = k[books.K_LAG]
+    a = min(max(rod_opening(k2, u1, u2), -1.0), 1.0)
+    st2[E_SPOOL2] = a if lag <= 0.0 else a + (st2[E_SPOOL2] - a) * math.exp(-dt / lag)
 
 
 def lengths(k, k2, x):
@@ -325,8 +329,7 @@ def braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me) -> float:
     r = rho / (rho + 1.0) * 0.5 * M * v * v
     r += rho * max(e * math.copysign(1.0, v), 0.0) * abs(v) * (lag + k[books.K_PERIOD])
     if lag > 0.0:
-        a1 = st[pfs.S_SPOOL]
-        a2 = st2[E_SPOOL2] if k2[D_CONFIG] == 2.0 else -a1
+        a1, a2 = st[pfs.S_SPOOL], st2[E_SPOOL2]
         if a1 != 0.0 or a2 != 0.0:
             r += max(0.0, hold_cost(k, k2, a1, a2, x, v, p1, T1, p2, T2, lag))
     return r
@@ -396,11 +399,9 @@ def command_dual(k, k2, st2, ref, rate, x, v, p1, T1, p2, T2):
 
 
 def advance_spools(k, k2, st, st2, u1, u2, dt) -> None:
-    """Advance the estimated spool opening(s) (first-order lag, §3) over a hold ``dt`` s."""
+    """Advance the estimated spool openings (first-order lag, §3) over a hold ``dt`` s."""
     pfs.advance_spool(k, st, u1, dt)
-    lag = k[books.K_LAG]
-    u2 = min(max(u2, -1.0), 1.0)
-    st2[E_SPOOL2] = u2 if lag <= 0.0 else u2 + (st2[E_SPOOL2] - u2) * math.exp(-dt / lag)
+    advance_rod_spool(k, k2, st2, u1, u2, dt)
 
 
 def tank_update(k, k2, st, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
@@ -422,7 +423,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     :func:`controllers.passive_force_scaling.passive_law`."""
     T0 = k[books.K_T0]
     T1 = T1 if math.isfinite(T1) else T0
-    T2 = T2 if math.isfinite(T2) else rod_temperature(k, k2, st, st2, t, x, p2)
+    T2 = T2 if math.isfinite(T2) else rod_temperature(k, k2, st2, t, x, p2)
     Mp, Mv, rho = k[books.K_MP], k[books.K_MV], k[books.K_RHO]
     A1, A2 = k[books.K_A1], k2[D_A2]
     lo, hi = base.force_range_double(k[books.K_PATM], A1, A2, k[books.K_PS])
@@ -471,7 +472,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     else:
         st[pfs.S_STORAGE] = ee
     st2[E_U2] = u2
-    rod_hold_start(k, k2, st, st2, u1, u2, p2, T2)
+    rod_hold_start(k, k2, st2, u1, u2, p2, T2)
     advance_spools(k, k2, st, st2, u1, u2, books.hold_period(k))
     if max(abs(u1), abs(u2)) >= 1.0:
         st[pfs.S_N_SAT] += 1.0
@@ -506,3 +507,30 @@ def double_storage(k, k2, st, st2, t, x, v, p1, T1, p2, T2) -> float:
         G, vv = level_at(k, k2, st, t, x, v, p1, T1, p2, T2)
         return G - 0.5 * k[books.K_MV] * vv * vv
     return st[pfs.S_STORAGE]
+
+
+def tank_gate(k, k2, st, st2, t, x, v, p1, T1, p2, Fh, Fe, u1, u2):
+    """A wrapper's joint-exergy tank (:mod:`controllers.energy_tank` on the double-acting
+    actuator): book the sample in ``G = G(0) + integral of s - [Mp v^2/2 + W_ex2]`` and gate
+    the inner controller's command ``(u1, u2)`` with :func:`gate` (no braking reserve);
+    return ``(u1, u2)``. ``st`` holds the tank's ``T_*``, ``st2`` the ``E_*`` (the rod
+    side's temperature observer); ``T1`` nan: ambient assumed."""
+    T0 = k[books.K_T0]
+    T1 = T1 if math.isfinite(T1) else T0
+    T2 = rod_temperature(k, k2, st2, t, x, p2)
+    tank_update(k, k2, st, t, x, v, p1, T1, p2, T2, Fh, Fe)
+    dt = books.hold_period(k)
+    u1, u2 = gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, 0.0)
+    st2[E_U2] = u2
+    rod_hold_start(k, k2, st2, u1, u2, p2, T2)
+    advance_rod_spool(k, k2, st2, u1, u2, dt)
+    return u1, u2
+
+
+def tank_level(k, k2, st, st2, t, x, v, p1, T1, p2) -> float:
+    """``G - Mv v^2/2`` J of :func:`tank_gate`'s tank at the state (extrapolated between
+    samples, :func:`level_at`)."""
+    T0 = k[books.K_T0]
+    T1 = T1 if math.isfinite(T1) else T0
+    G, vv = level_at(k, k2, st, t, x, v, p1, T1, p2, rod_temperature_at(k, k2, st2, t, x, p2))
+    return G - 0.5 * k[books.K_MV] * vv * vv

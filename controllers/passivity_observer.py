@@ -162,9 +162,42 @@ class PassivityObserver(Wrapper):
         offset = observer_before(k, st, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe)
         u = self.run_inner(m, offset)
         inner_storage = 0.0 if math.isfinite(st[S_C2]) else self.inner.storage(m)
+        if self.plant.double:  # docs/physics.md §10: the joint exergy, both chambers
+            return self._after_double(m, u, inner_storage)
         u = float(observer_after(k, st, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe, u, inner_storage))
         self.inner.applied(u)
         return u
+
+    def _after_double(self, m: Measurement, u: float, inner_storage: float) -> float:
+        """:func:`observer_after` on the double-acting actuator: ``c2_est = ML v^2/2 + W_ex2
+        + storage`` (the rod side at ambient temperature, as it starts unless configured
+        otherwise; docs/physics.md §10), and the PC's vent for an inner controller that
+        tracks no force is the valve shut (``u = 0``): a 5/3 valve cannot vent both
+        chambers, and its ``u = -1`` fills the rod side."""
+        from controllers import passive_double
+
+        k, st = self.law_numbers, self.law_state
+        if not math.isfinite(st[S_C2]):
+            T1 = m.T if math.isfinite(m.T) else k[books.K_T0]
+            k2 = passive_double.double_numbers(self.plant, 0.0)
+            ML = k[books.K_MP] + k[books.K_MV]
+            st[S_C2] = (passive_double.books2(k, k2, m.x, m.v, m.p, T1, m.p2, k[books.K_T0])
+                        + 0.5 * (ML - k[books.K_MP]) * m.v * m.v + inner_storage)
+            st[S_OBSERVED] = st[S_C2] + st[books.SI_VALUE]
+            st[S_OBSERVED_MIN] = min(st[S_OBSERVED_MIN], st[S_OBSERVED])
+        if st[S_VENT] != 0.0:
+            st[S_N_VENT] += 1.0
+            u = 0.0
+        self._shut = st[S_VENT] != 0.0
+        self.inner.applied(u)
+        return float(u)
+
+    def rod_command(self, u: float) -> float:
+        """The inner controller's rod-side command on dual_three_way (0 while the PC shuts
+        the valve); ``-u`` otherwise."""
+        if self.plant.double and self.plant.valve_config == 2:
+            return 0.0 if getattr(self, "_shut", False) else self.inner.rod_command(u)
+        return -u
 
     def diagnostics(self) -> dict[str, float]:
         st = self.law_state

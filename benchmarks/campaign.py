@@ -174,10 +174,12 @@ ACTUATORS = ("single_acting", "double_acting")
 
 
 def build(box: str, p: dict[str, float], controller: str, duration: float | None = None,
-          settings: dict | None = None, actuator: str = "single_acting"):
+          settings: dict | None = None, actuator: str = "single_acting",
+          extra: list[str] | None = None):
     """The validated scenario of one run (raises ``ScenarioError`` if invalid) and its
     overrides; ``settings`` are extra keys of the controller's config; ``actuator``
-    ``double_acting`` adds ``actuator.type=double_acting`` first."""
+    ``double_acting`` adds ``actuator.type=double_acting`` first; ``extra`` are further
+    ``--set`` overrides, applied last (e.g. ``valve.configuration=dual_three_way``)."""
     from amplifier import scenario
 
     text = base_text(box)
@@ -188,6 +190,7 @@ def build(box: str, p: dict[str, float], controller: str, duration: float | None
         sets.insert(0, "actuator.type=double_acting")
     if duration is not None:
         sets.append(f"simulation.duration={_fmt(duration)}")
+    sets += list(extra or ())
     s = scenario.loads(text, source=source, base_dir=BOXES_DIR, overrides=sets)
     config = {**controller_config(controller, p["rho"]), **(settings or {})}
     return scenario.with_controller(s, config), sets

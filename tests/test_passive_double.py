@@ -1,0 +1,168 @@
+"""passive_force_scaling, energy_tank and passivity_observer on the double-acting actuator
+(controllers/passive_double.py, docs/controllers.md, docs/physics.md §10).
+
+- the joint-exergy books: each port's ``Pi_flow,i`` (``e_m,i`` at the joint dead state)
+  against the finite difference of ``W_ex2`` when air enters or leaves one chamber;
+- the bundled double-acting scenarios, on both valve configurations: passive, and the
+  monitor's ``S`` is the design storage (the rod side's temperature, not measured, comes
+  from the controller's mass observer: with ``T2 = T0`` assumed it differs by 0.39 J on
+  press-withdraw);
+- the wrappers on the double-acting actuator: the joint-exergy tank is the monitor's storage,
+  the observer's ``c2`` estimate is the monitor's ``c2``;
+- a hypothesis property over the campaign's boxes run on the double-acting actuator.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from amplifier import passivity, runner, scenario
+from amplifier.simulate import simulate
+from campaign_boxes import box_variants, load_campaign
+from controllers import books, passive_double
+from controllers import passive_force_scaling as pfs
+from controllers.base import PlantInfo
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+DOUBLE = ("push-pull", "press-withdraw", "release")
+VALVES = ("five_three", "dual_three_way")
+EXAMPLES = 6 if settings.default.max_examples <= 60 else 60
+"""Property budget: a few examples in CI, more behind ``--slow`` (each is a simulation)."""
+
+
+def load(name: str, *sets: str):
+    path = SCENARIOS / f"{name}.yaml"
+    return scenario.loads(path.read_text(encoding="utf-8"), source=str(path),
+                          base_dir=path.parent, overrides=list(sets))
+
+
+def judge(s, cfg):
+    s = scenario.with_controller(s, cfg)
+    tr = simulate(s)
+    assert tr.status == "ok", tr.reason
+    return tr, passivity.judge(tr, s.monitor.storage, s.monitor.tolerance)
+
+
+def rho_of(s) -> float:
+    for cfg in [s.controller, *(s.controllers or ())]:
+        if getattr(cfg, "rho", None) is not None:
+            return cfg.rho
+    return 4.0
+
+
+# ------------------------------------------------------------------ the joint books
+
+PLANT = PlantInfo(R=287.0, gamma=1.4, T0=293.15, patm=101325.0, ps=6.0e5, Ts=293.15,
+                  A1=math.pi * 0.02 ** 2, Ap=math.pi * 0.008 ** 2, L0=0.01, stroke=0.2, Mp=2.0,
+                  valve_model=0, valve_c1=0.8, valve_c2=3e-6, pcr=0.528, period=1e-3,
+                  double=True, A2=math.pi * (0.02 ** 2 - 0.008 ** 2), L2=0.015, valve_config=1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(x=st.floats(0.0, 0.2), p1=st.floats(0.6e5, 6e5), p2=st.floats(0.6e5, 6e5),
+       T1=st.floats(240.0, 400.0), T2=st.floats(240.0, 400.0), side=st.sampled_from([1, 2]),
+       inflow=st.booleans())
+def test_port_exergy_is_the_rate_of_the_joint_exergy(x, p1, p2, T1, T2, side, inflow):
+    """``Pi_flow,i`` (e_m,i at the joint dead state) equals the change of ``W_ex2`` when a
+    small mass enters (at the supply temperature) or leaves one closed, still chamber (§8,
+    §10): central difference of ``W_ex2`` along the chamber's mass and energy balance."""
+    k = books.plant_numbers(pfs.N_K, PLANT, 4.0, 0.0)
+    k2 = passive_double.double_numbers(PLANT, 100.0)
+    m1, m2 = passive_double.masses(k, k2, x, p1, T1, p2, T2)
+    m, T = (m1, T1) if side == 1 else (m2, T2)
+    R, g, Tin = k[books.K_R], k[books.K_GAMMA], 320.0
+    cv = R / (g - 1.0)
+    rate = m * 1e-3  # kg/s
+    mi, mo = (rate, 0.0) if inflow else (0.0, rate)
+    T_in = Tin if inflow else T
+
+    def state(h):
+        mm = m + (mi - mo) * h                                 # mass balance
+        TT = (m * cv * T + (mi * (cv + R) * T_in - mo * (cv + R) * T) * h) / (mm * cv)
+        return mm, TT                                          # energy balance, V fixed
+
+    def w(h):
+        mm, TT = state(h)
+        a = (mm, TT, m2, T2) if side == 1 else (m1, T1, mm, TT)
+        return passive_double.exergy2(k, k2, *a, x)
+
+    h = 1e-4
+    fd = (w(h) - w(-h)) / (2 * h)
+    e1, e2 = passive_double.specific_exergies(k, k2, m1, T1, m2, T2, x)
+    pi = passive_double.port_exergy(k, mi, mo, T_in, T, e1 if side == 1 else e2)
+    assert pi == pytest.approx(fd, rel=1e-4, abs=1e-9 * (1.0 + abs(fd)) + 1e-12)
+
+
+def test_a_shut_valve_lets_no_exergy_in():
+    """The gate's safe action: every port shut costs exactly nothing, any opening costs
+    or credits something (the prediction is not identically zero)."""
+    k = books.plant_numbers(pfs.N_K, PLANT, 4.0, 0.0)
+    k[books.K_SAFETY] = 1.5
+    k2 = passive_double.double_numbers(PLANT, 100.0)
+    args = (0.05, 0.1, 2e5, 293.15, 1.5e5, 293.15, 1e-3)
+    assert passive_double.hold_cost(k, k2, 0.0, 0.0, *args) == 0.0
+    assert passive_double.hold_cost(k, k2, 1.0, -1.0, *args) > 0.0     # fills the cap side
+    # venting the cap side (2 bar) while the rod side fills: not free either way
+    assert passive_double.hold_cost(k, k2, -1.0, 1.0, *args) != 0.0
+
+
+# ------------------------------------------------------------------ bundled scenarios
+
+
+@pytest.mark.parametrize("valve", VALVES)
+@pytest.mark.parametrize("name", DOUBLE)
+def test_passive_force_scaling_on_the_double_acting_scenarios(name, valve):
+    s = load(name, f"valve.configuration={valve}")
+    tr, v = judge(s, {"type": "passive_force_scaling", "rho": rho_of(s)})
+    assert v.passive, f"{name}/{valve}: min margin {v.main.min_margin:.4g} J"
+    assert v.main.max_generation < 0.02  # the monitor's S is the design storage
+    d = tr.diagnostics
+    assert d["tank_level_min"] >= -1e-6
+    # both directions: the force the law asked for changes sign, and the actuator follows
+    fa, ref = np.asarray(tr["Fa"]), np.asarray(tr["Fa_ref"])
+    assert ref.min() < -1.0 < 1.0 < ref.max()
+    assert fa.min() < -1.0 < 1.0 < fa.max()
+
+
+@pytest.mark.parametrize("valve", VALVES)
+def test_energy_tank_books_the_joint_exergy(valve):
+    s = load("press-withdraw", f"valve.configuration={valve}")
+    tr, v = judge(s, {"type": "energy_tank", "inner": {"type": "force_scaling", "rho": 4.0}})
+    assert v.passive
+    assert v.main.max_generation < 0.02  # its level plus W_ex2 is the monitor's S
+
+
+def test_observer_estimates_the_joint_c2():
+    # start away from the dead state, so W_ex2(0) is not small
+    s = load("push-pull", "actuator.initial.p=300000.0", "actuator.initial.p_rod=250000.0")
+    tr, v = judge(s, {"type": "passivity_observer", "inner": {"type": "force_scaling",
+                                                               "rho": 4.0}})
+    c2 = tr.diagnostics["c2_estimate"]
+    assert v.main.c2 > 0.5
+    assert c2 == pytest.approx(v.main.c2, rel=1e-3)
+
+
+# ------------------------------------------------------------------ the campaign's boxes
+
+campaign = load_campaign()
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(box=st.sampled_from(list(campaign.BOXES)), data=st.data(),
+       valve=st.sampled_from(VALVES))
+def test_campaign_boxes_on_the_double_acting_actuator_are_passive(box, data, valve):
+    """Variants of every campaign box run on the double-acting actuator, either valve
+    configuration: passive_force_scaling is passive (c2 as force_scaling's: tank empty)."""
+    params = data.draw(box_variants(box))
+    s, _ = campaign.build(box, params, "passive_force_scaling", 1.5,
+                          actuator="double_acting", extra=[f"valve.configuration={valve}"])
+    res = runner.run(s, None, plots=False)
+    assert res.trajectory.status == "ok", res.trajectory.reason
+    assert res.verdict.passive, (box, valve, params, res.verdict.main.min_margin)

@@ -4,6 +4,7 @@
                                   [--boxes contact_lag,contact_stiff,lifting,release]
                                   [--controllers passive_force_scaling,force_scaling,...]
                                   [--out runs/campaign] [--actuator double_acting]
+                                  [--set PATH=VALUE ...]
 
 Each *box* is a base scenario (``benchmarks/boxes/<box>.yaml``) and ranges for its
 parameters; a *variant* is one draw of every parameter (log-uniform where the range spans
@@ -202,10 +203,11 @@ def run_one(task: tuple) -> dict:
 
     box, i, p, name, duration, *rest = task
     actuator = rest[0] if rest else "single_acting"
+    extra = rest[1] if len(rest) > 1 else []
     row = {"box": box, "variant": i, "controller": name, **p}
     t0 = time.perf_counter()
     try:
-        s, sets = build(box, p, name, duration, actuator=actuator)
+        s, sets = build(box, p, name, duration, actuator=actuator, extra=extra)
         res = runner.run(s, None, plots=False)
     except Exception as exc:  # one broken run must not stop the campaign; it is counted
         row.update(status="error", reason=f"{type(exc).__name__}: {exc}")
@@ -270,6 +272,7 @@ def markdown(summary: list[dict], args, elapsed: float) -> str:
     """The campaign table as Markdown."""
     actuator = getattr(args, "actuator", "single_acting")
     extra = f" --actuator {actuator}" if actuator != "single_acting" else ""
+    extra += "".join(f" --set {x}" for x in getattr(args, "sets", []))
     on = f" on the {actuator.replace('_', '-')} actuator" if extra else ""
     lines = [f"Campaign{on}: {args.n} variants per box, seed {args.seed}, "
              f"{args.duration:g} s per run, {elapsed / 60:.1f} min "
@@ -340,6 +343,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs/campaign"))
     ap.add_argument("--actuator", choices=ACTUATORS, default="single_acting",
                     help="run every box on this actuator (docs/physics.md §10)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
+                    help="a further override of every box's base, applied last (repeatable; "
+                         "e.g. valve.configuration=dual_three_way)")
     args = ap.parse_args(argv)
     if args.n < 1 or args.jobs < 1 or not args.duration > 0:
         print("campaign.py: --n and --jobs must be >= 1, --duration > 0", file=sys.stderr)
@@ -351,7 +357,19 @@ def main(argv=None) -> int:
         print(exc, file=sys.stderr)
         return 2
     needed = controllers if "force_scaling" in controllers else controllers + ["force_scaling"]
-    tasks = [(box, i, draw(box, args.seed, i), name, args.duration, args.actuator)
+    if args.actuator != "single_acting" or args.sets:
+        # the overrides every run shares: refused up front, one line per problem (exit 2)
+        from amplifier.scenario import ScenarioError
+
+        try:
+            for box in boxes:
+                build(box, draw(box, args.seed, 0), needed[0], args.duration,
+                      actuator=args.actuator, extra=args.sets)
+        except ScenarioError as exc:
+            for line in exc.problems:
+                print(f"campaign.py: --set: {line}", file=sys.stderr)
+            return 2
+    tasks = [(box, i, draw(box, args.seed, i), name, args.duration, args.actuator, args.sets)
              for box in boxes for i in range(args.n) for name in needed]
     t0 = time.perf_counter()
     rows = []

@@ -166,3 +166,24 @@ def test_campaign_boxes_on_the_double_acting_actuator_are_passive(box, data, val
     res = runner.run(s, None, plots=False)
     assert res.trajectory.status == "ok", res.trajectory.reason
     assert res.verdict.passive, (box, valve, params, res.verdict.main.min_margin)
+
+
+def test_campaign_runs_the_boxes_on_the_double_acting_actuator(tmp_path, capsys):
+    out = tmp_path / "c"
+    code = campaign.main(["--n", "1", "--boxes", "release", "--controllers",
+                          "passive_force_scaling", "--duration", "0.5", "--actuator",
+                          "double_acting", "--set", "valve.configuration=dual_three_way",
+                          "--out", str(out)])
+    assert code == 0
+    text = (out / "variants.csv").read_text(encoding="utf-8")
+    assert "actuator.type=double_acting" in text and "valve.configuration=dual_three_way" in text
+    assert "--actuator double_acting" in (out / "campaign.md").read_text(encoding="utf-8")
+
+
+def test_campaign_refuses_a_bad_override(tmp_path, capsys):
+    out = tmp_path / "c"
+    code = campaign.main(["--n", "1", "--boxes", "release", "--actuator", "double_acting",
+                          "--set", "valve.configuration=nine_way", "--out", str(out)])
+    assert code == 2 and not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "valve.configuration" in err[0] and "nine_way" in err[0]

@@ -46,7 +46,8 @@ Layers
    (:func:`hold_cost`, both chambers adiabatic with the velocity held, each ``e_m,i`` at the
    joint dead state ``xbar``) and scales the command towards closed (all ports shut lets
    no exergy in: the safe action on two chambers, where venting one side near the dead
-   state can add exergy) until it is affordable.
+   state can add exergy) until it is affordable, with no exception while the human pushes
+   back (:func:`gate`).
 
 3. **The braking reserve where the actuator can brake** (docs/physics.md §6b, §10). With one
    chamber, the human brakes what the machine drove alone and the tank pays ``rho`` times
@@ -278,9 +279,11 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve):
     v, 0) dt`` (as :func:`controllers.books.exergy_gate`), less ``reserve`` J (the braking
     reserve) when the command drives along the motion. Affordable: unchanged. Else the
     largest scale ``w`` in [0, 1] whose cost fits (bisection; ``w = 0`` shuts every port and
-    costs nothing). Pushed back (the human pushes against a motion the command opposes,
-    ``Fh v < 0`` with the command driving along ``Fh``): passes, as on one chamber (the
-    filling only moves exergy from ``G`` into ``W_ex2``). Empty (a deficit the books are
+    costs nothing). There is no pushed-back exception here (the single chamber's
+    :func:`controllers.books.exergy_gate` lets the servo fill while the human pushes a
+    returning load back): carried over to two chambers (``Fh v < 0`` with the command
+    driving along ``Fh``) it let the tank fall to -687 J on a lifting variant of the
+    campaign while the loop saturated 69 % of the time (-7.8 J without it). Empty (a deficit the books are
     sure of): on dual_three_way both sides vent if that credits the tank, else shut.
     """
     st[books.T_SAMPLES] += 1.0
@@ -290,9 +293,6 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve):
     avail = avail0 - reserve if d * v > 0.0 else avail0
     if avail < avail0 and avail < 0.0 <= avail0:
         st[books.T_HELD] += 1.0
-    if k[books.K_PUSHED_BACK] != 0.0 and Fh * v < 0.0 and d * Fh > 0.0 and avail0 < 0.0:
-        st[books.T_PUSHED] += 1.0
-        return u1, u2
     if gate_cost(k, k2, 1.0, u1, u2, x, v, p1, T1, p2, T2, dt) <= avail:
         return u1, u2
     st[books.T_THROTTLED] += 1.0

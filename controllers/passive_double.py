@@ -56,12 +56,14 @@ Layers
    ``K`` is shared, ``K/(rho+1)`` through the human and ``rho K/(rho+1)`` through the
    actuator's port ``-Fa v``. The tank still pays ``rho Fh v``, i.e. ``rho K/(rho+1)``,
    while the actuator's share goes into ``W_ex2`` (compressing the side the motion closes
-   on), which is in the books. So the factor ``rho`` of §6b becomes ``rho/(rho+1)`` on the
-   kinetic energy, in both directions of motion (the reserve is held before the valve
-   drives along ``v``, whatever its sign). What cannot brake at once still pays ``rho``
-   times: the force error along the motion over the spool lag and one hold, and the
-   exergy the lagging spool(s) still let in (:func:`braking_reserve`). This is derived for
-   the ideal loop and measured, not proved, with saturation and lag (docs/controllers.md).
+   on), which is in the books. So on the ideal loop the factor ``rho`` of §6b would become
+   ``rho/(rho+1)`` on the kinetic energy. Measured on the campaign, that is not enough
+   where the spool lags and the valve saturates (the braking force comes late and the
+   human brakes nearly alone at first): the reserve keeps the factor ``rho``
+   (:func:`braking_reserve`), now held in both directions of motion (before the valve
+   drives along ``v``, whatever its sign), with the force error along the motion over the
+   spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
+   chamber. Measured, not proved (docs/controllers.md).
 
 Storage reported to the monitor: ``G - Mv v^2/2``, as for the single chamber; the monitor's
 ``S = ML v^2/2 + W_ex2 + storage()``.
@@ -315,8 +317,16 @@ def braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me) -> float:
     r"""``R`` J the tank holds before the valve drives along the motion (module docstring,
     layer 3)::
 
-        R = rho/(rho+1) (Mp + Mv+ + Me) v^2/2 + rho max(e sign v, 0) |v| (tau_spool + Ts)
+        R = rho (Mp + Mv+ + Me) v^2/2 + rho max(e sign v, 0) |v| (tau_spool + Ts)
             + cost(spools, tau_spool)
+
+    On the ideal loop the factor on the kinetic energy would be ``rho/(rho+1)`` (the
+    actuator brakes ``rho`` times with the human, module docstring); measured on the
+    campaign's worst variants (spool lag 7-10 ms, the valve saturated 57-95 % of the time)
+    that reserve let the tank fall to -17.5 J, while the single chamber's factor ``rho``
+    kept 4 of 6 passive and the other two within -1.1 J: the braking force arrives
+    through a lagging, saturated spool, so the human brakes nearly alone at first. Held in
+    both directions of motion (the actuator drives both ways).
 
     ``e`` N the force error, ``Me`` kg the carried inertia; the last term the exergy the
     lagging spool(s) let in at their estimated openings over ``tau_spool``
@@ -326,7 +336,7 @@ def braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me) -> float:
     rho = k[books.K_RHO]
     lag = k[books.K_LAG]
     M = k[books.K_MP] + max(k[books.K_MV], 0.0) + Me
-    r = rho / (rho + 1.0) * 0.5 * M * v * v
+    r = rho * 0.5 * M * v * v  # not rho/(rho+1): see the docstring
     r += rho * max(e * math.copysign(1.0, v), 0.0) * abs(v) * (lag + k[books.K_PERIOD])
     if lag > 0.0:
         a1, a2 = st[pfs.S_SPOOL], st2[E_SPOOL2]

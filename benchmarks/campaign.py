@@ -4,6 +4,7 @@
                                   [--boxes contact_lag,contact_stiff,lifting,release]
                                   [--controllers passive_force_scaling,force_scaling,...]
                                   [--out runs/campaign] [--pfs-set KEY=VALUE ...]
+                                  [--actuator double_acting] [--set PATH=VALUE ...]
 
 Each *box* is a base scenario (``benchmarks/boxes/<box>.yaml``) and ranges for its
 parameters; a *variant* is one draw of every parameter (log-uniform where the range spans
@@ -26,6 +27,11 @@ The boxes (docs/controllers.md has the measured table):
 - ``release``: a prescribed push (5-40 N) on a cart (1-30 kg) on a return spring
   (500-5000 N/m), let go mid-stroke; spool lag 0-10 ms; the chamber starts at
   atmospheric pressure (``c2 = 0``).
+
+``--actuator double_acting`` runs every box on the double-acting actuator (docs/physics.md
+§10): ``actuator.type=double_acting`` is the first override of each base, with the rod
+side's documented defaults (rod diameter, rod-side dead length, ``p_rod = Patm``, so the
+same cap-side pressure gives the same force ``(p - Patm) A1`` and the same equilibrium).
 
 Every box draws ``rho`` in 1-20 and the control rate in 100-2000 Hz (log). The runs start
 at the static equilibrium of the variant (``Fa = rho Fh``), so no start-up jolt decides
@@ -167,18 +173,28 @@ def base_text(box: str) -> str:
     return (BOXES_DIR / f"{box}.yaml").read_text(encoding="utf-8")
 
 
+ACTUATORS = ("single_acting", "double_acting")
+"""The ``--actuator`` choices: the boxes' own single chamber, or ``actuator.type=double_acting``."""
+
+
 def build(box: str, p: dict[str, float], controller: str, duration: float | None = None,
-          settings: dict | None = None):
+          settings: dict | None = None, actuator: str = "single_acting",
+          extra: list[str] | None = None):
     """The validated scenario of one run (raises ``ScenarioError`` if invalid) and its
-    overrides; ``settings`` are extra keys of the controller's config."""
+    overrides; ``settings`` are extra keys of the controller's config; ``actuator``
+    ``double_acting`` adds ``actuator.type=double_acting`` first; ``extra`` are further
+    ``--set`` overrides, applied last (e.g. ``valve.configuration=dual_three_way``)."""
     from amplifier import scenario
 
     text = base_text(box)
     source = str(BOXES_DIR / f"{box}.yaml")
     base = scenario.loads(text, source=source, base_dir=BOXES_DIR)
     sets = overrides(box, p, base)
+    if actuator == "double_acting":
+        sets.insert(0, "actuator.type=double_acting")
     if duration is not None:
         sets.append(f"simulation.duration={_fmt(duration)}")
+    sets += list(extra or ())
     s = scenario.loads(text, source=source, base_dir=BOXES_DIR, overrides=sets)
     config = {**controller_config(controller, p["rho"]), **(settings or {})}
     return scenario.with_controller(s, config), sets
@@ -188,12 +204,15 @@ def run_one(task: tuple) -> dict:
     """Simulate and judge one ``(box, i, params, controller, duration)``; its row."""
     from amplifier import runner
 
-    box, i, p, name, duration, *extra = task
-    settings = extra[0] if extra and name == "passive_force_scaling" else None
+    box, i, p, name, duration, *rest = task
+    settings = rest[0] if rest and name == "passive_force_scaling" else None
+    actuator = rest[1] if len(rest) > 1 else "single_acting"
+    extra = rest[2] if len(rest) > 2 else []
     row = {"box": box, "variant": i, "controller": name, **p}
     t0 = time.perf_counter()
     try:
-        s, sets = build(box, p, name, duration, settings)
+        s, sets = build(box, p, name, duration, settings or None, actuator=actuator,
+                        extra=extra)
         res = runner.run(s, None, plots=False)
     except Exception as exc:  # one broken run must not stop the campaign; it is counted
         row.update(status="error", reason=f"{type(exc).__name__}: {exc}")
@@ -256,10 +275,14 @@ def _num(x, fmt: str) -> str:
 
 def markdown(summary: list[dict], args, elapsed: float) -> str:
     """The campaign table as Markdown."""
-    lines = [f"Campaign: {args.n} variants per box, seed {args.seed}, "
+    actuator = getattr(args, "actuator", "single_acting")
+    extra = f" --actuator {actuator}" if actuator != "single_acting" else ""
+    extra += "".join(f" --set {x}" for x in getattr(args, "sets", []))
+    on = f" on the {actuator.replace('_', '-')} actuator" if extra else ""
+    lines = [f"Campaign{on}: {args.n} variants per box, seed {args.seed}, "
              f"{args.duration:g} s per run, {elapsed / 60:.1f} min "
              f"(`python benchmarks/campaign.py --n {args.n} --seed {args.seed} "
-             f"--duration {args.duration:g}`).", "",
+             f"--duration {args.duration:g}{extra}`).", "",
              "| box | controller | violating | worst margin J | median violation J | "
              "median pos RMS mm | failed | Fa mean / fs (worst) | std Fh / fs (worst) | derated |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -326,6 +349,11 @@ def main(argv=None) -> int:
     ap.add_argument("--pfs-set", action="append", default=[], metavar="KEY=VALUE",
                     help="a key of passive_force_scaling's config for every run (repeatable; "
                          "VALUE read as YAML), e.g. --pfs-set lag_damping=2")
+    ap.add_argument("--actuator", choices=ACTUATORS, default="single_acting",
+                    help="run every box on this actuator (docs/physics.md §10)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
+                    help="a further override of every box's base, applied last (repeatable; "
+                         "e.g. valve.configuration=dual_three_way)")
     args = ap.parse_args(argv)
     if args.n < 1 or args.jobs < 1 or not args.duration > 0:
         print("campaign.py: --n and --jobs must be >= 1, --duration > 0", file=sys.stderr)
@@ -351,7 +379,20 @@ def main(argv=None) -> int:
             print(f"campaign.py: --pfs-set: {exc}", file=sys.stderr)
             return 2
     needed = controllers if "force_scaling" in controllers else controllers + ["force_scaling"]
-    tasks = [(box, i, draw(box, args.seed, i), name, args.duration, settings)
+    if args.actuator != "single_acting" or args.sets:
+        # the overrides every run shares: refused up front, one line per problem (exit 2)
+        from amplifier.scenario import ScenarioError
+
+        try:
+            for box in boxes:
+                build(box, draw(box, args.seed, 0), needed[0], args.duration,
+                      actuator=args.actuator, extra=args.sets)
+        except ScenarioError as exc:
+            for line in exc.problems:
+                print(f"campaign.py: --set: {line}", file=sys.stderr)
+            return 2
+    tasks = [(box, i, draw(box, args.seed, i), name, args.duration, settings, args.actuator,
+              args.sets)
              for box in boxes for i in range(args.n) for name in needed]
     t0 = time.perf_counter()
     rows = []

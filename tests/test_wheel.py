@@ -26,8 +26,8 @@ ROOT = Path(__file__).resolve().parent.parent
 TIMEOUT = 600  # s, per subprocess: generous for a cold pip cache on a slow machine
 JUNK = (".git", ".venv", "build", "dist", "*.egg-info", "runs", "__pycache__", ".hypothesis",
         ".pytest_cache")
-BUNDLED = ["free-motion", "gas-spring", "heavy-mass", "hot-supply", "human-lets-go",
-           "paper-sinusoid", "slow-control", "wall-contact"]
+BUNDLED = sorted(p.stem for p in (ROOT / "amplifier" / "scenarios").glob("*.yaml"))
+"""The checkout's bundled scenarios: the wheel must carry every one of them."""
 
 
 class Venv:

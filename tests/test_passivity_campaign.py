@@ -18,33 +18,14 @@ check the campaign's machinery as well. Runs are short (1.5-3 s simulated).
 
 from __future__ import annotations
 
-import importlib.util
-import math
-import sys
-from pathlib import Path
-
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from amplifier import runner
+from campaign_boxes import box_variants, load_campaign
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _load_campaign():
-    """benchmarks/campaign.py as a module (benchmarks/ is not a package)."""
-    name = "benchmarks_campaign"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / "campaign.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # dataclasses look their module up while the class is built
-    spec.loader.exec_module(mod)
-    return mod
-
-
-campaign = _load_campaign()
+campaign = load_campaign()
 EXAMPLES = 8 if settings.default.max_examples <= 60 else 100
 """Property budget: a few examples in CI, 100 behind ``--slow`` (each is a simulation)."""
 
@@ -55,25 +36,6 @@ def verdict(box: str, params: dict, duration: float, **config):
     res = runner.run(s, None, plots=False)
     assert res.trajectory.status == "ok", res.trajectory.reason
     return res.trajectory, res.verdict
-
-
-def _box_param(box: str, key: str):
-    r = campaign.BOXES[box][key]
-    if r.lo == r.hi:
-        return st.just(r.lo)
-    if key == "lag" and r.lo == 0.0:
-        # 0 (no lag) or at least 10 us: a spool time constant of 1e-9 s makes every run
-        # fail in the solver (more than 100000 steps in one hold interval), whatever the
-        # controller: a simulator limit, not a verdict
-        return st.one_of(st.just(0.0), st.floats(1e-5, r.hi))
-    if r.log:
-        return st.floats(math.log(r.lo), math.log(r.hi)).map(math.exp)
-    return st.floats(r.lo, r.hi)
-
-
-def box_variants(box: str):
-    """Hypothesis strategy: a parameter dict drawn from ``box``'s ranges."""
-    return st.fixed_dictionaries({k: _box_param(box, k) for k in campaign.BOXES[box]})
 
 
 @settings(max_examples=EXAMPLES, deadline=None)

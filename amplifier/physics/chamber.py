@@ -34,10 +34,17 @@ def conductance(model: int, k: float, x: float, A1: float, bore: float, L0: floa
     ``k`` is Kh W/K for ``CONDUCTIVE`` and the film coefficient h W/(m^2 K) for ``WALL``.
     ``ISOTHERMAL`` returns ``inf``; its heat is found by :func:`balance` instead.
     """
+    return model_conductance(model, k, wall_area(x, A1, bore, L0) if model == WALL else 0.0)
+
+
+def model_conductance(model: int, k: float, area: float) -> float:
+    """Kh W/K of the heat model ``model`` with coefficient ``k`` (W/K conductive, W/(m^2 K)
+    wall) over the wetted ``area`` m^2 (read by ``WALL`` only); ``inf`` isothermal, 0
+    adiabatic (docs/physics.md §4)."""
     if model == CONDUCTIVE:
         return k
     if model == WALL:
-        return k * wall_area(x, A1, bore, L0)
+        return k * area
     if model == ISOTHERMAL:
         return math.inf
     return 0.0
@@ -57,13 +64,8 @@ def conductance_rod(model: int, k: float, length: float, A2: float, bore: float,
     The same model and coefficient ``k`` as :func:`conductance` (W/K conductive, W/(m^2 K)
     wall over :func:`rod_wall_area`); ``length`` m is the chamber's own length.
     """
-    if model == CONDUCTIVE:
-        return k
-    if model == WALL:
-        return k * rod_wall_area(length, A2, bore, rod)
-    if model == ISOTHERMAL:
-        return math.inf
-    return 0.0
+    return model_conductance(model, k,
+                             rod_wall_area(length, A2, bore, rod) if model == WALL else 0.0)
 
 
 def balance(m: float, T: float, x: float, v: float, mdot_in: float, mdot_out: float,

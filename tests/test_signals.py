@@ -403,7 +403,8 @@ def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
     doc = json.loads((tmp_path / "w" / "worst.json").read_text())
     assert doc["interrupted_by"] == "SIGTERM" and 1 <= doc["evaluations"] < 40
     assert all(h["status"] == "ok" or h["reason"] == "interrupted by SIGTERM"
-               for h in doc["history"])
+               for h in doc["history"]), [(h["status"], h.get("reason")) for h in doc["history"]
+                                          if h["status"] != "ok"]
     assert doc["worst"]["min_margin"] == min(h["min_margin"] for h in doc["history"])
 
 

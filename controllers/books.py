@@ -290,6 +290,14 @@ def exergy_level_at(k, st, t, x, v, p, T):
 
 
 def exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve) -> float:
+    """The valve command nearest ``u`` that keeps the predicted level above the reserve
+    (:func:`exergy_gate_rule` with the "pushed back" rule as ``k[K_PUSHED_BACK]`` says)."""
+    return exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
+                            k[K_PUSHED_BACK])
+
+
+def exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
+                     pushed_back) -> float:
     """The valve command nearest ``u`` that keeps the predicted level above the reserve.
 
     Predicts the exergy the command would let in over the hold interval ``dt`` s
@@ -302,7 +310,7 @@ def exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve) -> float:
       really empty (a deficit beyond the error bound), where it vents just enough to pay
       the deficit back (with ``Ap = A1`` venting always credits the tank);
     - except while the machine is pushed back against the human (``v < 0`` with ``Fh >
-      0``, ``k[K_PUSHED_BACK]`` on): there the drain ``rho Fh v`` is not the valve's,
+      0``, ``pushed_back`` non-zero): there the drain ``rho Fh v`` is not the valve's,
       throttling would let the load come back harder onto the human, and filling only
       moves exergy from ``G`` into ``W_ex``, which the margin ``G + Mp v^2/2 + W_ex`` still
       holds, so the command passes unchanged.
@@ -318,7 +326,7 @@ def exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve) -> float:
     avail = avail0 - braking_reserve if u > 0.0 else avail0
     if avail < avail0 and avail < 0.0 <= avail0:
         st[T_HELD] += 1.0
-    if k[K_PUSHED_BACK] != 0.0 and v < 0.0 and Fh > 0.0 and avail0 < 0.0:
+    if pushed_back != 0.0 and v < 0.0 and Fh > 0.0 and avail0 < 0.0:
         # The machine is pushed back against the human: the drain rho Fh v is not the
         # valve's, and throttling would make it worse (the human would carry more of the
         # load while it moves back). Filling only moves exergy from G to W_ex, which the

@@ -156,7 +156,9 @@ from controllers.base import Controller, Measurement, PlantInfo
  K_LAG_DAMPING, K_BRAKING, K_MEMORY, K_OFFSET) = range(books.N_TANK_K, books.N_TANK_K + 11)
 # appended: the servo's delay budget c (Lambda (Ts + tau_spool) <= c; 0: off)
 K_DELAY_BUDGET = books.N_TANK_K + 11
-N_K = books.N_TANK_K + 12
+# appended: the braking reserve at the predicted peak velocity (1 on, 0: at the measured one)
+K_PEAK = books.N_TANK_K + 12
+N_K = books.N_TANK_K + 13
 # The law's state: the exergy tank of controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
@@ -167,7 +169,15 @@ N_K = books.N_TANK_K + 12
                                                                 books.N_TANK_S + 15)
 S_STIFFNESS = books.N_TANK_S + 15
 S_INERTIA = S_STIFFNESS + books.N_SLOPE
-N_S = S_INERTIA + books.N_SLOPE
+# appended: the predicted peak velocity m/s (last, largest), samples where the predicted
+# reversal withdrew the "pushed back" rule
+S_PEAK = S_INERTIA + books.N_SLOPE
+S_PEAK_MAX = S_PEAK + 1
+S_N_REVERSAL = S_PEAK + 2
+# appended: the last sample's v m/s and t s (the acceleration's backward difference)
+S_V_LAST = S_PEAK + 3
+S_T_LAST = S_PEAK + 4
+N_S = S_PEAK + 5
 
 
 class PassiveForceScalingConfig(Strict):
@@ -204,6 +214,11 @@ class PassiveForceScalingConfig(Strict):
     braking_reserve: bool = unit("-", "hold in the tank, before filling while the machine "
                                  "drives the motion (v > 0), what the human's braking and the "
                                  "lagging spool will cost it (docs/physics.md §6b)", default=True)
+    peak_prediction: bool = unit("-", "evaluate the braking reserve at the velocity the "
+                                 "motion reaches before the chamber can have vented (the "
+                                 "command held one interval, then a full vent), and withdraw "
+                                 "the pushed-back rule where that motion turns over "
+                                 "(docs/physics.md §6b)", default=True)
     delay_budget: float = unit("1", "c: the servo's decay rate Lambda is capped at c / (Ts/2 + "
                                "tau_spool), half the hold interval and the spool's configured "
                                "lag "
@@ -225,6 +240,8 @@ def passive_reset(k, st) -> None:
     st[S_REF] = math.nan
     books.slope_reset(st, S_STIFFNESS)
     books.slope_reset(st, S_INERTIA)
+    st[S_V_LAST] = math.nan
+    st[S_T_LAST] = math.nan
 
 
 def error_energy(k, e) -> float:
@@ -252,6 +269,56 @@ def reference_rate(k, st, ref, t) -> float:
     st[S_REF_PREV] = ref
     st[S_T_PREV] = t
     return st[S_DREF]
+
+
+def peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt, horizon=0.3) -> float:
+    r"""The largest velocity m/s the motion reaches if the command ``u`` is held for the
+    next hold interval ``dt`` s and the valve then vents fully (docs/physics.md §6b).
+
+    Integrates the nominal adiabatic chamber (docs/physics.md §4, the nominal valve of §3)
+    together with the motion ``M dv/dt = Fa + Fh + F_env`` (``M`` kg the machine and the
+    carried inertia, ``Fh`` N the human's force and ``F_env`` N the environment's without
+    the carried inertia's, both held), the spool
+    following its command through the configured first-order lag from its estimated
+    opening ``st[S_SPOOL]``, by explicit Euler steps of at most 1 ms, from the measured
+    ``x`` m, ``v`` m/s, ``p`` Pa, ``T`` K until, after the hold, the velocity stops growing or
+    the chamber no longer drives the motion by itself (``Fa + F_env <= 0``: what the human
+    then adds, the human's own push, credits the tank as it builds), or ``horizon`` s. What a single chamber cannot undo is the motion it builds: the
+    push of the air already in the chamber and of what the spool still lets in lasts as
+    long as the vent takes, and at a slow control rate, a heavy load or a small valve that
+    is much longer than the hold. Returns ``max(v, v_peak)``.
+    """
+    L0, A1, R, gamma = k[books.K_L0], k[books.K_A1], k[books.K_R], k[books.K_GAMMA]
+    lag = k[books.K_LAG]
+    h = min(1.0e-3, dt) if dt > 0.0 else 1.0e-3
+    n_hold = max(1, int(math.ceil(dt / h))) if dt > 0.0 else 0
+    n_max = n_hold + int(math.ceil(horizon / h))
+    mass = p * A1 * max(L0 + x, 1e-9) / (R * T)
+    a = st[S_SPOOL] if lag > 0.0 else u
+    peak = v
+    for i in range(n_max):
+        cmd = u if i < n_hold else -1.0
+        a = cmd if lag <= 0.0 else cmd + (a - cmd) * math.exp(-h / lag)
+        xx = max(x, 1e-9 - L0)
+        length = max(L0 + xx, 1e-9)
+        pp = mass * R * T / (A1 * length)
+        Fa = mechanics.actuator_force(pp, A1, k[books.K_PATM], k[books.K_AP])
+        acc = (Fa + Fh + F_env) / M
+        if i >= n_hold and (acc <= 0.0 or Fa + F_env <= 0.0):
+            break
+        mdot_in, mdot_out, T_in = valve.three_way(a, pp, T, k[books.K_PS], k[books.K_TS],
+                                                  k[books.K_PATM], k[books.K_T0],
+                                                  int(k[books.K_VALVE]), k[books.K_C1],
+                                                  k[books.K_C2], gamma, R, k[books.K_PCR],
+                                                  0.0)
+        dT = ((mdot_in * (gamma * T_in - T) - mdot_out * (gamma - 1.0) * T) / mass
+              - (gamma - 1.0) * T * v / length)
+        mass = max(mass + (mdot_in - mdot_out) * h, 1e-12)
+        T = max(T + dT * h, 1.0)
+        x = x + v * h
+        v = v + acc * h
+        peak = max(peak, v)
+    return peak
 
 
 def braking_reserve(k, st, x, v, p, T, e, Me) -> float:
@@ -355,11 +422,34 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             st[books.T_INITIAL] = k[K_TANK_INITIAL] + 0.5 * Mv * v * v
         G = books.exergy_update(k, st, t, x, v, p, T, Fh, Fe)
         dt = books.hold_period(k)
-        Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
-        R = braking_reserve(k, st, x, v, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
+        v_last, t_last = st[S_V_LAST], st[S_T_LAST]
+        acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
+        st[S_V_LAST], st[S_T_LAST] = v, t
+        if k[K_PEAK] != 0.0:
+            # the carried inertia from its force: dFe = -Me d(dv/dt) (a weight drops out)
+            Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, acc, Fe)
+        else:
+            Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
+        pushed_back = k[books.K_PUSHED_BACK]
+        v_r = v
+        if k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0:
+            # the reserve at the velocity the motion reaches before the chamber can have
+            # vented (docs/physics.md §6b): the carried inertia's force Me dv/dt taken out of
+            # the measured Fe, the rest held
+            v_r = peak_velocity(k, st, u, x, v, p, T, Fh, Fe + Me * acc,
+                                Mp + max(Mv, 0.0) + Me, dt)
+            st[S_PEAK] = v_r
+            st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
+            if v < 0.0 < v_r and u > 0.0:
+                # the motion the human pushes back turns over within the horizon: filling
+                # would drive what only the human can brake, the "pushed back" rule no
+                # longer holds
+                pushed_back = 0.0
+                st[S_N_REVERSAL] += 1.0
+        R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
         st[S_RESERVE] = R
         st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
-        u_gated = books.exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, R)
+        u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R, pushed_back)
         advance_spool(k, st, u_gated, dt)
         derated = derated or u_gated != u
         u = u_gated
@@ -412,6 +502,7 @@ class PassiveForceScaling(Controller):
         k[K_LAG_DAMPING], k[K_BRAKING] = c.lag_damping, float(c.braking_reserve)
         k[K_MEMORY] = c.stiffness_memory
         k[K_DELAY_BUDGET] = c.delay_budget
+        k[K_PEAK] = float(c.peak_prediction)
         self.law_numbers = k
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)

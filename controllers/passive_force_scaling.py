@@ -425,11 +425,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         v_last, t_last = st[S_V_LAST], st[S_T_LAST]
         acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
         st[S_V_LAST], st[S_T_LAST] = v, t
-        if k[K_PEAK] != 0.0:
-            # the carried inertia from its force: dFe = -Me d(dv/dt) (a weight drops out)
-            Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, acc, Fe)
-        else:
-            Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
+        Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
         pushed_back = k[books.K_PUSHED_BACK]
         v_r = v
         if k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0:
@@ -440,13 +436,17 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                                 Mp + max(Mv, 0.0) + Me, dt)
             st[S_PEAK] = v_r
             st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
-            if v < 0.0 < v_r and u > 0.0:
-                # the motion the human pushes back turns over within the horizon: filling
-                # would drive what only the human can brake, the "pushed back" rule no
-                # longer holds
+        R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
+        if v < 0.0 < v_r and u > 0.0:
+            # the motion the human pushes back turns over within the horizon: filling
+            # drives what only the human can brake. The "pushed back" rule (filling moves
+            # exergy from G into W_ex, which the margin G + Mp v^2/2 + W_ex still holds)
+            # holds only while that margin also covers the braking to come
+            margin = (st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - k[books.K_RESERVE]
+                      - st[books.SI_ERROR])
+            if margin < R:
                 pushed_back = 0.0
                 st[S_N_REVERSAL] += 1.0
-        R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
         st[S_RESERVE] = R
         st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
         u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R, pushed_back)
@@ -576,5 +576,7 @@ class PassiveForceScaling(Controller):
         if self.config.tank:
             d.update(books.tank_diagnostics(st, True))
             d.update({"braking_reserve_max": float(st[S_RESERVE_MAX]),
-                      "braking_reserve_final": float(st[S_RESERVE])})
+                      "braking_reserve_final": float(st[S_RESERVE]),
+                      "braking_peak_velocity_max": float(st[S_PEAK_MAX]),
+                      "tank_turnover_fraction": float(st[S_N_REVERSAL] / n)})
         return d

@@ -321,6 +321,26 @@ def peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt, horizon=0.3) -> float:
     return peak
 
 
+def turnover_limit(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt, margin, iters=8) -> float:
+    """The largest filling ``w`` in ``[0, u]`` whose motion (:func:`peak_velocity`) either
+    does not turn over or whose braking reserve (:func:`braking_reserve` at the peak) the
+    margin ``margin`` J covers; -1 if even a closed valve does not (then the gate decides,
+    docs/physics.md §6b). Bisection, ``iters`` steps."""
+    def ok(w):
+        vp = peak_velocity(k, st, w, x, v, p, T, Fh, F_env, M, dt)
+        return vp <= 0.0 or margin >= braking_reserve(k, st, x, vp, p, T, e, Me)
+    if not ok(0.0):
+        return -1.0
+    lo, hi = 0.0, u
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def braking_reserve(k, st, x, v, p, T, e, Me) -> float:
     r"""``R`` J the tank must hold before the valve may fill (docs/physics.md §6b).
 
@@ -427,6 +447,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         st[S_V_LAST], st[S_T_LAST] = v, t
         Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
         pushed_back = k[books.K_PUSHED_BACK]
+        hold = -1.0
         v_r = v
         if k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0:
             # the reserve at the velocity the motion reaches before the chamber can have
@@ -447,9 +468,18 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             if margin < R:
                 pushed_back = 0.0
                 st[S_N_REVERSAL] += 1.0
+                # the largest filling that does not turn the motion over beyond what the
+                # margin pays back: it keeps carrying the load the human pushes back
+                # (venting, or shutting, would leave it to the human alone)
+                hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Me * acc,
+                                      Mp + max(Mv, 0.0) + Me, Me, dt, margin)
         st[S_RESERVE] = R
         st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
-        u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R, pushed_back)
+        if hold >= 0.0:
+            u_gated = hold
+        else:
+            u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R,
+                                             pushed_back)
         advance_spool(k, st, u_gated, dt)
         derated = derated or u_gated != u
         u = u_gated

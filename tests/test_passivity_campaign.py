@@ -9,9 +9,10 @@ check the campaign's machinery as well. Runs are short (1.5-3 s simulated).
 - regression tests for the failure modes of issue 10, each on a variant that violated
   before the lag damper (numbers in the docstrings) and with the damper switched off still
   does, so the test can fail: human braking, spool lag, 100 Hz control;
-- a hypothesis property over all four boxes (passes at the CI budget; the cases it finds
-  with ``--slow`` are strict xfails), and the delay budget's regression on two draws of
-  seed 7;
+- a hypothesis property over all four boxes (passes at the CI budget), the cases it found
+  with ``--slow`` before the braking reserve's peak prediction, the delay budget's
+  regression on two draws of seed 7, and the peak prediction's on three campaign
+  violators;
 - the ``derated_fraction`` diagnostic reaches the trajectory's diagnostics, in ``[0, 1]``;
 - the campaign script's outputs and its bad-input exit code.
 """
@@ -66,8 +67,10 @@ port rho Fh v drains the tank; -19.7 J before (force_scaling -150 J)."""
 def test_failure_modes_of_issue_10_are_passive(params):
     _, v = verdict("lifting", params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
-    # the lag damper and the servo's delay budget each fix it; without both it violates
-    _, off = verdict("lifting", params, 3.0, lag_damping=0.0, delay_budget=0.0)
+    # the lag damper, the servo's delay budget and the braking reserve's peak prediction
+    # each fix it; without all three it violates
+    _, off = verdict("lifting", params, 3.0, lag_damping=0.0, delay_budget=0.0,
+                     peak_prediction=False)
     assert not off.passive and off.main.min_margin < -1.0
 
 
@@ -138,7 +141,7 @@ def test_delay_budget_keeps_the_ringing_loop_passive(box, i):
     params = campaign.draw(box, 7, i)
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
-    _, off = verdict(box, params, 3.0, delay_budget=0.0)
+    _, off = verdict(box, params, 3.0, delay_budget=0.0, peak_prediction=False)
     assert not off.passive and off.main.min_margin < -5.0
 
 
@@ -149,15 +152,17 @@ def test_every_box_is_passive(box, data):
     """Issue 10 item 1: any variant of any box (3 s from the static equilibrium, the tank
     empty, the same c2 as force_scaling) passes the exergy verdict.
 
-    Passes at the CI budget; with ``--slow`` (100 examples a box) hypothesis still finds the
-    open cases below (small, at 100-120 Hz control on a light load and a soft arm)."""
+    Passes at the CI budget; with ``--slow`` (100 examples a box) it found the two small
+    cases below (100-120 Hz control, a light load, a soft arm) before the braking reserve's
+    peak prediction."""
     params = data.draw(box_variants(box), label="params")
     tr, v = verdict(box, params, 3.0)
     assert v.passive, f"{box} {params}: min margin {v.main.min_margin:.4g} J"
 
 
-# What the property finds with --slow (shrunk): still open, kept so a fix shows (strict).
-OPEN_CASES = [
+# What the property found with --slow (shrunk) before the braking reserve's peak
+# prediction: small violations on a 1 kg load at 116 Hz control, strict xfails until then.
+SLOW_PROPERTY_CASES = [
     ("contact_lag", {"rho": 16.0, "control_rate": 115.58428452718766, "lag": 0.0078125,
                      "wall": 22026.465794806718, "load": 1.0, "arm": 500.0, "frequency": 0.25}),
     ("lifting", {"rho": 11.0, "control_rate": 115.58428452718766, "lag": 0.0, "load": 1.0,
@@ -165,8 +170,30 @@ OPEN_CASES = [
 ]
 
 
-@pytest.mark.xfail(strict=True, reason="open: a 1 kg load at 116 Hz control (docs/controllers.md)")
-@pytest.mark.parametrize(("box", "params"), OPEN_CASES, ids=["contact_lag", "lifting"])
-def test_open_cases_found_by_the_property(box, params):
+@pytest.mark.parametrize(("box", "params"), SLOW_PROPERTY_CASES, ids=["contact_lag", "lifting"])
+def test_cases_found_by_the_slow_property_are_passive(box, params):
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+
+
+# The violators of the campaign (seeds 0, 7, 11; 23 unseen then) at the delay budget: the
+# human brakes, rho times in the tank, a motion the chamber goes on driving after the
+# command closes (the air already in it and what the lagging spool still lets in, through a
+# vent that takes longer than a hold at 100-150 Hz), or that a filling let in while the
+# human pushed the load back turned over. The braking reserve at the predicted peak
+# velocity (docs/physics.md §6b, config ``peak_prediction``) removes them; exact campaign
+# draws, so they replay the tables.
+PEAK_CASES = [("contact_stiff", 7, 117), ("contact_lag", 11, 197), ("contact_lag", 23, 193)]
+
+
+@pytest.mark.parametrize(("box", "seed", "i"), PEAK_CASES,
+                         ids=["wall-147Hz-25kg", "wall-101Hz-6ms", "wall-121Hz-9ms"])
+def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
+    params = campaign.draw(box, seed, i)
+    tr, v = verdict(box, params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+    d = tr.diagnostics
+    assert d["braking_peak_velocity_max"] > 0.0
+    assert 0.0 < d["tank_turnover_fraction"] <= 1.0  # the turnover rule acted
+    _, off = verdict(box, params, 3.0, peak_prediction=False)
+    assert not off.passive and off.main.min_margin < -5.0

@@ -95,8 +95,22 @@ of the load it carries, the push the chamber keeps up while it vents (the force 
 above the target over ``tau_spool + Ts``), and the exergy the lagging spool still lets in
 after the command closes (the controller integrates its own command through the
 configured lag). The gate holds that reserve, :func:`braking_reserve`,
-on top of ``tank_reserve`` before it lets the valve fill while ``v > 0`` (config
-``braking_reserve``, default on). The carried load's inertia is estimated on line from
+on top of ``tank_reserve`` before it lets the valve fill while the motion goes along
+``+x`` (config ``braking_reserve``, default on).
+
+The reserve is evaluated at the velocity the motion *reaches*, not the one measured
+(config ``peak_prediction``, default on; :func:`peak_velocity`): the command held for the
+next hold interval, then a full vent, through the spool's configured lag, along the
+nominal adiabatic chamber and the motion under the held human and environment forces,
+until the chamber no longer drives the motion by itself. At 100-150 Hz, with a heavy load
+or a lagging spool, the air already in the chamber keeps pushing for far longer than a
+hold (the vent takes 50-100 ms at the campaign's violators), and a load the human pushes
+back (``v < 0``) turns over within it. Where that turnover's reserve exceeds the margin
+``G + Mp v^2/2 + W_ex`` (what the "pushed back" rule relies on), the rule no longer holds:
+the valve fills only as far as the motion does not turn over beyond what the margin pays
+back (:func:`turnover_limit`, bisection), and if even a closed valve turns it over the gate
+decides (it vents). Reported: ``braking_peak_velocity_max`` m/s and
+``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The carried load's inertia is estimated on line from
 ``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported:
 ``braking_reserve_max``
 J, ``braking_reserve_final`` J and ``tank_braking_held_fraction`` (the share of samples

@@ -494,6 +494,15 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         else:
             u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R,
                                              pushed_back)
+        if (k[K_PEAK] != 0.0 and v > 0.0 and u_gated > -1.0
+                and mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM],
+                                             k[books.K_AP]) + Fe + Me * acc > 0.0
+                and st[books.T_LEVEL] - k[books.K_RESERVE] - st[books.SI_ERROR] < R
+                and books.gate_cost(k, -1.0, x, v, p, T, dt) <= 0.0):
+            # the air in the chamber drives the motion by itself (Fa + F_env > 0) and the
+            # braking it will cost is not in the tank: vent fully, the motion the machine
+            # drives is not amplified beyond what the tank pays back (docs/physics.md §6b)
+            u_gated = -1.0
         advance_spool(k, st, u_gated, dt)
         derated = derated or u_gated != u
         u = u_gated

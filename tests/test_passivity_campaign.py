@@ -180,14 +180,18 @@ def test_cases_found_by_the_slow_property_are_passive(box, params):
 # human brakes, rho times in the tank, a motion the chamber goes on driving after the
 # command closes (the air already in it and what the lagging spool still lets in, through a
 # vent that takes longer than a hold at 100-150 Hz), or that a filling let in while the
-# human pushed the load back turned over. The braking reserve at the predicted peak
+# human pushed the load back turned over (lifting 123 of seed 0: a 2 kg load on a
+# 4500 N/m arm at rho 17.8 and 103 Hz, the servo's ring of "Layer 1"). The braking reserve
+# at the predicted peak
 # velocity (docs/physics.md §6b, config ``peak_prediction``) removes them; exact campaign
 # draws, so they replay the tables.
-PEAK_CASES = [("contact_stiff", 7, 117), ("contact_lag", 11, 197), ("contact_lag", 23, 193)]
+PEAK_CASES = [("lifting", 0, 123), ("contact_stiff", 7, 117), ("contact_lag", 11, 197),
+              ("contact_lag", 23, 193)]
 
 
 @pytest.mark.parametrize(("box", "seed", "i"), PEAK_CASES,
-                         ids=["wall-147Hz-25kg", "wall-101Hz-6ms", "wall-121Hz-9ms"])
+                         ids=["lift-103Hz-2kg", "wall-147Hz-25kg", "wall-101Hz-6ms",
+                              "wall-121Hz-9ms"])
 def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
     params = campaign.draw(box, seed, i)
     tr, v = verdict(box, params, 3.0)

@@ -109,7 +109,9 @@ back (``v < 0``) turns over within it. Where that turnover's reserve exceeds the
 ``G + Mp v^2/2 + W_ex`` (what the "pushed back" rule relies on), the rule no longer holds:
 the valve fills only as far as the motion does not turn over beyond what the margin pays
 back (:func:`turnover_limit`, bisection), and if even a closed valve turns it over the gate
-decides (it vents). Reported: ``braking_peak_velocity_max`` m/s and
+decides (it vents). Where the air drives the motion by itself (``v > 0``, ``Fa + F_env >
+0``) and the tank does not hold the reserve, the valve vents fully: the motion is not
+amplified beyond what the tank pays back. Reported: ``braking_peak_velocity_max`` m/s and
 ``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The carried load's inertia is estimated on line from
 ``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported:
 ``braking_reserve_max``

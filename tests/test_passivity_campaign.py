@@ -154,7 +154,7 @@ def test_every_box_is_passive(box, data):
 
     Passes at the CI budget; with ``--slow`` (100 examples a box) it found the two small
     cases below (100-120 Hz control, a light load, a soft arm) before the braking reserve's
-    peak prediction."""
+    peak prediction, and finds the open case below after it."""
     params = data.draw(box_variants(box), label="params")
     tr, v = verdict(box, params, 3.0)
     assert v.passive, f"{box} {params}: min margin {v.main.min_margin:.4g} J"
@@ -172,6 +172,20 @@ SLOW_PROPERTY_CASES = [
 
 @pytest.mark.parametrize(("box", "params"), SLOW_PROPERTY_CASES, ids=["contact_lag", "lifting"])
 def test_cases_found_by_the_slow_property_are_passive(box, params):
+    _, v = verdict(box, params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+
+
+# What the --slow property finds at the current code (shrunk): a 1 kg lift on a soft arm
+# at 100 Hz without spool lag, -0.59 J (-3.8 J with ``peak_prediction: false``). Open,
+# kept so a fix shows (strict).
+OPEN_CASES = [("lifting", {"rho": 15.0, "control_rate": 100.42136666458902, "lag": 0.0,
+                           "load": 1.0, "arm": 500.0, "frequency": 0.125})]
+
+
+@pytest.mark.xfail(strict=True, reason="open: a 1 kg lift at 100 Hz (docs/controllers.md)")
+@pytest.mark.parametrize(("box", "params"), OPEN_CASES, ids=["lifting-100Hz-1kg"])
+def test_open_case_found_by_the_slow_property(box, params):
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
 

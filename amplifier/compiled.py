@@ -84,7 +84,7 @@ KERNELS = ("_plant_rhs", "_law_rhs", "_plant_adaptive", "_law_adaptive", "_plant
            "_continuous_command", "_apply_law", "_law_storage", "_batch", "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
-INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm",
+INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm", "_plant_interval",
                     "_copy", "evaluate", "_apply_law"})
 """Functions inlined into their compiled callers (numba IR inlining). The integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
@@ -96,6 +96,15 @@ so the integrator and the batch loop call it from one place each."""
 
 OVERRIDES = {"amplifier.integrate": {"LOOPS": True}, "amplifier.compiled": {"TRACE": False}}
 """Module constants that differ in the compiled copies (numba folds them at compile time)."""
+
+JIT_OPTIONS = {"error_model": "numpy", "nogil": True, "_nrt": False}
+"""numba options of every compiled copy (and of the benchmark's floor, which must be compiled
+as the kernel is). ``_nrt=False`` compiles without numba's reference-counted runtime: the
+kernels allocate nothing (every array comes from Python, which keeps it alive for the call)
+and return no array to Python, so they need no reference counts, and each count is an
+atomic operation on a function call that the optimiser cannot see through (it must reload
+every array element after it). Measured on the paper task: the kernel from 9.7 ms to
+4.7 ms. A kernel that allocated an array would not compile ("NRT required")."""
 
 H_MIN, MAX_STEPS = 1e-12, 100000
 """The defaults of :func:`amplifier.integrate.hold_interval`."""
@@ -558,7 +567,7 @@ def kernels(use: bool | None = None) -> Kernels | None:
         t0 = time.perf_counter()
         _install_locator(source_stamp(), cache_dir())
         def njit(func, **extra):
-            return numba.njit(func, cache=True, error_model="numpy", nogil=True, **extra)
+            return numba.njit(func, cache=True, **JIT_OPTIONS, **extra)
 
         copies: dict = {}
         for mod in SOURCE_MODULES:

@@ -523,7 +523,7 @@ def floor_runner(s):
     X, V, TEMP, SPOOL = plant.X, plant.V, plant.TEMP, plant.SPOOL
     O_P, O_FH, O_FE, P_TAU = plant.O_P, plant.O_FH, plant.O_FE, plant.P_TAU
 
-    @numba.njit(error_model="numpy")
+    @numba.njit(**compiled.JIT_OPTIONS)  # compiled as the kernels are
     def loop(n, dt, y, P, hp, env, cp, cst, k1, k2, k3, k4, z, meas, out):
         m = y.shape[0]
         for i in range(n):

@@ -659,7 +659,7 @@ class Batch:
         :data:`CONTINUOUS_LAWS`): the grid is the output samples only.
     """
 
-    CHUNK = 2000
+    CHUNK = 20000
     """Grid points per compiled call (progress is reported between calls)."""
 
     def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray,

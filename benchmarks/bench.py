@@ -602,7 +602,9 @@ def variant_cost(scenario_path: str, n: int = 200, repeat: int = 3) -> dict:
     """One process, ``n`` variants of :data:`SPEED_VARY` run as a sweep's worker runs them
     (:func:`amplifier.sweep.run_variant`: build, simulate, judge, the row), against the
     compiled kernel's time on the same variants: ``{"variant": s, "kernel": s, "ratio"}``
-    per variant (best of ``repeat`` passes; the round trip to the pool is not in it)."""
+    per variant (best of ``repeat`` passes; the round trip to the pool is not in it), and the
+    same in the thread's CPU seconds (``variant_cpu``, ``kernel_cpu``, ``ratio_cpu``: what
+    a shared machine's load does not inflate)."""
     from amplifier import sweep
 
     ctx, axes = sweep.prepare(scenario_path, list(SPEED_VARY))
@@ -610,14 +612,19 @@ def variant_cost(scenario_path: str, n: int = 200, repeat: int = 3) -> dict:
     values = list(itertools.islice(sweep.variants(axes, None, 0), n))
     for v in values[:5]:
         sweep.run_variant(ctx, v, None)
-    best_v, best_k = math.inf, math.inf
+    best = {"wall": [math.inf, math.inf], "cpu": [math.inf, math.inf]}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        rows, ks = kernel_times(lambda: [sweep.run_variant(ctx, v, None) for v in values])
-        wall = time.perf_counter() - t0
-        assert all(r["status"] == "ok" for r in rows), [r for r in rows if r["status"] != "ok"][:1]
-        best_v, best_k = min(best_v, wall / n), min(best_k, sum(ks) / n)
-    return {"n": n, "variant": best_v, "kernel": best_k, "ratio": best_v / best_k}
+        for key, clock in (("wall", time.perf_counter), ("cpu", time.thread_time)):
+            t0 = clock()
+            rows, ks = kernel_times(lambda: [sweep.run_variant(ctx, v, None) for v in values],
+                                    clock)
+            spent = clock() - t0
+            assert all(r["status"] == "ok" for r in rows), [r for r in rows
+                                                            if r["status"] != "ok"][:1]
+            best[key] = [min(best[key][0], spent / n), min(best[key][1], sum(ks) / n)]
+    (best_v, best_k), (cpu_v, cpu_k) = best["wall"], best["cpu"]
+    return {"n": n, "variant": best_v, "kernel": best_k, "ratio": best_v / best_k,
+            "variant_cpu": cpu_v, "kernel_cpu": cpu_k, "ratio_cpu": cpu_v / cpu_k}
 
 
 def hpa_sweep_wall(scenario_path: str, jobs: int = 2, vary=SPEED_VARY,
@@ -690,7 +697,8 @@ def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
           f"kernel {cpu_kernel * 1e3:.2f} ms, {out['floor_ratio_kernel_cpu']:.2f}x")
     print(f"a sweep's variant ({cost['n']} variants, one process): {cost['variant'] * 1e3:.2f} ms "
           f"against its kernel {cost['kernel'] * 1e3:.2f} ms: {cost['ratio']:.2f}x (<= 1.2: "
-          f"{ok(cost['ratio'] <= 1.2)})")
+          f"{ok(cost['ratio'] <= 1.2)}); in CPU seconds {cost['variant_cpu'] * 1e3:.2f} against "
+          f"{cost['kernel_cpu'] * 1e3:.2f} ms, {cost['ratio_cpu']:.2f}x")
     print(f"hpa sweep, {big['n']} variants, --jobs 2: {big['wall']:.1f} s (<= 40 s: "
           f"{ok(big['wall'] <= 40.0 and big['n'] == 10000)}); load average "
           f"{big['load_before']:.2f} before, {big['load_after']:.2f} after; "

@@ -84,15 +84,17 @@ KERNELS = ("_plant_rhs", "_law_rhs", "_plant_adaptive", "_law_adaptive", "_plant
            "_continuous_command", "_apply_law", "_law_storage", "_batch", "_profile_series")
 """The coupling kernels of this module that are compiled alongside."""
 
-INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm", "_plant_interval",
-                    "_copy", "evaluate", "_apply_law"})
+INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm",
+                    "_plant_interval", "_copy", "evaluate", "_apply_law"})
 """Functions inlined into their compiled callers (numba IR inlining). The integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
 function that is not inlined makes numba embed its address, which disables caching. The
 right-hand side (``plant.evaluate``, and ``profiles.evaluate`` in it) is inlined because a
 call passes five arrays field by field and counts their references: on the paper task
 that was a quarter of the run (10.5 ms against 8.0). Each call site is a copy to compile,
-so the integrator and the batch loop call it from one place each."""
+so the integrator and the batch loop call it from one place each. The plant's hold interval
+(``_plant_interval``) is inlined into the loop: 5 % of the paper task's kernel for about
+10 % more compile time."""
 
 OVERRIDES = {"amplifier.integrate": {"LOOPS": True}, "amplifier.compiled": {"TRACE": False}}
 """Module constants that differ in the compiled copies (numba folds them at compile time)."""

@@ -662,7 +662,11 @@ class Batch:
     """
 
     CHUNK = 20000
-    """Grid points per compiled call (progress is reported between calls)."""
+    """Grid points per compiled call (progress is reported between calls): a 10 s task at
+    1 kHz is one call (the arguments' unboxing is paid once)."""
+    RELEASE_CHUNK = 2000
+    """Grid points per compiled call when the record gives its pages back after each call
+    (``release``, a spilled record): its resident set stays about this many rows."""
 
     def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray,
                  evaluate=plant.evaluate, cst: np.ndarray | None = None, sense=None,
@@ -739,7 +743,8 @@ class Batch:
         """Run the whole grid, filling the ``rec_*`` arrays (one row per output sample).
 
         ``progress(t)`` is called about every 0.5 s, ``release()`` (if given) after every
-        chunk of :data:`CHUNK` grid points (a spilled record gives its pages back there).
+        chunk of :data:`CHUNK` grid points (:data:`RELEASE_CHUNK` with ``release``: a
+        spilled record gives its pages back there).
         An interrupt (``KeyboardInterrupt``) propagates; rows are complete once their time
         is written, and :meth:`store` records the storage of those left.
 
@@ -772,7 +777,8 @@ class Batch:
             st[S_EVALS], st[S_FRESH] = 1.0, 1.0
         last = time.perf_counter()
         i = 0
-        end = min(n, self.CHUNK)
+        chunk = self.CHUNK if release is None else self.RELEASE_CHUNK
+        end = min(n, chunk)
         while i < n:
             try:
                 code, i_stop = self.kernel(i, end, times, is_out, is_ctl, y, rtol, atol, method,
@@ -811,7 +817,7 @@ class Batch:
                     reason = f"solver: {msg}; state {sim_mod.state_text(y)}"
                 break
             i = end
-            end = min(n, i + self.CHUNK)
+            end = min(n, i + chunk)
             if release is not None:
                 release()
             if progress is not None and i < n and time.perf_counter() - last > 0.5:

@@ -162,7 +162,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     try:
         k, status, reason, evals, steps, has_ref, y = batch.run(
             model, y, h, atol, sim.rtol, integrate.METHODS[sim.method], times, is_out, is_ctl,
-            *rec, raw.ticker(progress), raw.release)
+            *rec, raw.ticker(progress), raw.release if raw.spilled else None)
     except KeyboardInterrupt as exc:  # rows are complete once their time is written
         k = raw.recorded()
         batch.store(k, *rec[:3], rec[5])

@@ -85,17 +85,28 @@ KERNELS = ("_plant_rhs", "_law_rhs", "_plant_adaptive", "_law_adaptive", "_plant
 """The coupling kernels of this module that are compiled alongside."""
 
 INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm",
-                    "_copy", "evaluate", "_apply_law"})
+                    "_plant_interval", "_copy", "evaluate", "_apply_law"})
 """Functions inlined into their compiled callers (numba IR inlining). The integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
 function that is not inlined makes numba embed its address, which disables caching. The
 right-hand side (``plant.evaluate``, and ``profiles.evaluate`` in it) is inlined because a
 call passes five arrays field by field and counts their references: on the paper task
 that was a quarter of the run (10.5 ms against 8.0). Each call site is a copy to compile,
-so the integrator and the batch loop call it from one place each."""
+so the integrator and the batch loop call it from one place each. The plant's hold interval
+(``_plant_interval``) is inlined into the loop: 5 % of the paper task's kernel for about
+10 % more compile time."""
 
 OVERRIDES = {"amplifier.integrate": {"LOOPS": True}, "amplifier.compiled": {"TRACE": False}}
 """Module constants that differ in the compiled copies (numba folds them at compile time)."""
+
+JIT_OPTIONS = {"error_model": "numpy", "nogil": True, "_nrt": False}
+"""numba options of every compiled copy (and of the benchmark's floor, which must be compiled
+as the kernel is). ``_nrt=False`` compiles without numba's reference-counted runtime: the
+kernels allocate nothing (every array comes from Python, which keeps it alive for the call)
+and return no array to Python, so they need no reference counts, and each count is an
+atomic operation on a function call that the optimiser cannot see through (it must reload
+every array element after it). Measured on the paper task: the kernel from 9.7 ms to
+4.7 ms. A kernel that allocated an array would not compile ("NRT required")."""
 
 H_MIN, MAX_STEPS = 1e-12, 100000
 """The defaults of :func:`amplifier.integrate.hold_interval`."""
@@ -558,7 +569,7 @@ def kernels(use: bool | None = None) -> Kernels | None:
         t0 = time.perf_counter()
         _install_locator(source_stamp(), cache_dir())
         def njit(func, **extra):
-            return numba.njit(func, cache=True, error_model="numpy", nogil=True, **extra)
+            return numba.njit(func, cache=True, **JIT_OPTIONS, **extra)
 
         copies: dict = {}
         for mod in SOURCE_MODULES:
@@ -650,8 +661,12 @@ class Batch:
         :data:`CONTINUOUS_LAWS`): the grid is the output samples only.
     """
 
-    CHUNK = 2000
-    """Grid points per compiled call (progress is reported between calls)."""
+    CHUNK = 20000
+    """Grid points per compiled call (progress is reported between calls): a 10 s task at
+    1 kHz is one call (the arguments' unboxing is paid once)."""
+    RELEASE_CHUNK = 2000
+    """Grid points per compiled call when the record gives its pages back after each call
+    (``release``, a spilled record): its resident set stays about this many rows."""
 
     def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray,
                  evaluate=plant.evaluate, cst: np.ndarray | None = None, sense=None,
@@ -728,7 +743,8 @@ class Batch:
         """Run the whole grid, filling the ``rec_*`` arrays (one row per output sample).
 
         ``progress(t)`` is called about every 0.5 s, ``release()`` (if given) after every
-        chunk of :data:`CHUNK` grid points (a spilled record gives its pages back there).
+        chunk of :data:`CHUNK` grid points (:data:`RELEASE_CHUNK` with ``release``: a
+        spilled record gives its pages back there).
         An interrupt (``KeyboardInterrupt``) propagates; rows are complete once their time
         is written, and :meth:`store` records the storage of those left.
 
@@ -761,7 +777,8 @@ class Batch:
             st[S_EVALS], st[S_FRESH] = 1.0, 1.0
         last = time.perf_counter()
         i = 0
-        end = min(n, self.CHUNK)
+        chunk = self.CHUNK if release is None else self.RELEASE_CHUNK
+        end = min(n, chunk)
         while i < n:
             try:
                 code, i_stop = self.kernel(i, end, times, is_out, is_ctl, y, rtol, atol, method,
@@ -800,7 +817,7 @@ class Batch:
                     reason = f"solver: {msg}; state {sim_mod.state_text(y)}"
                 break
             i = end
-            end = min(n, i + self.CHUNK)
+            end = min(n, i + chunk)
             if release is not None:
                 release()
             if progress is not None and i < n and time.perf_counter() - last > 0.5:

@@ -1,4 +1,4 @@
-"""``hpa paper --out DIR [--fast]``: regenerate the paper's figures (:mod:`amplifier.paper.figures`)."""
+"""``hpa paper --out DIR [--fast] [--jobs N]``: regenerate the paper's figures (:mod:`amplifier.paper.figures`)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ HELP = ("regenerate the figures of Durbha & Li (2012) and the Theorem-1 check "
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``hpa paper --out DIR [--fast]``."""
+    """The arguments of ``hpa paper --out DIR [--fast] [--jobs N]``."""
     from amplifier import progress
 
     p.add_argument("--out", type=Path, default=None,
@@ -24,6 +24,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     progress.add_arguments(p)
     p.add_argument("--fast", action="store_true",
                    help="fewer start states, coarse optimal control, a 2 s task (seconds)")
+    p.add_argument("--jobs", type=int, default=0,
+                   help="processes for the start states of the two-chamber table "
+                        "(default: one per core; 1 runs in this process)")
     p.add_argument("--scenario", type=Path, default=None,
                    help="task of Figures 6-7 and actuator of 3-5: a file or a bundled name "
                         "(default: the bundled paper-sinusoid)")
@@ -36,19 +39,28 @@ def register_commands(register) -> None:
 
 def run(args) -> int:
     """Write the figures, the table and ``index.md``; 0 on success (errors raise)."""
-    from amplifier import bundled, output, progress
+    from amplifier import bundled, output, progress, workers
+    from amplifier.cli import UsageError
     from amplifier.paper import figures
 
+    jobs = int(getattr(args, "jobs", 0) or 0)
+    if jobs < 0:
+        raise UsageError(f"--jobs: must be >= 0 (0: one per core), got {jobs}")
     out = Path(args.out) if args.out is not None else Path("runs") / "paper"
     overwrite = bool(getattr(args, "overwrite", False))
     scenario_path = getattr(args, "scenario", None) or bundled.resolve(DEFAULT_SCENARIO)
     output.check(out, overwrite=overwrite, what="paper folder", option=output.option_name(args),
                  protect=[output.scenario_file(scenario_path)])
     printer = progress.Printer("hpa paper", every=5.0) if progress.wanted(args) else None
-    with progress.Heartbeat(printer, "starting") as beat:
-        with output.building(out, "paper", overwrite=overwrite) as tmp:  # whole or nothing
-            made = figures.make_all(tmp, fast=bool(getattr(args, "fast", False)),
-                                    scenario_path=scenario_path, stage=beat.stage)
+    try:
+        with progress.Heartbeat(printer, "starting") as beat:
+            with output.building(out, "paper", overwrite=overwrite) as tmp:  # whole or nothing
+                made = figures.make_all(tmp, fast=bool(getattr(args, "fast", False)),
+                                        scenario_path=scenario_path, stage=beat.stage,
+                                        jobs=jobs)
+    except KeyboardInterrupt as exc:  # SIGINT / SIGTERM: the workers are stopped, nothing kept
+        raise workers.Stopped(workers.interrupt_name(exc),
+                              f"no paper folder was written ({out} is untouched)") from None
     paths = [out / Path(p).relative_to(tmp) for p in made]
     for p in paths:
         print(p)

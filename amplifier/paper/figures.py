@@ -294,11 +294,15 @@ def _table_double_md(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def theorem1_double(out: Path, fast: bool = False, ladders=None) -> tuple[list[Path], str]:
+def theorem1_double(out: Path, fast: bool = False, ladders=None, jobs: int = 1,
+                    progress=None) -> tuple[list[Path], str]:
     """Solve (or take ``ladders``) and write ``fig5_phase_double``, ``theorem1_double.csv``
-    and ``.json``; returns the paths and the ``index.md`` section."""
+    and ``.json``; returns the paths and the ``index.md`` section. ``jobs`` processes solve
+    the start states (:func:`amplifier.paper.optimal2.theorem1_double_grid`; the files are
+    the same whatever ``jobs``, but for the ``wall_time`` column), ``progress(finished,
+    total)`` is called after each."""
     if ladders is None:
-        pair, ladders = optimal2.theorem1_double_grid(fast=fast)
+        pair, ladders = optimal2.theorem1_double_grid(fast=fast, jobs=jobs, progress=progress)
     else:
         pair = ladders[0].result.pair
     rows = [L.row() for L in ladders]
@@ -352,7 +356,7 @@ def theorem1_double(out: Path, fast: bool = False, ladders=None) -> tuple[list[P
 
 
 def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None,
-             stage=None) -> list[Path]:
+             stage=None, jobs: int = 1) -> list[Path]:
     """Regenerate the paper's figures and the Theorem-1 table into ``out_dir``.
 
     Parameters
@@ -365,6 +369,9 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None,
         The task of Figures 6-7 and the actuator of Figures 3-5 (default: the paper's).
     stage : callable, optional
         Called with a short text as each step starts (progress, :mod:`amplifier.progress`).
+    jobs : int
+        Processes for the independent start states of the two-chamber table (0: one per
+        core, 1: this process alone); the files do not depend on it (but for timings).
 
     Returns
     -------
@@ -436,8 +443,11 @@ def make_all(out_dir, fast: bool = False, scenario_path: Path | None = None,
     paths += [out / "theorem1.csv", out / "theorem1.json"]
 
     # Theorem 1 for two chambers (beyond the paper)
-    stage("Theorem 1 for two chambers (optimal control)")
-    p2, double_text = theorem1_double(out, fast)
+    what = "Theorem 1 for two chambers (optimal control)"
+    stage(what)
+    p2, double_text = theorem1_double(
+        out, fast, jobs=jobs,
+        progress=lambda k, n: stage(f"{what}: {k}/{n} start states"))
     paths += p2
 
     # Figures 6, 7

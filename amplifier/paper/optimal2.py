@@ -1076,15 +1076,26 @@ FULL = {"N": 24, "thermal_numbers": (1.0e3, 1.0e4, 1.0e5, 1.0e6),
 """Settings of the full table."""
 
 
+def _ladder(pair: ClosedPair, T1: float, T2: float, x: float, opts: dict) -> Ladder:
+    """:func:`continuation` with the settings ``opts`` (a process pool's task)."""
+    return continuation(pair, T1, T2, x, **opts)
+
+
 def theorem1_double_grid(pair: ClosedPair | None = None, states=None, *, fast: bool = False,
-                         **kw) -> tuple[ClosedPair, list[Ladder]]:
+                         jobs: int = 1, progress=None, **kw) -> tuple[ClosedPair, list[Ladder]]:
     """:func:`continuation` from each start state of :func:`default_grid`.
 
-    Settings :data:`FULL` (or :data:`FAST`), overridden by keywords. Returns the pair and
-    the ladders.
+    Settings :data:`FULL` (or :data:`FAST`), overridden by keywords. The start states are
+    independent: ``jobs`` processes solve them (0: one per core, 1: in this process;
+    :func:`amplifier.paper.parallel.map_ordered`), with the same ladders whatever ``jobs``.
+    ``progress(finished, total)`` is called after each state. Returns the pair and the
+    ladders, in the order of the states.
     """
+    from amplifier.paper import parallel
+
     pair, grid = default_grid(pair, fast)
     states = grid if states is None else states
     opts = dict(FAST if fast else FULL)
     opts.update(kw)
-    return pair, [continuation(pair, T1, T2, x, **opts) for T1, T2, x in states]
+    items = [(pair, T1, T2, x, opts) for T1, T2, x in states]
+    return pair, parallel.map_ordered(_ladder, items, jobs=jobs, done=progress)

@@ -142,13 +142,40 @@ def test_isothermal_start_needs_no_adiabatic_leg():
     assert st_["n_isothermal"] == 10
 
 
-def test_paper_command_fast(tmp_path):
-    from amplifier import cli
+def _without_wall_time(rows):
+    return [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]
 
-    assert cli.main(["paper", "--out", str(tmp_path), "--fast"]) == 0
-    names = {p.name for p in tmp_path.iterdir()}
-    for stem in ("fig3_pv_hot", "fig4_pv_cold", "fig5_phase", "fig6_temperature", "fig7_storage"):
-        assert f"{stem}.png" in names and f"{stem}.svg" in names
-    assert {"index.md", "theorem1.csv", "theorem1.json"} <= names
-    text = (tmp_path / "index.md").read_text()
-    assert "Theorem 1 check" in text and "fig7_storage.png" in text
+
+def test_paper_command_fast(tmp_path):
+    """``hpa paper --fast`` with ``--jobs 1`` and ``--jobs 2`` (the two-chamber start
+    states in a process pool): every file, the same two-chamber table, figure and index
+    whatever the number of processes (only the timing column differs)."""
+    import csv
+    import json
+
+    from amplifier import cli
+    from amplifier.paper import optimal2
+
+    folders = []
+    for jobs in (1, 2):
+        out = tmp_path / f"jobs{jobs}"
+        assert cli.main(["paper", "--out", str(out), "--fast", "--jobs", str(jobs)]) == 0
+        names = {p.name for p in out.iterdir()}
+        for stem in ("fig3_pv_hot", "fig4_pv_cold", "fig5_phase", "fig6_temperature",
+                     "fig7_storage", "fig5_phase_double"):
+            assert f"{stem}.png" in names and f"{stem}.svg" in names
+        assert {"index.md", "theorem1.csv", "theorem1.json", "theorem1_double.csv",
+                "theorem1_double.json"} <= names
+        text = (out / "index.md").read_text()
+        assert "Theorem 1 check" in text and "fig7_storage.png" in text
+        folders.append(out)
+    a, b = folders
+    rows = [list(csv.DictReader((f / "theorem1_double.csv").open())) for f in folders]
+    assert len(rows[0]) == len(optimal2.FAST_GRID)
+    assert list(rows[0][0]) == list(rows[1][0])  # the same columns in the same order
+    assert _without_wall_time(rows[0]) == _without_wall_time(rows[1])
+    docs = [json.loads((f / "theorem1_double.json").read_text()) for f in folders]
+    assert _without_wall_time(docs[0].pop("rows")) == _without_wall_time(docs[1].pop("rows"))
+    assert docs[0] == docs[1]
+    for name in ("index.md", "fig5_phase_double.png"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name

@@ -191,3 +191,13 @@ def test_paper_command_writes_the_two_chamber_table(tmp_path):
     _check_double_files(tmp_path)
     text = (tmp_path / "index.md").read_text()
     assert "Theorem 1 for two chambers" in text and "fig5_phase_double.png" in text
+
+
+def test_paper_refuses_negative_jobs(tmp_path, capsys):
+    from amplifier import cli
+
+    out = tmp_path / "paper"
+    assert cli.main(["paper", "--out", str(out), "--fast", "--jobs", "-1"]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        "hpa paper: --jobs: must be >= 0 (0: one per core), got -1"]
+    assert not out.exists()

@@ -554,6 +554,11 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps, wscale):
     node 0 is the start, node N the dead state. ``cv`` is ``1/(gamma-1)``; ``mu_i =
     m_i/(m1+m2)`` weigh the chambers' heats; the objective is divided by ``wscale`` (the
     start's ``W_ex2`` in units of ``(m1+m2) R T0``), so SLSQP's tolerance is relative to it.
+
+    SLSQP evaluates the objective and both constraints (and then their Jacobians) at the
+    same point: the node quantities they share (temperatures, lengths, differences) are
+    computed once per point (:class:`_Nodes`), with the same floating-point operations as
+    each function alone would use, so the iterates do not depend on the caching.
     """
     n = N - 1
     u10, u20, w0 = start
@@ -567,47 +572,64 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps, wscale):
     # the heat bound of chamber i scaled by BOUND_SCALE / B_i**BOUND_POWER
     bscale = np.concatenate([np.full(2 * N, BOUND_SCALE / B1 ** BOUND_POWER),
                              np.full(2 * N, BOUND_SCALE / B2 ** BOUND_POWER)])
+    epsN = eps * N
+    last: list = [None, None]  # (z as bytes, its _Nodes)
+
+    class _Nodes:
+        """The node quantities of one point ``z`` (computed once, shared by every function)."""
+
+        __slots__ = ("U1", "U2", "W", "q1", "q2", "dU1", "dU2", "dW", "th1", "th2", "tm1",
+                     "tm2", "L2", "dL2")
+
+        def __init__(self, z):
+            self.U1 = U1 = np.concatenate([[u10], z[s1], [0.0]])
+            self.U2 = U2 = np.concatenate([[u20], z[s2], [0.0]])
+            self.W = W = np.concatenate([[w0], z[sw], [0.0]])
+            self.q1, self.q2 = z[sq1], z[sq2]
+            self.dU1, self.dU2, self.dW = U1[1:] - U1[:-1], U2[1:] - U2[:-1], W[1:] - W[:-1]
+            self.th1, self.th2 = th1, th2 = np.exp(U1), np.exp(U2)
+            self.tm1, self.tm2 = 0.5 * (th1[:-1] + th1[1:]), 0.5 * (th2[:-1] + th2[1:])
+            a1 = abar * np.exp(W)
+            self.L2, self.dL2 = np.log(total - a1) - c2, -a1 / (total - a1)
+
+    def nodes(z) -> _Nodes:
+        z = np.asarray(z, dtype=float)
+        key = z.tobytes()
+        if last[0] != key:  # a copy: the caller may reuse its array for the next point
+            last[0], last[1] = key, _Nodes(z.copy())
+        return last[1]
 
     def full(z):
-        U1 = np.concatenate([[u10], z[s1], [0.0]])
-        U2 = np.concatenate([[u20], z[s2], [0.0]])
-        W = np.concatenate([[w0], z[sw], [0.0]])
-        return U1, U2, W, z[sq1], z[sq2]
-
-    def lnl2(W):
-        a1 = abar * np.exp(W)
-        return np.log(total - a1) - c2, -a1 / (total - a1)
+        p = nodes(z)
+        return p.U1, p.U2, p.W, p.q1, p.q2
 
     def obj(z):  # in units of W_ex2 (wscale = W_ex2 / ((m1 + m2) R T0))
-        U1, U2, W, q1, q2 = full(z)
-        reg = np.sum(np.diff(U1) ** 2) + np.sum(np.diff(U2) ** 2) + np.sum(np.diff(W) ** 2)
-        return (-(mu1 * np.sum(q1) + mu2 * np.sum(q2)) + eps * N * reg) / wscale
+        p = nodes(z)
+        reg = np.sum(p.dU1 ** 2) + np.sum(p.dU2 ** 2) + np.sum(p.dW ** 2)
+        return (-(mu1 * np.sum(p.q1) + mu2 * np.sum(p.q2)) + eps * N * reg) / wscale
 
     def obj_jac(z):
-        U1, U2, W, _, _ = full(z)
-        g = np.zeros(nz)
-        g[s1] = (2.0 * eps * N * (D.T @ np.diff(U1)))[1:-1]
-        g[s2] = (2.0 * eps * N * (D.T @ np.diff(U2)))[1:-1]
-        g[sw] = (2.0 * eps * N * (D.T @ np.diff(W)))[1:-1]
+        p = nodes(z)
+        g = np.empty(nz)
+        # (D.T @ d)[1:-1] = d[:-1] - d[1:] (D has one -1 and one +1 per row)
+        g[s1] = (2.0 * epsN) * (p.dU1[:-1] - p.dU1[1:])
+        g[s2] = (2.0 * epsN) * (p.dU2[:-1] - p.dU2[1:])
+        g[sw] = (2.0 * epsN) * (p.dW[:-1] - p.dW[1:])
         g[sq1] = -mu1
         g[sq2] = -mu2
         return g / wscale
 
     def entropy(z):
-        U1, U2, W, q1, q2 = full(z)
-        L2, _ = lnl2(W)
-        th1, th2 = np.exp(U1), np.exp(U2)
-        tm1, tm2 = 0.5 * (th1[:-1] + th1[1:]), 0.5 * (th2[:-1] + th2[1:])
-        return np.concatenate([cv * np.diff(U1) + np.diff(W) - q1 / tm1,
-                               cv * np.diff(U2) + np.diff(L2) - q2 / tm2])
+        p = nodes(z)
+        dL2 = p.L2[1:] - p.L2[:-1]
+        return np.concatenate([cv * p.dU1 + p.dW - p.q1 / p.tm1,
+                               cv * p.dU2 + dL2 - p.q2 / p.tm2])
 
     def entropy_jac(z):
-        U1, U2, W, q1, q2 = full(z)
-        _, dL2 = lnl2(W)
+        p = nodes(z)
         J = np.zeros((2 * N, nz))
-        for r, (U, q, su, sq) in enumerate(((U1, q1, s1, sq1), (U2, q2, s2, sq2))):
-            th = np.exp(U)
-            tm = 0.5 * (th[:-1] + th[1:])
+        for r, (th, tm, q, su, sq) in enumerate(((p.th1, p.tm1, p.q1, s1, sq1),
+                                                  (p.th2, p.tm2, p.q2, s2, sq2))):
             d = 0.5 * q / tm ** 2
             Jz = cv * D
             Jz[k, k] += d * th[:-1]
@@ -616,22 +638,23 @@ def _transcription(start, N, B1, B2, mu1, mu2, cv, abar, total, eps, wscale):
             J[rows, su] = Jz[:, 1:-1]
             J[rows, sq] = np.diag(-1.0 / tm)
         J[0:N, sw] = D[:, 1:-1]
-        J[N:2 * N, sw] = (D * dL2[None, :])[:, 1:-1]
+        J[N:2 * N, sw] = (D * p.dL2[None, :])[:, 1:-1]
         return J
 
     def bound(z):
-        U1, U2, _, q1, q2 = full(z)
+        p = nodes(z)
         out = []
-        for U, q, B in ((U1, q1, B1), (U2, q2, B2)):
-            th = np.exp(U)
-            out += [B * q * (1.0 - th[:-1]) - q * q, B * q * (1.0 - th[1:]) - q * q]
+        for th, q, B in ((p.th1, p.q1, B1), (p.th2, p.q2, B2)):
+            qq = q * q
+            Bq = B * q
+            out += [Bq * (1.0 - th[:-1]) - qq, Bq * (1.0 - th[1:]) - qq]
         return np.concatenate(out) * bscale
 
     def bound_jac(z):
-        U1, U2, _, q1, q2 = full(z)
+        p = nodes(z)
         J = np.zeros((4 * N, nz))
-        for r, (U, q, B, su, sq) in enumerate(((U1, q1, B1, s1, sq1), (U2, q2, B2, s2, sq2))):
-            th = np.exp(U)
+        for r, (th, q, B, su, sq) in enumerate(((p.th1, p.q1, B1, s1, sq1),
+                                                (p.th2, p.q2, B2, s2, sq2))):
             Ja = np.zeros((N, N + 1))
             Jb = np.zeros((N, N + 1))
             Ja[k, k] = -B * q * th[:-1]

@@ -23,9 +23,11 @@ first.
 
 from __future__ import annotations
 
+import _thread
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 from concurrent.futures import Future, ProcessPoolExecutor, wait
@@ -38,6 +40,9 @@ PARENT_POLL = 0.25
 
 DRAIN_TIMEOUT = 30.0
 """Seconds :meth:`Pool.interrupt` waits for interrupted tasks before killing workers."""
+
+REDELIVER_DELAY = 0.01
+"""Seconds after which a signal whose interrupt was lost in a C callback is delivered again."""
 
 SIGNAL_NAMES = {signal.SIGTERM: "SIGTERM", signal.SIGINT: "SIGINT"}
 EXIT_CODES = {"SIGTERM": 143, "SIGINT": 130}
@@ -93,6 +98,47 @@ def _on_signal(signum, frame) -> None:
     # idle, or this task is already stopping: the pool's shutdown ends the worker
 
 
+_SIGNUMS = {"SIGTERM": signal.SIGTERM, "SIGINT": signal.SIGINT}
+_previous_unraisable = None
+
+
+def _unraisable(unraisable) -> None:
+    """``sys.unraisablehook``: a signal's interrupt raised where Python cannot propagate
+    it (a ctypes callback, such as llvmlite's object-cache notification while numba loads
+    or compiles a kernel; a ``__del__``) would be printed as "Exception ignored" and lost,
+    and the command would go on as if never signalled. Deliver that signal again instead,
+    quietly: its handler raises the interrupt at the main thread's next Python step,
+    outside the callback."""
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt):
+        name = getattr(exc, "signal_name", "SIGINT")
+        if isinstance(exc, WorkerInterrupt):
+            _STATE.raised = False  # it never reached the task: the next one raises
+        # from another thread a moment later, so that the handler runs once this callback
+        # has returned (should it still be inside one then, this hook delivers it again);
+        # _thread: threading.Thread.start would wait here for the thread
+        _thread.start_new_thread(_signal_main, (_SIGNUMS.get(name, signal.SIGINT),))
+        return
+    (_previous_unraisable or sys.__unraisablehook__)(unraisable)
+
+
+def _signal_main(signum: int) -> None:
+    time.sleep(REDELIVER_DELAY)
+    try:
+        signal.pthread_kill(threading.main_thread().ident, signum)
+    except (ValueError, OSError, AttributeError):
+        pass
+
+
+def redeliver_lost_signals() -> None:
+    """Install :func:`_unraisable` as ``sys.unraisablehook`` (once per process; the hook
+    it replaces still sees every other unraisable exception)."""
+    global _previous_unraisable
+    if sys.unraisablehook is not _unraisable:
+        _previous_unraisable = sys.unraisablehook
+        sys.unraisablehook = _unraisable
+
+
 def init(parent_pid: int | None = None, event=None) -> None:
     """Make this process a quiet worker (the first thing a pool's initializer does).
 
@@ -104,6 +150,7 @@ def init(parent_pid: int | None = None, event=None) -> None:
         Set by the parent when it stops (:func:`stopping`).
     """
     _STATE.in_task, _STATE.finishing, _STATE.raised, _STATE.event = 0, 0, False, event
+    redeliver_lost_signals()
     for sig in SIGNAL_NAMES:
         try:
             signal.signal(sig, _on_signal)
@@ -167,6 +214,32 @@ def _initializer(parent_pid: int, event, initializer, initargs) -> None:
 
 
 # ---------------------------------------------------------------- the parent's side
+
+
+class signals_ignored:
+    """Context manager for a command that is already stopping on a signal: inside the block
+    (main thread only; elsewhere it does nothing) SIGINT and SIGTERM are ignored, so what
+    the command has is written whole. A later signal (a second Ctrl-C, or the command's
+    own SIGTERM arriving after a worker's interrupted result reached it first, as happens
+    when a process group is signalled) would otherwise abort the write. The previous
+    handlers are back at the end."""
+
+    def __enter__(self) -> "signals_ignored":
+        self._old: dict = {}
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        for sig in SIGNAL_NAMES:
+            try:
+                self._old[sig] = signal.signal(sig, signal.SIG_IGN)
+            except (ValueError, OSError):
+                pass
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+        return False
+
 
 
 class Pool(ProcessPoolExecutor):

@@ -25,7 +25,9 @@ worst.yaml`` replays the worst case exactly, which is checked here once at the e
 Exit code: 0 no violation found (the worst case is passive), 1 a violation found, 2 bad
 input, 3 no variant ran; 143 / 130 on SIGTERM / SIGINT, after ``worst.json`` (and
 ``worst.yaml`` of the worst case so far, not replayed) is written with the runs that
-finished and ``"interrupted_by"``.
+finished and ``"interrupted_by"`` (also when the signal comes after the search, during
+the replay of the worst case: :func:`write` raises then, and the runs are written without
+the replay).
 """
 
 from __future__ import annotations
@@ -221,9 +223,15 @@ def search(ctx: sweep.Context, axes: Sequence[sweep.Axis], *, controller: str | 
         summary.update(message=f"the budget of {budget} runs is spent", nfev=len(obj.history))
     except KeyboardInterrupt as exc:
         by = workers.interrupt_name(exc)
-        obj.interrupt(by)
-        summary.update(message=f"interrupted by {by}", nfev=len(obj.history), interrupted_by=by)
-        raise SearchStopped(by, (obj.best(), obj.history, summary)) from None
+        try:
+            obj.interrupt(by)  # a second signal meanwhile ends the workers at once
+        except KeyboardInterrupt:
+            pass
+        with workers.signals_ignored():  # stopping: a later signal must not lose the runs
+            obj.close()
+            summary.update(message=f"interrupted by {by}", nfev=len(obj.history),
+                           interrupted_by=by)
+            raise SearchStopped(by, (obj.best(), obj.history, summary)) from None
     finally:
         obj.close()
     return obj.best(), obj.history, summary
@@ -268,6 +276,9 @@ def write(out: Path, ctx: sweep.Context, axes: Sequence[sweep.Axis], controller:
         worst = dict(best)
         if replay:  # what `hpa run worst.yaml` will find
             again = runner.run(scenario.load(out / "worst.yaml"), None, plots=False)
+            if again.trajectory.status == "incomplete":  # a signal stopped the replay
+                raise sweep.Interrupted((again.trajectory.solver or {}).get("interrupted_by",
+                                                                            "SIGINT"))
             worst["replay_min_margin"] = float(again.verdict.main.min_margin)
             worst["replay_passive"] = bool(again.verdict.passive)
         doc["worst"] = worst

@@ -405,7 +405,92 @@ def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
     assert all(h["status"] == "ok" or h["reason"] == "interrupted by SIGTERM"
                for h in doc["history"]), [(h["status"], h.get("reason")) for h in doc["history"]
                                           if h["status"] != "ok"]
-    assert doc["worst"]["min_margin"] == min(h["min_margin"] for h in doc["history"])
+    # a run whose worker alone saw the signal first is kept as not run (no margin)
+    assert doc["worst"]["min_margin"] == min(h["min_margin"] for h in doc["history"]
+                                             if h["status"] == "ok")
+
+
+@pytest.mark.parametrize("how", ["raised", "incomplete"])
+def test_worst_interrupted_during_the_replay_keeps_the_runs(tmp_path, monkeypatch, capsys, how):
+    """A signal after the search, while the worst case is replayed: the runs are written
+    (without the replay) and the command stops with 143, as during the search."""
+    from amplifier import runner
+
+    real = runner.run
+
+    def interrupted(s, out, **kw):
+        if how == "raised":  # e.g. while the replay is set up
+            raise cli.Terminated()
+        result = real(s, out, **kw)  # the simulation itself stopped by the signal
+        result.trajectory.status = "incomplete"
+        result.trajectory.solver["interrupted_by"] = "SIGTERM"
+        return result
+
+    monkeypatch.setattr(runner, "run", interrupted)
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path)
+    code = cli.main(["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
+                     "--budget", "5", "--duration", "0.2", "--jobs", "1", "--out", "w",
+                     "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 143, err
+    assert err.splitlines() == ["hpa worst: interrupted by SIGTERM; the 5 runs so far are in "
+                                "w/worst.json"]
+    doc = json.loads((tmp_path / "w" / "worst.json").read_text())
+    assert doc["interrupted_by"] == "SIGTERM" and doc["evaluations"] == 5
+    assert all(h["status"] == "ok" for h in doc["history"])
+    assert "replay_min_margin" not in doc["worst"]
+    assert (tmp_path / "w" / "worst.yaml").exists()
+
+
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
+def test_an_interrupt_lost_in_a_c_callback_is_delivered_again(name):
+    """A signal whose handler runs inside a C callback (llvmlite's object-cache callback
+    while numba loads a kernel, say) raises where Python prints "Exception ignored" and
+    drops it; the command would go on as if never signalled. It is delivered again and
+    interrupts once the callback has returned."""
+    import ctypes
+
+    sig, _ = SIGNALS[name]
+    ran_on = []
+
+    @ctypes.CFUNCTYPE(None)
+    def callback():
+        signal.raise_signal(sig)  # its handler raises in here, and the exception is lost
+        ran_on.append(True)
+
+    with cli._SigtermAsInterrupt(), pytest.raises(KeyboardInterrupt) as caught:
+        callback()
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert not ran_on  # the handler did raise inside the callback
+    assert getattr(caught.value, "signal_name", "SIGINT") == name
+
+
+def test_a_worker_interrupt_lost_in_a_c_callback_stops_the_task():
+    """The same in a worker process: the task is interrupted after the callback (the lost
+    interrupt does not count as the task's one)."""
+    import ctypes
+
+    from amplifier import workers
+
+    old = signal.signal(signal.SIGTERM, workers._on_signal)
+    workers.redeliver_lost_signals()
+
+    @ctypes.CFUNCTYPE(None)
+    def callback():
+        signal.raise_signal(signal.SIGTERM)
+
+    try:
+        with pytest.raises(workers.WorkerInterrupt) as caught, workers.task():
+            callback()
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                time.sleep(0.01)
+        assert caught.value.signal_name == "SIGTERM"
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 @linux_proc

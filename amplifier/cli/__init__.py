@@ -67,6 +67,9 @@ class _SigtermAsInterrupt:
     """While active (main thread only), SIGTERM raises :class:`Terminated`."""
 
     def __enter__(self):
+        from amplifier import workers
+
+        workers.redeliver_lost_signals()  # an interrupt raised inside a C callback is not lost
         self._old = None
         try:
             self._old = signal.signal(signal.SIGTERM, _raise_terminated)

@@ -67,20 +67,37 @@ def run(args) -> int:
     output.check(out, overwrite=args.overwrite, what="worst folder", option=output.option_name(args),
                  protect=[output.scenario_file(ctx.source, args.scenario)])
     t0 = time.perf_counter()
+    stopped_by = None
     try:
         best, history, summary = search(ctx, axes, controller=args.controller,
                                         method=args.method, budget=args.budget, seed=args.seed,
                                         jobs=args.jobs, progress=progress_cli.wanted(args))
     except SearchStopped as exc:  # what ran is written, without the replay
         best, history, summary = exc.partial
-        with output.building(out, "worst", overwrite=args.overwrite) as tmp:
-            write(tmp, ctx, axes, args.controller, best, history, summary, args.budget,
-                  args.seed, time.perf_counter() - t0, replay=False)
-        raise workers.Stopped(exc.signal_name, f"the {len(history)} runs so far are in "
-                                               f"{Path(out) / 'worst.json'}") from None
-    with output.building(out, "worst", overwrite=args.overwrite) as tmp:  # whole or nothing
-        doc = write(tmp, ctx, axes, args.controller, best, history, summary, args.budget,
-                    args.seed, time.perf_counter() - t0)
+        stopped_by = exc.signal_name
+    if stopped_by is None:
+        tmp_id: list = []
+        try:
+            with output.building(out, "worst", overwrite=args.overwrite) as tmp:  # whole or nothing
+                tmp_id.append(_identity(tmp))
+                doc = write(tmp, ctx, axes, args.controller, best, history, summary,
+                            args.budget, args.seed, time.perf_counter() - t0)
+        except KeyboardInterrupt as exc:
+            # (a signal that waited for the publish (output.building) comes after it)
+            if tmp_id and _identity(out) == tmp_id[0]:  # held until the folder was published
+                raise output.signal_after_write(exc, Path(out) / "worst.json",
+                                                "finished search") from None
+            # the search is over, the replay of its worst case was interrupted: the runs
+            # are kept all the same, written without the replay
+            stopped_by = workers.interrupt_name(exc)
+            summary = dict(summary, interrupted_by=stopped_by)
+    if stopped_by is not None:
+        with workers.signals_ignored():  # stopping: a later signal must not lose the runs
+            with output.building(out, "worst", overwrite=args.overwrite) as tmp:
+                write(tmp, ctx, axes, args.controller, best, history, summary, args.budget,
+                      args.seed, time.perf_counter() - t0, replay=False)
+        raise workers.Stopped(stopped_by, f"the {len(history)} runs so far are in "
+                                          f"{Path(out) / 'worst.json'}") from None
     if best is None:
         print(f"worst: none of {len(history)} runs finished; see {Path(out) / 'worst.json'}")
         return 3
@@ -93,6 +110,16 @@ def run(args) -> int:
               file=sys.stderr)
     print(f"worst case: {Path(out) / 'worst.yaml'} (hpa run replays it)")
     return 0  # it ran: the verdict is in the line above and worst.json (docs/reference.md)
+
+
+def _identity(path: Path) -> tuple | None:
+    """``(device, inode)`` of a folder, None if it is missing: the temporary being built is
+    the published folder when they are equal (it was renamed)."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
 
 
 def _same(a: float, b: float) -> bool:

@@ -1,4 +1,4 @@
-"""Worker processes of ``hpa compare``, ``hpa sweep`` and ``hpa worst``: signals and lifetime.
+"""Worker processes of ``hpa compare``, ``sweep``, ``worst`` and ``paper``: signals and lifetime.
 
 :class:`Pool` is a ``concurrent.futures.ProcessPoolExecutor`` whose workers behave under
 signals and outlive their parent by at most :data:`PARENT_POLL` s:

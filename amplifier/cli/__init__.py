@@ -57,7 +57,7 @@ class Terminated(KeyboardInterrupt):
 
 
 def _raise_terminated(signum, frame):
-    # Only this process: the commands with worker processes (compare, sweep, worst) stop
+    # Only this process: the commands with worker processes (compare, sweep, worst, paper) stop
     # their workers themselves (amplifier.workers.Pool.interrupt), and a worker never
     # runs this handler (amplifier.workers.init replaces it).
     raise Terminated()

@@ -93,8 +93,9 @@ chamber (Radau, rtol 1e-10), the work a quadrature state: :func:`replay_schedule
 
 Measured (:func:`default_grid`: 22 start states; the table is in docs/physics.md §10)
 --------------------------------------------------------------------------------------
-With :data:`FULL` (N = 24, three guesses, ``Lambda`` = 1e3..1e6, about 1 min per state on
-one core):
+With :data:`FULL` (N = 24, three guesses, ``Lambda`` = 1e3..1e6, 10-20 s of CPU per state,
+three quarters of it in SLSQP's own QP solves; the states are independent and
+:func:`theorem1_double_grid` spreads them over processes):
 
 - ``W <= W_ex2`` in every state, transcription and replay; the replayed work never
   exceeds :func:`available_work`'s ``W_max``. Replay and transcription agree to 5e-5 of

@@ -364,14 +364,16 @@ def test_sweep_sigterm_is_quiet_and_resumable(tmp_path, group):
     kids = _wait_workers(proc, 2)
     _wait_for(proc, "sweep: 1/4")  # one row written, the other worker mid-variant
     _signal(proc, signal.SIGTERM, group)
-    rc, out, err, took = _finish(proc, 20.0)
+    # the workers stop at once (measured: 0.05 s); the command then writes the interrupted
+    # sweep's report, two matplotlib figures: CPU work of 2-4 s on a quiet machine that a
+    # loaded CI runner stretches, so the command's own end gets a generous bound
+    _all_gone(kids, timeout=10.0)
+    rc, out, err, took = _finish(proc, 60.0)
     assert rc == 143, err
     _quiet(err)
     assert [line for line in err.splitlines() if not line.startswith("sweep: ")] == [
         "hpa sweep: interrupted by SIGTERM; the finished variants are in sw/results.csv; "
         "rerun with --resume to finish"]  # after the progress lines, one line
-    assert took < 15.0
-    _all_gone(kids)
     rows = _rows(tmp_path / "sw" / "results.csv")
     assert 1 <= len(rows) < 4 and all(r["status"] == "ok" for r in rows)
     assert "**Interrupted**" in (tmp_path / "sw" / "sweep.md").read_text()
@@ -502,3 +504,61 @@ def test_workers_exit_with_a_killed_parent(tmp_path):
     proc.kill()
     proc.communicate(timeout=30)
     _all_gone(kids, timeout=5.0)
+
+
+@linux_proc
+@pytest.mark.slow  # the full paper's first stages take 20 s before the table starts
+def test_paper_sigterm_to_the_group_stops_the_table_and_writes_nothing(tmp_path):
+    """``hpa paper --jobs 2`` signalled while its workers solve the two-chamber table: it
+    stops within seconds with 143 and one line, no worker left, and no paper folder (it
+    is written whole or not at all), nor a temporary one."""
+    proc = _start(tmp_path, ["paper", "--out", "paper", "--jobs", "2", "--progress"])
+    _wait_for(proc, "Theorem 1 for two chambers")
+    kids = _wait_workers(proc, 2)
+    _wait_cpu(kids, 1.0)  # both solving a start state
+    _signal(proc, signal.SIGTERM, True)
+    rc, out, err, took = _finish(proc, 20.0)
+    assert rc == 143, err
+    _quiet(err)
+    assert err.splitlines()[-1] == ("hpa paper: interrupted by SIGTERM; no paper folder was "
+                                    "written (paper is untouched)")
+    assert took < 15.0
+    _all_gone(kids)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def _nap(seconds: float, tag: int) -> int:
+    """A task of :func:`amplifier.paper.parallel.map_ordered` (module level: picklable)."""
+    time.sleep(seconds)
+    return tag
+
+
+def test_paper_pool_keeps_the_order_of_the_states():
+    from amplifier.paper import parallel
+
+    items = [(0.3, 0), (0.0, 1), (0.1, 2), (0.0, 3)]  # the first finishes last
+    done = []
+    assert parallel.map_ordered(_nap, items, jobs=2,
+                                done=lambda k, n: done.append((k, n))) == [0, 1, 2, 3]
+    assert done == [(k, 4) for k in range(1, 5)]
+    assert parallel.map_ordered(_nap, items, jobs=1) == [0, 1, 2, 3]
+
+
+@linux_proc
+def test_paper_pool_stops_its_workers_on_sigterm():
+    """SIGTERM to the process solving the start states (as ``hpa paper`` turns it into an
+    interrupt): the interrupt is raised within seconds and no worker is left."""
+    import threading
+
+    from amplifier.paper import parallel
+
+    me = os.getpid()
+    timer = threading.Timer(1.0, os.kill, (me, signal.SIGTERM))
+    t0 = time.monotonic()
+    with cli._SigtermAsInterrupt(), pytest.raises(KeyboardInterrupt) as caught:
+        timer.start()
+        parallel.map_ordered(_nap, [(60.0, k) for k in range(4)], jobs=2)
+    timer.join()
+    assert getattr(caught.value, "signal_name", None) == "SIGTERM"
+    assert time.monotonic() - t0 < 10.0
+    _all_gone(_children(me), timeout=5.0)

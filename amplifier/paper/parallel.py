@@ -75,13 +75,21 @@ def map_ordered(func: Callable, items: Sequence[tuple], jobs: int = 1,
     pool = workers.Pool(n)
     futures: list = []
     try:
-        futures = [pool.submit(_call, func, item) for item in items]
-        pending = set(futures)
-        while pending:
+        # one item per worker in flight: none waits in the pool's queue, so a stop has
+        # nothing to cancel (measured: cancelling a queued item could hold the pool's
+        # shutdown until Pool.interrupt's timeout) and each worker takes the next item
+        pending: set = set()
+        finished_count = 0
+        while finished_count < len(items):
+            while len(futures) < len(items) and len(pending) < n:
+                fut = pool.submit(_call, func, items[len(futures)])
+                futures.append(fut)
+                pending.add(fut)
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
                 fut.result()  # an error or an interrupted worker raises here
-            done(len(futures) - len(pending), len(futures))
+                finished_count += 1
+                done(finished_count, len(items))
         results = [f.result() for f in futures]
     except KeyboardInterrupt as exc:
         pool.interrupt(workers.interrupt_name(exc), futures, timeout=10.0)

@@ -445,6 +445,31 @@ def test_worst_interrupted_during_the_replay_keeps_the_runs(tmp_path, monkeypatc
     assert (tmp_path / "w" / "worst.yaml").exists()
 
 
+def test_worst_signal_held_until_the_folder_is_published(tmp_path, monkeypatch, capsys):
+    """A signal during the final flush and rename of the worst folder waits for it: the
+    finished search is kept whole (with its replay) and the command says so."""
+    from amplifier import output
+
+    real = output.finish
+
+    def finish_then_signal(*a, **kw):
+        real(*a, **kw)
+        signal.raise_signal(signal.SIGTERM)  # held by output.building until here
+
+    monkeypatch.setattr(output, "finish", finish_then_signal)
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path)
+    code = cli.main(["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
+                     "--budget", "5", "--duration", "0.2", "--jobs", "1", "--out", "w",
+                     "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 143, err
+    assert err.splitlines() == ["hpa worst: interrupted by SIGTERM after the finished search "
+                                "was written to w/worst.json"]
+    doc = json.loads((tmp_path / "w" / "worst.json").read_text())
+    assert "interrupted_by" not in doc and "replay_min_margin" in doc["worst"]
+
+
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
 def test_an_interrupt_lost_in_a_c_callback_is_delivered_again(name):
     """A signal whose handler runs inside a C callback (llvmlite's object-cache callback

@@ -241,7 +241,6 @@ class signals_ignored:
         return False
 
 
-
 class Pool(ProcessPoolExecutor):
     """A ``ProcessPoolExecutor`` of quiet workers (see the module docstring).
 

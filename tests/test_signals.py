@@ -578,7 +578,14 @@ def test_paper_pool_stops_its_workers_on_sigterm():
     from amplifier.paper import parallel
 
     me = os.getpid()
-    timer = threading.Timer(1.0, os.kill, (me, signal.SIGTERM))
+    before = set(_children(me))  # other tests may have left processes of their own
+    pool: list = []
+
+    def signal_me():
+        pool.extend(set(_children(me)) - before)  # the pool's workers
+        os.kill(me, signal.SIGTERM)
+
+    timer = threading.Timer(1.0, signal_me)
     t0 = time.monotonic()
     with cli._SigtermAsInterrupt(), pytest.raises(KeyboardInterrupt) as caught:
         timer.start()
@@ -586,4 +593,5 @@ def test_paper_pool_stops_its_workers_on_sigterm():
     timer.join()
     assert getattr(caught.value, "signal_name", None) == "SIGTERM"
     assert time.monotonic() - t0 < 10.0
-    _all_gone(_children(me), timeout=5.0)
+    assert len(pool) == 2
+    _all_gone(pool, timeout=5.0)

@@ -83,8 +83,9 @@ def run(args) -> int:
                 doc = write(tmp, ctx, axes, args.controller, best, history, summary,
                             args.budget, args.seed, time.perf_counter() - t0)
         except KeyboardInterrupt as exc:
-            # (a signal that waited for the publish (output.building) comes after it)
-            if tmp_id and _identity(out) == tmp_id[0]:  # held until the folder was published
+            # a signal during the final flush and rename waits for them (output.building):
+            # then the folder is published whole, with the replay
+            if tmp_id and _identity(out) == tmp_id[0]:
                 raise output.signal_after_write(exc, Path(out) / "worst.json",
                                                 "finished search") from None
             # the search is over, the replay of its worst case was interrupted: the runs

@@ -364,14 +364,16 @@ def test_sweep_sigterm_is_quiet_and_resumable(tmp_path, group):
     kids = _wait_workers(proc, 2)
     _wait_for(proc, "sweep: 1/4")  # one row written, the other worker mid-variant
     _signal(proc, signal.SIGTERM, group)
-    rc, out, err, took = _finish(proc, 20.0)
+    # the workers stop at once (measured: 0.05 s); the command then writes the interrupted
+    # sweep's report, two matplotlib figures: CPU work of 2-4 s on a quiet machine that a
+    # loaded CI runner stretches, so the command's own end gets a generous bound
+    _all_gone(kids, timeout=10.0)
+    rc, out, err, took = _finish(proc, 60.0)
     assert rc == 143, err
     _quiet(err)
     assert [line for line in err.splitlines() if not line.startswith("sweep: ")] == [
         "hpa sweep: interrupted by SIGTERM; the finished variants are in sw/results.csv; "
         "rerun with --resume to finish"]  # after the progress lines, one line
-    assert took < 15.0
-    _all_gone(kids)
     rows = _rows(tmp_path / "sw" / "results.csv")
     assert 1 <= len(rows) < 4 and all(r["status"] == "ok" for r in rows)
     assert "**Interrupted**" in (tmp_path / "sw" / "sweep.md").read_text()
@@ -405,7 +407,117 @@ def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
     assert all(h["status"] == "ok" or h["reason"] == "interrupted by SIGTERM"
                for h in doc["history"]), [(h["status"], h.get("reason")) for h in doc["history"]
                                           if h["status"] != "ok"]
-    assert doc["worst"]["min_margin"] == min(h["min_margin"] for h in doc["history"])
+    # a run whose worker alone saw the signal first is kept as not run (no margin)
+    assert doc["worst"]["min_margin"] == min(h["min_margin"] for h in doc["history"]
+                                             if h["status"] == "ok")
+
+
+@pytest.mark.parametrize("how", ["raised", "incomplete"])
+def test_worst_interrupted_during_the_replay_keeps_the_runs(tmp_path, monkeypatch, capsys, how):
+    """A signal after the search, while the worst case is replayed: the runs are written
+    (without the replay) and the command stops with 143, as during the search."""
+    from amplifier import runner
+
+    real = runner.run
+
+    def interrupted(s, out, **kw):
+        if how == "raised":  # e.g. while the replay is set up
+            raise cli.Terminated()
+        result = real(s, out, **kw)  # the simulation itself stopped by the signal
+        result.trajectory.status = "incomplete"
+        result.trajectory.solver["interrupted_by"] = "SIGTERM"
+        return result
+
+    monkeypatch.setattr(runner, "run", interrupted)
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path)
+    code = cli.main(["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
+                     "--budget", "5", "--duration", "0.2", "--jobs", "1", "--out", "w",
+                     "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 143, err
+    assert err.splitlines() == ["hpa worst: interrupted by SIGTERM; the 5 runs so far are in "
+                                "w/worst.json"]
+    doc = json.loads((tmp_path / "w" / "worst.json").read_text())
+    assert doc["interrupted_by"] == "SIGTERM" and doc["evaluations"] == 5
+    assert all(h["status"] == "ok" for h in doc["history"])
+    assert "replay_min_margin" not in doc["worst"]
+    assert (tmp_path / "w" / "worst.yaml").exists()
+
+
+def test_worst_signal_held_until_the_folder_is_published(tmp_path, monkeypatch, capsys):
+    """A signal during the final flush and rename of the worst folder waits for it: the
+    finished search is kept whole (with its replay) and the command says so."""
+    from amplifier import output
+
+    real = output.finish
+
+    def finish_then_signal(*a, **kw):
+        real(*a, **kw)
+        signal.raise_signal(signal.SIGTERM)  # held by output.building until here
+
+    monkeypatch.setattr(output, "finish", finish_then_signal)
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path)
+    code = cli.main(["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
+                     "--budget", "5", "--duration", "0.2", "--jobs", "1", "--out", "w",
+                     "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 143, err
+    assert err.splitlines() == ["hpa worst: interrupted by SIGTERM after the finished search "
+                                "was written to w/worst.json"]
+    doc = json.loads((tmp_path / "w" / "worst.json").read_text())
+    assert "interrupted_by" not in doc and "replay_min_margin" in doc["worst"]
+
+
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
+def test_an_interrupt_lost_in_a_c_callback_is_delivered_again(name):
+    """A signal whose handler runs inside a C callback (llvmlite's object-cache callback
+    while numba loads a kernel, say) raises where Python prints "Exception ignored" and
+    drops it; the command would go on as if never signalled. It is delivered again and
+    interrupts once the callback has returned."""
+    import ctypes
+
+    sig, _ = SIGNALS[name]
+    ran_on = []
+
+    @ctypes.CFUNCTYPE(None)
+    def callback():
+        signal.raise_signal(sig)  # its handler raises in here, and the exception is lost
+        ran_on.append(True)
+
+    with cli._SigtermAsInterrupt(), pytest.raises(KeyboardInterrupt) as caught:
+        callback()
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert not ran_on  # the handler did raise inside the callback
+    assert getattr(caught.value, "signal_name", "SIGINT") == name
+
+
+def test_a_worker_interrupt_lost_in_a_c_callback_stops_the_task():
+    """The same in a worker process: the task is interrupted after the callback (the lost
+    interrupt does not count as the task's one)."""
+    import ctypes
+
+    from amplifier import workers
+
+    old = signal.signal(signal.SIGTERM, workers._on_signal)
+    workers.redeliver_lost_signals()
+
+    @ctypes.CFUNCTYPE(None)
+    def callback():
+        signal.raise_signal(signal.SIGTERM)
+
+    try:
+        with pytest.raises(workers.WorkerInterrupt) as caught, workers.task():
+            callback()
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                time.sleep(0.01)
+        assert caught.value.signal_name == "SIGTERM"
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 @linux_proc
@@ -417,3 +529,69 @@ def test_workers_exit_with_a_killed_parent(tmp_path):
     proc.kill()
     proc.communicate(timeout=30)
     _all_gone(kids, timeout=5.0)
+
+
+@linux_proc
+@pytest.mark.slow  # the full paper's first stages take 20 s before the table starts
+def test_paper_sigterm_to_the_group_stops_the_table_and_writes_nothing(tmp_path):
+    """``hpa paper --jobs 2`` signalled while its workers solve the two-chamber table: it
+    stops within seconds with 143 and one line, no worker left, and no paper folder (it
+    is written whole or not at all), nor a temporary one."""
+    proc = _start(tmp_path, ["paper", "--out", "paper", "--jobs", "2", "--progress"])
+    _wait_for(proc, "Theorem 1 for two chambers")
+    kids = _wait_workers(proc, 2)
+    _wait_cpu(kids, 1.0)  # both solving a start state
+    _signal(proc, signal.SIGTERM, True)
+    rc, out, err, took = _finish(proc, 20.0)
+    assert rc == 143, err
+    _quiet(err)
+    assert err.splitlines()[-1] == ("hpa paper: interrupted by SIGTERM; no paper folder was "
+                                    "written (paper is untouched)")
+    assert took < 15.0
+    _all_gone(kids)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def _nap(seconds: float, tag: int) -> int:
+    """A task of :func:`amplifier.paper.parallel.map_ordered` (module level: picklable)."""
+    time.sleep(seconds)
+    return tag
+
+
+def test_paper_pool_keeps_the_order_of_the_states():
+    from amplifier.paper import parallel
+
+    items = [(0.3, 0), (0.0, 1), (0.1, 2), (0.0, 3)]  # the first finishes last
+    done = []
+    assert parallel.map_ordered(_nap, items, jobs=2,
+                                done=lambda k, n: done.append((k, n))) == [0, 1, 2, 3]
+    assert done == [(k, 4) for k in range(1, 5)]
+    assert parallel.map_ordered(_nap, items, jobs=1) == [0, 1, 2, 3]
+
+
+@linux_proc
+def test_paper_pool_stops_its_workers_on_sigterm():
+    """SIGTERM to the process solving the start states (as ``hpa paper`` turns it into an
+    interrupt): the interrupt is raised within seconds and no worker is left."""
+    import threading
+
+    from amplifier.paper import parallel
+
+    me = os.getpid()
+    before = set(_children(me))  # other tests may have left processes of their own
+    pool: list = []
+
+    def signal_me():
+        pool.extend(set(_children(me)) - before)  # the pool's workers
+        os.kill(me, signal.SIGTERM)
+
+    timer = threading.Timer(1.0, signal_me)
+    t0 = time.monotonic()
+    with cli._SigtermAsInterrupt(), pytest.raises(KeyboardInterrupt) as caught:
+        timer.start()
+        parallel.map_ordered(_nap, [(60.0, k) for k in range(4)], jobs=2)
+    timer.join()
+    assert getattr(caught.value, "signal_name", None) == "SIGTERM"
+    assert time.monotonic() - t0 < 10.0
+    assert len(pool) == 2
+    _all_gone(pool, timeout=5.0)

@@ -57,7 +57,7 @@ class Terminated(KeyboardInterrupt):
 
 
 def _raise_terminated(signum, frame):
-    # Only this process: the commands with worker processes (compare, sweep, worst) stop
+    # Only this process: the commands with worker processes (compare, sweep, worst, paper) stop
     # their workers themselves (amplifier.workers.Pool.interrupt), and a worker never
     # runs this handler (amplifier.workers.init replaces it).
     raise Terminated()
@@ -67,6 +67,9 @@ class _SigtermAsInterrupt:
     """While active (main thread only), SIGTERM raises :class:`Terminated`."""
 
     def __enter__(self):
+        from amplifier import workers
+
+        workers.redeliver_lost_signals()  # an interrupt raised inside a C callback is not lost
         self._old = None
         try:
             self._old = signal.signal(signal.SIGTERM, _raise_terminated)

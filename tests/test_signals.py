@@ -412,6 +412,17 @@ def test_worst_sigterm_to_the_group_writes_the_history(tmp_path):
                                              if h["status"] == "ok")
 
 
+def _small_worst(tmp_path, monkeypatch, capsys) -> tuple[int, str]:
+    """A five-run worst search of the long scenario in ``tmp_path``, in this process;
+    its exit code and stderr."""
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path)
+    code = cli.main(["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
+                     "--budget", "5", "--duration", "0.2", "--jobs", "1", "--out", "w",
+                     "--no-progress"])
+    return code, capsys.readouterr().err
+
+
 @pytest.mark.parametrize("how", ["raised", "incomplete"])
 def test_worst_interrupted_during_the_replay_keeps_the_runs(tmp_path, monkeypatch, capsys, how):
     """A signal after the search, while the worst case is replayed: the runs are written
@@ -429,12 +440,7 @@ def test_worst_interrupted_during_the_replay_keeps_the_runs(tmp_path, monkeypatc
         return result
 
     monkeypatch.setattr(runner, "run", interrupted)
-    monkeypatch.chdir(tmp_path)
-    _write(tmp_path)
-    code = cli.main(["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
-                     "--budget", "5", "--duration", "0.2", "--jobs", "1", "--out", "w",
-                     "--no-progress"])
-    err = capsys.readouterr().err
+    code, err = _small_worst(tmp_path, monkeypatch, capsys)
     assert code == 143, err
     assert err.splitlines() == ["hpa worst: interrupted by SIGTERM; the 5 runs so far are in "
                                 "w/worst.json"]
@@ -457,12 +463,7 @@ def test_worst_signal_held_until_the_folder_is_published(tmp_path, monkeypatch, 
         signal.raise_signal(signal.SIGTERM)  # held by output.building until here
 
     monkeypatch.setattr(output, "finish", finish_then_signal)
-    monkeypatch.chdir(tmp_path)
-    _write(tmp_path)
-    code = cli.main(["worst", "long.yaml", "--vary", "human.force.amplitude=10:30",
-                     "--budget", "5", "--duration", "0.2", "--jobs", "1", "--out", "w",
-                     "--no-progress"])
-    err = capsys.readouterr().err
+    code, err = _small_worst(tmp_path, monkeypatch, capsys)
     assert code == 143, err
     assert err.splitlines() == ["hpa worst: interrupted by SIGTERM after the finished search "
                                 "was written to w/worst.json"]

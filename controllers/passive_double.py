@@ -454,7 +454,16 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     period = k[books.K_PERIOD]
     if period > 0.0:
         lam = min(lam, max(lam0, 1.0 / period))
-    rate = dref - lam * e - k[pfs.K_BETA] * v
+    beta = k[pfs.K_BETA]
+    # the delay budget of the single chamber's servo (docs/controllers.md, "Layer 1"):
+    # Lambda (Ts/2 + tau_spool) <= c, beta scaled with it while the tank books the error
+    delay = 0.5 * period + k[books.K_LAG]
+    if delay > 0.0 and k[pfs.K_DELAY_BUDGET] > 0.0:
+        cap = k[pfs.K_DELAY_BUDGET] / delay
+        lam = min(lam, cap)
+        if cap < lam0 and k[pfs.K_TANK] != 0.0:
+            beta = beta * cap / lam0
+    rate = dref - lam * e - beta * v
     if k2[D_CONFIG] == 2.0:
         u1, u2 = command_dual(k, k2, st2, ref, rate, x, v, p1, T1, p2, T2)
     else:

@@ -36,6 +36,12 @@ Layers
    air is in ``W_ex2`` (part of the books, not of the tank), and every change of force
    fills one side and vents the other, the vent destroying the exergy of the air it lets
    out (``-mdot_out e_m`` in ``Pi_flow``). A lower sum saves that air and costs stiffness.
+   The decay rate ``Lambda`` keeps the single chamber's **delay budget**: ``Lambda (Ts/2 +
+   tau_spool) <= c`` (``delay_budget``), ``beta`` scaled by the same factor while the tank
+   books the error (docs/controllers.md, "Layer 1"). Without it every violator of the
+   campaign on this actuator (spool lags 3.8-10 ms) was the servo ringing against the
+   lagging spool, the valve saturated on up to 90 % of the samples, the ring's energy out
+   through the human port, ``rho`` times in the tank.
 
 2. **The joint-exergy tank.** ``G = G(0) + integral of s - [Mp v^2/2 + W_ex2](0..t)``
    (docs/physics.md §10: ``W_ex2`` of the measured ``x, p1, p2`` and the temperatures; the
@@ -48,6 +54,27 @@ Layers
    no exergy in: the safe action on two chambers, where venting one side near the dead
    state can add exergy) until it is affordable, with no exception while the human pushes
    back (:func:`gate`).
+
+   *Through the lagging spools.* With a spool lag ``tau_spool`` the opening is not the
+   command: it follows it at first order from the estimated opening (integrated from the
+   controller's own command history, :func:`advance_spools`) and, once the command
+   closes, keeps letting air in for a few ``tau_spool``. The gate therefore prices a
+   command by :func:`lagged_cost`: both openings through the lag over the hold, then
+   their decay to closed over ``3 tau_spool``, ``Pi_flow1 + Pi_flow2`` along the same
+   adiabatic prediction. A command passes if the tank can pay for it *and* for closing
+   after it; if even closing at once costs more than the tank holds, it shuts.
+
+   *The start-up allowance.* The monitor's margin is ``S = Mp v^2/2 + W_ex2 + G``
+   (docs/physics.md §6a, §10: ``dS/dt = s``), not ``G``. The gate keeps ``G >= -alpha
+   (Mp v^2/2 + W_ex2)`` instead of ``G >= 0`` (:func:`stored_allowance`, ``alpha`` =
+   :data:`STORED_SHARE`), so the margin stays at least ``(1 - alpha) (Mp v^2/2 + W_ex2) >=
+   0``, by construction against the valve (filling by ``Pi`` changes ``G + alpha W_ex2`` by
+   ``-(1 - alpha) Pi``), and ``c2`` is unchanged (the tank starts empty). It lets the
+   exergy already in the chambers, in ``c2`` for every controller, pay for the first
+   strokes, until the tank has once held as much itself (``G_max``): then the allowance is
+   gone. Without it an empty tank shut the valve for the first few tenths of a second of
+   a lift (the human lifting alone, std Fh up to 10x force_scaling's); with it kept for
+   the whole run a wall contact spent it and then could not brake (docs/controllers.md).
 
 3. **The braking reserve where the actuator can brake** (docs/physics.md §6b, §10). With one
    chamber, the human brakes what the machine drove alone and the tank pays ``rho`` times
@@ -80,23 +107,41 @@ from controllers import base, books
 from controllers import passive_force_scaling as pfs
 
 # the extra numbers: rod-side annulus A2 m^2, rod-side dead length L2 m, stroke m, valve
-# configuration (1 five_three, 2 dual_three_way), the pressure-sum gain 1/s
-D_A2, D_L2, D_STROKE, D_CONFIG, D_SUM_GAIN = range(5)
-N_D = 5
+# configuration (1 five_three, 2 dual_three_way), the pressure-sum gain 1/s, the share
+# alpha of the machine's storage Mp v^2/2 + W_ex2 the gate may spend (:func:`stored_allowance`)
+D_A2, D_L2, D_STROKE, D_CONFIG, D_SUM_GAIN, D_STORED_SHARE = range(6)
+N_D = 6
+STORED_SHARE = 0.3
+"""``alpha``: the share of ``Mp v^2/2 + W_ex2`` the gate may spend below an empty tank
+(layer 2 of the module docstring; measured over the campaign, docs/controllers.md)."""
 # the extra state: the pressure-sum target Pa (nan before the first sample), the rod-side
 # command, the estimated rod-side spool opening; the rod-side temperature observer: the
 # estimated air mass kg, the net inflow kg/s at the start of the running hold, the
-# estimated temperature K, the last sample's time s
-E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST = range(7)
-N_E = 7
+# estimated temperature K, the last sample's time s; the highest tank level G J so far
+E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST, E_G_MAX = range(8)
+N_E = 8
 
 
-def double_numbers(plant, sum_gain: float) -> np.ndarray:
+def double_numbers(plant, sum_gain: float, stored_share: float = STORED_SHARE) -> np.ndarray:
     """``k2`` (``D_*``) from the :class:`~controllers.base.PlantInfo` ``plant``."""
     k2 = np.zeros(N_D)
     k2[D_A2], k2[D_L2], k2[D_STROKE] = plant.A2, plant.L2, plant.stroke
     k2[D_CONFIG], k2[D_SUM_GAIN] = float(plant.valve_config), sum_gain
+    k2[D_STORED_SHARE] = stored_share
     return k2
+
+
+def stored_allowance(k2, st, st2) -> float:
+    """``max(0, alpha (Mp v^2/2 + W_ex2) - G_max)`` J at the last booked sample: what the
+    gate may spend below an empty tank (module docstring, layer 2), until the tank has once
+    held as much itself (``G_max`` J, its highest level so far). The monitor's margin is
+    ``S = Mp v^2/2 + W_ex2 + G`` (docs/physics.md §6a, §10), so a gate that keeps ``G >=
+    -alpha (Mp v^2/2 + W_ex2)`` keeps the margin at least ``(1 - alpha) (Mp v^2/2 + W_ex2)
+    >= 0``; ``c2`` is unchanged (the tank still starts empty)."""
+    b = st[books.T_BOOKS_LAST]
+    if not (math.isfinite(b) and b > 0.0):
+        return 0.0
+    return max(0.0, k2[D_STORED_SHARE] * b - st2[E_G_MAX])
 
 
 def double_reset(st2) -> None:
@@ -108,6 +153,7 @@ def double_reset(st2) -> None:
     st2[E_Q2] = 0.0
     st2[E_T2] = math.nan
     st2[E_T_LAST] = math.nan
+    st2[E_G_MAX] = 0.0
 
 
 def rod_temperature(k, k2, st2, t, x, p2) -> float:
@@ -255,15 +301,85 @@ def hold_cost(k, k2, u1, u2, x, v, p1, T1, p2, T2, dt, max_step=1.0e-3) -> float
     return cost
 
 
+TAIL_LAGS = 3.0
+"""How many spool time constants after the hold :func:`lagged_cost` follows the closing
+spool (``exp(-3)``: 5 % of the opening left)."""
+TAIL_STEPS = 6
+LAGGED_GATE = True
+"""The gate prices a command through the lagging spools (:func:`lagged_cost`)."""
+"""Sub-steps of :func:`lagged_cost` over the tail."""
+
+
+def lagged_cost(k, k2, a1, a2, u1, u2, x, v, p1, T1, p2, T2, dt, lag) -> float:
+    """Predicted exergy J both ports let in when the command ``(u1, u2)`` is held for ``dt``
+    s through spools that lag (first order, ``lag`` s, docs/physics.md §3) from their
+    estimated openings ``(a1, a2)``, and then closed: the openings follow ``u + (a - u)
+    exp(-s/lag)`` over the hold and decay to 0 over :data:`TAIL_LAGS` lags after it.
+    ``Pi_flow1 + Pi_flow2`` integrated as in :func:`hold_cost` (both chambers adiabatic,
+    the velocity held; trapezoid, sub-steps of at most 1 ms over the hold and
+    :data:`TAIL_STEPS` over the tail). The tail is what the lagging spool still lets in
+    after the command closes, which :func:`hold_cost` (the command's opening over the
+    hold) does not see; with ``(u1, u2) = (0, 0)`` what is left is the cost of the spools'
+    present openings alone."""
+    if a1 == 0.0 and a2 == 0.0 and u1 == 0.0 and u2 == 0.0:
+        return 0.0
+    n1 = max(1, int(math.ceil(dt / 1.0e-3))) if dt > 0.0 else 0
+    h1 = dt / n1 if n1 else 0.0
+    h2 = TAIL_LAGS * lag / TAIL_STEPS
+    f_end = math.exp(-dt / lag)
+    g, R = k[books.K_GAMMA], k[books.K_R]
+    m1, m2 = masses(k, k2, x, p1, T1, p2, T2)
+    cost = 0.0
+    prev = 0.0
+    n = n1 + TAIL_STEPS
+    for i in range(n + 1):
+        if i <= n1:
+            f = math.exp(-i * h1 / lag)
+            o1, o2 = u1 + (a1 - u1) * f, u2 + (a2 - u2) * f
+        else:
+            f2 = math.exp(-(i - n1) * h2 / lag)
+            o1, o2 = (u1 + (a1 - u1) * f_end) * f2, (u2 + (a2 - u2) * f_end) * f2
+        h = h1 if i <= n1 else h2       # the step that ends at sample i
+        i1, q1, Ti1 = port_flow(k, o1, p1, T1)
+        i2, q2, Ti2 = port_flow(k, o2, p2, T2)
+        e1, e2 = specific_exergies(k, k2, m1, T1, m2, T2, x)
+        pi = port_exergy(k, i1, q1, Ti1, T1, e1) + port_exergy(k, i2, q2, Ti2, T2, e2)
+        if i > 0:
+            cost += 0.5 * (prev + pi) * h
+        prev = pi
+        if i == n:
+            break
+        h = h1 if i < n1 else h2       # the step that starts at sample i
+        l1, l2 = lengths(k, k2, x)
+        dT1 = (i1 * (g * Ti1 - T1) - q1 * (g - 1.0) * T1) / m1 - (g - 1.0) * T1 * v / l1
+        dT2 = (i2 * (g * Ti2 - T2) - q2 * (g - 1.0) * T2) / m2 + (g - 1.0) * T2 * v / l2
+        m1 = max(m1 + (i1 - q1) * h, 1e-12)
+        m2 = max(m2 + (i2 - q2) * h, 1e-12)
+        T1 = max(T1 + dT1 * h, 1.0)
+        T2 = max(T2 + dT2 * h, 1.0)
+        x = x + v * h
+        l1, l2 = lengths(k, k2, x)
+        p1 = m1 * R * T1 / (k[books.K_A1] * l1)
+        p2 = m2 * R * T2 / (k2[D_A2] * l2)
+    return cost
+
+
 def rod_opening(k2, u1, u2) -> float:
     """The rod side's opening: ``-u1`` on five_three (one spool), ``u2`` on dual_three_way."""
     return u2 if k2[D_CONFIG] == 2.0 else -u1
 
 
-def gate_cost(k, k2, w, u1, u2, x, v, p1, T1, p2, T2, dt) -> float:
+def gate_cost(k, k2, w, u1, u2, x, v, p1, T1, p2, T2, dt, spools=None) -> float:
     """:func:`hold_cost` of the command scaled by ``w`` in [0, 1], charged ``k[K_SAFETY]``
-    times when it costs, credited divided by it (J)."""
-    c = hold_cost(k, k2, w * u1, rod_opening(k2, w * u1, w * u2), x, v, p1, T1, p2, T2, dt)
+    times when it costs, credited divided by it (J). With ``spools`` ``(a1, a2)``, the
+    estimated openings of lagging spools, :func:`lagged_cost` instead (the hold through
+    the lag, and the tail after the command closes)."""
+    w1, w2 = w * u1, rod_opening(k2, w * u1, w * u2)
+    lag = k[books.K_LAG]
+    if spools is not None and lag > 0.0:
+        c = lagged_cost(k, k2, spools[0], spools[1], w1, w2, x, v, p1, T1, p2, T2, dt, lag)
+    else:
+        c = hold_cost(k, k2, w1, w2, x, v, p1, T1, p2, T2, dt)
     return c * k[books.K_SAFETY] if c > 0.0 else c / k[books.K_SAFETY]
 
 
@@ -274,12 +390,15 @@ def drive_direction(k2, u1, u2) -> float:
     return 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
 
 
-def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve):
+def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowance=0.0,
+         spools=None):
     """The command ``(u1, u2)``, scaled towards closed as far as the tank requires.
 
-    The level available over the hold is ``G - tank_reserve - quadrature bound + min(rho Fh
-    v, 0) dt`` (as :func:`controllers.books.exergy_gate`), less ``reserve`` J (the braking
-    reserve) when the command drives along the motion. Affordable: unchanged. Else the
+    The level available over the hold is ``G + allowance - tank_reserve - quadrature bound
+    + min(rho Fh v, 0) dt`` (as :func:`controllers.books.exergy_gate`; ``allowance`` J the
+    share of the machine's own storage the gate may spend, :func:`stored_allowance`, 0 for
+    the wrappers), less ``reserve`` J (the braking reserve) when the command drives along
+    the motion. Affordable: unchanged. Else the
     largest scale ``w`` in [0, 1] whose cost fits (bisection; ``w = 0`` shuts every port and
     costs nothing). There is no pushed-back exception here (the single chamber's
     :func:`controllers.books.exergy_gate` lets the servo fill while the human pushes a
@@ -290,24 +409,27 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve):
     """
     st[books.T_SAMPLES] += 1.0
     drain = min(0.0, k[books.K_RHO] * Fh * v) * dt
-    avail0 = st[books.T_LEVEL] - k[books.K_RESERVE] - st[books.SI_ERROR] + drain
+    level = st[books.T_LEVEL] + allowance
+    avail0 = level - k[books.K_RESERVE] - st[books.SI_ERROR] + drain
     d = drive_direction(k2, u1, u2)
     avail = avail0 - reserve if d * v > 0.0 else avail0
     if avail < avail0 and avail < 0.0 <= avail0:
         st[books.T_HELD] += 1.0
-    if gate_cost(k, k2, 1.0, u1, u2, x, v, p1, T1, p2, T2, dt) <= avail:
+    if gate_cost(k, k2, 1.0, u1, u2, x, v, p1, T1, p2, T2, dt, spools) <= avail:
         return u1, u2
     st[books.T_THROTTLED] += 1.0
-    if avail >= 0.0:
+    if avail >= 0.0 and (spools is None
+                         or gate_cost(k, k2, 0.0, u1, u2, x, v, p1, T1, p2, T2, dt,
+                                      spools) <= avail):
         lo, hi = 0.0, 1.0
-        for _ in range(12):
+        for _ in range(12 if spools is None else 8):
             mid = 0.5 * (lo + hi)
-            if gate_cost(k, k2, mid, u1, u2, x, v, p1, T1, p2, T2, dt) <= avail:
+            if gate_cost(k, k2, mid, u1, u2, x, v, p1, T1, p2, T2, dt, spools) <= avail:
                 lo = mid
             else:
                 hi = mid
         return lo * u1, lo * u2
-    if (st[books.T_LEVEL] - st[books.SI_ERROR] < 0.0 and k2[D_CONFIG] == 2.0
+    if (level - st[books.SI_ERROR] < 0.0 and k2[D_CONFIG] == 2.0
             and gate_cost(k, k2, 1.0, -1.0, -1.0, x, v, p1, T1, p2, T2, dt) < 0.0):
         return -1.0, -1.0
     return 0.0, 0.0
@@ -478,13 +600,17 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
         if st[pfs.S_N] == 1.0:
             st[books.T_INITIAL] = k[pfs.K_TANK_INITIAL] + 0.5 * Mv * v * v
         G = tank_update(k, k2, st, t, x, v, p1, T1, p2, T2, Fh, Fe)
+        st2[E_G_MAX] = max(st2[E_G_MAX], G)
         dt = books.hold_period(k)
         Me = books.slope_update(st, pfs.S_INERTIA, k[pfs.K_MEMORY], 1e-12, t, v, Fe)
         R = (braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me)
              if k[pfs.K_BRAKING] != 0.0 else 0.0)
         st[pfs.S_RESERVE] = R
         st[pfs.S_RESERVE_MAX] = max(st[pfs.S_RESERVE_MAX], R)
-        g1, g2 = gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, R)
+        spools = ((st[pfs.S_SPOOL], st2[E_SPOOL2]) if k[books.K_LAG] > 0.0 and LAGGED_GATE
+                  else None)
+        g1, g2 = gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, R,
+                      stored_allowance(k2, st, st2), spools)
         derated = derated or g1 != u1 or g2 != u2
         u1, u2 = g1, g2
         st[pfs.S_STORAGE] = G - 0.5 * Mv * v * v

@@ -159,10 +159,9 @@ campaign = load_campaign()
        valve=st.sampled_from(VALVES))
 def test_campaign_boxes_on_the_double_acting_actuator_are_passive(box, data, valve):
     """Variants of every campaign box run on the double-acting actuator, either valve
-    configuration, with a spool lag of at most 3 ms: passive_force_scaling is passive (c2 as
-    force_scaling's: tank empty). Longer lags still violate (every violator of the campaign
-    on this actuator has 3.8-10 ms; docs/controllers.md): the open case below."""
-    params = data.draw(box_variants(box, max_lag=3e-3))
+    configuration, over the box's whole spool-lag range (0-10 ms): passive_force_scaling is
+    passive (c2 as force_scaling's: tank empty)."""
+    params = data.draw(box_variants(box))
     s, _ = campaign.build(box, params, "passive_force_scaling", 1.5,
                           actuator="double_acting", extra=[f"valve.configuration={valve}"])
     res = runner.run(s, None, plots=False)
@@ -170,17 +169,56 @@ def test_campaign_boxes_on_the_double_acting_actuator_are_passive(box, data, val
     assert res.verdict.passive, (box, valve, params, res.verdict.main.min_margin)
 
 
-@pytest.mark.xfail(strict=True, reason="open: a 7.8 ms spool lag at 148 Hz on a 1 kg lift, "
-                   "double-acting (docs/controllers.md)")
-def test_open_case_of_the_double_acting_campaign():
-    """Found by the property above over the full lag range: -0.92 J. Strict, so a fix shows."""
-    params = {"rho": 3.0, "control_rate": math.exp(5.0), "lag": 0.0078125, "load": 1.0,
-              "arm": 500.0, "frequency": 1.0}
-    s, _ = campaign.build("lifting", params, "passive_force_scaling", 1.5,
-                          actuator="double_acting", extra=["valve.configuration=five_three"])
+def run_variant(box: str, seed: int, i: int, duration: float, controller="passive_force_scaling"):
+    """Variant ``i`` of ``box`` drawn with ``seed`` (as benchmarks/campaign.py draws it), on
+    the double-acting actuator (5/3 valve), for ``duration`` s."""
+    s, _ = campaign.build(box, campaign.draw(box, seed, i), controller, duration,
+                          actuator="double_acting")
     res = runner.run(s, None, plots=False)
-    assert res.trajectory.status == "ok"
+    assert res.trajectory.status == "ok", res.trajectory.reason
+    return res
+
+
+def test_regression_the_servo_rings_against_a_lagging_spool():
+    """Seed 0, lifting 33 (rho 15.5, 619 Hz, 9.9 ms spool lag, 25 kg, arm 4810 N/m): without
+    the servo's delay budget (Lambda (Ts/2 + tau_spool) <= c) the valve saturated on 81 %
+    of the samples and the tank fell to -15 J through the human port (-4.0 J by 0.8 s)."""
+    res = run_variant("lifting", 0, 33, 0.8)
     assert res.verdict.passive, res.verdict.main.min_margin
+    assert res.trajectory.diagnostics["saturated_fraction"] < 0.3
+
+
+def test_regression_a_lagging_spool_fills_after_the_command_closed():
+    """Seed 7, lifting 157 (rho 8.7, 245 Hz, 9.0 ms spool lag, 1.9 kg, arm 3720 N/m): a
+    braking command the tank could afford over one hold kept filling through the lagging
+    spool after it closed, the tank went below zero and the gate then shut while the human
+    pulled (-0.49 J by 0.31 s). The gate prices a command through the lag and its tail
+    (passive_double.lagged_cost)."""
+    res = run_variant("lifting", 7, 157, 0.4)
+    assert res.verdict.passive, res.verdict.main.min_margin
+
+
+def test_regression_the_start_up_allowance_ends():
+    """Seed 0, contact_lag 69 (rho 8.2, 811 Hz, 3.3 ms spool lag, 10.8 kg, wall 9.6e6 N/m):
+    a gate that could always spend a share of the machine's own storage let the tank go
+    negative at the wall and then shut while the human pulled (-0.32 J at 0.62 s). The
+    allowance ends once the tank has held as much itself (passive_double.stored_allowance)."""
+    res = run_variant("contact_lag", 0, 69, 0.7)
+    assert res.verdict.passive, res.verdict.main.min_margin
+
+
+def test_the_start_up_with_an_empty_tank_amplifies():
+    """Seed 0, lifting 53 (rho 15.4, 580 Hz, 7.2 ms spool lag, 23 kg, 0.11 Hz): with the
+    tank empty the gate shut the valve for the first 0.4 s, and the human lifted with 18.5
+    N instead of 14 N (std Fh 9.8x force_scaling's). The start-up allowance lets the gate
+    spend a share of the exergy already in the chambers (in c2 for every controller): the
+    human's force stays within 10 % of force_scaling's, and c2 is force_scaling's."""
+    fs = run_variant("lifting", 0, 53, 0.6, "force_scaling")
+    res = run_variant("lifting", 0, 53, 0.6)
+    assert res.verdict.passive
+    assert res.verdict.main.c2 == pytest.approx(fs.verdict.main.c2, rel=1e-9)
+    fh, fh_fs = np.asarray(res.trajectory["Fh"]), np.asarray(fs.trajectory["Fh"])
+    assert fh.max() < 1.1 * fh_fs.max()
 
 
 def test_campaign_runs_the_boxes_on_the_double_acting_actuator(tmp_path, capsys):

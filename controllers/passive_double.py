@@ -398,9 +398,11 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     + min(rho Fh v, 0) dt`` (as :func:`controllers.books.exergy_gate`; ``allowance`` J the
     share of the machine's own storage the gate may spend, :func:`stored_allowance`, 0 for
     the wrappers), less ``reserve`` J (the braking reserve) when the command drives along
-    the motion. Affordable: unchanged. Else the
-    largest scale ``w`` in [0, 1] whose cost fits (bisection; ``w = 0`` shuts every port and
-    costs nothing). There is no pushed-back exception here (the single chamber's
+    the motion. ``spools`` ``(a1, a2)``, the estimated openings of lagging spools: every
+    cost is :func:`lagged_cost` (through the lag, and closing after the hold), and if
+    closing at once already costs more than the level, the valve shuts. Affordable:
+    unchanged. Else the largest scale ``w`` in [0, 1] whose cost fits (bisection; ``w = 0``
+    shuts every port and costs nothing without lag). There is no pushed-back exception here (the single chamber's
     :func:`controllers.books.exergy_gate` lets the servo fill while the human pushes a
     returning load back): carried over to two chambers (``Fh v < 0`` with the command
     driving along ``Fh``) it let the tank fall to -687 J on a lifting variant of the

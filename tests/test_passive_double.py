@@ -221,6 +221,18 @@ def test_the_start_up_with_an_empty_tank_amplifies():
     assert fh.max() < 1.1 * fh_fs.max()
 
 
+@pytest.mark.xfail(strict=True, reason="open: a saturated limit cycle at 103 Hz on a 2 kg "
+                   "lift with a stiff arm, double-acting (docs/controllers.md)")
+def test_open_case_of_the_double_acting_campaign():
+    """Seed 0, lifting 123 (rho 17.8, 103 Hz, 3.4 ms spool lag, 2.1 kg, arm 4490 N/m), the
+    one violator of 1600 runs (seeds 0 and 7, n = 200): the loop rings at the valve's
+    limits (saturated on half the samples), a braking command turns into a driving one
+    after the motion reverses, and the human brakes the load the machine drove (-1.31 J
+    at 0.39 s). Strict, so a fix shows."""
+    res = run_variant("lifting", 0, 123, 0.45)
+    assert res.verdict.passive, res.verdict.main.min_margin
+
+
 def test_campaign_runs_the_boxes_on_the_double_acting_actuator(tmp_path, capsys):
     out = tmp_path / "c"
     code = campaign.main(["--n", "1", "--boxes", "release", "--controllers",

@@ -159,6 +159,92 @@ def slope_update(st, o, memory, floor, t, x, y) -> float:
     return max(0.0, -st[o + SL_XY] / st[o + SL_XX]) if st[o + SL_XX] > floor else 0.0
 
 
+# ------------------------------------------------------------------ the carried inertia
+# from an offset: the last sample's t s, x m, v m/s, Fe N; the last interval's mean x m,
+# mean v m/s, mean Fe N and acceleration m/s^2 (nan until known); the forgetting sums of
+# the regressors' products (acc acc, acc x, acc v, x x, x v, v v) and of their products
+# with dFe (acc, x, v)
+(IN_T, IN_X, IN_V, IN_F, IN_XM, IN_VM, IN_FM, IN_A, IN_AA, IN_AX, IN_AV, IN_XX, IN_XV,
+ IN_VV, IN_AF, IN_XF, IN_VF) = range(17)
+N_INERTIA = 17
+
+
+def inertia_reset(st, o) -> None:
+    """Forget the carried-inertia estimate at offset ``o``."""
+    for i in range(N_INERTIA):
+        st[o + i] = 0.0
+    for i in (IN_T, IN_X, IN_V, IN_F, IN_XM, IN_VM, IN_FM, IN_A):
+        st[o + i] = math.nan
+
+
+def inertia_update(st, o, memory, t, x, v, Fe, ridge=1.0e-3) -> float:
+    r"""On-line estimate of the carried inertia ``Me`` kg from the environment's force
+    ``Fe`` N, one that a wall in contact does not enter (docs/physics.md §6b).
+
+    A carried mass obeys ``Fe = -Me dv/dt + F0`` (its weight ``F0`` constant) and a wall
+    in contact ``Fe = -k x - c v + F0``: over the sample-to-sample changes of the
+    interval means (the backward difference of ``v`` is the interval's mean acceleration,
+    so ``Fe``, ``x`` and ``v`` are averaged over the same interval)::
+
+        dFe = -Me d(dv/dt) - k dx - c dv
+
+    a least squares over the three regressors with exponential forgetting of time
+    constant ``memory`` s (state at offset ``o``, :data:`N_INERTIA` entries), solved on
+    the regressors scaled to unit variance with a small ``ridge`` on the wall's two (so
+    a motion that does not tell them apart is read as inertia). Takes the sample
+    ``(t s, x m, v m/s, Fe N)``; returns ``Me >= 0`` kg, 0 until the changes say more.
+    """
+    if math.isfinite(st[o + IN_T]) and t > st[o + IN_T]:
+        dt = t - st[o + IN_T]
+        a = (v - st[o + IN_V]) / dt
+        xm = 0.5 * (x + st[o + IN_X])
+        vm = 0.5 * (v + st[o + IN_V])
+        fm = 0.5 * (Fe + st[o + IN_F])
+        if math.isfinite(st[o + IN_A]):
+            f = math.exp(-dt / memory)
+            da, dx, dv = a - st[o + IN_A], xm - st[o + IN_XM], vm - st[o + IN_VM]
+            dF = fm - st[o + IN_FM]
+            st[o + IN_AA] = f * st[o + IN_AA] + da * da
+            st[o + IN_AX] = f * st[o + IN_AX] + da * dx
+            st[o + IN_AV] = f * st[o + IN_AV] + da * dv
+            st[o + IN_XX] = f * st[o + IN_XX] + dx * dx
+            st[o + IN_XV] = f * st[o + IN_XV] + dx * dv
+            st[o + IN_VV] = f * st[o + IN_VV] + dv * dv
+            st[o + IN_AF] = f * st[o + IN_AF] + da * dF
+            st[o + IN_XF] = f * st[o + IN_XF] + dx * dF
+            st[o + IN_VF] = f * st[o + IN_VF] + dv * dF
+        st[o + IN_A] = a
+        st[o + IN_XM] = xm
+        st[o + IN_VM] = vm
+        st[o + IN_FM] = fm
+    st[o + IN_T] = t
+    st[o + IN_X] = x
+    st[o + IN_V] = v
+    st[o + IN_F] = Fe
+    saa, sxx, svv = st[o + IN_AA], st[o + IN_XX], st[o + IN_VV]
+    if not (saa > 1e-12 and sxx > 0.0 and svv > 0.0):
+        return 0.0
+    # scaled normal equations: unit diagonal, ridge on the wall's regressors
+    na, nx, nv = math.sqrt(saa), math.sqrt(sxx), math.sqrt(svv)
+    m11 = 1.0
+    m12 = st[o + IN_AX] / (na * nx)
+    m13 = st[o + IN_AV] / (na * nv)
+    m22 = 1.0 + ridge
+    m23 = st[o + IN_XV] / (nx * nv)
+    m33 = 1.0 + ridge
+    b1 = st[o + IN_AF] / na
+    b2 = st[o + IN_XF] / nx
+    b3 = st[o + IN_VF] / nv
+    c11 = m22 * m33 - m23 * m23
+    c12 = m13 * m23 - m12 * m33
+    c13 = m12 * m23 - m13 * m22
+    det = m11 * c11 + m12 * c12 + m13 * c13
+    if not det > 1e-12:
+        return 0.0
+    y1 = (c11 * b1 + c12 * b2 + c13 * b3) / det   # the scaled coefficient of d(dv/dt)
+    return max(0.0, -y1 / na)
+
+
 def hold_cost(k, u, x, v, p, T, dt, max_step=1.0e-3) -> float:
     """Predicted exergy J the valve lets in over a hold interval ``dt`` s at opening ``u``,
     from the measured ``x`` m, ``v`` m/s, ``p`` Pa, ``T`` K (plant numbers ``k``).

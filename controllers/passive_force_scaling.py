@@ -193,7 +193,15 @@ S_N_REVERSAL = S_PEAK + 2
 # appended: the last sample's v m/s and t s (the acceleration's backward difference)
 S_V_LAST = S_PEAK + 3
 S_T_LAST = S_PEAK + 4
-N_S = S_PEAK + 5
+# appended: the carried-inertia estimate of the motion's prediction (books.inertia_update)
+S_ENV = S_PEAK + 5
+S_MI_HELD = S_ENV + books.N_INERTIA
+N_S = S_MI_HELD + 1
+
+
+INERTIA_HOLD = 10.0
+"""The carried-inertia estimate of the prediction is held, decaying over this many
+``stiffness_memory`` times, where the fit says less (a wall in contact, a motion at rest)."""
 
 
 class PassiveForceScalingConfig(Strict):
@@ -256,6 +264,7 @@ def passive_reset(k, st) -> None:
     st[S_REF] = math.nan
     books.slope_reset(st, S_STIFFNESS)
     books.slope_reset(st, S_INERTIA)
+    books.inertia_reset(st, S_ENV)
     st[S_V_LAST] = math.nan
     st[S_T_LAST] = math.nan
 
@@ -462,6 +471,12 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
         st[S_V_LAST], st[S_T_LAST] = v, t
         Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
+        # the carried inertia the motion's prediction integrates (docs/physics.md §6b):
+        # fitted from Fe against the acceleration, a wall's stiffness and damping fitted
+        # apart (books.inertia_update), and held where the fit says less
+        Mi = max(books.inertia_update(st, S_ENV, k[K_MEMORY], t, x, v, Fe),
+                 st[S_MI_HELD] * math.exp(-dt / (INERTIA_HOLD * k[K_MEMORY])))
+        st[S_MI_HELD] = Mi
         pushed_back = k[books.K_PUSHED_BACK]
         hold = -1.0
         v_r = v
@@ -469,8 +484,8 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # the reserve at the velocity the motion reaches before the chamber can have
             # vented (docs/physics.md §6b): the carried inertia's force Me dv/dt taken out of
             # the measured Fe, the rest held
-            v_r = peak_velocity(k, st, u, x, v, p, T, Fh, Fe + Me * acc,
-                                Mp + max(Mv, 0.0) + Me, dt)
+            v_r = peak_velocity(k, st, u, x, v, p, T, Fh, Fe + Mi * acc,
+                                Mp + max(Mv, 0.0) + Mi, dt)
             st[S_PEAK] = v_r
             st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
         R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
@@ -487,8 +502,8 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                 # the largest filling that does not turn the motion over beyond what the
                 # margin pays back: it keeps carrying the load the human pushes back
                 # (venting, or shutting, would leave it to the human alone)
-                hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Me * acc,
-                                      Mp + max(Mv, 0.0) + Me, Me, dt, margin)
+                hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
+                                      Mp + max(Mv, 0.0) + Mi, Me, dt, margin)
         st[S_RESERVE] = R
         st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
         if hold >= 0.0:
@@ -498,7 +513,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                                              pushed_back)
         if (k[K_PEAK] != 0.0 and v > 0.0 and u_gated > -1.0
                 and mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM],
-                                             k[books.K_AP]) + Fe + Me * acc > 0.0
+                                             k[books.K_AP]) + Fe + Mi * acc > 0.0
                 and st[books.T_LEVEL] - k[books.K_RESERVE] - st[books.SI_ERROR] < R
                 and books.gate_cost(k, -1.0, x, v, p, T, dt) <= 0.0):
             # the air in the chamber drives the motion by itself (Fa + F_env > 0) and the
@@ -633,5 +648,6 @@ class PassiveForceScaling(Controller):
             d.update({"braking_reserve_max": float(st[S_RESERVE_MAX]),
                       "braking_reserve_final": float(st[S_RESERVE]),
                       "braking_peak_velocity_max": float(st[S_PEAK_MAX]),
-                      "tank_turnover_fraction": float(st[S_N_REVERSAL] / n)})
+                      "tank_turnover_fraction": float(st[S_N_REVERSAL] / n),
+                      "braking_inertia_final": float(st[S_MI_HELD])})
         return d

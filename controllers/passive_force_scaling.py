@@ -196,7 +196,9 @@ S_T_LAST = S_PEAK + 4
 # appended: the carried-inertia estimate of the motion's prediction (books.inertia_update)
 S_ENV = S_PEAK + 5
 S_MI_HELD = S_ENV + books.N_INERTIA
-N_S = S_MI_HELD + 1
+# appended: samples where the margin kept the air the gate would have vented
+S_N_KEPT = S_MI_HELD + 1
+N_S = S_N_KEPT + 1
 
 
 INERTIA_HOLD = 10.0
@@ -511,6 +513,18 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         else:
             u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R,
                                              pushed_back)
+        if (k[K_PEAK] != 0.0 and u_gated < min(u, 0.0)
+                and (st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - k[books.K_RESERVE]
+                     - st[books.SI_ERROR]) >= R):
+            # the gate vents beyond the servo's command because the level G is below
+            # zero, but the margin G + Mp v^2/2 + W_ex (what the verdict judges) still
+            # covers the braking reserve: the level is low because the "pushed back" rule
+            # moved exergy into the chamber, where it carries a heavy load. Venting it
+            # would not raise the margin (it moves W_ex back into G) and would let the load
+            # down onto the human, whose push against the motion drains it rho + 1 times:
+            # no filling, no vent beyond the servo's (docs/physics.md §6b)
+            u_gated = min(u, 0.0)
+            st[S_N_KEPT] += 1.0
         if (k[K_PEAK] != 0.0 and v > 0.0 and u_gated > -1.0
                 and mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM],
                                              k[books.K_AP]) + Fe + Mi * acc > 0.0
@@ -649,5 +663,6 @@ class PassiveForceScaling(Controller):
                       "braking_reserve_final": float(st[S_RESERVE]),
                       "braking_peak_velocity_max": float(st[S_PEAK_MAX]),
                       "tank_turnover_fraction": float(st[S_N_REVERSAL] / n),
-                      "braking_inertia_final": float(st[S_MI_HELD])})
+                      "braking_inertia_final": float(st[S_MI_HELD]),
+                      "tank_margin_kept_fraction": float(st[S_N_KEPT] / n)})
         return d

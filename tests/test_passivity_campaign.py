@@ -19,14 +19,18 @@ check the campaign's machinery as well. Runs are short (1.5-3 s simulated).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import amplifier
 from amplifier import runner
 from campaign_boxes import box_variants, load_campaign
 
 campaign = load_campaign()
+BOXES = Path(__file__).resolve().parents[1] / "benchmarks" / "boxes"
 EXAMPLES = 8 if settings.default.max_examples <= 60 else 100
 """Property budget: a few examples in CI, 100 behind ``--slow`` (each is a simulation)."""
 
@@ -215,3 +219,29 @@ def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
     assert 0.0 < d["tank_turnover_fraction"] <= 1.0  # the turnover rule acted
     _, off = verdict(box, params, 3.0, peak_prediction=False)
     assert not off.passive and off.main.min_margin < -5.0
+
+
+# What ``hpa worst`` found over the lifting box (its base scenario, budget 400, docs/
+# controllers.md "Still open") with the carried inertia of the peak prediction fitted from
+# (v, Fe): a 26.6 kg load on a soft arm sinks onto the end stop with the human pushing up
+# to 110 N under it, -21.5 J; the prediction, with the load's inertia unseen (the (v, Fe)
+# slope is negative there, 0 kg), saw a turnover in every hold and the valve alternated
+# between a small filling and a vent. With the inertia fitted against the acceleration
+# (books.inertia_update) only the start is left: the load falls onto the human before the
+# second control sample can fill (-0.39 J).
+WORST_LIFT = {"simulation.control_rate": 111.3641963054661,
+              "valve.time_constant": 0.007130932052933307,
+              "human.stiffness": 853.1892859246873, "environment.0.mass": 26.64123600926809,
+              "human.motion.frequency": 1.2835775346774434}
+
+
+def test_worst_lifting_point_keeps_the_heavy_load_carried():
+    s = amplifier.load(str(BOXES / "lifting.yaml"), overrides=WORST_LIFT)
+    tr = amplifier.simulate(s, controller="passive_force_scaling")
+    assert tr.status == "ok", tr.reason
+    v = amplifier.judge(tr)
+    # only the start's transient (the first samples, < 0.5 J); -21.5 J before
+    assert v.main.min_margin > -0.5, v.main.min_margin
+    d = tr.diagnostics
+    carried = WORST_LIFT["environment.0.mass"]
+    assert 0.8 * carried < d["braking_inertia_final"] < 1.2 * carried

@@ -131,8 +131,10 @@ def test_human_braking_reserve_keeps_it_passive(box, params):
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     assert tr.diagnostics["braking_reserve_max"] > 0.0
     assert 0.0 < tr.diagnostics["tank_braking_held_fraction"] <= 1.0  # the reserve acted
-    # the reserve and the servo's delay budget each fix it; without both it violates
-    _, off = verdict(box, params, 3.0, braking_reserve=False, delay_budget=0.0, **gains)
+    # the reserve, the servo's delay budget and the peak prediction's rules (the margin
+    # keeping the air the gate would vent) each fix it; without all three it violates
+    _, off = verdict(box, params, 3.0, braking_reserve=False, delay_budget=0.0,
+                     peak_prediction=False, **gains)
     assert not off.passive and off.main.min_margin < -1.0
 
 
@@ -171,25 +173,16 @@ SLOW_PROPERTY_CASES = [
                      "wall": 22026.465794806718, "load": 1.0, "arm": 500.0, "frequency": 0.25}),
     ("lifting", {"rho": 11.0, "control_rate": 115.58428452718766, "lag": 0.0, "load": 1.0,
                  "arm": 500.0, "frequency": 0.125}),
+    # found after the peak prediction (-0.59 J then, a strict xfail); passive since the
+    # prediction's carried inertia is fitted against the acceleration
+    ("lifting", {"rho": 15.0, "control_rate": 100.42136666458902, "lag": 0.0,
+                 "load": 1.0, "arm": 500.0, "frequency": 0.125}),
 ]
 
 
-@pytest.mark.parametrize(("box", "params"), SLOW_PROPERTY_CASES, ids=["contact_lag", "lifting"])
+@pytest.mark.parametrize(("box", "params"), SLOW_PROPERTY_CASES,
+                         ids=["contact_lag", "lifting", "lifting-100Hz-1kg"])
 def test_cases_found_by_the_slow_property_are_passive(box, params):
-    _, v = verdict(box, params, 3.0)
-    assert v.passive, f"min margin {v.main.min_margin:.4g} J"
-
-
-# What the --slow property finds at the current code (shrunk): a 1 kg lift on a soft arm
-# at 100 Hz without spool lag, -0.59 J (-3.8 J with ``peak_prediction: false``). Open,
-# kept so a fix shows (strict).
-OPEN_CASES = [("lifting", {"rho": 15.0, "control_rate": 100.42136666458902, "lag": 0.0,
-                           "load": 1.0, "arm": 500.0, "frequency": 0.125})]
-
-
-@pytest.mark.xfail(strict=True, reason="open: a 1 kg lift at 100 Hz (docs/controllers.md)")
-@pytest.mark.parametrize(("box", "params"), OPEN_CASES, ids=["lifting-100Hz-1kg"])
-def test_open_case_found_by_the_slow_property(box, params):
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
 
@@ -216,32 +209,55 @@ def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     d = tr.diagnostics
     assert d["braking_peak_velocity_max"] > 0.0
-    assert 0.0 < d["tank_turnover_fraction"] <= 1.0  # the turnover rule acted
+    # the turnover rule acts on the wall variants; on lifting 123 the reserve at the
+    # predicted peak alone does, since the prediction sees the carried inertia
+    assert 0.0 <= d["tank_turnover_fraction"] <= 1.0
     _, off = verdict(box, params, 3.0, peak_prediction=False)
     assert not off.passive and off.main.min_margin < -5.0
 
 
 # What ``hpa worst`` found over the lifting box (its base scenario, budget 400, docs/
-# controllers.md "Still open") with the carried inertia of the peak prediction fitted from
-# (v, Fe): a 26.6 kg load on a soft arm sinks onto the end stop with the human pushing up
-# to 110 N under it, -21.5 J; the prediction, with the load's inertia unseen (the (v, Fe)
-# slope is negative there, 0 kg), saw a turnover in every hold and the valve alternated
-# between a small filling and a vent. With the inertia fitted against the acceleration
-# (books.inertia_update) only the start is left: the load falls onto the human before the
-# second control sample can fill (-0.39 J).
-WORST_LIFT = {"simulation.control_rate": 111.3641963054661,
-              "valve.time_constant": 0.007130932052933307,
-              "human.stiffness": 853.1892859246873, "environment.0.mass": 26.64123600926809,
-              "human.motion.frequency": 1.2835775346774434}
+# controllers.md "Still open"), heavy loads on a soft arm sinking onto the end stop with
+# the human pushing up under them:
+# - 26.6 kg at 111 Hz, -21.5 J: the peak prediction, with the carried inertia from the
+#   (v, Fe) slope (negative there, so 0 kg), saw a turnover in every hold and the valve
+#   alternated between a small filling and a vent. With the inertia fitted against the
+#   acceleration (books.inertia_update) only the start is left: the load falls onto the
+#   human before the second control sample can fill (-0.39 J);
+# - 24.7 kg at 160 Hz, -14.8 J once that was fixed: the "pushed back" rule had moved the
+#   tank's exergy into the chamber (level G -11 J, margin G + W_ex +0.7 J) and the gate
+#   vented it as if the tank were empty whenever v > 0, letting the load down onto the
+#   human. Where the margin covers the braking reserve the gate no longer vents beyond the
+#   servo's command: +0.42 J, passive.
+WORST_LIFT_INERTIA = {"simulation.control_rate": 111.3641963054661,
+                      "valve.time_constant": 0.007130932052933307,
+                      "human.stiffness": 853.1892859246873,
+                      "environment.0.mass": 26.64123600926809,
+                      "human.motion.frequency": 1.2835775346774434}
+WORST_LIFT_VENT = {"simulation.control_rate": 160.126, "valve.time_constant": 0.00971077,
+                   "human.stiffness": 742.388, "environment.0.mass": 24.6767,
+                   "human.motion.frequency": 1.39244}
 
 
-def test_worst_lifting_point_keeps_the_heavy_load_carried():
-    s = amplifier.load(str(BOXES / "lifting.yaml"), overrides=WORST_LIFT)
+def worst_lift(params: dict):
+    """``(trajectory, verdict)`` of passive_force_scaling on the lifting box's base
+    scenario (as ``hpa worst`` runs it) with ``params`` overridden."""
+    s = amplifier.load(str(BOXES / "lifting.yaml"), overrides=params)
     tr = amplifier.simulate(s, controller="passive_force_scaling")
     assert tr.status == "ok", tr.reason
-    v = amplifier.judge(tr)
-    # only the start's transient (the first samples, < 0.5 J); -21.5 J before
+    return tr, amplifier.judge(tr)
+
+
+def test_worst_lifting_point_sees_the_heavy_load():
+    tr, v = worst_lift(WORST_LIFT_INERTIA)
+    # only the start's transient is left (< 0.5 J); -21.5 J with the (v, Fe) inertia
     assert v.main.min_margin > -0.5, v.main.min_margin
-    d = tr.diagnostics
-    carried = WORST_LIFT["environment.0.mass"]
-    assert 0.8 * carried < d["braking_inertia_final"] < 1.2 * carried
+    assert all(w["t_start"] < 1.0 for w in v.main.violations), v.main.violations
+    carried = WORST_LIFT_INERTIA["environment.0.mass"]
+    assert 0.8 * carried < tr.diagnostics["braking_inertia_final"] < 1.2 * carried
+
+
+def test_worst_lifting_point_keeps_the_air_that_carries_the_load():
+    tr, v = worst_lift(WORST_LIFT_VENT)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"  # -14.8 J when vented
+    assert 0.0 < tr.diagnostics["tank_margin_kept_fraction"] <= 1.0

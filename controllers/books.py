@@ -24,7 +24,10 @@ call the very same code:
   Franken et al. (2011) on the mechanical port, ``E(t) = E(0) + integral of s - [ML
   v^2/2](0..t)``, with the gate that lets the actuator spend only what the tank holds;
 - :func:`slope_update` is an on-line least squares of ``dy = -k dx`` with forgetting (five
-  state entries from an offset).
+  state entries from an offset);
+- :func:`inertia_update` estimates the carried inertia from ``Fe`` against the
+  acceleration, a wall's stiffness and damping fitted apart (:data:`N_INERTIA` state
+  entries from an offset).
 """
 
 from __future__ import annotations

@@ -112,7 +112,16 @@ back (:func:`turnover_limit`, bisection), and if even a closed valve turns it ov
 decides (it vents). Where the air drives the motion by itself (``v > 0``, ``Fa + F_env >
 0``) and the tank does not hold the reserve, the valve vents fully: the motion is not
 amplified beyond what the tank pays back. Reported: ``braking_peak_velocity_max`` m/s and
-``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The carried load's inertia is estimated on line from
+``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The
+prediction integrates the carried inertia fitted from ``Fe`` against the acceleration, a
+wall's stiffness and damping fitted apart (:func:`controllers.books.inertia_update`),
+held where the fit says less (:data:`INERTIA_HOLD`); reported as
+``braking_inertia_final`` kg. Where the gate would vent beyond the servo's command (the
+level ``G`` below zero) but the margin ``G + Mp v^2/2 + W_ex`` covers the reserve, it
+does not: the level is low because the "pushed back" rule moved exergy into the chamber,
+where it carries the load, and venting it lets the load down onto the human without
+raising the margin (``tank_margin_kept_fraction``, docs/controllers.md "Fourth pass").
+The braking reserve's own inertia is estimated on line from
 ``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported:
 ``braking_reserve_max``
 J, ``braking_reserve_final`` J and ``tank_braking_held_fraction`` (the share of samples

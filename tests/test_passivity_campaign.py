@@ -261,3 +261,21 @@ def test_worst_lifting_point_keeps_the_air_that_carries_the_load():
     tr, v = worst_lift(WORST_LIFT_VENT)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"  # -14.8 J when vented
     assert 0.0 < tr.diagnostics["tank_margin_kept_fraction"] <= 1.0
+
+
+# The minima ``hpa worst`` finds at the current code, both in the first 0.2 s from the
+# boxes' base start (the rest pressure, 89 N, whatever the load: a 1 kg load launched by
+# the air the chamber holds at t = 0; a full vent from t = 0 does no better, docs/
+# controllers.md "Fourth pass"): -5.28 J and -3.41 J. Started at the variant's
+# equilibrium, as the campaign starts it, each is passive.
+START_CASES = [("lifting", {"rho": 10.0, "control_rate": 1449.69, "lag": 0.00956212,
+                            "load": 1.00639, "arm": 2449.33, "frequency": 0.505664}),
+               ("contact_lag", {"rho": 10.0, "control_rate": 284.348, "lag": 0.00191503,
+                                "wall": 14289.4, "load": 1.00533, "arm": 749.86,
+                                "frequency": 0.260202})]
+
+
+@pytest.mark.parametrize(("box", "params"), START_CASES, ids=["lifting-1kg", "wall-1kg"])
+def test_worst_points_are_passive_from_their_equilibrium(box, params):
+    _, v = verdict(box, params, 3.0)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"

@@ -180,7 +180,7 @@ def inertia_reset(st, o) -> None:
         st[o + i] = math.nan
 
 
-def inertia_update(st, o, memory, t, x, v, Fe, ridge=1.0e-3) -> float:
+def inertia_update(st, o, memory, t, x, v, Fe, ridge=1.0e-6) -> float:
     r"""On-line estimate of the carried inertia ``Me`` kg from the environment's force
     ``Fe`` N, one that a wall in contact does not enter (docs/physics.md §6b).
 

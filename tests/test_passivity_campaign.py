@@ -266,7 +266,7 @@ def test_worst_lifting_point_keeps_the_air_that_carries_the_load():
 # The minima ``hpa worst`` finds at the current code, both in the first 0.2 s from the
 # boxes' base start (the rest pressure, 89 N, whatever the load: a 1 kg load launched by
 # the air the chamber holds at t = 0; a full vent from t = 0 does no better, docs/
-# controllers.md "Fourth pass"): -5.28 J and -3.41 J. Started at the variant's
+# controllers.md "Fourth pass"): -5.31 J and -3.41 J. Started at the variant's
 # equilibrium, as the campaign starts it, each is passive.
 START_CASES = [("lifting", {"rho": 10.0, "control_rate": 1449.69, "lag": 0.00956212,
                             "load": 1.00639, "arm": 2449.33, "frequency": 0.505664}),

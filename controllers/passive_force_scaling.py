@@ -112,7 +112,16 @@ back (:func:`turnover_limit`, bisection), and if even a closed valve turns it ov
 decides (it vents). Where the air drives the motion by itself (``v > 0``, ``Fa + F_env >
 0``) and the tank does not hold the reserve, the valve vents fully: the motion is not
 amplified beyond what the tank pays back. Reported: ``braking_peak_velocity_max`` m/s and
-``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The carried load's inertia is estimated on line from
+``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The
+prediction integrates the carried inertia fitted from ``Fe`` against the acceleration, a
+wall's stiffness and damping fitted apart (:func:`controllers.books.inertia_update`),
+held where the fit says less (:data:`INERTIA_HOLD`); reported as
+``braking_inertia_final`` kg. Where the gate would vent beyond the servo's command (the
+level ``G`` below zero) but the margin ``G + Mp v^2/2 + W_ex`` covers the reserve, it
+does not: the level is low because the "pushed back" rule moved exergy into the chamber,
+where it carries the load, and venting it lets the load down onto the human without
+raising the margin (``tank_margin_kept_fraction``, docs/controllers.md "Fourth pass").
+The braking reserve's own inertia is estimated on line from
 ``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported:
 ``braking_reserve_max``
 J, ``braking_reserve_final`` J and ``tank_braking_held_fraction`` (the share of samples
@@ -193,7 +202,17 @@ S_N_REVERSAL = S_PEAK + 2
 # appended: the last sample's v m/s and t s (the acceleration's backward difference)
 S_V_LAST = S_PEAK + 3
 S_T_LAST = S_PEAK + 4
-N_S = S_PEAK + 5
+# appended: the carried-inertia estimate of the motion's prediction (books.inertia_update)
+S_ENV = S_PEAK + 5
+S_MI_HELD = S_ENV + books.N_INERTIA
+# appended: samples where the margin kept the air the gate would have vented
+S_N_KEPT = S_MI_HELD + 1
+N_S = S_N_KEPT + 1
+
+
+INERTIA_HOLD = 10.0
+"""The carried-inertia estimate of the prediction is held, decaying over this many
+``stiffness_memory`` times, where the fit says less (a wall in contact, a motion at rest)."""
 
 
 class PassiveForceScalingConfig(Strict):
@@ -256,6 +275,7 @@ def passive_reset(k, st) -> None:
     st[S_REF] = math.nan
     books.slope_reset(st, S_STIFFNESS)
     books.slope_reset(st, S_INERTIA)
+    books.inertia_reset(st, S_ENV)
     st[S_V_LAST] = math.nan
     st[S_T_LAST] = math.nan
 
@@ -462,6 +482,12 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
         st[S_V_LAST], st[S_T_LAST] = v, t
         Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
+        # the carried inertia the motion's prediction integrates (docs/physics.md §6b):
+        # fitted from Fe against the acceleration, a wall's stiffness and damping fitted
+        # apart (books.inertia_update), and held where the fit says less
+        Mi = max(books.inertia_update(st, S_ENV, k[K_MEMORY], t, x, v, Fe),
+                 st[S_MI_HELD] * math.exp(-dt / (INERTIA_HOLD * k[K_MEMORY])))
+        st[S_MI_HELD] = Mi
         pushed_back = k[books.K_PUSHED_BACK]
         hold = -1.0
         v_r = v
@@ -469,8 +495,8 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # the reserve at the velocity the motion reaches before the chamber can have
             # vented (docs/physics.md §6b): the carried inertia's force Me dv/dt taken out of
             # the measured Fe, the rest held
-            v_r = peak_velocity(k, st, u, x, v, p, T, Fh, Fe + Me * acc,
-                                Mp + max(Mv, 0.0) + Me, dt)
+            v_r = peak_velocity(k, st, u, x, v, p, T, Fh, Fe + Mi * acc,
+                                Mp + max(Mv, 0.0) + Mi, dt)
             st[S_PEAK] = v_r
             st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
         R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
@@ -487,8 +513,8 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                 # the largest filling that does not turn the motion over beyond what the
                 # margin pays back: it keeps carrying the load the human pushes back
                 # (venting, or shutting, would leave it to the human alone)
-                hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Me * acc,
-                                      Mp + max(Mv, 0.0) + Me, Me, dt, margin)
+                hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
+                                      Mp + max(Mv, 0.0) + Mi, Me, dt, margin)
         st[S_RESERVE] = R
         st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
         if hold >= 0.0:
@@ -496,9 +522,21 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         else:
             u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R,
                                              pushed_back)
+        if (k[K_PEAK] != 0.0 and u_gated < min(u, 0.0)
+                and (st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - k[books.K_RESERVE]
+                     - st[books.SI_ERROR]) >= R):
+            # the gate vents beyond the servo's command because the level G is below
+            # zero, but the margin G + Mp v^2/2 + W_ex (what the verdict judges) still
+            # covers the braking reserve: the level is low because the "pushed back" rule
+            # moved exergy into the chamber, where it carries a heavy load. Venting it
+            # would not raise the margin (it moves W_ex back into G) and would let the load
+            # down onto the human, whose push against the motion drains it rho + 1 times:
+            # no filling, no vent beyond the servo's (docs/physics.md §6b)
+            u_gated = min(u, 0.0)
+            st[S_N_KEPT] += 1.0
         if (k[K_PEAK] != 0.0 and v > 0.0 and u_gated > -1.0
                 and mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM],
-                                             k[books.K_AP]) + Fe + Me * acc > 0.0
+                                             k[books.K_AP]) + Fe + Mi * acc > 0.0
                 and st[books.T_LEVEL] - k[books.K_RESERVE] - st[books.SI_ERROR] < R
                 and books.gate_cost(k, -1.0, x, v, p, T, dt) <= 0.0):
             # the air in the chamber drives the motion by itself (Fa + F_env > 0) and the
@@ -633,5 +671,7 @@ class PassiveForceScaling(Controller):
             d.update({"braking_reserve_max": float(st[S_RESERVE_MAX]),
                       "braking_reserve_final": float(st[S_RESERVE]),
                       "braking_peak_velocity_max": float(st[S_PEAK_MAX]),
-                      "tank_turnover_fraction": float(st[S_N_REVERSAL] / n)})
+                      "tank_turnover_fraction": float(st[S_N_REVERSAL] / n),
+                      "braking_inertia_final": float(st[S_MI_HELD]),
+                      "tank_margin_kept_fraction": float(st[S_N_KEPT] / n)})
         return d

@@ -198,6 +198,7 @@ def test_cases_found_by_the_slow_property_are_passive(box, params):
 # draws, so they replay the tables.
 PEAK_CASES = [("lifting", 0, 123), ("contact_stiff", 7, 117), ("contact_lag", 11, 197),
               ("contact_lag", 23, 193)]
+TURNOVER_CASES = {("contact_stiff", 7, 117), ("contact_lag", 23, 193)}
 
 
 @pytest.mark.parametrize(("box", "seed", "i"), PEAK_CASES,
@@ -209,9 +210,13 @@ def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     d = tr.diagnostics
     assert d["braking_peak_velocity_max"] > 0.0
-    # the turnover rule acts on the wall variants; on lifting 123 the reserve at the
+    # the turnover rule acts on two wall variants; on the others the reserve at the
     # predicted peak alone does, since the prediction sees the carried inertia
-    assert 0.0 <= d["tank_turnover_fraction"] <= 1.0
+    turnover = d["tank_turnover_fraction"]
+    if (box, seed, i) in TURNOVER_CASES:
+        assert 0.0 < turnover <= 1.0
+    else:
+        assert turnover == 0.0
     _, off = verdict(box, params, 3.0, peak_prediction=False)
     assert not off.passive and off.main.min_margin < -5.0
 

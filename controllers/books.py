@@ -248,6 +248,16 @@ def inertia_update(st, o, memory, t, x, v, Fe, ridge=1.0e-6) -> float:
     return max(0.0, -y1 / na)
 
 
+def adiabatic_step(mass, T, length, v, mdot_in, mdot_out, T_in, gamma, h):
+    """One explicit Euler step of ``h`` s of the nominal adiabatic chamber (docs/physics.md
+    §4): air mass ``mass`` kg at ``T`` K in a chamber of length ``length`` m moving at ``v``
+    m/s, with ``mdot_in, mdot_out`` kg/s through the valve and inflow at ``T_in`` K.
+    Returns ``(mass kg, T K)`` after it."""
+    dT = ((mdot_in * (gamma * T_in - T) - mdot_out * (gamma - 1.0) * T) / mass
+          - (gamma - 1.0) * T * v / length)
+    return max(mass + (mdot_in - mdot_out) * h, 1e-12), max(T + dT * h, 1.0)
+
+
 def hold_cost(k, u, x, v, p, T, dt, max_step=1.0e-3) -> float:
     """Predicted exergy J the valve lets in over a hold interval ``dt`` s at opening ``u``,
     from the measured ``x`` m, ``v`` m/s, ``p`` Pa, ``T`` K (plant numbers ``k``).
@@ -279,11 +289,8 @@ def hold_cost(k, u, x, v, p, T, dt, max_step=1.0e-3) -> float:
         prev = pi
         if i == n:
             break
-        length = max(L0 + xx, 1e-9)
-        dT = ((mdot_in * (gamma * T_in - T) - mdot_out * (gamma - 1.0) * T) / mass
-              - (gamma - 1.0) * T * v / length)
-        mass = max(mass + (mdot_in - mdot_out) * h, 1e-12)
-        T = max(T + dT * h, 1.0)
+        mass, T = adiabatic_step(mass, T, max(L0 + xx, 1e-9), v, mdot_in, mdot_out, T_in,
+                                 gamma, h)
         x = x + v * h
         p = mass * R * T / (A1 * max(L0 + x, 1e-9))
     return cost

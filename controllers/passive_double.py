@@ -264,6 +264,26 @@ def port_flow(k, u, p, T):
                            k[books.K_GAMMA], k[books.K_R], k[books.K_PCR], 0.0)
 
 
+def adiabatic_step(k, k2, x, v, m1, T1, m2, T2, i1, o1, Ti1, i2, o2, Ti2, h):
+    """One explicit Euler step of ``h`` s of both chambers adiabatic (docs/physics.md §4,
+    §10), the velocity ``v`` m/s held, from position ``x`` m, masses ``m1, m2`` kg and
+    temperatures ``T1, T2`` K, with each port's ``(mdot_in, mdot_out)`` kg/s and inflow
+    temperature ``Ti`` K. Returns ``(x, m1, T1, m2, T2, p1, p2)`` after it (m, kg, K, Pa)."""
+    g, R = k[books.K_GAMMA], k[books.K_R]
+    a1, a2 = lengths(k, k2, x)
+    dT1 = (i1 * (g * Ti1 - T1) - o1 * (g - 1.0) * T1) / m1 - (g - 1.0) * T1 * v / a1
+    dT2 = (i2 * (g * Ti2 - T2) - o2 * (g - 1.0) * T2) / m2 + (g - 1.0) * T2 * v / a2
+    m1 = max(m1 + (i1 - o1) * h, 1e-12)
+    m2 = max(m2 + (i2 - o2) * h, 1e-12)
+    T1 = max(T1 + dT1 * h, 1.0)
+    T2 = max(T2 + dT2 * h, 1.0)
+    x = x + v * h
+    a1, a2 = lengths(k, k2, x)
+    p1 = m1 * R * T1 / (k[books.K_A1] * a1)
+    p2 = m2 * R * T2 / (k2[D_A2] * a2)
+    return x, m1, T1, m2, T2, p1, p2
+
+
 def hold_cost(k, k2, u1, u2, x, v, p1, T1, p2, T2, dt, max_step=1.0e-3) -> float:
     """Predicted exergy J both ports let in over a hold of ``dt`` s at openings ``u1``
     (cap side) and ``u2`` (rod side): ``Pi_flow1 + Pi_flow2`` integrated (trapezoid on Euler
@@ -273,7 +293,6 @@ def hold_cost(k, k2, u1, u2, x, v, p1, T1, p2, T2, dt, max_step=1.0e-3) -> float
         return 0.0
     n = max(1, int(math.ceil(dt / max_step)))
     h = dt / n
-    g = k[books.K_GAMMA]
     m1, m2 = masses(k, k2, x, p1, T1, p2, T2)
     cost = 0.0
     prev = 0.0
@@ -287,17 +306,8 @@ def hold_cost(k, k2, u1, u2, x, v, p1, T1, p2, T2, dt, max_step=1.0e-3) -> float
         prev = pi
         if i == n:
             break
-        a1, a2 = lengths(k, k2, x)
-        dT1 = (i1 * (g * Ti1 - T1) - o1 * (g - 1.0) * T1) / m1 - (g - 1.0) * T1 * v / a1
-        dT2 = (i2 * (g * Ti2 - T2) - o2 * (g - 1.0) * T2) / m2 + (g - 1.0) * T2 * v / a2
-        m1 = max(m1 + (i1 - o1) * h, 1e-12)
-        m2 = max(m2 + (i2 - o2) * h, 1e-12)
-        T1 = max(T1 + dT1 * h, 1.0)
-        T2 = max(T2 + dT2 * h, 1.0)
-        x = x + v * h
-        a1, a2 = lengths(k, k2, x)
-        p1 = m1 * k[books.K_R] * T1 / (k[books.K_A1] * a1)
-        p2 = m2 * k[books.K_R] * T2 / (k2[D_A2] * a2)
+        x, m1, T1, m2, T2, p1, p2 = adiabatic_step(k, k2, x, v, m1, T1, m2, T2,
+                                                   i1, o1, Ti1, i2, o2, Ti2, h)
     return cost
 
 
@@ -305,9 +315,9 @@ TAIL_LAGS = 3.0
 """How many spool time constants after the hold :func:`lagged_cost` follows the closing
 spool (``exp(-3)``: 5 % of the opening left)."""
 TAIL_STEPS = 6
+"""Sub-steps of :func:`lagged_cost` over the tail."""
 LAGGED_GATE = True
 """The gate prices a command through the lagging spools (:func:`lagged_cost`)."""
-"""Sub-steps of :func:`lagged_cost` over the tail."""
 
 
 def lagged_cost(k, k2, a1, a2, u1, u2, x, v, p1, T1, p2, T2, dt, lag) -> float:
@@ -327,7 +337,6 @@ def lagged_cost(k, k2, a1, a2, u1, u2, x, v, p1, T1, p2, T2, dt, lag) -> float:
     h1 = dt / n1 if n1 else 0.0
     h2 = TAIL_LAGS * lag / TAIL_STEPS
     f_end = math.exp(-dt / lag)
-    g, R = k[books.K_GAMMA], k[books.K_R]
     m1, m2 = masses(k, k2, x, p1, T1, p2, T2)
     cost = 0.0
     prev = 0.0
@@ -350,17 +359,8 @@ def lagged_cost(k, k2, a1, a2, u1, u2, x, v, p1, T1, p2, T2, dt, lag) -> float:
         if i == n:
             break
         h = h1 if i < n1 else h2       # the step that starts at sample i
-        l1, l2 = lengths(k, k2, x)
-        dT1 = (i1 * (g * Ti1 - T1) - q1 * (g - 1.0) * T1) / m1 - (g - 1.0) * T1 * v / l1
-        dT2 = (i2 * (g * Ti2 - T2) - q2 * (g - 1.0) * T2) / m2 + (g - 1.0) * T2 * v / l2
-        m1 = max(m1 + (i1 - q1) * h, 1e-12)
-        m2 = max(m2 + (i2 - q2) * h, 1e-12)
-        T1 = max(T1 + dT1 * h, 1.0)
-        T2 = max(T2 + dT2 * h, 1.0)
-        x = x + v * h
-        l1, l2 = lengths(k, k2, x)
-        p1 = m1 * R * T1 / (k[books.K_A1] * l1)
-        p2 = m2 * R * T2 / (k2[D_A2] * l2)
+        x, m1, T1, m2, T2, p1, p2 = adiabatic_step(k, k2, x, v, m1, T1, m2, T2,
+                                                   i1, q1, Ti1, i2, q2, Ti2, h)
     return cost
 
 

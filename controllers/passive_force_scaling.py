@@ -347,10 +347,7 @@ def peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt, horizon=0.3) -> float:
                                                   int(k[books.K_VALVE]), k[books.K_C1],
                                                   k[books.K_C2], gamma, R, k[books.K_PCR],
                                                   0.0)
-        dT = ((mdot_in * (gamma * T_in - T) - mdot_out * (gamma - 1.0) * T) / mass
-              - (gamma - 1.0) * T * v / length)
-        mass = max(mass + (mdot_in - mdot_out) * h, 1e-12)
-        T = max(T + dT * h, 1.0)
+        mass, T = books.adiabatic_step(mass, T, length, v, mdot_in, mdot_out, T_in, gamma, h)
         x = x + v * h
         v = v + acc * h
         peak = max(peak, v)

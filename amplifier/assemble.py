@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from amplifier import environment, human, plant
+from amplifier import environment, equilibrium, human, plant
 from amplifier.physics import chamber, valve
 from amplifier.schema import encode_profile
 from controllers.base import PlantInfo
@@ -26,7 +26,9 @@ def piston_area(bore: float) -> float:
 
 
 def plant_model(s, rho: float = 0.0) -> plant.PlantModel:
-    """The :class:`~amplifier.plant.PlantModel` of scenario ``s`` for supply-rate gain ``rho``."""
+    """The :class:`~amplifier.plant.PlantModel` of scenario ``s`` for supply-rate gain ``rho``
+    (``equilibrium`` keys resolved, :func:`amplifier.equilibrium.resolve`)."""
+    s = equilibrium.resolve(s)
     act, vm, h, ht = s.actuator, s.valve, s.human, s.actuator.heat_transfer
     A1 = piston_area(act.bore)
     if vm.model == "orifice":
@@ -87,7 +89,9 @@ def plant_info(model: plant.PlantModel, control_period: float) -> PlantInfo:
 
 def initial_state(s, model: plant.PlantModel) -> np.ndarray:
     """Initial state vector of scenario ``s`` (initial.T, T_rod null mean ambient, p_rod
-    null ambient pressure; the rod side only double-acting, docs/physics.md §10)."""
+    null ambient pressure; the rod side only double-acting, docs/physics.md §10;
+    ``initial.p: equilibrium`` resolved, :func:`amplifier.equilibrium.resolve`)."""
+    s = equilibrium.resolve(s)
     ini = s.actuator.initial
     T = s.ambient.T if ini.T is None else ini.T
     if s.actuator.type != "double_acting":

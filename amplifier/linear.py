@@ -421,9 +421,10 @@ def operating_point(s, loop: ClosedLoop | None = None, x_op: float | None = None
     LinearisationError
         If ``x_op`` lies outside the stroke or the pressure needed outside ``(Patm, Ps)``.
     """
-    from amplifier import environment, plant
+    from amplifier import environment, equilibrium, plant
     from amplifier.physics import mechanics
 
+    s = equilibrium.resolve(s)  # actuator.initial.p: equilibrium, as the run starts
     loop = closed_loop(s) if loop is None else loop
     par = loop.model.named
     A1, Ap, patm, ps = par.A1, par.Ap, par.patm, par.ps

@@ -40,7 +40,8 @@ from amplifier.limits import (BYTES_PER_OUTPUT_SAMPLE, CONTINUOUS_CONTROL_RATE,
                               read_limited, size_words)
 from amplifier.scenario_errors import converted, converted_one, dotted, fmt, show, suggest
 from amplifier.scenario_yaml import Dumper, parse_value, parse_yaml, yaml_problem
-from amplifier.schema import Profile, Strict, Table, read_table, table_path, unit
+from amplifier.schema import (Profile, Strict, Table, number_or_equilibrium, read_table,
+                              table_path, unit)
 
 __all__ = [
     "ScenarioError", "Scenario", "load", "loads", "from_dict", "dump", "to_dict",
@@ -74,6 +75,13 @@ class ScenarioError(Exception):
     def __init__(self, problems: Sequence[str]):
         self.problems: list[str] = list(problems)
         super().__init__("\n".join(self.problems))
+
+
+def _equilibrium():
+    """:mod:`amplifier.equilibrium` (imported lazily: it reads the assembled environment)."""
+    from amplifier import equilibrium
+
+    return equilibrium
 
 
 def _registry():
@@ -168,12 +176,19 @@ class EndStop(Strict):
     damping: float = _num("N s/m", "end-stop damping", 2000.0, ge=0.0)
 
 
+PressureOrEquilibrium = number_or_equilibrium("Pa", gt=0.0)
+"""``actuator.initial.p``: a pressure Pa ``> 0``, or ``equilibrium``."""
+
+
 class Initial(Strict):
     """The state at ``t = 0``: position within the stroke, velocity, chamber gas."""
 
     x: float = _num("m", "initial piston position, 0 <= x <= stroke", 0.05)
     v: float = _num("m/s", "initial piston velocity", 0.0)
-    p: float = _num("Pa", "initial absolute chamber pressure", 1.5e5, gt=0.0)
+    p: PressureOrEquilibrium = Field(
+        1.5e5, description="initial absolute chamber pressure, > 0; 'equilibrium': the "
+        "pressure at which the actuator carries rho/(rho+1) of the static load at x "
+        "(amplifier.equilibrium, docs/physics.md §5, §6)", json_schema_extra={"unit": "Pa"})
     T: Optional[float] = _num("K", "initial gas temperature; null means ambient.T", None, gt=0.0)
     p_rod: Optional[float] = _num(
         "Pa", "initial absolute rod-side pressure (double_acting only); null means ambient.p",
@@ -593,7 +608,7 @@ def _cross_checks_with_fields(s: Scenario, base_dir: Path | None, tables: bool =
                        f"must be > ambient.p ({fmt(s.ambient.p)} Pa), got {show(s.supply.p)}",
                        (("supply", "p"), ("ambient", "p"))))
     act = s.actuator
-    if act.initial.p > s.supply.p:
+    if isinstance(act.initial.p, float) and act.initial.p > s.supply.p:
         issues.append((("actuator", "initial", "p"),
                        f"must be <= supply.p ({fmt(s.supply.p)} Pa): the valve cannot fill "
                        f"the chamber above the supply, got {show(act.initial.p)}",
@@ -604,6 +619,7 @@ def _cross_checks_with_fields(s: Scenario, base_dir: Path | None, tables: bool =
                        f"({fmt(act.stroke)} m), got {show(act.initial.x)}",
                        (("actuator", "initial", "x"), ("actuator", "stroke"))))
     issues += _actuator_checks(s)
+    issues += _equilibrium().problems(s)
     if (isinstance(act.heat_transfer, IsothermalHeat) and act.initial.T is not None
             and not math.isclose(act.initial.T, s.ambient.T, rel_tol=1e-12, abs_tol=0.0)):
         issues.append((("actuator", "initial", "T"),

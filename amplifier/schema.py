@@ -8,13 +8,15 @@ profile table of docs/reference.md.
 from __future__ import annotations
 
 import functools
+import math
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Any, Annotated, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, model_validator
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, PlainValidator, model_validator
 
 from amplifier import profiles
+from amplifier.scenario_errors import fmt, show
 from amplifier.limits import MAX_TABLE_BYTES, MAX_TABLE_ROWS, InputTooLarge, read_limited
 
 
@@ -30,6 +32,39 @@ def unit(u: str, description: str = "", **kw):
     return Field(description=description, json_schema_extra={"unit": u}, **kw)
 
 
+EQUILIBRIUM = "equilibrium"
+"""The value of ``actuator.initial.p`` and ``human.motion.offset`` that asks for the closed
+loop's static equilibrium, resolved when the run is assembled (:mod:`amplifier.equilibrium`)."""
+
+
+def number_or_equilibrium(u: str = "", gt: float | None = None) -> Any:
+    """The annotation of a finite number (``> gt`` if given, unit ``u``) or ``"equilibrium"``.
+
+    A plain validator, so that an invalid value gets one message in the scenario's words
+    (``must be > 0 Pa, got -1``; ``expected a number or 'equilibrium', got 'abc'``) rather
+    than one per member of the union; booleans and numeric strings are refused (strict).
+    """
+    unit_text = f" {u}" if u and u not in ("1", "-") else ""
+
+    def check(value: Any) -> float | str:
+        if isinstance(value, str) and value == EQUILIBRIUM:
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"expected a number or {EQUILIBRIUM!r}, got {show(value)}")
+        if not math.isfinite(value):
+            raise ValueError(f"must be a finite number, got {show(value)}")
+        if gt is not None and not value > gt:
+            raise ValueError(f"must be > {fmt(gt)}{unit_text}, got {show(value)}")
+        return float(value)
+
+    kind = Union[float, Literal["equilibrium"]]
+    return Annotated[kind, PlainValidator(check, json_schema_input_type=kind)]
+
+
+OffsetOrEquilibrium = number_or_equilibrium()
+"""A profile's ``offset``: a finite number, or ``equilibrium`` (``human.motion.offset`` only)."""
+
+
 class Constant(Strict):
     """``value`` at every t."""
 
@@ -43,7 +78,7 @@ class Sine(Strict):
     type: Literal["sine"]
     amplitude: FiniteFloat
     frequency: float = unit("Hz", "frequency", ge=0.0, allow_inf_nan=False)
-    offset: FiniteFloat = 0.0
+    offset: OffsetOrEquilibrium = 0.0
     phase: float = unit("rad", "phase", default=0.0, allow_inf_nan=False)
 
 
@@ -80,7 +115,7 @@ class Chirp(Strict):
     f0: float = unit("Hz", "start frequency", ge=0.0, allow_inf_nan=False)
     f1: float = unit("Hz", "end frequency", ge=0.0, allow_inf_nan=False)
     duration: float = unit("s", "sweep duration", gt=0.0, allow_inf_nan=False)
-    offset: FiniteFloat = 0.0
+    offset: OffsetOrEquilibrium = 0.0
 
 
 class Table(Strict):
@@ -182,6 +217,9 @@ def encode_profile(profile: BaseModel, base_dir: Path | None = None) -> np.ndarr
     """Encode a validated profile model into the flat array of :mod:`amplifier.profiles`."""
     data = profile.model_dump()
     kind = data.pop("type")
+    if data.get("offset") == EQUILIBRIUM:
+        raise ValueError("offset 'equilibrium' is resolved before the profile is encoded "
+                         "(amplifier.equilibrium.resolve)")
     table = None
     if kind == "table":
         table = read_table(table_path(base_dir, data["file"]))

@@ -35,7 +35,10 @@ same cap-side pressure gives the same force ``(p - Patm) A1`` and the same equil
 
 Every box draws ``rho`` in 1-20 and the control rate in 100-2000 Hz (log). The runs start
 at the static equilibrium of the variant (``Fa = rho Fh``), so no start-up jolt decides
-the verdict.
+the verdict: :func:`overrides` sets it explicitly, the same floats the base scenarios'
+``actuator.initial.p: equilibrium`` and ``human.motion.offset: equilibrium`` resolve to
+(:mod:`amplifier.equilibrium`; ``tests/test_equilibrium.py``), which ``hpa worst`` over a
+box uses.
 
 ``--pfs-set KEY=VALUE`` (repeatable) sets a key of ``passive_force_scaling``'s config in
 every run (bad keys or values: exit 2, nothing run), to measure an option over the boxes.

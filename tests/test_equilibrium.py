@@ -180,3 +180,41 @@ def test_the_keys_give_the_campaign_start(box):
         assert r.actuator.initial.p == float(numbers["actuator.initial.p"])
         assert r.human.motion.offset == float(numbers["human.motion.offset"])
         assert math.isfinite(r.actuator.initial.p)
+
+
+@pytest.mark.parametrize("controller", [None, "passive_force_scaling"])
+def test_sweep_variants_resolve_their_own_start(controller):
+    """``--vary environment.0.mass`` and ``--vary controller.rho`` (the sweep's fast path
+    and the one for another controller): each variant starts at its own balance, the one a
+    plain ``--set`` of the same values gives."""
+    from amplifier.sweep import engine, variant
+
+    ctx, _ = engine.prepare(LIFTING, ["environment.0.mass=1:30", "controller.rho=1:20"])
+    for mass, rho in ((1.0, 1.0), (4.0, 17.0), (29.0, 6.5)):
+        s = variant.build_scenario(ctx, [mass, rho], controller)
+        ref = scenario.load(LIFTING, [f"environment.0.mass={mass!r}", f"controller.rho={rho!r}"])
+        if controller:
+            ref = scenario.with_named_controller(ref, controller)
+        got, want = equilibrium.resolve(s), equilibrium.resolve(ref)
+        assert got.actuator.initial.p == want.actuator.initial.p
+        assert got.human.motion.offset == want.human.motion.offset
+        assert want.actuator.initial.p == pytest.approx(
+            s.ambient.p + rho / (rho + 1.0) * mass * 9.81 / s.actuator.A1, rel=1e-12)
+
+
+def test_hpa_worst_from_the_equilibrium_replays(tmp_path):
+    """``hpa worst`` over the load keeps the keys in worst.yaml, and ``hpa run worst.yaml``
+    gives the margin the search found, to the last bit."""
+    import json
+
+    out = tmp_path / "worst"
+    assert cli.main(["worst", str(LIFTING), "--controller", "passive_force_scaling",
+                     "--vary", "environment.0.mass=1:30", "--budget", "4", "--duration",
+                     "0.1", "--jobs", "1", "--no-progress", "--out", str(out)]) == 0
+    text = (out / "worst.yaml").read_text()
+    assert "p: equilibrium" in text and "offset: equilibrium" in text
+    found = json.loads((out / "worst.json").read_text())["worst"]["min_margin"]
+    assert run([str(out / "worst.yaml"), "--controller", "passive_force_scaling", "--out",
+                str(tmp_path / "replay")]) == 0
+    replay = json.loads((tmp_path / "replay" / "report.json").read_text())["min_margin"]
+    assert replay == found

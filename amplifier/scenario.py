@@ -177,7 +177,9 @@ class EndStop(Strict):
 
 
 PressureOrEquilibrium = number_or_equilibrium("Pa", gt=0.0)
-"""``actuator.initial.p``: a pressure Pa ``> 0``, or ``equilibrium``."""
+"""``actuator.initial.p``: a pressure Pa ``> 0``, or ``equilibrium``. The plain validator
+checks the bound itself; the field's ``gt`` only records it (docs, sweep axes) and is not
+applied to the union (``tests/test_equilibrium.py`` holds both)."""
 
 
 class Initial(Strict):
@@ -186,7 +188,7 @@ class Initial(Strict):
     x: float = _num("m", "initial piston position, 0 <= x <= stroke", 0.05)
     v: float = _num("m/s", "initial piston velocity", 0.0)
     p: PressureOrEquilibrium = Field(
-        1.5e5, description="initial absolute chamber pressure, > 0; 'equilibrium': the "
+        1.5e5, gt=0.0, description="initial absolute chamber pressure; 'equilibrium': the "
         "pressure at which the actuator carries rho/(rho+1) of the static load at x "
         "(amplifier.equilibrium, docs/physics.md §5, §6)", json_schema_extra={"unit": "Pa"})
     T: Optional[float] = _num("K", "initial gas temperature; null means ambient.T", None, gt=0.0)

@@ -120,8 +120,14 @@ def test_bad_combinations_exit_2_with_one_line_naming_the_field(case, sets, expe
 
 
 def test_a_number_keeps_its_bounds():
-    with pytest.raises(scenario.ScenarioError, match=r"actuator.initial.p: must be > 0 Pa, got -1"):
-        scenario.load(LIFTING, ["actuator.initial.p=-1"])
+    from amplifier import fields
+
+    for bad in ("-1", "0"):
+        with pytest.raises(scenario.ScenarioError,
+                           match=rf"actuator.initial.p: must be > 0 Pa, got {bad} "):
+            scenario.load(LIFTING, [f"actuator.initial.p={bad}"])
+    assert scenario.load(LIFTING, ["actuator.initial.p=1e5"]).actuator.initial.p == 1e5
+    assert fields.field_facts(scenario.load(LIFTING), "actuator.initial.p").lower == 0.0
     with pytest.raises(scenario.ScenarioError, match=r"expected a number or 'equilibrium', got true"):
         scenario.load(LIFTING, ["human.motion.offset=true"])
 

@@ -244,10 +244,15 @@ WORST_LIFT_VENT = {"simulation.control_rate": 160.126, "valve.time_constant": 0.
                    "human.motion.frequency": 1.39244}
 
 
+BASE_START = {"actuator.initial.p": 172293.0, "human.motion.offset": 0.1}
+"""The lifting box's start where these points were found: the rest pressure for 10 kg
+(before the base scenario started at ``equilibrium``, docs/controllers.md "Fourth pass")."""
+
+
 def worst_lift(params: dict):
     """``(trajectory, verdict)`` of passive_force_scaling on the lifting box's base
-    scenario (as ``hpa worst`` runs it) with ``params`` overridden."""
-    s = amplifier.load(str(BOXES / "lifting.yaml"), overrides=params)
+    scenario (as ``hpa worst`` ran it, from :data:`BASE_START`) with ``params`` overridden."""
+    s = amplifier.load(str(BOXES / "lifting.yaml"), overrides={**BASE_START, **params})
     tr = amplifier.simulate(s, controller="passive_force_scaling")
     assert tr.status == "ok", tr.reason
     return tr, amplifier.judge(tr)

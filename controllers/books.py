@@ -392,8 +392,70 @@ def exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve) -> float:
                             k[K_PUSHED_BACK])
 
 
+def flow_exergy_bounds(k) -> tuple[float, float]:
+    r"""Upper bounds W per unit opening of the exergy power ``Pi_flow`` the valve can let
+    in (docs/physics.md §8), whatever the chamber's state: ``(filling, venting)``.
+
+    With ``e_m = cv (T - T0) - cp T0 ln(T/T0) + R T0 ln(A1 p / F0)`` (the gas law in
+    :func:`amplifier.physics.storage.specific_exergy`), air entering at ``Tin`` carries
+    ``(1 - T0/T)(cp Tin - cv T) + e_m``, whose derivative in ``T`` is ``cp T0 (Tin - T)/T^2``:
+    at most ``cp T0 phi(Tin/T0) + R T0 ln(A1 p / F0)`` (at ``T = Tin``), with ``p <= ps``
+    from the supply and ``p <= Patm`` from the exhaust. Air leaving carries ``-(cp T0
+    phi(T/T0) + R T0 ln(A1 p / F0)) <= 0`` where ``A1 p >= F0`` (from the chamber to the
+    supply, ``p > ps``; to the exhaust, ``p > Patm``, if ``A1 >= Ap``). The mass flow is at
+    most the choked flow of the full opening from the source (the nominal valve of §3,
+    :func:`amplifier.physics.valve.port_flow` into an empty chamber). A bound is ``inf``
+    where its sign argument fails (``A1 ps < Patm Ap``, or ``A1 < Ap`` for venting).
+    """
+    A1, R, gamma, T0, patm = k[K_A1], k[K_R], k[K_GAMMA], k[K_T0], k[K_PATM]
+    F0 = patm * k[K_AP]
+    ps, Ts = k[K_PS], k[K_TS]
+    cp = gamma * R / (gamma - 1.0)
+    model = int(k[K_VALVE])
+    fill = math.inf
+    if A1 * ps >= F0 and Ts > 0.0 and T0 > 0.0:
+        r = Ts / T0 - 1.0
+        e_in = cp * T0 * (r - math.log1p(r)) + R * T0 * math.log(A1 * ps / F0)
+        q = valve.port_flow(ps, Ts, 0.0, Ts, 1.0, model, k[K_C1], k[K_C2], gamma, R,
+                            k[K_PCR], 0.0)
+        fill = q * max(e_in, 0.0)
+    vent = math.inf
+    if A1 >= k[K_AP] and T0 > 0.0:
+        e_in = R * T0 * math.log(A1 / k[K_AP])
+        q = valve.port_flow(patm, T0, 0.0, T0, 1.0, model, k[K_C1], k[K_C2], gamma, R,
+                            k[K_PCR], 0.0)
+        vent = q * max(e_in, 0.0)
+    return fill, vent
+
+
+BOUND_SLACK = 1.0e-6
+"""Relative slack J/J of :func:`hold_cost_bound` over the rounding of the computed cost
+(on top of :data:`BOUND_FLOOR`)."""
+BOUND_FLOOR = 1.0e-9
+"""Absolute slack J of :func:`hold_cost_bound` (the rounding of the computed cost is about
+1e-13 J at physical states)."""
+
+
+def hold_cost_bound(u, dt, fill_rate, vent_rate) -> float:
+    """An upper bound J of :func:`hold_cost` at opening ``u`` over ``dt`` s from the
+    per-opening bounds ``fill_rate, vent_rate`` W of :func:`flow_exergy_bounds`: the
+    trapezoid of ``Pi_flow`` samples over ``dt`` is at most ``dt`` times their bound, plus
+    the slack for rounding (:data:`BOUND_SLACK`, :data:`BOUND_FLOOR`)."""
+    if u == 0.0 or dt <= 0.0:
+        return 0.0
+    rate = fill_rate if u > 0.0 else vent_rate
+    return dt * min(abs(u), 1.0) * rate * (1.0 + BOUND_SLACK) + BOUND_FLOOR
+
+
 def exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
                      pushed_back) -> float:
+    """:func:`exergy_gate_bounded` without a bound on the command's cost."""
+    return exergy_gate_bounded(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
+                               pushed_back, math.inf)
+
+
+def exergy_gate_bounded(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
+                        pushed_back, cost_bound) -> float:
     """The valve command nearest ``u`` that keeps the predicted level above the reserve.
 
     Predicts the exergy the command would let in over the hold interval ``dt`` s
@@ -415,6 +477,11 @@ def exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
     let in: what the human's braking of the motion and the lagging spool will still cost
     the tank (docs/physics.md §6b, :func:`controllers.passive_force_scaling.braking_reserve`).
     It only throttles filling; the pushed-back and empty-tank branches ignore it.
+
+    ``cost_bound`` J (``inf``: none) is an upper bound of :func:`hold_cost` of ``u``
+    (:func:`hold_cost_bound`): where the gate's charge of it fits in what the tank may
+    spend, ``u`` passes without the prediction, which then could not have refused it (the
+    same decision, for a fraction of the cost).
     """
     st[T_SAMPLES] += 1.0
     drain = min(0.0, k[K_RHO] * Fh * v) * dt  # human-port drain the valve cannot stop
@@ -429,6 +496,8 @@ def exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
         # margin G + Mp v^2/2 + W_ex still holds: the servo goes on.
         st[T_PUSHED] += 1.0
         return u
+    if cost_bound * k[K_SAFETY] <= avail or (u <= 0.0 and cost_bound <= 0.0):
+        return u   # gate_cost(u) <= the bound's charge <= avail: it would pass
     c_u = gate_cost(k, u, x, v, p, T, dt)
     if c_u <= avail or (u <= 0.0 and c_u <= 0.0):
         return u

@@ -183,7 +183,11 @@ from controllers.base import Controller, Measurement, PlantInfo
 K_DELAY_BUDGET = books.N_TANK_K + 11
 # appended: the braking reserve at the predicted peak velocity (1 on, 0: at the measured one)
 K_PEAK = books.N_TANK_K + 12
-N_K = books.N_TANK_K + 13
+# appended: the bounds W per unit opening of the exergy the valve can let in, filling and
+# venting (books.flow_exergy_bounds: the gate passes a command they clear unpredicted)
+K_FILL_RATE = books.N_TANK_K + 13
+K_VENT_RATE = books.N_TANK_K + 14
+N_K = books.N_TANK_K + 15
 # The law's state: the exergy tank of controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
@@ -403,6 +407,16 @@ def braking_reserve(k, st, x, v, p, T, e, Me) -> float:
     return r
 
 
+def lazy_reserve(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt) -> float:
+    """:func:`braking_reserve` J at the :func:`peak_velocity` of the command ``u`` (its
+    arguments), booked in the peak's diagnostics: what :func:`passive_law` evaluates for a
+    command that does not fill only where a rule reads it."""
+    v_r = peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt)
+    st[S_PEAK] = v_r
+    st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
+    return braking_reserve(k, st, x, v_r, p, T, e, Me)
+
+
 def advance_spool(k, st, u, dt) -> None:
     """Advance the estimated spool opening (first-order lag, docs/physics.md §3) over a
     hold interval ``dt`` s at the applied command ``u``."""
@@ -488,7 +502,12 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         pushed_back = k[books.K_PUSHED_BACK]
         hold = -1.0
         v_r = v
-        if k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0:
+        # With the prediction, a command that does not fill (u <= 0) leaves the gate's
+        # decision independent of the reserve: it is evaluated only where a later rule
+        # asks for it (R < 0: not yet)
+        lazy = k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0 and u <= 0.0
+        R = -1.0
+        if k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0 and not lazy:
             # the reserve at the velocity the motion reaches before the chamber can have
             # vented (docs/physics.md §6b): the carried inertia's force Me dv/dt taken out of
             # the measured Fe, the rest held
@@ -496,7 +515,8 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                                 Mp + max(Mv, 0.0) + Mi, dt)
             st[S_PEAK] = v_r
             st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
-        R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
+        if not lazy:
+            R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
         if v < 0.0 < v_r and u > 0.0:
             # the motion the human pushes back turns over within the horizon: filling
             # drives what only the human can brake. The "pushed back" rule (filling moves
@@ -512,13 +532,16 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                 # (venting, or shutting, would leave it to the human alone)
                 hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
                                       Mp + max(Mv, 0.0) + Mi, Me, dt, margin)
-        st[S_RESERVE] = R
-        st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
         if hold >= 0.0:
             u_gated = hold
         else:
-            u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R,
-                                             pushed_back)
+            # R < 0 (not evaluated) is never read: the gate reads the reserve only for u > 0
+            u_gated = books.exergy_gate_bounded(
+                k, st, u, t, x, v, p, T, Fh, Fe, dt, R, pushed_back,
+                books.hold_cost_bound(u, dt, k[K_FILL_RATE], k[K_VENT_RATE]))
+        if (k[K_PEAK] != 0.0 and u_gated < min(u, 0.0) and R < 0.0):
+            R = lazy_reserve(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
+                             Mp + max(Mv, 0.0) + Mi, Me, dt)
         if (k[K_PEAK] != 0.0 and u_gated < min(u, 0.0)
                 and (st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - k[books.K_RESERVE]
                      - st[books.SI_ERROR]) >= R):
@@ -531,6 +554,11 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # no filling, no vent beyond the servo's (docs/physics.md §6b)
             u_gated = min(u, 0.0)
             st[S_N_KEPT] += 1.0
+        if (k[K_PEAK] != 0.0 and v > 0.0 and u_gated > -1.0 and R < 0.0
+                and mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM],
+                                             k[books.K_AP]) + Fe + Mi * acc > 0.0):
+            R = lazy_reserve(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
+                             Mp + max(Mv, 0.0) + Mi, Me, dt)
         if (k[K_PEAK] != 0.0 and v > 0.0 and u_gated > -1.0
                 and mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM],
                                              k[books.K_AP]) + Fe + Mi * acc > 0.0
@@ -540,6 +568,9 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # braking it will cost is not in the tank: vent fully, the motion the machine
             # drives is not amplified beyond what the tank pays back (docs/physics.md §6b)
             u_gated = -1.0
+        if R >= 0.0:
+            st[S_RESERVE] = R
+            st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
         advance_spool(k, st, u_gated, dt)
         derated = derated or u_gated != u
         u = u_gated
@@ -593,6 +624,7 @@ class PassiveForceScaling(Controller):
         k[K_MEMORY] = c.stiffness_memory
         k[K_DELAY_BUDGET] = c.delay_budget
         k[K_PEAK] = float(c.peak_prediction)
+        k[K_FILL_RATE], k[K_VENT_RATE] = books.flow_exergy_bounds(k)
         self.law_numbers = k
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)

@@ -151,8 +151,23 @@ def slope_update(st, o, memory, floor, t, x, y) -> float:
     sample ``(x, y)`` at time ``t`` s and return the estimate ``k`` after it, never negative
     and 0 until the changes say more (``sum dx^2 <= floor``). Estimates the human's
     stiffness ``K_h`` N/m from ``(x, Fh)`` and the carried inertia ``Me`` kg from ``(v, Fe)``."""
+    f = forgetting(st[o + SL_T], memory, t)
+    return slope_update_by(st, o, f, floor, t, x, y)
+
+
+def forgetting(t_last, memory, t) -> float:
+    """The forgetting factor ``exp(-(t - t_last)/memory)`` of an update at ``t`` s after one
+    at ``t_last`` s (``memory`` s); 1 where there is no earlier update (``t_last`` nan)."""
+    if math.isfinite(t_last) and t > t_last:
+        return math.exp(-(t - t_last) / memory)
+    return 1.0
+
+
+def slope_update_by(st, o, f, floor, t, x, y) -> float:
+    """:func:`slope_update` with its forgetting factor ``f`` given (:func:`forgetting` of
+    the last sample's time ``st[o + SL_T]``): several estimates updated at the same times
+    share it."""
     if math.isfinite(st[o + SL_X]) and t > st[o + SL_T]:
-        f = math.exp(-(t - st[o + SL_T]) / memory)
         dx, dy = x - st[o + SL_X], y - st[o + SL_Y]
         st[o + SL_XX] = f * st[o + SL_XX] + dx * dx
         st[o + SL_XY] = f * st[o + SL_XY] + dx * dy
@@ -197,6 +212,12 @@ def inertia_update(st, o, memory, t, x, v, Fe, ridge=1.0e-6) -> float:
     a motion that does not tell them apart is read as inertia). Takes the sample
     ``(t s, x m, v m/s, Fe N)``; returns ``Me >= 0`` kg, 0 until the changes say more.
     """
+    return inertia_update_by(st, o, forgetting(st[o + IN_T], memory, t), t, x, v, Fe, ridge)
+
+
+def inertia_update_by(st, o, f, t, x, v, Fe, ridge=1.0e-6) -> float:
+    """:func:`inertia_update` with its forgetting factor ``f`` given (:func:`forgetting` of
+    the last sample's time ``st[o + IN_T]``)."""
     if math.isfinite(st[o + IN_T]) and t > st[o + IN_T]:
         dt = t - st[o + IN_T]
         a = (v - st[o + IN_V]) / dt
@@ -204,7 +225,6 @@ def inertia_update(st, o, memory, t, x, v, Fe, ridge=1.0e-6) -> float:
         vm = 0.5 * (v + st[o + IN_V])
         fm = 0.5 * (Fe + st[o + IN_F])
         if math.isfinite(st[o + IN_A]):
-            f = math.exp(-dt / memory)
             da, dx, dv = a - st[o + IN_A], xm - st[o + IN_XM], vm - st[o + IN_VM]
             dF = fm - st[o + IN_FM]
             st[o + IN_AA] = f * st[o + IN_AA] + da * da

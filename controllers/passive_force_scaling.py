@@ -187,7 +187,9 @@ K_PEAK = books.N_TANK_K + 12
 # venting (books.flow_exergy_bounds: the gate passes a command they clear unpredicted)
 K_FILL_RATE = books.N_TANK_K + 13
 K_VENT_RATE = books.N_TANK_K + 14
-N_K = books.N_TANK_K + 15
+# appended: the held inertia's decay per hold interval, exp(-dt / (INERTIA_HOLD memory))
+K_HOLD_DECAY = books.N_TANK_K + 15
+N_K = books.N_TANK_K + 16
 # The law's state: the exergy tank of controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
@@ -211,7 +213,12 @@ S_ENV = S_PEAK + 5
 S_MI_HELD = S_ENV + books.N_INERTIA
 # appended: samples where the margin kept the air the gate would have vented
 S_N_KEPT = S_MI_HELD + 1
-N_S = S_N_KEPT + 1
+# appended: the last sample's measured x m, p Pa and T K (ambient if not measured): the
+# monitor's storage at that sample reuses the sample's books (passive_storage)
+S_X_LAST = S_N_KEPT + 1
+S_P_LAST = S_N_KEPT + 2
+S_TT_LAST = S_N_KEPT + 3
+N_S = S_N_KEPT + 4
 
 
 INERTIA_HOLD = 10.0
@@ -471,7 +478,10 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
     Mp, Mv, rho = k[books.K_MP], k[books.K_MV], k[books.K_RHO]
     lo, hi = base.force_range(k[books.K_PATM], k[books.K_A1], k[books.K_AP], k[books.K_PS])
     target = min(max(base.amplified_force(Mp, Mv, rho, Fh, Fe) + k[K_OFFSET], lo), hi)
-    K_h = books.slope_update(st, S_STIFFNESS, k[K_MEMORY], 1e-12, t, x, Fh)
+    # one forgetting factor for the estimates updated at this sample (books.forgetting)
+    t_prev = st[S_STIFFNESS + books.SL_T]
+    f = books.forgetting(t_prev, k[K_MEMORY], t)
+    K_h = books.slope_update_by(st, S_STIFFNESS, f, 1e-12, t, x, Fh)
     b = k[K_LAG_DAMPING] * rho * K_h * lag_time(k)
     st[S_DAMPING] = b
     ref = min(max(target - b * v, lo), hi)
@@ -488,16 +498,21 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         if st[S_N] == 1.0:
             st[books.T_INITIAL] = k[K_TANK_INITIAL] + 0.5 * Mv * v * v
         G = books.exergy_update(k, st, t, x, v, p, T, Fh, Fe)
+        st[S_X_LAST], st[S_P_LAST], st[S_TT_LAST] = x, p, T
         dt = books.hold_period(k)
         v_last, t_last = st[S_V_LAST], st[S_T_LAST]
         acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
         st[S_V_LAST], st[S_T_LAST] = v, t
-        Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
+        f_i = (f if st[S_INERTIA + books.SL_T] == t_prev
+               else books.forgetting(st[S_INERTIA + books.SL_T], k[K_MEMORY], t))
+        Me = books.slope_update_by(st, S_INERTIA, f_i, 1e-12, t, v, Fe)
         # the carried inertia the motion's prediction integrates (docs/physics.md §6b):
         # fitted from Fe against the acceleration, a wall's stiffness and damping fitted
         # apart (books.inertia_update), and held where the fit says less
-        Mi = max(books.inertia_update(st, S_ENV, k[K_MEMORY], t, x, v, Fe),
-                 st[S_MI_HELD] * math.exp(-dt / (INERTIA_HOLD * k[K_MEMORY])))
+        f_e = (f if st[S_ENV + books.IN_T] == t_prev
+               else books.forgetting(st[S_ENV + books.IN_T], k[K_MEMORY], t))
+        Mi = max(books.inertia_update_by(st, S_ENV, f_e, t, x, v, Fe),
+                 st[S_MI_HELD] * k[K_HOLD_DECAY])
         st[S_MI_HELD] = Mi
         pushed_back = k[books.K_PUSHED_BACK]
         hold = -1.0
@@ -591,6 +606,14 @@ def passive_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
     so the monitor's ``S`` follows the design storage at every output sample."""
     if k[K_TANK] != 0.0 and st[S_N] > 0.0:
         T = T if math.isfinite(T) else k[books.K_T0]
+        if (t <= st[books.T_T_LAST] and x == st[S_X_LAST] and v == st[books.T_V_LAST]
+                and p == st[S_P_LAST] and T == st[S_TT_LAST]
+                and math.isfinite(st[books.T_LEVEL])):
+            # the state the sample measured: its books are the sample's
+            # (books.exergy_level_at at the sample, without computing them again)
+            st[books.T_REF_BOOKS] = st[books.T_BOOKS_LAST]
+            st[books.T_REF_T] = st[books.T_T_LAST]
+            return st[books.T_LEVEL] - 0.5 * k[books.K_MV] * v * v
         G, vv = books.exergy_level_at(k, st, t, x, v, p, T)
         return G - 0.5 * k[books.K_MV] * vv * vv
     return st[S_STORAGE]
@@ -625,6 +648,7 @@ class PassiveForceScaling(Controller):
         k[K_DELAY_BUDGET] = c.delay_budget
         k[K_PEAK] = float(c.peak_prediction)
         k[K_FILL_RATE], k[K_VENT_RATE] = books.flow_exergy_bounds(k)
+        k[K_HOLD_DECAY] = math.exp(-books.hold_period(k) / (INERTIA_HOLD * c.stiffness_memory))
         self.law_numbers = k
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)

@@ -71,7 +71,10 @@ credit it, the valve moves exergy between ``G`` and ``W_ex``, and besides the va
 human force against the motion (``rho Fh v < 0``) drains it. Before each hold interval the
 gate predicts the exergy the command would let in (the nominal valve along the adiabatic
 chamber, :func:`controllers.books.hold_cost`) and throttles the filling so the level stays
-above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error). It never
+above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error); a
+command whose cost bound (:func:`controllers.books.hold_cost_bound`, the supply air's flow
+exergy times the choked flow of the opening) the tank affords passes without the
+prediction, which could not have refused it (docs/controllers.md, "Fifth pass"). It never
 vents more than the servo asks unless the books are sure the tank is empty (venting with
 ``Ap = A1`` always credits it), and it lets the servo fill while the machine is pushed back
 against the human (``v < 0``, ``Fh > 0``): there throttling would let the load come back
@@ -123,9 +126,10 @@ where it carries the load, and venting it lets the load down onto the human with
 raising the margin (``tank_margin_kept_fraction``, docs/controllers.md "Fourth pass").
 The braking reserve's own inertia is estimated on line from
 ``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported:
-``braking_reserve_max``
-J, ``braking_reserve_final`` J and ``tank_braking_held_fraction`` (the share of samples
-where the reserve, and only it, put the level the gate may spend below zero: filling shut).
+``braking_reserve_max`` J, ``braking_reserve_final`` J (over the samples where the reserve
+is evaluated: a filling command, or one a later rule reads it for, :func:`lazy_reserve`)
+and ``tank_braking_held_fraction`` (the share of samples where the reserve, and only it,
+put the level the gate may spend below zero: filling shut).
 
 The lag damper
 --------------

@@ -71,7 +71,10 @@ credit it, the valve moves exergy between ``G`` and ``W_ex``, and besides the va
 human force against the motion (``rho Fh v < 0``) drains it. Before each hold interval the
 gate predicts the exergy the command would let in (the nominal valve along the adiabatic
 chamber, :func:`controllers.books.hold_cost`) and throttles the filling so the level stays
-above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error). It never
+above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error); a
+command whose cost bound (:func:`controllers.books.hold_cost_bound`, the supply air's flow
+exergy times the choked flow of the opening) the tank affords passes without the
+prediction, which could not have refused it (docs/controllers.md, "Fifth pass"). It never
 vents more than the servo asks unless the books are sure the tank is empty (venting with
 ``Ap = A1`` always credits it), and it lets the servo fill while the machine is pushed back
 against the human (``v < 0``, ``Fh > 0``): there throttling would let the load come back
@@ -123,9 +126,10 @@ where it carries the load, and venting it lets the load down onto the human with
 raising the margin (``tank_margin_kept_fraction``, docs/controllers.md "Fourth pass").
 The braking reserve's own inertia is estimated on line from
 ``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported:
-``braking_reserve_max``
-J, ``braking_reserve_final`` J and ``tank_braking_held_fraction`` (the share of samples
-where the reserve, and only it, put the level the gate may spend below zero: filling shut).
+``braking_reserve_max`` J, ``braking_reserve_final`` J (over the samples where the reserve
+is evaluated: a filling command, or one a later rule reads it for, :func:`lazy_reserve`)
+and ``tank_braking_held_fraction`` (the share of samples where the reserve, and only it,
+put the level the gate may spend below zero: filling shut).
 
 The lag damper
 --------------
@@ -183,7 +187,13 @@ from controllers.base import Controller, Measurement, PlantInfo
 K_DELAY_BUDGET = books.N_TANK_K + 11
 # appended: the braking reserve at the predicted peak velocity (1 on, 0: at the measured one)
 K_PEAK = books.N_TANK_K + 12
-N_K = books.N_TANK_K + 13
+# appended: the bounds W per unit opening of the exergy the valve can let in, filling and
+# venting (books.flow_exergy_bounds: the gate passes a command they clear unpredicted)
+K_FILL_RATE = books.N_TANK_K + 13
+K_VENT_RATE = books.N_TANK_K + 14
+# appended: the held inertia's decay per hold interval, exp(-dt / (INERTIA_HOLD memory))
+K_HOLD_DECAY = books.N_TANK_K + 15
+N_K = books.N_TANK_K + 16
 # The law's state: the exergy tank of controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
@@ -207,7 +217,12 @@ S_ENV = S_PEAK + 5
 S_MI_HELD = S_ENV + books.N_INERTIA
 # appended: samples where the margin kept the air the gate would have vented
 S_N_KEPT = S_MI_HELD + 1
-N_S = S_N_KEPT + 1
+# appended: the last sample's measured x m, p Pa and T K (ambient if not measured): the
+# monitor's storage at that sample reuses the sample's books (passive_storage)
+S_X_LAST = S_N_KEPT + 1
+S_P_LAST = S_N_KEPT + 2
+S_TT_LAST = S_N_KEPT + 3
+N_S = S_N_KEPT + 4
 
 
 INERTIA_HOLD = 10.0
@@ -403,6 +418,16 @@ def braking_reserve(k, st, x, v, p, T, e, Me) -> float:
     return r
 
 
+def lazy_reserve(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt) -> float:
+    """:func:`braking_reserve` J at the :func:`peak_velocity` of the command ``u`` (its
+    arguments), booked in the peak's diagnostics: what :func:`passive_law` evaluates for a
+    command that does not fill only where a rule reads it."""
+    v_r = peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt)
+    st[S_PEAK] = v_r
+    st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
+    return braking_reserve(k, st, x, v_r, p, T, e, Me)
+
+
 def advance_spool(k, st, u, dt) -> None:
     """Advance the estimated spool opening (first-order lag, docs/physics.md §3) over a
     hold interval ``dt`` s at the applied command ``u``."""
@@ -457,7 +482,10 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
     Mp, Mv, rho = k[books.K_MP], k[books.K_MV], k[books.K_RHO]
     lo, hi = base.force_range(k[books.K_PATM], k[books.K_A1], k[books.K_AP], k[books.K_PS])
     target = min(max(base.amplified_force(Mp, Mv, rho, Fh, Fe) + k[K_OFFSET], lo), hi)
-    K_h = books.slope_update(st, S_STIFFNESS, k[K_MEMORY], 1e-12, t, x, Fh)
+    # one forgetting factor for the estimates updated at this sample (books.forgetting)
+    t_prev = st[S_STIFFNESS + books.SL_T]
+    f = books.forgetting(t_prev, k[K_MEMORY], t)
+    K_h = books.slope_update_by(st, S_STIFFNESS, f, 1e-12, t, x, Fh)
     b = k[K_LAG_DAMPING] * rho * K_h * lag_time(k)
     st[S_DAMPING] = b
     ref = min(max(target - b * v, lo), hi)
@@ -474,21 +502,31 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         if st[S_N] == 1.0:
             st[books.T_INITIAL] = k[K_TANK_INITIAL] + 0.5 * Mv * v * v
         G = books.exergy_update(k, st, t, x, v, p, T, Fh, Fe)
+        st[S_X_LAST], st[S_P_LAST], st[S_TT_LAST] = x, p, T
         dt = books.hold_period(k)
         v_last, t_last = st[S_V_LAST], st[S_T_LAST]
         acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
         st[S_V_LAST], st[S_T_LAST] = v, t
-        Me = books.slope_update(st, S_INERTIA, k[K_MEMORY], 1e-12, t, v, Fe)
+        f_i = (f if st[S_INERTIA + books.SL_T] == t_prev
+               else books.forgetting(st[S_INERTIA + books.SL_T], k[K_MEMORY], t))
+        Me = books.slope_update_by(st, S_INERTIA, f_i, 1e-12, t, v, Fe)
         # the carried inertia the motion's prediction integrates (docs/physics.md §6b):
         # fitted from Fe against the acceleration, a wall's stiffness and damping fitted
         # apart (books.inertia_update), and held where the fit says less
-        Mi = max(books.inertia_update(st, S_ENV, k[K_MEMORY], t, x, v, Fe),
-                 st[S_MI_HELD] * math.exp(-dt / (INERTIA_HOLD * k[K_MEMORY])))
+        f_e = (f if st[S_ENV + books.IN_T] == t_prev
+               else books.forgetting(st[S_ENV + books.IN_T], k[K_MEMORY], t))
+        Mi = max(books.inertia_update_by(st, S_ENV, f_e, t, x, v, Fe),
+                 st[S_MI_HELD] * k[K_HOLD_DECAY])
         st[S_MI_HELD] = Mi
         pushed_back = k[books.K_PUSHED_BACK]
         hold = -1.0
         v_r = v
-        if k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0:
+        # With the prediction, a command that does not fill (u <= 0) leaves the gate's
+        # decision independent of the reserve: it is evaluated only where a later rule
+        # asks for it (R < 0: not yet)
+        lazy = k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0 and u <= 0.0
+        R = -1.0
+        if k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0 and not lazy:
             # the reserve at the velocity the motion reaches before the chamber can have
             # vented (docs/physics.md §6b): the carried inertia's force Me dv/dt taken out of
             # the measured Fe, the rest held
@@ -496,7 +534,8 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                                 Mp + max(Mv, 0.0) + Mi, dt)
             st[S_PEAK] = v_r
             st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
-        R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
+        if not lazy:
+            R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
         if v < 0.0 < v_r and u > 0.0:
             # the motion the human pushes back turns over within the horizon: filling
             # drives what only the human can brake. The "pushed back" rule (filling moves
@@ -512,13 +551,16 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                 # (venting, or shutting, would leave it to the human alone)
                 hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
                                       Mp + max(Mv, 0.0) + Mi, Me, dt, margin)
-        st[S_RESERVE] = R
-        st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
         if hold >= 0.0:
             u_gated = hold
         else:
-            u_gated = books.exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, R,
-                                             pushed_back)
+            # R < 0 (not evaluated) is never read: the gate reads the reserve only for u > 0
+            u_gated = books.exergy_gate_bounded(
+                k, st, u, t, x, v, p, T, Fh, Fe, dt, R, pushed_back,
+                books.hold_cost_bound(u, dt, k[K_FILL_RATE], k[K_VENT_RATE]))
+        if (k[K_PEAK] != 0.0 and u_gated < min(u, 0.0) and R < 0.0):
+            R = lazy_reserve(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
+                             Mp + max(Mv, 0.0) + Mi, Me, dt)
         if (k[K_PEAK] != 0.0 and u_gated < min(u, 0.0)
                 and (st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - k[books.K_RESERVE]
                      - st[books.SI_ERROR]) >= R):
@@ -531,6 +573,11 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # no filling, no vent beyond the servo's (docs/physics.md §6b)
             u_gated = min(u, 0.0)
             st[S_N_KEPT] += 1.0
+        if (k[K_PEAK] != 0.0 and v > 0.0 and u_gated > -1.0 and R < 0.0
+                and mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM],
+                                             k[books.K_AP]) + Fe + Mi * acc > 0.0):
+            R = lazy_reserve(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
+                             Mp + max(Mv, 0.0) + Mi, Me, dt)
         if (k[K_PEAK] != 0.0 and v > 0.0 and u_gated > -1.0
                 and mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM],
                                              k[books.K_AP]) + Fe + Mi * acc > 0.0
@@ -540,6 +587,9 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # braking it will cost is not in the tank: vent fully, the motion the machine
             # drives is not amplified beyond what the tank pays back (docs/physics.md §6b)
             u_gated = -1.0
+        if R >= 0.0:
+            st[S_RESERVE] = R
+            st[S_RESERVE_MAX] = max(st[S_RESERVE_MAX], R)
         advance_spool(k, st, u_gated, dt)
         derated = derated or u_gated != u
         u = u_gated
@@ -560,6 +610,14 @@ def passive_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
     so the monitor's ``S`` follows the design storage at every output sample."""
     if k[K_TANK] != 0.0 and st[S_N] > 0.0:
         T = T if math.isfinite(T) else k[books.K_T0]
+        if (t <= st[books.T_T_LAST] and x == st[S_X_LAST] and v == st[books.T_V_LAST]
+                and p == st[S_P_LAST] and T == st[S_TT_LAST]
+                and math.isfinite(st[books.T_LEVEL])):
+            # the state the sample measured: its books are the sample's
+            # (books.exergy_level_at at the sample, without computing them again)
+            st[books.T_REF_BOOKS] = st[books.T_BOOKS_LAST]
+            st[books.T_REF_T] = st[books.T_T_LAST]
+            return st[books.T_LEVEL] - 0.5 * k[books.K_MV] * v * v
         G, vv = books.exergy_level_at(k, st, t, x, v, p, T)
         return G - 0.5 * k[books.K_MV] * vv * vv
     return st[S_STORAGE]
@@ -593,6 +651,8 @@ class PassiveForceScaling(Controller):
         k[K_MEMORY] = c.stiffness_memory
         k[K_DELAY_BUDGET] = c.delay_budget
         k[K_PEAK] = float(c.peak_prediction)
+        k[K_FILL_RATE], k[K_VENT_RATE] = books.flow_exergy_bounds(k)
+        k[K_HOLD_DECAY] = math.exp(-books.hold_period(k) / (INERTIA_HOLD * c.stiffness_memory))
         self.law_numbers = k
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)

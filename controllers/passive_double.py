@@ -117,9 +117,52 @@ STORED_SHARE = 0.3
 # the extra state: the pressure-sum target Pa (nan before the first sample), the rod-side
 # command, the estimated rod-side spool opening; the rod-side temperature observer: the
 # estimated air mass kg, the net inflow kg/s at the start of the running hold, the
-# estimated temperature K, the last sample's time s; the highest tank level G J so far
-E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST, E_G_MAX = range(8)
-N_E = 8
+# estimated temperature K, the last sample's time s; the highest tank level G J so far;
+# the amplification the delayed loop is run at (:func:`loop_amplification`)
+E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST, E_G_MAX, E_RHO_LOOP = range(9)
+N_E = 9
+LOOP_LIMIT = 0.5
+"""``X_max``: the largest ``rho K_h tau^2 / M`` the amplified loop is run at
+(:func:`loop_amplification`; measured over the campaign, docs/controllers.md); 0 switches
+the limit off."""
+HOLD_INERTIA = True
+"""The carried inertia ``M`` of :func:`loop_amplification` and of the braking reserve is the
+fitted one (:func:`controllers.books.inertia_update`) held where the fit says less (a wall
+in contact), decaying over ``INERTIA_HOLD`` memory times as in the single chamber's
+prediction (without the hold, the wall's fit lowered the amplification at contact and four
+``contact_lag`` variants violated, down to -16 J)."""
+RESERVE_FIT = True
+"""The braking reserve's kinetic energy uses that carried inertia, not the slope of ``dFe``
+against ``dv`` (a damping in N s/m, which read tens of kg while the motion started and
+held the valve shut at the start-up)."""
+SHARED_RESERVE = True
+"""``tank_reserve`` is shared with the start-up allowance's kept share
+(:func:`kept_reserve`)."""
+
+
+def loop_amplification(k, K_h, M, tau, limit: float | None = None) -> float:
+    r"""The amplification ``rho_loop <= rho`` the target ``Fa*`` is built with: ``rho``
+    lowered where the human closes a loop too stiff for the delay it runs through.
+
+    The human's arm ``K_h`` N/m, amplified ``rho`` times, makes the load ``M`` kg (the
+    machine's and the carried inertia) a spring-mass of ``omega^2 ~ rho K_h / M``, closed
+    through the delay ``tau`` s by which the force trails its reference (spool lag, hold,
+    servo; :func:`controllers.passive_force_scaling.lag_time`). The delay's phase ``omega
+    tau`` is what the lag damper ``b = s_b rho K_h tau`` pays for, but the damper acts
+    through the same delay: ``b v(t - tau) ~ b v - b tau dv/dt``, a negative inertia ``b
+    tau = s_b rho K_h tau^2``. Once ``rho K_h tau^2 / M`` is of order one no damper
+    helps: the loop rings at the valve's limits, a braking command turns into a driving one
+    as the motion reverses, and the human brakes what the machine drove (docs/physics.md
+    §6b). So ``rho_loop = min(rho, X_max M / (K_h tau^2))`` (``X_max`` ``limit``, by default
+    :data:`LOOP_LIMIT`;
+    the supply rate, the tank and the braking reserve keep the nominal ``rho``: the
+    human's force is amplified less, which the books credit, docs/physics.md §6a)."""
+    rho = k[books.K_RHO]
+    limit = LOOP_LIMIT if limit is None else limit
+    need = K_h * tau * tau
+    if limit <= 0.0 or need <= 0.0:
+        return rho
+    return min(rho, limit * M / need)
 
 
 def double_numbers(plant, sum_gain: float, stored_share: float = STORED_SHARE) -> np.ndarray:
@@ -144,6 +187,24 @@ def stored_allowance(k2, st, st2) -> float:
     return max(0.0, k2[D_STORED_SHARE] * b - st2[E_G_MAX])
 
 
+def kept_reserve(k, k2, allowance) -> float:
+    """The part J of ``tank_reserve`` the gate still holds in the tank while it may spend
+    ``allowance`` J of the machine's storage (:func:`stored_allowance`).
+
+    ``tank_reserve`` keeps the monitor's margin ``S = Mp v^2/2 + W_ex2 + G`` above the
+    gate's prediction errors. The allowance already keeps ``(1 - alpha) (Mp v^2/2 +
+    W_ex2) >= (1/alpha - 1) allowance`` of the machine's own storage back, in the margin and
+    out of the gate's reach; only what that falls short of ``tank_reserve`` is held in the
+    tank: ``max(0, tank_reserve - (1/alpha - 1) allowance)``. The margin the gate keeps is
+    still at least ``tank_reserve``, and at the start-up the reserve is no longer what shuts
+    the valve where the chambers start near ambient (``W_ex2`` of a few tens of mJ)."""
+    r = k[books.K_RESERVE]
+    a = k2[D_STORED_SHARE]
+    if not SHARED_RESERVE or allowance <= 0.0 or a <= 0.0:
+        return r
+    return max(0.0, r - (1.0 / a - 1.0) * allowance)
+
+
 def double_reset(st2) -> None:
     """Forget the extra state."""
     st2[E_SUM] = math.nan
@@ -154,6 +215,7 @@ def double_reset(st2) -> None:
     st2[E_T2] = math.nan
     st2[E_T_LAST] = math.nan
     st2[E_G_MAX] = 0.0
+    st2[E_RHO_LOOP] = math.nan
 
 
 def rod_temperature(k, k2, st2, t, x, p2) -> float:
@@ -412,7 +474,7 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     st[books.T_SAMPLES] += 1.0
     drain = min(0.0, k[books.K_RHO] * Fh * v) * dt
     level = st[books.T_LEVEL] + allowance
-    avail0 = level - k[books.K_RESERVE] - st[books.SI_ERROR] + drain
+    avail0 = level - kept_reserve(k, k2, allowance) - st[books.SI_ERROR] + drain
     d = drive_direction(k2, u1, u2)
     avail = avail0 - reserve if d * v > 0.0 else avail0
     if avail < avail0 and avail < 0.0 <= avail0:
@@ -561,12 +623,27 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     Mp, Mv, rho = k[books.K_MP], k[books.K_MV], k[books.K_RHO]
     A1, A2 = k[books.K_A1], k2[D_A2]
     lo, hi = base.force_range_double(k[books.K_PATM], A1, A2, k[books.K_PS])
-    target = min(max(base.amplified_force(Mp, Mv, rho, Fh, Fe) + k[pfs.K_OFFSET], lo), hi)
     K_h = books.slope_update(st, pfs.S_STIFFNESS, k[pfs.K_MEMORY], 1e-12, t, x, Fh)
-    b = k[pfs.K_LAG_DAMPING] * rho * K_h * pfs.lag_time(k)
+    Me = books.slope_update(st, pfs.S_INERTIA, k[pfs.K_MEMORY], 1e-12, t, v, Fe)
+    tau = pfs.lag_time(k)
+    # the carried inertia kg, fitted from Fe against the acceleration, a wall apart, and
+    # held where the fit says less (a wall in contact), as the single chamber's prediction
+    Mi = books.inertia_update(st, pfs.S_ENV, k[pfs.K_MEMORY], t, x, v, Fe)
+    if HOLD_INERTIA:
+        Mi = max(Mi, st[pfs.S_MI_HELD] * math.exp(-books.hold_period(k)
+                                                  / (pfs.INERTIA_HOLD * k[pfs.K_MEMORY])))
+        st[pfs.S_MI_HELD] = Mi
+    rho_loop = loop_amplification(k, K_h, Mp + max(Mv, 0.0) + Mi, tau)
+    st2[E_RHO_LOOP] = rho_loop
+    target = min(max(base.amplified_force(Mp, Mv, rho_loop, Fh, Fe) + k[pfs.K_OFFSET], lo), hi)
+    b = k[pfs.K_LAG_DAMPING] * rho_loop * K_h * tau
     st[pfs.S_DAMPING] = b
     ref = min(max(target - b * v, lo), hi)
-    derated = abs(ref - target) > 0.05 * abs(target) + 1.0
+    # derated: the reference moved from the target at the nominal rho by more than 5 % + 1 N
+    # (the lag damper, or the loop's lowered amplification)
+    nominal = (target if rho_loop == rho else
+               min(max(base.amplified_force(Mp, Mv, rho, Fh, Fe) + k[pfs.K_OFFSET], lo), hi))
+    derated = abs(ref - nominal) > 0.05 * abs(nominal) + 1.0
     st[pfs.S_REF] = ref
     dref = pfs.reference_rate(k, st, ref, t)
     # the force-error dynamics de/dt = dref - Lambda e - beta v (docs/physics.md §6)
@@ -604,8 +681,8 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
         G = tank_update(k, k2, st, t, x, v, p1, T1, p2, T2, Fh, Fe)
         st2[E_G_MAX] = max(st2[E_G_MAX], G)
         dt = books.hold_period(k)
-        Me = books.slope_update(st, pfs.S_INERTIA, k[pfs.K_MEMORY], 1e-12, t, v, Fe)
-        R = (braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me)
+        R = (braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e,
+                             Mi if RESERVE_FIT else Me)
              if k[pfs.K_BRAKING] != 0.0 else 0.0)
         st[pfs.S_RESERVE] = R
         st[pfs.S_RESERVE_MAX] = max(st[pfs.S_RESERVE_MAX], R)

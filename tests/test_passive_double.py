@@ -221,16 +221,84 @@ def test_the_start_up_with_an_empty_tank_amplifies():
     assert fh.max() < 1.1 * fh_fs.max()
 
 
-@pytest.mark.xfail(strict=True, reason="open: a saturated limit cycle at 103 Hz on a 2 kg "
-                   "lift with a stiff arm, double-acting (docs/controllers.md)")
-def test_open_case_of_the_double_acting_campaign():
-    """Seed 0, lifting 123 (rho 17.8, 103 Hz, 3.4 ms spool lag, 2.1 kg, arm 4490 N/m), the
-    one violator of 1600 runs (seeds 0 and 7, n = 200): the loop rings at the valve's
-    limits (saturated on half the samples), a braking command turns into a driving one
-    after the motion reverses, and the human brakes the load the machine drove (-1.31 J
-    at 0.39 s). Strict, so a fix shows."""
+def test_regression_a_loop_too_stiff_for_its_delay(monkeypatch):
+    """Seed 0, lifting 123 (rho 17.8, 103 Hz, 3.4 ms spool lag, 2.1 kg, arm 4490 N/m,
+    ``rho K_h tau^2 / M`` about 8), the one violator of 1600 runs (seeds 0 and 7, n = 200):
+    the amplified arm made the load a spring-mass too stiff for the loop's delay, no lag
+    damper could pay for it (its own negative inertia ``b tau`` was 30 times the mass), the
+    loop rang at the valve's limits, a braking command turned into a driving one after the
+    motion reversed, and the human braked the load the machine drove (-1.31 J at 0.39 s).
+    The loop is run at ``rho_loop`` (passive_double.loop_amplification): passive, and the
+    lowered amplification is reported as derated. Without the limit it still violates."""
     res = run_variant("lifting", 0, 123, 0.45)
     assert res.verdict.passive, res.verdict.main.min_margin
+    assert res.trajectory.diagnostics["derated_fraction"] > 0.5
+    monkeypatch.setattr(passive_double, "LOOP_LIMIT", 0.0)
+    assert not run_variant("lifting", 0, 123, 0.45).verdict.passive
+
+
+def test_regression_the_wall_does_not_lower_the_amplification(monkeypatch):
+    """Seed 0, contact_lag 30 (rho 15.5, 145 Hz, a wall in contact on every upstroke): the
+    carried inertia fitted with the wall apart reads the pinned load as light, and the loop
+    limit built on it lowered the amplification at every contact (-5.5 J, four such
+    variants of 200 down to -16 J). The inertia is held where the fit says less
+    (passive_double.HOLD_INERTIA)."""
+    res = run_variant("contact_lag", 0, 30, 1.5)
+    assert res.verdict.passive, res.verdict.main.min_margin
+    monkeypatch.setattr(passive_double, "HOLD_INERTIA", False)
+    assert not run_variant("contact_lag", 0, 30, 1.5).verdict.passive
+
+
+@settings(max_examples=200, deadline=None)
+@given(rho=st.floats(0.5, 30.0), K_h=st.floats(0.0, 2e4), M=st.floats(0.1, 50.0),
+       tau=st.floats(0.0, 0.05), limit=st.floats(0.0, 3.0))
+def test_the_loop_amplification_is_rho_or_at_the_limit(rho, K_h, M, tau, limit):
+    """``rho_loop <= rho``; below ``rho`` exactly at ``rho_loop K_h tau^2 / M = X_max``; ``rho``
+    itself where the loop is within the limit (or the limit is off)."""
+    k = books.plant_numbers(pfs.N_K, PLANT, rho, 0.0)
+    r = passive_double.loop_amplification(k, K_h, M, tau, limit)
+    assert 0.0 < r <= rho
+    x = rho * K_h * tau * tau / M
+    if limit == 0.0 or x <= limit:
+        assert r == rho
+    else:
+        assert r * K_h * tau * tau / M == pytest.approx(limit, rel=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(reserve=st.floats(0.0, 1.0), allowance=st.floats(0.0, 10.0),
+       alpha=st.floats(0.01, 1.0))
+def test_the_margin_keeps_the_tank_reserve_with_the_allowance(reserve, allowance, alpha):
+    """The gate keeps ``G >= kept_reserve - allowance`` and the allowance keeps ``(1/alpha - 1)
+    allowance`` of the machine's storage out of its reach, so the margin ``S`` still holds
+    ``tank_reserve``: ``(1/alpha - 1) allowance + kept_reserve >= tank_reserve``; no more than
+    ``tank_reserve`` is ever held, all of it without an allowance."""
+    k = books.plant_numbers(pfs.N_K, PLANT, 4.0, 0.0)
+    k[books.K_RESERVE] = reserve
+    k2 = passive_double.double_numbers(PLANT, 100.0, alpha)
+    kept = passive_double.kept_reserve(k, k2, allowance)
+    assert 0.0 <= kept <= reserve
+    assert (1.0 / alpha - 1.0) * allowance + kept >= reserve * (1.0 - 1e-12)
+    assert passive_double.kept_reserve(k, k2, 0.0) == reserve
+
+
+def test_regression_the_start_up_opens_the_valve():
+    """Seed 0, lifting 198 (rho 16.8, 1457 Hz, 2.4 ms spool lag, 1.2 kg, the chamber near
+    ambient, W_ex2 about 0.03 J): the human's first push (its damper at the hand's starting
+    velocity) met a shut valve for 35 ms: ``tank_reserve`` (0.02 J) was more than the start-up
+    allowance, then the braking reserve priced the load at the slope of dFe against dv (up
+    to 35 kg for 3.2); std Fh 4.2x force_scaling's. With the reserve shared with the
+    allowance's kept share (passive_double.kept_reserve) and the fitted carried inertia in
+    the braking reserve, the valve opens at the first sample, the human's start-up force
+    stays nearer force_scaling's, and the run is passive at force_scaling's c2."""
+    fs = run_variant("lifting", 0, 198, 0.3, "force_scaling")
+    res = run_variant("lifting", 0, 198, 0.3)
+    assert res.verdict.passive, res.verdict.main.min_margin
+    assert res.verdict.main.c2 == pytest.approx(fs.verdict.main.c2, rel=1e-9)
+    u = np.asarray(res.trajectory["u"])
+    assert u[0] > 0.5
+    fh, fh_fs = np.asarray(res.trajectory["Fh"]), np.asarray(fs.trajectory["Fh"])
+    assert np.std(fh) < 2.6 * np.std(fh_fs)
 
 
 def test_campaign_runs_the_boxes_on_the_double_acting_actuator(tmp_path, capsys):

@@ -43,6 +43,16 @@ Layers
    lagging spool, the valve saturated on up to 90 % of the samples, the ring's energy out
    through the human port, ``rho`` times in the tank.
 
+   *The loop's amplification* (:func:`loop_amplification`). The amplified arm makes the load
+   a spring-mass of ``omega^2 ~ rho K_h / M`` closed through the delay ``tau`` by which the
+   force trails its reference; the lag damper pays for the delay's phase but acts through
+   the same delay (a negative inertia ``b tau = s_b rho K_h tau^2``). Where ``rho K_h tau^2 /
+   M`` exceeds ``X_max`` (:data:`LOOP_LIMIT`) the target is built with ``rho_loop = X_max M /
+   (K_h tau^2) < rho`` (``K_h`` estimated on line, ``M = Mp + max(Mv, 0) + Me`` with the
+   carried inertia fitted from ``Fe`` against the acceleration, a wall apart, and held where
+   the fit says less, :data:`HOLD_INERTIA`); the tank and the reserve keep the nominal
+   ``rho``, and the lowered amplification counts as derated.
+
 2. **The joint-exergy tank.** ``G = G(0) + integral of s - [Mp v^2/2 + W_ex2](0..t)``
    (docs/physics.md §10: ``W_ex2`` of the measured ``x, p1, p2`` and the temperatures; the
    rod side's is not measured and comes from an observer of its air mass,
@@ -75,6 +85,10 @@ Layers
    gone. Without it an empty tank shut the valve for the first few tenths of a second of
    a lift (the human lifting alone, std Fh up to 10x force_scaling's); with it kept for
    the whole run a wall contact spent it and then could not brake (docs/controllers.md).
+   While the allowance lasts, its kept share ``(1 - alpha)(Mp v^2/2 + W_ex2)`` counts
+   towards ``tank_reserve`` (:func:`kept_reserve`): the margin still keeps ``tank_reserve``,
+   and the reserve no longer shuts the valve at the start where the chambers start near
+   ambient.
 
 3. **The braking reserve where the actuator can brake** (docs/physics.md §6b, §10). With one
    chamber, the human brakes what the machine drove alone and the tank pays ``rho`` times
@@ -90,7 +104,8 @@ Layers
    (:func:`braking_reserve`), now held in both directions of motion (before the valve
    drives along ``v``, whatever its sign), with the force error along the motion over the
    spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
-   chamber. Measured, not proved (docs/controllers.md).
+   chamber. The carried inertia in it is the fitted, held one of layer 1
+   (:data:`RESERVE_FIT`). Measured, not proved (docs/controllers.md).
 
 Storage reported to the monitor: ``G - Mv v^2/2``, as for the single chamber; the monitor's
 ``S = ML v^2/2 + W_ex2 + storage()``.
@@ -514,8 +529,9 @@ def braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me) -> float:
     through a lagging, saturated spool, so the human brakes nearly alone at first. Held in
     both directions of motion (the actuator drives both ways).
 
-    ``e`` N the force error, ``Me`` kg the carried inertia; the last term the exergy the
-    lagging spool(s) let in at their estimated openings over ``tau_spool``
+    ``e`` N the force error, ``Me`` kg the carried inertia (:data:`RESERVE_FIT`); the last
+    term the exergy the lagging spool(s) let in at their estimated openings over
+    ``tau_spool``
     (:func:`hold_cost`)."""
     if v == 0.0:
         return 0.0

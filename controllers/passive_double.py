@@ -104,8 +104,8 @@ Layers
    (:func:`braking_reserve`), now held in both directions of motion (before the valve
    drives along ``v``, whatever its sign), with the force error along the motion over the
    spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
-   chamber. The carried inertia in it is the fitted, held one of layer 1
-   (:data:`RESERVE_FIT`). Measured, not proved (docs/controllers.md).
+   chamber (the carried inertia in it still the slope of ``dFe`` against ``dv``,
+   :data:`RESERVE_FIT`). Measured, not proved (docs/controllers.md).
 
 Storage reported to the monitor: ``G - Mv v^2/2``, as for the single chamber; the monitor's
 ``S = ML v^2/2 + W_ex2 + storage()``.
@@ -146,10 +146,12 @@ fitted one (:func:`controllers.books.inertia_update`) held where the fit says le
 in contact), decaying over ``INERTIA_HOLD`` memory times as in the single chamber's
 prediction (without the hold, the wall's fit lowered the amplification at contact and four
 ``contact_lag`` variants violated, down to -16 J)."""
-RESERVE_FIT = True
-"""The braking reserve's kinetic energy uses that carried inertia, not the slope of ``dFe``
-against ``dv`` (a damping in N s/m, which read tens of kg while the motion started and
-held the valve shut at the start-up)."""
+RESERVE_FIT = False
+"""``True``: the braking reserve's kinetic energy uses that carried inertia instead of the
+slope of ``dFe`` against ``dv`` (a damping in N s/m, which reads tens of kg while a motion
+starts and holds the valve shut at the start-up, and which a wall in contact inflates).
+Off: with it two ``contact_stiff`` variants of seed 7 violated (-1.19 J, -0.08 J), the
+wall's inflation of the slope being what kept their reserve (docs/controllers.md)."""
 SHARED_RESERVE = True
 """``tank_reserve`` is shared with the start-up allowance's kept share
 (:func:`kept_reserve`)."""

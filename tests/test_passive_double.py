@@ -286,11 +286,10 @@ def test_regression_the_start_up_opens_the_valve():
     """Seed 0, lifting 198 (rho 16.8, 1457 Hz, 2.4 ms spool lag, 1.2 kg, the chamber near
     ambient, W_ex2 about 0.03 J): the human's first push (its damper at the hand's starting
     velocity) met a shut valve for 35 ms: ``tank_reserve`` (0.02 J) was more than the start-up
-    allowance, then the braking reserve priced the load at the slope of dFe against dv (up
-    to 35 kg for 3.2); std Fh 4.2x force_scaling's. With the reserve shared with the
-    allowance's kept share (passive_double.kept_reserve) and the fitted carried inertia in
-    the braking reserve, the valve opens at the first sample, the human's start-up force
-    stays nearer force_scaling's, and the run is passive at force_scaling's c2."""
+    allowance, then the braking reserve took over; std Fh 4.2x force_scaling's. With the
+    reserve shared with the allowance's kept share (passive_double.kept_reserve) the valve
+    opens at the first sample, the human's force stays nearer force_scaling's (3.4x over the
+    run), and the run is passive at force_scaling's c2."""
     fs = run_variant("lifting", 0, 198, 0.3, "force_scaling")
     res = run_variant("lifting", 0, 198, 0.3)
     assert res.verdict.passive, res.verdict.main.min_margin
@@ -298,7 +297,18 @@ def test_regression_the_start_up_opens_the_valve():
     u = np.asarray(res.trajectory["u"])
     assert u[0] > 0.5
     fh, fh_fs = np.asarray(res.trajectory["Fh"]), np.asarray(fs.trajectory["Fh"])
-    assert np.std(fh) < 2.6 * np.std(fh_fs)
+    assert np.std(fh) < 3.7 * np.std(fh_fs)
+
+
+def test_regression_the_braking_reserve_keeps_the_wall_in_its_inertia(monkeypatch):
+    """Seed 7, contact_stiff 125 (rho 16.8, 399 Hz, no spool lag, 10.3 kg on a 6.9e6 N/m
+    wall): the braking reserve priced with the carried inertia fitted with the wall apart
+    (passive_double.RESERVE_FIT) let the tank go below zero at the wall (-1.19 J at 0.49
+    s); with the slope of dFe against dv, which the wall inflates, it stays passive."""
+    res = run_variant("contact_stiff", 7, 125, 0.6)
+    assert res.verdict.passive, res.verdict.main.min_margin
+    monkeypatch.setattr(passive_double, "RESERVE_FIT", True)
+    assert not run_variant("contact_stiff", 7, 125, 0.6).verdict.passive
 
 
 def test_campaign_runs_the_boxes_on_the_double_acting_actuator(tmp_path, capsys):

@@ -539,6 +539,12 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # holds only while that margin also covers the braking to come
             margin = (st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - k[books.K_RESERVE]
                       - st[books.SI_ERROR])
+            # the load the turnover launches is the one the prediction carries: the
+            # braking is priced with the fitted carried inertia where the (v, Fe) slope
+            # says less (it reads 0 kg while the load is pushed back onto the human)
+            Me_t = max(Me, Mi)
+            if Me_t > Me:
+                R = max(R, braking_reserve(k, st, x, v_r, p, T, e, Me_t))
             if margin < R:
                 pushed_back = 0.0
                 st[S_N_REVERSAL] += 1.0
@@ -546,7 +552,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                 # margin pays back: it keeps carrying the load the human pushes back
                 # (venting, or shutting, would leave it to the human alone)
                 hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
-                                      Mp + max(Mv, 0.0) + Mi, Me, dt, margin)
+                                      Mp + max(Mv, 0.0) + Mi, Me_t, dt, margin)
         if hold >= 0.0:
             u_gated = hold
         else:

@@ -289,3 +289,33 @@ START_CASES = [("lifting", {"rho": 10.0, "control_rate": 1449.69, "lag": 0.00956
 def test_worst_points_are_passive_from_their_equilibrium(box, params):
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+
+
+# What ``hpa worst`` found over the contact_lag box from the equilibrium start (budget
+# 400, search seed 1, docs/controllers.md "Fifth pass"): at 108 Hz a 2.24 kg load sinks
+# slightly with the human pushing it up, the "pushed back" rule fills toward rho Fh, the
+# load turns over while the spool is still open and the air launches it against the
+# human: -0.168 J at 0.64 s. The turnover rule acted but priced the braking with the
+# (v, Fe) slope's inertia (0 kg while the load is pushed back); priced with the fitted
+# carried inertia it throttles the fill. 1 s holds the whole episode.
+WORST_CONTACT_TURNOVER = {"simulation.control_rate": 108.06332910773028,
+                          "valve.time_constant": 0.0033771759116995666,
+                          "human.stiffness": 3711.7003579918182,
+                          "environment.0.mass": 2.2423390085564643,
+                          "human.motion.frequency": 0.13319620417940037,
+                          "environment.1.stiffness": 28941.03502447618,
+                          "simulation.duration": 1.0}
+
+
+def test_pushed_back_fill_through_the_turnover_is_passive():
+    s = amplifier.load(str(BOXES / "contact_lag.yaml"), overrides=WORST_CONTACT_TURNOVER)
+    # from the closed loop's equilibrium, as hpa worst searched it
+    assert s.actuator.initial.p == "equilibrium" == s.human.motion.offset
+    tr = amplifier.simulate(s, controller="passive_force_scaling")
+    assert tr.status == "ok", tr.reason
+    v = amplifier.judge(tr)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"  # -0.168 J before
+    # the turnover rule is what acts here, on the carried inertia it sees
+    assert tr.diagnostics["tank_turnover_fraction"] > 0.0
+    carried = WORST_CONTACT_TURNOVER["environment.0.mass"]
+    assert 0.7 * carried < tr.diagnostics["braking_inertia_final"] < 1.3 * carried

@@ -385,6 +385,25 @@ def turnover_limit(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt, margin, iters=
     return lo
 
 
+def turnover_prediction(k, st, u, x, v, p, T, Fh, Fe, Mi, M, dt):
+    """``(v_peak m/s, F_env N)``: :func:`peak_velocity` of the command ``u`` with the
+    environment's force ``F_env`` taken out of the measured ``Fe`` N at the sample's own
+    acceleration, for the turnover of a motion the human pushes back (docs/physics.md
+    §6b).
+
+    The acceleration is the machine's equation of motion at the sample (docs/physics.md
+    §5, ``Mp dv/dt = Fa + Fh + Fe``, friction left out), ``F_env = Fe + Mi dv/dt`` with
+    ``Mi`` kg the fitted carried inertia. The backward difference of ``v`` is the last
+    interval's mean acceleration: a hold after a filling began to lift the load it still
+    reads the load sinking, books the load's inertial reaction as weight, and the
+    prediction stops the chamber's push too early. ``M`` kg the machine and the carried
+    inertia; the rest as :func:`peak_velocity`.
+    """
+    Fa = mechanics.actuator_force(p, k[books.K_A1], k[books.K_PATM], k[books.K_AP])
+    F_env = Fe + Mi * (Fa + Fh + Fe) / k[books.K_MP]
+    return peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt), F_env
+
+
 def braking_reserve(k, st, x, v, p, T, e, Me) -> float:
     r"""``R`` J the tank must hold before the valve may fill (docs/physics.md §6b).
 
@@ -532,7 +551,14 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
         if not lazy:
             R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
-        if v < 0.0 < v_r and u > 0.0:
+        v_t, F_t = v_r, Fe + Mi * acc
+        if v < 0.0 and u > 0.0 and k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0:
+            # the turnover's own prediction (turnover_prediction): the carried inertia's
+            # reaction taken out of Fe at the sample's acceleration, not the last
+            # interval's (which lags a filling that has just begun to lift the load)
+            v_t, F_t = turnover_prediction(k, st, u, x, v, p, T, Fh, Fe, Mi,
+                                           Mp + max(Mv, 0.0) + Mi, dt)
+        if v < 0.0 < max(v_r, v_t) and u > 0.0:
             # the motion the human pushes back turns over within the horizon: filling
             # drives what only the human can brake. The "pushed back" rule (filling moves
             # exergy from G into W_ex, which the margin G + Mp v^2/2 + W_ex still holds)
@@ -543,16 +569,21 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # braking is priced with the fitted carried inertia where the (v, Fe) slope
             # says less (it reads 0 kg while the load is pushed back onto the human)
             Me_t = max(Me, Mi)
-            if Me_t > Me:
-                R = max(R, braking_reserve(k, st, x, v_r, p, T, e, Me_t))
-            if margin < R:
+            R_t = max(R, braking_reserve(k, st, x, max(v_r, v_t), p, T, e, Me_t))
+            if margin < R_t:
                 pushed_back = 0.0
                 st[S_N_REVERSAL] += 1.0
                 # the largest filling that does not turn the motion over beyond what the
-                # margin pays back: it keeps carrying the load the human pushes back
-                # (venting, or shutting, would leave it to the human alone)
+                # margin pays back, under either prediction: it keeps carrying the load
+                # the human pushes back (venting, or shutting, would leave it to the
+                # human alone)
+                M_t = Mp + max(Mv, 0.0) + Mi
                 hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
-                                      Mp + max(Mv, 0.0) + Mi, Me_t, dt, margin)
+                                      M_t, Me_t, dt, margin)
+                if hold >= 0.0 and F_t != Fe + Mi * acc:
+                    hold_t = turnover_limit(k, st, hold, x, v, p, T, e, Fh, F_t, M_t,
+                                            Me_t, dt, margin)
+                    hold = hold_t if hold_t >= 0.0 else -1.0
         if hold >= 0.0:
             u_gated = hold
         else:

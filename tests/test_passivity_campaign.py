@@ -177,11 +177,19 @@ SLOW_PROPERTY_CASES = [
     # prediction's carried inertia is fitted against the acceleration
     ("lifting", {"rho": 15.0, "control_rate": 100.42136666458902, "lag": 0.0,
                  "load": 1.0, "arm": 500.0, "frequency": 0.125}),
+    # found at the CI budget after the turnover was priced with the fitted inertia (-0.034
+    # J, the same before it): a pushed-back fill at 116 Hz turned over, the last
+    # interval's acceleration booked the load's inertial reaction as weight; passive since
+    # the turnover's own prediction (docs/controllers.md "Fifth pass")
+    ("contact_stiff", {"rho": 13.5625, "control_rate": 115.58428452718766, "lag": 0.0,
+                       "wall": 22026.465794806718, "load": 2.0, "arm": 3696.0,
+                       "frequency": 0.125}),
 ]
 
 
 @pytest.mark.parametrize(("box", "params"), SLOW_PROPERTY_CASES,
-                         ids=["contact_lag", "lifting", "lifting-100Hz-1kg"])
+                         ids=["contact_lag", "lifting", "lifting-100Hz-1kg",
+                              "contact_stiff-116Hz-2kg"])
 def test_cases_found_by_the_slow_property_are_passive(box, params):
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
@@ -198,7 +206,9 @@ def test_cases_found_by_the_slow_property_are_passive(box, params):
 # draws, so they replay the tables.
 PEAK_CASES = [("lifting", 0, 123), ("contact_stiff", 7, 117), ("contact_lag", 11, 197),
               ("contact_lag", 23, 193)]
-TURNOVER_CASES = {("contact_stiff", 7, 117), ("contact_lag", 23, 193)}
+TURNOVER_CASES = {("contact_stiff", 7, 117), ("contact_lag", 23, 193), ("lifting", 0, 123)}
+"""Where the turnover rule acts (on lifting 123 since its prediction takes the carried
+inertia's reaction out at the sample's acceleration, docs/controllers.md "Fifth pass")."""
 
 
 @pytest.mark.parametrize(("box", "seed", "i"), PEAK_CASES,
@@ -210,8 +220,9 @@ def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     d = tr.diagnostics
     assert d["braking_peak_velocity_max"] > 0.0
-    # the turnover rule acts on two wall variants; on the others the reserve at the
-    # predicted peak alone does, since the prediction sees the carried inertia
+    # the turnover rule acts on two wall variants and the light lift; on the other the
+    # reserve at the predicted peak alone does, since the prediction sees the carried
+    # inertia
     turnover = d["tank_turnover_fraction"]
     if (box, seed, i) in TURNOVER_CASES:
         assert 0.0 < turnover <= 1.0

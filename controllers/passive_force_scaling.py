@@ -109,7 +109,12 @@ back (``v < 0``) turns over within it. Where that turnover's reserve exceeds the
 ``G + Mp v^2/2 + W_ex`` (what the "pushed back" rule relies on), the rule no longer holds:
 the valve fills only as far as the motion does not turn over beyond what the margin pays
 back (:func:`turnover_limit`, bisection), and if even a closed valve turns it over the gate
-decides (it vents). Where the air drives the motion by itself (``v > 0``, ``Fa + F_env >
+decides (it vents). That turnover is priced with the fitted carried inertia where the
+``(v, Fe)`` slope says less (it reads 0 kg while the load sinks onto the human), and
+predicted twice: as above, and with the carried inertia's reaction taken out of ``Fe`` at
+the sample's own acceleration (:func:`turnover_prediction`; the last interval's lags a
+filling that has begun to lift the load); the filling is the smaller of the two limits,
+none where only the second finds that even a closed valve turns the motion over. Where the air drives the motion by itself (``v > 0``, ``Fa + F_env >
 0``) and the tank does not hold the reserve, the valve vents fully: the motion is not
 amplified beyond what the tank pays back. Reported: ``braking_peak_velocity_max`` m/s and
 ``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The
@@ -576,14 +581,16 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                 # the largest filling that does not turn the motion over beyond what the
                 # margin pays back, under either prediction: it keeps carrying the load
                 # the human pushes back (venting, or shutting, would leave it to the
-                # human alone)
+                # human alone); where only the turnover's own prediction says even a
+                # closed valve turns it over, the valve stays shut (no filling, and no
+                # vent beyond it: measured, docs/controllers.md "Fifth pass")
                 M_t = Mp + max(Mv, 0.0) + Mi
                 hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
                                       M_t, Me_t, dt, margin)
                 if hold >= 0.0 and F_t != Fe + Mi * acc:
                     hold_t = turnover_limit(k, st, hold, x, v, p, T, e, Fh, F_t, M_t,
                                             Me_t, dt, margin)
-                    hold = hold_t if hold_t >= 0.0 else -1.0
+                    hold = hold_t if hold_t >= 0.0 else 0.0
         if hold >= 0.0:
             u_gated = hold
         else:

@@ -13,6 +13,8 @@ check the campaign's machinery as well. Runs are short (1.5-3 s simulated).
   with ``--slow`` before the braking reserve's peak prediction, the delay budget's
   regression on two draws of seed 7, and the peak prediction's on three campaign
   violators;
+- the ``hpa worst`` points: the lifting box's heavy loads, the start cases, and the
+  pushed-back fill through the turnover on contact_lag (docs/controllers.md "Fifth pass");
 - the ``derated_fraction`` diagnostic reaches the trajectory's diagnostics, in ``[0, 1]``;
 - the campaign script's outputs and its bad-input exit code.
 """

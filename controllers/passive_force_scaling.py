@@ -114,8 +114,8 @@ decides (it vents). That turnover is priced with the fitted carried inertia wher
 predicted twice: as above, and with the carried inertia's reaction taken out of ``Fe`` at
 the sample's own acceleration (:func:`turnover_prediction`; the last interval's lags a
 filling that has begun to lift the load); the filling is the smaller of the two limits,
-none where only the second finds that even a closed valve turns the motion over. Where the air drives the motion by itself (``v > 0``, ``Fa + F_env >
-0``) and the tank does not hold the reserve, the valve vents fully: the motion is not
+none where only the second finds that even a closed valve turns the motion over. Where
+the air drives the motion by itself (``v > 0``, ``Fa + F_env > 0``) and the tank does not hold the reserve, the valve vents fully: the motion is not
 amplified beyond what the tank pays back. Reported: ``braking_peak_velocity_max`` m/s and
 ``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The
 prediction integrates the carried inertia fitted from ``Fe`` against the acceleration, a

@@ -115,8 +115,9 @@ predicted twice: as above, and with the carried inertia's reaction taken out of 
 the sample's own acceleration (:func:`turnover_prediction`; the last interval's lags a
 filling that has begun to lift the load); the filling is the smaller of the two limits,
 none where only the second finds that even a closed valve turns the motion over. Where
-the air drives the motion by itself (``v > 0``, ``Fa + F_env > 0``) and the tank does not hold the reserve, the valve vents fully: the motion is not
-amplified beyond what the tank pays back. Reported: ``braking_peak_velocity_max`` m/s and
+the air drives the motion by itself (``v > 0``, ``Fa + F_env > 0``) and the tank does not
+hold the reserve, the valve vents fully: the motion is not amplified beyond what the tank
+pays back. Reported: ``braking_peak_velocity_max`` m/s and
 ``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The
 prediction integrates the carried inertia fitted from ``Fe`` against the acceleration, a
 wall's stiffness and damping fitted apart (:func:`controllers.books.inertia_update`),

@@ -13,6 +13,8 @@ check the campaign's machinery as well. Runs are short (1.5-3 s simulated).
   with ``--slow`` before the braking reserve's peak prediction, the delay budget's
   regression on two draws of seed 7, and the peak prediction's on three campaign
   violators;
+- the ``hpa worst`` points: the lifting box's heavy loads, the start cases, and the
+  pushed-back fill through the turnover on contact_lag (docs/controllers.md "Fifth pass");
 - the ``derated_fraction`` diagnostic reaches the trajectory's diagnostics, in ``[0, 1]``;
 - the campaign script's outputs and its bad-input exit code.
 """
@@ -177,11 +179,19 @@ SLOW_PROPERTY_CASES = [
     # prediction's carried inertia is fitted against the acceleration
     ("lifting", {"rho": 15.0, "control_rate": 100.42136666458902, "lag": 0.0,
                  "load": 1.0, "arm": 500.0, "frequency": 0.125}),
+    # found at the CI budget after the turnover was priced with the fitted inertia (-0.034
+    # J, the same before it): a pushed-back fill at 116 Hz turned over, the last
+    # interval's acceleration booked the load's inertial reaction as weight; passive since
+    # the turnover's own prediction (docs/controllers.md "Fifth pass")
+    ("contact_stiff", {"rho": 13.5625, "control_rate": 115.58428452718766, "lag": 0.0,
+                       "wall": 22026.465794806718, "load": 2.0, "arm": 3696.0,
+                       "frequency": 0.125}),
 ]
 
 
 @pytest.mark.parametrize(("box", "params"), SLOW_PROPERTY_CASES,
-                         ids=["contact_lag", "lifting", "lifting-100Hz-1kg"])
+                         ids=["contact_lag", "lifting", "lifting-100Hz-1kg",
+                              "contact_stiff-116Hz-2kg"])
 def test_cases_found_by_the_slow_property_are_passive(box, params):
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
@@ -198,7 +208,9 @@ def test_cases_found_by_the_slow_property_are_passive(box, params):
 # draws, so they replay the tables.
 PEAK_CASES = [("lifting", 0, 123), ("contact_stiff", 7, 117), ("contact_lag", 11, 197),
               ("contact_lag", 23, 193)]
-TURNOVER_CASES = {("contact_stiff", 7, 117), ("contact_lag", 23, 193)}
+TURNOVER_CASES = {("contact_stiff", 7, 117), ("contact_lag", 23, 193), ("lifting", 0, 123)}
+"""Where the turnover rule acts (on lifting 123 since its prediction takes the carried
+inertia's reaction out at the sample's acceleration, docs/controllers.md "Fifth pass")."""
 
 
 @pytest.mark.parametrize(("box", "seed", "i"), PEAK_CASES,
@@ -210,8 +222,9 @@ def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     d = tr.diagnostics
     assert d["braking_peak_velocity_max"] > 0.0
-    # the turnover rule acts on two wall variants; on the others the reserve at the
-    # predicted peak alone does, since the prediction sees the carried inertia
+    # the turnover rule acts on two wall variants and the light lift; on the other the
+    # reserve at the predicted peak alone does, since the prediction sees the carried
+    # inertia
     turnover = d["tank_turnover_fraction"]
     if (box, seed, i) in TURNOVER_CASES:
         assert 0.0 < turnover <= 1.0
@@ -289,3 +302,33 @@ START_CASES = [("lifting", {"rho": 10.0, "control_rate": 1449.69, "lag": 0.00956
 def test_worst_points_are_passive_from_their_equilibrium(box, params):
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+
+
+# What ``hpa worst`` found over the contact_lag box from the equilibrium start (budget
+# 400, search seed 1, docs/controllers.md "Fifth pass"): at 108 Hz a 2.24 kg load sinks
+# slightly with the human pushing it up, the "pushed back" rule fills toward rho Fh, the
+# load turns over while the spool is still open and the air launches it against the
+# human: -0.168 J at 0.64 s. The turnover rule acted but priced the braking with the
+# (v, Fe) slope's inertia (0 kg while the load is pushed back); priced with the fitted
+# carried inertia it throttles the fill. 1 s holds the whole episode.
+WORST_CONTACT_TURNOVER = {"simulation.control_rate": 108.06332910773028,
+                          "valve.time_constant": 0.0033771759116995666,
+                          "human.stiffness": 3711.7003579918182,
+                          "environment.0.mass": 2.2423390085564643,
+                          "human.motion.frequency": 0.13319620417940037,
+                          "environment.1.stiffness": 28941.03502447618,
+                          "simulation.duration": 1.0}
+
+
+def test_pushed_back_fill_through_the_turnover_is_passive():
+    s = amplifier.load(str(BOXES / "contact_lag.yaml"), overrides=WORST_CONTACT_TURNOVER)
+    # from the closed loop's equilibrium, as hpa worst searched it
+    assert s.actuator.initial.p == "equilibrium" == s.human.motion.offset
+    tr = amplifier.simulate(s, controller="passive_force_scaling")
+    assert tr.status == "ok", tr.reason
+    v = amplifier.judge(tr)
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"  # -0.168 J before
+    # the turnover rule is what acts here, on the carried inertia it sees
+    assert tr.diagnostics["tank_turnover_fraction"] > 0.0
+    carried = WORST_CONTACT_TURNOVER["environment.0.mass"]
+    assert 0.7 * carried < tr.diagnostics["braking_inertia_final"] < 1.3 * carried

@@ -5,6 +5,7 @@
                                   [--controllers passive_force_scaling,force_scaling,...]
                                   [--out runs/campaign] [--pfs-set KEY=VALUE ...]
                                   [--actuator double_acting] [--set PATH=VALUE ...]
+                                  [--range NAME=LO:HI ...]
 
 Each *box* is a base scenario (``benchmarks/boxes/<box>.yaml``) and ranges for its
 parameters; a *variant* is one draw of every parameter (log-uniform where the range spans
@@ -39,6 +40,11 @@ the verdict: :func:`overrides` sets it explicitly, the same floats the base scen
 ``actuator.initial.p: equilibrium`` and ``human.motion.offset: equilibrium`` resolve to
 (:mod:`amplifier.equilibrium`; ``tests/test_equilibrium.py``), which ``hpa worst`` over a
 box uses.
+
+``--range NAME=LO:HI`` (repeatable) draws a parameter over another range, its scale kept
+(the same numbers in ``[0, 1)``, so variant ``i`` moves within the new range): the low
+control rates' stress of docs/controllers.md is ``--boxes contact_lag,contact_stiff,lifting
+--range control_rate=100:160 --range load=1:6 --range rho=5:20``.
 
 ``--pfs-set KEY=VALUE`` (repeatable) sets a key of ``passive_force_scaling``'s config in
 every run (bad keys or values: exit 2, nothing run), to measure an option over the boxes.
@@ -124,11 +130,47 @@ X_REST = 0.08
 """Equilibrium piston position m of the contact and lifting boxes (the wall is 3 cm above)."""
 
 
-def draw(box: str, seed: int, i: int) -> dict[str, float]:
-    """Variant ``i`` of ``box``: one value per parameter of :data:`BOXES` (reproducible)."""
+def draw(box: str, seed: int, i: int,
+         ranges: dict[str, tuple[float, float]] | None = None) -> dict[str, float]:
+    """Variant ``i`` of ``box``: one value per parameter of :data:`BOXES` (reproducible).
+    ``ranges`` (``--range``) replaces a parameter's ``(lo, hi)``, its scale (log or
+    uniform) kept; the draws are the same numbers in ``[0, 1)``."""
     b = list(BOXES).index(box)
     rng = np.random.default_rng([seed, b, i])
-    return {k: r.draw(float(rng.random())) for k, r in BOXES[box].items()}
+    out = {}
+    for k, r in BOXES[box].items():
+        if ranges and k in ranges and r.lo != r.hi:
+            r = Range(ranges[k][0], ranges[k][1], log=r.log)
+        out[k] = r.draw(float(rng.random()))
+    return out
+
+
+def parse_ranges(items: list[str], boxes: list[str]) -> tuple[dict, list[str]]:
+    """``--range NAME=LO:HI`` items as ``{NAME: (lo, hi)}`` and one problem line per bad
+    item (a parameter no chosen box draws, not two numbers, ``LO > HI``, or a log-drawn
+    parameter not above 0)."""
+    out, problems = {}, []
+    for item in items:
+        name, sep, span = item.partition("=")
+        name = name.strip()
+        lo_s, sep2, hi_s = span.partition(":")
+        drawn = {k: r for b in boxes for k, r in BOXES[b].items() if r.lo != r.hi}
+        if not sep or not sep2 or name not in drawn:
+            problems.append(f"campaign.py: --range {item!r}: expected NAME=LO:HI with NAME one "
+                            f"of {', '.join(sorted(drawn))}")
+            continue
+        try:
+            lo, hi = float(lo_s), float(hi_s)
+        except ValueError:
+            problems.append(f"campaign.py: --range {item!r}: LO and HI must be numbers")
+            continue
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or (drawn[name].log
+                                                                      and lo <= 0.0):
+            problems.append(f"campaign.py: --range {item!r}: expected finite LO <= HI"
+                            + (", both > 0 (drawn log-uniform)" if drawn[name].log else ""))
+            continue
+        out[name] = (lo, hi)
+    return out, problems
 
 
 def _fmt(v: float) -> str:
@@ -281,6 +323,7 @@ def markdown(summary: list[dict], args, elapsed: float) -> str:
     actuator = getattr(args, "actuator", "single_acting")
     extra = f" --actuator {actuator}" if actuator != "single_acting" else ""
     extra += "".join(f" --set {x}" for x in getattr(args, "sets", []))
+    extra += "".join(f" --range {x}" for x in getattr(args, "ranges", []))
     on = f" on the {actuator.replace('_', '-')} actuator" if extra else ""
     lines = [f"Campaign{on}: {args.n} variants per box, seed {args.seed}, "
              f"{args.duration:g} s per run, {elapsed / 60:.1f} min "
@@ -354,6 +397,11 @@ def main(argv=None) -> int:
                          "VALUE read as YAML), e.g. --pfs-set lag_damping=2")
     ap.add_argument("--actuator", choices=ACTUATORS, default="single_acting",
                     help="run every box on this actuator (docs/physics.md §10)")
+    ap.add_argument("--range", dest="ranges", action="append", default=[],
+                    metavar="NAME=LO:HI",
+                    help="draw parameter NAME over LO-HI instead of its box's range, scale "
+                         "kept (repeatable; e.g. the low control rates' stress: "
+                         "--range control_rate=100:160 --range load=1:6 --range rho=5:20)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
                     help="a further override of every box's base, applied last (repeatable; "
                          "e.g. valve.configuration=dual_three_way)")
@@ -367,6 +415,11 @@ def main(argv=None) -> int:
     except SystemExit as exc:
         print(exc, file=sys.stderr)
         return 2
+    ranges, problems = parse_ranges(args.ranges, boxes)
+    if problems:
+        for line in problems:
+            print(line, file=sys.stderr)
+        return 2
     settings = {}
     for item in args.pfs_set:
         key, sep, value = item.partition("=")
@@ -377,7 +430,7 @@ def main(argv=None) -> int:
         settings[key.strip()] = yaml.safe_load(value)
     if settings:
         try:
-            build(boxes[0], draw(boxes[0], args.seed, 0), "passive_force_scaling", None, settings)
+            build(boxes[0], draw(boxes[0], args.seed, 0, ranges), "passive_force_scaling", None, settings)
         except Exception as exc:  # the scenario machinery names the bad key and value
             print(f"campaign.py: --pfs-set: {exc}", file=sys.stderr)
             return 2
@@ -388,13 +441,13 @@ def main(argv=None) -> int:
 
         try:
             for box in boxes:
-                build(box, draw(box, args.seed, 0), needed[0], args.duration,
+                build(box, draw(box, args.seed, 0, ranges), needed[0], args.duration,
                       actuator=args.actuator, extra=args.sets)
         except ScenarioError as exc:
             for line in exc.problems:
                 print(f"campaign.py: --set: {line}", file=sys.stderr)
             return 2
-    tasks = [(box, i, draw(box, args.seed, i), name, args.duration, settings, args.actuator,
+    tasks = [(box, i, draw(box, args.seed, i, ranges), name, args.duration, settings, args.actuator,
               args.sets)
              for box in boxes for i in range(args.n) for name in needed]
     t0 = time.perf_counter()

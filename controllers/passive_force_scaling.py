@@ -199,7 +199,10 @@ K_FILL_RATE = books.N_TANK_K + 13
 K_VENT_RATE = books.N_TANK_K + 14
 # appended: the held inertia's decay per hold interval, exp(-dt / (INERTIA_HOLD memory))
 K_HOLD_DECAY = books.N_TANK_K + 15
-N_K = books.N_TANK_K + 16
+# appended: X_max, the largest rho K_h tau^2 / M the amplified loop is run at (0: off;
+# loop_amplification)
+K_LOOP_LIMIT = books.N_TANK_K + 16
+N_K = books.N_TANK_K + 17
 # The law's state: the exergy tank of controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
@@ -228,12 +231,24 @@ S_N_KEPT = S_MI_HELD + 1
 S_X_LAST = S_N_KEPT + 1
 S_P_LAST = S_N_KEPT + 2
 S_TT_LAST = S_N_KEPT + 3
-N_S = S_N_KEPT + 4
+# appended: the amplification the delayed loop ran at at the last sample (loop_amplification)
+# and samples where it was lowered below rho
+S_RHO_LOOP = S_N_KEPT + 4
+S_N_LOOP = S_N_KEPT + 5
+# appended: the first sample's time s (nan before it)
+S_T0 = S_N_KEPT + 6
+N_S = S_N_KEPT + 7
 
 
 INERTIA_HOLD = 10.0
 """The carried-inertia estimate of the prediction is held, decaying over this many
 ``stiffness_memory`` times, where the fit says less (a wall in contact, a motion at rest)."""
+
+LOOP_LIMIT = 0.5
+"""``X_max``: the largest ``rho K_h tau^2 / M`` the single chamber's amplified loop is run
+at (:func:`loop_amplification`; measured over the campaign and the low control rates'
+stress, docs/controllers.md); 0 switches the limit off. The same rule and name as
+:data:`controllers.passive_double.LOOP_LIMIT`."""
 
 
 class PassiveForceScalingConfig(Strict):
@@ -299,6 +314,7 @@ def passive_reset(k, st) -> None:
     books.inertia_reset(st, S_ENV)
     st[S_V_LAST] = math.nan
     st[S_T_LAST] = math.nan
+    st[S_T0] = math.nan
 
 
 def error_energy(k, e) -> float:
@@ -314,6 +330,32 @@ def lag_time(k) -> float:
     ``1/lambda`` (docs/physics.md §6, §9): ``tau = tau_spool + Ts + 1/lambda``.
     """
     return k[books.K_LAG] + k[books.K_PERIOD] + 1.0 / k[K_FORCE_GAIN]
+
+
+def loop_amplification(k, K_h, M, tau) -> float:
+    r"""The amplification ``rho_loop <= rho`` the single chamber's target ``Fa*`` is built
+    with: ``rho`` lowered where the human closes a loop too stiff for the delay it runs
+    through (docs/physics.md §6, §6b; the double-acting law's rule,
+    :func:`controllers.passive_double.loop_amplification`).
+
+    The human's arm ``K_h`` N/m, amplified ``rho`` times, makes the load ``M`` kg (the
+    machine's and the carried inertia) a spring-mass of ``omega^2 ~ rho K_h / M`` closed
+    through the delay ``tau`` s by which the force trails its reference (:func:`lag_time`).
+    The lag damper ``b = s_b rho K_h tau`` pays for the delay's phase but acts through the
+    same delay, ``b v(t - tau) ~ b v - b tau dv/dt``: a negative inertia ``s_b rho K_h
+    tau^2``. Once ``rho K_h tau^2 / M`` is of order one no damper helps: the loop rings at
+    the supply's limit, each downstroke's braking command turns into a driving one as the
+    motion reverses, and the human brakes what the machine drove. So ``rho_loop = min(rho,
+    X_max M / (K_h tau^2))`` (``X_max`` ``k[K_LOOP_LIMIT]``, :data:`LOOP_LIMIT`; 0: off). The
+    tank's supply rate and the braking reserve keep the nominal ``rho``: the human's force
+    is amplified less, which the books credit (docs/physics.md §6a).
+    """
+    rho = k[books.K_RHO]
+    limit = k[K_LOOP_LIMIT]
+    need = K_h * tau * tau
+    if limit <= 0.0 or need <= 0.0:
+        return rho
+    return min(rho, limit * M / need)
 
 
 def reference_rate(k, st, ref, t) -> float:
@@ -506,15 +548,37 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
     T = T if math.isfinite(T) else k[books.K_T0]
     Mp, Mv, rho = k[books.K_MP], k[books.K_MV], k[books.K_RHO]
     lo, hi = base.force_range(k[books.K_PATM], k[books.K_A1], k[books.K_AP], k[books.K_PS])
-    target = min(max(base.amplified_force(Mp, Mv, rho, Fh, Fe) + k[K_OFFSET], lo), hi)
     # one forgetting factor for the estimates updated at this sample (books.forgetting)
     t_prev = st[S_STIFFNESS + books.SL_T]
     f = books.forgetting(t_prev, k[K_MEMORY], t)
     K_h = books.slope_update_by(st, S_STIFFNESS, f, 1e-12, t, x, Fh)
-    b = k[K_LAG_DAMPING] * rho * K_h * lag_time(k)
+    # the carried inertia kg (the motion's prediction below, and the loop's amplification):
+    # fitted from Fe against the acceleration, a wall's stiffness and damping fitted apart
+    # (books.inertia_update), and held where the fit says less
+    f_e = (f if st[S_ENV + books.IN_T] == t_prev
+           else books.forgetting(st[S_ENV + books.IN_T], k[K_MEMORY], t))
+    Mi = max(books.inertia_update_by(st, S_ENV, f_e, t, x, v, Fe),
+             st[S_MI_HELD] * k[K_HOLD_DECAY])
+    st[S_MI_HELD] = Mi
+    tau = lag_time(k)
+    # before the fits have had one memory time to see the carried load the limit is not
+    # applied: lowered on an inertia not yet seen it let a heavy load sink onto the human
+    if not math.isfinite(st[S_T0]):
+        st[S_T0] = t
+    rho_loop = (loop_amplification(k, K_h, Mp + max(Mv, 0.0) + Mi, tau)
+                if t - st[S_T0] >= k[K_MEMORY] else rho)
+    st[S_RHO_LOOP] = rho_loop
+    target = min(max(base.amplified_force(Mp, Mv, rho_loop, Fh, Fe) + k[K_OFFSET], lo), hi)
+    b = k[K_LAG_DAMPING] * rho_loop * K_h * tau
     st[S_DAMPING] = b
     ref = min(max(target - b * v, lo), hi)
-    derated = abs(ref - target) > 0.05 * abs(target) + 1.0
+    # derated: the reference moved from the target at the nominal rho by more than 5 % + 1 N
+    # (the lag damper, or the loop's lowered amplification)
+    nominal = target
+    if rho_loop < rho:
+        st[S_N_LOOP] += 1.0
+        nominal = min(max(base.amplified_force(Mp, Mv, rho, Fh, Fe) + k[K_OFFSET], lo), hi)
+    derated = abs(ref - nominal) > 0.05 * abs(nominal) + 1.0
     st[S_REF] = ref
     dref = reference_rate(k, st, ref, t)
     u, e = servo(k, x, v, p, T, ref, dref)
@@ -535,14 +599,8 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         f_i = (f if st[S_INERTIA + books.SL_T] == t_prev
                else books.forgetting(st[S_INERTIA + books.SL_T], k[K_MEMORY], t))
         Me = books.slope_update_by(st, S_INERTIA, f_i, 1e-12, t, v, Fe)
-        # the carried inertia the motion's prediction integrates (docs/physics.md §6b):
-        # fitted from Fe against the acceleration, a wall's stiffness and damping fitted
-        # apart (books.inertia_update), and held where the fit says less
-        f_e = (f if st[S_ENV + books.IN_T] == t_prev
-               else books.forgetting(st[S_ENV + books.IN_T], k[K_MEMORY], t))
-        Mi = max(books.inertia_update_by(st, S_ENV, f_e, t, x, v, Fe),
-                 st[S_MI_HELD] * k[K_HOLD_DECAY])
-        st[S_MI_HELD] = Mi
+        # Mi: the carried inertia the motion's prediction integrates (docs/physics.md §6b),
+        # updated above
         pushed_back = k[books.K_PUSHED_BACK]
         hold = -1.0
         v_r = v
@@ -698,6 +756,7 @@ class PassiveForceScaling(Controller):
         k[K_PEAK] = float(c.peak_prediction)
         k[K_FILL_RATE], k[K_VENT_RATE] = books.flow_exergy_bounds(k)
         k[K_HOLD_DECAY] = math.exp(-books.hold_period(k) / (INERTIA_HOLD * c.stiffness_memory))
+        k[K_LOOP_LIMIT] = LOOP_LIMIT
         self.law_numbers = k
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)
@@ -776,4 +835,7 @@ class PassiveForceScaling(Controller):
                       "tank_turnover_fraction": float(st[S_N_REVERSAL] / n),
                       "braking_inertia_final": float(st[S_MI_HELD]),
                       "tank_margin_kept_fraction": float(st[S_N_KEPT] / n)})
+        if self._double is None:
+            d.update({"loop_amplification_final": float(st[S_RHO_LOOP]),
+                      "loop_limited_fraction": float(st[S_N_LOOP] / n)})
         return d

@@ -37,10 +37,21 @@ EXAMPLES = 8 if settings.default.max_examples <= 60 else 100
 """Property budget: a few examples in CI, 100 behind ``--slow`` (each is a simulation)."""
 
 
-def verdict(box: str, params: dict, duration: float, **config):
-    """``(trajectory, verdict)`` of passive_force_scaling on one variant of ``box``."""
+def verdict(box: str, params: dict, duration: float, loop_limit: float | None = None,
+            **config):
+    """``(trajectory, verdict)`` of passive_force_scaling on one variant of ``box``;
+    ``loop_limit``: run with that ``X_max`` instead of
+    :data:`controllers.passive_force_scaling.LOOP_LIMIT` (0: the limit off)."""
+    from controllers import passive_force_scaling as pfs
+
     s, _ = campaign.build(box, params, "passive_force_scaling", duration, config)
-    res = runner.run(s, None, plots=False)
+    kept = pfs.LOOP_LIMIT
+    if loop_limit is not None:
+        pfs.LOOP_LIMIT = loop_limit  # read when the controller is built
+    try:
+        res = runner.run(s, None, plots=False)
+    finally:
+        pfs.LOOP_LIMIT = kept
     assert res.trajectory.status == "ok", res.trajectory.reason
     return res.trajectory, res.verdict
 
@@ -108,6 +119,28 @@ def test_campaign_bad_options_exit_2(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+def test_campaign_range_narrows_a_parameter(tmp_path):
+    """``--range NAME=LO:HI`` draws within the new range (the box's scale kept), the same
+    variants otherwise; a bad range is refused, nothing written."""
+    wide = [campaign.draw("lifting", 3, i) for i in range(30)]
+    narrow = [campaign.draw("lifting", 3, i, {"control_rate": (100.0, 160.0)})
+              for i in range(30)]
+    assert all(100.0 <= p["control_rate"] <= 160.0 for p in narrow)
+    assert all({**w, "control_rate": 0} == {**n, "control_rate": 0} for w, n in zip(wide, narrow))
+    # the same draw in [0, 1) on the log scale: the ordering of the rates is kept
+    assert (sorted(range(30), key=lambda i: wide[i]["control_rate"])
+            == sorted(range(30), key=lambda i: narrow[i]["control_rate"]))
+    out = tmp_path / "c"
+    assert campaign.main(["--n", "1", "--boxes", "lifting", "--controllers",
+                          "passive_force_scaling", "--duration", "0.2", "--range",
+                          "control_rate=100:160", "--out", str(out)]) == 0
+    assert "--range control_rate=100:160" in (out / "campaign.md").read_text()
+    for bad in ["control_rate=0:160", "wall=1:2", "rho=5", "rho=a:b", "rho=9:5"]:
+        assert campaign.main(["--boxes", "lifting", "--range", bad,
+                              "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad").exists()
+
+
 # Variants of the campaign (seed 0) that violated with the lag damper and the gate alone:
 # the human brakes a motion the machine drove, and the tank pays it rho times through the
 # human port (docs/physics.md §6b). The gate's braking reserve (config ``braking_reserve``)
@@ -133,10 +166,12 @@ def test_human_braking_reserve_keeps_it_passive(box, params):
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     assert tr.diagnostics["braking_reserve_max"] > 0.0
     assert 0.0 < tr.diagnostics["tank_braking_held_fraction"] <= 1.0  # the reserve acted
-    # the reserve, the servo's delay budget and the peak prediction's rules (the margin
-    # keeping the air the gate would vent) each fix it; without all three it violates
+    # the reserve, the servo's delay budget, the peak prediction's rules (the margin
+    # keeping the air the gate would vent) and the loop's amplification limit
+    # (controllers.passive_force_scaling.loop_amplification) each fix it; without all
+    # four it violates
     _, off = verdict(box, params, 3.0, braking_reserve=False, delay_budget=0.0,
-                     peak_prediction=False, **gains)
+                     peak_prediction=False, loop_limit=0.0, **gains)
     assert not off.passive and off.main.min_margin < -1.0
 
 
@@ -149,7 +184,9 @@ def test_delay_budget_keeps_the_ringing_loop_passive(box, i):
     params = campaign.draw(box, 7, i)
     _, v = verdict(box, params, 3.0)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
-    _, off = verdict(box, params, 3.0, delay_budget=0.0, peak_prediction=False)
+    # the loop's amplification limit fixes it too (docs/controllers.md): off here
+    _, off = verdict(box, params, 3.0, delay_budget=0.0, peak_prediction=False,
+                     loop_limit=0.0)
     assert not off.passive and off.main.min_margin < -5.0
 
 
@@ -224,13 +261,15 @@ def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
     assert d["braking_peak_velocity_max"] > 0.0
     # the turnover rule acts on two wall variants and the light lift; on the other the
     # reserve at the predicted peak alone does, since the prediction sees the carried
-    # inertia
+    # inertia (the turnover rule on 2 % of its samples or fewer since the loop's
+    # amplification limit changed its trajectory)
     turnover = d["tank_turnover_fraction"]
     if (box, seed, i) in TURNOVER_CASES:
         assert 0.0 < turnover <= 1.0
     else:
-        assert turnover == 0.0
-    _, off = verdict(box, params, 3.0, peak_prediction=False)
+        assert turnover <= 0.02
+    # the loop's amplification limit fixes these too, down to -0.9 J: off here
+    _, off = verdict(box, params, 3.0, peak_prediction=False, loop_limit=0.0)
     assert not off.passive and off.main.min_margin < -5.0
 
 
@@ -332,3 +371,41 @@ def test_pushed_back_fill_through_the_turnover_is_passive():
     assert tr.diagnostics["tank_turnover_fraction"] > 0.0
     carried = WORST_CONTACT_TURNOVER["environment.0.mass"]
     assert 0.7 * carried < tr.diagnostics["braking_inertia_final"] < 1.3 * carried
+
+
+# The low control rates' stress (docs/controllers.md, "The loop's amplification on the
+# single chamber"; `benchmarks/campaign.py --range control_rate=100:160 ...`): at 103 Hz
+# with an 8.3 ms spool lag and a stiff arm (4760 N/m) at rho 18.6, rho K_h tau^2 / M is
+# about 10 and the loop rings at the supply's limit: the lag damper drives the reference
+# to its bound on every downstroke, the human pulls 100-150 N against the chamber and the
+# margin swings by ~50 J a period, -2.65 J at the end of 3 s. With the loop's
+# amplification limited (controllers.passive_force_scaling.loop_amplification) it is
+# passive. From the equilibrium keys, as `hpa worst` searches.
+LOW_RATE_LIFT = {"controller.rho": 18.552436600633513,
+                 "simulation.control_rate": 102.7842829171322,
+                 "valve.time_constant": 0.008344458535982726,
+                 "environment.0.mass": 3.546828208448542,
+                 "human.stiffness": 4756.388413623785,
+                 "human.motion.frequency": 0.478227096734254,
+                 "simulation.duration": 3.0}
+
+
+def _low_rate_lift():
+    s = amplifier.load(str(BOXES / "lifting.yaml"), overrides=LOW_RATE_LIFT)
+    assert s.actuator.initial.p == "equilibrium" == s.human.motion.offset
+    tr = amplifier.simulate(s, controller="passive_force_scaling")
+    assert tr.status == "ok", tr.reason
+    return tr, amplifier.judge(tr)
+
+
+def test_low_rate_limit_cycle_is_passive(monkeypatch):
+    tr, v = _low_rate_lift()
+    assert v.passive, f"min margin {v.main.min_margin:.4g} J"
+    # the limit is what acts: the loop ran below the nominal rho most of the time
+    assert tr.diagnostics["loop_limited_fraction"] > 0.5
+    assert tr.diagnostics["loop_amplification_final"] < LOW_RATE_LIFT["controller.rho"]
+    from controllers import passive_force_scaling as pfs
+    monkeypatch.setattr(pfs, "LOOP_LIMIT", 0.0)
+    tr_off, off = _low_rate_lift()
+    assert tr_off.diagnostics["loop_limited_fraction"] == 0.0
+    assert not off.passive and off.main.min_margin < -1.0  # -2.65 J

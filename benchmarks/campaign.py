@@ -323,8 +323,8 @@ def markdown(summary: list[dict], args, elapsed: float) -> str:
     actuator = getattr(args, "actuator", "single_acting")
     extra = f" --actuator {actuator}" if actuator != "single_acting" else ""
     extra += "".join(f" --set {x}" for x in getattr(args, "sets", []))
-    extra += "".join(f" --range {x}" for x in getattr(args, "ranges", []))
     on = f" on the {actuator.replace('_', '-')} actuator" if extra else ""
+    extra += "".join(f" --range {x}" for x in getattr(args, "ranges", []))
     lines = [f"Campaign{on}: {args.n} variants per box, seed {args.seed}, "
              f"{args.duration:g} s per run, {elapsed / 60:.1f} min "
              f"(`python benchmarks/campaign.py --n {args.n} --seed {args.seed} "

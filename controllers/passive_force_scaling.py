@@ -161,6 +161,20 @@ out of reach (``rho Fh`` above ``Ps A1 - Patm Ap``, or below the floor) with the
 reversing still generates, and the damper itself is a delayed velocity feedback
 (docs/controllers.md has the measured campaign).
 
+The loop's amplification
+------------------------
+That delayed feedback is a negative inertia ``b tau = s_b rho K_h tau^2``: the amplified
+arm and the load ``M`` make a spring-mass closed through ``tau``, stable only while ``rho
+K_h tau^2 / M`` is small. Where it exceeds ``X_max`` (:data:`LOOP_LIMIT`) the target and
+the damper are built with ``rho_loop = X_max M / (K_h tau^2) < rho``
+(:func:`loop_amplification`, the double-acting law's rule; ``M`` with the carried inertia
+of the braking reserve's prediction, and not before one ``stiffness_memory`` has passed
+since the first sample); the tank and the braking reserve keep the nominal ``rho``, and
+the lowered amplification counts as derated. Reported: ``loop_amplification_final`` and
+``loop_limited_fraction``. Without it the single chamber rang at 100-110 Hz with a lagging
+spool and a stiff arm (the lag damper driving the reference to the supply's limit on every
+downstroke, docs/controllers.md "Sixth pass").
+
 Storage reported to the monitor: ``storage() = G - Mv v^2/2``, which is the tank level
 ``E = G - Ee - Mv v^2/2`` plus the error energy ``Ee``: the monitor's ``S = ML v^2/2 + W_ex +
 storage()`` is then exactly ``S_A``, the full design storage, and

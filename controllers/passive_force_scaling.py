@@ -74,7 +74,7 @@ chamber, :func:`controllers.books.hold_cost`) and throttles the filling so the l
 above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error); a
 command whose cost bound (:func:`controllers.books.hold_cost_bound`, the supply air's flow
 exergy times the choked flow of the opening) the tank affords passes without the
-prediction, which could not have refused it (docs/controllers.md, "Sixth pass"). It never
+prediction, which could not have refused it (docs/controllers.md, "Seventh pass"). It never
 vents more than the servo asks unless the books are sure the tank is empty (venting with
 ``Ap = A1`` always credits it), and it lets the servo fill while the machine is pushed back
 against the human (``v < 0``, ``Fh > 0``): there throttling would let the load come back

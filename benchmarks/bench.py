@@ -396,16 +396,19 @@ TIMED_CONTROLLERS = {
 """The controllers of :func:`controller_timings` (the scenario's ``controller`` replaced)."""
 
 
-def controller_timings(tasks, repeat: int = 7, sweep_n: int = 0, sweep_duration: float = 2.0,
-                       sweep_repeat: int = 2, controllers=TIMED_CONTROLLERS) -> list[dict]:
+def controller_timings(tasks, repeat: int = 7, sweep_n: int = 0,
+                       sweep_duration: float | None = None, sweep_repeat: int = 2,
+                       controllers=TIMED_CONTROLLERS) -> list[dict]:
     """Simulation time of every bundled controller against ``force_scaling``'s on the same
     tasks, in one run (docs/reference.md: ``solver.wall_time``).
 
     ``tasks`` are ``(scenario path or name, duration s)``. Per task and controller: the
     least ``solver.wall_time`` (report.json: the loop and the columns) of ``repeat``
     compiled simulations and, with ``sweep_n > 0``, the least wall time of ``sweep_repeat``
-    :func:`sweep_rate` sweeps of ``sweep_n`` variants of ``sweep_duration`` s (the pool's
-    start included). The repetitions go round the controllers (a shared machine's load
+    :func:`sweep_rate` sweeps of ``sweep_n`` variants of ``sweep_duration`` s (default
+    ``None``: the task's own duration, what a sweep of that task runs; a short duration
+    weighs the start, where the passive laws' empty tanks throttle most), the pool's start
+    included. The repetitions go round the controllers (a shared machine's load
     then falls on all of them alike). Rows carry the ratios against ``force_scaling``'s row
     of the same task.
     """
@@ -426,7 +429,8 @@ def controller_timings(tasks, repeat: int = 7, sweep_n: int = 0, sweep_duration:
         for _ in range(sweep_repeat if sweep_n else 0):
             for name, spec in controllers.items():
                 sweeps[name] = min(sweeps[name], sweep_rate(
-                    path, sweep_n, sweep_duration, overrides=[f"controller={spec}"])["wall"])
+                    path, sweep_n, duration if sweep_duration is None else sweep_duration,
+                    overrides=[f"controller={spec}"])["wall"])
         first = next(iter(controllers))
         for name, s in runs.items():
             row = {"task": f"{s.name} {duration:g} s", "controller": name, "wall": walls[name],
@@ -738,6 +742,9 @@ def main(argv=None) -> int:
                     help="only the controller-timing table (paper task and a 20 s lift)")
     ap.add_argument("--timing-sweep", type=int, default=100, metavar="N",
                     help="variants of each controller's sweep in the timing table (0: none)")
+    ap.add_argument("--timing-sweep-duration", type=float, default=None, metavar="S",
+                    help="simulated seconds of each variant of the timing table's sweeps "
+                         "(default: the task's own duration)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--sweep-targets", action="store_true",
                     help="only issue 12's sweep speed targets (sweep_targets): the floor "
@@ -766,7 +773,8 @@ def main(argv=None) -> int:
         return 0
     tasks = [(args.scenario, scenario.load(args.scenario).simulation.duration),
              (str(ROOT / "scenarios" / "hot-supply.yaml"), 20.0)]
-    timings = controller_timings(tasks, sweep_n=args.timing_sweep)
+    timings = controller_timings(tasks, sweep_n=args.timing_sweep,
+                                 sweep_duration=args.timing_sweep_duration)
     if args.timings_only:
         print_controller_timings(timings)
         return 0

@@ -174,12 +174,8 @@ def loop_amplification(k, K_h, M, tau, limit: float | None = None) -> float:
     :data:`LOOP_LIMIT`;
     the supply rate, the tank and the braking reserve keep the nominal ``rho``: the
     human's force is amplified less, which the books credit, docs/physics.md §6a)."""
-    rho = k[books.K_RHO]
-    limit = LOOP_LIMIT if limit is None else limit
-    need = K_h * tau * tau
-    if limit <= 0.0 or need <= 0.0:
-        return rho
-    return min(rho, limit * M / need)
+    return pfs.delay_limited_rho(k[books.K_RHO], LOOP_LIMIT if limit is None else limit,
+                                 K_h, M, tau)
 
 
 def double_numbers(plant, sum_gain: float, stored_share: float = STORED_SHARE) -> np.ndarray:
@@ -648,8 +644,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     # held where the fit says less (a wall in contact), as the single chamber's prediction
     Mi = books.inertia_update(st, pfs.S_ENV, k[pfs.K_MEMORY], t, x, v, Fe)
     if HOLD_INERTIA:
-        Mi = max(Mi, st[pfs.S_MI_HELD] * math.exp(-books.hold_period(k)
-                                                  / (pfs.INERTIA_HOLD * k[pfs.K_MEMORY])))
+        Mi = max(Mi, st[pfs.S_MI_HELD] * k[pfs.K_HOLD_DECAY])
         st[pfs.S_MI_HELD] = Mi
     rho_loop = loop_amplification(k, K_h, Mp + max(Mv, 0.0) + Mi, tau)
     st2[E_RHO_LOOP] = rho_loop

@@ -364,8 +364,13 @@ def loop_amplification(k, K_h, M, tau) -> float:
     tank's supply rate and the braking reserve keep the nominal ``rho``: the human's force
     is amplified less, which the books credit (docs/physics.md §6a).
     """
-    rho = k[books.K_RHO]
-    limit = k[K_LOOP_LIMIT]
+    return delay_limited_rho(k[books.K_RHO], k[K_LOOP_LIMIT], K_h, M, tau)
+
+
+def delay_limited_rho(rho, limit, K_h, M, tau) -> float:
+    """``min(rho, limit M / (K_h tau^2))``: :func:`loop_amplification`'s rule for either
+    actuator (``K_h`` N/m, ``M`` kg, ``tau`` s; ``limit`` ``X_max``, 0 or a non-positive
+    ``K_h tau^2``: ``rho`` unchanged)."""
     need = K_h * tau * tau
     if limit <= 0.0 or need <= 0.0:
         return rho

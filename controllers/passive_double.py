@@ -105,7 +105,7 @@ Layers
    drives along ``v``, whatever its sign), with the force error along the motion over the
    spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
    chamber (the carried inertia in it still the slope of ``dFe`` against ``dv``,
-   :data:`RESERVE_FIT`). Measured, not proved (docs/controllers.md).
+   :data:`RESERVE_INERTIA`). Measured, not proved (docs/controllers.md).
 
 Storage reported to the monitor: ``G - Mv v^2/2``, as for the single chamber; the monitor's
 ``S = ML v^2/2 + W_ex2 + storage()``.
@@ -146,12 +146,19 @@ fitted one (:func:`controllers.books.inertia_update`) held where the fit says le
 in contact), decaying over ``INERTIA_HOLD`` memory times as in the single chamber's
 prediction (without the hold, the wall's fit lowered the amplification at contact and four
 ``contact_lag`` variants violated, down to -16 J)."""
-RESERVE_FIT = False
-"""``True``: the braking reserve's kinetic energy uses that carried inertia instead of the
-slope of ``dFe`` against ``dv`` (a damping in N s/m, which reads tens of kg while a motion
-starts and holds the valve shut at the start-up, and which a wall in contact inflates).
-Off: with it two ``contact_stiff`` variants of seed 7 violated (-1.19 J, -0.08 J), the
-wall's inflation of the slope being what kept their reserve (docs/controllers.md)."""
+RESERVE_SLOPE, RESERVE_FITTED, RESERVE_GUARDED = 0, 1, 2
+RESERVE_INERTIA = RESERVE_GUARDED
+"""The carried inertia of the braking reserve (:func:`reserve_inertia`):
+``RESERVE_SLOPE`` the slope of ``dFe`` against ``dv`` (a damping in N s/m, which reads tens
+to thousands of kg while a motion starts and holds the valve shut at the start-up, and
+which a wall in contact inflates); ``RESERVE_FITTED`` the carried inertia of
+:data:`HOLD_INERTIA` (with it two ``contact_stiff`` variants of seed 7 violated, -1.19 J
+and -0.08 J: the wall's inflation of the slope was what kept their reserve);
+``RESERVE_GUARDED`` (the default) the fitted inertia where the fit explains ``Fe``, the
+larger of the two where it does not (docs/controllers.md)."""
+FIT_AGREEMENT = 0.5
+"""The fit explains ``Fe`` while its inertia is at least this share of the held one
+(:func:`reserve_inertia`)."""
 SHARED_RESERVE = True
 """``tank_reserve`` is shared with the start-up allowance's kept share
 (:func:`kept_reserve`)."""
@@ -176,6 +183,24 @@ def loop_amplification(k, K_h, M, tau, limit: float | None = None) -> float:
     human's force is amplified less, which the books credit, docs/physics.md §6a)."""
     return pfs.delay_limited_rho(k[books.K_RHO], LOOP_LIMIT if limit is None else limit,
                                  K_h, M, tau)
+
+
+def reserve_inertia(Mi, M_fit, Me) -> float:
+    """The carried inertia kg the braking reserve prices the kinetic energy with
+    (:func:`braking_reserve`, :data:`RESERVE_INERTIA`).
+
+    ``Mi`` kg the held carried inertia, ``M_fit`` kg the fit's own value at the sample
+    (:func:`controllers.books.inertia_update`), ``Me`` kg the slope of ``dFe`` against
+    ``dv``. Guarded: ``Mi`` while the fit explains ``Fe`` (``M_fit > 0`` and at least
+    :data:`FIT_AGREEMENT` of ``Mi``: a carried mass), else ``max(Mi, Me)``. The fit says
+    nothing at a run's first samples, and collapses at a wall in contact, where an impact
+    lasts less than a control period and reverses the velocity; there the slope, which the
+    wall inflates, keeps the reserve the wall's bounce needs."""
+    if RESERVE_INERTIA == RESERVE_SLOPE:
+        return Me
+    if RESERVE_INERTIA == RESERVE_FITTED or (M_fit > 0.0 and M_fit >= FIT_AGREEMENT * Mi):
+        return Mi
+    return max(Mi, Me)
 
 
 def double_numbers(plant, sum_gain: float, stored_share: float = STORED_SHARE) -> np.ndarray:
@@ -512,6 +537,84 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     return 0.0, 0.0
 
 
+TURNOVER_LIMIT = True
+"""A braking command is limited where the motion it turns over needs more braking reserve
+than the margin holds (:func:`turnover_limit`)."""
+PEAK_HORIZON = 0.3
+"""s: how far :func:`peak_velocity` follows the motion after the hold."""
+
+
+def peak_velocity(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, Fh, F_env, M, dt,
+                  horizon=PEAK_HORIZON) -> float:
+    r"""The largest velocity m/s along the command's drive direction ``s``
+    (:func:`drive_direction`) the motion reaches if the command ``(u1, u2)`` is held for the
+    hold ``dt`` s and both ports are then shut (docs/physics.md §6b, §10); 0 for a command
+    that drives nothing.
+
+    Both chambers adiabatic (§4, the nominal valve of §3), the spools following their
+    commands through the configured lag from their estimated openings, together with the
+    motion ``M dv/dt = Fa + Fh + F_env`` (``M`` kg the machine and the carried inertia,
+    ``Fh`` N and ``F_env`` N, the environment's force without the carried inertia's, held),
+    explicit Euler steps of at most 1 ms, until after the hold the velocity along ``s`` stops
+    growing or the chambers no longer drive the motion along ``s`` by themselves (``s (Fa +
+    F_env) <= 0``), or ``horizon`` s. Shutting every port is the gate's safe action; the air
+    already in the chambers keeps pushing, and a braking command that fills the side the
+    motion closes on launches the load the other way once the motion turns over. Returns
+    ``max(s v, s v_peak)``."""
+    sgn = drive_direction(k2, u1, u2)
+    if sgn == 0.0:
+        return 0.0
+    lag = k[books.K_LAG]
+    A1, A2, patm, Ap = k[books.K_A1], k2[D_A2], k[books.K_PATM], k[books.K_AP]
+    h = min(1.0e-3, dt) if dt > 0.0 else 1.0e-3
+    n_hold = max(1, int(math.ceil(dt / h))) if dt > 0.0 else 0
+    n_max = n_hold + int(math.ceil(horizon / h))
+    m1, m2 = masses(k, k2, x, p1, T1, p2, T2)
+    r2 = rod_opening(k2, u1, u2)
+    a1, a2 = (st[pfs.S_SPOOL], st2[E_SPOOL2]) if lag > 0.0 else (u1, r2)
+    f = math.exp(-h / lag) if lag > 0.0 else 0.0
+    peak = sgn * v
+    for i in range(n_max):
+        c1, c2 = (u1, r2) if i < n_hold else (0.0, 0.0)
+        a1, a2 = c1 + (a1 - c1) * f, c2 + (a2 - c2) * f
+        Fa = p1 * A1 - p2 * A2 - patm * Ap
+        acc = (Fa + Fh + F_env) / M
+        if i >= n_hold and (sgn * acc <= 0.0 or sgn * (Fa + F_env) <= 0.0):
+            break
+        i1, o1, Ti1 = port_flow(k, a1, p1, T1)
+        i2, o2, Ti2 = port_flow(k, a2, p2, T2)
+        x, m1, T1, m2, T2, p1, p2 = adiabatic_step(k, k2, x, v, m1, T1, m2, T2,
+                                                   i1, o1, Ti1, i2, o2, Ti2, h)
+        v = v + acc * h
+        peak = max(peak, sgn * v)
+    return peak
+
+
+def turnover_limit(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, e, Fh, F_env, M, Me, dt,
+                   margin, iters=8) -> float:
+    """The largest scale ``w`` in ``[0, 1]`` of a braking command ``(u1, u2)`` (one that
+    drives against the motion) whose motion (:func:`peak_velocity`) does not turn over, or
+    whose braking reserve at the turned-over peak (:func:`braking_reserve`) the margin
+    ``margin`` J covers: braking beyond it launches the load the other way, and the human
+    then brakes alone what the machine drove (docs/physics.md §6b). Bisection, ``iters``
+    steps; 0 if even a small braking turns it over (the gate then decides)."""
+    def ok(w):
+        vp = peak_velocity(k, k2, st, st2, w * u1, w * u2, x, v, p1, T1, p2, T2, Fh, F_env,
+                           M, dt)
+        return vp <= 0.0 or margin >= braking_reserve(
+            k, k2, st, st2, x, drive_direction(k2, u1, u2) * vp, p1, T1, p2, T2, e, Me)
+    if ok(1.0):
+        return 1.0
+    lo, hi = 0.0, 1.0
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me) -> float:
     r"""``R`` J the tank holds before the valve drives along the motion (module docstring,
     layer 3)::
@@ -527,7 +630,7 @@ def braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me) -> float:
     through a lagging, saturated spool, so the human brakes nearly alone at first. Held in
     both directions of motion (the actuator drives both ways).
 
-    ``e`` N the force error, ``Me`` kg the carried inertia (:data:`RESERVE_FIT`); the last
+    ``e`` N the force error, ``Me`` kg the carried inertia (:func:`reserve_inertia`); the last
     term the exergy the lagging spool(s) let in at their estimated openings over
     ``tau_spool``
     (:func:`hold_cost`)."""
@@ -642,7 +745,8 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     tau = pfs.lag_time(k)
     # the carried inertia kg, fitted from Fe against the acceleration, a wall apart, and
     # held where the fit says less (a wall in contact), as the single chamber's prediction
-    Mi = books.inertia_update(st, pfs.S_ENV, k[pfs.K_MEMORY], t, x, v, Fe)
+    M_fit = books.inertia_update(st, pfs.S_ENV, k[pfs.K_MEMORY], t, x, v, Fe)
+    Mi = M_fit
     if HOLD_INERTIA:
         Mi = max(Mi, st[pfs.S_MI_HELD] * k[pfs.K_HOLD_DECAY])
         st[pfs.S_MI_HELD] = Mi
@@ -694,15 +798,40 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
         G = tank_update(k, k2, st, t, x, v, p1, T1, p2, T2, Fh, Fe)
         st2[E_G_MAX] = max(st2[E_G_MAX], G)
         dt = books.hold_period(k)
-        R = (braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e,
-                             Mi if RESERVE_FIT else Me)
+        allowance = stored_allowance(k2, st, st2)
+        Mr = reserve_inertia(Mi, M_fit, Me)
+        d = drive_direction(k2, u1, u2)
+        v_last, t_last = st[pfs.S_V_LAST], st[pfs.S_T_LAST]
+        st[pfs.S_V_LAST], st[pfs.S_T_LAST] = v, t
+        if k[pfs.K_BRAKING] != 0.0 and TURNOVER_LIMIT and d * v < 0.0:
+            # a braking command: the velocity the motion reaches along the command's drive
+            # once it turns over, the command held and then every port shut
+            # (peak_velocity; the carried inertia's reaction Mi dv/dt taken out of Fe)
+            acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
+            F_env = Fe + Mi * acc
+            M_m = Mp + max(Mv, 0.0) + Mi
+            v_p = peak_velocity(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, Fh, F_env,
+                                M_m, dt)
+            st[pfs.S_PEAK_MAX] = max(st[pfs.S_PEAK_MAX], v_p)
+            if v_p > 0.0:
+                # a braking command that turns the motion over launches the load the other
+                # way: only as far as the margin G + Mp v^2/2 + W_ex2 pays its braking back
+                margin = (st[books.T_LEVEL] + st[books.T_BOOKS_LAST]
+                          - kept_reserve(k, k2, allowance) - st[books.SI_ERROR])
+                if margin < braking_reserve(k, k2, st, st2, x, d * v_p, p1, T1, p2, T2, e, Mr):
+                    w = turnover_limit(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, e, Fh,
+                                       F_env, M_m, Mr, dt, margin)
+                    u1, u2 = w * u1, w * u2
+                    st[pfs.S_N_REVERSAL] += 1.0
+                    derated = True
+        R = (braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Mr)
              if k[pfs.K_BRAKING] != 0.0 else 0.0)
         st[pfs.S_RESERVE] = R
         st[pfs.S_RESERVE_MAX] = max(st[pfs.S_RESERVE_MAX], R)
         spools = ((st[pfs.S_SPOOL], st2[E_SPOOL2]) if k[books.K_LAG] > 0.0 and LAGGED_GATE
                   else None)
         g1, g2 = gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, R,
-                      stored_allowance(k2, st, st2), spools)
+                      allowance, spools)
         derated = derated or g1 != u1 or g2 != u2
         u1, u2 = g1, g2
         st[pfs.S_STORAGE] = G - 0.5 * Mv * v * v

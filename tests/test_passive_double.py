@@ -229,26 +229,35 @@ def test_regression_a_loop_too_stiff_for_its_delay(monkeypatch):
     turned into a driving one after the motion reversed, and the human braked the load the
     machine drove (-1.31 J at 0.39 s; -1.37 J over 3 s). The loop is run at ``rho_loop``
     (passive_double.loop_amplification): the ring is gone and the lowered amplification is
-    reported as derated; what is left is the start-up, before the arm's stiffness is
-    estimated (-0.145 J at 0.11 s, the strict xfail below). Without the limit the ring
-    comes back."""
+    reported as derated (the start-up, before the arm's stiffness is estimated: the test
+    below). The turnover limit (passive_double.turnover_limit) stops the braking command
+    that turned into a driving one, and keeps the ring passive on its own; without both the
+    ring comes back."""
     res = run_variant("lifting", 0, 123, 3.0)
-    assert res.verdict.main.min_margin > -0.2, res.verdict.main.min_margin
+    assert res.verdict.passive, res.verdict.main.min_margin
     assert res.trajectory.diagnostics["derated_fraction"] > 0.5
     monkeypatch.setattr(passive_double, "LOOP_LIMIT", 0.0)
+    assert run_variant("lifting", 0, 123, 3.0).verdict.passive
+    monkeypatch.setattr(passive_double, "TURNOVER_LIMIT", False)
+    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
     assert run_variant("lifting", 0, 123, 3.0).verdict.main.min_margin < -1.0
 
 
-@pytest.mark.xfail(strict=True, reason="open: the start-up of a loop too stiff for its delay, "
-                   "before the arm's stiffness is estimated (docs/controllers.md)")
-def test_open_case_of_the_double_acting_campaign():
-    """Seed 0, lifting 123, the one violator of the campaign's 2000 runs on the double-acting
-    actuator (seeds 0 and 7 at n = 200, 41 at n = 100): in the first 0.1 s, before the
-    on-line estimate of the arm's stiffness (and so the loop limit) is there, a braking
-    command drives the 2 kg load down as the motion reverses and the human holds it
-    (-0.145 J at 0.11 s). Strict, so a fix shows."""
-    res = run_variant("lifting", 0, 123, 0.2)
-    assert res.verdict.passive, res.verdict.main.min_margin
+def test_regression_the_start_up_of_a_loop_too_stiff_for_its_delay(monkeypatch):
+    """Seed 0, lifting 123 again, its first 0.2 s: before the on-line estimate of the arm's
+    stiffness (and so the loop limit) is there, a braking command turned the motion over
+    and drove the 2 kg load down while the human held it (-0.145 J at 0.11 s; the one
+    violator left of 2000 campaign runs before the turnover limit). Either rule keeps it
+    passive: the turnover limit (passive_double.turnover_limit: a braking command brakes
+    only as far as the margin pays back the motion it turns over) or the braking reserve
+    priced with the fitted carried inertia (passive_double.reserve_inertia; the slope of
+    ``dFe`` against ``dv`` read 2000-3000 kg at the first samples); without both it
+    violates again."""
+    assert run_variant("lifting", 0, 123, 0.2).verdict.passive
+    monkeypatch.setattr(passive_double, "TURNOVER_LIMIT", False)
+    assert run_variant("lifting", 0, 123, 0.2).verdict.passive
+    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
+    assert not run_variant("lifting", 0, 123, 0.2).verdict.passive
 
 
 def test_regression_the_wall_does_not_lower_the_amplification(monkeypatch):
@@ -314,15 +323,89 @@ def test_regression_the_start_up_opens_the_valve():
     assert np.std(fh) < 3.7 * np.std(fh_fs)
 
 
-def test_regression_the_braking_reserve_keeps_the_wall_in_its_inertia(monkeypatch):
+@pytest.mark.parametrize("i, loss", [(125, -0.5), (104, -0.2)])
+def test_regression_the_wall_bounce_is_priced_at_the_turnover(monkeypatch, i, loss):
     """Seed 7, contact_stiff 125 (rho 16.8, 399 Hz, no spool lag, 10.3 kg on a 6.9e6 N/m
-    wall): the braking reserve priced with the carried inertia fitted with the wall apart
-    (passive_double.RESERVE_FIT) let the tank go below zero at the wall (-1.19 J at 0.49
-    s); with the slope of dFe against dv, which the wall inflates, it stays passive."""
-    res = run_variant("contact_stiff", 7, 125, 0.6)
-    assert res.verdict.passive, res.verdict.main.min_margin
-    monkeypatch.setattr(passive_double, "RESERVE_FIT", True)
-    assert not run_variant("contact_stiff", 7, 125, 0.6).verdict.passive
+    wall) and 104: the load bounces off the wall on every upstroke, in less than a control
+    period; the actuator brakes the rebound by filling the side the motion closes on, the
+    air it let in turns the motion over and launches the load into the wall again, and the
+    human brakes each rebound while the tank pays ``rho`` times (-0.87 J and -0.38 J by
+    0.5 s with the reserve's guarded inertia). With the turnover limit
+    (passive_double.turnover_limit) a braking command turns the motion over only as far as
+    the margin pays back; before it, only the slope of ``dFe`` against ``dv``, which
+    inflates the braking reserve at the start-up, kept these two passive (it held the
+    valve shut for the first 0.1 s, so the tank had filled before the first contact)."""
+    assert run_variant("contact_stiff", 7, i, 0.6).verdict.passive
+    monkeypatch.setattr(passive_double, "TURNOVER_LIMIT", False)
+    assert run_variant("contact_stiff", 7, i, 0.6).verdict.main.min_margin < loss
+    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_FITTED)
+    assert not run_variant("contact_stiff", 7, i, 0.6).verdict.passive
+    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
+    assert run_variant("contact_stiff", 7, i, 0.6).verdict.passive
+
+
+@settings(max_examples=200, deadline=None)
+@given(Mi=st.floats(0.0, 100.0), M_fit=st.floats(0.0, 100.0), Me=st.floats(0.0, 5000.0))
+def test_the_reserve_inertia_is_the_fit_where_it_explains_the_force(Mi, M_fit, Me):
+    """Guarded: the held fitted inertia ``Mi`` where the fit agrees with it (``M_fit >=
+    FIT_AGREEMENT Mi > 0``), else the larger of ``Mi`` and the slope ``Me``; never below
+    ``Mi``; the other two modes are ``Mi`` and ``Me``."""
+    Mi = max(Mi, M_fit)        # the held value is never below the fit's own
+    r = passive_double.reserve_inertia(Mi, M_fit, Me)
+    assert r >= Mi
+    if M_fit > 0.0 and M_fit >= passive_double.FIT_AGREEMENT * Mi:
+        assert r == Mi
+    else:
+        assert r == max(Mi, Me)
+
+
+def _turnover_state(data):
+    k = books.plant_numbers(pfs.N_K, PLANT, data.draw(st.floats(1.0, 20.0), "rho"), 0.0)
+    k[books.K_PERIOD] = data.draw(st.floats(5e-4, 1e-2), "period")
+    k[books.K_LAG] = data.draw(st.sampled_from([0.0, 2e-3, 8e-3]), "lag")
+    k2 = passive_double.double_numbers(PLANT, 100.0)
+    stt = np.zeros(pfs.N_S)
+    st2 = np.zeros(passive_double.N_E)
+    stt[pfs.S_SPOOL] = data.draw(st.floats(-1.0, 1.0), "spool")
+    st2[passive_double.E_SPOOL2] = -stt[pfs.S_SPOOL]
+    x = data.draw(st.floats(0.01, 0.19), "x")
+    v = data.draw(st.floats(-0.5, 0.5), "v")
+    p1 = data.draw(st.floats(1.2e5, 5.9e5), "p1")
+    p2 = data.draw(st.floats(1.2e5, 5.9e5), "p2")
+    return k, k2, stt, st2, x, v, p1, p2
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_the_turnover_limit_brakes_only_as_far_as_the_margin_pays(data):
+    """``turnover_limit`` returns a scale in ``[0, 1]`` at which the braking command's motion
+    (``peak_velocity``: the command held for the hold, then every port shut) either does not
+    turn over or has its braking reserve covered by the margin; 1 where the full command
+    already does. ``peak_velocity`` never reads less than the velocity along the drive, and
+    a shut command drives nothing."""
+    k, k2, stt, st2, x, v, p1, p2 = _turnover_state(data)
+    T = PLANT.T0
+    u1 = data.draw(st.floats(-1.0, 1.0).filter(lambda u: u != 0.0), "u1")
+    Fh = data.draw(st.floats(-100.0, 100.0), "Fh")
+    F_env = data.draw(st.floats(-500.0, 500.0), "F_env")
+    M = data.draw(st.floats(1.0, 40.0), "M")
+    margin = data.draw(st.floats(0.0, 20.0), "margin")
+    e = data.draw(st.floats(-50.0, 50.0), "e")
+    dt = books.hold_period(k)
+    pv = passive_double.peak_velocity
+    assert pv(k, k2, stt, st2, 0.0, 0.0, x, v, p1, T, p2, T, Fh, F_env, M, dt) == 0.0
+    d = passive_double.drive_direction(k2, u1, -u1)
+    vp = pv(k, k2, stt, st2, u1, -u1, x, v, p1, T, p2, T, Fh, F_env, M, dt)
+    assert vp >= d * v
+    w = passive_double.turnover_limit(k, k2, stt, st2, u1, -u1, x, v, p1, T, p2, T, e, Fh,
+                                      F_env, M, 0.0, dt, margin)
+    assert 0.0 <= w <= 1.0
+    vw = pv(k, k2, stt, st2, w * u1, -w * u1, x, v, p1, T, p2, T, Fh, F_env, M, dt)
+    reserve = passive_double.braking_reserve(k, k2, stt, st2, x, d * vw, p1, T, p2, T, e, 0.0)
+    assert w == 0.0 or vw <= 0.0 or margin >= reserve
+    full = pv(k, k2, stt, st2, u1, -u1, x, v, p1, T, p2, T, Fh, F_env, M, dt)
+    if full <= 0.0:
+        assert w == 1.0
 
 
 def test_campaign_runs_the_boxes_on_the_double_acting_actuator(tmp_path, capsys):

@@ -506,8 +506,11 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     :func:`controllers.books.exergy_gate` lets the servo fill while the human pushes a
     returning load back): carried over to two chambers (``Fh v < 0`` with the command
     driving along ``Fh``) it let the tank fall to -687 J on a lifting variant of the
-    campaign while the loop saturated 69 % of the time (-7.8 J without it). Empty (a deficit the books are
-    sure of): on dual_three_way both sides vent if that credits the tank, else shut.
+    campaign while the loop saturated 69 % of the time (-7.8 J without it). No vent either
+    where the tank is empty: venting both 3-way valves moves exergy from ``W_ex2`` into
+    ``G`` without raising the margin ``S`` and lets the load down onto the human, whose
+    braking drains ``S`` (seed 3, ``contact_stiff`` 58 on dual_three_way: a 26 kg load
+    dropped onto the human, -103 J; docs/controllers.md).
     """
     st[books.T_SAMPLES] += 1.0
     drain = min(0.0, k[books.K_RHO] * Fh * v) * dt
@@ -531,9 +534,6 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
             else:
                 hi = mid
         return lo * u1, lo * u2
-    if (level - st[books.SI_ERROR] < 0.0 and k2[D_CONFIG] == 2.0
-            and gate_cost(k, k2, 1.0, -1.0, -1.0, x, v, p1, T1, p2, T2, dt) < 0.0):
-        return -1.0, -1.0
     return 0.0, 0.0
 
 

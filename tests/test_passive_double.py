@@ -169,11 +169,13 @@ def test_campaign_boxes_on_the_double_acting_actuator_are_passive(box, data, val
     assert res.verdict.passive, (box, valve, params, res.verdict.main.min_margin)
 
 
-def run_variant(box: str, seed: int, i: int, duration: float, controller="passive_force_scaling"):
+def run_variant(box: str, seed: int, i: int, duration: float, controller="passive_force_scaling",
+                valve: str = "five_three"):
     """Variant ``i`` of ``box`` drawn with ``seed`` (as benchmarks/campaign.py draws it), on
-    the double-acting actuator (5/3 valve), for ``duration`` s."""
+    the double-acting actuator (``valve`` its configuration), for ``duration`` s."""
     s, _ = campaign.build(box, campaign.draw(box, seed, i), controller, duration,
-                          actuator="double_acting")
+                          actuator="double_acting",
+                          extra=[f"valve.configuration={valve}"] if valve != "five_three" else [])
     res = runner.run(s, None, plots=False)
     assert res.trajectory.status == "ok", res.trajectory.reason
     return res
@@ -342,6 +344,17 @@ def test_regression_the_wall_bounce_is_priced_at_the_turnover(monkeypatch, i, lo
     assert not run_variant("contact_stiff", 7, i, 0.6).verdict.passive
     monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
     assert run_variant("contact_stiff", 7, i, 0.6).verdict.passive
+
+
+def test_regression_an_empty_tank_does_not_vent_both_sides():
+    """Seed 3, contact_stiff 58 on two 3-way valves (rho 10.1, 133 Hz, 26.2 kg on a 3.2e6
+    N/m wall): with the tank below zero the gate vented both sides, which credited the tank
+    (it moves exergy from ``W_ex2`` into ``G``) but not the margin ``S``; the 26 kg load came
+    down onto the human, whose braking drained the margin to -103 J by 2.5 s. The gate shuts
+    every port instead (the air holds the load), and the run is passive."""
+    res = run_variant("contact_stiff", 3, 58, 2.6, valve="dual_three_way")
+    assert res.verdict.passive, res.verdict.main.min_margin
+    assert np.asarray(res.trajectory["x"]).min() > 0.02
 
 
 @settings(max_examples=200, deadline=None)

@@ -104,8 +104,19 @@ Layers
    (:func:`braking_reserve`), now held in both directions of motion (before the valve
    drives along ``v``, whatever its sign), with the force error along the motion over the
    spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
-   chamber (the carried inertia in it still the slope of ``dFe`` against ``dv``,
-   :data:`RESERVE_INERTIA`). Measured, not proved (docs/controllers.md).
+   chamber. Its carried inertia is the fitted, held one where the fit explains ``Fe``,
+   the larger of that and the slope of ``dFe`` against ``dv`` where it does not
+   (:func:`reserve_inertia`, :data:`RESERVE_INERTIA`). Measured, not proved
+   (docs/controllers.md).
+
+4. **The turnover of a braked motion** (docs/physics.md §10). A braking command fills the
+   side the motion closes on; the air it lets in turns the motion over and launches the
+   load the other way, a motion the human then brakes while the tank pays ``rho`` times,
+   which no reserve at the braking sample covers. The law predicts the braking command's
+   motion (:func:`peak_velocity`: held for the hold, then every port shut) and, where it
+   turns over, brakes only as far as the margin ``G + Mp v^2/2 + W_ex2`` less
+   ``tank_reserve`` pays the braking reserve of the turned-over peak
+   (:func:`turnover_limit`, :data:`TURNOVER_LIMIT`). Measured, not proved.
 
 Storage reported to the monitor: ``G - Mv v^2/2``, as for the single chamber; the monitor's
 ``S = ML v^2/2 + W_ex2 + storage()``.
@@ -149,13 +160,14 @@ prediction (without the hold, the wall's fit lowered the amplification at contac
 RESERVE_SLOPE, RESERVE_FITTED, RESERVE_GUARDED = 0, 1, 2
 RESERVE_INERTIA = RESERVE_GUARDED
 """The carried inertia of the braking reserve (:func:`reserve_inertia`):
-``RESERVE_SLOPE`` the slope of ``dFe`` against ``dv`` (a damping in N s/m, which reads tens
-to thousands of kg while a motion starts and holds the valve shut at the start-up, and
-which a wall in contact inflates); ``RESERVE_FITTED`` the carried inertia of
-:data:`HOLD_INERTIA` (with it two ``contact_stiff`` variants of seed 7 violated, -1.19 J
-and -0.08 J: the wall's inflation of the slope was what kept their reserve);
-``RESERVE_GUARDED`` (the default) the fitted inertia where the fit explains ``Fe``, the
-larger of the two where it does not (docs/controllers.md)."""
+``RESERVE_SLOPE`` the slope of ``dFe`` against ``dv`` (a damping in N s/m, which reads up to
+thousands of kg while a motion starts, holds the valve shut at the start-up, and which a
+wall in contact inflates); ``RESERVE_FITTED`` the carried inertia of :data:`HOLD_INERTIA`;
+``RESERVE_GUARDED`` (the default) that fitted inertia where the fit explains ``Fe``, the
+larger of the two where it does not. With the turnover limit, the guarded one has std Fh
+1.28-1.39x force_scaling's on lifting against the slope's 1.50-1.57x, 0 violators in the
+campaign's 2800 runs, and ``hpa worst``'s worst contact point -0.97 J against the slope's
+-9.43 J (docs/controllers.md)."""
 FIT_AGREEMENT = 0.5
 """The fit explains ``Fe`` while its inertia is at least this share of the held one
 (:func:`reserve_inertia`)."""
@@ -191,11 +203,11 @@ def reserve_inertia(Mi, M_fit, Me) -> float:
 
     ``Mi`` kg the held carried inertia, ``M_fit`` kg the fit's own value at the sample
     (:func:`controllers.books.inertia_update`), ``Me`` kg the slope of ``dFe`` against
-    ``dv``. Guarded: ``Mi`` while the fit explains ``Fe`` (``M_fit > 0`` and at least
-    :data:`FIT_AGREEMENT` of ``Mi``: a carried mass), else ``max(Mi, Me)``. The fit says
-    nothing at a run's first samples, and collapses at a wall in contact, where an impact
-    lasts less than a control period and reverses the velocity; there the slope, which the
-    wall inflates, keeps the reserve the wall's bounce needs."""
+    ``dv``. Guarded (the default): ``Mi`` while the fit explains ``Fe`` (``M_fit > 0`` and
+    at least :data:`FIT_AGREEMENT` of ``Mi``: a carried mass), else ``max(Mi, Me)``: the fit
+    says nothing at a run's first samples, and collapses at a wall in contact, where an
+    impact lasts less than a control period and reverses the velocity. Slope: ``Me``.
+    Fitted: ``Mi``."""
     if RESERVE_INERTIA == RESERVE_SLOPE:
         return Me
     if RESERVE_INERTIA == RESERVE_FITTED or (M_fit > 0.0 and M_fit >= FIT_AGREEMENT * Mi):

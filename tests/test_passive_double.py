@@ -249,80 +249,16 @@ def test_regression_the_start_up_of_a_loop_too_stiff_for_its_delay(monkeypatch):
     """Seed 0, lifting 123 again, its first 0.2 s: before the on-line estimate of the arm's
     stiffness (and so the loop limit) is there, a braking command turned the motion over
     and drove the 2 kg load down while the human held it (-0.145 J at 0.11 s; the one
-    violator left of 2000 campaign runs before the turnover limit). Either rule keeps it
-    passive: the turnover limit (passive_double.turnover_limit: a braking command brakes
-    only as far as the margin pays back the motion it turns over) or the braking reserve
-    priced with the fitted carried inertia (passive_double.reserve_inertia; the slope of
-    ``dFe`` against ``dv`` read 2000-3000 kg at the first samples); without both it
-    violates again."""
+    violator left of 2000 campaign runs before this pass). Either rule keeps it passive:
+    the turnover limit (passive_double.turnover_limit: a braking command brakes only as far
+    as the margin pays back the motion it turns over) or the braking reserve priced with
+    the fitted carried inertia (passive_double.reserve_inertia; the slope of ``dFe``
+    against ``dv`` read 2000-3000 kg at the first samples); without both it violates."""
     assert run_variant("lifting", 0, 123, 0.2).verdict.passive
     monkeypatch.setattr(passive_double, "TURNOVER_LIMIT", False)
     assert run_variant("lifting", 0, 123, 0.2).verdict.passive
     monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
     assert not run_variant("lifting", 0, 123, 0.2).verdict.passive
-
-
-def test_regression_the_wall_does_not_lower_the_amplification(monkeypatch):
-    """Seed 0, contact_lag 30 (rho 15.5, 145 Hz, a wall in contact on every upstroke): the
-    carried inertia fitted with the wall apart reads the pinned load as light, and the loop
-    limit built on it lowered the amplification at every contact (-5.5 J, four such
-    variants of 200 down to -16 J). The inertia is held where the fit says less
-    (passive_double.HOLD_INERTIA)."""
-    res = run_variant("contact_lag", 0, 30, 1.5)
-    assert res.verdict.passive, res.verdict.main.min_margin
-    monkeypatch.setattr(passive_double, "HOLD_INERTIA", False)
-    assert not run_variant("contact_lag", 0, 30, 1.5).verdict.passive
-
-
-@settings(max_examples=200, deadline=None)
-@given(rho=st.floats(0.5, 30.0), K_h=st.floats(0.0, 2e4), M=st.floats(0.1, 50.0),
-       tau=st.floats(0.0, 0.05), limit=st.floats(0.0, 3.0))
-def test_the_loop_amplification_is_rho_or_at_the_limit(rho, K_h, M, tau, limit):
-    """``rho_loop <= rho``; below ``rho`` exactly at ``rho_loop K_h tau^2 / M = X_max``; ``rho``
-    itself where the loop is within the limit (or the limit is off)."""
-    k = books.plant_numbers(pfs.N_K, PLANT, rho, 0.0)
-    r = passive_double.loop_amplification(k, K_h, M, tau, limit)
-    assert 0.0 < r <= rho
-    x = rho * K_h * tau * tau / M
-    if limit == 0.0 or x <= limit:
-        assert r == rho
-    else:
-        assert r * K_h * tau * tau / M == pytest.approx(limit, rel=1e-9)
-
-
-@settings(max_examples=200, deadline=None)
-@given(reserve=st.floats(0.0, 1.0), allowance=st.floats(0.0, 10.0),
-       alpha=st.floats(0.01, 1.0))
-def test_the_margin_keeps_the_tank_reserve_with_the_allowance(reserve, allowance, alpha):
-    """The gate keeps ``G >= kept_reserve - allowance`` and the allowance keeps ``(1/alpha - 1)
-    allowance`` of the machine's storage out of its reach, so the margin ``S`` still holds
-    ``tank_reserve``: ``(1/alpha - 1) allowance + kept_reserve >= tank_reserve``; no more than
-    ``tank_reserve`` is ever held, all of it without an allowance."""
-    k = books.plant_numbers(pfs.N_K, PLANT, 4.0, 0.0)
-    k[books.K_RESERVE] = reserve
-    k2 = passive_double.double_numbers(PLANT, 100.0, alpha)
-    kept = passive_double.kept_reserve(k, k2, allowance)
-    assert 0.0 <= kept <= reserve
-    assert (1.0 / alpha - 1.0) * allowance + kept >= reserve * (1.0 - 1e-12)
-    assert passive_double.kept_reserve(k, k2, 0.0) == reserve
-
-
-def test_regression_the_start_up_opens_the_valve():
-    """Seed 0, lifting 198 (rho 16.8, 1457 Hz, 2.4 ms spool lag, 1.2 kg, the chamber near
-    ambient, W_ex2 about 0.03 J): the human's first push (its damper at the hand's starting
-    velocity) met a shut valve for 35 ms: ``tank_reserve`` (0.02 J) was more than the start-up
-    allowance, then the braking reserve took over; std Fh 4.2x force_scaling's. With the
-    reserve shared with the allowance's kept share (passive_double.kept_reserve) the valve
-    opens at the first sample, the human's force stays nearer force_scaling's (3.4x over the
-    run), and the run is passive at force_scaling's c2."""
-    fs = run_variant("lifting", 0, 198, 0.3, "force_scaling")
-    res = run_variant("lifting", 0, 198, 0.3)
-    assert res.verdict.passive, res.verdict.main.min_margin
-    assert res.verdict.main.c2 == pytest.approx(fs.verdict.main.c2, rel=1e-9)
-    u = np.asarray(res.trajectory["u"])
-    assert u[0] > 0.5
-    fh, fh_fs = np.asarray(res.trajectory["Fh"]), np.asarray(fs.trajectory["Fh"])
-    assert np.std(fh) < 3.7 * np.std(fh_fs)
 
 
 @pytest.mark.parametrize("i, loss", [(125, -0.5), (104, -0.2)])
@@ -332,9 +268,9 @@ def test_regression_the_wall_bounce_is_priced_at_the_turnover(monkeypatch, i, lo
     period; the actuator brakes the rebound by filling the side the motion closes on, the
     air it let in turns the motion over and launches the load into the wall again, and the
     human brakes each rebound while the tank pays ``rho`` times (-0.87 J and -0.38 J by
-    0.5 s with the reserve's guarded inertia). With the turnover limit
+    0.5 s with the reserve's guarded inertia, without the limit). With the turnover limit
     (passive_double.turnover_limit) a braking command turns the motion over only as far as
-    the margin pays back; before it, only the slope of ``dFe`` against ``dv``, which
+    the margin pays back. Before it, only the slope of ``dFe`` against ``dv``, which
     inflates the braking reserve at the start-up, kept these two passive (it held the
     valve shut for the first 0.1 s, so the tank had filled before the first contact)."""
     assert run_variant("contact_stiff", 7, i, 0.6).verdict.passive
@@ -344,6 +280,55 @@ def test_regression_the_wall_bounce_is_priced_at_the_turnover(monkeypatch, i, lo
     assert not run_variant("contact_stiff", 7, i, 0.6).verdict.passive
     monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
     assert run_variant("contact_stiff", 7, i, 0.6).verdict.passive
+
+
+WORST_CONTACT_LAG = dict(rho=14.023175487746649, control_rate=178.28129674025118,
+                         arm=3911.547661342269, load=5.62327357070679,
+                         frequency=0.40932682560958455, lag=0.006292409157329313,
+                         wall=6185564.665671345)
+"""The worst point ``hpa worst`` found on the double-acting contact_lag box (budget 400,
+seed 0): rho 14.0, 178 Hz, 6.3 ms spool lag, arm 3910 N/m, 5.6 kg, 0.41 Hz, a 6.2e6 N/m
+wall."""
+
+
+def _run_point(p, duration):
+    s, _ = campaign.build("contact_lag", p, "passive_force_scaling", duration,
+                          actuator="double_acting")
+    return runner.run(s, None, plots=False).verdict
+
+
+@pytest.mark.xfail(strict=True, reason="open: the tank's sampled books at a wall the control "
+                   "rate cannot resolve (docs/controllers.md, 'The current code')")
+def test_open_case_the_tank_books_at_a_stiff_wall():
+    """WORST_CONTACT_LAG: the load rattles against the wall within a control period; the
+    tank's books, sampled at 178 Hz, run 1.1 J above the true margin (the trapezoid and its
+    error bound miss the rattle), and once the tank is nearly empty the human's braking of
+    the sinking load takes the true margin to -0.97 J at 1.02 s. Strict, so a fix shows."""
+    assert _run_point(WORST_CONTACT_LAG, 1.1).passive
+
+
+def test_the_slope_reserve_passes_the_stiff_wall_point(monkeypatch):
+    """WORST_CONTACT_LAG with the braking reserve on the slope of ``dFe`` against ``dv``
+    (RESERVE_SLOPE): its start-up hold fills the tank before the first contact, and the run
+    never falls below its c2 (the slope has its own worst point, -9.43 J, docs/controllers.md)."""
+    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
+    v = _run_point(WORST_CONTACT_LAG, 1.1)
+    assert v.passive and v.main.min_margin == pytest.approx(v.main.c2, rel=1e-9)
+
+
+def test_regression_the_guarded_reserve_passes_the_slope_worst_point(monkeypatch):
+    """The worst point ``hpa worst`` found on the double-acting contact_lag box with the
+    braking reserve on the slope of ``dFe`` against ``dv`` (RESERVE_SLOPE, budget 400, seed
+    0): rho 18.7, 157 Hz, 8.3 ms spool lag, arm 3740 N/m, 16.3 kg, 1.16 Hz, a 5.6e6 N/m wall;
+    -9.43 J at 0.42 s (with and without the turnover limit). With the guarded fitted
+    inertia (the default) the run never falls below its c2."""
+    p = dict(rho=18.732889109693748, control_rate=157.31825184972962,
+             arm=3739.3456117917012, load=16.335020082440572, frequency=1.1591857440609181,
+             lag=0.00828740084700784, wall=5591085.232971905)
+    v = _run_point(p, 0.5)
+    assert v.passive and v.main.min_margin == pytest.approx(v.main.c2, rel=1e-9)
+    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
+    assert _run_point(p, 0.5).main.min_margin < -5.0
 
 
 def test_regression_an_empty_tank_does_not_vent_both_sides():

@@ -503,7 +503,7 @@ def drive_direction(k2, u1, u2) -> float:
 
 
 def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowance=0.0,
-         spools=None):
+         spools=None, pushed_back=False):
     """The command ``(u1, u2)``, scaled towards closed as far as the tank requires.
 
     The level available over the hold is ``G + allowance - tank_reserve - quadrature bound
@@ -514,11 +514,21 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     cost is :func:`lagged_cost` (through the lag, and closing after the hold), and if
     closing at once already costs more than the level, the valve shuts. Affordable:
     unchanged. Else the largest scale ``w`` in [0, 1] whose cost fits (bisection; ``w = 0``
-    shuts every port and costs nothing without lag). There is no pushed-back exception here (the single chamber's
-    :func:`controllers.books.exergy_gate` lets the servo fill while the human pushes a
-    returning load back): carried over to two chambers (``Fh v < 0`` with the command
-    driving along ``Fh``) it let the tank fall to -687 J on a lifting variant of the
-    campaign while the loop saturated 69 % of the time (-7.8 J without it). No vent either
+    shuts every port and costs nothing without lag).
+
+    *Pushed back* (``pushed_back``, :data:`PUSHED_BACK`; the controller's own gate, not the
+    wrappers'): where the human pushes against the motion (``Fh v < 0``) and the command
+    drives along ``Fh``, an empty level does not throttle it while the margin ``G + Mp
+    v^2/2 + W_ex2 - tank_reserve - quadrature bound`` is not negative: the drain ``rho Fh
+    v`` is not the valve's, shutting lets the load come back onto the human (whose braking
+    then drains the margin ``rho`` times), and the command only moves exergy from ``G``
+    into ``W_ex2``, which the margin holds (the single chamber's rule,
+    :func:`controllers.books.exergy_gate`). What such a command launches once the motion
+    turns over is priced before the gate (:func:`turnover_limit`); before the turnover
+    limit the rule let the tank fall to -687 J on a lifting variant of the campaign while
+    the loop saturated 69 % of the time. Found by ``hpa worst`` (contact_lag, 178 Hz, a
+    6.2e6 N/m wall: the tank emptied while the human held a sinking load, -0.97 J;
+    docs/controllers.md). No vent
     where the tank is empty: venting both 3-way valves moves exergy from ``W_ex2`` into
     ``G`` without raising the margin ``S`` and lets the load down onto the human, whose
     braking drains ``S`` (seed 3, ``contact_stiff`` 58 on dual_three_way: a 26 kg load
@@ -532,6 +542,11 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     avail = avail0 - reserve if d * v > 0.0 else avail0
     if avail < avail0 and avail < 0.0 <= avail0:
         st[books.T_HELD] += 1.0
+    if (pushed_back and PUSHED_BACK and d * v < 0.0 and d * Fh > 0.0 and avail0 < 0.0
+            and st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - kept_reserve(k, k2, allowance)
+            - st[books.SI_ERROR] >= 0.0):
+        st[books.T_PUSHED] += 1.0
+        return u1, u2
     if gate_cost(k, k2, 1.0, u1, u2, x, v, p1, T1, p2, T2, dt, spools) <= avail:
         return u1, u2
     st[books.T_THROTTLED] += 1.0
@@ -549,6 +564,9 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     return 0.0, 0.0
 
 
+PUSHED_BACK = True
+"""The controller's gate lets a pushed-back command through an empty level while the margin
+holds (:func:`gate`)."""
 TURNOVER_LIMIT = True
 """A braking command is limited where the motion it turns over needs more braking reserve
 than the margin holds (:func:`turnover_limit`)."""
@@ -843,7 +861,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
         spools = ((st[pfs.S_SPOOL], st2[E_SPOOL2]) if k[books.K_LAG] > 0.0 and LAGGED_GATE
                   else None)
         g1, g2 = gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, R,
-                      allowance, spools)
+                      allowance, spools, pushed_back=True)
         derated = derated or g1 != u1 or g2 != u2
         u1, u2 = g1, g2
         st[pfs.S_STORAGE] = G - 0.5 * Mv * v * v

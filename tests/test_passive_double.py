@@ -123,8 +123,10 @@ def test_passive_force_scaling_on_the_double_acting_scenarios(name, valve):
     tr, v = judge(s, {"type": "passive_force_scaling", "rho": rho_of(s)})
     assert v.passive, f"{name}/{valve}: min margin {v.main.min_margin:.4g} J"
     assert v.main.max_generation < 0.02  # the monitor's S is the design storage
-    d = tr.diagnostics
-    assert d["tank_level_min"] >= -1e-6
+    # the margin the controller keeps, S = Mp v^2/2 + W_ex2 + G, never below zero (G itself
+    # may go below zero where the pushed-back rule moves exergy from G into W_ex2)
+    S = np.asarray(tr["S_kinetic"]) + np.asarray(tr["W_ex"]) + np.asarray(tr["S_controller"])
+    assert S.min() >= -1e-6
     # both directions: the force the law asked for changes sign, and the actuator follows
     fa, ref = np.asarray(tr["Fa"]), np.asarray(tr["Fa_ref"])
     assert ref.min() < -1.0 < 1.0 < ref.max()
@@ -297,14 +299,18 @@ def _run_point(p, duration):
     return runner.run(s, None, plots=False).verdict
 
 
-@pytest.mark.xfail(strict=True, reason="open: the tank's sampled books at a wall the control "
-                   "rate cannot resolve (docs/controllers.md, 'The current code')")
-def test_open_case_the_tank_books_at_a_stiff_wall():
-    """WORST_CONTACT_LAG: the load rattles against the wall within a control period; the
-    tank's books, sampled at 178 Hz, run 1.1 J above the true margin (the trapezoid and its
-    error bound miss the rattle), and once the tank is nearly empty the human's braking of
-    the sinking load takes the true margin to -0.97 J at 1.02 s. Strict, so a fix shows."""
-    assert _run_point(WORST_CONTACT_LAG, 1.1).passive
+def test_regression_the_pushed_back_command_passes_an_empty_level(monkeypatch):
+    """WORST_CONTACT_LAG: the load rattles against the wall within a control period, the
+    tank's books (sampled at 178 Hz) run 1.1 J above the true margin, and the tank empties
+    while the human holds the load as it sinks; the gate shut the valve, the load came down
+    onto the human, and the human's braking took the true margin to -0.97 J at 1.02 s. The
+    gate lets a command that drives along the human's push against the motion through an
+    empty level while the margin holds (passive_double.PUSHED_BACK): it only moves exergy
+    from G into W_ex2, and the run stays passive."""
+    v = _run_point(WORST_CONTACT_LAG, 1.1)
+    assert v.passive, v.main.min_margin
+    monkeypatch.setattr(passive_double, "PUSHED_BACK", False)
+    assert _run_point(WORST_CONTACT_LAG, 1.1).main.min_margin < -0.5
 
 
 def test_the_slope_reserve_passes_the_stiff_wall_point(monkeypatch):

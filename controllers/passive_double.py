@@ -165,9 +165,9 @@ thousands of kg while a motion starts, holds the valve shut at the start-up, and
 wall in contact inflates); ``RESERVE_FITTED`` the carried inertia of :data:`HOLD_INERTIA`;
 ``RESERVE_GUARDED`` (the default) that fitted inertia where the fit explains ``Fe``, the
 larger of the two where it does not. With the turnover limit, the guarded one has std Fh
-1.28-1.39x force_scaling's on lifting against the slope's 1.50-1.57x, 0 violators in the
-campaign's 2800 runs, and ``hpa worst``'s worst contact point -0.97 J against the slope's
--9.43 J (docs/controllers.md)."""
+1.28-1.39x force_scaling's on lifting against the slope's 1.50-1.57x and 0 violators in the
+campaign's 2800 runs; ``hpa worst`` found -9.43 J with the slope on the contact box with a
+lagging spool, a point the guarded one passes at its ``c2`` (docs/controllers.md)."""
 FIT_AGREEMENT = 0.5
 """The fit explains ``Fe`` while its inertia is at least this share of the held one
 (:func:`reserve_inertia`)."""

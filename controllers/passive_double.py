@@ -255,6 +255,15 @@ def kept_reserve(k, k2, allowance) -> float:
     return max(0.0, r - (1.0 / a - 1.0) * allowance)
 
 
+def margin_level(k, k2, st, allowance) -> float:
+    """The margin J the gate's rules may rely on: the controller's ``S = G + Mp v^2/2 +
+    W_ex2`` at the last sample (docs/physics.md §10, "The double-acting tank and reserve")
+    less what the tank keeps (:func:`kept_reserve` of ``allowance`` J) and the supply
+    integral's error bound."""
+    return (st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - kept_reserve(k, k2, allowance)
+            - st[books.SI_ERROR])
+
+
 def double_reset(st2) -> None:
     """Forget the extra state."""
     st2[E_SUM] = math.nan
@@ -528,11 +537,12 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     limit the rule let the tank fall to -687 J on a lifting variant of the campaign while
     the loop saturated 69 % of the time. Found by ``hpa worst`` (contact_lag, 178 Hz, a
     6.2e6 N/m wall: the tank emptied while the human held a sinking load, -0.97 J;
-    docs/controllers.md). No vent
-    where the tank is empty: venting both 3-way valves moves exergy from ``W_ex2`` into
-    ``G`` without raising the margin ``S`` and lets the load down onto the human, whose
-    braking drains ``S`` (seed 3, ``contact_stiff`` 58 on dual_three_way: a 26 kg load
-    dropped onto the human, -103 J; docs/controllers.md).
+    docs/controllers.md).
+
+    *No vent* where the tank is empty: venting both 3-way valves moves exergy from
+    ``W_ex2`` into ``G`` without raising the margin ``S`` and lets the load down onto the
+    human, whose braking drains ``S`` (seed 3, ``contact_stiff`` 58 on dual_three_way: a
+    26 kg load dropped onto the human, -103 J; docs/controllers.md).
     """
     st[books.T_SAMPLES] += 1.0
     drain = min(0.0, k[books.K_RHO] * Fh * v) * dt
@@ -543,8 +553,7 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     if avail < avail0 and avail < 0.0 <= avail0:
         st[books.T_HELD] += 1.0
     if (pushed_back and PUSHED_BACK and d * v < 0.0 and d * Fh > 0.0 and avail0 < 0.0
-            and st[books.T_LEVEL] + st[books.T_BOOKS_LAST] - kept_reserve(k, k2, allowance)
-            - st[books.SI_ERROR] >= 0.0):
+            and margin_level(k, k2, st, allowance) >= 0.0):
         st[books.T_PUSHED] += 1.0
         return u1, u2
     if gate_cost(k, k2, 1.0, u1, u2, x, v, p1, T1, p2, T2, dt, spools) <= avail:
@@ -628,11 +637,13 @@ def turnover_limit(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, e, Fh, F_env, M
     ``margin`` J covers: braking beyond it launches the load the other way, and the human
     then brakes alone what the machine drove (docs/physics.md §6b). Bisection, ``iters``
     steps; 0 if even a small braking turns it over (the gate then decides)."""
+    d = drive_direction(k2, u1, u2)
+
     def ok(w):
         vp = peak_velocity(k, k2, st, st2, w * u1, w * u2, x, v, p1, T1, p2, T2, Fh, F_env,
                            M, dt)
-        return vp <= 0.0 or margin >= braking_reserve(
-            k, k2, st, st2, x, drive_direction(k2, u1, u2) * vp, p1, T1, p2, T2, e, Me)
+        return vp <= 0.0 or margin >= braking_reserve(k, k2, st, st2, x, d * vp, p1, T1,
+                                                      p2, T2, e, Me)
     if ok(1.0):
         return 1.0
     lo, hi = 0.0, 1.0
@@ -846,8 +857,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
             if v_p > 0.0:
                 # a braking command that turns the motion over launches the load the other
                 # way: only as far as the margin G + Mp v^2/2 + W_ex2 pays its braking back
-                margin = (st[books.T_LEVEL] + st[books.T_BOOKS_LAST]
-                          - kept_reserve(k, k2, allowance) - st[books.SI_ERROR])
+                margin = margin_level(k, k2, st, allowance)
                 if margin < braking_reserve(k, k2, st, st2, x, d * v_p, p1, T1, p2, T2, e, Mr):
                     w = turnover_limit(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, e, Fh,
                                        F_env, M_m, Mr, dt, margin)

@@ -359,13 +359,18 @@ WORST_CONTACT_TURNOVER = {"simulation.control_rate": 108.06332910773028,
                           "simulation.duration": 1.0}
 
 
-def test_pushed_back_fill_through_the_turnover_is_passive():
-    s = amplifier.load(str(BOXES / "contact_lag.yaml"), overrides=WORST_CONTACT_TURNOVER)
-    # from the closed loop's equilibrium, as hpa worst searched it
+def _from_equilibrium(box: str, overrides: dict):
+    """``passive_force_scaling`` on the box base ``box`` with ``overrides``, started from the
+    closed loop's equilibrium keys, as ``hpa worst`` searches; ``(trajectory, verdict)``."""
+    s = amplifier.load(str(BOXES / f"{box}.yaml"), overrides=overrides)
     assert s.actuator.initial.p == "equilibrium" == s.human.motion.offset
     tr = amplifier.simulate(s, controller="passive_force_scaling")
     assert tr.status == "ok", tr.reason
-    v = amplifier.judge(tr)
+    return tr, amplifier.judge(tr)
+
+
+def test_pushed_back_fill_through_the_turnover_is_passive():
+    tr, v = _from_equilibrium("contact_lag", WORST_CONTACT_TURNOVER)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"  # -0.168 J before
     # the turnover rule is what acts here, on the carried inertia it sees
     assert tr.diagnostics["tank_turnover_fraction"] > 0.0
@@ -390,22 +395,14 @@ LOW_RATE_LIFT = {"controller.rho": 18.552436600633513,
                  "simulation.duration": 3.0}
 
 
-def _low_rate_lift():
-    s = amplifier.load(str(BOXES / "lifting.yaml"), overrides=LOW_RATE_LIFT)
-    assert s.actuator.initial.p == "equilibrium" == s.human.motion.offset
-    tr = amplifier.simulate(s, controller="passive_force_scaling")
-    assert tr.status == "ok", tr.reason
-    return tr, amplifier.judge(tr)
-
-
 def test_low_rate_limit_cycle_is_passive(monkeypatch):
-    tr, v = _low_rate_lift()
+    tr, v = _from_equilibrium("lifting", LOW_RATE_LIFT)
     assert v.passive, f"min margin {v.main.min_margin:.4g} J"
     # the limit is what acts: the loop ran below the nominal rho most of the time
     assert tr.diagnostics["loop_limited_fraction"] > 0.5
     assert tr.diagnostics["loop_amplification_final"] < LOW_RATE_LIFT["controller.rho"]
     from controllers import passive_force_scaling as pfs
     monkeypatch.setattr(pfs, "LOOP_LIMIT", 0.0)
-    tr_off, off = _low_rate_lift()
+    tr_off, off = _from_equilibrium("lifting", LOW_RATE_LIFT)
     assert tr_off.diagnostics["loop_limited_fraction"] == 0.0
     assert not off.passive and off.main.min_margin < -1.0  # -2.65 J

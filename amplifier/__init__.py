@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import importlib
 
-from amplifier.api import judge, load, run
+from amplifier.api import compare, judge, load, run, simulate
 
 __version__ = "0.1.0"
 
@@ -31,8 +31,6 @@ __all__ = ["load", "simulate", "judge", "run", "compare", "ScenarioError", "Traj
 
 _LAZY = {
     # name -> (module, attribute or None for the module itself): imported on first use
-    "simulate": ("amplifier.simulate", None),   # the module, callable as api.simulate
-    "compare": ("amplifier.compare", None),     # the module, callable as api.compare
     "ScenarioError": ("amplifier.scenario", "ScenarioError"),
     "Trajectory": ("amplifier.trajectory", "Trajectory"),
     "Verdict": ("amplifier.passivity", "Verdict"),

@@ -13,17 +13,13 @@ Bad input raises :class:`amplifier.scenario.ScenarioError`, whose message is the
 command line prints. Everything heavy is imported when first called, so ``import
 amplifier`` stays light: it neither compiles the numba kernels nor touches matplotlib.
 
-``amplifier.simulate`` and ``amplifier.compare`` are also the names of the package's
-modules :mod:`amplifier.simulate` and :mod:`amplifier.compare`; :func:`make_callable` makes
-those modules callable as :func:`simulate` and :func:`compare`, so both readings of the
-name work.
+The simulation loop itself is :mod:`amplifier.simulation` and the comparison's rows and
+folder :mod:`amplifier.comparison`; these functions are the API over them.
 """
 
 from __future__ import annotations
 
 import json
-import sys
-import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
@@ -34,7 +30,7 @@ if TYPE_CHECKING:  # the real imports are in the functions (import amplifier sta
     from amplifier.scenario import Scenario
     from amplifier.trajectory import Trajectory
 
-__all__ = ["load", "simulate", "judge", "run", "compare", "Comparison", "make_callable"]
+__all__ = ["load", "simulate", "judge", "run", "compare", "Comparison"]
 
 
 # ---------------------------------------------------------------- scenarios
@@ -102,7 +98,7 @@ def _with_controller(s: Scenario, controller: Any) -> Scenario:
 def _is_controller_object(controller: Any) -> bool:
     if controller is None or isinstance(controller, (str, Mapping)):
         return False
-    from controllers.base import Controller
+    from amplifier.controllers.base import Controller
 
     return isinstance(controller, Controller)
 
@@ -122,7 +118,7 @@ def simulate(scenario: Scenario | str | Path, controller: Any = None, *,
         The scenario's own controller when None; a registered name (``hpa list``) with the
         scenario's settings for it or its defaults, like ``hpa run --controller``; a mapping
         ``{"type": "force_scaling", "rho": 5.0}``; or a built
-        :class:`controllers.base.Controller` object.
+        :class:`amplifier.controllers.base.Controller` object.
     progress : callable, optional
         Called with the simulated time (s) now and then.
 
@@ -139,7 +135,7 @@ def simulate(scenario: Scenario | str | Path, controller: Any = None, *,
         If the scenario or the controller is not valid.
     """
     from amplifier import passivity, report
-    from amplifier import simulate as _simulate
+    from amplifier import simulation as _simulate
 
     s = _scenario(scenario)
     if _is_controller_object(controller):
@@ -332,7 +328,7 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
     amplifier.output.OutputError
         If ``out`` may not be written, as for :func:`run` (nothing is run).
     """
-    from amplifier import compare as _compare
+    from amplifier import comparison as _compare
     from amplifier import runner
     from amplifier import scenario as _scenario_module
 
@@ -361,25 +357,3 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
         runs[name] = result
         rows.append(row)
     return Comparison(s.name, rows, runs, None)
-
-
-# ---------------------------------------------------------------- module = function
-
-
-class _CallableModule(types.ModuleType):
-    """A module that can be called: ``amplifier.simulate(...)`` runs the API's function."""
-
-    def __call__(self, *args, **kwargs):
-        return self.__dict__["__api_function__"](*args, **kwargs)
-
-
-def make_callable(module_name: str, function: Callable) -> None:
-    """Make module ``module_name`` callable as ``function`` (its own attributes unchanged).
-
-    Used by :mod:`amplifier.simulate` and :mod:`amplifier.compare`, whose names are also
-    API functions: ``import amplifier.simulate`` (which Python binds to the package's
-    ``simulate`` attribute) must not hide :func:`simulate`.
-    """
-    module = sys.modules[module_name]
-    module.__api_function__ = function
-    module.__class__ = _CallableModule

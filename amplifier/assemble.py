@@ -13,7 +13,7 @@ import numpy as np
 from amplifier import environment, equilibrium, human, plant
 from amplifier.physics import chamber, valve
 from amplifier.schema import encode_profile
-from controllers.base import PlantInfo
+from amplifier.controllers.base import PlantInfo
 
 VALVE_MODELS = {"orifice": 0, "iso6358": 1}
 VALVE_CONFIGURATIONS = {"three_way": 0, "five_three": 1, "dual_three_way": 2}
@@ -76,7 +76,7 @@ def environment_rows(models) -> np.ndarray:
 
 
 def plant_info(model: plant.PlantModel, control_period: float) -> PlantInfo:
-    """The nominal plant as a controller sees it (:class:`controllers.base.PlantInfo`)."""
+    """The nominal plant as a controller sees it (:class:`amplifier.controllers.base.PlantInfo`)."""
     p = model.p
     return PlantInfo(R=p(plant.P_R), gamma=p(plant.P_GAMMA), T0=p(plant.P_T0),
                      patm=p(plant.P_PATM), ps=p(plant.P_PS), Ts=p(plant.P_TS), A1=p(plant.P_A1),

@@ -10,19 +10,19 @@ same code, run by the interpreter.
 
 numba is a dependency of the project, but the pure path never needs it. Without it, or
 with the environment variable ``AMPLIFIER_COMPILED=0``, :func:`kernels` returns ``None``
-and :func:`amplifier.simulate.simulate` runs the same loop interpreted.
+and :func:`amplifier.simulation.simulate` runs the same loop interpreted.
 
 The one simulation loop is :func:`_batch`, driven by :class:`Batch` from
-:func:`amplifier.simulate.simulate`: compiled here with the compiled plant and integrator,
+:func:`amplifier.simulation.simulate`: compiled here with the compiled plant and integrator,
 or run as it is by the interpreter on the pure path. It runs the controller in one of two
 ways:
 
 - a compiled law (``LAW_*``, dispatched by :func:`_apply_law` through
-  :func:`controllers.laws.apply_law`): every bundled controller, exactly those classes,
+  :func:`amplifier.controllers.laws.apply_law`): every bundled controller, exactly those classes,
   which keep their laws as functions over flat arrays that their Python classes call too,
   compiled here unchanged (a wrapper around a wrapper is not), with ideal sensors; the
   kernel runs many control periods per call, the controller's own storage
-  (:func:`controllers.laws.law_storage`) included;
+  (:func:`amplifier.controllers.laws.law_storage`) included;
 - any other controller (``LAW_PYTHON``: other classes, subclasses, a wrapper around a
   wrapper, sensors other than ideal, a double-acting actuator): the kernel returns ``NEED_COMMAND`` at each control sample, and
   :meth:`Batch.run` builds the measurement, applies the sensor model, samples the
@@ -56,12 +56,12 @@ import numpy as np
 from amplifier import environment, human, integrate, layout, plant, profiles
 from amplifier.layout import Layout
 from amplifier.physics import chamber, gas, joint_storage, mechanics, storage, valve
-from controllers import base as controller_base
+from amplifier.controllers import base as controller_base
 from amplifier import summary
-from controllers import books, energy_tank, force_scaling, laws, passive_force_scaling
-from controllers import passivity_observer, pi_force
-from controllers.closed import Closed
-from controllers.open_loop import OpenLoop
+from amplifier.controllers import books, energy_tank, force_scaling, laws, passive_force_scaling
+from amplifier.controllers import passivity_observer, pi_force
+from amplifier.controllers.closed import Closed
+from amplifier.controllers.open_loop import OpenLoop
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
 """Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
@@ -117,7 +117,7 @@ NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND = 10, 11, 12
 the state left the physical region; a control sample of a controller sampled in Python
 (``LAW_PYTHON``): Python sets the command in ``st[S_U]`` and ``st[S_GIVEN]`` and calls
 again from the same grid index."""
-# compiled controller laws (controllers.laws numbers them and dispatches on the number;
+# compiled controller laws (amplifier.controllers.laws numbers them and dispatches on the number;
 # ``LAW_PYTHON``: the controller is sampled in Python)
 LAW_PYTHON = -1
 LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = (
@@ -132,7 +132,7 @@ CONTINUOUS_LAWS = (LAW_CLOSED, LAW_OPEN_LOOP)
 ``control_rate: null`` they run inside the right-hand side (docs/physics.md §9). The laws
 with a state of their own (the derivative filter of ``force_scaling``, the integrator of
 ``pi_force``) and the Python controllers are sampled every
-:data:`amplifier.simulate.CONTINUOUS_PERIOD` s instead."""
+:data:`amplifier.simulation.CONTINUOUS_PERIOD` s instead."""
 # batch state layout (in/out between calls), a table as the plant's (amplifier.layout)
 BSTATE = Layout("batch state")
 S_U = BSTATE.add("u", "1", "valve command held now")
@@ -246,7 +246,7 @@ def _profile_series(code, t, out):
 def _law_storage(law, cp, cst, cprof, t, y, out):
     """The storage J of the compiled law ``law`` at an output sample (``t`` s, the state
     ``y`` and the outputs ``out`` there; docs/physics.md §8):
-    :func:`controllers.laws.law_storage` (0 for a law without energy of its own)."""
+    :func:`amplifier.controllers.laws.law_storage` (0 for a law without energy of its own)."""
     if law <= LAW_PI_FORCE:  # closed, open_loop, force_scaling, pi_force: no storage
         return 0.0
     return laws.law_storage(law, cp, cst, t, y[plant.X], y[plant.V], out[plant.O_P],
@@ -638,7 +638,7 @@ def batch_for(fast: Kernels | None, s, controller, model, sense=None) -> Batch:
     """The :class:`Batch` that runs ``controller`` on scenario ``s``: compiled with the
     kernels ``fast``, or :func:`_batch` interpreted when ``fast`` is ``None``.
 
-    ``sense`` (:class:`amplifier.simulate.SensorModel`) is what a controller sampled in
+    ``sense`` (:class:`amplifier.simulation.SensorModel`) is what a controller sampled in
     Python sees; ``AMPLIFIER_COMPILED=interval`` samples every controller in Python."""
     python = os.environ.get(ENV_SWITCH, "").strip().lower() == "interval"
     if fast is None:
@@ -693,7 +693,7 @@ class Batch:
               python: bool = False) -> Batch:
         """The batch for ``controller`` on scenario ``s``.
 
-        The law is compiled (``LAW_*``, :func:`controllers.laws.flat_law`) for exactly the
+        The law is compiled (``LAW_*``, :func:`amplifier.controllers.laws.flat_law`) for exactly the
         classes that keep it as a flat function, with ideal sensors on a single-acting
         actuator; any other controller (or ``python``) is sampled in Python
         (``LAW_PYTHON``). ``evaluate`` is
@@ -728,7 +728,7 @@ class Batch:
         elif type(ctl).storage is _base_storage():
             rec_ctrl[self._stored:k] = 0.0
         else:
-            from amplifier.simulate import measurement
+            from amplifier.simulation import measurement
 
             meas = self._meas
             for r in range(self._stored, k):
@@ -752,7 +752,7 @@ class Batch:
         or ``failed`` with the reason, the integrator's counts, whether a force reference
         was recorded, the last state.
         """
-        from amplifier import simulate as sim_mod
+        from amplifier import simulation as sim_mod
 
         P, hp, env = model.params, model.human_profile, model.environment
         y = np.ascontiguousarray(y, dtype=float).copy()
@@ -840,6 +840,6 @@ was replaced since is sampled in Python."""
 
 
 def _base_storage():
-    from controllers.base import Controller
+    from amplifier.controllers.base import Controller
 
     return Controller.storage

@@ -48,7 +48,7 @@ MAX_CONTROL_STEPS = 1_000_000_000
 
 CONTINUOUS_CONTROL_RATE = 1.0e4
 """Control rate, Hz, that continuous control (``control_rate: null``) runs at: the
-inverse of :data:`amplifier.simulate.CONTINUOUS_PERIOD` (a test keeps them equal)."""
+inverse of :data:`amplifier.simulation.CONTINUOUS_PERIOD` (a test keeps them equal)."""
 
 MAX_DELAY_SAMPLES = 1_000_000
 """Longest sensor delay buffer, samples: ``sensors.delay * control_rate``."""

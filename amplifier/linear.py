@@ -45,7 +45,7 @@ What is reported
   environment; ``c``: the piston's friction slope, which the controller does not
   compensate and so is felt ``ML/Mp`` times), and how far the linearised loop is from it.
 - :func:`check_nonlinear`: small-amplitude sine force responses of the nonlinear sampled
-  closed loop (:func:`amplifier.simulate.simulate` with ``human: {model: force}``) about
+  closed loop (:func:`amplifier.simulation.simulate` with ``human: {model: force}``) about
   the operating point, fitted at the forcing frequency and compared with the linear
   prediction in gain and phase.
 
@@ -80,7 +80,7 @@ from typing import Callable
 import numpy as np
 
 from amplifier import plant
-from controllers.base import Measurement
+from amplifier.controllers.base import Measurement
 
 # The project modules are imported inside the functions, so that the command line can
 # build its parser (add_parser) without loading the simulator.
@@ -138,7 +138,7 @@ def _force_scaling_double_block(ctrl, period: float) -> ControllerBlock:
     """``force_scaling`` on a double-acting actuator in continuous form (docs/physics.md §10).
 
     The sampled law tracks ``Fa*`` as a force (``dFa/dt = dFa*/dt - lambda (Fa - Fa*)``)
-    through both chambers' flows (:func:`controllers.force_scaling.double_acting_command`).
+    through both chambers' flows (:func:`amplifier.controllers.force_scaling.double_acting_command`).
     States: ``Fa_ref_filtered`` N (the filtered derivative of ``Fa*``, as ``p_ref_filtered``
     of the single chamber) and ``rate_held`` N/s, the desired force rate after the hold
     lag; the output is the command that gives ``rate_held`` at the current state, so the
@@ -146,7 +146,7 @@ def _force_scaling_double_block(ctrl, period: float) -> ControllerBlock:
     """
     import control
 
-    from controllers.force_scaling import double_acting_command
+    from amplifier.controllers.force_scaling import double_acting_command
 
     tau = 0.5 * period
     ff = bool(ctrl.config.feedforward)
@@ -315,7 +315,7 @@ def closed_loop(s, period: float | None = None) -> ClosedLoop:
         If the scenario's controller has no continuous form in :data:`CONTINUOUS_LAWS`.
     """
     from amplifier import assemble, plant
-    from controllers import registry
+    from amplifier.controllers import registry
     import control
 
     kind = s.controller.type
@@ -893,7 +893,7 @@ def check_nonlinear(s, res: LinearResult, frequencies=(0.2, 1.0, 5.0),
         m/(N s) and phase deg of ``v/Fh``, ``gain_error`` (relative), ``phase_error_deg``,
         ``status`` of the simulation. Also stored in ``res.nonlinear``.
     """
-    from amplifier import simulate
+    from amplifier import simulation
 
     rows = []
     for f in frequencies:
@@ -901,7 +901,7 @@ def check_nonlinear(s, res: LinearResult, frequencies=(0.2, 1.0, 5.0),
         w = 2.0 * math.pi * f
         amp = x_amplitude * w / abs(Yl)
         sc = sine_scenario(s, res, f, amp, settle_periods + fit_periods)
-        tr = simulate.simulate(sc)
+        tr = simulation.simulate(sc)
         t, v = tr.columns["t"], tr.columns["v"]
         sel = t >= settle_periods / f - 1e-12
         Yn = fit_sine(t[sel], v[sel], f) / amp

@@ -35,8 +35,8 @@ What the rows do not bring is the physics: :func:`evaluate` calls
 port, :mod:`amplifier.physics.valve`), the actuator force becomes ``p A1 - p_rod A2 - patm Ar``
 with the rod area ``Ar = A1 - A2`` and the rod side's volume ``A2 (L0_rod + stroke - x)``
 (§10), :func:`initial_state` takes ``p_rod`` and ``T_rod``,
-:func:`amplifier.simulate.tolerances` gives the new states their scales by name, and the
-run folder's columns (:func:`amplifier.simulate.columns`) gain the rod side's. The test
+:func:`amplifier.simulation.tolerances` gives the new states their scales by name, and the
+run folder's columns (:func:`amplifier.simulation.columns`) gain the rod side's. The test
 ``tests/test_layout.py`` extends the three tables by such rows and checks that the
 indices, counts and names stay consistent.
 """

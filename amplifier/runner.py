@@ -1,7 +1,7 @@
 """One run, end to end: scenario -> simulate -> judge -> run folder.
 
 The only module that strings the pipeline together; :mod:`amplifier.cli` parses arguments
-and maps the outcome to exit codes, :mod:`amplifier.compare` runs several of these.
+and maps the outcome to exit codes, :mod:`amplifier.comparison` runs several of these.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from amplifier import passivity, report, scenario, workers
-from amplifier.simulate import simulate
+from amplifier.simulation import simulate
 from amplifier.trajectory import Trajectory
 
 EXIT_PASSIVE, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_FAILED = 0, 1, 2, 3

@@ -86,7 +86,7 @@ def _equilibrium():
 
 def _registry():
     """The controller registry (imported lazily: controllers import the schema)."""
-    from controllers import registry
+    from amplifier.controllers import registry
 
     return registry
 

@@ -15,7 +15,7 @@ keeps what the row is made of, per sample and without temporaries:
 - the air taken from the supply (first and last ``air_in``, kg).
 
 Every number is the one :class:`amplifier.passivity.Monitor` computes from the columns of
-:func:`amplifier.simulate.columns` (same formulas, same order of operations; the storage
+:func:`amplifier.simulation.columns` (same formulas, same order of operations; the storage
 functions are the same code, compiled by :mod:`amplifier.compiled`); the tests hold the two
 to 1e-9 J and 1e-12 relative. Plain Python over flat arrays: it runs as it is, and
 :mod:`amplifier.compiled` compiles it (``accumulate`` in :data:`amplifier.compiled.KERNELS`
@@ -70,7 +70,7 @@ def accumulate(acc, states, outputs, ref, ctrl, ML, R, gamma, T0, F0, L0):
 
     ``states`` (rows by :data:`amplifier.plant.STATES`), ``outputs`` (rows by
     :data:`amplifier.plant.OUTPUTS`), ``ref`` the force reference N (NaN: none, ``Fa`` is
-    its own reference as in :func:`amplifier.simulate.columns`), ``ctrl`` the controller's
+    its own reference as in :func:`amplifier.simulation.columns`), ``ctrl`` the controller's
     storage J; ``ML`` kg the locked mass ``Mp + virtual_mass``, ``R`` J/(kg K), ``gamma``,
     ``T0`` K, ``F0 = patm Ap`` N, ``L0`` m as in :mod:`amplifier.physics.storage`.
     """

@@ -101,7 +101,7 @@ class Trajectory:
     solver : dict
         ``method``, ``rhs_evaluations``, ``steps``, ``wall_time`` s, ``rtol``.
     diagnostics : dict
-        The controller's own numbers (:meth:`controllers.base.Controller.diagnostics`).
+        The controller's own numbers (:meth:`amplifier.controllers.base.Controller.diagnostics`).
     tolerance : float or None
         The scenario's ``monitor.tolerance`` J where known: the default of
         :func:`amplifier.judge`.

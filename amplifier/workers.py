@@ -6,7 +6,7 @@ signals and outlive their parent by at most :data:`PARENT_POLL` s:
 - SIGTERM or SIGINT reaching a worker (Ctrl-C in a terminal or ``kill -TERM -PGID`` reach
   the whole process group; the parent forwards its own with :meth:`Pool.interrupt`) stops
   the task running in it: :class:`WorkerInterrupt` is raised there once, so a simulation
-  ends at the next sample as ``"status": "incomplete"`` (:mod:`amplifier.simulate` reads
+  ends at the next sample as ``"status": "incomplete"`` (:mod:`amplifier.simulation` reads
   ``signal_name``) and is returned (or written) as such. A signal that comes once the
   simulation is over (inside :class:`finishing`: judging and writing the run folder) does
   not throw the finished run away: it is let through, the run is written. A second signal

@@ -77,7 +77,7 @@ CHANNELS = ("x", "v", "p", "T", "m")
 
 def _controller(s):
     from amplifier import assemble
-    from controllers import registry
+    from amplifier.controllers import registry
 
     period = 1.0 / s.simulation.control_rate
     ctl = registry.build(s.controller, assemble.plant_info(assemble.plant_model(s), period),
@@ -87,10 +87,10 @@ def _controller(s):
 
 
 def _measurement(t, y, u, P, hp, env, dy, out):
-    from amplifier import plant, simulate
+    from amplifier import plant, simulation
 
     plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, out)
-    return simulate.measurement(t, y, out)
+    return simulation.measurement(t, y, out)
 
 
 def baseline_b1(s, duration: float, rtol: float = 1e-6, atol_factor: float = 1.0) -> dict:
@@ -101,14 +101,14 @@ def baseline_b1(s, duration: float, rtol: float = 1e-6, atol_factor: float = 1.0
     """
     from scipy.integrate import solve_ivp
 
-    from amplifier import assemble, plant, simulate
+    from amplifier import assemble, plant, simulation
 
     ctl = _controller(s)
     model = assemble.plant_model(s, rho=ctl.rho)
     P, hp, env = model.params, model.human_profile, model.environment
     y = assemble.initial_state(s, model)
-    atol = simulate.tolerances(model, y, 1e-6) * atol_factor
-    times, is_out, is_ctl = simulate.sample_times(duration, s.simulation.output_rate,
+    atol = simulation.tolerances(model, y, 1e-6) * atol_factor
+    times, is_out, is_ctl = simulation.sample_times(duration, s.simulation.output_rate,
                                                   s.simulation.control_rate)
     dy, out, scratch = np.empty(len(y)), np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
     u = [0.0]
@@ -146,16 +146,16 @@ def baseline_continuous(s, rtol: float | None = None) -> dict:
 
     The right-hand side is :func:`amplifier.plant.evaluate` with the open-loop command
     clamped to -1..1 evaluated at each call; ``atol`` is ``rtol`` times each state's scale
-    (:func:`amplifier.simulate.tolerances`); the solution at the output samples.
+    (:func:`amplifier.simulation.tolerances`); the solution at the output samples.
     """
     from scipy.integrate import solve_ivp
 
-    from amplifier import assemble, plant, profiles, simulate
-    from controllers import registry
+    from amplifier import assemble, plant, profiles, simulation
+    from amplifier.controllers import registry
 
     rtol = s.simulation.rtol if rtol is None else rtol
     model = assemble.plant_model(s)
-    ctl = registry.build(s.controller, assemble.plant_info(model, simulate.CONTINUOUS_PERIOD),
+    ctl = registry.build(s.controller, assemble.plant_info(model, simulation.CONTINUOUS_PERIOD),
                          s.base_dir)
     if ctl.name != "open_loop":
         raise RuntimeError("the continuous baseline is written for an open-loop command")
@@ -171,10 +171,10 @@ def baseline_continuous(s, rtol: float | None = None) -> dict:
         return dy
 
     D = s.simulation.duration
-    t_out = simulate.sample_times(D, s.simulation.output_rate, s.simulation.output_rate)[0]
+    t_out = simulation.sample_times(D, s.simulation.output_rate, s.simulation.output_rate)[0]
     wall0 = time.perf_counter()
     sol = solve_ivp(f, (0.0, D), y0, method="LSODA", rtol=rtol,
-                    atol=simulate.tolerances(model, y0, rtol), t_eval=t_out)
+                    atol=simulation.tolerances(model, y0, rtol), t_eval=t_out)
     wall = time.perf_counter() - wall0
     if not sol.success:
         raise RuntimeError(f"continuous baseline: solve_ivp failed: {sol.message}")
@@ -184,18 +184,18 @@ def baseline_continuous(s, rtol: float | None = None) -> dict:
 
 def continuous_row(path: str, repeat: int) -> dict:
     """The continuous-control measurement: the project (best of ``repeat``, all of
-    :func:`amplifier.simulate.simulate`) against :func:`baseline_continuous` (best of 2) in
+    :func:`amplifier.simulation.simulate`) against :func:`baseline_continuous` (best of 2) in
     this process; their ratio, counts, the largest relative difference of ``x, v, m, T``
     and the exergy residual."""
-    from amplifier import compiled, passivity, scenario, simulate
+    from amplifier import compiled, passivity, scenario, simulation
 
     compiled.warmup()
     s = scenario.load(path)
-    simulate.simulate(s)
-    t_proj, tr = best_of(lambda: simulate.simulate(s), repeat)
+    simulation.simulate(s)
+    t_proj, tr = best_of(lambda: simulation.simulate(s), repeat)
     t_lsoda, base = best_of(lambda: baseline_continuous(s), 2)
-    s_held = scenario.load(path, [f"simulation.control_rate={1 / simulate.CONTINUOUS_PERIOD}"])
-    t_held, tr_held = best_of(lambda: simulate.simulate(s_held), max(1, repeat // 4))
+    s_held = scenario.load(path, [f"simulation.control_rate={1 / simulation.CONTINUOUS_PERIOD}"])
+    t_held, tr_held = best_of(lambda: simulation.simulate(s_held), max(1, repeat // 4))
     mine = np.column_stack([tr[c] for c in ("t", "x", "v", "m", "T")])
     ref = base["samples"]
     diff = max(float(np.max(np.abs(mine[:, j] - ref[:, j])) / np.max(np.abs(ref[:, j])))
@@ -224,7 +224,7 @@ def baseline_b2(s, duration: float) -> dict:
     """python-control: to_nlsys + a human nlsys, input_output_response per control period."""
     import control
 
-    from amplifier import assemble, plant, profiles, simulate
+    from amplifier import assemble, plant, profiles, simulation
 
     ctl = _controller(s)
     model = assemble.plant_model(s, rho=ctl.rho)
@@ -244,9 +244,9 @@ def baseline_b2(s, duration: float) -> dict:
     lag = model.p("tau") > 0.0  # s: a spool lag makes the spool a state
     idx = [plant.X, plant.V, plant.M, plant.TEMP] + ([plant.SPOOL] if lag else [])
     y = assemble.initial_state(s, model)
-    atol = simulate.tolerances(model, y, 1e-6)[idx]
+    atol = simulation.tolerances(model, y, 1e-6)[idx]
     xs = y[idx].copy()
-    times, is_out, is_ctl = simulate.sample_times(duration, s.simulation.output_rate,
+    times, is_out, is_ctl = simulation.sample_times(duration, s.simulation.output_rate,
                                                   s.simulation.control_rate)
     dy, out = np.empty(len(y)), np.empty(plant.N_OUTPUTS)
     u = 0.0
@@ -297,10 +297,10 @@ def max_rel_diff(a: np.ndarray, b: np.ndarray) -> tuple[float, str]:
 def run_project(s, mode: str):
     """Simulate ``s`` on one path: ``pure``, ``interval`` or ``batch``; the trajectory.
 
-    A row's wall time is that of this whole call: all of :func:`amplifier.simulate.simulate`
+    A row's wall time is that of this whole call: all of :func:`amplifier.simulation.simulate`
     (set-up, the loop, the output columns).
     """
-    from amplifier import compiled, simulate
+    from amplifier import compiled, simulation
 
     old = os.environ.get(compiled.ENV_SWITCH)
     try:
@@ -308,7 +308,7 @@ def run_project(s, mode: str):
             os.environ[compiled.ENV_SWITCH] = "interval"
         elif mode == "batch":
             os.environ.pop(compiled.ENV_SWITCH, None)
-        return simulate.simulate(s, compiled=(mode != "pure"))
+        return simulation.simulate(s, compiled=(mode != "pure"))
     finally:
         if old is None:
             os.environ.pop(compiled.ENV_SWITCH, None)
@@ -330,13 +330,13 @@ def best_of(fn, repeat: int):
 def child(scenario_path: str) -> None:
     """In a fresh process: the first compiled simulation (compile or cache load), then warm."""
     t0 = time.perf_counter()
-    from amplifier import compiled, scenario, simulate
+    from amplifier import compiled, scenario, simulation
 
     s = scenario.load(scenario_path)
     t1 = time.perf_counter()
-    tr = simulate.simulate(s, compiled=True)
+    tr = simulation.simulate(s, compiled=True)
     t2 = time.perf_counter()
-    tr2 = simulate.simulate(s, compiled=True)
+    tr2 = simulation.simulate(s, compiled=True)
     t3 = time.perf_counter()
     warm_load = compiled.warmup()  # all signatures are there now: ~0
     print(json.dumps({"imports": t1 - t0, "first": t2 - t1, "warm": t3 - t2,
@@ -412,7 +412,7 @@ def controller_timings(tasks, repeat: int = 7, sweep_n: int = 0,
     then falls on all of them alike). Rows carry the ratios against ``force_scaling``'s row
     of the same task.
     """
-    from amplifier import compiled, scenario, simulate
+    from amplifier import compiled, scenario, simulation
 
     compiled.warmup()
     rows = []
@@ -422,10 +422,10 @@ def controller_timings(tasks, repeat: int = 7, sweep_n: int = 0,
                 for name, spec in controllers.items()}
         walls = {name: math.inf for name in controllers}
         sweeps = {name: math.inf for name in controllers}
-        methods = {name: simulate.simulate(s).solver["method"] for name, s in runs.items()}
+        methods = {name: simulation.simulate(s).solver["method"] for name, s in runs.items()}
         for _ in range(repeat):
             for name, s in runs.items():
-                walls[name] = min(walls[name], simulate.simulate(s).solver["wall_time"])
+                walls[name] = min(walls[name], simulation.simulate(s).solver["wall_time"])
         for _ in range(sweep_repeat if sweep_n else 0):
             for name, spec in controllers.items():
                 sweeps[name] = min(sweeps[name], sweep_rate(
@@ -519,7 +519,7 @@ def floor_runner(s):
     import numba
 
     from amplifier import assemble, compiled, plant
-    from controllers import force_scaling
+    from amplifier.controllers import force_scaling
 
     k = compiled.kernels(True)
     ev = k.modules[plant.__name__].evaluate  # inline="always" (amplifier.compiled.INLINE)
@@ -663,7 +663,7 @@ def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
                   dask_n: int = 2000) -> dict:
     """Issue 12 item 5, in one run: the floor ratio, a variant's cost over its kernel time,
     the 10,000-variant ``hpa sweep --jobs 2`` and Dask (2 workers) against the local pool."""
-    from amplifier import compiled, scenario, simulate
+    from amplifier import compiled, scenario, simulation
 
     compiled.warmup()
     s = scenario.load(scenario_path)
@@ -675,10 +675,10 @@ def sweep_targets(scenario_path: str, repeat: int = 20, variants: int = 200,
         floor["wall"], floor["cpu"] = min(floor["wall"], w), min(floor["cpu"], once.cpu)
         t0 = time.perf_counter()
         if i % 2:  # the kernel's CPU seconds (thread_time) and its wall time, alternately
-            tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True), time.thread_time)
+            tr, ks = kernel_times(lambda: simulation.simulate(s, compiled=True), time.thread_time)
             cpu_kernel = min(cpu_kernel, sum(ks))
         else:
-            tr, ks = kernel_times(lambda: simulate.simulate(s, compiled=True))
+            tr, ks = kernel_times(lambda: simulation.simulate(s, compiled=True))
             t_sim = min(t_sim, time.perf_counter() - t0)
             t_kernel = min(t_kernel, sum(ks))
     cost = variant_cost(scenario_path, variants)

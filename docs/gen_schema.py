@@ -233,7 +233,7 @@ def schema_block() -> str:
 
 def controllers_block() -> str:
     """One key table per registered controller (markdown)."""
-    from controllers import registry
+    from amplifier.controllers import registry
 
     out: list[str] = []
     for name in registry.names():

@@ -263,16 +263,22 @@ print(plt.get_backend(), plt.get_fignums())
     assert done.stdout.split() == ["svg", "[1]"]  # ours are not pyplot figures
 
 
-def test_api_modules_stay_modules():
-    """``amplifier.simulate`` and ``amplifier.compare`` are callable and still the modules."""
-    import amplifier.compare
-    import amplifier.simulate
+def test_api_names_are_functions_with_signatures():
+    """``amplifier.simulate`` and ``amplifier.compare`` are plain functions (their modules are
+    ``amplifier.simulation`` and ``amplifier.comparison``), with real signatures and docs."""
+    import inspect
+    import types
 
-    from amplifier import compare, simulate
+    import amplifier.comparison
+    import amplifier.simulation
 
-    assert callable(amplifier.simulate) and callable(amplifier.compare)
-    assert simulate.simulate.__module__ == "amplifier.simulate"
-    assert compare.comparison_row.__module__ == "amplifier.compare"
+    for name in ("load", "simulate", "judge", "run", "compare"):
+        fn = getattr(amplifier, name)
+        assert isinstance(fn, types.FunctionType), name
+        assert "scenario" in inspect.signature(fn).parameters or name in ("judge", "load")
+        assert fn.__doc__ and "Parameters" in fn.__doc__
+    assert amplifier.simulation.simulate.__module__ == "amplifier.simulation"
+    assert amplifier.comparison.comparison_row.__module__ == "amplifier.comparison"
     assert set(amplifier.__all__) >= {"load", "simulate", "judge", "run", "compare"}
     for name in amplifier.__all__:
         assert getattr(amplifier, name) is not None

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from amplifier import passivity, runner, scenario
-from amplifier.simulate import simulate
+from amplifier.simulation import simulate
 from amplifier.trajectory import COLUMNS
 
 SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))

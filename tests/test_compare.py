@@ -1,4 +1,4 @@
-"""Tests of ``hpa compare`` (amplifier.compare) with the project's controllers.
+"""Tests of ``hpa compare`` (amplifier.comparison) with the project's controllers.
 
 The comparison runs each controller in its own process: configs (wrappers included) must
 pickle, every row must carry the contract's keys, a wrapper's row names what it wraps, and
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from amplifier import compare, passivity, scenario as sc
-from amplifier.simulate import simulate
+from amplifier import comparison, passivity, scenario as sc
+from amplifier.simulation import simulate
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 ROW_KEYS = {"controller", "status", "passive", "storages", "min_margin", "first_violation",
@@ -29,7 +29,7 @@ def lets_go(tmp_path_factory):
     """human-lets-go (0.6 s) compared over its five controllers, two worker processes."""
     s = sc.load(SCENARIOS / "human-lets-go.yaml", ["simulation.duration=0.6"])
     out = tmp_path_factory.mktemp("cmp")
-    rows, folder = compare.compare(s, sc.controller_configs(s), out, jobs=2)
+    rows, folder = comparison.compare(s, sc.controller_configs(s), out, jobs=2)
     return s, rows, folder
 
 

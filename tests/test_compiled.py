@@ -22,9 +22,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amplifier import compiled, human, plant, profiles, scenario, simulate
+from amplifier import compiled, human, plant, profiles, scenario, simulation
 from amplifier.physics import chamber, valve
-from controllers.force_scaling import ForceScaling
+from amplifier.controllers.force_scaling import ForceScaling
 from model_arrays import double_acting, A1, ENV_ROWS, PROFILES, model_arrays  # tests/model_arrays.py
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -141,10 +141,10 @@ def test_compiled_hold_interval_equals_reference(x, v, p, T, u, t0):
 def test_compiled_laws_equal_the_controllers(rho, mv, gain, ff, offset, valve_model, kp, ki, ms):
     """The laws of ``force_scaling`` and ``pi_force``, compiled (when numba is there), give
     the controllers' commands, references and states on the same samples."""
-    from controllers import force_scaling, pi_force
-    from controllers.base import Measurement, PlantInfo
-    from controllers.force_scaling import ForceScalingConfig, force_scaling_law
-    from controllers.pi_force import PIForce, PIForceConfig
+    from amplifier.controllers import force_scaling, pi_force
+    from amplifier.controllers.base import Measurement, PlantInfo
+    from amplifier.controllers.force_scaling import ForceScalingConfig, force_scaling_law
+    from amplifier.controllers.pi_force import PIForce, PIForceConfig
 
     c1, c2, pcr = (0.8, 2e-6, valve.critical_ratio(1.4)) if valve_model == 0 else (3e-9, 0.3, 0.3)
     info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=101325.0, ps=6e5, Ts=300.0, A1=A1,
@@ -155,9 +155,9 @@ def test_compiled_laws_equal_the_controllers(rho, mv, gain, ff, offset, valve_mo
                                          pressure_gain=gain, feedforward=ff), info)
     pi = PIForce(PIForceConfig(type="pi_force", rho=rho, virtual_mass=mv, kp=kp, ki=ki), info)
     laws = [(fs, force_scaling.S_REF, force_scaling_law if k is None
-             else k.modules["controllers.force_scaling"].force_scaling_law),
+             else k.modules["amplifier.controllers.force_scaling"].force_scaling_law),
             (pi, pi_force.S_REF,
-             pi_force.pi_law if k is None else k.modules["controllers.pi_force"].pi_law)]
+             pi_force.pi_law if k is None else k.modules["amplifier.controllers.pi_force"].pi_law)]
     for ctl, ref_index, law in laws:
         ctl.reset()
         ctl.force_offset = offset
@@ -190,7 +190,7 @@ def _load(name, controller=None, duration=0.4, overrides=()):
 def assert_same_trajectory(ref, got, rel=1e-9):
     assert got.status == ref.status
     assert got.reason == ref.reason, ("amplifier.compiled.Batch.run words a failure as the "
-                                      "loop of amplifier.simulate.simulate does: keep them alike")
+                                      "loop of amplifier.simulation.simulate does: keep them alike")
     assert got.n == ref.n
     assert got.has_force_reference == ref.has_force_reference
     for name, a in ref.columns.items():
@@ -204,8 +204,8 @@ def assert_same_trajectory(ref, got, rel=1e-9):
 @pytest.mark.parametrize("name,controller", CASES)
 def test_batch_simulation_equals_pure(kernels, name, controller):
     s = _load(name, controller)
-    ref = simulate.simulate(s, compiled=False)
-    got = simulate.simulate(s, compiled=True)
+    ref = simulation.simulate(s, compiled=False)
+    got = simulation.simulate(s, compiled=True)
     assert "with the controller law" in got.solver["method"]
     assert "compiled" not in ref.solver["method"]
     assert_same_trajectory(ref, got)
@@ -221,8 +221,8 @@ def test_interval_simulation_equals_pure(kernels, monkeypatch, name, controller)
     """A controller kept in Python: one compiled call per hold interval."""
     monkeypatch.setenv(compiled.ENV_SWITCH, "interval")
     s = _load(name, controller)
-    ref = simulate.simulate(s, compiled=False)
-    got = simulate.simulate(s)
+    ref = simulation.simulate(s, compiled=False)
+    got = simulation.simulate(s)
     assert got.solver["method"].endswith(", compiled")
     assert_same_trajectory(ref, got)
 
@@ -241,8 +241,8 @@ def test_subclassed_controller_stays_in_python(kernels):
     s = _load("paper-sinusoid.yaml")
     period = 1.0 / s.simulation.control_rate
     info = assemble.plant_info(assemble.plant_model(s), period)
-    ref = simulate.simulate(s, _ScaledForceScaling(s.controller, info), compiled=False)
-    got = simulate.simulate(s, _ScaledForceScaling(s.controller, info))
+    ref = simulation.simulate(s, _ScaledForceScaling(s.controller, info), compiled=False)
+    got = simulation.simulate(s, _ScaledForceScaling(s.controller, info))
     assert got.solver["method"].endswith(", compiled")
     assert_same_trajectory(ref, got)
 
@@ -254,8 +254,8 @@ def test_failed_run_is_reported_alike(kernels):
     s = _load("paper-sinusoid.yaml", duration=0.3,
               overrides=["actuator.initial.x=0.0", "actuator.initial.p=1.2e5",
                          "human.motion.offset=-0.3", "actuator.end_stop.stiffness=1e3"])
-    ref = simulate.simulate(s, compiled=False)
-    got = simulate.simulate(s)
+    ref = simulation.simulate(s, compiled=False)
+    got = simulation.simulate(s)
     assert ref.status == "failed" and "solver" in ref.reason
     assert got.status == ref.status and got.n == ref.n
     assert got.reason.split(" at t = ")[0] == ref.reason.split(" at t = ")[0]
@@ -282,19 +282,19 @@ def test_profile_series_equals_reference(kernels):
 def test_batch_kernel_in_python_reproduces_the_loop(name, controller, method):
     """``compiled._batch`` interpreted (no numba) gives the Python loop's numbers exactly."""
     from amplifier import assemble, integrate
-    from controllers import registry
+    from amplifier.controllers import registry
 
     s = _load(name, controller, duration=0.1 if name != "wall-contact.yaml" else 0.4,
               overrides=[f"simulation.method={method}"])
-    ref = simulate.simulate(s, compiled=False)
+    ref = simulation.simulate(s, compiled=False)
     period = 1.0 / s.simulation.control_rate
     ctl = registry.build(s.controller, assemble.plant_info(assemble.plant_model(s), period))
     model = assemble.plant_model(s, rho=ctl.rho)
     batch = compiled.Batch.build(compiled._batch, s, ctl, model)
     assert batch is not None
     y = assemble.initial_state(s, model)
-    atol = simulate.tolerances(model, y, s.simulation.rtol)
-    times, is_out, is_ctl = simulate.sample_times(s.simulation.duration, s.simulation.output_rate,
+    atol = simulation.tolerances(model, y, s.simulation.rtol)
+    times, is_out, is_ctl = simulation.sample_times(s.simulation.duration, s.simulation.output_rate,
                                                   s.simulation.control_rate)
     n = int(np.count_nonzero(is_out))
     rec = [np.empty(n), np.empty((n, len(y))), np.empty((n, plant.N_OUTPUTS)),
@@ -321,7 +321,7 @@ def test_switched_off_runs_the_pure_path(monkeypatch):
     assert compiled.warmup() == 0.0
     with pytest.raises(ImportError):
         compiled.kernels(True)
-    tr = simulate.simulate(_load("paper-sinusoid.yaml", duration=0.05))
+    tr = simulation.simulate(_load("paper-sinusoid.yaml", duration=0.05))
     assert tr.status == "ok" and "compiled" not in tr.solver["method"]
 
 
@@ -386,7 +386,7 @@ def test_python_controller_storage_is_recorded_per_row(use_numba):
     the row's own measurement; rows between samples (control at 250 Hz, output at 1 kHz)
     see the state of the sample before them."""
     s = _load("paper-sinusoid.yaml", duration=0.1, overrides=["simulation.control_rate=250"])
-    tr = simulate.simulate(s, _counting(s), compiled=use_numba)
+    tr = simulation.simulate(s, _counting(s), compiled=use_numba)
     assert tr.status == "ok" and tr.n == 101
     n_before = np.floor(tr["t"] * 250.0 + 1e-9) + 1.0  # samples at or before each row
     np.testing.assert_array_equal(tr["S_controller"], 1000.0 * n_before + tr["x"])
@@ -402,8 +402,8 @@ def test_python_controllers_compiled_equal_pure(kernels, name, controller, overr
     """Controllers sampled in Python (on a double-acting actuator, or with sensors other
     than ideal): the compiled loop and the interpreted one give the same numbers to 1e-8."""
     s = _load(name, controller, duration=0.3, overrides=list(overrides))
-    ref = simulate.simulate(s, compiled=False)
-    got = simulate.simulate(s, compiled=True)
+    ref = simulation.simulate(s, compiled=False)
+    got = simulation.simulate(s, compiled=True)
     assert got.solver["method"].endswith(", compiled")
     # 1e-8: the double-acting wall contact's supply rate differs by 1.04e-9 (the compiled
     # plant's floating-point contractions, accumulated by a controller in Python)
@@ -417,12 +417,12 @@ def test_continuous_law_compiled_equals_pure(kernels):
     side, compiled and interpreted alike; a law with a state of its own keeps sampling."""
     s = _load("gas-spring.yaml", duration=0.5, overrides=["simulation.control_rate=null",
                                                           "simulation.output_rate=100"])
-    ref = simulate.simulate(s, compiled=False)
-    got = simulate.simulate(s, compiled=True)
+    ref = simulation.simulate(s, compiled=False)
+    got = simulation.simulate(s, compiled=True)
     assert "the command in the right-hand side" in got.solver["method"]
     assert got.n == 51 and got.solver["steps"] < 1000
     assert_same_trajectory(ref, got)
     fs = _load("free-motion.yaml", duration=0.05, overrides=["simulation.control_rate=null"])
-    tr = simulate.simulate(fs)
+    tr = simulation.simulate(fs)
     assert "per hold interval" in tr.solver["method"]
-    assert tr.solver["steps"] >= 0.05 / simulate.CONTINUOUS_PERIOD
+    assert tr.solver["steps"] >= 0.05 / simulation.CONTINUOUS_PERIOD

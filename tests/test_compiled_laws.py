@@ -3,7 +3,7 @@ Python class (docs/reference.md, ``AMPLIFIER_COMPILED``).
 
 ``AMPLIFIER_COMPILED=interval`` keeps the controller in Python (its class calls the flat
 law through the interpreter, one compiled call per hold interval); the default runs the
-law inside the compiled batch loop (:func:`controllers.laws.apply_law`). Both must give the
+law inside the compiled batch loop (:func:`amplifier.controllers.laws.apply_law`). Both must give the
 same trajectory, the same controller storage per output row (``S_controller``), the same
 margin and the same diagnostics.
 """
@@ -141,10 +141,10 @@ LAW_CONFIGS = [
        period=st.sampled_from([0.0, 1e-3, 1e-2]))
 def test_compiled_law_on_drawn_samples(index, ms, lag, period):
     """On arbitrary measurements (every gate branch: throttled, empty, pushed back), the
-    compiled :func:`controllers.laws.apply_law` gives the class's command, state, force
+    compiled :func:`amplifier.controllers.laws.apply_law` gives the class's command, state, force
     reference and storage (between samples too)."""
-    from controllers import laws, registry
-    from controllers.base import Measurement, PlantInfo
+    from amplifier.controllers import laws, registry
+    from amplifier.controllers.base import Measurement, PlantInfo
 
     info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=101325.0, ps=6e5, Ts=300.0,
                      A1=1.26e-3, Ap=1.26e-3, L0=0.01, stroke=0.2, Mp=2.0, valve_model=0,
@@ -152,7 +152,7 @@ def test_compiled_law_on_drawn_samples(index, ms, lag, period):
     cfg = registry.config_model(LAW_CONFIGS[index]["type"]).model_validate(LAW_CONFIGS[index])
     ref, twin = registry.build(cfg, info), registry.build(cfg, info)
     law, k, state, prof = laws.flat_law(twin)
-    fn = compiled.kernels().modules["controllers.laws"]
+    fn = compiled.kernels().modules["amplifier.controllers.laws"]
     h = period or 1e-4
     for i, (x, v, p, T, Fh, Fe) in enumerate(ms):
         t = h * i

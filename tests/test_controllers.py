@@ -26,9 +26,9 @@ import pytest
 
 from amplifier import passivity, scenario as sc
 from amplifier.schema import Strict
-from amplifier.simulate import SensorModel, simulate
-from controllers import registry
-from controllers.base import Measurement
+from amplifier.simulation import SensorModel, simulate
+from amplifier.controllers import registry
+from amplifier.controllers.base import Measurement
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 BUNDLED = sorted(SCENARIOS.glob("*.yaml"))

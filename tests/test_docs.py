@@ -291,7 +291,7 @@ def test_every_scenario_field_is_in_the_reference():
 
 
 def test_every_controller_key_is_in_its_section():
-    from controllers import registry
+    from amplifier.controllers import registry
 
     text = _text(REFERENCE)
     missing = []

@@ -20,7 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from amplifier import assemble, plant, simulate
+from amplifier import assemble, plant, simulation
 from amplifier import scenario as sc
 from amplifier.physics import chamber, joint_storage
 from model_arrays import double_acting, model_arrays  # tests/model_arrays.py
@@ -102,7 +102,7 @@ simulation: {{duration: {duration}, output_rate: 200.0, control_rate: 200.0, rto
 @pytest.mark.parametrize("compiled", [False, True])
 def test_valves_shut_conserve_both_masses_and_the_energy(compiled):
     s = _da_scenario(heat="{model: adiabatic}")
-    traj = simulate.simulate(s, compiled=compiled)
+    traj = simulation.simulate(s, compiled=compiled)
     assert traj.status == "ok", traj.reason
     c = traj.columns
     assert np.allclose(c["m"], c["m"][0], rtol=1e-12) and np.allclose(c["m2"], c["m2"][0], rtol=1e-12)
@@ -119,7 +119,7 @@ def test_valves_shut_conserve_both_masses_and_the_energy(compiled):
 
 def test_heat_only_destroys_the_joint_exergy_with_the_valves_shut():
     s = _da_scenario(heat="{model: wall, h: 30.0}")
-    c = simulate.simulate(s).columns
+    c = simulation.simulate(s).columns
     mech_energy = 0.5 * 2.0 * c["v"] ** 2 + 0.5 * 2000.0 * (c["x"] - 0.1) ** 2
     total = c["W_ex"] + mech_energy  # what the shut actuator and its spring still hold
     assert np.all(np.diff(total) <= 1e-9 * total.max())
@@ -203,7 +203,7 @@ def test_plant_agrees_with_an_independent_implementation(config):
     s = _da_scenario(config=config, heat="{model: conductive, K: 0.4}", controller=ctrl,
                      initial="{x: 0.1, v: 0.0, p: 2.0e5, p_rod: 2.2e5, T_rod: 310.0}",
                      duration=0.6)
-    traj = simulate.simulate(s)
+    traj = simulation.simulate(s)
     assert traj.status == "ok", traj.reason
     c = traj.columns
     y0 = [c[k][0] for k in ("x", "v", "m", "T", "m2", "T2")]
@@ -232,7 +232,7 @@ def test_rod_side_stays_finite_at_unphysical_trial_states():
         with np.errstate(all="raise"):
             plant.evaluate(0.0, y, 0.5, P, hp, env, 0.0, 0.0, dy, out)
         assert np.all(np.isfinite(dy)) and np.all(np.isfinite(out))
-        assert simulate.unphysical(y, P) != ""
+        assert simulation.unphysical(y, P) != ""
 
 
 # ---------------------------------------------------------------- whole runs
@@ -264,7 +264,7 @@ controller: {ctrl}
 simulation: {{duration: 1.0}}
 """
     s = sc.loads(text)
-    traj = simulate.simulate(s)
+    traj = simulation.simulate(s)
     assert traj.status == "ok", traj.reason
     verdict = passivity.judge(traj, "exergy", 1e-6)
     assert verdict.energy_balance["exergy_residual"] < 1e-6
@@ -281,7 +281,7 @@ def test_force_controllers_realise_fa_in_both_directions(kind, tolerance):
     """On push-pull the forces are a few N: the model-based inversion tracks them within
     15 %, the model-free PI (default gains, tuned for the paper's tens of N) within 50 %."""
     s = sc.load("push-pull", [f"controller.type={kind}", "simulation.duration=3.0"])
-    traj = simulate.simulate(s)
+    traj = simulation.simulate(s)
     assert traj.status == "ok", traj.reason
     fa, ref, fh = traj["Fa"], traj["Fa_ref"], traj["Fh"]
     later = traj["t"] > 0.5
@@ -356,7 +356,7 @@ controller: {{type: open_loop, command: {{type: sine, amplitude: {amp}, frequenc
 simulation: {{duration: 0.5, output_rate: 500.0}}
 """
     s = sc.loads(text)
-    traj = simulate.simulate(s)
+    traj = simulation.simulate(s)
     assert traj.status == "ok", traj.reason
     A1 = s.actuator.A1
     A2 = s.actuator.A2
@@ -378,7 +378,7 @@ def test_dual_three_way_force_scaling_holds_the_pressure_sum():
     runs = {}
     for config in ("five_three", "dual_three_way"):
         s = sc.load("push-pull", [f"valve.configuration={config}", "simulation.duration=3.0"])
-        runs[config] = simulate.simulate(s)
+        runs[config] = simulation.simulate(s)
     dual, five = runs["dual_three_way"], runs["five_three"]
     total = dual["p"] + dual["p2"]
     assert np.ptp(total) < 0.02 * total[0]

@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 
 from amplifier import cli, compiled, integrate, output, passivity, recording, report, scenario
-from amplifier import simulate as simulate_mod
+from amplifier import simulation as simulate_mod
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -370,7 +370,7 @@ def test_non_physical_state(tmp_path, monkeypatch, capsys):
 
 def test_failure_before_the_first_sample(tmp_path, monkeypatch, capsys):
     """A controller that returns NaN at t = 0: a run folder with no samples, status failed."""
-    from controllers.closed import Closed
+    from amplifier.controllers.closed import Closed
 
     monkeypatch.setenv("AMPLIFIER_COMPILED", "0")
     monkeypatch.setattr(Closed, "sample", lambda self, m: math.nan)

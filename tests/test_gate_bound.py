@@ -1,5 +1,5 @@
-"""The exergy gate's cost bound (:func:`controllers.books.flow_exergy_bounds`,
-:func:`controllers.books.hold_cost_bound`): it bounds the predicted cost from above on any
+"""The exergy gate's cost bound (:func:`amplifier.controllers.books.flow_exergy_bounds`,
+:func:`amplifier.controllers.books.hold_cost_bound`): it bounds the predicted cost from above on any
 state, so a command it clears is one the prediction would have passed; and the law's
 commands do not change when the bound is withdrawn (docs/physics.md §8)."""
 
@@ -13,10 +13,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amplifier import scenario, simulate
-from controllers import books
-from controllers import passive_force_scaling as pfs
-from controllers.base import PlantInfo
+from amplifier import scenario, simulation
+from amplifier.controllers import books
+from amplifier.controllers import passive_force_scaling as pfs
+from amplifier.controllers.base import PlantInfo
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,7 +81,7 @@ def commands(path: Path, bounded: bool, duration: float) -> np.ndarray:
     old = os.environ.get("AMPLIFIER_COMPILED")
     os.environ["AMPLIFIER_COMPILED"] = "interval"  # the Python law at every sample
     try:
-        tr = simulate.simulate(s)
+        tr = simulation.simulate(s)
     finally:
         if not bounded:
             pfs.PassiveForceScaling.__init__ = original

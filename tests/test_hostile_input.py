@@ -360,7 +360,7 @@ def test_the_longest_name_is_valid(folder):
 
 
 def test_the_continuous_control_rate_is_the_simulations():
-    from amplifier.simulate import CONTINUOUS_PERIOD
+    from amplifier.simulation import CONTINUOUS_PERIOD
 
     assert limits.CONTINUOUS_CONTROL_RATE * CONTINUOUS_PERIOD == pytest.approx(1.0)
 

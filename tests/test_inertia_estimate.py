@@ -1,5 +1,5 @@
 """The carried-inertia estimate of passive_force_scaling's peak prediction
-(:func:`controllers.books.inertia_update`, docs/physics.md §6b)."""
+(:func:`amplifier.controllers.books.inertia_update`, docs/physics.md §6b)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers import books
+from amplifier.controllers import books
 
 
 @settings(max_examples=20, deadline=None)

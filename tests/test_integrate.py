@@ -23,7 +23,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amplifier import human, integrate, passivity, plant, scenario, simulate
+from amplifier import human, integrate, passivity, plant, scenario, simulation
 from amplifier.physics import chamber
 from model_arrays import model_arrays  # the hand-built 40 mm cylinder (tests/model_arrays.py)
 
@@ -153,7 +153,7 @@ def test_rk4_and_dopri5_runs_agree(name, controller, duration):
                                              f"simulation.method={method}"])
         if controller:
             s = scenario.with_controller(s, scenario.controller_by_name(s, controller))
-        tr = simulate.simulate(s, compiled=False)
+        tr = simulation.simulate(s, compiled=False)
         runs[method] = (tr, passivity.judge(tr, s.monitor.storage, s.monitor.tolerance))
     (a, va), (b, vb) = runs["rk4"], runs["dopri5"]
     assert a.status == b.status == "ok"
@@ -201,10 +201,10 @@ def _solve_ivp_reference(s, rtol: float):
     from scipy.integrate import solve_ivp
 
     from amplifier import assemble, profiles
-    from controllers import registry
+    from amplifier.controllers import registry
 
     model = assemble.plant_model(s)
-    ctl = registry.build(s.controller, assemble.plant_info(model, simulate.CONTINUOUS_PERIOD))
+    ctl = registry.build(s.controller, assemble.plant_info(model, simulation.CONTINUOUS_PERIOD))
     P, hp, env = model.params, model.human_profile, model.environment
     y0 = assemble.initial_state(s, model)
     scratch = np.empty(plant.N_OUTPUTS)
@@ -215,10 +215,10 @@ def _solve_ivp_reference(s, rtol: float):
         plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
         return dy
 
-    t_out = simulate.sample_times(s.simulation.duration, s.simulation.output_rate,
+    t_out = simulation.sample_times(s.simulation.duration, s.simulation.output_rate,
                                   s.simulation.output_rate)[0]
     sol = solve_ivp(f, (0.0, s.simulation.duration), y0, method="LSODA", rtol=rtol,
-                    atol=simulate.tolerances(model, y0, rtol), t_eval=t_out)
+                    atol=simulation.tolerances(model, y0, rtol), t_eval=t_out)
     assert sol.success
     return sol
 
@@ -239,11 +239,11 @@ def test_continuous_open_loop_is_integrated_in_the_right_hand_side():
     run to 5e-4 (the hold's own error, first order in the period), and the exergy books
     close."""
     s = _valve_spring()
-    tr = simulate.simulate(s)
+    tr = simulation.simulate(s)
     assert tr.status == "ok"
     assert "the command in the right-hand side" in tr.solver["method"]
     assert tr.n == 101
-    assert tr.solver["steps"] < s.simulation.duration / simulate.CONTINUOUS_PERIOD / 5
+    assert tr.solver["steps"] < s.simulation.duration / simulation.CONTINUOUS_PERIOD / 5
     ref = _solve_ivp_reference(s, rtol=1e-10)
     np.testing.assert_array_equal(tr["t"], ref.t)
     assert _largest_relative_difference(tr, ref.y) < 1e-5
@@ -251,8 +251,8 @@ def test_continuous_open_loop_is_integrated_in_the_right_hand_side():
     np.testing.assert_allclose(tr["u"], 0.2 * np.sin(2 * np.pi * tr["t"]), atol=1e-12)
     verdict = passivity.judge(tr, s.monitor.storage, s.monitor.tolerance)
     assert verdict.energy_balance["exergy_residual"] < 1e-6
-    held_rate = 1.0 / simulate.CONTINUOUS_PERIOD
-    held = simulate.simulate(_valve_spring(f"simulation.control_rate={held_rate}"))
+    held_rate = 1.0 / simulation.CONTINUOUS_PERIOD
+    held = simulation.simulate(_valve_spring(f"simulation.control_rate={held_rate}"))
     assert "per hold interval" in held.solver["method"]
     np.testing.assert_array_equal(held["t"], tr["t"])
     assert _largest_relative_difference(held, _rows(tr)) < 5e-4

@@ -1,5 +1,5 @@
 """passive_force_scaling, energy_tank and passivity_observer on the double-acting actuator
-(controllers/passive_double.py, docs/controllers.md, docs/physics.md §10).
+(amplifier/controllers/passive_double.py, docs/controllers.md, docs/physics.md §10).
 
 - the joint-exergy books: each port's ``Pi_flow,i`` (``e_m,i`` at the joint dead state)
   against the finite difference of ``W_ex2`` when air enters or leaves one chamber;
@@ -23,11 +23,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from amplifier import passivity, runner, scenario
-from amplifier.simulate import simulate
+from amplifier.simulation import simulate
 from campaign_boxes import box_variants, load_campaign
-from controllers import books, passive_double
-from controllers import passive_force_scaling as pfs
-from controllers.base import PlantInfo
+from amplifier.controllers import books, passive_double
+from amplifier.controllers import passive_force_scaling as pfs
+from amplifier.controllers.base import PlantInfo
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"

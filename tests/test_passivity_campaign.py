@@ -41,8 +41,8 @@ def verdict(box: str, params: dict, duration: float, loop_limit: float | None = 
             **config):
     """``(trajectory, verdict)`` of passive_force_scaling on one variant of ``box``;
     ``loop_limit``: run with that ``X_max`` instead of
-    :data:`controllers.passive_force_scaling.LOOP_LIMIT` (0: the limit off)."""
-    from controllers import passive_force_scaling as pfs
+    :data:`amplifier.controllers.passive_force_scaling.LOOP_LIMIT` (0: the limit off)."""
+    from amplifier.controllers import passive_force_scaling as pfs
 
     s, _ = campaign.build(box, params, "passive_force_scaling", duration, config)
     kept = pfs.LOOP_LIMIT
@@ -168,7 +168,7 @@ def test_human_braking_reserve_keeps_it_passive(box, params):
     assert 0.0 < tr.diagnostics["tank_braking_held_fraction"] <= 1.0  # the reserve acted
     # the reserve, the servo's delay budget, the peak prediction's rules (the margin
     # keeping the air the gate would vent) and the loop's amplification limit
-    # (controllers.passive_force_scaling.loop_amplification) each fix it; without all
+    # (amplifier.controllers.passive_force_scaling.loop_amplification) each fix it; without all
     # four it violates
     _, off = verdict(box, params, 3.0, braking_reserve=False, delay_budget=0.0,
                      peak_prediction=False, loop_limit=0.0, **gains)
@@ -384,7 +384,7 @@ def test_pushed_back_fill_through_the_turnover_is_passive():
 # about 10 and the loop rings at the supply's limit: the lag damper drives the reference
 # to its bound on every downstroke, the human pulls 100-150 N against the chamber and the
 # margin swings by ~50 J a period, -2.65 J at the end of 3 s. With the loop's
-# amplification limited (controllers.passive_force_scaling.loop_amplification) it is
+# amplification limited (amplifier.controllers.passive_force_scaling.loop_amplification) it is
 # passive. From the equilibrium keys, as `hpa worst` searches.
 LOW_RATE_LIFT = {"controller.rho": 18.552436600633513,
                  "simulation.control_rate": 102.7842829171322,
@@ -401,7 +401,7 @@ def test_low_rate_limit_cycle_is_passive(monkeypatch):
     # the limit is what acts: the loop ran below the nominal rho most of the time
     assert tr.diagnostics["loop_limited_fraction"] > 0.5
     assert tr.diagnostics["loop_amplification_final"] < LOW_RATE_LIFT["controller.rho"]
-    from controllers import passive_force_scaling as pfs
+    from amplifier.controllers import passive_force_scaling as pfs
     monkeypatch.setattr(pfs, "LOOP_LIMIT", 0.0)
     tr_off, off = _from_equilibrium("lifting", LOW_RATE_LIFT)
     assert tr_off.diagnostics["loop_limited_fraction"] == 0.0

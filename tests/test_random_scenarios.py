@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from amplifier import passivity, scenario
-from amplifier.simulate import simulate
+from amplifier.simulation import simulate
 
 CI_EXAMPLES = 60
 """Examples per property in the default (fast) run; ``--slow`` uses the profile's budget."""
@@ -103,7 +103,7 @@ def valid_scenarios(draw) -> dict:
 
 def integrator_energy_scale(s) -> float:
     """The energy J the integrator's absolute tolerance is scaled to: ``Ps A1 stroke``
-    (:func:`amplifier.simulate.tolerances`)."""
+    (:func:`amplifier.simulation.tolerances`)."""
     return s.supply.p * s.actuator.A1 * s.actuator.stroke
 
 

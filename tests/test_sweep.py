@@ -307,7 +307,7 @@ def test_summary_rows_equal_the_monitor_on_the_full_trajectory(tmp_path, control
     own storage, the tank, enters every storage function), and for a double-acting cylinder
     (its joint storages, judged by the streaming monitor block by block)."""
     from amplifier import passivity
-    from amplifier.simulate import simulate
+    from amplifier.simulation import simulate
 
     ctx, axes = _ctx(["controller.rho=1:6:lin:2", "actuator.heat_transfer.K=0.05:5:log:2"],
                      list(sets))
@@ -338,7 +338,7 @@ def test_summary_is_the_same_block_by_block():
     """:func:`amplifier.summary.accumulate` fed a record in blocks (a spilled run) gives the
     numbers of one block: the minima and ``c2`` exactly, the sum of squares to round-off."""
     from amplifier import compiled, plant, summary
-    from amplifier.simulate import simulate
+    from amplifier.simulation import simulate
 
     s = scenario.load(SCENARIO, [f"simulation.duration={DURATION}"])
     traj = simulate(s)

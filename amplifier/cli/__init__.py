@@ -49,7 +49,7 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread like Ctrl-C so that a run stops cleanly.
 
     The simulation loop stops at the next sample and the run is written as incomplete
-    (:func:`amplifier.simulate.simulate` reads :attr:`signal_name`).
+    (:func:`amplifier.simulation.simulate` reads :attr:`signal_name`).
     """
 
     signal_name = "SIGTERM"

@@ -1,4 +1,4 @@
-"""``hpa compare``: one scenario once per controller (:mod:`amplifier.compare`)."""
+"""``hpa compare``: one scenario once per controller (:mod:`amplifier.comparison`)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def _compare_args(c: argparse.ArgumentParser) -> None:
 
 
 def cmd_compare(args) -> int:
-    from amplifier import compare, output, progress as progress_mod, scenario
+    from amplifier import comparison, output, progress as progress_mod, scenario
 
     if args.controllers is not None:  # --set controller.* goes to each controller that runs
         names = [n.strip() for n in args.controllers.split(",") if n.strip()]
@@ -45,7 +45,7 @@ def cmd_compare(args) -> int:
     if progress_mod.wanted(args):
         printer = progress_mod.Printer("hpa compare")
     try:
-        rows, folder = compare.compare(s, configs, out, jobs=args.jobs,
+        rows, folder = comparison.compare(s, configs, out, jobs=args.jobs,
                                        overwrite=args.overwrite, progress=printer)
     except (output.OutputError, FileExistsError) as exc:
         raise UsageError(f"{exc}; the comparison was not written") from None

@@ -7,7 +7,7 @@ HELP = "list controllers, human and environment models, storage functions"
 
 def cmd_list(args) -> int:
     from amplifier import environment, human, passivity
-    from controllers import registry
+    from amplifier.controllers import registry
 
     def block(title, items):
         print(title)

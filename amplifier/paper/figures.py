@@ -14,7 +14,7 @@
   from a grid of start states to the dead state: the optimal-control solutions of
   :func:`amplifier.paper.optimal.theorem1_grid` (nodes) over the analytic adiabats.
 - ``fig6_temperature``, ``fig7_storage``: the paper's sinusoidal task
-  (``scenarios/paper-sinusoid.yaml``, simulated by :func:`amplifier.simulate.simulate`): the
+  (``scenarios/paper-sinusoid.yaml``, simulated by :func:`amplifier.simulation.simulate`): the
   chamber temperature, and the exergy against the adiabatic storage along it.
 - ``theorem1.csv``/``theorem1.json`` and a table in ``index.md``: optimal-control work vs
   the closed-form exergy on a grid of start states, with the relative errors.
@@ -176,11 +176,11 @@ def phase_figure(ch: optimal.ClosedChamber, results: list) -> Figure:
 
 def simulate_task(path: Path | None = None, duration: float | None = None):
     """Simulate the paper's task; returns ``(scenario, Trajectory)``."""
-    from amplifier import scenario, simulate
+    from amplifier import scenario, simulation
 
     over = [] if duration is None else [f"simulation.duration={duration}"]
     s = scenario.load(path or SCENARIO, over)
-    return s, simulate.simulate(s)
+    return s, simulation.simulate(s)
 
 
 def temperature_figure(s, tr) -> Figure:

@@ -157,7 +157,7 @@ def _summary_kernel(ctx: Context):
 def summarize(s, accumulate) -> tuple:
     """Simulate scenario ``s`` keeping only the sweep's summary: ``(trajectory, numbers)``.
 
-    The trajectory has no columns (:func:`amplifier.simulate.simulate` with ``derive``);
+    The trajectory has no columns (:func:`amplifier.simulation.simulate` with ``derive``);
     ``numbers`` are :func:`amplifier.summary.result`'s (``passive``, ``passive_<storage>``,
     ``min_margin`` J, ``force_rms_error`` N, ``air_mass_used`` kg), computed block by block
     by ``accumulate`` (the compiled :func:`amplifier.summary.accumulate`) from the raw
@@ -166,10 +166,10 @@ def summarize(s, accumulate) -> tuple:
     import numpy as np
 
     from amplifier import summary
-    from amplifier.simulate import simulate
+    from amplifier.simulation import simulate
 
     from amplifier import passivity
-    from amplifier import simulate as sim_mod
+    from amplifier import simulation as sim_mod
 
     acc = summary.new()
     monitor: list = []  # the Python monitor, for what the summary does not cover

@@ -1,8 +1,8 @@
 """Energy books a controller keeps from its own samples (docs/physics.md §6, §6a, §8).
 
 Not a controller: the pieces that the passive controllers and the passivity wrappers share.
-Everything here reads only what a :class:`~controllers.base.Measurement` holds (``t, x, v,
-p, T, Fh, Fe``, passed as floats) and the nominal plant (:class:`~controllers.base.PlantInfo`); nothing reads
+Everything here reads only what a :class:`~amplifier.controllers.base.Measurement` holds (``t, x, v,
+p, T, Fh, Fe``, passed as floats) and the nominal plant (:class:`~amplifier.controllers.base.PlantInfo`); nothing reads
 the simulator's true state.
 
 The books are flat laws (functions over two float arrays, the numbers ``k`` and the state
@@ -10,7 +10,7 @@ The books are flat laws (functions over two float arrays, the numbers ``k`` and 
 call the very same code:
 
 - the *plant numbers* ``K_*`` (:func:`plant_numbers`): the common numbers of
-  :mod:`controllers.base` followed by the rest of :class:`~controllers.base.PlantInfo`;
+  :mod:`amplifier.controllers.base` followed by the rest of :class:`~amplifier.controllers.base.PlantInfo`;
   every law that keeps books starts its numbers with them;
 - :func:`supply_add` integrates the supply rate ``s`` from its samples (trapezoid) into a
   block of five state entries (``SI_*`` from an offset) and keeps a running bound on the
@@ -37,11 +37,11 @@ import math
 import numpy as np
 
 from amplifier.physics import mechanics, storage, valve
-from controllers import base
-from controllers.base import PlantInfo
+from amplifier.controllers import base
+from amplifier.controllers.base import PlantInfo
 
 # ------------------------------------------------------------------ the plant numbers
-# the common numbers of controllers.base (Mp kg, Mv kg, rho, Patm Pa, Ap m^2, A1 m^2,
+# the common numbers of amplifier.controllers.base (Mp kg, Mv kg, rho, Patm Pa, Ap m^2, A1 m^2,
 # Ps Pa), then: Ts K, L0 m, gamma, R J/(kg K), T0 K, valve model, c1, c2, pcr, control
 # period s (0: continuous), spool lag s; then the tank's: reserve J, safety, pushed-back
 # rule (1 on).
@@ -495,7 +495,7 @@ def exergy_gate_bounded(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
 
     ``braking_reserve`` J (>= 0) is held on top of the fixed reserve before any filling is
     let in: what the human's braking of the motion and the lagging spool will still cost
-    the tank (docs/physics.md §6b, :func:`controllers.passive_force_scaling.braking_reserve`).
+    the tank (docs/physics.md §6b, :func:`amplifier.controllers.passive_force_scaling.braking_reserve`).
     It only throttles filling; the pushed-back and empty-tank branches ignore it.
 
     ``cost_bound`` J (``inf``: none) is an upper bound of :func:`hold_cost` of ``u``

@@ -1,9 +1,9 @@
 r"""``passive_force_scaling`` on the double-acting actuator (docs/physics.md §6, §6a, §6b, §10).
 
-The single-chamber law of :mod:`controllers.passive_force_scaling` with every layer carried
+The single-chamber law of :mod:`amplifier.controllers.passive_force_scaling` with every layer carried
 to two chambers; :func:`double_law` is what the controller's class calls when
 ``PlantInfo.double`` is set. Flat functions over the law's numbers ``k`` (those of
-:mod:`controllers.passive_force_scaling`, ``K_*``, with ``K_AP`` the rod area ``Ar`` m^2 and
+:mod:`amplifier.controllers.passive_force_scaling`, ``K_*``, with ``K_AP`` the rod area ``Ar`` m^2 and
 ``K_L0`` the cap side's dead length ``L1`` m), the extra numbers ``k2`` (``D_*`` below) and
 the law's state ``st`` (the same ``S_*`` and tank ``T_*`` as the single chamber, so the
 diagnostics are the same) with ``st2`` (``E_*``).
@@ -11,7 +11,7 @@ diagnostics are the same) with ``st2`` (``E_*``).
 Layers
 ------
 1. **Tracking both ways.** ``Fa* = (Mp/ML)((rho+1) Fh + Fe) - Fh - Fe`` clipped to the
-   double-acting range (:func:`controllers.base.force_range_double`), minus the lag damper
+   double-acting range (:func:`amplifier.controllers.base.force_range_double`), minus the lag damper
    ``b v`` of the single chamber (``b = s_b rho K_h tau``). The force-error dynamics
    ``de/dt = dFa_ref/dt - Lambda e - beta v`` (docs/physics.md §6) are realised through both
    chambers: with each chamber adiabatic (§4, §10)
@@ -23,7 +23,7 @@ Layers
    *five_three* (one spool, ``u > 0`` fills 1 and vents 2): ``dFa/dt`` is affine in
    ``|u|`` for each sign of ``u``; the command is that affine map inverted
    (:func:`command_five_three`, the same inversion as
-   :func:`controllers.force_scaling.double_acting_command`).
+   :func:`amplifier.controllers.force_scaling.double_acting_command`).
    *dual_three_way* (two 3-way valves): the second degree of freedom is the **pressure
    sum** ``P1 + P2``. It is held at its value at the first sample, ``Sigma0`` Pa, or moved
    the least it must be for both pressures of the force reference to lie in ``[Patm,
@@ -129,8 +129,8 @@ import math
 import numpy as np
 
 from amplifier.physics import joint_storage, valve
-from controllers import base, books
-from controllers import passive_force_scaling as pfs
+from amplifier.controllers import base, books
+from amplifier.controllers import passive_force_scaling as pfs
 
 # the extra numbers: rod-side annulus A2 m^2, rod-side dead length L2 m, stroke m, valve
 # configuration (1 five_three, 2 dual_three_way), the pressure-sum gain 1/s, the share
@@ -153,7 +153,7 @@ LOOP_LIMIT = 0.5
 the limit off."""
 HOLD_INERTIA = True
 """The carried inertia ``M`` of :func:`loop_amplification` and of the braking reserve is the
-fitted one (:func:`controllers.books.inertia_update`) held where the fit says less (a wall
+fitted one (:func:`amplifier.controllers.books.inertia_update`) held where the fit says less (a wall
 in contact), decaying over ``INERTIA_HOLD`` memory times as in the single chamber's
 prediction (without the hold, the wall's fit lowered the amplification at contact and four
 ``contact_lag`` variants violated, down to -16 J)."""
@@ -183,7 +183,7 @@ def loop_amplification(k, K_h, M, tau, limit: float | None = None) -> float:
     The human's arm ``K_h`` N/m, amplified ``rho`` times, makes the load ``M`` kg (the
     machine's and the carried inertia) a spring-mass of ``omega^2 ~ rho K_h / M``, closed
     through the delay ``tau`` s by which the force trails its reference (spool lag, hold,
-    servo; :func:`controllers.passive_force_scaling.lag_time`). The delay's phase ``omega
+    servo; :func:`amplifier.controllers.passive_force_scaling.lag_time`). The delay's phase ``omega
     tau`` is what the lag damper ``b = s_b rho K_h tau`` pays for, but the damper acts
     through the same delay: ``b v(t - tau) ~ b v - b tau dv/dt``, a negative inertia ``b
     tau = s_b rho K_h tau^2``. Once ``rho K_h tau^2 / M`` is of order one no damper
@@ -202,7 +202,7 @@ def reserve_inertia(Mi, M_fit, Me) -> float:
     (:func:`braking_reserve`, :data:`RESERVE_INERTIA`).
 
     ``Mi`` kg the held carried inertia, ``M_fit`` kg the fit's own value at the sample
-    (:func:`controllers.books.inertia_update`), ``Me`` kg the slope of ``dFe`` against
+    (:func:`amplifier.controllers.books.inertia_update`), ``Me`` kg the slope of ``dFe`` against
     ``dv``. Guarded (the default): ``Mi`` while the fit explains ``Fe`` (``M_fit > 0`` and
     at least :data:`FIT_AGREEMENT` of ``Mi``: a carried mass), else ``max(Mi, Me)``: the fit
     says nothing at a run's first samples, and collapses at a wall in contact, where an
@@ -216,7 +216,7 @@ def reserve_inertia(Mi, M_fit, Me) -> float:
 
 
 def double_numbers(plant, sum_gain: float, stored_share: float = STORED_SHARE) -> np.ndarray:
-    """``k2`` (``D_*``) from the :class:`~controllers.base.PlantInfo` ``plant``."""
+    """``k2`` (``D_*``) from the :class:`~amplifier.controllers.base.PlantInfo` ``plant``."""
     k2 = np.zeros(N_D)
     k2[D_A2], k2[D_L2], k2[D_STROKE] = plant.A2, plant.L2, plant.stroke
     k2[D_CONFIG], k2[D_SUM_GAIN] = float(plant.valve_config), sum_gain
@@ -516,7 +516,7 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     """The command ``(u1, u2)``, scaled towards closed as far as the tank requires.
 
     The level available over the hold is ``G + allowance - tank_reserve - quadrature bound
-    + min(rho Fh v, 0) dt`` (as :func:`controllers.books.exergy_gate`; ``allowance`` J the
+    + min(rho Fh v, 0) dt`` (as :func:`amplifier.controllers.books.exergy_gate`; ``allowance`` J the
     share of the machine's own storage the gate may spend, :func:`stored_allowance`, 0 for
     the wrappers), less ``reserve`` J (the braking reserve) when the command drives along
     the motion. ``spools`` ``(a1, a2)``, the estimated openings of lagging spools: every
@@ -532,7 +532,7 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     v`` is not the valve's, shutting lets the load come back onto the human (whose braking
     then drains the margin ``rho`` times), and the command only moves exergy from ``G``
     into ``W_ex2``, which the margin holds (the single chamber's rule,
-    :func:`controllers.books.exergy_gate`). What such a command launches once the motion
+    :func:`amplifier.controllers.books.exergy_gate`). What such a command launches once the motion
     turns over is priced before the gate (:func:`turnover_limit`); before the turnover
     limit the rule let the tank fall to -687 J on a lifting variant of the campaign while
     the loop saturated 69 % of the time. Found by ``hpa worst`` (contact_lag, 178 Hz, a
@@ -698,7 +698,7 @@ def pressure_rate_gain(k, u, p, T, V):
 
 def command_five_three(k, k2, rate, x, v, p1, T1, p2, T2) -> float:
     """The 5/3 command ``u`` whose flows change ``Fa`` at ``rate`` N/s, or as near as the
-    valve allows (the inversion of :func:`controllers.force_scaling.double_acting_command`,
+    valve allows (the inversion of :func:`amplifier.controllers.force_scaling.double_acting_command`,
     over the law's numbers)."""
     A1, A2, g = k[books.K_A1], k2[D_A2], k[books.K_GAMMA]
     a1, a2 = lengths(k, k2, x)
@@ -774,7 +774,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     """The cap-side (or 5/3) command at the sample; the rod side's command is left in
     ``st2[E_U2]`` (dual_three_way). ``T1`` nan: ambient assumed; ``T2`` is ambient (not
     measured). The layers of the module docstring, in the order of
-    :func:`controllers.passive_force_scaling.passive_law`."""
+    :func:`amplifier.controllers.passive_force_scaling.passive_law`."""
     T0 = k[books.K_T0]
     T1 = T1 if math.isfinite(T1) else T0
     T2 = T2 if math.isfinite(T2) else rod_temperature(k, k2, st2, t, x, p2)
@@ -889,7 +889,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
 
 def level_at(k, k2, st, t, x, v, p1, T1, p2, T2):
     """``(G J, v m/s)`` for reporting the storage at the state between samples
-    (:func:`controllers.books.exergy_level_at` on the joint books)."""
+    (:func:`amplifier.controllers.books.exergy_level_at` on the joint books)."""
     if not math.isfinite(st[books.T_LEVEL]):
         return st[books.T_INITIAL], v
     if t <= st[books.T_T_LAST]:
@@ -904,7 +904,7 @@ def level_at(k, k2, st, t, x, v, p1, T1, p2, T2):
 
 def double_storage(k, k2, st, st2, t, x, v, p1, T1, p2, T2) -> float:
     """``G - Mv v^2/2`` J (``Ee`` without the tank), as
-    :func:`controllers.passive_force_scaling.passive_storage` on the joint books."""
+    :func:`amplifier.controllers.passive_force_scaling.passive_storage` on the joint books."""
     if k[pfs.K_TANK] != 0.0 and st[pfs.S_N] > 0.0:
         T0 = k[books.K_T0]
         T1 = T1 if math.isfinite(T1) else T0
@@ -916,7 +916,7 @@ def double_storage(k, k2, st, st2, t, x, v, p1, T1, p2, T2) -> float:
 
 
 def tank_gate(k, k2, st, st2, t, x, v, p1, T1, p2, Fh, Fe, u1, u2):
-    """A wrapper's joint-exergy tank (:mod:`controllers.energy_tank` on the double-acting
+    """A wrapper's joint-exergy tank (:mod:`amplifier.controllers.energy_tank` on the double-acting
     actuator): book the sample in ``G = G(0) + integral of s - [Mp v^2/2 + W_ex2]`` and gate
     the inner controller's command ``(u1, u2)`` with :func:`gate` (no braking reserve);
     return ``(u1, u2)``. ``st`` holds the tank's ``T_*``, ``st2`` the ``E_*`` (the rod

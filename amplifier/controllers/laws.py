@@ -1,9 +1,9 @@
 """The compiled controller laws: one dispatch over every bundled controller's flat law.
 
 Not a controller. Each bundled controller keeps its law as functions over two flat float
-arrays, its numbers ``k`` and its state ``st`` (:mod:`controllers.force_scaling`,
-:mod:`controllers.pi_force`, :mod:`controllers.passive_force_scaling`,
-:mod:`controllers.energy_tank`, :mod:`controllers.passivity_observer`; ``closed`` and
+arrays, its numbers ``k`` and its state ``st`` (:mod:`amplifier.controllers.force_scaling`,
+:mod:`amplifier.controllers.pi_force`, :mod:`amplifier.controllers.passive_force_scaling`,
+:mod:`amplifier.controllers.energy_tank`, :mod:`amplifier.controllers.passivity_observer`; ``closed`` and
 ``open_loop`` need none); its Python class calls them. This module numbers the laws
 (``LAW_*``), dispatches on that number (:func:`apply_law`, :func:`law_storage`,
 :func:`law_reference`: plain Python over floats and arrays, which
@@ -23,8 +23,8 @@ import math
 import numpy as np
 
 from amplifier import profiles
-from controllers import energy_tank, force_scaling, passive_force_scaling, passivity_observer
-from controllers import pi_force
+from amplifier.controllers import energy_tank, force_scaling, passive_force_scaling, passivity_observer
+from amplifier.controllers import pi_force
 
 LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE, LAW_PASSIVE, LAW_ENERGY_TANK, \
     LAW_OBSERVER = range(7)
@@ -154,8 +154,8 @@ def law_reference(law, k, st) -> float:
 def _unwrapped(controller):
     """``(law, numbers, state, profile)`` of a controller whose law wraps nothing, or None.
     Exactly the bundled classes: a subclass may change what the law does."""
-    from controllers.closed import Closed
-    from controllers.open_loop import OpenLoop
+    from amplifier.controllers.closed import Closed
+    from amplifier.controllers.open_loop import OpenLoop
 
     kind = type(controller)
     none = profiles.encode("constant", {"value": 0.0})

@@ -36,10 +36,10 @@ import numpy as np
 
 from amplifier.physics import mechanics
 from amplifier.schema import Strict, unit
-from controllers import base
-from controllers.base import Controller, Measurement, PlantInfo
+from amplifier.controllers import base
+from amplifier.controllers.base import Controller, Measurement, PlantInfo
 
-# what pi_law reads (K_*: the common numbers of controllers.base, then its own) and its state
+# what pi_law reads (K_*: the common numbers of amplifier.controllers.base, then its own) and its state
 K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO, base.K_PATM,
                                                base.K_AP, base.K_A1, base.K_PS)
 K_KP, K_KI, K_OFFSET = range(base.N_COMMON, base.N_COMMON + 3)

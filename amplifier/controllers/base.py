@@ -16,8 +16,8 @@ from typing import ClassVar
 import numpy as np
 from pydantic import BaseModel
 
-# The numbers every flat controller law starts with (controllers.force_scaling,
-# controllers.pi_force): Mp kg, Mv kg, rho, Patm Pa, Ap m^2, A1 m^2, Ps Pa.
+# The numbers every flat controller law starts with (amplifier.controllers.force_scaling,
+# amplifier.controllers.pi_force): Mp kg, Mv kg, rho, Patm Pa, Ap m^2, A1 m^2, Ps Pa.
 K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = range(7)
 N_COMMON = 7
 

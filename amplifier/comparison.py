@@ -337,9 +337,3 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
         lines += [f"![{p}]({p})", ""]
     return "\n".join(lines)
 
-
-# ``amplifier.compare(...)`` is the Python API's function (docs/reference.md): this module,
-# which Python binds to that name on import, is made callable as it.
-from amplifier import api as _api  # noqa: E402
-
-_api.make_callable(__name__, _api.compare)

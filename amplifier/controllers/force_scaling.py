@@ -30,10 +30,10 @@ import numpy as np
 
 from amplifier.physics import valve
 from amplifier.schema import Strict, unit
-from controllers import base
-from controllers.base import Controller, Measurement, PlantInfo
+from amplifier.controllers import base
+from amplifier.controllers.base import Controller, Measurement, PlantInfo
 
-# what the law reads (K_*: the common numbers of controllers.base, then its own) and its state
+# what the law reads (K_*: the common numbers of amplifier.controllers.base, then its own) and its state
 K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO, base.K_PATM,
                                                base.K_AP, base.K_A1, base.K_PS)
 (K_TS, K_L0, K_GAMMA, K_R, K_T0, K_VALVE, K_C1, K_C2, K_PCR, K_PSI, K_GAIN, K_FF,
@@ -102,7 +102,7 @@ def double_acting_command(pl, force, rate, x, v, p1, T1, p2, T2):
     (the flow of a port is proportional to its opening, §3): ``c0 + |u| g(sign u)`` with
     ``c0 = -gamma v (P1 A1^2/V1 + P2 A2^2/V2)`` from the motion and ``g`` from both ports
     fully open (``u = +1`` fills the cap side and vents the rod side). ``pl`` is the
-    :class:`~controllers.base.PlantInfo`; ``force`` N is unused here but kept for callers'
+    :class:`~amplifier.controllers.base.PlantInfo`; ``force`` N is unused here but kept for callers'
     symmetry with the single-chamber law.
     """
     A1, A2, g, R = pl.A1, pl.A2, pl.gamma, pl.R
@@ -236,7 +236,7 @@ class ForceScaling(Controller):
 
     def _sample_double(self, m: Measurement) -> float:
         """The double-acting law (docs/physics.md §10, docs/controllers.md): ``Fa*`` clipped
-        to :func:`controllers.base.force_range_double` is tracked as a force, not a
+        to :func:`amplifier.controllers.base.force_range_double` is tracked as a force, not a
         pressure: ``dFa/dt = dFa*/dt - lambda (Fa - Fa*)``, realised through both chambers'
         flows by :func:`double_acting_command` (one 5/3 command); on ``dual_three_way``
         valves a pressure servo per chamber, :meth:`_sample_dual`.

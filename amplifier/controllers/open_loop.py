@@ -8,7 +8,7 @@ from typing import Literal, Optional
 
 from amplifier import profiles
 from amplifier.schema import Profile, Strict, unit
-from controllers.base import Controller, Measurement, PlantInfo
+from amplifier.controllers.base import Controller, Measurement, PlantInfo
 
 
 class OpenLoopConfig(Strict):

@@ -17,7 +17,7 @@ from typing import Any
 from pydantic import BaseModel, Field, SerializationInfo, field_serializer, field_validator
 
 from amplifier.schema import Strict
-from controllers.base import Controller, Measurement, PlantInfo
+from amplifier.controllers.base import Controller, Measurement, PlantInfo
 
 
 def validate_inner(value: Any) -> BaseModel:
@@ -26,7 +26,7 @@ def validate_inner(value: Any) -> BaseModel:
     Raises ``ValueError`` for a missing or unknown ``type`` and lets the inner model's
     ``ValidationError`` through, so its error locations are nested under ``inner``.
     """
-    from controllers import registry
+    from amplifier.controllers import registry
 
     names = registry.names()
     listed = ", ".join(repr(n) for n in names)
@@ -76,7 +76,7 @@ class Wrapper(Controller):
 
     def __init__(self, config: WrapperConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
-        from controllers import registry
+        from amplifier.controllers import registry
 
         self.inner = registry.build(config.inner, plant, base_dir)
         self.rho = self.inner.rho

@@ -26,9 +26,9 @@ observer's minimum. It keeps no energy of its own: ``storage()`` is the inner co
 The wrapper's own part is two flat functions around the inner controller's sample,
 :func:`observer_before` (the observer and the damper's offset) and :func:`observer_after`
 (the first sample's ``c2_est`` and the vent); its numbers are the plant numbers of
-:mod:`controllers.books` followed by ``K_MAX_DAMPING``, ``K_THRESHOLD``, ``K_TRACKS``,
+:mod:`amplifier.controllers.books` followed by ``K_MAX_DAMPING``, ``K_THRESHOLD``, ``K_TRACKS``,
 ``K_INNER`` (``N_K``), its state the supply integral followed by ``S_*`` (``N_S``). Where
-the inner controller has a compiled law too, :func:`controllers.laws.flat_law` puts the
+the inner controller has a compiled law too, :func:`amplifier.controllers.laws.flat_law` puts the
 inner law's numbers and state right after the wrapper's (``k[N_K:]``, ``st[N_S:]``).
 """
 
@@ -40,13 +40,13 @@ from typing import Literal
 import numpy as np
 
 from amplifier.schema import unit
-from controllers import books
-from controllers.base import Measurement, PlantInfo
-from controllers.wrapper import Wrapper, WrapperConfig
+from amplifier.controllers import books
+from amplifier.controllers.base import Measurement, PlantInfo
+from amplifier.controllers.wrapper import Wrapper, WrapperConfig
 
 # numbers: books.N_PLANT plant numbers (K_RHO, K_MV the inner controller's), then the
 # largest damping N s/m, the threshold J, 1 if the inner controller tracks a force, the
-# inner law (controllers.laws LAW_*, -1: none)
+# inner law (amplifier.controllers.laws LAW_*, -1: none)
 K_MAX_DAMPING, K_THRESHOLD, K_TRACKS, K_INNER = range(books.N_PLANT, books.N_PLANT + 4)
 N_K = books.N_PLANT + 4
 # state: the supply integral (books.SI_*), then c2_est J, the observed energy J (last,
@@ -174,7 +174,7 @@ class PassivityObserver(Wrapper):
         otherwise; docs/physics.md §10), and the PC's vent for an inner controller that
         tracks no force is the valve shut (``u = 0``): a 5/3 valve cannot vent both
         chambers, and its ``u = -1`` fills the rod side."""
-        from controllers import passive_double
+        from amplifier.controllers import passive_double
 
         k, st = self.law_numbers, self.law_state
         if not math.isfinite(st[S_C2]):

@@ -63,16 +63,16 @@ d)`` rings for ``Lambda d > 1/e``, so ``Lambda`` is capped at ``c/d`` (config
 The passivity layer
 -------------------
 ``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``
-(:func:`controllers.books.exergy_update`, :func:`controllers.books.exergy_gate`)
+(:func:`amplifier.controllers.books.exergy_update`, :func:`amplifier.controllers.books.exergy_gate`)
 from the sampled ``s`` (trapezoid), the measured ``v`` and the exergy of the measured
 ``x, p, T``. ``S_A = Mp v^2/2 + W_ex + G`` has ``dS_A/dt = s`` exactly, whatever the heat
 transfer, and ``dG/dt = rho Fh v - Ff v - Pi_flow - Q (1 - T0/T)``: friction and heat only
 credit it, the valve moves exergy between ``G`` and ``W_ex``, and besides the valve only a
 human force against the motion (``rho Fh v < 0``) drains it. Before each hold interval the
 gate predicts the exergy the command would let in (the nominal valve along the adiabatic
-chamber, :func:`controllers.books.hold_cost`) and throttles the filling so the level stays
+chamber, :func:`amplifier.controllers.books.hold_cost`) and throttles the filling so the level stays
 above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error); a
-command whose cost bound (:func:`controllers.books.hold_cost_bound`, the supply air's flow
+command whose cost bound (:func:`amplifier.controllers.books.hold_cost_bound`, the supply air's flow
 exergy times the choked flow of the opening) the tank affords passes without the
 prediction, which could not have refused it (docs/controllers.md, "Seventh pass"). It never
 vents more than the servo asks unless the books are sure the tank is empty (venting with
@@ -123,7 +123,7 @@ hold the reserve, the valve vents fully: the motion is not amplified beyond what
 pays back. Reported: ``braking_peak_velocity_max`` m/s and
 ``tank_turnover_fraction`` (share of samples where the rule was withdrawn). The
 prediction integrates the carried inertia fitted from ``Fe`` against the acceleration, a
-wall's stiffness and damping fitted apart (:func:`controllers.books.inertia_update`),
+wall's stiffness and damping fitted apart (:func:`amplifier.controllers.books.inertia_update`),
 held where the fit says less (:data:`INERTIA_HOLD`); reported as
 ``braking_inertia_final`` kg. Where the gate would vent beyond the servo's command (the
 level ``G`` below zero) but the margin ``G + Mp v^2/2 + W_ex`` covers the reserve, it
@@ -131,7 +131,7 @@ does not: the level is low because the "pushed back" rule moved exergy into the 
 where it carries the load, and venting it lets the load down onto the human without
 raising the margin (``tank_margin_kept_fraction``, docs/controllers.md "Fourth pass").
 The braking reserve's own inertia is estimated on line from
-``dFe = -Me dv`` (:func:`controllers.books.slope_update` of ``(v, Fe)``). Reported:
+``dFe = -Me dv`` (:func:`amplifier.controllers.books.slope_update` of ``(v, Fe)``). Reported:
 ``braking_reserve_max`` J, ``braking_reserve_final`` J (over the samples where the reserve
 is evaluated: a filling command, or one a later rule reads it for, :func:`lazy_reserve`)
 and ``tank_braking_held_fraction`` (the share of samples where the reserve, and only it,
@@ -151,7 +151,7 @@ tank's human-port drain of docs/physics.md §6b). The reference therefore carrie
     Fa_ref = clip(Fa* - b v),     b = s_b rho K_h tau
 
 with ``K_h`` estimated on line (least squares of ``dFh = -K_h dx`` with forgetting,
-:func:`controllers.books.slope_update` of ``(x, Fh)``) and the safety factor ``s_b`` (config
+:func:`amplifier.controllers.books.slope_update` of ``(x, Fh)``) and the safety factor ``s_b`` (config
 ``lag_damping``, default 4) covering what the first-order estimate misses (saturation,
 the hold's staircase). With ``b >= rho K_h tau`` the lag's power ``rho K_h tau v^2`` is
 paid by the damper's ``b v^2``. The damper costs amplification where it acts: the share of
@@ -193,10 +193,10 @@ import numpy as np
 
 from amplifier.physics import mechanics, valve
 from amplifier.schema import Strict, unit
-from controllers import base, books
-from controllers.base import Controller, Measurement, PlantInfo
+from amplifier.controllers import base, books
+from amplifier.controllers.base import Controller, Measurement, PlantInfo
 
-# The law's numbers: the plant and tank numbers of controllers.books (K_RHO is rho, K_MV
+# The law's numbers: the plant and tank numbers of amplifier.controllers.books (K_RHO is rho, K_MV
 # Mv kg, K_RESERVE tank_reserve J, K_SAFETY the gate's factor 1.5, K_PUSHED_BACK on), then
 # lambda 1/s, beta N/m, kappa m^2/(K^2 s), kappa_v s/N^2, the feed-forward filter s, tank
 # (1 on), tank_initial J, s_b, braking_reserve (1 on), stiffness_memory s, the wrapper's
@@ -217,7 +217,7 @@ K_HOLD_DECAY = books.N_TANK_K + 15
 # loop_amplification)
 K_LOOP_LIMIT = books.N_TANK_K + 16
 N_K = books.N_TANK_K + 17
-# The law's state: the exergy tank of controllers.books (T_*), then Fa_ref N and its time s
+# The law's state: the exergy tank of amplifier.controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
 # samples, the estimated spool opening, the braking reserve J (last, largest), the force
@@ -262,7 +262,7 @@ LOOP_LIMIT = 0.5
 """``X_max``: the largest ``rho K_h tau^2 / M`` the single chamber's amplified loop is run
 at (:func:`loop_amplification`; measured over the campaign and the low control rates'
 stress, docs/controllers.md); 0 switches the limit off. The same rule and name as
-:data:`controllers.passive_double.LOOP_LIMIT`."""
+:data:`amplifier.controllers.passive_double.LOOP_LIMIT`."""
 
 
 class PassiveForceScalingConfig(Strict):
@@ -350,7 +350,7 @@ def loop_amplification(k, K_h, M, tau) -> float:
     r"""The amplification ``rho_loop <= rho`` the single chamber's target ``Fa*`` is built
     with: ``rho`` lowered where the human closes a loop too stiff for the delay it runs
     through (docs/physics.md §6, §6b; the double-acting law's rule,
-    :func:`controllers.passive_double.loop_amplification`).
+    :func:`amplifier.controllers.passive_double.loop_amplification`).
 
     The human's arm ``K_h`` N/m, amplified ``rho`` times, makes the load ``M`` kg (the
     machine's and the carried inertia) a spring-mass of ``omega^2 ~ rho K_h / M`` closed
@@ -486,7 +486,7 @@ def braking_reserve(k, st, x, v, p, T, e, Me) -> float:
     positive), over the time the push takes to go (``tau_spool + Ts`` s, the spool's
     configured lag and one hold), also rho times; and the exergy the spool, still open
     at its estimated opening ``a`` (``st[S_SPOOL]``), lets in after the command closes
-    (:func:`controllers.books.hold_cost` over ``tau_spool``)::
+    (:func:`amplifier.controllers.books.hold_cost` over ``tau_spool``)::
 
         R = rho [(Mp + Mv+ + Me) v^2/2 + max(e, 0) v (tau_spool + Ts)] + cost(a, tau_spool)
 
@@ -728,7 +728,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
 def passive_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
     """``G - Mv v^2/2`` (tank level plus error energy) J at the state ``(t, x, v, p, T,
     Fh, Fe)``; ``Ee`` without the tank. Between control samples the tank level is
-    extrapolated (the last supply rate held, :func:`controllers.books.exergy_level_at`),
+    extrapolated (the last supply rate held, :func:`amplifier.controllers.books.exergy_level_at`),
     so the monitor's ``S`` follows the design storage at every output sample."""
     if k[K_TANK] != 0.0 and st[S_N] > 0.0:
         T = T if math.isfinite(T) else k[books.K_T0]
@@ -781,8 +781,8 @@ class PassiveForceScaling(Controller):
         self.law_state = np.zeros(N_S)
         """The state of :func:`passive_law` (``S_*``, the tank's ``T_*``)."""
         self._double = None
-        if plant.double:  # docs/physics.md §10: the law of controllers.passive_double
-            from controllers import passive_double
+        if plant.double:  # docs/physics.md §10: the law of amplifier.controllers.passive_double
+            from amplifier.controllers import passive_double
             self._double = (passive_double, passive_double.double_numbers(plant, c.force_gain),
                             np.zeros(passive_double.N_E))
         self.reset()
@@ -821,7 +821,7 @@ class PassiveForceScaling(Controller):
 
     def storage(self, m: Measurement) -> float:
         """``G - Mv v^2/2`` (tank level plus error energy) J; ``Ee`` without the tank
-        (:func:`passive_storage`; :func:`controllers.passive_double.double_storage` on the
+        (:func:`passive_storage`; :func:`amplifier.controllers.passive_double.double_storage` on the
         double-acting actuator)."""
         if self._double is not None:
             mod, k2, st2 = self._double
@@ -832,7 +832,7 @@ class PassiveForceScaling(Controller):
 
     def rod_command(self, u: float) -> float:
         """The rod side's command on dual_three_way (the pressure-sum servo of
-        :mod:`controllers.passive_double`); ``-u`` otherwise."""
+        :mod:`amplifier.controllers.passive_double`); ``-u`` otherwise."""
         if self._double is not None and self.plant.valve_config == 2:
             mod, _, st2 = self._double
             return float(st2[mod.E_U2])

@@ -32,8 +32,8 @@ from amplifier import assemble, integrate, plant, profiles, recording
 from amplifier import compiled as _compiled
 from amplifier.physics import joint_storage, storage
 from amplifier.trajectory import Trajectory
-from controllers import registry
-from controllers.base import Controller, Measurement
+from amplifier.controllers import registry
+from amplifier.controllers.base import Controller, Measurement
 
 CONTINUOUS_PERIOD = 1.0e-4
 """Hold interval s used when ``simulation.control_rate`` is null."""
@@ -299,9 +299,3 @@ def columns(s, model: plant.PlantModel, controller: Controller, t, states, outpu
         "friction": st.friction, **rod,
     }
 
-
-# ``amplifier.simulate(...)`` is the Python API's function (docs/reference.md): this module,
-# which Python binds to that name on import, is made callable as it.
-from amplifier import api as _api  # noqa: E402
-
-_api.make_callable(__name__, _api.simulate)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Literal
 
 from amplifier.schema import Strict
-from controllers.base import Controller, Measurement
+from amplifier.controllers.base import Controller, Measurement
 
 
 class ClosedConfig(Strict):

@@ -10,7 +10,7 @@ input). The tank level is part of the storage function (``storage()``).
 Books (``books``):
 
 - ``exergy`` (default): the exergy tank of docs/physics.md §6a
-  (:func:`controllers.books.exergy_update`, :func:`controllers.books.exergy_gate`),
+  (:func:`amplifier.controllers.books.exergy_update`, :func:`amplifier.controllers.books.exergy_gate`),
   ``G = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``: filled by the scaled human input
   ``rho Fh v``, by friction and by the heat transfer (both only destroy exergy), spent by
   the exergy the valve lets in. The gate throttles the inner controller's filling to what
@@ -37,11 +37,11 @@ minimum and final level, and the fraction of samples the gate overrode the inner
 
 The wrapper's own part is the flat law :func:`tank_law` (books and gate on the inner
 command) with :func:`tank_storage`; its numbers are the plant and tank numbers of
-:mod:`controllers.books` followed by ``K_BOOKS``, ``K_INITIAL``, ``K_INNER`` (``N_K`` in
+:mod:`amplifier.controllers.books` followed by ``K_BOOKS``, ``K_INITIAL``, ``K_INNER`` (``N_K`` in
 all), its state the tank's ``T_*`` followed by ``S_FIRST``, ``S_LEVEL`` (``N_S``). Where
-the inner controller has a compiled law too, :func:`controllers.laws.flat_law` puts the
+the inner controller has a compiled law too, :func:`amplifier.controllers.laws.flat_law` puts the
 inner law's numbers and state right after the wrapper's (``k[N_K:]``, ``st[N_S:]``) and
-the compiled loop runs both (:func:`controllers.laws.apply_law`).
+the compiled loop runs both (:func:`amplifier.controllers.laws.apply_law`).
 """
 
 from __future__ import annotations
@@ -52,12 +52,12 @@ from typing import Literal
 import numpy as np
 
 from amplifier.schema import unit
-from controllers import books
-from controllers.base import Measurement, PlantInfo
-from controllers.wrapper import Wrapper, WrapperConfig
+from amplifier.controllers import books
+from amplifier.controllers.base import Measurement, PlantInfo
+from amplifier.controllers.wrapper import Wrapper, WrapperConfig
 
 # numbers: books.N_TANK_K plant and tank numbers (K_RHO, K_MV the inner controller's), then
-# the books (0 exergy, 1 mechanical), the initial level J, the inner law (controllers.laws
+# the books (0 exergy, 1 mechanical), the initial level J, the inner law (amplifier.controllers.laws
 # LAW_*, -1: none)
 K_BOOKS, K_INITIAL, K_INNER = range(books.N_TANK_K, books.N_TANK_K + 3)
 N_K = books.N_TANK_K + 3
@@ -147,7 +147,7 @@ class EnergyTank(Wrapper):
         """The state of :func:`tank_law` (``S_*``, the tank's ``T_*``)."""
         self._double = None
         if plant.double and config.books == "exergy":  # the joint exergy, docs/physics.md §10
-            from controllers import passive_double
+            from amplifier.controllers import passive_double
             self._double = (passive_double, passive_double.double_numbers(plant, 0.0),
                             np.zeros(passive_double.N_E))
         self.reset()
@@ -161,7 +161,7 @@ class EnergyTank(Wrapper):
     def sample(self, m: Measurement) -> float:
         u = self.run_inner(m)
         if self._double is not None:
-            # the joint-exergy tank gates both ports (controllers.passive_double.tank_gate)
+            # the joint-exergy tank gates both ports (amplifier.controllers.passive_double.tank_gate)
             mod, k2, st2 = self._double
             k, st = self.law_numbers, self.law_state
             if st[S_FIRST] != 0.0:

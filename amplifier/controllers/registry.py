@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from pydantic import BaseModel
 
-from controllers.base import Controller, PlantInfo
-from controllers.closed import Closed
-from controllers.energy_tank import EnergyTank
-from controllers.force_scaling import ForceScaling
-from controllers.open_loop import OpenLoop
-from controllers.passive_force_scaling import PassiveForceScaling
-from controllers.passivity_observer import PassivityObserver
-from controllers.pi_force import PIForce
+from amplifier.controllers.base import Controller, PlantInfo
+from amplifier.controllers.closed import Closed
+from amplifier.controllers.energy_tank import EnergyTank
+from amplifier.controllers.force_scaling import ForceScaling
+from amplifier.controllers.open_loop import OpenLoop
+from amplifier.controllers.passive_force_scaling import PassiveForceScaling
+from amplifier.controllers.passivity_observer import PassivityObserver
+from amplifier.controllers.pi_force import PIForce
 
 CONTROLLERS: dict[str, type[Controller]] = {
     cls.name: cls for cls in (ForceScaling, PassiveForceScaling, PIForce, PassivityObserver,

@@ -1,0 +1,1 @@
+"""Controllers of the amplifier, registered by name in :mod:`amplifier.controllers.registry`."""

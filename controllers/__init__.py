@@ -1,1 +1,0 @@
-"""Controllers of the amplifier, registered by name in :mod:`controllers.registry`."""

@@ -833,7 +833,7 @@ def plot_sweep_map(what: str, rows: Sequence[dict], axes: Sequence, controllers:
     rows : sequence of dict
         The rows of ``results.csv`` (the varied fields by dotted path, ``controller``,
         ``status``, ``passive``, ``min_margin``).
-    axes : sequence of amplifier.sweep.Axis
+    axes : sequence of amplifier.sweeps.Axis
         The varied fields (``path``, ``scale``, ``grid()``); the first two are mapped.
     controllers : sequence of str
         One panel per controller, in this order.

@@ -1,7 +1,7 @@
 """The summary of a run that a sweep keeps, judged from the raw record in compiled code.
 
 A sweep needs only the verdict and a few numbers per variant (a ``results.csv`` row:
-:data:`amplifier.sweep.results.RESULT_COLUMNS`), not the time series. :func:`accumulate`
+:data:`amplifier.sweeps.results.RESULT_COLUMNS`), not the time series. :func:`accumulate`
 takes the simulation loop's raw record (the rows of :class:`amplifier.recording.RawRecord`:
 states, outputs, valve command, force reference, controller storage) block by block and
 keeps what the row is made of, per sample and without temporaries:

@@ -371,7 +371,7 @@ def sweep_rate(scenario_path: str, n: int, duration: float | None = None,
     15 kg, ``duration`` s each, default the scenario's), the workers' start and warm-up
     included: on a local pool of ``jobs`` processes (0: all cores) or on the Dask scheduler
     at ``scheduler``."""
-    from amplifier import sweep
+    from amplifier import sweeps as sweep
 
     ctx, axes = sweep.prepare(scenario_path, [f"environment.0.mass=5:15:lin:{n}"]
                               if vary is None else list(vary), list(overrides), duration)
@@ -471,7 +471,7 @@ def dask_sweep_rate(scenario_path: str, n: int, workers: int = 2,
 SWEEP_MEMORY_PROBE = """
 import json, resource, sys, tempfile
 from pathlib import Path
-from amplifier import sweep
+from amplifier import sweeps as sweep
 n = int(sys.argv[2])
 ctx, axes = sweep.prepare(sys.argv[1], [f"environment.0.mass=5:15:lin:{n}"])
 with tempfile.TemporaryDirectory() as tmp:
@@ -604,12 +604,12 @@ SPEED_VARY = ("controller.rho=1:7:lin:100", "actuator.heat_transfer.K=0.05:5:log
 
 def variant_cost(scenario_path: str, n: int = 200, repeat: int = 3) -> dict:
     """One process, ``n`` variants of :data:`SPEED_VARY` run as a sweep's worker runs them
-    (:func:`amplifier.sweep.run_variant`: build, simulate, judge, the row), against the
+    (:func:`amplifier.sweeps.run_variant`: build, simulate, judge, the row), against the
     compiled kernel's time on the same variants: ``{"variant": s, "kernel": s, "ratio"}``
     per variant (best of ``repeat`` passes; the round trip to the pool is not in it), and the
     same in the thread's CPU seconds (``variant_cpu``, ``kernel_cpu``, ``ratio_cpu``: what
     a shared machine's load does not inflate)."""
-    from amplifier import sweep
+    from amplifier import sweeps as sweep
 
     ctx, axes = sweep.prepare(scenario_path, list(SPEED_VARY))
     sweep._warm(ctx)

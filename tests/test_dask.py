@@ -31,7 +31,7 @@ def _rows(folder: Path) -> dict[tuple, dict]:
 
 def _worker_ran_a_task() -> bool:
     """On a worker: whether a sweep task ran there (it leaves its context behind)."""
-    mod = sys.modules.get("amplifier.sweep.variant")  # where the worker keeps its context
+    mod = sys.modules.get("amplifier.sweeps.variant")  # where the worker keeps its context
     return mod is not None and getattr(mod, "_CONTEXT", None) is not None
 
 

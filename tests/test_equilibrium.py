@@ -193,7 +193,7 @@ def test_sweep_variants_resolve_their_own_start(controller):
     """``--vary environment.0.mass`` and ``--vary controller.rho`` (the sweep's fast path
     and the one for another controller): each variant starts at its own balance, the one a
     plain ``--set`` of the same values gives."""
-    from amplifier.sweep import engine, variant
+    from amplifier.sweeps import engine, variant
 
     ctx, _ = engine.prepare(LIFTING, ["environment.0.mass=1:30", "controller.rho=1:20"])
     for mass, rho in ((1.0, 1.0), (4.0, 17.0), (29.0, 6.5)):

@@ -446,7 +446,7 @@ def test_an_integer_field_sweeps_over_integers(folder, capsys):
 
 
 def test_a_varied_controller_key_reaches_the_controller_that_runs(folder):
-    from amplifier import sweep as sw
+    from amplifier import sweeps as sw
 
     ctx, axes = sw.prepare(folder / "scenario.yaml", ["controller.rho=1,2.5"])
     s = sw.build_scenario(ctx, (2.5,), "passive_force_scaling")
@@ -471,8 +471,8 @@ def test_worst_option_errors_name_the_option(folder, capsys, args, expect):
 
 
 def test_worst_varies_an_integer_field_over_integers(folder):
-    from amplifier import sweep as sw
-    from amplifier import worst
+    from amplifier import sweeps as sw
+    from amplifier import worst_case as worst
 
     ctx, axes = sw.prepare(folder / "scenario.yaml", ["sensors.seed=0:9"])
     search = worst.Search(ctx, axes, None, jobs=1, budget=1, progress=False)

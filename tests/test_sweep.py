@@ -1,4 +1,4 @@
-"""``hpa sweep`` and ``hpa worst`` (:mod:`amplifier.sweep`, :mod:`amplifier.worst`).
+"""``hpa sweep`` and ``hpa worst`` (:mod:`amplifier.sweeps`, :mod:`amplifier.worst_case`).
 
 - axes parse and generate the grid or the seeded random points;
 - a sweep's rows equal single runs of the same variants, a failed variant is a row with
@@ -22,7 +22,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amplifier import runner, scenario, sweep, worst
+from amplifier import runner, scenario
+from amplifier import sweeps as sweep
+from amplifier import worst_case as worst
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper-sinusoid.yaml"
 DURATION = 0.2
@@ -377,11 +379,11 @@ _NUMERIC_CTX = sweep.prepare(SCENARIO, ["actuator.stroke=0.05:0.3", "controller.
 @settings(max_examples=25, deadline=None)
 @given(stroke=st.floats(0.01, 0.4), rho=st.floats(-2.0, 30.0), mass=st.floats(-5.0, 50.0))
 def test_numeric_variants_equal_a_full_validation(stroke, rho, mass):
-    """A variant built from the validated base (:mod:`amplifier.sweep.numeric`) is the
+    """A variant built from the validated base (:mod:`amplifier.sweeps.numeric`) is the
     scenario a full validation of the overridden data gives, and invalid exactly when that
     validation refuses it (out-of-bounds numbers, cross-field checks such as the initial
     position within the stroke)."""
-    from amplifier.sweep.numeric import NumericVariants
+    from amplifier.sweeps.numeric import NumericVariants
 
     ctx, _ = _NUMERIC_CTX
     nv = NumericVariants(ctx.data, ctx.paths, ctx.source, ctx.base_dir)

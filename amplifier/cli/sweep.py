@@ -1,4 +1,4 @@
-"""``hpa sweep``: its arguments, the sweep folder's claim and the command (:mod:`amplifier.sweep`
+"""``hpa sweep``: its arguments, the sweep folder's claim and the command (:mod:`amplifier.sweeps`
 does the work)."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from amplifier import output
 from amplifier import progress as progress_cli
 from amplifier.cli.common import SCENARIO_HELP, base_scenario_args
 from amplifier import workers
-from amplifier.sweep.axes import count_variants
-from amplifier.sweep.engine import prepare, run_sweep
-from amplifier.sweep.variant import Context, _check_controllers, check_controller_keys
+from amplifier.sweeps.axes import count_variants
+from amplifier.sweeps.engine import prepare, run_sweep
+from amplifier.sweeps.variant import Context, _check_controllers, check_controller_keys
 
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_ALL_FAILED = 0, 2, 3

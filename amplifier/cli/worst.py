@@ -1,4 +1,4 @@
-"""``hpa worst``: its arguments and the command (:mod:`amplifier.worst` does the search)."""
+"""``hpa worst``: its arguments and the command (:mod:`amplifier.worst_case` does the search)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import sys
 import time
 from pathlib import Path
 
-from amplifier import output, sweep, workers
+from amplifier import output, sweeps, workers
 from amplifier import progress as progress_cli
 from amplifier.cli.common import SCENARIO_HELP, base_scenario_args
-from amplifier.worst import METHODS, SearchStopped, search, write
+from amplifier.worst_case import METHODS, SearchStopped, search, write
 
 HELP = "search a box of parameters for the worst passivity margin (worst.yaml, worst.json)"
 
@@ -55,14 +55,14 @@ def run(args) -> int:
         problems.append(f"{args.scenario}: --duration: must be > 0 s, got {args.duration}")
     if problems:
         raise ScenarioError(problems)
-    ctx, axes = sweep.prepare(args.scenario, args.vary, args.overrides, args.duration)
+    ctx, axes = sweeps.prepare(args.scenario, args.vary, args.overrides, args.duration)
     lists = [a.path for a in axes if a.scale == "list"]
     if lists:
         raise ScenarioError([f"{args.scenario}: --vary {p}: hpa worst needs a range LO:HI"
                              for p in lists])
     if args.controller:
-        sweep._check_controllers(ctx, [args.controller])
-        sweep.check_controller_keys(ctx, [args.controller], axes, "--controller")
+        sweeps._check_controllers(ctx, [args.controller])
+        sweeps.check_controller_keys(ctx, [args.controller], axes, "--controller")
     out = args.out or Path("runs") / ctx.data["name"] / "worst"
     output.check(out, overwrite=args.overwrite, what="worst folder", option=output.option_name(args),
                  protect=[output.scenario_file(ctx.source, args.scenario)])

@@ -6,9 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from amplifier.sweep.axes import Axis, _fmt, count_variants
-from amplifier.sweep.results import read_results
-from amplifier.sweep.variant import Context
+from amplifier.sweeps.axes import Axis, _fmt, count_variants
+from amplifier.sweeps.results import read_results
+from amplifier.sweeps.variant import Context
 
 
 VERDICT_CODES = {"passive": 0, "not passive": 1, "failed": 2, "invalid": 3}

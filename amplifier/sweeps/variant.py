@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import Sequence
 
 from amplifier import workers
-from amplifier.sweep.axes import Axis, _fmt
-from amplifier.sweep.results import RESULT_COLUMNS, STATUSES
+from amplifier.sweeps.axes import Axis, _fmt
+from amplifier.sweeps.results import RESULT_COLUMNS, STATUSES
 
 
 @dataclass
@@ -58,12 +58,12 @@ _NUMERIC: tuple = (None, None)
 
 
 def _numeric(ctx: Context):
-    """The :class:`~amplifier.sweep.numeric.NumericVariants` of ``ctx`` (made once per
+    """The :class:`~amplifier.sweeps.numeric.NumericVariants` of ``ctx`` (made once per
     process), or None when its base scenario does not validate."""
     global _NUMERIC
     if _NUMERIC[0] is not ctx:
         from amplifier.scenario import ScenarioError
-        from amplifier.sweep.numeric import NumericVariants
+        from amplifier.sweeps.numeric import NumericVariants
 
         try:
             built = NumericVariants(ctx.data, ctx.paths, ctx.source, ctx.base_dir)
@@ -77,7 +77,7 @@ def build_scenario(ctx: Context, values: Sequence[float], controller: str | None
     """The validated scenario of one variant (raises ``ScenarioError`` if invalid).
 
     With the scenario's own controller, built from the validated base by re-validating the
-    varied sections only (:mod:`amplifier.sweep.numeric`); an invalid variant, or one with
+    varied sections only (:mod:`amplifier.sweeps.numeric`); an invalid variant, or one with
     another controller, by applying the overrides and validating it all (the error lines
     are those of ``--set``).
     """
@@ -264,12 +264,12 @@ def run_batch(ctx: Context, batch) -> list[dict]:
     """The rows of a batch of ``(values, controller)`` tasks, in order; it stops after an
     interrupted run (whose row says ``incomplete``), also one interrupted outside its
     simulation."""
-    from amplifier import sweep  # run_variant looked up on the package: a replacement
+    from amplifier import sweeps  # run_variant looked up on the package: a replacement
     #                              (a test's monkeypatch) reaches forked workers too
     rows = []
     for values, controller in batch:
         try:
-            rows.append(sweep.run_variant(ctx, values, controller))
+            rows.append(sweeps.run_variant(ctx, values, controller))
         except KeyboardInterrupt as exc:
             rows.append({"status": "incomplete", "interrupted_by": workers.interrupt_name(exc)})
         if rows[-1].get("status") not in STATUSES:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 
 from amplifier import workers
-from amplifier.sweep.variant import Context, _dask_task, _init_worker, _task, _warm, run_batch
+from amplifier.sweeps.variant import Context, _dask_task, _init_worker, _task, _warm, run_batch
 
 
 BATCH_MAX = 16

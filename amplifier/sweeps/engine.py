@@ -12,13 +12,13 @@ from typing import Sequence
 
 from amplifier import output
 from amplifier import workers
-from amplifier.sweep.axes import Axis, _fmt, count_variants, integer_axis, parse_vary, variants
-from amplifier.sweep.executors import DaskExecutor, InlineExecutor, LocalExecutor, batch_size
-from amplifier.sweep.progress import Progress
-from amplifier.sweep.report import write_report
-from amplifier.sweep.results import (RESULT_COLUMNS, STATUSES, ResultWriter, header, key_of,
+from amplifier.sweeps.axes import Axis, _fmt, count_variants, integer_axis, parse_vary, variants
+from amplifier.sweeps.executors import DaskExecutor, InlineExecutor, LocalExecutor, batch_size
+from amplifier.sweeps.progress import Progress
+from amplifier.sweeps.report import write_report
+from amplifier.sweeps.results import (RESULT_COLUMNS, STATUSES, ResultWriter, header, key_of,
                                      read_results, write_parquet)
-from amplifier.sweep.variant import Context, _warm
+from amplifier.sweeps.variant import Context, _warm
 
 
 class Interrupted(KeyboardInterrupt):

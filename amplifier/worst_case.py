@@ -10,7 +10,7 @@ searched for the smallest passivity margin.
 
 Each ``--vary`` is a range ``LO:HI[:lin|log]`` (a count, as in ``hpa sweep``, is ignored).
 The search runs in the unit box (log axes in their logarithm) with one of scipy's global
-optimisers, minimising ``min_margin`` J of :func:`amplifier.sweep.run_variant` (simulate
+optimisers, minimising ``min_margin`` J of :func:`amplifier.sweeps.run_variant` (simulate
 and judge, no run folder); a variant that does not run (invalid values, a failed
 simulation) scores :data:`PENALTY` and is kept in the history. The budget is the number
 of simulations: differential evolution (the default) gets a population and a number of
@@ -40,7 +40,7 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from amplifier import sweep, workers
+from amplifier import sweeps, workers
 from amplifier import progress as progress_cli
 
 PENALTY = 1.0e12
@@ -76,7 +76,7 @@ class SearchStopped(workers.Stopped):
 class Search:
     """The objective over the unit box, its history and the pool it runs on."""
 
-    def __init__(self, ctx: sweep.Context, axes: Sequence[sweep.Axis], controller: str | None,
+    def __init__(self, ctx: sweeps.Context, axes: Sequence[sweeps.Axis], controller: str | None,
                  jobs: int, budget: int, progress: bool = True):
         self.ctx, self.axes, self.controller = ctx, list(axes), controller
         self.history: list[dict] = []
@@ -87,9 +87,9 @@ class Search:
         self._pool = None
         self.jobs = jobs
         if jobs != 1:
-            self._pool = workers.Pool(jobs, initializer=sweep._init_worker, initargs=(ctx,))
+            self._pool = workers.Pool(jobs, initializer=sweeps._init_worker, initargs=(ctx,))
         else:
-            sweep._warm(ctx)
+            sweeps._warm(ctx)
 
     def values(self, z) -> tuple[float, ...]:
         """Field values at the unit-box point ``z``."""
@@ -116,7 +116,7 @@ class Search:
         if len(self.history) >= self.budget:
             raise BudgetSpent()
         values = self.values(z)
-        return self._score(values, _result(sweep.run_variant(self.ctx, values, self.controller)))
+        return self._score(values, _result(sweeps.run_variant(self.ctx, values, self.controller)))
 
     def map(self, func, points) -> list[float]:
         """``workers=`` of differential evolution: a generation in parallel.
@@ -127,9 +127,9 @@ class Search:
         room = max(0, self.budget - len(self.history))
         tasks = [(self.values(z), self.controller) for z in points[:room]]
         if self._pool is None:
-            rows = [_result(sweep.run_variant(self.ctx, *t)) for t in tasks]
+            rows = [_result(sweeps.run_variant(self.ctx, *t)) for t in tasks]
         else:
-            futures = [self._pool.submit(sweep._task, (t,)) for t in tasks]
+            futures = [self._pool.submit(sweeps._task, (t,)) for t in tasks]
             try:
                 # a variant whose worker alone was signalled is kept as not run (PENALTY)
                 rows = [_only(f.result()) for f in futures]
@@ -138,7 +138,7 @@ class Search:
                 for t, f in zip(tasks, futures):
                     if f.done() and not f.cancelled() and f.exception() is None:
                         row = _only(f.result())
-                        if row.get("status") in sweep.STATUSES:
+                        if row.get("status") in sweeps.STATUSES:
                             self._score(t[0], row)
                 raise
         return ([self._score(t[0], r) for t, r in zip(tasks, rows)]
@@ -177,7 +177,7 @@ def _only(rows: list[dict]) -> dict:
 def _result(row: dict) -> dict:
     """``row``, or :class:`KeyboardInterrupt` if the variant was interrupted (not a result)."""
     if row.get("status") == "incomplete":
-        raise sweep.Interrupted(row.get("interrupted_by", "SIGINT"))
+        raise sweeps.Interrupted(row.get("interrupted_by", "SIGINT"))
     return row
 
 
@@ -190,7 +190,7 @@ def _seed_kw(func, seed: int) -> dict:
     return {}
 
 
-def search(ctx: sweep.Context, axes: Sequence[sweep.Axis], *, controller: str | None = None,
+def search(ctx: sweeps.Context, axes: Sequence[sweeps.Axis], *, controller: str | None = None,
            method: str = "differential_evolution", budget: int = 60, seed: int = 0,
            jobs: int = 0, progress: bool = True) -> tuple[dict | None, list[dict], dict]:
     """Run the search; ``(worst entry or None, history, optimiser summary)``."""
@@ -237,16 +237,16 @@ def search(ctx: sweep.Context, axes: Sequence[sweep.Axis], *, controller: str | 
     return obj.best(), obj.history, summary
 
 
-def worst_scenario(ctx: sweep.Context, values: Sequence[float], controller: str | None):
+def worst_scenario(ctx: sweeps.Context, values: Sequence[float], controller: str | None):
     """The validated scenario of the worst case (its description says how it was found)."""
-    s = sweep.build_scenario(ctx, values, controller)
+    s = sweeps.build_scenario(ctx, values, controller)
     note = ("worst case found by hpa worst: "
-            + ", ".join(f"{p}={sweep._fmt(v)}" for p, v in zip(ctx.paths, values)))
+            + ", ".join(f"{p}={sweeps._fmt(v)}" for p, v in zip(ctx.paths, values)))
     desc = f"{s.description.strip()} ({note})" if s.description.strip() else note
     return s.model_copy(update={"description": desc})
 
 
-def write(out: Path, ctx: sweep.Context, axes: Sequence[sweep.Axis], controller: str | None,
+def write(out: Path, ctx: sweeps.Context, axes: Sequence[sweeps.Axis], controller: str | None,
           best: dict | None, history: list[dict], summary: dict, budget: int, seed: int,
           wall: float, replay: bool = True) -> dict:
     """``worst.yaml`` and ``worst.json`` in ``out``; returns the JSON document."""
@@ -277,7 +277,7 @@ def write(out: Path, ctx: sweep.Context, axes: Sequence[sweep.Axis], controller:
         if replay:  # what `hpa run worst.yaml` will find
             again = runner.run(scenario.load(out / "worst.yaml"), None, plots=False)
             if again.trajectory.status == "incomplete":  # a signal stopped the replay
-                raise sweep.Interrupted((again.trajectory.solver or {}).get("interrupted_by",
+                raise sweeps.Interrupted((again.trajectory.solver or {}).get("interrupted_by",
                                                                             "SIGINT"))
             worst["replay_min_margin"] = float(again.verdict.main.min_margin)
             worst["replay_passive"] = bool(again.verdict.passive)

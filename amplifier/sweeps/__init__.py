@@ -15,7 +15,7 @@ uniformly in the box (log-uniformly on log axes, uniformly from the list on list
 point ``i`` from ``numpy.random.default_rng([seed, i])``, so any point can be regenerated
 alone. Every variant runs once per controller (``--controllers``; default: the scenario's
 ``controller:``). Its scenario is the validated base with the varied sections re-validated
-(:mod:`amplifier.sweep.numeric`; the same scenario as :func:`amplifier.scenario.apply_overrides`
+(:mod:`amplifier.sweeps.numeric`; the same scenario as :func:`amplifier.scenario.apply_overrides`
 and :func:`amplifier.scenario.from_dict` give, which build an invalid variant or one with
 another controller, for their error lines). On the compiled path it is simulated without
 time series and judged from the raw record in compiled code (:mod:`amplifier.summary`: the
@@ -51,33 +51,33 @@ Executors: ``local`` (default) is a pool of ``--jobs`` processes (default: all c
 ``dask`` sends the same tasks to a Dask distributed scheduler at ``--scheduler ADDRESS``
 (``pip install 'dask[distributed]'``; the workers need the package and the scenario's table
 files at the same paths).
-Modules, one job each: :mod:`~amplifier.sweep.axes` (``--vary``, the variants),
-:mod:`~amplifier.sweep.variant` (one variant in a worker), :mod:`~amplifier.sweep.results`
-(``results.csv``/``.parquet``), :mod:`~amplifier.sweep.executors` (local pool, inline, Dask),
-:mod:`~amplifier.sweep.progress` (the progress line), :mod:`~amplifier.sweep.engine`
-(:func:`run_sweep`) and :mod:`~amplifier.sweep.report` (``sweep.md`` and its maps); the
+Modules, one job each: :mod:`~amplifier.sweeps.axes` (``--vary``, the variants),
+:mod:`~amplifier.sweeps.variant` (one variant in a worker), :mod:`~amplifier.sweeps.results`
+(``results.csv``/``.parquet``), :mod:`~amplifier.sweeps.executors` (local pool, inline, Dask),
+:mod:`~amplifier.sweeps.progress` (the progress line), :mod:`~amplifier.sweeps.engine`
+(:func:`run_sweep`) and :mod:`~amplifier.sweeps.report` (``sweep.md`` and its maps); the
 command line is :mod:`amplifier.cli.sweep`. Their public names are re-exported here:
-``from amplifier import sweep; sweep.run_sweep(...)``. :func:`run_variant` is looked up
-here by the workers, so replacing it (``monkeypatch.setattr(sweep, "run_variant", f)``)
+``from amplifier import sweeps; sweeps.run_sweep(...)``. :func:`run_variant` is looked up
+here by the workers, so replacing it (``monkeypatch.setattr(sweeps, "run_variant", f)``)
 reaches forked workers too.
 """
 
 from __future__ import annotations
 
-from amplifier.sweep.axes import (Axis, _fmt, _number, count_variants, grid_variants,
+from amplifier.sweeps.axes import (Axis, _fmt, _number, count_variants, grid_variants,
                                   integer_axis, parse_vary, sample_variant, variants)
-from amplifier.sweep.engine import (Interrupted, SweepResult, _check_path, _error_row,
+from amplifier.sweeps.engine import (Interrupted, SweepResult, _check_path, _error_row,
                                     _field_value, _is_int_field, _record, _tkey, prepare,
                                     run_sweep)
-from amplifier.sweep.executors import (BATCH_MAX, DaskExecutor, InlineExecutor,
+from amplifier.sweeps.executors import (BATCH_MAX, DaskExecutor, InlineExecutor,
                                        LocalExecutor, batch_size)
-from amplifier.sweep.progress import Progress, _duration
-from amplifier.sweep.report import (VERDICT_CODES, VERDICT_COLORS, _plots, verdict_of,
+from amplifier.sweeps.progress import Progress, _duration
+from amplifier.sweeps.report import (VERDICT_CODES, VERDICT_COLORS, _plots, verdict_of,
                                     write_report)
-from amplifier.sweep.results import (BOOL_COLUMNS, FLOAT_COLUMNS, RESULT_COLUMNS, STATUSES,
+from amplifier.sweeps.results import (BOOL_COLUMNS, FLOAT_COLUMNS, RESULT_COLUMNS, STATUSES,
                                      ResultWriter, _cell, format_row, header, key_of,
                                      parse_row, read_results, write_parquet)
-from amplifier.sweep.variant import (Context, _check_controllers, _dask_task, _init_worker, _task, _warm,
+from amplifier.sweeps.variant import (Context, _check_controllers, _dask_task, _init_worker, _task, _warm,
                                      build_scenario, check_controller_keys, run_batch,
                                      run_variant)
 

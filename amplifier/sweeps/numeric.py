@@ -26,7 +26,7 @@ class NumericVariants:
     data : dict
         The base scenario as plain data (:func:`amplifier.scenario.to_dict`).
     paths : sequence of str
-        The varied paths (``--vary``), checked by :func:`amplifier.sweep.engine.prepare`.
+        The varied paths (``--vary``), checked by :func:`amplifier.sweeps.engine.prepare`.
     source, base_dir
         As :func:`amplifier.scenario.from_dict` takes them.
     """

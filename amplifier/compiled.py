@@ -615,8 +615,8 @@ def warmup() -> float:
                    np.empty(2), rec[0], rec[1],
                    np.empty(2), np.empty(2), np.empty(2), integrate.workspace(n), out,
                    np.empty(plant.N_OUTPUTS))
-    k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), 1.0, 287.05, 1.4,
-              293.15, 100.0, 0.01)
+    k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), np.zeros(2), 1.0,
+              287.05, 1.4, 293.15, 100.0, 0.01)
     return time.perf_counter() - t0
 
 

@@ -125,9 +125,10 @@ class Search:
         """
         points = list(points)
         room = max(0, self.budget - len(self.history))
-        tasks = [(self.values(z), self.controller) for z in points[:room]]
+        first = len(self.history)  # a task's index: its place in the history
+        tasks = [(first + k, self.values(z), self.controller) for k, z in enumerate(points[:room])]
         if self._pool is None:
-            rows = [_result(sweeps.run_variant(self.ctx, *t)) for t in tasks]
+            rows = [_result(sweeps.run_variant(self.ctx, *t[1:])) for t in tasks]
         else:
             futures = [self._pool.submit(sweeps._task, (t,)) for t in tasks]
             try:
@@ -139,9 +140,9 @@ class Search:
                     if f.done() and not f.cancelled() and f.exception() is None:
                         row = _only(f.result())
                         if row.get("status") in sweeps.STATUSES:
-                            self._score(t[0], row)
+                            self._score(t[1], row)
                 raise
-        return ([self._score(t[0], r) for t, r in zip(tasks, rows)]
+        return ([self._score(t[1], r) for t, r in zip(tasks, rows)]
                 + [PENALTY] * (len(points) - len(tasks)))
 
     def best(self) -> dict | None:

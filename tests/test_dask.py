@@ -13,7 +13,8 @@ from pathlib import Path
 
 import distributed  # the test extra brings it: a missing one is a failure, not a skip
 
-from amplifier import cli, sweep
+from amplifier import cli
+from amplifier import sweeps as sweep
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper-sinusoid.yaml"
 ARGS = ["--vary", "environment.0.mass=5:15", "--vary", "actuator.heat_transfer.K=0.1:10:log",

@@ -22,7 +22,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amplifier import runner, scenario
+from amplifier import comparison, runner, scenario
 from amplifier import sweeps as sweep
 from amplifier import worst_case as worst
 
@@ -37,6 +37,12 @@ def _ctx(vary=VARY, overrides=()):
 
 def _rows(folder: Path) -> list[dict]:
     return sweep.read_results(Path(folder) / "results.csv")[1]
+
+
+RESIDUAL_ROUND_OFF = 64 * np.finfo(float).eps
+"""How far two evaluations of one run's ``exergy_residual`` may differ: it is the books'
+closure over their energy scale, and the compiled summary's ``W_ex`` (scalar code) and the
+monitor's (numpy) may differ by a few ulps of that scale, i.e. a few eps in the ratio."""
 
 
 def _key(row, paths):
@@ -93,6 +99,11 @@ def test_sweep_rows_equal_single_runs(tmp_path):
     with open(tmp_path / "sw" / "results.csv", newline="") as fh:
         assert next(csv.reader(fh)) == sweep.header(ctx.paths)
     assert len(rows) == 8 and len({_key(r, ctx.paths) for r in rows}) == 8
+    # in variant order (the grid's, last axis fastest), each variant's controllers as given
+    grid = list(sweep.variants(axes, None, 0))
+    assert [(r["variant"], r["controller"]) for r in rows] == [
+        (i, c) for i in range(len(grid)) for c in ("force_scaling", "closed")]
+    assert all(tuple(r[p] for p in ctx.paths) == grid[r["variant"]] for r in rows)
     for r in rows:
         sets = [f"simulation.duration={DURATION}"] + [f"{p}={r[p]!r}" for p in ctx.paths]
         s = scenario.load(SCENARIO, sets)
@@ -107,6 +118,11 @@ def test_sweep_rows_equal_single_runs(tmp_path):
             assert r[f"passive_{name}"] == v.storages[name].passive
         assert r["air_mass_used"] == v.air["mass_used"]
         assert r["force_rms_error"] == v.tracking["force_rms_error"]
+        # the metrics of compare's rows, by the same names
+        row = comparison.comparison_row(r["controller"], one, s)
+        for name in ("c2", "max_generation", "position_rms_error"):
+            assert _close(r[name], row[name], 1e-9), name
+        assert abs(r["exergy_residual"] - row["exergy_residual"]) <= RESIDUAL_ROUND_OFF
     assert (tmp_path / "sw" / "sweep.md").read_text().startswith("# Sweep of paper-sinusoid")
     for png in ("verdict.png", "margin.png"):
         assert (tmp_path / "sw" / png).stat().st_size > 1000
@@ -173,10 +189,11 @@ def test_resume_skips_finished_variants(tmp_path, monkeypatch):
     out = tmp_path / "sw"
     sweep.run_sweep(ctx, axes, out, jobs=1, progress=False, report=False)
     full = {_key(r, ctx.paths): r for r in _rows(out)}
+    full_text = (out / "results.csv").read_text()
     assert len(full) == 6
-    # an interrupted sweep: two rows done, then a row torn by a kill
-    lines = (out / "results.csv").read_text().splitlines(keepends=True)
-    (out / "results.csv").write_text("".join(lines[:3]) + lines[3][:17])
+    # an interrupted sweep: two rows done (in completion order), then a row torn by a kill
+    lines = full_text.splitlines(keepends=True)
+    (out / "results.csv").write_text("".join([lines[0], lines[3], lines[1]]) + lines[2][:17])
     with pytest.raises(FileExistsError):
         sweep.run_sweep(ctx, axes, out, jobs=1, progress=False)
     calls = []
@@ -184,11 +201,12 @@ def test_resume_skips_finished_variants(tmp_path, monkeypatch):
     monkeypatch.setattr(sweep, "run_variant", lambda c, v, n: calls.append(tuple(v)) or real(c, v, n))
     res = sweep.run_sweep(ctx, axes, out, jobs=1, resume=True, progress=False)
     assert (res.skipped, res.computed) == (2, 4)
-    done_before = {k[:-1] for k in list(full)[:2]}
+    done_before = {k[:-1] for k in (list(full)[2], list(full)[0])}
     assert len(calls) == 4 and not done_before & set(calls)
     rows = _rows(out)
     assert len(rows) == 6
     assert {_key(r, ctx.paths): r for r in rows} == full
+    assert (out / "results.csv").read_text() == full_text  # the same file, in variant order
     # nothing left to do
     res = sweep.run_sweep(ctx, axes, out, jobs=1, resume=True, progress=False)
     assert (res.skipped, res.computed) == (6, 0)
@@ -332,6 +350,10 @@ def test_summary_rows_equal_the_monitor_on_the_full_trajectory(tmp_path, control
         assert _close(r["min_margin"], v.main.min_margin, 1e-9)
         assert _close(r["force_rms_error"], v.tracking["force_rms_error"], 1e-12)
         assert _close(r["air_mass_used"], v.air["mass_used"], 1e-12)
+        assert _close(r["c2"], v.main.c2, 1e-9)
+        assert _close(r["max_generation"], v.main.max_generation, 1e-9)
+        assert _close(r["position_rms_error"], v.tracking["position_rms_error"], 1e-12)
+        assert abs(r["exergy_residual"] - v.energy_balance["exergy_residual"]) <= RESIDUAL_ROUND_OFF
         if controller == "passive_force_scaling":
             assert np.any(traj.columns["S_controller"] != 0.0)  # the tank is in S
 
@@ -348,28 +370,32 @@ def test_summary_is_the_same_block_by_block():
     n = traj.n
     states = np.zeros((n, plant.N_STATES))
     outputs = np.zeros((n, plant.N_OUTPUTS))
-    for name, col in (("x", "x"), ("v", "v"), ("m", "m"), ("T", "T"),
-                      ("supplied", "supplied"), ("air_in", "air_in")):
-        states[:, plant.STATES.index(name)] = c[col]
+    for name in ("x", "v", "m", "T", "supplied", "air_in", "mech", "flow", "heat"):
+        states[:, plant.STATES.index(name)] = c[name]
     outputs[:, plant.O_FA] = c["Fa"]
     ref = np.where(c["Fa_ref"] == c["Fa"], np.nan, c["Fa_ref"])
+    xref = np.ascontiguousarray(c["x_ref"])
     ctrl = np.ascontiguousarray(c["S_controller"])
     k = compiled.kernels()
     acc = k.summary if k is not None else summary.accumulate
     p = s.actuator
     consts = (s.load.mass + 0.0, 287.05, 1.4, 293.15, 1e5 * p.Ap, p.dead_length)
     whole, parts = summary.new(), summary.new()
-    acc(whole, states, outputs, ref, ctrl, *consts)
+    acc(whole, states, outputs, ref, xref, ctrl, *consts)
     for a, b in ((0, 7), (7, 8), (8, n)):
-        acc(parts, states[a:b].copy(), outputs[a:b].copy(), ref[a:b].copy(), ctrl[a:b].copy(),
-            *consts)
-    exact = [summary.A_N, summary.A_AIR_FIRST, summary.A_AIR_LAST] + [
-        summary.A_C2 + i for i in range(3)] + [summary.A_MIN + i for i in range(3)]
+        acc(parts, states[a:b].copy(), outputs[a:b].copy(), ref[a:b].copy(), xref[a:b].copy(),
+            ctrl[a:b].copy(), *consts)
+    exact = [summary.A_N, summary.A_AIR_FIRST, summary.A_AIR_LAST, summary.A_W0,
+             summary.A_CLOSURE, summary.A_ABS_W, summary.A_ABS_MECH, summary.A_ABS_FLOW,
+             summary.A_ABS_HEAT] + [summary.A_C2 + i for i in range(3)] + [
+        summary.A_MIN + i for i in range(3)] + [summary.A_GEN + i for i in range(3)]
     assert [whole[i] for i in exact] == [parts[i] for i in exact]
-    r1 = summary.result(whole, "exergy", 1e-6, True)
-    r2 = summary.result(parts, "exergy", 1e-6, True)
-    assert r1["force_rms_error"] == pytest.approx(r2["force_rms_error"], rel=1e-14)
-    assert summary.result(summary.new(), "exergy", 1e-6, True)["force_rms_error"] is None
+    r1 = summary.result(whole, "exergy", 1e-6, True, True)
+    r2 = summary.result(parts, "exergy", 1e-6, True, True)
+    for name in ("force_rms_error", "position_rms_error"):
+        assert r1[name] == pytest.approx(r2[name], rel=1e-14)
+    empty = summary.result(summary.new(), "exergy", 1e-6, True, True)
+    assert empty["force_rms_error"] is None and empty["position_rms_error"] is None
 
 
 _NUMERIC_CTX = sweep.prepare(SCENARIO, ["actuator.stroke=0.05:0.3", "controller.rho=1:5",

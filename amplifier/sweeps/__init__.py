@@ -25,12 +25,16 @@ path by :func:`amplifier.runner.run` without a run folder (simulate and judge, n
 The sweep folder (docs/reference.md):
 
 - ``results.csv``: one row per (variant, controller), written and flushed as each
-  finishes, in completion order. Columns: the varied paths, then ``controller``,
-  ``status`` (``ok``; ``failed`` when the simulation failed, judged on the part
-  simulated; ``invalid`` when the values make an invalid scenario; ``error`` for anything
-  else), ``passive``, ``passive_exergy``, ``passive_adiabatic``, ``passive_isothermal``,
-  ``min_margin`` J, ``force_rms_error`` N, ``air_mass_used`` kg and ``reason``. Floats are
-  written with ``repr`` (round-trip exact); an empty cell is a missing value.
+  finishes, then sorted into variant order when the sweep is done (an interrupted one
+  keeps its rows in completion order until ``--resume`` finishes it). Columns: the
+  variant's index ``variant`` (its place in the grid, last axis fastest, or the sample's
+  ``i``), the varied paths, then ``controller``, ``status`` (``ok``; ``failed`` when the
+  simulation failed, judged on the part simulated; ``invalid`` when the values make an
+  invalid scenario; ``error`` for anything else), ``passive``, ``c2``, ``min_margin``,
+  ``max_generation`` J, ``force_rms_error`` N, ``position_rms_error`` m,
+  ``air_mass_used`` kg, ``exergy_residual`` (the numbers of a ``comparison.json`` row),
+  ``passive_exergy``, ``passive_adiabatic``, ``passive_isothermal`` and ``reason``. Floats
+  are written with ``repr`` (round-trip exact); an empty cell is a missing value.
 - ``results.parquet``: the same table, when ``pyarrow`` is importable.
 - ``sweep.md`` with ``verdict.png`` and ``margin.png``: maps of the verdict and the
   margin (heat maps over two axes, lines over one, scatter of the first two otherwise).
@@ -74,17 +78,20 @@ from amplifier.sweeps.executors import (BATCH_MAX, DaskExecutor, InlineExecutor,
 from amplifier.sweeps.progress import Progress, _duration
 from amplifier.sweeps.report import (VERDICT_CODES, VERDICT_COLORS, _plots, verdict_of,
                                     write_report)
-from amplifier.sweeps.results import (BOOL_COLUMNS, FLOAT_COLUMNS, RESULT_COLUMNS, STATUSES,
-                                     ResultWriter, _cell, format_row, header, key_of,
-                                     parse_row, read_results, write_parquet)
+from amplifier.sweeps.results import (BOOL_COLUMNS, FLOAT_COLUMNS, INDEX_COLUMN, RESULT_COLUMNS,
+                                      STATUSES, ResultWriter, _cell, format_row, header, key_of,
+                                      parse_row, read_results, sort_results, varied_paths,
+                                      write_parquet)
 from amplifier.sweeps.variant import (Context, _check_controllers, _dask_task, _init_worker, _task, _warm,
                                      build_scenario, check_controller_keys, run_batch,
-                                     run_variant)
+                                     run_variant, verdict_numbers)
 
 __all__ = ["Axis", "count_variants", "grid_variants", "integer_axis", "parse_vary",
            "sample_variant", "variants", "Interrupted", "SweepResult", "prepare", "run_sweep",
            "BATCH_MAX", "DaskExecutor", "InlineExecutor", "LocalExecutor", "batch_size",
            "Progress", "VERDICT_CODES", "VERDICT_COLORS", "verdict_of", "write_report",
-           "BOOL_COLUMNS", "FLOAT_COLUMNS", "RESULT_COLUMNS", "STATUSES", "ResultWriter",
-           "format_row", "header", "key_of", "parse_row", "read_results", "write_parquet",
-           "Context", "build_scenario", "check_controller_keys", "run_batch", "run_variant"]
+           "BOOL_COLUMNS", "FLOAT_COLUMNS", "INDEX_COLUMN", "RESULT_COLUMNS", "STATUSES", "ResultWriter",
+           "format_row", "header", "key_of", "parse_row", "read_results", "sort_results",
+           "varied_paths", "write_parquet",
+           "Context", "build_scenario", "check_controller_keys", "run_batch", "run_variant",
+           "verdict_numbers"]

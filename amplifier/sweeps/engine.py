@@ -16,8 +16,8 @@ from amplifier.sweeps.axes import Axis, _fmt, count_variants, integer_axis, pars
 from amplifier.sweeps.executors import DaskExecutor, InlineExecutor, LocalExecutor, batch_size
 from amplifier.sweeps.progress import Progress
 from amplifier.sweeps.report import write_report
-from amplifier.sweeps.results import (RESULT_COLUMNS, STATUSES, ResultWriter, header, key_of,
-                                     read_results, write_parquet)
+from amplifier.sweeps.results import (INDEX_COLUMN, RESULT_COLUMNS, STATUSES, ResultWriter,
+                                      header, key_of, read_results, sort_results, write_parquet)
 from amplifier.sweeps.variant import Context, _warm
 
 
@@ -163,10 +163,10 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
     total = n_var * len(names)
 
     def tasks():
-        for values in variants(axes, samples, seed):
+        for index, values in enumerate(variants(axes, samples, seed)):
             for name, label in zip(names, labels):
                 if key_of(values, label) not in done:
-                    yield (values, name)
+                    yield (index, values, name)
 
     skipped = sum(1 for values in variants(axes, samples, seed) for label in labels
                   if key_of(values, label) in done) if done else 0
@@ -271,6 +271,7 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
             bar.close()
         if not interrupted:
             ex.shutdown()
+            sort_results(csv_path, labels)  # finished: in variant order (--resume too)
         if report:
             try:
                 write_parquet(csv_path, ctx.paths)
@@ -282,13 +283,13 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
 
 
 def _tkey(task) -> tuple:
-    values, name = task
-    return tuple(values) + (name,)
+    index, values, name = task
+    return (index, name)
 
 
 def _error_row(ctx: Context, task, exc: BaseException) -> dict:
-    values, name = task
-    row = {p: float(v) for p, v in zip(ctx.paths, values)}
+    index, values, name = task
+    row = {INDEX_COLUMN: index, **{p: float(v) for p, v in zip(ctx.paths, values)}}
     row.update({c: None for c in RESULT_COLUMNS})
     row.update(controller=name or ctx.default_controller, status="error",
                reason=f"{type(exc).__name__}: {exc}")

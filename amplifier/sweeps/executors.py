@@ -1,7 +1,7 @@
 """Where the variants run: a local process pool, this process (``--jobs 1``) or Dask.
 
 Each executor has ``submit(batch)``, ``wait(pending)``, ``broken(exc)``, ``interrupt(signal)``
-and ``shutdown(cancel)``; a batch is a few ``(values, controller)`` tasks
+and ``shutdown(cancel)``; a batch is a few ``(variant, values, controller)`` tasks
 (:func:`batch_size`).
 """
 

@@ -1,6 +1,10 @@
 """``results.csv`` (and ``results.parquet``): the rows of a sweep, written and read back.
 
-Floats are written with ``repr`` (round-trip exact); an empty cell is a missing value.
+A row is one (variant, controller): the variant's index (``variant``: its place in the grid,
+last axis fastest, or the sample's number ``i``), the varied values, then
+:data:`RESULT_COLUMNS`. Rows are appended as they finish; :func:`sort_results` puts the
+finished file in variant order. Floats are written with ``repr`` (round-trip exact); an
+empty cell is a missing value.
 """
 
 from __future__ import annotations
@@ -12,20 +16,31 @@ from pathlib import Path
 from typing import Sequence
 
 
+INDEX_COLUMN = "variant"
+"""The first column: the variant's index (0, 1, ...), the same for each controller."""
 
-RESULT_COLUMNS = ("controller", "status", "passive", "passive_exergy", "passive_adiabatic",
-                  "passive_isothermal", "min_margin", "force_rms_error", "air_mass_used",
-                  "reason")
-"""The columns after the varied paths, in order."""
+RESULT_COLUMNS = ("controller", "status", "passive", "c2", "min_margin", "max_generation",
+                  "force_rms_error", "position_rms_error", "air_mass_used", "exergy_residual",
+                  "passive_exergy", "passive_adiabatic", "passive_isothermal", "reason")
+"""The columns after the varied paths, in order (docs/reference.md, "The sweep folder"):
+the numbers of a ``comparison.json`` row of the same names, energies J, forces N,
+positions m, masses kg."""
 
-FLOAT_COLUMNS = ("min_margin", "force_rms_error", "air_mass_used")
+FLOAT_COLUMNS = ("c2", "min_margin", "max_generation", "force_rms_error", "position_rms_error",
+                 "air_mass_used", "exergy_residual")
 BOOL_COLUMNS = ("passive", "passive_exergy", "passive_adiabatic", "passive_isothermal")
 STATUSES = ("ok", "failed", "invalid", "error")
 
 
 def header(paths: Sequence[str]) -> list[str]:
     """The ``results.csv`` header for these varied paths."""
-    return list(paths) + list(RESULT_COLUMNS)
+    return [INDEX_COLUMN] + list(paths) + list(RESULT_COLUMNS)
+
+
+def varied_paths(head: Sequence[str]) -> list[str]:
+    """The varied paths of a ``results.csv`` header (between the index and the results)."""
+    start = 1 if head and head[0] == INDEX_COLUMN else 0
+    return list(head[start: len(head) - len(RESULT_COLUMNS)])
 
 
 def _cell(value) -> str:
@@ -48,6 +63,8 @@ def parse_row(cells: dict, paths: Sequence[str]) -> dict:
     for key, text in cells.items():
         if text is None or text == "":
             out[key] = None
+        elif key == INDEX_COLUMN:
+            out[key] = int(text)
         elif key in paths or key in FLOAT_COLUMNS:
             out[key] = float(text)
         elif key in BOOL_COLUMNS:
@@ -66,9 +83,37 @@ def read_results(path: Path) -> tuple[list[str], list[dict]]:
     head = next(reader, None)
     if head is None:
         return [], []
-    paths = head[: len(head) - len(RESULT_COLUMNS)]
+    paths = varied_paths(head)
     rows = [parse_row(dict(zip(head, r)), paths) for r in reader if len(r) == len(head)]
     return head, rows
+
+
+def sort_results(path: Path, controllers: Sequence[str]) -> None:
+    """Rewrite ``results.csv`` in variant order, each variant's rows in the order of
+    ``controllers`` (others after them, by name), atomically; the rows themselves are kept
+    as written (byte for byte), a torn last line is dropped."""
+    from amplifier import report
+
+    path = Path(path)
+    text = path.read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    lines = text.splitlines(keepends=True)
+    if not lines:
+        return
+    head = next(csv.reader([lines[0]]))
+    if not head or head[0] != INDEX_COLUMN:
+        return
+    at = head.index("controller")
+    rank = {c: i for i, c in enumerate(controllers)}
+
+    def key(line: str):
+        cells = next(csv.reader([line]))
+        name = cells[at] if len(cells) > at else ""
+        return int(cells[0]), rank.get(name, len(rank)), name
+
+    body = sorted(lines[1:], key=key)  # stable: a repeated (variant, controller) keeps its order
+    report.write_text_atomic(path, lines[0] + "".join(body))
 
 
 def key_of(values: Sequence[float], controller: str) -> tuple:
@@ -113,7 +158,8 @@ def write_parquet(csv_path: Path, paths: Sequence[str]) -> Path | None:
         import pyarrow.parquet as pq
     except ImportError:
         return None
-    types = {p: pa.float64() for p in paths}
+    types = {INDEX_COLUMN: pa.int64()}
+    types.update({p: pa.float64() for p in paths})
     types.update({c: pa.float64() for c in FLOAT_COLUMNS})
     types.update({c: pa.bool_() for c in BOOL_COLUMNS})
     types.update({c: pa.string() for c in ("controller", "status", "reason")})

@@ -12,7 +12,7 @@ from typing import Sequence
 
 from amplifier import workers
 from amplifier.sweeps.axes import Axis, _fmt
-from amplifier.sweeps.results import RESULT_COLUMNS, STATUSES
+from amplifier.sweeps.results import INDEX_COLUMN, RESULT_COLUMNS, STATUSES
 
 
 @dataclass
@@ -158,8 +158,8 @@ def summarize(s, accumulate) -> tuple:
     """Simulate scenario ``s`` keeping only the sweep's summary: ``(trajectory, numbers)``.
 
     The trajectory has no columns (:func:`amplifier.simulation.simulate` with ``derive``);
-    ``numbers`` are :func:`amplifier.summary.result`'s (``passive``, ``passive_<storage>``,
-    ``min_margin`` J, ``force_rms_error`` N, ``air_mass_used`` kg), computed block by block
+    ``numbers`` are :func:`amplifier.summary.result`'s (those of :func:`verdict_numbers`),
+    computed block by block
     by ``accumulate`` (the compiled :func:`amplifier.summary.accumulate`) from the raw
     record, equal to the monitor's verdict on the full trajectory (docs/physics.md §6-7).
     """
@@ -180,7 +180,8 @@ def summarize(s, accumulate) -> tuple:
             # a double-acting cylinder: its joint storages (docs/physics.md §10) are not in
             # the compiled summary; the columns block by block into the streaming monitor
             mon = passivity.Monitor(s.monitor.storage, s.monitor.tolerance,
-                                    s.monitor.residual_tolerance, force_reference=True)
+                                    s.monitor.residual_tolerance, force_reference=True,
+                                    position_reference=s.human.model == "impedance")
             monitor.append(mon)
 
             def fed(t, states, outputs, u, ref, ctrl):
@@ -191,10 +192,16 @@ def summarize(s, accumulate) -> tuple:
             return fed
         consts = (float(p.Mp + controller.virtual_mass), float(p.R), float(p.gamma),
                   float(p.T0), float(p.patm * p.Ap), float(p.L0))
+        tracks_motion = s.human.model == "impedance"
 
         def block(t, states, outputs, u, ref, ctrl):
+            t = np.ascontiguousarray(t, dtype=float)
+            # the human's motion target m (NaN: a force human, no position error)
+            xref = (fast.profile_series(model.human_profile, t) if tracks_motion
+                    else np.full(len(t), np.nan))
             accumulate(acc, np.ascontiguousarray(states), np.ascontiguousarray(outputs),
-                       np.ascontiguousarray(ref), np.ascontiguousarray(ctrl), *consts)
+                       np.ascontiguousarray(ref), np.ascontiguousarray(xref, dtype=float),
+                       np.ascontiguousarray(ctrl), *consts)
             return {}
 
         return block
@@ -202,14 +209,34 @@ def summarize(s, accumulate) -> tuple:
     tr = simulate(s, derive=derive)
     if not monitor:
         return tr, summary.result(acc, s.monitor.storage, s.monitor.tolerance,
-                                  tr.has_force_reference)
+                                  tr.has_force_reference, tr.has_position_reference)
     v = monitor[0].verdict()
+    if not tr.has_force_reference:
+        v.tracking["force_rms_error"] = None
+    if not tr.has_position_reference:
+        v.tracking["position_rms_error"] = None
+    return tr, verdict_numbers(v)
+
+
+def verdict_numbers(v) -> dict:
+    """The numbers of a ``results.csv`` row from a :class:`amplifier.passivity.Verdict`: the
+    verdict under each storage function, ``c2``, ``min_margin``, ``max_generation`` J,
+    ``force_rms_error`` N, ``position_rms_error`` m (None without their references),
+    ``air_mass_used`` kg and ``exergy_residual`` (the names of ``comparison.json``'s rows)."""
+    from amplifier import passivity
+
+    def number(value):
+        return None if value is None else float(value)
+
     numbers = {f"passive_{k}": bool(v.storages[k].passive) for k in passivity.STORAGES}
-    fr = v.tracking.get("force_rms_error")
-    numbers.update(passive=bool(v.passive), min_margin=float(v.main.min_margin),
-                   force_rms_error=None if fr is None or not tr.has_force_reference
-                   else float(fr), air_mass_used=float(v.air["mass_used"]))
-    return tr, numbers
+    numbers.update(passive=bool(v.passive), c2=float(v.main.c2),
+                   min_margin=float(v.main.min_margin),
+                   max_generation=float(v.main.max_generation),
+                   force_rms_error=number(v.tracking.get("force_rms_error")),
+                   position_rms_error=number(v.tracking.get("position_rms_error")),
+                   air_mass_used=float(v.air["mass_used"]),
+                   exergy_residual=float(v.energy_balance["exergy_residual"]))
+    return numbers
 
 
 def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -> dict:
@@ -250,35 +277,31 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
         return {"status": "incomplete", "interrupted_by": tr.solver.get("interrupted_by", "SIGINT")}
     row["status"] = tr.status
     row["reason"] = tr.reason
-    row["passive"] = bool(v.passive)
-    for name in ("exergy", "adiabatic", "isothermal"):
-        row[f"passive_{name}"] = bool(v.storages[name].passive)
-    row["min_margin"] = float(v.main.min_margin)
-    fr = v.tracking.get("force_rms_error")
-    row["force_rms_error"] = None if fr is None else float(fr)
-    row["air_mass_used"] = float(v.air["mass_used"])
+    row.update(verdict_numbers(v))
     return row
 
 
 def run_batch(ctx: Context, batch) -> list[dict]:
-    """The rows of a batch of ``(values, controller)`` tasks, in order; it stops after an
-    interrupted run (whose row says ``incomplete``), also one interrupted outside its
-    simulation."""
+    """The rows of a batch of ``(variant, values, controller)`` tasks, in order, each with
+    its ``variant`` index; it stops after an interrupted run (whose row says
+    ``incomplete``), also one interrupted outside its simulation."""
     from amplifier import sweeps  # run_variant looked up on the package: a replacement
     #                              (a test's monkeypatch) reaches forked workers too
     rows = []
-    for values, controller in batch:
+    for index, values, controller in batch:
         try:
-            rows.append(sweeps.run_variant(ctx, values, controller))
+            row = sweeps.run_variant(ctx, values, controller)
         except KeyboardInterrupt as exc:
-            rows.append({"status": "incomplete", "interrupted_by": workers.interrupt_name(exc)})
-        if rows[-1].get("status") not in STATUSES:
+            row = {"status": "incomplete", "interrupted_by": workers.interrupt_name(exc)}
+        rows.append(row)
+        if row.get("status") not in STATUSES:
             break
+        row[INDEX_COLUMN] = index
     return rows
 
 
 def _task(batch) -> list[dict]:
-    """Pool entry point: a batch of ``(values, controller)`` with the initializer's context;
+    """Pool entry point: a batch of ``(variant, values, controller)`` with the initializer's context;
     nothing once the sweep is stopping (:func:`amplifier.workers.stopping`)."""
     with workers.task():
         if workers.stopping():

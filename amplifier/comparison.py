@@ -54,6 +54,7 @@ def comparison_row(label: str, result: runner.RunResult, s=None) -> dict:
         "air_mass_used": v.air["mass_used"],
         "heat_destroyed": v.energy_balance["heat_destroyed"],
         "exergy_residual": v.energy_balance["exergy_residual"],
+        "energy_resolution": v.energy_resolution,
         **amplification.of_trajectory(tr, s).row(),
         "derated_fraction": (tr.diagnostics or {}).get("derated_fraction"),
         "diagnostics": tr.diagnostics,
@@ -66,12 +67,13 @@ def _one(args):
     A signal interrupts the simulation, which is then written as incomplete; one that
     lands after it (while judging or writing) returns the signal's name instead.
     """
-    s, cfg, out = args
+    s, cfg, out, fmt = args
     with workers.task():
         if workers.stopping():
             return None
         try:
-            return runner.run(scenario.with_controller(s, cfg), out, overwrite=True)
+            return runner.run(scenario.with_controller(s, cfg), out, overwrite=True,
+                              timeseries_format=fmt)
         except KeyboardInterrupt as exc:
             return workers.interrupt_name(exc)
 
@@ -81,7 +83,8 @@ def not_run_row(label: str, cfg, why: str) -> dict:
     every number None, ``reason`` says why."""
     row = dict.fromkeys(["passive", "c2", "min_margin", "first_violation", "energy_extracted",
                          "max_generation", "force_rms_error", "position_rms_error",
-                         "air_mass_used", "heat_destroyed", "exergy_residual"])
+                         "air_mass_used", "heat_destroyed", "exergy_residual",
+                         "energy_resolution"])
     row.update(controller=label, type=cfg.type, status="incomplete", reason=why,
                storages={k: {"passive": None} for k in passivity.STORAGES}, diagnostics={})
     return row
@@ -104,7 +107,7 @@ def _run_all(tasks, jobs: int, tick=lambda i: None) -> tuple[list, str | None]:
         for i, t in enumerate(tasks):
             try:
                 results[i] = runner.run(scenario.with_controller(t[0], t[1]), t[2],
-                                        overwrite=True)
+                                        overwrite=True, timeseries_format=t[3])
             except KeyboardInterrupt as exc:
                 return results, workers.interrupt_name(exc)
             by = _stopped(results[i])
@@ -138,7 +141,8 @@ def _run_all(tasks, jobs: int, tick=lambda i: None) -> tuple[list, str | None]:
     return results, by
 
 
-def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, progress=None):
+def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, progress=None,
+            timeseries_format: str = "csv"):
     """Run ``s`` once per controller config, in parallel; write the comparison to ``out``.
 
     The whole folder is built in a hidden temporary sibling and renamed into place
@@ -153,6 +157,8 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
     ----------
     progress : amplifier.progress.Printer, optional
         Told when each controller finishes, and the final line.
+    timeseries_format : {"csv", "parquet"}
+        Each run folder's time series (:func:`amplifier.report.write_run`).
 
     Returns ``(rows, folder)``.
 
@@ -169,7 +175,7 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
     tmp = output.new_temporary(out)
     published = False
     try:
-        tasks = [(s, cfg, tmp / name) for cfg, name in zip(configs, names)]
+        tasks = [(s, cfg, tmp / name, timeseries_format) for cfg, name in zip(configs, names)]
         jobs = jobs or min(len(tasks), os.cpu_count() or 1)
         done = 0
 
@@ -244,7 +250,9 @@ COLUMN_DEFINITIONS: tuple[tuple[str, str], ...] = (
     ("exergy, adiabatic, isothermal", "the verdict under each storage function: yes when the "
      "margin `supplied + c2` never falls below `-tolerance` (docs/physics.md §7)"),
     ("min margin J", "the minimum over t of `supplied(t) + c2` under the monitor's storage "
-     "function; below 0 the human and the environment took out more than `c2`"),
+     "function; below 0 the human and the environment took out more than `c2` (here and "
+     "in every energy column, a value below the run's energy resolution, the larger of "
+     "`monitor.tolerance` and the exergy books' closure error, is shown as 0)"),
     ("first violation s", "when the margin first fell below `-tolerance` (– if never)"),
     ("extracted J", "the energy the human and the environment took out beyond `c2`: "
      "`-min margin` when not passive, 0 when passive (a margin within the tolerance "
@@ -312,13 +320,14 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
         st = r["storages"]
         pos = None if r["position_rms_error"] is None else 1e3 * r["position_rms_error"]
         label = r["controller"] + (f" ({r['inner']})" if r.get("inner") else "")
+        energy = lambda key: _fmt(passivity.resolved(r[key], r.get("energy_resolution")))  # noqa: E731
         lines.append(" | ".join([
             f"| {label}", r["status"], _fmt(st["exergy"]["passive"]),
             _fmt(st["adiabatic"]["passive"]), _fmt(st["isothermal"]["passive"]),
-            _fmt(r["min_margin"]), _fmt(r["first_violation"]), _fmt(r["energy_extracted"]),
+            energy("min_margin"), _fmt(r["first_violation"]), energy("energy_extracted"),
             _fmt(r["force_rms_error"]), _fmt(pos),
             _fmt(None if r["air_mass_used"] is None else 1e3 * r["air_mass_used"]),
-            _fmt(r["heat_destroyed"]), _fmt(r.get("amplification_gain"), ".3g"),
+            energy("heat_destroyed"), _fmt(r.get("amplification_gain"), ".3g"),
             _fmt(r.get("amplification_phase_deg"), ".3g") + " |"]))
     lines += [""] + [f"- **{name}**: {meaning}" for name, meaning in COLUMN_DEFINITIONS]
     lines += _frequency_lines(rows)

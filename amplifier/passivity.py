@@ -84,6 +84,12 @@ class Verdict:
         return None
 
     @property
+    def energy_resolution(self) -> float:
+        """J below which an energy of this run is shown as 0 (:func:`energy_resolution`)."""
+        value = (self.energy_balance or {}).get("energy_resolution")
+        return math.nan if value is None else float(value)
+
+    @property
     def trusted(self) -> bool:
         """True when the exergy residual is within :attr:`residual_tolerance`."""
         return self.trust_reason is None
@@ -112,6 +118,23 @@ class Verdict:
     def max_generation(self) -> float:
         """The largest rise of ``S - supplied`` over any interval, J (monitor's storage)."""
         return self.main.max_generation
+
+
+def energy_resolution(tolerance: float, closure_error: float) -> float:
+    """The energy resolution J of a run's numbers: the larger of ``monitor.tolerance`` (the
+    margin the verdict counts as 0, docs/physics.md §6) and the exergy books' closure error
+    ``max |W_ex - W_ex(0) - (mech + flow + heat)|`` (how well the integrated energies are
+    known, docs/physics.md §8). NaN when the books did not close (a non-finite error)."""
+    return max(float(tolerance), float(closure_error)) if math.isfinite(closure_error) \
+        else math.nan
+
+
+def resolved(value: float | None, resolution: float | None) -> float | None:
+    """``value`` J for display: 0 when its magnitude is below ``resolution`` J (round-off
+    of the books, not a number to read); unchanged otherwise, and None or NaN as given."""
+    if value is None or resolution is None or not math.isfinite(resolution):
+        return value
+    return 0.0 if abs(value) < resolution else value
 
 
 # ---------------------------------------------------------------- the streaming monitor
@@ -325,6 +348,7 @@ class Monitor:
         energy_balance = {
             "exergy_residual": self._max_closure / scale if scale > 0 else 0.0,
             "exergy_closure_error": self._max_closure,
+            "energy_resolution": energy_resolution(tol, self._max_closure),
             "heat_destroyed": -last["heat"],
             "flow_exergy_in": last["flow"],
             "mechanical_work_out": -last["mech"],
@@ -351,7 +375,8 @@ def empty_verdict(storage: str = "exergy", tolerance: float = 1e-6,
                                   max_generation=nan, violations=[],
                                   S=np.empty(0), margin=np.empty(0))
                 for k in STORAGES}
-    balance = dict.fromkeys(("exergy_residual", "exergy_closure_error", "heat_destroyed",
+    balance = dict.fromkeys(("exergy_residual", "exergy_closure_error", "energy_resolution",
+                             "heat_destroyed",
                              "flow_exergy_in", "mechanical_work_out", "friction_dissipated",
                              "exergy_change"), nan)
     return Verdict(storage=storage, tolerance=tolerance, main=storages[storage],

@@ -21,7 +21,7 @@ from typing import IO, Any, Callable, Mapping
 import numpy as np
 
 from amplifier import output, recording
-from amplifier.passivity import Verdict
+from amplifier.passivity import Verdict, resolved
 from amplifier.trajectory import COLUMNS, Trajectory, units
 
 REPORT_KEYS = ("scenario", "controller", "status", "reason", "t_reached", "stop_state",
@@ -283,10 +283,46 @@ def timeseries_columns(traj: Trajectory, verdict: Verdict) -> dict[str, np.ndarr
     return out
 
 
+TIMESERIES_FORMATS = ("csv", "parquet")
+"""Formats of a run folder's time series: ``timeseries.csv`` (default) or
+``timeseries.parquet`` (needs pyarrow, the ``parquet`` extra)."""
+
+
+def _column_arrays(columns: dict[str, np.ndarray]) -> tuple[list[str], list[np.ndarray], int]:
+    """``(names, 1-D arrays, length)`` of columns to write, checked for a CSV header.
+
+    Raises
+    ------
+    ValueError
+        If the columns differ in length or a name contains a comma, a quote or a newline.
+    """
+    names = list(columns)
+    for name in names:
+        if any(c in name for c in ",\n\r\""):
+            raise ValueError(f"column name {name!r} cannot be written to CSV")
+    arrays = []
+    for name in names:
+        a = np.asanyarray(columns[name])
+        arrays.append(a if a.ndim == 1 else np.asarray(a, dtype=float).reshape(-1))
+    lengths = {len(a) for a in arrays}
+    if len(lengths) > 1:
+        raise ValueError("columns differ in length: "
+                         + ", ".join(f"{n}={len(a)}" for n, a in zip(names, arrays)))
+    return names, arrays, (lengths.pop() if lengths else 0)
+
+
+def _block(arrays: list[np.ndarray], start: int, stop: int) -> np.ndarray:
+    """Rows ``start:stop`` of the columns as one float64 array (read block by block from a
+    spilled run's store, :func:`amplifier.recording.read_block`)."""
+    return np.column_stack([np.asarray(recording.read_block(a, start, stop), dtype=float)
+                            for a in arrays])
+
+
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
     """Write columns as CSV: one header line of names, then one row per sample.
 
-    Numbers are written with ``%.17g`` (exact round trip of float64); NaN is ``nan``.
+    Each number is the shortest text that reads back as the same float64 (Python's
+    ``repr``: exact round trip, ``0.1`` not ``0.10000000000000001``); NaN is ``nan``.
     Rows are streamed in blocks (columns of a long run are read from their temporary
     store block by block, :func:`amplifier.recording.read_block`), so memory does not
     grow with the run. Not atomic by itself (:func:`write_run` writes into a private
@@ -309,25 +345,79 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
     ValueError
         If the columns differ in length or a name contains a comma or a newline.
     """
-    names = list(columns)
-    for name in names:
-        if any(c in name for c in ",\n\r\""):
-            raise ValueError(f"column name {name!r} cannot be written to CSV")
-    arrays = []
-    for name in names:
-        a = np.asanyarray(columns[name])
-        arrays.append(a if a.ndim == 1 else np.asarray(a, dtype=float).reshape(-1))
-    lengths = {len(a) for a in arrays}
-    if len(lengths) > 1:
-        raise ValueError("columns differ in length: "
-                         + ", ".join(f"{n}={len(a)}" for n, a in zip(names, arrays)))
-    n = lengths.pop() if lengths else 0
+    names, arrays, n = _column_arrays(columns)
     with open(path, "w", encoding="utf-8", newline="") as f:
         f.write(",".join(names) + "\n")
         for start, stop in recording.blocks(n):
-            block = np.column_stack([recording.read_block(a, start, stop) for a in arrays])
-            np.savetxt(f, block, fmt="%.17g", delimiter=",")
+            rows = _block(arrays, start, stop).tolist()  # Python floats: repr is exact
+            f.write("".join(",".join(map(repr, row)) + "\n" for row in rows))
     return Path(path)
+
+
+def write_parquet(path: Path, columns: dict[str, np.ndarray]) -> Path:
+    """Write columns as a Parquet file: one float64 column each, the units in the schema's
+    metadata (``units``: the JSON of ``name -> unit``, as ``report.json``'s), streamed in
+    blocks like :func:`write_csv`.
+
+    Parameters
+    ----------
+    path : Path
+        The file to write.
+    columns : dict of str to ndarray
+        ``name -> samples``, all 1-D of the same length.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ImportError
+        Without pyarrow (``pip install "amplifier[parquet]"``).
+    ValueError
+        If the columns differ in length.
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ImportError(PARQUET_MISSING) from None
+    names, arrays, n = _column_arrays(columns)
+    schema = pa.schema([pa.field(name, pa.float64()) for name in names],
+                       metadata={"units": json.dumps(units(names))})
+    with pq.ParquetWriter(path, schema, compression="zstd") as writer:
+        for start, stop in recording.blocks(n):
+            block = _block(arrays, start, stop)
+            writer.write_table(pa.Table.from_arrays(
+                [pa.array(block[:, j]) for j in range(len(names))], schema=schema))
+        if n == 0:
+            writer.write_table(schema.empty_table())
+    return Path(path)
+
+
+PARQUET_MISSING = ("timeseries format parquet needs pyarrow, which is not installed: "
+                   "pip install \"amplifier[parquet]\"")
+"""The message when Parquet is asked for without pyarrow."""
+
+
+def check_timeseries_format(fmt: str) -> None:
+    """Refuse an unknown time-series format, or Parquet without pyarrow, before a run.
+
+    Raises
+    ------
+    ValueError
+        For a format not in :data:`TIMESERIES_FORMATS`.
+    ImportError
+        For ``parquet`` without pyarrow.
+    """
+    if fmt not in TIMESERIES_FORMATS:
+        raise ValueError(f"format: expected one of {', '.join(TIMESERIES_FORMATS)}, got {fmt!r}")
+    if fmt == "parquet":
+        import importlib.util
+
+        if importlib.util.find_spec("pyarrow") is None:
+            raise ImportError(PARQUET_MISSING)
 
 
 # ---------------------------------------------------------------- markdown
@@ -352,10 +442,16 @@ def _verdict_word(passive: bool) -> str:
     return "PASSIVE" if passive else "NOT PASSIVE"
 
 
+def _energy(value: Any, verdict: Verdict) -> str:
+    """An energy J for people: 0 below the run's energy resolution
+    (:func:`amplifier.passivity.resolved`), else as :func:`_num`."""
+    return _num(resolved(value, verdict.energy_resolution), "J")
+
+
 def _headline(traj: Trajectory, verdict: Verdict) -> str:
     main = verdict.main
-    numbers = (f"under the {verdict.storage} storage, c2 = {_num(main.c2, 'J')}, "
-               f"min margin = {_num(main.min_margin, 'J')}")
+    numbers = (f"under the {verdict.storage} storage, c2 = {_energy(main.c2, verdict)}, "
+               f"min margin = {_energy(main.min_margin, verdict)}")
     if traj.status == "incomplete":
         return (f"# INCOMPLETE: simulation interrupted; over the simulated part "
                 f"{_verdict_word(main.passive)} {numbers}")
@@ -422,26 +518,28 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
     else:
         viol_text = "0"
     rows = [
-        ("c2 = S(0)", _num(main.c2, "J")),
-        ("min supplied", _num(verdict.min_supplied, "J")),
-        ("min margin", f"{_num(main.min_margin, 'J')} (tolerance {_num(verdict.tolerance, 'J')})"),
-        ("max generation", _num(main.max_generation, "J")),
+        ("c2 = S(0)", _energy(main.c2, verdict)),
+        ("min supplied", _energy(verdict.min_supplied, verdict)),
+        ("min margin", f"{_energy(main.min_margin, verdict)} (tolerance {_num(verdict.tolerance, 'J')})"),
+        ("max generation", _energy(main.max_generation, verdict)),
         ("violations", viol_text),
     ]
     for name, sv in verdict.storages.items():
         mark = " (monitor)" if name == verdict.storage else ""
         rows.append((f"verdict under {name}{mark}",
-                     f"{_verdict_word(sv.passive)}: c2 = {_num(sv.c2, 'J')}, "
-                     f"min margin = {_num(sv.min_margin, 'J')}, "
-                     f"max generation = {_num(sv.max_generation, 'J')}"))
+                     f"{_verdict_word(sv.passive)}: c2 = {_energy(sv.c2, verdict)}, "
+                     f"min margin = {_energy(sv.min_margin, verdict)}, "
+                     f"max generation = {_energy(sv.max_generation, verdict)}"))
     rows += [
         ("exergy residual (relative)", _num(eb.get("exergy_residual"), digits=3)),
-        ("heat destroyed", _num(eb.get("heat_destroyed"), "J")),
-        ("flow exergy in", _num(eb.get("flow_exergy_in"), "J")),
-        ("mechanical work out", _num(eb.get("mechanical_work_out"), "J")),
+        ("energy resolution", f"{_num(verdict.energy_resolution, 'J', 3)} (energies below it "
+                              f"are shown as 0)"),
+        ("heat destroyed", _energy(eb.get("heat_destroyed"), verdict)),
+        ("flow exergy in", _energy(eb.get("flow_exergy_in"), verdict)),
+        ("mechanical work out", _energy(eb.get("mechanical_work_out"), verdict)),
     ]
     if "friction_dissipated" in eb:
-        rows.append(("friction dissipated", _num(eb.get("friction_dissipated"), "J")))
+        rows.append(("friction dissipated", _energy(eb.get("friction_dissipated"), verdict)))
     rows += [
         ("force RMS error", _num(tracking.get("force_rms_error"), "N")),
         ("position RMS error", _num(tracking.get("position_rms_error"), "m")),
@@ -498,10 +596,10 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
 def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: str, *,
               overwrite: bool = True, plots: bool = True, ambient_p: float | None = None,
               supply_p: float | None = None, ambient_T: float | None = None,
-              files: Mapping[str, Path] | None = None) -> Path:
+              files: Mapping[str, Path] | None = None, timeseries_format: str = "csv") -> Path:
     """Write a complete run folder atomically.
 
-    ``timeseries.csv``, ``report.json``, ``report.md``, ``scenario.yaml``, the figures and
+    ``timeseries.csv`` (or ``timeseries.parquet``), ``report.json``, ``report.md``, ``scenario.yaml``, the figures and
     the marker :data:`amplifier.output.MARKER` (kind ``run``) are written into a fresh
     hidden sibling ``.<name>.tmp-<pid>-<random>`` (:func:`amplifier.output.new_temporary`),
     which is then renamed to ``folder`` (:func:`amplifier.output.publish`). An existing
@@ -537,6 +635,9 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     files : mapping, optional
         Files copied into the folder, ``{relative name: source}`` (the scenario's tables,
         :func:`amplifier.scenario.table_files`).
+    timeseries_format : {"csv", "parquet"}
+        ``timeseries.csv`` (:func:`write_csv`) or ``timeseries.parquet``
+        (:func:`write_parquet`, needs pyarrow).
 
     Returns
     -------
@@ -558,7 +659,11 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
         with output.deferred_signals():  # a late SIGINT/SIGTERM waits for the finished run
             tmp = output.new_temporary(folder)
             try:
-                write_csv(tmp / "timeseries.csv", timeseries_columns(traj, verdict))
+                series = timeseries_columns(traj, verdict)
+                if timeseries_format == "parquet":
+                    write_parquet(tmp / "timeseries.parquet", series)
+                else:
+                    write_csv(tmp / "timeseries.csv", series)
                 (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)),
                                                  encoding="utf-8")
                 (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")

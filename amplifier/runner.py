@@ -45,13 +45,14 @@ def default_out(s, controller: str | None = None) -> Path:
 
 
 def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
-        progress=None) -> RunResult:
+        progress=None, timeseries_format: str = "csv") -> RunResult:
     """Simulate scenario ``s``, judge it, and write its run folder to ``out`` (if not None).
 
     A failed simulation is still judged on the part simulated and written with
     ``status: failed``; an interrupted one (Ctrl-C, SIGTERM) likewise with
     ``status: incomplete``. Long runs are judged and written block by block
     (:mod:`amplifier.recording`, :class:`amplifier.passivity.Monitor`), so memory stays bounded.
+    ``timeseries_format`` is ``csv`` or ``parquet`` (:func:`amplifier.report.write_run`).
     """
     traj = simulate(s, progress=progress)
     with workers.finishing():  # in a worker process, a signal now no longer discards the run
@@ -63,5 +64,6 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
                                       scenario.dump(s, tables_dir="tables"),
                                       overwrite=overwrite, plots=plots, ambient_p=s.ambient.p,
                                       supply_p=s.supply.p, ambient_T=s.ambient.T,
-                                      files=scenario.table_files(s, "tables"))
+                                      files=scenario.table_files(s, "tables"),
+                                      timeseries_format=timeseries_format)
     return RunResult(traj, verdict, folder)

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from amplifier import passivity, plots, report
 from amplifier.trajectory import COLUMNS, Trajectory
@@ -256,6 +258,85 @@ def test_write_csv_exact_on_wide_range(tmp_path):
     report.write_csv(tmp_path / "big.csv", cols)
     data = np.loadtxt(tmp_path / "big.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(data, np.column_stack(list(cols.values())))
+
+
+@settings(max_examples=40, deadline=None)
+@given(values=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64),
+                       min_size=1, max_size=40))
+def test_write_csv_writes_the_shortest_exact_text(tmp_path_factory, values):
+    """Every cell of ``timeseries.csv`` is the shortest text of its float64 (``repr``):
+    it reads back as the same number, bit for bit, NaN as ``nan``."""
+    path = tmp_path_factory.mktemp("csv") / "x.csv"
+    a = np.array(values, dtype=float)
+    report.write_csv(path, {"a": a, "b": -a})
+    lines = path.read_text().splitlines()
+    assert lines[0] == "a,b" and len(lines) == len(values) + 1
+    for line, value in zip(lines[1:], values):
+        cells = line.split(",")
+        assert cells == [repr(float(value)), repr(-float(value))]
+        back = np.array([float(c) for c in cells])
+        np.testing.assert_array_equal(back, [value, -value])
+
+
+def test_parquet_timeseries_holds_the_csv_columns_and_units(tmp_path):
+    """``--format parquet``: the run folder has ``timeseries.parquet`` instead of the CSV,
+    the same float64 columns and the units of ``report.json`` in its metadata."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    traj, verdict = judged(n=300)
+    report.write_run(tmp_path / "csv", traj, verdict, SCENARIO_YAML, plots=False)
+    report.write_run(tmp_path / "pq", traj, verdict, SCENARIO_YAML, plots=False,
+                     timeseries_format="parquet")
+    assert not (tmp_path / "pq" / "timeseries.csv").exists()
+    table = pq.read_table(tmp_path / "pq" / "timeseries.parquet")
+    header = (tmp_path / "csv" / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert table.column_names == header
+    data = np.loadtxt(tmp_path / "csv" / "timeseries.csv", delimiter=",", skiprows=1)
+    for j, name in enumerate(header):
+        np.testing.assert_array_equal(table.column(name).to_numpy(), data[:, j])
+    units = json.loads(table.schema.metadata[b"units"])
+    assert units == strict_json(tmp_path / "pq" / "report.json")["units"]
+
+
+def test_parquet_without_pyarrow_is_refused_before_a_run(monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "pyarrow" else real(name, *a))
+    with pytest.raises(ImportError, match=r"amplifier\[parquet\]"):
+        report.check_timeseries_format("parquet")
+    with pytest.raises(ValueError, match="format"):
+        report.check_timeseries_format("xlsx")
+    report.check_timeseries_format("csv")
+
+
+@settings(max_examples=60, deadline=None)
+@given(value=st.floats(allow_nan=False, allow_infinity=False),
+       tolerance=st.floats(0.0, 1e3), closure=st.floats(0.0, 1e3))
+def test_energies_below_the_resolution_are_shown_as_zero(value, tolerance, closure):
+    """The energy resolution is the larger of the tolerance and the books' closure error;
+    an energy is shown as 0 exactly when its magnitude is below it, else unchanged."""
+    r = passivity.energy_resolution(tolerance, closure)
+    assert r == max(tolerance, closure)
+    shown = passivity.resolved(value, r)
+    assert shown == (0.0 if abs(value) < r else value)
+    assert passivity.resolved(None, r) is None and passivity.resolved(value, None) == value
+
+
+def test_report_md_shows_round_off_energies_as_zero(tmp_path):
+    """A ``c2`` of round-off size (a chamber at its dead state) is 0 J in ``report.md``, its
+    exact value stays in ``report.json``."""
+    traj = make_traj(n=200)
+    for name in ("W_ex", "W_adb", "W_iso"):
+        traj.columns[name] = np.full(traj.n, 4.2e-31)
+    traj.columns["supplied"] = np.zeros(traj.n)
+    verdict = passivity.judge(traj)
+    assert verdict.energy_resolution >= verdict.tolerance > abs(verdict.c2) > 0
+    report.write_run(tmp_path / "r", traj, verdict, SCENARIO_YAML, plots=False)
+    first = (tmp_path / "r" / "report.md").read_text().splitlines()[0]
+    assert "c2 = 0 J" in first and "min margin = 0 J" in first
+    doc = strict_json(tmp_path / "r" / "report.json")
+    assert doc["c2"] == verdict.c2 and doc["energy_balance"]["energy_resolution"] > 0
 
 
 # ---------------------------------------------------------------- plots

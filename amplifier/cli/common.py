@@ -19,6 +19,24 @@ def scenario_args(p: argparse.ArgumentParser) -> None:
                    help="override one field by its dotted path (value parsed as YAML), repeatable")
 
 
+def format_args(p: argparse.ArgumentParser) -> None:
+    """``--format csv|parquet`` of the commands that write run folders (``hpa run``,
+    ``hpa compare``): the time series' file (:data:`amplifier.report.TIMESERIES_FORMATS`)."""
+    p.add_argument("--format", dest="timeseries_format", choices=("csv", "parquet"),
+                   default="csv", help="time series as timeseries.csv (default) or "
+                   "timeseries.parquet (needs pyarrow: pip install 'amplifier[parquet]')")
+
+
+def check_format(args) -> None:
+    """Refuse ``--format parquet`` without pyarrow before anything runs (exit 2)."""
+    from amplifier import report
+
+    try:
+        report.check_timeseries_format(args.timeseries_format)
+    except (ImportError, ValueError) as exc:
+        raise UsageError(f"--format: {exc}") from None
+
+
 def base_scenario_args(p: argparse.ArgumentParser) -> None:
     """``--duration`` and ``--set`` of the commands that run many variants of one base
     scenario (``hpa sweep``, ``hpa worst``)."""

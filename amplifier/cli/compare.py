@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from amplifier.cli import UsageError
-from amplifier.cli.common import check_out, scenario_args
+from amplifier.cli.common import check_format, check_out, format_args, scenario_args
 
 HELP = "run a scenario once per controller and compare them"
 
@@ -21,12 +21,14 @@ def _compare_args(c: argparse.ArgumentParser) -> None:
     c.add_argument("--jobs", type=int, default=0, help="parallel processes (default: one per core)")
     c.add_argument("--overwrite", action="store_true",
                    help="replace an existing comparison folder (only a folder hpa wrote), whole")
+    format_args(c)
     progress.add_arguments(c)
 
 
 def cmd_compare(args) -> int:
     from amplifier import comparison, output, progress as progress_mod, scenario
 
+    check_format(args)
     if args.controllers is not None:  # --set controller.* goes to each controller that runs
         names = [n.strip() for n in args.controllers.split(",") if n.strip()]
         if not names:
@@ -46,13 +48,18 @@ def cmd_compare(args) -> int:
         printer = progress_mod.Printer("hpa compare")
     try:
         rows, folder = comparison.compare(s, configs, out, jobs=args.jobs,
-                                       overwrite=args.overwrite, progress=printer)
+                                          overwrite=args.overwrite, progress=printer,
+                                          timeseries_format=args.timeseries_format)
     except (output.OutputError, FileExistsError) as exc:
         raise UsageError(f"{exc}; the comparison was not written") from None
+    from amplifier.passivity import resolved
+
     for row in rows:
         verdict = ("FAILED" if row["status"] != "ok" else
                    "passive" if row["passive"] else "NOT passive")
-        print(f"{row['controller']:>24}: {verdict:12} min margin {row['min_margin']:.4g} J")
+        margin = resolved(row["min_margin"], row.get("energy_resolution"))
+        text = "–" if margin is None else f"{margin:.4g}"
+        print(f"{row['controller']:>24}: {verdict:12} min margin {text} J")
     print(f"comparison folder: {folder}")
     return 3 if any(r["status"] != "ok" for r in rows) else 0
 

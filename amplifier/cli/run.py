@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 
 from amplifier.cli import CommandFailed, UsageError
-from amplifier.cli.common import check_out, end_progress, progress_printer, scenario_args
+from amplifier.cli.common import (check_format, check_out, end_progress, format_args,
+                                  progress_printer, scenario_args)
 
 HELP = "simulate one scenario with one controller and write its run folder"
 
@@ -22,12 +23,14 @@ def _run_args(r: argparse.ArgumentParser) -> None:
     r.add_argument("--overwrite", action="store_true",
                    help="replace an existing run folder (only a folder hpa wrote)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    format_args(r)
     progress.add_arguments(r)
 
 
 def cmd_run(args) -> int:
     from amplifier import output, progress as progress_mod, recording, runner, scenario
 
+    check_format(args)
     if args.controller:  # --set controller.* goes to the controller that runs
         s = scenario.load_with_controller(args.scenario, args.overrides, args.controller)
     else:
@@ -37,7 +40,7 @@ def cmd_run(args) -> int:
     progress = progress_printer(s.simulation.duration, progress_mod.wanted(args))
     try:
         result = runner.run(s, out, overwrite=args.overwrite, plots=not args.no_plots,
-                            progress=progress)
+                            progress=progress, timeseries_format=args.timeseries_format)
     except (output.OutputError, FileExistsError) as exc:
         end_progress(progress, written=False)
         raise UsageError(f"{exc}; the simulation was not written") from None
@@ -67,7 +70,8 @@ def cmd_run(args) -> int:
 
 
 def summary_line(result) -> str:
-    """One line: scenario, controller, verdict, c2 and min margin (J)."""
+    """One line: scenario, controller, verdict, c2 and min margin (J; 0 below the run's
+    energy resolution, :func:`amplifier.passivity.resolved`)."""
     tr, v = result.trajectory, result.verdict
     if tr.status == "incomplete":
         head = f"INCOMPLETE ({tr.reason})"
@@ -75,9 +79,12 @@ def summary_line(result) -> str:
         head = f"FAILED ({tr.reason})"
     else:
         head = "PASSIVE" if v.passive else f"NOT PASSIVE ({len(v.main.violations)} violation(s))"
+    from amplifier.passivity import resolved
+
     trust = "" if v.trusted else f" (NOT TRUSTED: {v.trust_reason})"
+    c2, margin = (resolved(x, v.energy_resolution) for x in (v.main.c2, v.main.min_margin))
     return (f"{tr.scenario} / {tr.controller}: {head} under {v.storage} storage: "
-            f"c2 = {v.main.c2:.6g} J, min margin = {v.main.min_margin:.6g} J, "
+            f"c2 = {c2:.6g} J, min margin = {margin:.6g} J, "
             f"exergy residual = {v.energy_balance['exergy_residual']:.2e}{trust}")
 
 

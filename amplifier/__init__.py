@@ -12,9 +12,12 @@ API (``docs/reference.md``, "The Python API")::
     traj.columns["p"], traj.units["p"]               # numpy array, "Pa"
     result = amplifier.run(s, out="runs/mine")       # all three, and the run folder
     comparison = amplifier.compare(s, ["force_scaling", "closed"])
+    table = amplifier.sweep(s, {"load.mass": "5:15:lin:3"}).to_frame()   # results.csv
+    found = amplifier.worst(s, {"load.mass": "5:15"}, budget=20)         # worst.json
 
-Functions: :func:`load`, :func:`simulate`, :func:`judge`, :func:`run`, :func:`compare`
-(all in :mod:`amplifier.api`); bad input raises :class:`ScenarioError`. Importing the
+Functions: :func:`load`, :func:`simulate`, :func:`judge`, :func:`run`, :func:`compare`,
+:func:`plant_model` (in :mod:`amplifier.api`), :func:`sweep`, :func:`worst` (in
+:mod:`amplifier.campaign_api`); bad input raises :class:`ScenarioError`. Importing the
 package loads neither numba nor matplotlib; the figures are in :mod:`amplifier.plots`.
 """
 
@@ -22,12 +25,14 @@ from __future__ import annotations
 
 import importlib
 
-from amplifier.api import compare, judge, load, run, simulate
+from amplifier.api import compare, judge, load, plant_model, run, simulate
+from amplifier.campaign_api import sweep, worst
 
 __version__ = "0.1.0"
 
-__all__ = ["load", "simulate", "judge", "run", "compare", "ScenarioError", "Trajectory",
-           "Verdict", "RunResult", "Comparison", "__version__"]
+__all__ = ["load", "simulate", "judge", "run", "compare", "sweep", "worst", "plant_model",
+           "ScenarioError", "Trajectory", "Verdict", "RunResult", "Comparison",
+           "SweepResults", "WorstResult", "__version__"]
 
 _LAZY = {
     # name -> (module, attribute or None for the module itself): imported on first use
@@ -36,6 +41,8 @@ _LAZY = {
     "Verdict": ("amplifier.passivity", "Verdict"),
     "RunResult": ("amplifier.runner", "RunResult"),
     "Comparison": ("amplifier.api", "Comparison"),
+    "SweepResults": ("amplifier.campaign_api", "SweepResults"),
+    "WorstResult": ("amplifier.campaign_api", "WorstResult"),
 }
 
 

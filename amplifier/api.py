@@ -30,7 +30,7 @@ if TYPE_CHECKING:  # the real imports are in the functions (import amplifier sta
     from amplifier.scenario import Scenario
     from amplifier.trajectory import Trajectory
 
-__all__ = ["load", "simulate", "judge", "run", "compare", "Comparison"]
+__all__ = ["load", "simulate", "judge", "run", "compare", "Comparison", "plant_model"]
 
 
 # ---------------------------------------------------------------- scenarios
@@ -207,7 +207,8 @@ def _check_out(out: Path, overwrite: bool, s, what: str) -> None:
 
 def run(scenario: Scenario | str | Path, controller: Any = None, *,
         out: str | Path | None = None, overwrite: bool = False, plots: bool = True,
-        progress: Callable[[float], None] | None = None) -> RunResult:
+        progress: Callable[[float], None] | None = None,
+        timeseries_format: str = "csv") -> RunResult:
     """Simulate, judge and (with ``out``) write the run folder, as ``hpa run`` does.
 
     Parameters
@@ -226,6 +227,9 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
         Draw the PNG figures into the run folder.
     progress : callable, optional
         Called with the simulated time (s) now and then.
+    timeseries_format : {"csv", "parquet"}
+        The run folder's ``timeseries.csv``, or ``timeseries.parquet`` (needs pyarrow), as
+        ``hpa run --format``.
 
     Returns
     -------
@@ -238,6 +242,8 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
     ------
     amplifier.scenario.ScenarioError
         If the scenario or the controller is not valid.
+    ValueError, ImportError
+        For an unknown ``timeseries_format``, or ``parquet`` without pyarrow.
     amplifier.output.OutputError
         If ``out`` may not be written (a ``ValueError``; :class:`~amplifier.output.OutputExists`,
         also a ``FileExistsError``, when it exists and ``overwrite`` is False or it holds files
@@ -245,11 +251,12 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
     """
     from amplifier import report, runner
 
+    report.check_timeseries_format(timeseries_format)
     s = _with_controller(_scenario(scenario), controller)
     if out is not None:
         _check_out(Path(out), overwrite, s, "run folder")
     result = runner.run(s, None if out is None else Path(out), overwrite=overwrite,
-                        plots=plots, progress=progress)
+                        plots=plots, progress=progress, timeseries_format=timeseries_format)
     traj = result.trajectory
     traj.tolerance = s.monitor.tolerance
     traj.columns = report.timeseries_columns(traj, result.verdict)
@@ -274,7 +281,8 @@ class Comparison:
         ``force_rms_error`` N, ``position_rms_error`` m, ``air_mass_used`` kg,
         ``heat_destroyed`` J, ...
     runs : dict of str to RunResult
-        ``row label -> run`` (trajectory and verdict) when run in memory (no ``out``).
+        ``row label -> run`` (trajectory, verdict and, with a folder, its run folder) of
+        every controller that ran.
     folder : Path or None
         The comparison folder written, if any.
     """
@@ -283,6 +291,31 @@ class Comparison:
     rows: list[dict]
     runs: dict = field(default_factory=dict)
     folder: Path | None = None
+
+    def __repr__(self) -> str:
+        verdicts = ", ".join(
+            f"{r['controller']}: " + (r["status"] if r["status"] != "ok" else
+                                      "passive" if r["passive"] else "NOT passive")
+            for r in self.rows)
+        where = f", folder={str(self.folder)!r}" if self.folder is not None else ""
+        return f"Comparison(scenario={self.scenario!r}, {{{verdicts}}}{where})"
+
+    def plot(self, fig=None):
+        """The overlay of the controllers (``comparison.png``:
+        :func:`amplifier.plots.plot_comparison`).
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure or SubFigure, optional
+            An empty figure to fill; a new one when None.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from amplifier import plots
+
+        return plots.plot_comparison(self, fig=fig)
 
     def to_frame(self):
         """The rows as a :class:`pandas.DataFrame` indexed by controller (needs pandas)."""
@@ -296,8 +329,8 @@ class Comparison:
 
 
 def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None = None, *,
-            out: str | Path | None = None, overwrite: bool = False, jobs: int = 1
-            ) -> Comparison:
+            out: str | Path | None = None, overwrite: bool = False, jobs: int = 1,
+            timeseries_format: str = "csv") -> Comparison:
     """Run one scenario once per controller and compare them, as ``hpa compare`` does.
 
     Parameters
@@ -315,11 +348,14 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
         Replace an existing comparison folder at ``out``.
     jobs : int
         Parallel processes when writing a folder (0: one per core).
+    timeseries_format : {"csv", "parquet"}
+        Each run folder's time series with ``out``, as ``hpa compare --format``.
 
     Returns
     -------
     Comparison
-        ``.rows`` (as in ``comparison.json``), ``.runs`` (in memory only) and ``.folder``.
+        ``.rows`` (as in ``comparison.json``), ``.runs`` (label -> RunResult), ``.folder``;
+        ``.plot()`` draws ``comparison.png``, ``.to_frame()`` the rows as a DataFrame.
 
     Raises
     ------
@@ -343,10 +379,15 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
         raise _scenario_module.ScenarioError([f"{s.source}: controllers: expected at least "
                                               f"one controller, got none"])
     if out is not None:
+        from amplifier import report
+
+        report.check_timeseries_format(timeseries_format)
         out = Path(out)
         _check_out(out, overwrite, s, "comparison folder")
-        rows, folder = _compare.compare(s, configs, out, jobs=jobs, overwrite=overwrite)
-        return Comparison(s.name, rows, {}, folder)
+        runs: dict = {}
+        rows, folder = _compare.compare(s, configs, out, jobs=jobs, overwrite=overwrite,
+                                        timeseries_format=timeseries_format, runs=runs)
+        return Comparison(s.name, rows, runs, folder)
     names = _compare.folder_names(configs)
     runs = {}
     rows = []
@@ -357,3 +398,42 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
         runs[name] = result
         rows.append(row)
     return Comparison(s.name, rows, runs, None)
+
+
+# ---------------------------------------------------------------- the plant as a system
+
+
+def plant_model(scenario: Scenario | str | Path, controller: Any = None):
+    """The plant of a scenario as the simulator builds it, for
+    :func:`amplifier.plant.to_nlsys` and the plant's own functions (docs/physics.md §1-§5,
+    §10).
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A scenario from :func:`load`, or a path or bundled name to load.
+    controller : str, mapping or controller config, optional
+        As in :func:`simulate`; its supply-rate gain ``rho`` enters the plant's supply-rate
+        output ``s`` W (the scenario's own controller when None).
+
+    Returns
+    -------
+    amplifier.plant.PlantModel
+        Its parameters (``.named``, SI units), human profile and environment;
+        ``amplifier.plant.to_nlsys(model)`` is a python-control ``nlsys`` with inputs
+        ``u``, ``Fh`` N, ``Fe`` N and outputs ``x`` m, ``v`` m/s, ``p`` Pa, ``T`` K,
+        ``Fa`` N (and ``p2`` Pa where double-acting).
+
+    Raises
+    ------
+    amplifier.scenario.ScenarioError
+        If the scenario or the controller is not valid.
+    """
+    from amplifier import assemble
+    from amplifier.controllers import registry
+
+    s = _with_controller(_scenario(scenario), controller)
+    period = 0.0 if s.simulation.control_rate is None else 1.0 / s.simulation.control_rate
+    probe = assemble.plant_model(s)
+    built = registry.build(s.controller, assemble.plant_info(probe, period), s.base_dir)
+    return assemble.plant_model(s, rho=built.rho)

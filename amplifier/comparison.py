@@ -142,7 +142,7 @@ def _run_all(tasks, jobs: int, tick=lambda i: None) -> tuple[list, str | None]:
 
 
 def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, progress=None,
-            timeseries_format: str = "csv"):
+            timeseries_format: str = "csv", runs: dict | None = None):
     """Run ``s`` once per controller config, in parallel; write the comparison to ``out``.
 
     The whole folder is built in a hidden temporary sibling and renamed into place
@@ -159,6 +159,9 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
         Told when each controller finishes, and the final line.
     timeseries_format : {"csv", "parquet"}
         Each run folder's time series (:func:`amplifier.report.write_run`).
+    runs : dict, optional
+        Filled with ``label -> RunResult`` of each controller that ran (its trajectory,
+        verdict and run folder).
 
     Returns ``(rows, folder)``.
 
@@ -209,8 +212,7 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
             ran = [(n, r) for n, r in zip(names, results) if isinstance(r, runner.RunResult)]
             plots = []
             if ran:
-                figure = report.plots_module().plot_comparison(
-                    [(n, r.trajectory, r.verdict) for n, r in ran])
+                figure = report.plots_module().plot_comparison(dict(ran))
                 plots = [report.save_figure(figure, tmp / "comparison.png")]
             report.write_text_atomic(tmp / "comparison.md",
                                      comparison_markdown(s.name, rows, [p.name for p in plots]))
@@ -227,6 +229,8 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
     for r, name in zip(results, names):  # the folders now live under their final name
         if isinstance(r, runner.RunResult):
             r.folder = out / name
+            if runs is not None:
+                runs[name] = r
     if by is not None:
         raise workers.Stopped(by, f"the comparison of the controllers that ran is in "
                                   f"{out / 'comparison.json'}")

@@ -30,7 +30,7 @@ STORAGES = {
 }
 
 
-@dataclass
+@dataclass(repr=False)
 class StorageVerdict:
     """The verdict under one storage function (energies in J, times in s)."""
 
@@ -43,6 +43,11 @@ class StorageVerdict:
     S: np.ndarray = field(repr=False)
     margin: np.ndarray = field(repr=False)
 
+    def __repr__(self) -> str:
+        return (f"StorageVerdict(storage={self.storage!r}, passive={self.passive}, "
+                f"c2={self.c2:.6g} J, min_margin={self.min_margin:.6g} J, "
+                f"violations={len(self.violations)})")
+
     def summary(self) -> dict:
         """``{"c2", "min_margin", "passive", "max_generation", "first_violation"}``."""
         return {"c2": self.c2, "min_margin": self.min_margin, "passive": self.passive,
@@ -50,7 +55,7 @@ class StorageVerdict:
                 "first_violation": self.violations[0]["t_start"] if self.violations else None}
 
 
-@dataclass
+@dataclass(repr=False)
 class Verdict:
     """Everything the monitor concludes about one run (energies J, masses kg, forces N)."""
 
@@ -65,6 +70,47 @@ class Verdict:
     residual_tolerance: float = 1.0e-6
     """Largest relative exergy residual (``monitor.residual_tolerance``) a trusted verdict
     may have (docs/physics.md §8)."""
+
+    def __repr__(self) -> str:
+        trust = "" if self.trusted else ", trusted=False"
+        return (f"Verdict(passive={self.passive}, storage={self.storage!r}, "
+                f"c2={self.c2:.6g} J, min_margin={self.min_margin:.6g} J, "
+                f"violations={len(self.violations)}{trust})")
+
+    def to_dict(self) -> dict:
+        """The verdict as ``report.json`` holds it (docs/reference.md, "report.json"),
+        JSON-safe: non-finite numbers are None, energies J, times s, forces N, masses kg.
+
+        Returns
+        -------
+        dict
+            ``passive``, ``trusted``, ``trust_reason``, ``storage``, ``tolerance``, ``c2``,
+            ``min_supplied``, ``min_margin``, ``violations`` (``t_start``, ``t_end``,
+            ``worst``), ``max_generation``, ``storages`` (each storage function's
+            ``c2``, ``min_margin``, ``passive``, ``max_generation``, ``first_violation``),
+            ``energy_balance``, ``tracking``, ``air``; :func:`json.dumps` takes it as it is
+            (``allow_nan=False``).
+        """
+        from amplifier.report import to_jsonable
+
+        main = self.main
+        return to_jsonable({
+            "passive": bool(self.passive),
+            "trusted": bool(self.trusted),
+            "trust_reason": self.trust_reason,
+            "storage": self.storage,
+            "tolerance": self.tolerance,
+            "c2": main.c2,
+            "min_supplied": self.min_supplied,
+            "min_margin": main.min_margin,
+            "violations": [{"t_start": v["t_start"], "t_end": v["t_end"], "worst": v["worst"]}
+                           for v in main.violations],
+            "max_generation": main.max_generation,
+            "storages": {name: sv.summary() for name, sv in self.storages.items()},
+            "energy_balance": self.energy_balance,
+            "tracking": self.tracking,
+            "air": self.air,
+        })
 
     @property
     def trust_reason(self) -> str | None:

@@ -754,13 +754,42 @@ def run_figures(traj: Trajectory, verdict=None, *, ambient_p: float | None = Non
 # ---------------------------------------------------------------- comparison
 
 
-def plot_comparison(runs: Sequence[tuple[str, Trajectory, object]], fig=None) -> Figure:
+def comparison_runs(runs) -> list[tuple[str, Trajectory, object]]:
+    """``[(label, Trajectory, Verdict)]`` from what :func:`plot_comparison` takes.
+
+    Parameters
+    ----------
+    runs : Comparison, mapping or sequence
+        An :class:`amplifier.api.Comparison` (its ``.runs``), a mapping ``label ->
+        RunResult``, or a sequence of ``(label, Trajectory, Verdict)``.
+
+    Raises
+    ------
+    TypeError
+        For anything else.
+    """
+    if hasattr(runs, "runs") and hasattr(runs, "rows"):  # an amplifier.Comparison
+        runs = runs.runs
+    if isinstance(runs, dict):
+        return [(label, r.trajectory, r.verdict) for label, r in runs.items()]
+    try:
+        out = [(str(label), traj, verdict) for label, traj, verdict in runs]
+    except (TypeError, ValueError):
+        raise TypeError(f"runs: expected a Comparison, a mapping label -> RunResult or "
+                        f"(label, Trajectory, Verdict) triples, got {type(runs).__name__}"
+                        ) from None
+    return out
+
+
+def plot_comparison(runs, fig=None) -> Figure:
     """Overlay several controllers on one scenario: position (m), force Fa (N), margin (J).
 
     Parameters
     ----------
-    runs : sequence of (label, Trajectory, Verdict)
-        One entry per controller, drawn in this order (colours C0, C1, ...).
+    runs : Comparison, mapping or sequence of (label, Trajectory, Verdict)
+        What :func:`amplifier.compare` returned, a mapping ``label -> RunResult``, or one
+        ``(label, Trajectory, Verdict)`` per controller, drawn in this order (colours C0,
+        C1, ...).
     fig : matplotlib.figure.Figure or SubFigure, optional
         An empty figure to fill; a new one when None.
 
@@ -769,6 +798,7 @@ def plot_comparison(runs: Sequence[tuple[str, Trajectory, object]], fig=None) ->
     matplotlib.figure.Figure
         ``comparison.png`` of the comparison folder.
     """
+    runs = comparison_runs(runs)
     scenario = runs[0][1].scenario if runs else ""
     fig, (ax_x, ax_f, ax_m) = _panels(fig, 3, f"{scenario}: controllers compared",
                                       height_per_row=2.6)

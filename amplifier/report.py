@@ -220,7 +220,6 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
         numbers are ``None``. ``units`` maps every ``timeseries.csv`` column to its unit
         (:func:`amplifier.trajectory.units`, the table the CSV header follows).
     """
-    main = verdict.main
     failed = traj.status != "ok"
     status = traj.status if traj.status in ("ok", "incomplete") else "failed"
     n = traj.n
@@ -236,21 +235,7 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
         "reason": (traj.reason or "unknown failure") if failed else None,
         "t_reached": t_reached,
         "stop_state": stop_state,
-        "passive": bool(verdict.passive),
-        "trusted": bool(verdict.trusted),
-        "trust_reason": verdict.trust_reason,
-        "storage": verdict.storage,
-        "tolerance": verdict.tolerance,
-        "c2": main.c2,
-        "min_supplied": verdict.min_supplied,
-        "min_margin": main.min_margin,
-        "violations": [{"t_start": v["t_start"], "t_end": v["t_end"], "worst": v["worst"]}
-                       for v in main.violations],
-        "max_generation": main.max_generation,
-        "storages": {name: sv.summary() for name, sv in verdict.storages.items()},
-        "energy_balance": verdict.energy_balance,
-        "tracking": verdict.tracking,
-        "air": verdict.air,
+        **verdict.to_dict(),
         "solver": traj.solver,
         "rho": traj.rho,
         "diagnostics": traj.diagnostics,

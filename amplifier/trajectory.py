@@ -122,10 +122,56 @@ class Trajectory:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
 
+    def __repr__(self) -> str:
+        t = self.columns.get("t")
+        n = 0 if t is None else len(t)
+        span = f"{float(t[-1]):.6g} s" if n else "0 s"
+        reason = f", reason={self.reason!r}" if self.status != "ok" and self.reason else ""
+        return (f"Trajectory(scenario={self.scenario!r}, controller={self.controller!r}, "
+                f"status={self.status!r}, samples={n}, duration={span}{reason})")
+
     @property
     def n(self) -> int:
         """Number of samples."""
         return len(self.columns["t"])
+
+    @property
+    def t(self) -> np.ndarray:
+        """The sample times, s (the ``t`` column)."""
+        return self.columns["t"]
+
+    def plot(self, what: str = "tracking", *, verdict=None, fig=None):
+        """One of the run folder's figures of this run (docs/reference.md, "The run folder").
+
+        Parameters
+        ----------
+        what : {"tracking", "chamber", "storage", "exergy_balance"}
+            ``tracking``: position and forces; ``chamber``: pressures, temperatures, flows
+            and valve commands; ``storage``: the storage functions, the supply-rate integral
+            and the passivity margin; ``exergy_balance``: the exergy books (docs/physics.md §8).
+        verdict : Verdict, optional
+            Its verdict (:func:`amplifier.judge`; computed when needed and None).
+        fig : matplotlib.figure.Figure or SubFigure, optional
+            An empty figure to fill; a new one when None.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+
+        Raises
+        ------
+        ValueError
+            For an unknown ``what``.
+        """
+        from amplifier import plots
+
+        draw = {"tracking": plots.plot_tracking, "chamber": plots.plot_chamber,
+                "storage": plots.plot_storage, "exergy_balance": plots.plot_exergy_balance}
+        if what not in draw:
+            raise ValueError(f"what: expected one of {', '.join(map(repr, draw))}, got {what!r}")
+        if what == "chamber":
+            return draw[what](self, fig=fig)
+        return draw[what](self, verdict, fig=fig)
 
     @property
     def units(self) -> dict[str, str | None]:

@@ -11,9 +11,8 @@ from amplifier import output
 from amplifier import progress as progress_cli
 from amplifier.cli.common import SCENARIO_HELP, base_scenario_args
 from amplifier import workers
-from amplifier.sweeps.axes import count_variants
-from amplifier.sweeps.engine import prepare, run_sweep
-from amplifier.sweeps.variant import Context, _check_controllers, check_controller_keys
+from amplifier.sweeps.engine import check_plan, check_samples, claim, prepare, run_sweep
+from amplifier.sweeps.variant import Context
 
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_ALL_FAILED = 0, 2, 3
@@ -51,14 +50,9 @@ HELP = "run a scenario over a grid or random sample of its fields (results.csv, 
 
 def run(args) -> int:
     """``hpa sweep``: 0 done (whatever the verdicts), 2 bad input, 3 no variant ran."""
-    from amplifier.limits import MAX_VARIANTS
     from amplifier.scenario import ScenarioError
 
-    if args.samples is not None and args.samples < 1:
-        raise ScenarioError([f"{args.scenario}: --samples: must be >= 1, got {args.samples}"])
-    if args.samples is not None and args.samples > MAX_VARIANTS:
-        raise ScenarioError([f"{args.scenario}: --samples: {args.samples} is more than the "
-                             f"limit of {MAX_VARIANTS} variants of a sweep"])
+    check_samples(args.scenario, args.samples)
     if args.seed < 0:
         raise ScenarioError([f"{args.scenario}: --seed: must be >= 0, got {args.seed}"])
     if args.jobs < 0:
@@ -69,23 +63,10 @@ def run(args) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError([f"{args.scenario}: --duration: must be > 0 s, got {args.duration}"])
     ctx, axes = prepare(args.scenario, args.vary, args.overrides, args.duration)
-    if args.samples is None:
-        bad = [a.path for a in axes if a.scale != "list" and a.n <= 0]
-        if bad:
-            raise ScenarioError([f"{args.scenario}: --vary {p}: a grid needs a count "
-                                 f"(LO:HI:lin|log:N), or pass --samples N" for p in bad])
     controllers = [c.strip() for c in (args.controllers or "").split(",") if c.strip()]
     if args.controllers is not None and not controllers:
         raise ScenarioError([f"{args.scenario}: --controllers: give at least one name"])
-    total = count_variants(axes, args.samples) * max(1, len(controllers))
-    if total > MAX_VARIANTS:
-        what = "--samples" if args.samples is not None else "--vary"
-        raise ScenarioError([f"{args.scenario}: {what}: the sweep has {total} variants "
-                             f"(times the --controllers), more than the limit of "
-                             f"{MAX_VARIANTS}"])
-    if controllers:
-        _check_controllers(ctx, controllers)
-        check_controller_keys(ctx, controllers, axes)
+    check_plan(ctx, axes, args.samples, controllers)
     out = args.out or Path("runs") / ctx.data["name"] / "sweep"
     claim_folder(out, args, ctx)
     try:
@@ -120,18 +101,9 @@ def claim_folder(out: Path, args, ctx: Context) -> None:
     amplifier.output.OutputError
         A refused folder (exit code 2), nothing touched.
     """
-    resume = bool(getattr(args, "resume", False))
-    state = output.check(out, overwrite=bool(args.overwrite) or resume,
-                         protect=[output.scenario_file(ctx.source, args.scenario)],
-                         what="sweep folder", option=output.option_name(args),
-                         hint="pass --resume to continue it or --overwrite to start again")
-    if state == "marked" and resume:
-        kind = (output.marker_of(out) or {}).get("kind")
-        if kind != "sweep":
-            raise output.OutputError(f"{out}: --resume: is a {kind} folder, not a sweep "
-                                     f"folder; give the sweep's --out")
-        return
-    output.replace_with_empty(out, "sweep", overwrite=state == "marked")
+    claim(out, resume=bool(getattr(args, "resume", False)), overwrite=bool(args.overwrite),
+          protect=[output.scenario_file(ctx.source, args.scenario)],
+          option=output.option_name(args))
 
 
 def register_commands(register) -> None:

@@ -71,8 +71,8 @@ from __future__ import annotations
 from amplifier.sweeps.axes import (Axis, _fmt, _number, count_variants, grid_variants,
                                   integer_axis, parse_vary, sample_variant, variants)
 from amplifier.sweeps.engine import (Interrupted, SweepResult, _check_path, _error_row,
-                                    _field_value, _is_int_field, _record, _tkey, prepare,
-                                    run_sweep)
+                                     _field_value, _is_int_field, _record, _tkey, check_plan,
+                                     check_samples, claim, prepare, run_sweep)
 from amplifier.sweeps.executors import (BATCH_MAX, DaskExecutor, InlineExecutor,
                                        LocalExecutor, batch_size)
 from amplifier.sweeps.progress import Progress, _duration
@@ -87,7 +87,8 @@ from amplifier.sweeps.variant import (Context, _check_controllers, _dask_task, _
                                      run_variant, verdict_numbers)
 
 __all__ = ["Axis", "count_variants", "grid_variants", "integer_axis", "parse_vary",
-           "sample_variant", "variants", "Interrupted", "SweepResult", "prepare", "run_sweep",
+           "sample_variant", "variants", "Interrupted", "SweepResult", "check_plan",
+           "check_samples", "claim", "prepare", "run_sweep",
            "BATCH_MAX", "DaskExecutor", "InlineExecutor", "LocalExecutor", "batch_size",
            "Progress", "VERDICT_CODES", "VERDICT_COLORS", "verdict_of", "write_report",
            "BOOL_COLUMNS", "FLOAT_COLUMNS", "INDEX_COLUMN", "RESULT_COLUMNS", "STATUSES", "ResultWriter",

@@ -46,15 +46,23 @@ def prepare(scenario_path, vary: Sequence[str], overrides: Sequence[str] = (),
             duration: float | None = None, compiled: bool | None = None):
     """``(ctx, axes)`` for a sweep: the scenario loaded and every ``--vary`` checked.
 
-    Raises ``ScenarioError`` (one line per problem) for bad input.
+    ``scenario_path`` is a file, a bundled name, or a :class:`~amplifier.scenario.Scenario`
+    (its fields validated again with the overrides applied). Raises ``ScenarioError`` (one
+    line per problem) for bad input.
     """
     from amplifier import scenario
-    from amplifier.scenario import ScenarioError
+    from amplifier.scenario import Scenario, ScenarioError
 
     overrides = list(overrides)
     if duration is not None:
         overrides.append(f"simulation.duration={_fmt(duration)}")
-    s = scenario.load(scenario_path, overrides)
+    if isinstance(scenario_path, Scenario):
+        base = scenario_path
+        scenario_path = base.source
+        s = scenario.from_dict(scenario.to_dict(base), source=str(base.source),
+                               base_dir=base.base_dir, overrides=overrides)
+    else:
+        s = scenario.load(scenario_path, overrides)
     problems, axes = [], []
     for text in vary:
         try:
@@ -82,6 +90,65 @@ def prepare(scenario_path, vary: Sequence[str], overrides: Sequence[str] = (),
                   paths=tuple(paths), default_controller=s.controller.type, compiled=compiled,
                   integer_paths=tuple(a.path for a in axes if a.integer))
     return ctx, axes
+
+
+def check_samples(source, samples: int | None) -> None:
+    """Refuse a ``--samples`` count below 1 or above the limit (``ScenarioError``)."""
+    from amplifier.limits import MAX_VARIANTS
+    from amplifier.scenario import ScenarioError
+
+    if samples is not None and samples < 1:
+        raise ScenarioError([f"{source}: --samples: must be >= 1, got {samples}"])
+    if samples is not None and samples > MAX_VARIANTS:
+        raise ScenarioError([f"{source}: --samples: {samples} is more than the limit of "
+                             f"{MAX_VARIANTS} variants of a sweep"])
+
+
+def check_plan(ctx: Context, axes: Sequence[Axis], samples: int | None,
+               controllers: Sequence[str]) -> None:
+    """Refuse a sweep that cannot run as given (``ScenarioError``, one line per problem): a
+    grid axis without a count, more variants than the limit, a controller the scenario does
+    not know or one without a varied ``controller.*`` key."""
+    from amplifier.limits import MAX_VARIANTS
+    from amplifier.scenario import ScenarioError
+    from amplifier.sweeps.variant import _check_controllers, check_controller_keys
+
+    if samples is None:
+        bad = [a.path for a in axes if a.scale != "list" and a.n <= 0]
+        if bad:
+            raise ScenarioError([f"{ctx.source}: --vary {p}: a grid needs a count "
+                                 f"(LO:HI:lin|log:N), or pass --samples N" for p in bad])
+    total = count_variants(axes, samples) * max(1, len(controllers))
+    if total > MAX_VARIANTS:
+        what = "--samples" if samples is not None else "--vary"
+        raise ScenarioError([f"{ctx.source}: {what}: the sweep has {total} variants (times "
+                             f"the --controllers), more than the limit of {MAX_VARIANTS}"])
+    if controllers:
+        _check_controllers(ctx, controllers)
+        check_controller_keys(ctx, controllers, axes)
+
+
+def claim(out: Path, *, resume: bool, overwrite: bool, protect: Sequence = (),
+          option: str = "--out") -> None:
+    """Check the sweep folder ``out`` (:func:`amplifier.output.check`) and make it ready:
+    a missing or empty one, or a marked one with ``overwrite``, becomes an empty marked
+    sweep folder now; with ``resume`` a marked sweep folder is continued as it is.
+
+    Raises
+    ------
+    amplifier.output.OutputError
+        A refused folder (exit code 2), nothing touched.
+    """
+    state = output.check(out, overwrite=overwrite or resume, protect=list(protect),
+                         what="sweep folder", option=option,
+                         hint="pass --resume to continue it or --overwrite to start again")
+    if state == "marked" and resume:
+        kind = (output.marker_of(out) or {}).get("kind")
+        if kind != "sweep":
+            raise output.OutputError(f"{out}: --resume: is a {kind} folder, not a sweep "
+                                     f"folder; give the sweep's --out")
+        return
+    output.replace_with_empty(out, "sweep", overwrite=state == "marked")
 
 
 def _field_value(data, path: str):

@@ -272,7 +272,8 @@ def test_api_names_are_functions_with_signatures():
     import amplifier.comparison
     import amplifier.simulation
 
-    for name in ("load", "simulate", "judge", "run", "compare"):
+    for name in ("load", "simulate", "judge", "run", "compare", "sweep", "worst",
+                 "plant_model"):
         fn = getattr(amplifier, name)
         assert isinstance(fn, types.FunctionType), name
         assert "scenario" in inspect.signature(fn).parameters or name in ("judge", "load")
@@ -316,3 +317,120 @@ def test_readme_python_example_runs(tmp_path):
     assert "passive_force_scaling: passive True" in done.stdout
     assert (tmp_path / "wall-contact.png").stat().st_size > 10_000
     assert json.loads((tmp_path / "runs" / "api-example" / "report.json").read_text())["units"]
+
+
+# ---------------------------------------------------------------- objects: t, plot, repr, to_dict
+
+
+def test_reprs_are_one_short_line(api_run):
+    """``repr`` of the API's objects names what they are in one short line (no arrays)."""
+    s, traj, verdict = api_run
+    result = amplifier.run(s, controller="closed", plots=False)
+    for obj in (traj, verdict, verdict.main, *verdict.storages.values()):
+        text = repr(obj)
+        assert "\n" not in text and len(text) < 200, text
+    assert "wall-contact" in repr(traj) and f"samples={traj.n}" in repr(traj)
+    assert "status='ok'" in repr(traj) and "duration=0.3 s" in repr(traj)
+    assert len(repr(result)) < 400
+
+
+def test_trajectory_t_is_the_time_column(api_run):
+    _, traj, _ = api_run
+    assert traj.t is traj.columns["t"] and traj.units["t"] == "s"
+    assert traj.t[0] == 0.0 and np.all(np.diff(traj.t) > 0)
+
+
+def test_verdict_to_dict_is_report_json_and_round_trips(cli_run, api_run):
+    """``Verdict.to_dict()`` is the verdict part of ``report.json``, and JSON as it is."""
+    _, report, _, _ = cli_run
+    _, _, verdict = api_run
+    d = verdict.to_dict()
+    assert json.loads(json.dumps(d, allow_nan=False)) == d
+    assert {k: report[k] for k in d} == d
+    assert list(d) == [k for k in report if k in d]  # in report.json's order
+
+
+@pytest.mark.parametrize("what", ["tracking", "chamber", "storage", "exergy_balance"])
+def test_trajectory_plot_draws_each_run_figure(api_run, what):
+    _, traj, verdict = api_run
+    fig = traj.plot(what, verdict=verdict)
+    assert len(fig.axes) >= 2 and all(ax.has_data() for ax in fig.axes)
+
+
+def test_trajectory_plot_refuses_an_unknown_figure(api_run):
+    with pytest.raises(ValueError, match="what"):
+        api_run[1].plot("nope")
+
+
+def test_comparison_plot_takes_the_comparison(tmp_path):
+    """``Comparison.plot()`` and ``plots.plot_comparison(comparison)`` draw the overlay, in
+    memory and from a written comparison (its ``.runs`` hold the controllers that ran)."""
+    from amplifier import plots
+
+    s = amplifier.load(WALL, SHORT)  # force_scaling violates from t = 0.107 s
+    for out in (None, tmp_path / "cmp"):
+        c = amplifier.compare(s, ["force_scaling", "closed"], out=out)
+        assert list(c.runs) == ["force_scaling", "closed"]
+        assert "\n" not in repr(c) and "force_scaling: NOT passive" in repr(c)
+        for fig in (c.plot(), plots.plot_comparison(c)):
+            assert len(fig.axes) >= 3 and all(ax.has_data() for ax in fig.axes)
+    with pytest.raises(TypeError, match="runs"):
+        plots.plot_comparison(42)
+
+
+# ---------------------------------------------------------------- sweep and worst
+
+
+def test_sweep_returns_results_csv_in_memory_and_with_a_folder(tmp_path):
+    """``amplifier.sweep`` gives the rows of ``hpa sweep``'s ``results.csv``, the same in
+    memory (nothing left on disk) as with ``out``, in variant order."""
+    from amplifier import sweeps
+
+    s = amplifier.load(WALL, {"simulation.duration": 0.05})
+    vary = {"load.mass": "1:3:lin:2", "human.damping": [20.0, 50.0]}
+    mine = amplifier.sweep(s, vary, controllers=["closed", "force_scaling"])
+    assert mine.folder is None and "\n" not in repr(mine)
+    written = amplifier.sweep(s, vary, controllers=["closed", "force_scaling"],
+                              out=tmp_path / "sw")
+    head, rows = sweeps.read_results(tmp_path / "sw" / "results.csv")
+    assert mine.columns == written.columns == head
+    assert mine.rows == written.rows == rows
+    assert [(r["variant"], r["controller"]) for r in rows] == [
+        (i, c) for i in range(4) for c in ("closed", "force_scaling")]
+    assert (tmp_path / "sw" / "sweep.md").exists()
+    pytest.importorskip("pandas")
+    frame = mine.to_frame()
+    assert list(frame.columns) == head and len(frame) == 8
+
+
+def test_sweep_refuses_bad_input_with_the_command_lines():
+    with pytest.raises(amplifier.ScenarioError, match="load.nope"):
+        amplifier.sweep(WALL, {"load.nope": "1:2:lin:2"})
+    with pytest.raises(amplifier.ScenarioError, match="needs a count"):
+        amplifier.sweep(WALL, ["load.mass=1:2"])
+    with pytest.raises(amplifier.ScenarioError, match="samples"):
+        amplifier.sweep(WALL, ["load.mass=1:2"], samples=0)
+
+
+def test_worst_returns_worst_json_and_the_worst_scenario(tmp_path):
+    """``amplifier.worst`` gives ``worst.json``'s document and ``worst.yaml``'s scenario,
+    in memory as with ``out``; the scenario replays the worst margin."""
+    s = amplifier.load(WALL, {"simulation.duration": 0.05})
+    kw = dict(budget=4, method="direct")
+    mine = amplifier.worst(s, {"load.mass": "1:3"}, **kw)
+    written = amplifier.worst(s, {"load.mass": "1:3"}, out=tmp_path / "w", **kw)
+    doc = json.loads((tmp_path / "w" / "worst.json").read_text())
+    assert {k: v for k, v in written.doc.items() if k != "wall_time"} == {
+        k: v for k, v in doc.items() if k != "wall_time"}
+    assert mine.history == written.history == doc["history"] and len(doc["history"]) == 4
+    assert "\n" not in repr(mine) and mine.folder is None
+    again = amplifier.run(mine.scenario, plots=False)
+    assert again.verdict.min_margin == mine.worst["replay_min_margin"]
+
+
+def test_plant_model_gives_to_nlsys_its_model():
+    from amplifier import plant
+
+    sysm = plant.to_nlsys(amplifier.plant_model(WALL))
+    assert sysm.input_labels == ["u", "Fh", "Fe"]
+    assert sysm.output_labels == ["x", "v", "p", "T", "Fa"]

@@ -166,6 +166,45 @@ def _legend(ax, extra: Iterable = (), offset: float = 0.0) -> None:
                   borderaxespad=0.0, fontsize=8, framealpha=0.9)
 
 
+def fit_to_data(ax, arrays: Sequence[np.ndarray], pad: float = 0.08) -> None:
+    """Set the y-axis of ``ax`` to the range of ``arrays`` (finite values), padded by
+    ``pad`` of it, so that reference lines far outside (an ambient and a supply level)
+    do not squash the data; nothing changes without finite data."""
+    finite = [np.asarray(a, dtype=float)[np.isfinite(a)] for a in arrays if a is not None]
+    finite = [a for a in finite if a.size]
+    if not finite:
+        return
+    lo = min(float(a.min()) for a in finite)
+    hi = max(float(a.max()) for a in finite)
+    span = hi - lo
+    margin = pad * span if span > 0 else max(abs(hi), 1e-12) * 1e-3
+    ax.set_ylim(lo - margin, hi + margin)
+
+
+def robust_scale(ax, arrays: Sequence[np.ndarray], ratio: float = 8.0) -> bool:
+    """A symmetric-log y-axis for curves of very different sizes, else nothing.
+
+    When the largest curve's peak ``|y|`` is more than ``ratio`` times the smallest's, the
+    axis is linear up to the smallest peak and logarithmic beyond, so a curve of ±5 N stays
+    readable beside one of ±75 N. Returns whether it did so.
+    """
+    peaks = [float(np.max(np.abs(a[np.isfinite(a)]))) for a in arrays
+             if a is not None and np.any(np.isfinite(a))]
+    peaks = [v for v in peaks if v > 0]
+    if len(peaks) < 2 or max(peaks) <= ratio * min(peaks):
+        return False
+    ax.set_yscale("symlog", linthresh=min(peaks))
+    return True
+
+
+def _shown(value: float, verdict) -> float:
+    """An energy J as shown: 0 below the run's energy resolution
+    (:func:`amplifier.passivity.resolved`)."""
+    from amplifier.passivity import resolved
+
+    return resolved(value, getattr(verdict, "energy_resolution", None))
+
+
 def _name(traj: Trajectory) -> str:
     return f"{traj.scenario} / {traj.controller}"
 
@@ -313,12 +352,14 @@ def plot_pressure(traj: Trajectory, ax=None, *, ambient_p: float | None = None,
           label="p (chamber)" if p2 is None else "p (cap side, chamber 1)")
     if p2 is not None:
         _line(ax, t, p2 / 1e5, color="C2", lw=1.4, label="p2 (rod side, chamber 2)")
+    data = [y / 1e5 for y in (p, p2) if y is not None]
     if ambient_p is not None:
         ax.axhline(ambient_p / 1e5, color="0.4", ls=":", lw=1.2,
                    label=f"ambient {ambient_p / 1e5:.3g} bar")
     if supply_p is not None:
         ax.axhline(supply_p / 1e5, color="C3", ls="--", lw=1.2,
                    label=f"supply {supply_p / 1e5:.3g} bar")
+    fit_to_data(ax, data)  # the levels are in the legend; a swing of 0.08 bar stays visible
     ax.set_title("Pressure (absolute)", fontsize=10)
     ax.set_ylabel("pressure [bar abs]")
     ax.set_xlabel("time t [s]")
@@ -372,9 +413,11 @@ def plot_flows(traj: Trajectory, ax=None) -> Figure:
     """
     ax, fig = _axes(ax)
     t = _col(traj, "t")
+    double = _col(traj, "p2") is not None
     for name, color in (("mdot_in", "C0"), ("mdot_out", "C3")):
         y = _col(traj, name)
-        _line(ax, t, None if y is None else 1e3 * y, color=color, lw=1.2, label=name)
+        _line(ax, t, None if y is None else 1e3 * y, color=color, lw=1.2,
+              label=name + (" (cap side)" if double else ""))
     for name, color in (("mdot_in2", "C2"), ("mdot_out2", "C1")):  # the rod side (§10)
         y = _col(traj, name)
         if y is not None:
@@ -382,16 +425,23 @@ def plot_flows(traj: Trajectory, ax=None) -> Figure:
     ax.set_ylabel("mass flow [g/s]")
     ax.set_xlabel("time t [s]")
     ax.set_title("Valve mass flows (and command)", fontsize=10)
-    u = _col(traj, "u")
+    u, u2 = _col(traj, "u"), _col(traj, "u2")
     extra = []
     offset = 0.0
     if u is not None:
         ax_u = ax.twinx()
         td, ud = decimate(t, u)
-        (h,) = ax_u.plot(td, ud, color="0.5", lw=0.8, alpha=0.7, label="u (valve command)")
-        ax_u.set_ylim(-1.1, 1.1)
-        ax_u.set_ylabel("valve command u [-1..1]")
+        (h,) = ax_u.plot(td, ud, color="0.5", lw=0.8, alpha=0.7,
+                         label="u (valve command)" if u2 is None
+                         else "u (cap-side valve command)")
         extra.append(h)
+        if u2 is not None:  # dual_three_way: the rod side's own valve (docs/physics.md §10)
+            td, ud = decimate(t, u2)
+            (h,) = ax_u.plot(td, ud, color="C4", lw=0.8, ls="--", alpha=0.8,
+                             label="u2 (rod-side valve command)")
+            extra.append(h)
+        ax_u.set_ylim(-1.1, 1.1)
+        ax_u.set_ylabel("valve command [-1..1]")
         width = ax.get_position().width * fig.get_figwidth()
         offset = 0.75 / width if width > 0 else 0.1
     _legend(ax, extra, offset=offset)
@@ -416,12 +466,23 @@ def plot_storages(traj: Trajectory, verdict=None, ax=None) -> Figure:
     verdict = _verdict(traj, verdict)
     ax, fig = _axes(ax)
     t = _col(traj, "t")
-    _line(ax, t, _col(traj, "W_ex"), color="C0", lw=1.2, label="W_ex (exergy)")
-    _line(ax, t, _col(traj, "W_adb"), color="C1", lw=1.2, label="W_adb (adiabatic)")
-    _line(ax, t, _col(traj, "W_iso"), color="C2", lw=1.2, label="W_iso (isothermal)")
+    joint = _col(traj, "p2") is not None  # double-acting: the joint storages of §10
+    both = " of both chambers" if joint else ""
+    _line(ax, t, _col(traj, "W_ex"), color="C0", lw=1.2,
+          label="W_ex (joint exergy" + both + ")" if joint else "W_ex (exergy)")
+    if joint:
+        _line(ax, t, _col(traj, "W_ex_cap"), color="C0", lw=0.9, ls="--",
+              label="cap side's part of W_ex")
+        _line(ax, t, _col(traj, "W_ex_rod"), color="C0", lw=0.9, ls=":",
+              label="rod side's part of W_ex")
+    _line(ax, t, _col(traj, "W_adb"), color="C1", lw=1.2,
+          label="W_adb (joint adiabatic)" if joint else "W_adb (adiabatic)")
+    _line(ax, t, _col(traj, "W_iso"), color="C2", lw=1.2,
+          label="W_iso (joint isothermal)" if joint else "W_iso (isothermal)")
     _line(ax, t, np.asarray(verdict.main.S, dtype=float), color="k", lw=1.6,
           label=f"S (monitor: kinetic + controller\n+ {verdict.storage})")
-    ax.set_title("Storage functions", fontsize=10)
+    ax.set_title("Storage functions" + (" (double-acting: joint storages of both chambers, "
+                                        "docs/physics.md §10)" if joint else ""), fontsize=10)
     ax.set_ylabel("energy [J]")
     ax.set_xlabel("time t [s]")
     _legend(ax)
@@ -450,9 +511,9 @@ def plot_supplied(traj: Trajectory, verdict=None, ax=None) -> Figure:
     band = _shade_violations(ax, main.violations, t)
     _line(ax, t, _col(traj, "supplied"), color="C0", lw=1.4, label="supplied = integral of s")
     ax.axhline(-main.c2, color=_VIOLATION_COLOR, ls="--", lw=1.2,
-               label=f"-c2 = -S(0) = {-main.c2:.4g} J")
+               label=f"-c2 = -S(0) = {-_shown(main.c2, verdict):.4g} J")
     ax.set_title("Supply-rate integral must stay above -c2 "
-                 f"(min supplied {verdict.min_supplied:.4g} J)", fontsize=10)
+                 f"(min supplied {_shown(verdict.min_supplied, verdict):.4g} J)", fontsize=10)
     ax.set_ylabel("energy [J]")
     ax.set_xlabel("time t [s]")
     _legend(ax, [band] if band is not None else [])
@@ -543,7 +604,7 @@ def plot_margin(traj: Trajectory, verdict=None, ax=None, *, scale: str = "symlog
     else:
         ax.set_ylabel("margin [J]")
     n = len(main.violations)
-    ax.set_title(f"Margin (min {main.min_margin:.4g} J, {n} violation "
+    ax.set_title(f"Margin (min {_shown(main.min_margin, verdict):.4g} J, {n} violation "
                  f"interval{'s' if n != 1 else ''}, max generation "
                  f"{main.max_generation:.4g} J)", fontsize=10)
     ax.set_xlabel("time t [s]")
@@ -800,24 +861,30 @@ def plot_comparison(runs, fig=None) -> Figure:
     """
     runs = comparison_runs(runs)
     scenario = runs[0][1].scenario if runs else ""
-    fig, (ax_x, ax_f, ax_m) = _panels(fig, 3, f"{scenario}: controllers compared",
-                                      height_per_row=2.6)
+    double = any(_col(traj, "p2") is not None for _, traj, _ in runs)
+    names = ["x", "Fh", "Fa", "p"] + (["p2"] if double else []) + ["margin"]
+    fig, axes = _panels(fig, len(names), f"{scenario}: controllers compared",
+                        height_per_row=2.2)
+    ax = dict(zip(names, axes))
     reference_drawn = False
     margins = []
+    drawn: dict[str, list] = {name: [] for name in names}
     violations: list[dict] = []
     tolerance = 0.0
     for i, (label, traj, verdict) in enumerate(runs):
         color = f"C{i % 10}"
         t = _col(traj, "t")
         if traj.has_position_reference and not reference_drawn:
-            _line(ax_x, t, _col(traj, "x_ref"), color="k", lw=1.0, ls="--",
+            _line(ax["x"], t, _col(traj, "x_ref"), color="k", lw=1.0, ls="--",
                   label="x_ref (human's target)")
             reference_drawn = True
-        _line(ax_x, t, _col(traj, "x"), color=color, lw=1.2, label=label)
-        _line(ax_f, t, _col(traj, "Fa"), color=color, lw=1.2, label=f"{label}: Fa")
-        if traj.has_force_reference:
-            _line(ax_f, t, _col(traj, "Fa_ref"), color=color, lw=0.8, ls="--", alpha=0.7,
-                  label=f"{label}: Fa_ref")
+        for name in ("x", "Fh", "Fa", "p", "p2"):
+            y = _col(traj, name)
+            if name not in ax or y is None:
+                continue
+            y = y / 1e5 if name in ("p", "p2") else y
+            drawn[name].append(y)
+            _line(ax[name], t, y, color=color, lw=1.1, label=label)
         status = "passive" if verdict.passive else "NOT passive"
         if getattr(traj, "status", "ok") != "ok":
             status += ", failed"
@@ -825,15 +892,27 @@ def plot_comparison(runs, fig=None) -> Figure:
         margins.append(margin)
         tolerance = max(tolerance, float(verdict.tolerance))
         violations += list(verdict.main.violations)
-        _line(ax_m, t, margin, color=color, lw=1.2,
-              label=f"{label} ({status},\nmin {verdict.main.min_margin:.3g} J)")
+        _line(ax["margin"], t, margin, color=color, lw=1.2,
+              label=f"{label} ({status},\nmin {_shown(verdict.main.min_margin, verdict):.3g} J)")
         if verdict.main.violations and len(t):
             tw, yw = _worst_points(t, margin, verdict.main.violations)
-            ax_m.plot(tw, yw, ls="none", marker="v", ms=6, color=color, zorder=5)
-    ax_x.set_title("Position", fontsize=10)
-    ax_x.set_ylabel("position x [m]")
-    ax_f.set_title("Actuator force", fontsize=10)
-    ax_f.set_ylabel("force [N]")
+            ax["margin"].plot(tw, yw, ls="none", marker="v", ms=6, color=color, zorder=5)
+    titles = {"x": ("Position", "position x [m]"),
+              "Fh": ("Human force Fh (what is amplified)", "Fh [N]"),
+              "Fa": ("Actuator force Fa", "Fa [N]"),
+              "p": ("Pressure" + (" of the cap side (chamber 1)" if double else ""),
+                    "p [bar abs]"),
+              "p2": ("Pressure of the rod side (chamber 2)", "p2 [bar abs]")}
+    for name, (title, ylabel) in titles.items():
+        if name not in ax:
+            continue
+        if name in ("Fh", "Fa") and robust_scale(ax[name], drawn[name]):
+            title += " (symmetric log: small curves stay readable)"
+        if name in ("p", "p2"):
+            fit_to_data(ax[name], drawn[name])
+        ax[name].set_title(title, fontsize=10)
+        ax[name].set_ylabel(ylabel)
+    ax_m = ax["margin"]
     ax_m.axhline(0.0, color=_VIOLATION_COLOR, ls="--", lw=1.0, label="margin = 0 (P11 bound)")
     if margins:
         everything = np.concatenate(margins)
@@ -843,8 +922,11 @@ def plot_comparison(runs, fig=None) -> Figure:
     ax_m.set_title("Passivity margin = supplied + c2 (must stay >= -tolerance; "
                    "symmetric log; markers: worst point of each violation)", fontsize=10)
     ax_m.set_ylabel("margin [J]")
-    for ax in (ax_x, ax_f, ax_m):
-        _legend(ax)
+    for a in axes[:-1]:
+        a.set_xlabel("")
+    for name, a in ax.items():
+        if name in ("x", "margin"):
+            _legend(a)
     return fig
 
 

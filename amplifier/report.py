@@ -49,7 +49,9 @@ CAPTIONS = {
                            "W_ex - W_ex(0) against the sum of the integrated mechanical, fluid "
                            "and thermal ports (J), each port, and the closure error below."),
     "comparison.png": ("Controllers compared",
-                       "Position, actuator force and passivity margin of each controller."),
+                       "One panel per quantity: position, human force Fh, actuator force Fa, "
+                       "pressure (both chambers where double-acting) and passivity margin "
+                       "of each controller."),
 }
 """``file name -> (title, caption)`` of the figures in ``report.md``."""
 

@@ -283,6 +283,8 @@ def columns(s, model: plant.PlantModel, controller: Controller, t, states, outpu
                "mdot_out2": o.mdot_out2, "Q2": o.Q2}
         if p.valve_config == 2.0:
             rod["u2"] = o.u2
+        rod["W_ex_cap"], rod["W_ex_rod"] = joint_storage.exergy_parts(
+            m, T, m2, T2, x, gamma=p.gamma, T0=p.T0, **geo)
     else:
         storages = {"W_ex": storage.exergy(m, T, x, gamma=p.gamma, T0=p.T0, **kw),
                     "W_adb": storage.adiabatic(m, T, x, gamma=p.gamma, **kw),

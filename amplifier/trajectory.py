@@ -47,6 +47,8 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "mdot_out2": ("kg/s", "mass flow out of the rod-side chamber"),
     "Q2": ("W", "heat into the rod-side gas"),
     "u2": ("1", "rod-side valve command (dual_three_way), -1..1"),
+    "W_ex_cap": ("J", "the cap-side chamber's part of the joint exergy W_ex2 (§10)"),
+    "W_ex_rod": ("J", "the rod-side chamber's part of the joint exergy W_ex2 (§10)"),
 }
 """Every time-series column: ``name -> (unit, meaning)``; CSV order follows this dict.
 

@@ -64,6 +64,19 @@ def test_exergy_is_the_textbook_form_and_non_negative(s):
 
 @settings(max_examples=300, deadline=None)
 @given(states)
+def test_the_chambers_parts_add_up_to_the_joint_exergy(s):
+    """Each chamber's part (its air against its dead state at the joint balance) is >= 0,
+    and the two add up to W_ex2 (the rod's term is the balance pressures' work), to the
+    round-off of the terms summed."""
+    m1, T1, m2, T2, x = state(*s)
+    w1, w2 = js.exergy_parts(m1, T1, m2, T2, x, R=R, gamma=GAMMA, T0=T0, **GEOM)
+    w = js.exergy(m1, T1, m2, T2, x, R=R, gamma=GAMMA, T0=T0, **GEOM)
+    assert w1 >= 0.0 and w2 >= 0.0
+    assert abs((w1 + w2) - w) <= 8 * np.finfo(float).eps * max(w1 + w2, w, 1e-300)
+
+
+@settings(max_examples=300, deadline=None)
+@given(states)
 def test_adiabatic_is_the_textbook_form_and_below_the_exergy(s):
     m1, T1, m2, T2, x = state(*s)
     w = js.adiabatic(m1, T1, m2, T2, x, R=R, gamma=GAMMA, **GEOM)

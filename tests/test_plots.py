@@ -171,3 +171,71 @@ def test_sweep_map_axes_carry_units_and_respect_bounds():
                                colors=["g", "r", "0.5", "k"],
                                verdict_of=lambda r: "passive", facts=facts[:1])
     assert one.axes[0].get_xlim()[0] >= 0.0 and one.axes[0].get_ylabel() == "min margin [J]"
+
+
+# ---------------------------------------------------------------- comparison and both actuators
+
+
+def double_acting(traj: Trajectory, dual: bool = True) -> Trajectory:
+    """``traj`` with the rod side's columns of a double-acting run (``u2``: dual 3-way)."""
+    import dataclasses
+
+    n, t = traj.n, traj.columns["t"]
+    cols = dict(traj.columns, p2=1.6e5 + 4e3 * np.cos(t), T2=293.15 + np.cos(2 * t),
+                m2=np.full(n, 8e-5), mdot_in2=np.zeros(n), mdot_out2=np.zeros(n), Q2=np.zeros(n),
+                W_ex_cap=0.6 * traj.columns["W_ex"], W_ex_rod=0.4 * traj.columns["W_ex"])
+    if dual:
+        cols["u2"] = -traj.columns["u"]
+    return dataclasses.replace(traj, columns=cols)
+
+
+def _labels(fig) -> set[str]:
+    return {line.get_label() for ax in fig.axes for line in ax.get_lines()}
+
+
+@pytest.mark.parametrize("double", [False, True], ids=["single", "double"])
+def test_comparison_draws_every_quantity_in_its_own_panel(double):
+    """``comparison.png``: position, Fh, Fa, the pressure(s) and the margin, one panel each,
+    every panel with a curve of every controller; the rod side's pressure where
+    double-acting."""
+    base = synthetic()
+    runs = []
+    for k, scale in enumerate((1.0, 15.0, 0.5, 3.0, 1.0, 8.0)):  # 6 controllers
+        tr = double_acting(base) if double else base
+        tr = Trajectory(tr.scenario, f"c{k}", dict(tr.columns, Fa=scale * tr.columns["Fa"]),
+                        rho=tr.rho, has_force_reference=True, has_position_reference=True)
+        runs.append((f"c{k}", tr, passivity.judge(tr)))
+    fig = plots.plot_comparison(runs)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert len(fig.axes) == (6 if double else 5)
+    assert any("Human force Fh" in x for x in titles) and any("Actuator force" in x for x in titles)
+    assert any("rod side" in x for x in titles) == double
+    for ax in fig.axes:
+        assert len([ln for ln in ax.get_lines() if ln.get_label().startswith("c")]) >= 6
+    fa = next(ax for ax in fig.axes if ax.get_title().startswith("Actuator force"))
+    assert fa.get_yscale() == "symlog"  # 0.5x next to 15x: the small curves stay readable
+
+
+def test_pressure_axis_fits_the_swing_not_the_supply():
+    """A 1.60-1.68 bar swing fills the pressure axis; the ambient and supply levels far
+    outside it stay in the legend."""
+    traj = synthetic()
+    t = traj.columns["t"]
+    traj.columns["p"] = 1.64e5 + 4e3 * np.sin(t)
+    fig = plots.plot_pressure(traj, ambient_p=101325.0, supply_p=6e5)
+    lo, hi = fig.axes[0].get_ylim()
+    assert 1.55 < lo < 1.60 and 1.68 < hi < 1.73
+    assert {"ambient 1.01 bar", "supply 6 bar"} <= _labels(fig)
+
+
+def test_double_acting_figures_name_the_joint_exergy_its_parts_and_u2():
+    traj = double_acting(synthetic())
+    verdict = passivity.judge(traj)
+    storage = plots.plot_storages(traj, verdict)
+    names = _labels(storage)
+    assert "W_ex (joint exergy of both chambers)" in names
+    assert {"cap side's part of W_ex", "rod side's part of W_ex"} <= names
+    flows = plots.plot_flows(traj)
+    assert {"u2 (rod-side valve command)", "mdot_in (cap side)"} <= _labels(flows)
+    single = plots.plot_storages(synthetic(), verdict)
+    assert "W_ex (exergy)" in _labels(single) and not any("part" in x for x in _labels(single))

@@ -367,7 +367,9 @@ def test_run_figures_on_long_run(tmp_path):
 def test_plot_comparison(tmp_path):
     runs = [(name, *judged(violating=bad)) for name, bad in (("good", False), ("bad", True))]
     fig = plots.plot_comparison(runs)
-    assert len(fig.axes) == 3 and all(ax.get_legend() is not None for ax in fig.axes)
+    double = "p2" in runs[0][1].columns  # make_traj has every column: the rod side too
+    assert len(fig.axes) == (6 if double else 5) and all(ax.has_data() for ax in fig.axes)
+    assert fig.axes[0].get_legend() is not None and fig.axes[-1].get_legend() is not None
     assert report.save_figure(fig, tmp_path / "comparison.png").stat().st_size > 10_000
 
 

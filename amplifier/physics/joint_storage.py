@@ -65,6 +65,29 @@ def exergy(m1, T1, m2, T2, x, *, R, gamma, T0, patm, Ar, L1, L2, stroke):
     return _scalar_or_array(w)
 
 
+def exergy_parts(m1, T1, m2, T2, x, *, R, gamma, T0, patm, Ar, L1, L2, stroke):
+    """Each chamber's part ``(W_ex_cap, W_ex_rod)`` J of the joint exergy (docs/physics.md §10).
+
+    Chamber ``i``'s part is the exergy of its air against its own dead state at the joint
+    balance ``xbar`` (temperature ``T0``, volume ``Vi(xbar)``, surroundings at the balance
+    pressure ``pi(xbar) = m_i R T0 / Vi(xbar)``):
+
+        W_i = m_i cv T0 phi(Ti/T0) + m_i R T0 phi(Vi(x)/Vi(xbar))  >= 0
+
+    The balance pressures' work ``sum_i pi(xbar) (Vi(x) - Vi(xbar))`` is
+    ``(p1(xbar) A1 - p2(xbar) A2)(x - xbar) = patm Ar (x - xbar)``, the rod's term of
+    :func:`exergy`, so the parts add up to ``W_ex2`` (to round-off): the split of the joint
+    storage between the cap and the rod side, each 0 only at its own dead state.
+    """
+    cv = R / (gamma - 1.0)
+    total = L1 + L2 + stroke
+    c1, c2 = m1 * R * T0, m2 * R * T0
+    a = balance_length(c1, c2, patm * Ar, total)
+    w1 = m1 * cv * T0 * excess(T1 / T0) + c1 * excess((L1 + x) / a)
+    w2 = m2 * cv * T0 * excess(T2 / T0) + c2 * excess((L2 + stroke - x) / (total - a))
+    return _scalar_or_array(w1), _scalar_or_array(w2)
+
+
 def isothermal(m1, T1, m2, T2, x, *, R, patm, Ar, L1, L2, stroke):
     """Isothermal storage ``W_iso2`` J, each chamber at its own temperature (§10).
 

@@ -16,6 +16,7 @@ from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 from amplifier import amplification, output, passivity, report, runner, scenario, workers
+from amplifier import progress as progress_mod
 
 
 def folder_names(configs) -> list[str]:
@@ -61,19 +62,43 @@ def comparison_row(label: str, result: runner.RunResult, s=None) -> dict:
     }
 
 
+_SHARES = None
+"""Each controller's simulated share (0..1), shared by the workers with the parent: a
+``multiprocessing.Array`` of doubles set by :func:`_init_shares`, or a list in process."""
+
+
+def _init_shares(shares) -> None:
+    """Pool initializer: where this worker writes the simulated share of its runs."""
+    global _SHARES
+    _SHARES = shares
+
+
+def _share_of(index: int, duration: float):
+    """The progress callback of controller ``index``: its simulated time s as a share."""
+    def share(t: float) -> None:
+        if _SHARES is not None:
+            _SHARES[index] = t / duration if duration > 0 else 1.0
+    return share
+
+
+def _simulate(task):
+    """One controller's run of ``task = (scenario, config, folder, format, index)``."""
+    s, cfg, out, fmt, index = task
+    return runner.run(scenario.with_controller(s, cfg), out, overwrite=True,
+                      timeseries_format=fmt, progress=_share_of(index, s.simulation.duration))
+
+
 def _one(args):
     """Worker entry point: one controller's run, or None if the comparison is stopping.
 
     A signal interrupts the simulation, which is then written as incomplete; one that
     lands after it (while judging or writing) returns the signal's name instead.
     """
-    s, cfg, out, fmt = args
     with workers.task():
         if workers.stopping():
             return None
         try:
-            return runner.run(scenario.with_controller(s, cfg), out, overwrite=True,
-                              timeseries_format=fmt)
+            return _simulate(args)
         except KeyboardInterrupt as exc:
             return workers.interrupt_name(exc)
 
@@ -98,16 +123,17 @@ def _stopped(result) -> str | None:
     return None
 
 
-def _run_all(tasks, jobs: int, tick=lambda i: None) -> tuple[list, str | None]:
+def _run_all(tasks, jobs: int, tick=lambda i: None, shares=None) -> tuple[list, str | None]:
     """``(results, signal or None)``: each task's :class:`runner.RunResult`, None (not
     started) or a signal's name (interrupted before its simulation started);
-    ``tick(i)`` is called as task ``i`` finishes."""
+    ``tick(i)`` is called as task ``i`` finishes; ``shares[i]`` follows its simulated
+    share (a ``multiprocessing.Array`` the workers write)."""
     results: list = [None] * len(tasks)
     if jobs <= 1 or len(tasks) <= 1:
+        _init_shares(shares)
         for i, t in enumerate(tasks):
             try:
-                results[i] = runner.run(scenario.with_controller(t[0], t[1]), t[2],
-                                        overwrite=True, timeseries_format=t[3])
+                results[i] = _simulate(t)
             except KeyboardInterrupt as exc:
                 return results, workers.interrupt_name(exc)
             by = _stopped(results[i])
@@ -116,7 +142,7 @@ def _run_all(tasks, jobs: int, tick=lambda i: None) -> tuple[list, str | None]:
             tick(i)
         return results, None
     by = None
-    pool = workers.Pool(min(jobs, len(tasks)))
+    pool = workers.Pool(min(jobs, len(tasks)), initializer=_init_shares, initargs=(shares,))
     pending: dict = {}
     try:
         try:
@@ -155,8 +181,9 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
 
     Parameters
     ----------
-    progress : amplifier.progress.Printer, optional
-        Told when each controller finishes, and the final line.
+    progress : amplifier.progress.Progress, optional
+        Counts the controllers done, notes each one's simulated share every few seconds,
+        and prints the final line.
     timeseries_format : {"csv", "parquet"}
         Each run folder's time series (:func:`amplifier.report.write_run`).
     runs : dict, optional
@@ -178,21 +205,28 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
     tmp = output.new_temporary(out)
     published = False
     try:
-        tasks = [(s, cfg, tmp / name, timeseries_format) for cfg, name in zip(configs, names)]
+        tasks = [(s, cfg, tmp / name, timeseries_format, i)
+                 for i, (cfg, name) in enumerate(zip(configs, names))]
         jobs = jobs or min(len(tasks), os.cpu_count() or 1)
-        done = 0
+        import multiprocessing
+
+        shares = multiprocessing.get_context().Array("d", len(tasks), lock=False)
+
+        def note() -> None:  # each controller's simulated share
+            progress.note(", ".join(f"{n} {100.0 * min(1.0, v):.0f}%"
+                                    for n, v in zip(names, shares)))
 
         def tick(i: int) -> None:
-            nonlocal done
-            done += 1
+            shares[i] = 1.0
             if progress is not None:
-                progress.update(f"{done}/{len(tasks)} controllers done (last: {names[i]}, "
-                                f"{progress.elapsed():.0f} s)", force=True)
+                note()
+                progress.update()
 
         if progress is not None:
-            progress.update(f"running {len(tasks)} controller(s) on "
-                            f"{min(jobs, len(tasks))} process(es)", force=True)
-        results, by = _run_all(tasks, jobs, tick)
+            progress.announce(f"running {len(tasks)} controller(s) on "
+                              f"{min(jobs, len(tasks))} process(es)")
+        with progress_mod.Ticker(progress, note if progress is not None else lambda: None):
+            results, by = _run_all(tasks, jobs, tick, shares)
         with output.deferred_signals():  # the simulations are done: a late signal waits
             rows = []
             for name, cfg, result in zip(names, configs, results):

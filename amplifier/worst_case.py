@@ -82,7 +82,8 @@ class Search:
         self.history: list[dict] = []
         self.budget = budget
         self.progress = progress
-        self.printer = progress_cli.Printer("worst", every=0.5) if progress else None
+        self.printer = progress_cli.Progress("worst", total=budget, unit="runs") if progress \
+            else None
         self.t0 = time.perf_counter()
         self._pool = None
         self.jobs = jobs
@@ -105,8 +106,9 @@ class Search:
         self.history.append(entry)
         if self.printer is not None:
             best = self.best()
-            text = f"{best['min_margin']:.6g} J" if best else "none yet"
-            self.printer.update(f"{len(self.history)}/{self.budget} runs, worst margin {text}")
+            self.printer.note("worst margin " + (f"{best['min_margin']:.6g} J" if best
+                                                 else "none yet"))
+            self.printer.set(len(self.history))
         if row["status"] != "ok" or row.get("min_margin") is None:
             return PENALTY
         return float(row["min_margin"])

@@ -120,7 +120,7 @@ def _start_and_signal(tmp_path: Path, sig: int, extra_args=(), env=None, wait_ro
     seen = ""
     deadline = time.monotonic() + 180
     try:
-        while "hpa: simulated" not in seen:
+        while "s simulated (" not in seen:
             left = deadline - time.monotonic()
             assert left > 0 and proc.poll() is None, f"no progress line; stderr so far:\n{seen}"
             ready, _, _ = select.select([proc.stderr], [], [], left)

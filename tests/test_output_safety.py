@@ -374,7 +374,7 @@ def test_compare_names_the_controllers_option(work, capsys):
 
 
 @pytest.mark.parametrize("command, final", [
-    ("run", "and written in"), ("compare", "compared and written"), ("sweep", "2/2 (100%)"),
+    ("run", "and written in"), ("compare", "compared and written"), ("sweep", "2/2 runs (100%) done in"),
     ("worst", "runs in"), ("linear", "done in"), ("paper", "done in")])
 def test_an_empty_out_is_accepted_and_progress_is_forced(work, capsys, command, final):
     """Every command accepts an existing empty --out (and marks it); --progress prints

@@ -270,7 +270,7 @@ def test_spill_files_of_killed_runs_are_removed(tmp_path):
     spill.mkdir()
     env = dict(os.environ, TMPDIR=str(spill))
     proc = _start(tmp_path, SPILLED + ["--progress"], env=env)
-    _wait_for(proc, "hpa: simulated")
+    _wait_for(proc, "s simulated (")
     proc.kill()
     proc.communicate(timeout=30)
     assert list(spill.iterdir()) == []  # the record's files never had a name

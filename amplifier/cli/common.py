@@ -46,30 +46,26 @@ def base_scenario_args(p: argparse.ArgumentParser) -> None:
 
 
 def progress_printer(duration: float, show: bool):
-    """A progress callback of ``hpa run`` (:mod:`amplifier.progress`), or None: called with
-    the simulated time (s); ``.finish()`` prints the final line."""
+    """A progress callback of ``hpa run`` (:class:`amplifier.progress.Progress` in
+    ``s simulated``), or None: called with the simulated time (s); ``.finish()`` prints the
+    final line."""
     if not show:
         return None
-    from amplifier.progress import Printer
+    from amplifier.progress import Progress
 
-    printer = Printer("hpa", every=0.0)  # simulate() calls at most every 0.5 s
-    state = {"t": 0.0}
+    bar = Progress("hpa", total=duration, unit="s simulated")
 
     def show_t(t: float) -> None:
-        state["t"] = t
-        pct = 100.0 * t / duration if duration > 0 else 100.0
-        wall = printer.elapsed()
-        eta = f", about {wall * (duration - t) / t:.0f} s to go" if t > 0 and wall > 2 else ""
-        printer.update(f"simulated {t:.3f} / {duration:.6g} s ({pct:.0f}%{eta})")
+        bar.set(t)
 
     def finish(t_end: float | None = None, written: bool = True) -> None:
-        t = state["t"] if t_end is None else t_end
+        t = bar.count if t_end is None else t_end
         what = "and written" if written else "(nothing written)"
-        printer.done(f"simulated {t:.6g} / {duration:.6g} s {what} in {printer.elapsed():.1f} s")
+        bar.done(f"simulated {t:.6g} / {duration:.6g} s {what} in {bar.elapsed():.1f} s")
 
     show_t.finish = finish
-    show_t.printer = printer
-    printer.update(f"simulating {duration:.6g} s", force=True)
+    show_t.printer = bar
+    bar.announce(f"simulating {duration:.6g} s")
     return show_t
 
 

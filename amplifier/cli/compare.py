@@ -45,7 +45,7 @@ def cmd_compare(args) -> int:
     check_out(out, args, s, "comparison folder")
     printer = None
     if progress_mod.wanted(args):
-        printer = progress_mod.Printer("hpa compare")
+        printer = progress_mod.Progress("hpa compare", total=len(configs), unit="controllers")
     try:
         rows, folder = comparison.compare(s, configs, out, jobs=args.jobs,
                                           overwrite=args.overwrite, progress=printer,

@@ -71,7 +71,7 @@ def run(args) -> int:
     overwrite = bool(getattr(args, "overwrite", False))
     output.check(out, overwrite=overwrite, what="linear folder", option=output.option_name(args),
                  protect=[output.scenario_file(s.source, args.scenario)])
-    printer = progress.Printer("hpa linear", every=5.0) if progress.wanted(args) else None
+    printer = progress.Progress("hpa linear") if progress.wanted(args) else None
     with progress.Heartbeat(printer, "linearising") as beat:
         try:
             res = analyse(s, x_op=getattr(args, "x_op", None))

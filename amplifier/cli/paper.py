@@ -51,7 +51,7 @@ def run(args) -> int:
     scenario_path = getattr(args, "scenario", None) or bundled.resolve(DEFAULT_SCENARIO)
     output.check(out, overwrite=overwrite, what="paper folder", option=output.option_name(args),
                  protect=[output.scenario_file(scenario_path)])
-    printer = progress.Printer("hpa paper", every=5.0) if progress.wanted(args) else None
+    printer = progress.Progress("hpa paper") if progress.wanted(args) else None
     try:
         with progress.Heartbeat(printer, "starting") as beat:
             with output.building(out, "paper", overwrite=overwrite) as tmp:  # whole or nothing

@@ -58,7 +58,7 @@ files at the same paths).
 Modules, one job each: :mod:`~amplifier.sweeps.axes` (``--vary``, the variants),
 :mod:`~amplifier.sweeps.variant` (one variant in a worker), :mod:`~amplifier.sweeps.results`
 (``results.csv``/``.parquet``), :mod:`~amplifier.sweeps.executors` (local pool, inline, Dask),
-:mod:`~amplifier.sweeps.progress` (the progress line), :mod:`~amplifier.sweeps.engine`
+:mod:`~amplifier.sweeps.engine`
 (:func:`run_sweep`) and :mod:`~amplifier.sweeps.report` (``sweep.md`` and its maps); the
 command line is :mod:`amplifier.cli.sweep`. Their public names are re-exported here:
 ``from amplifier import sweeps; sweeps.run_sweep(...)``. :func:`run_variant` is looked up
@@ -75,7 +75,6 @@ from amplifier.sweeps.engine import (Interrupted, SweepResult, _check_path, _err
                                      check_samples, claim, prepare, run_sweep)
 from amplifier.sweeps.executors import (BATCH_MAX, DaskExecutor, InlineExecutor,
                                        LocalExecutor, batch_size)
-from amplifier.sweeps.progress import Progress, _duration
 from amplifier.sweeps.report import (VERDICT_CODES, VERDICT_COLORS, _plots, verdict_of,
                                     write_report)
 from amplifier.sweeps.results import (BOOL_COLUMNS, FLOAT_COLUMNS, INDEX_COLUMN, RESULT_COLUMNS,
@@ -90,7 +89,7 @@ __all__ = ["Axis", "count_variants", "grid_variants", "integer_axis", "parse_var
            "sample_variant", "variants", "Interrupted", "SweepResult", "check_plan",
            "check_samples", "claim", "prepare", "run_sweep",
            "BATCH_MAX", "DaskExecutor", "InlineExecutor", "LocalExecutor", "batch_size",
-           "Progress", "VERDICT_CODES", "VERDICT_COLORS", "verdict_of", "write_report",
+           "VERDICT_CODES", "VERDICT_COLORS", "verdict_of", "write_report",
            "BOOL_COLUMNS", "FLOAT_COLUMNS", "INDEX_COLUMN", "RESULT_COLUMNS", "STATUSES", "ResultWriter",
            "format_row", "header", "key_of", "parse_row", "read_results", "sort_results",
            "varied_paths", "write_parquet",

@@ -12,9 +12,9 @@ from typing import Sequence
 
 from amplifier import output
 from amplifier import workers
+from amplifier.progress import Progress
 from amplifier.sweeps.axes import Axis, _fmt, count_variants, integer_axis, parse_vary, variants
 from amplifier.sweeps.executors import DaskExecutor, InlineExecutor, LocalExecutor, batch_size
-from amplifier.sweeps.progress import Progress
 from amplifier.sweeps.report import write_report
 from amplifier.sweeps.results import (INDEX_COLUMN, RESULT_COLUMNS, STATUSES, ResultWriter,
                                       header, key_of, read_results, sort_results, write_parquet)
@@ -255,7 +255,11 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
         _warm(ctx)  # compile or load once here: forked workers inherit it, others load the cache
         ex = LocalExecutor(ctx, jobs or os.cpu_count() or 1)
     show = sys.stderr.isatty() if progress is None else bool(progress)
-    bar = Progress(total, skipped) if show else None
+    bar = None
+    if show:
+        bar = Progress("sweep", total=total, unit="runs", done_before=skipped)
+        bar.announce(f"{total} runs: {n_var} variants x {len(names)} controller(s)"
+                     + (f", {skipped} done before" if skipped else ""))
     writer = ResultWriter(csv_path, columns, append=resume)
     counts = {s: 0 for s in STATUSES}
     computed = 0
@@ -335,7 +339,7 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
     finally:
         writer.close()
         if bar is not None:
-            bar.close()
+            bar.finish("done" if not interrupted else "stopped")
         if not interrupted:
             ex.shutdown()
             sort_results(csv_path, labels)  # finished: in variant order (--resume too)
@@ -367,4 +371,6 @@ def _record(writer: ResultWriter, counts: dict, bar: Progress | None, row: dict)
     writer.write(row)
     counts[row["status"]] = counts.get(row["status"], 0) + 1
     if bar is not None:
-        bar.update(failed=row["status"] != "ok")
+        bad = sum(n for status, n in counts.items() if status != "ok")
+        bar.note(f"{bad} not ok" if bad else "")
+        bar.update()

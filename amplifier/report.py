@@ -305,6 +305,11 @@ def _block(arrays: list[np.ndarray], start: int, stop: int) -> np.ndarray:
                             for a in arrays])
 
 
+CSV_ROWS = 512
+"""Rows formatted at a time by :func:`write_csv`: their Python floats and text (about 1 MB
+for 40 columns) are what writing adds to the resident set."""
+
+
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
     """Write columns as CSV: one header line of names, then one row per sample.
 
@@ -335,9 +340,9 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
     names, arrays, n = _column_arrays(columns)
     with open(path, "w", encoding="utf-8", newline="") as f:
         f.write(",".join(names) + "\n")
-        for start, stop in recording.blocks(n):
+        for start, stop in recording.blocks(n, CSV_ROWS):
             rows = _block(arrays, start, stop).tolist()  # Python floats: repr is exact
-            f.write("".join(",".join(map(repr, row)) + "\n" for row in rows))
+            f.write("".join([",".join(map(repr, row)) + "\n" for row in rows]))
     return Path(path)
 
 

@@ -440,8 +440,9 @@ def test_an_integer_field_sweeps_over_integers(folder, capsys):
                        "--set", "simulation.duration=0.01", "--set", "sensors.noise.p=10",
                        "--jobs", "1", "--no-progress", "--out", "sw")
     assert code == 0, err
-    rows = (folder / "sw" / "results.csv").read_text().splitlines()[1:]
-    assert [float(r.split(",")[0]) for r in rows] == [0.0, 3.0]
+    head, *rows = (folder / "sw" / "results.csv").read_text().splitlines()
+    at = head.split(",").index("sensors.seed")
+    assert [float(r.split(",")[at]) for r in rows] == [0.0, 3.0]
     assert all(",ok," in r for r in rows)
 
 

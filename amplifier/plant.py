@@ -6,7 +6,8 @@ that the books are kept by the integrator, not by differencing samples (docs/phy
 ``supplied`` J (integral of the supply rate ``s``, §6), ``mech`` J (integral of ``-Fa v``),
 ``flow`` J (integral of ``Pi_flow``), ``heat`` J (integral of ``Q (1 - T0/T)``, <= 0),
 ``air_in`` kg (integral of ``mdot_in``), ``friction`` J (integral of ``-Ff v``, >= 0) and
-``heat_in`` J (integral of ``Q``).
+``heat_in`` J (integral of ``Q``). A double-acting actuator adds the rod side's states and
+its share of the books, ``mech2``, ``flow2``, ``heat2`` J (docs/physics.md §10, §8a).
 
 The physics lives in :mod:`amplifier.physics`; :func:`evaluate` only couples the kernels.
 Everything it reads is a flat float array, so a compiled path can reuse it unchanged.
@@ -78,6 +79,11 @@ rod-side rows below, which it neither integrates nor weighs in the error norm)."
 M2 = STATES.add("m2", "kg", "air mass in the rod-side chamber 2 (§10)")
 TEMP2 = STATES.add("T2", "K", "air temperature in the rod-side chamber 2 (§10)")
 SPOOL2 = STATES.add("a2", "1", "rod-side spool opening -1..1 of dual_three_way with a spool lag (§10)")
+# the rod side's share of the books above (docs/physics.md §8a): mech - mech2 is the cap side's
+# and the rod's in the atmosphere, flow - flow2 and heat - heat2 the cap side's
+MECH2 = STATES.add("mech2", "J", "integral of p2 A2 v: mechanical work into the rod-side chamber (§10)")
+FLOW2 = STATES.add("flow2", "J", "integral of Pi_flow2: flow exergy into the rod-side chamber (§10)")
+HEAT2 = STATES.add("heat2", "J", "integral of Q2 (1 - T0/T2): the rod side's heat exergy, <= 0 (§10)")
 STATES.freeze()
 N_STATES = STATES.count
 STATE_NAMES = STATES.names
@@ -334,6 +340,9 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
         dy[M2] = dm2
         dy[TEMP2] = dT2
         dy[SPOOL2] = (P[P_U2] - y[SPOOL2]) / tau if (tau > 0.0 and P[P_VALVE_CONFIG] == 2.0) else 0.0
+        dy[MECH2] = p2 * P[P_A2] * v
+        dy[FLOW2] = pi_flow2
+        dy[HEAT2] = heat_ex2
 
     out[O_P] = p
     out[O_FA] = Fa

@@ -280,7 +280,8 @@ def columns(s, model: plant.PlantModel, controller: Controller, t, states, outpu
             "W_adb": joint_storage.adiabatic(m, T, m2, T2, x, gamma=p.gamma, **geo),
             "W_iso": joint_storage.isothermal(m, T, m2, T2, x, **geo)}
         rod = {"p2": o.p2, "T2": T2, "m2": m2, "mdot_in2": o.mdot_in2,
-               "mdot_out2": o.mdot_out2, "Q2": o.Q2}
+               "mdot_out2": o.mdot_out2, "Q2": o.Q2,
+               "mech2": st.mech2, "flow2": st.flow2, "heat2": st.heat2}
         if p.valve_config == 2.0:
             rod["u2"] = o.u2
         rod["W_ex_cap"], rod["W_ex_rod"] = joint_storage.exergy_parts(
@@ -293,7 +294,7 @@ def columns(s, model: plant.PlantModel, controller: Controller, t, states, outpu
     return {
         "t": t, "x": x, "v": v, "p": o.p, "T": T, "m": m, "u": u, "spool": o.spool,
         "mdot_in": o.mdot_in, "mdot_out": o.mdot_out, "Q": o.Q, "Fh": o.Fh, "Fe": o.Fe,
-        "Fa": Fa, "Fa_ref": np.where(np.isfinite(ref), ref, Fa), "Ff": o.Ff,
+        "Fa": Fa, "Fa_ref": np.where(np.isfinite(ref), ref, Fa), "Ff": o.Ff, "Fstop": o.Fstop,
         "x_ref": x_ref, "s": o.s, "supplied": st.supplied,
         **storages,
         "S_kinetic": 0.5 * ML * v * v, "S_controller": ctrl,

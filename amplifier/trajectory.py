@@ -23,6 +23,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "Fa": ("N", "actuator force P A1 - Patm Ap (double-acting: P A1 - P2 A2 - Patm Ar)"),
     "Fa_ref": ("N", "controller's desired actuator force (Fa where it has none)"),
     "Ff": ("N", "friction force"),
+    "Fstop": ("N", "end-stop force"),
     "x_ref": ("m", "the human's motion target (x where the human has none)"),
     "s": ("W", "supply rate ((rho+1) Fh + Fe) v"),
     "supplied": ("J", "integral of s"),
@@ -49,6 +50,9 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "u2": ("1", "rod-side valve command (dual_three_way), -1..1"),
     "W_ex_cap": ("J", "the cap-side chamber's part of the joint exergy W_ex2 (§10)"),
     "W_ex_rod": ("J", "the rod-side chamber's part of the joint exergy W_ex2 (§10)"),
+    "mech2": ("J", "integral of p2 A2 v, the rod side's share of mech"),
+    "flow2": ("J", "integral of Pi_flow2, the rod side's share of flow"),
+    "heat2": ("J", "integral of Q2 (1 - T0/T2), the rod side's share of heat (<= 0)"),
 }
 """Every time-series column: ``name -> (unit, meaning)``; CSV order follows this dict.
 

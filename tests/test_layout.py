@@ -70,7 +70,8 @@ def test_state_constants_name_their_rows():
              "heat_in": plant.HEAT_IN}
     assert {n: plant.STATES.index(n) for n in pairs} == pairs
     assert sorted(pairs.values()) == list(range(plant.N_STATES_SINGLE))
-    rod = {"m2": plant.M2, "T2": plant.TEMP2, "a2": plant.SPOOL2}  # appended (§10)
+    rod = {"m2": plant.M2, "T2": plant.TEMP2, "a2": plant.SPOOL2,  # appended (§10)
+           "mech2": plant.MECH2, "flow2": plant.FLOW2, "heat2": plant.HEAT2}
     assert {n: plant.STATES.index(n) for n in rod} == rod
     assert sorted({**pairs, **rod}.values()) == list(range(plant.N_STATES))
 

@@ -554,7 +554,15 @@ def _symlog_ticks(ax, linthresh: float, margin: np.ndarray) -> None:
     ax.set_yticks(sorted(ticks))
 
 
-def plot_margin(traj: Trajectory, verdict=None, ax=None, *, scale: str = "symlog") -> Figure:
+PORT_LINES = (("human port (rho+1) integral Fh v", ("human_scaled", "human"), "C1", "-"),
+              ("environment integral Fe v", ("environment",), "C2", "-"),
+              ("valve's flow exergy integral Pi_flow", ("flow",), "C0", "--"))
+"""The cumulative contributions :func:`plot_margin` draws from a budget's series:
+``(label, terms summed, colour, line style)``."""
+
+
+def plot_margin(traj: Trajectory, verdict=None, ax=None, *, scale: str = "symlog",
+                ports: dict | None = None) -> Figure:
     """The passivity margin ``supplied + c2`` (J), every violation shaded and marked.
 
     Parameters
@@ -568,6 +576,11 @@ def plot_margin(traj: Trajectory, verdict=None, ax=None, *, scale: str = "symlog
         ``symlog``: a symmetric-log axis, linear within the tolerance
         (:func:`margin_linthresh`), so a violation of -0.01 J is as visible as a margin of
         150 J; ``linear``: a plain axis.
+    ports : dict of str to ndarray, optional
+        A budget's series from ``t = 0`` (:attr:`amplifier.budget.RunBudget.series`, at the
+        samples of ``traj``): the ports' cumulative contributions are drawn with the
+        margin (:data:`PORT_LINES`; the margin is ``c2`` plus the human's and the
+        environment's), so the moment a port turns is visible.
 
     Returns
     -------
@@ -584,7 +597,13 @@ def plot_margin(traj: Trajectory, verdict=None, ax=None, *, scale: str = "symlog
     band = _shade_violations(ax, main.violations, t)
     if band is not None:
         extra.append(band)
-    _line(ax, t, margin, color="C4", lw=1.4, label="margin = supplied + c2")
+    _line(ax, t, margin, color="C4", lw=1.8, label="margin = supplied + c2", zorder=3)
+    drawn = [margin]
+    if ports is not None and len(ports.get("t", ())) == len(t):
+        for label, terms, color, style in PORT_LINES:
+            y = np.sum([np.asarray(ports[k], dtype=float) for k in terms], axis=0)
+            _line(ax, t, y, color=color, ls=style, lw=1.0, label=label)
+            drawn.append(y)
     ax.axhline(0.0, color="0.3", lw=0.8)
     ax.axhline(-verdict.tolerance, color=_VIOLATION_COLOR, ls="--", lw=1.0,
                label=f"-tolerance = {-verdict.tolerance:g} J")
@@ -596,8 +615,9 @@ def plot_margin(traj: Trajectory, verdict=None, ax=None, *, scale: str = "symlog
     if scale == "symlog":
         linthresh = margin_linthresh(margin, verdict.tolerance, main.violations)
         ax.set_yscale("symlog", linthresh=linthresh)
-        _symlog_ticks(ax, linthresh, margin)
-        finite = margin[np.isfinite(margin)]
+        _symlog_ticks(ax, linthresh, np.concatenate(drawn))
+        finite = np.concatenate(drawn)
+        finite = finite[np.isfinite(finite)]
         if finite.size and finite.min() >= 0:  # nothing below 0: just the band to -tolerance
             ax.set_ylim(bottom=-max(linthresh, verdict.tolerance))
         ax.set_ylabel("margin [J] (symmetric log)")
@@ -678,6 +698,149 @@ def plot_closure(traj: Trajectory, verdict=None, ax=None) -> Figure:
     return fig
 
 
+BUDGET_PANELS = 6
+"""Violations drawn in ``budget.png`` at most (the worst ones, in time order), besides the
+whole run."""
+
+_PAID = (("kinetic", -1.0, "kinetic\nreleased"), ("exergy", -1.0, "exergy\nreleased"),
+         ("flow", 1.0, "valve\nflow"), ("heat", 1.0, "heat"), ("friction", -1.0, "friction"),
+         ("end_stop", 1.0, "end\nstops"), ("residual", -1.0, "residual"))
+"""The second waterfall of :func:`plot_waterfall`: ``(term, sign, label)`` whose signed
+terms add up to ``-(human + environment)``, the work the human and the environment took
+out of the machine (docs/physics.md §8a)."""
+
+
+def _waterfall(ax, items: Sequence[tuple[str, float]], total: str, title: str) -> None:
+    """Bars that each start where the last ended (blue adds, red takes away), then a grey
+    bar of their sum labelled ``total``."""
+    labels, bottoms, heights, colors = [], [], [], []
+    level = 0.0
+    for label, value in items:
+        labels.append(label)
+        bottoms.append(level)
+        heights.append(value)
+        colors.append("tab:blue" if value >= 0 else _VIOLATION_COLOR)
+        level += value
+    labels.append(total)
+    bottoms.append(0.0)
+    heights.append(level)
+    colors.append("0.55")
+    x = np.arange(len(labels), dtype=float)
+    ax.bar(x, heights, bottom=bottoms, color=colors, width=0.7, edgecolor="0.2", lw=0.5)
+    size = max((abs(b) + abs(h) for b, h in zip(bottoms, heights)), default=0.0)
+    for xi, b, h in zip(x, bottoms, heights):
+        if abs(h) > 1e-4 * size:
+            ax.annotate(f"{h:.3g}", (xi, b + h), xytext=(0, 2 if h > 0 else -2),
+                        textcoords="offset points", ha="center",
+                        va="bottom" if h > 0 else "top", fontsize=7)
+    ax.axhline(0.0, color="0.3", lw=0.8)
+    ends = np.concatenate([[0.0], bottoms, np.add(bottoms, heights)])
+    ends = ends[np.isfinite(ends)]
+    lo, hi = float(np.min(ends)), float(np.max(ends))
+    pad = 0.2 * (hi - lo) if hi > lo else 1.0
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.set_xticks(x)
+    ax.set_xticklabels(labels, fontsize=7)
+    ax.set_title(title, fontsize=8.5)
+    ax.grid(True, axis="y", alpha=0.3)
+
+
+def _waterfalls(ax_margin, ax_paid, budget: dict, rho: float | None) -> None:
+    """The two waterfalls of :func:`plot_waterfall` on two axes."""
+    scaled = "human\nscaled" + (f"\n(rho {rho:g})" if rho is not None else "")
+    _waterfall(ax_margin, [(scaled, budget["human_scaled"]), ("human", budget["human"]),
+                           ("environ-\nment", budget["environment"])],
+               "= margin\nchange", "the margin's change")
+    _waterfall(ax_paid, [(label, sign * budget[key]) for key, sign, label in _PAID],
+               "= work out to\nhuman and\nenvironment",
+               "what paid for the work the human and the environment took out")
+    ax_margin.set_ylabel("energy [J]")
+
+
+def plot_waterfall(budget: dict, fig=None, *, title: str = "", rho: float | None = None
+                   ) -> Figure:
+    """A budget as two waterfalls (J): the margin's change, and what paid for it.
+
+    Left: ``human_scaled``, ``human``, ``environment`` stacked into the margin's change.
+    Right: the machine's side of the real work the human and the environment took out,
+    ``-(human + environment)``: the kinetic energy and exergy given up, the valve's flow
+    exergy, heat, friction, the end stops and the residual (:data:`_PAID`). A blue bar
+    adds energy, a red one takes it away; grey bars are the totals.
+
+    Parameters
+    ----------
+    budget : dict
+        One budget (:func:`amplifier.budget.between`).
+    fig : matplotlib.figure.Figure or SubFigure, optional
+        An empty figure to fill; a new one when None.
+    title : str
+        The figure's title.
+    rho : float, optional
+        The supply rate's gain, for the label of the scaled bar.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if fig is None:
+        fig = _new_figure(11.0, 3.8)
+        fig.subplots_adjust(left=0.07, right=0.98, bottom=0.25, top=0.82, wspace=0.15)
+    ax_m, ax_p = fig.subplots(1, 2, gridspec_kw={"width_ratios": [4, 8]})
+    _waterfalls(ax_m, ax_p, budget, rho)
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def plot_budget(budget, fig=None, *, title: str = "") -> Figure:
+    """``budget.png``: :func:`plot_waterfall` of each violation's budget and the whole run's.
+
+    Parameters
+    ----------
+    budget : RunBudget
+        The run's budgets (:func:`amplifier.budget.of_trajectory`): its worst
+        :data:`BUDGET_PANELS` violations in time order, then the whole run.
+    fig : matplotlib.figure.Figure or SubFigure, optional
+        An empty figure to fill; a new one when None.
+    title : str
+        The figure's title (the run's name).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from amplifier.budget import dominant
+
+    shown = sorted(sorted(budget.violations, key=lambda v: v.worst)[:BUDGET_PANELS],
+                   key=lambda v: v.t_start)
+    panels = [(f"Violation from t = {v.t_start:.4g} s to its worst point at "
+               f"{v.t_worst:.4g} s (margin {v.worst:.3g} J)", v.budget) for v in shown]
+    if budget.whole is not None:
+        panels.append(("Whole run", budget.whole))
+    rows = max(1, len(panels))
+    row_height = 3.6
+    height = 0.7 + row_height * rows
+    if fig is None:
+        fig = _new_figure(11.0, height)
+        fig.subplots_adjust(left=0.07, right=0.98, bottom=0.85 / height, top=1.0 - 0.95 / height,
+                            wspace=0.15, hspace=1.75 / (row_height - 1.75))
+    axes = fig.subplots(rows, 2, squeeze=False, gridspec_kw={"width_ratios": [4, 8]})
+    more = len(budget.violations) - len(shown)
+    fig.suptitle(f"{title}: energy budget (docs/physics.md §8a)"
+                 + (f"; {more} more violation(s) in report.json" if more > 0 else ""),
+                 fontsize=11, fontweight="bold")
+    for (ax_m, ax_p), (name, b) in zip(axes, panels):
+        dom = dominant(b)
+        lead = (f"dominant drain {dom['drain']} {dom['drain_J']:.3g} J" if dom["drain"]
+                else "no drain")
+        lead += (f", dominant source {dom['source']} {dom['source_J']:.3g} J"
+                 if dom["source"] else "")
+        _waterfalls(ax_m, ax_p, b, budget.rho)
+        ax_m.annotate(f"{name}\n{lead}", (0.0, 1.0), xycoords="axes fraction",
+                      xytext=(0, 18), textcoords="offset points", fontsize=9,
+                      fontweight="bold", va="bottom")
+    return fig
+
+
 # ---------------------------------------------------------------- run figures
 
 
@@ -731,7 +894,7 @@ def plot_chamber(traj: Trajectory, fig=None, *, ambient_p: float | None = None,
     return fig
 
 
-def plot_storage(traj: Trajectory, verdict=None, fig=None) -> Figure:
+def plot_storage(traj: Trajectory, verdict=None, fig=None, budget=None) -> Figure:
     """``storage.png``: :func:`plot_storages`, :func:`plot_supplied`, :func:`plot_margin`.
 
     Parameters
@@ -741,6 +904,9 @@ def plot_storage(traj: Trajectory, verdict=None, fig=None) -> Figure:
         Its verdict (:func:`amplifier.judge`; computed when None).
     fig : matplotlib.figure.Figure or SubFigure, optional
         An empty figure to fill; a new one when None.
+    budget : RunBudget, optional
+        Its budgets (:func:`amplifier.budget.of_trajectory`): the margin panel shows the
+        ports' cumulative contributions from its series.
 
     Returns
     -------
@@ -753,7 +919,7 @@ def plot_storage(traj: Trajectory, verdict=None, fig=None) -> Figure:
                                       height_per_row=2.4)
     plot_storages(traj, verdict, ax=ax_s)
     plot_supplied(traj, verdict, ax=ax_w)
-    plot_margin(traj, verdict, ax=ax_m)
+    plot_margin(traj, verdict, ax=ax_m, ports=None if budget is None else budget.series)
     ax_s.set_xlabel("")
     ax_w.set_xlabel("")
     return fig
@@ -782,8 +948,8 @@ def plot_exergy_balance(traj: Trajectory, verdict=None, fig=None) -> Figure:
 
 
 def run_figures(traj: Trajectory, verdict=None, *, ambient_p: float | None = None,
-                supply_p: float | None = None, ambient_T: float | None = None
-                ) -> dict[str, Figure]:
+                supply_p: float | None = None, ambient_T: float | None = None,
+                budget=None) -> dict[str, Figure]:
     """The figures of a run folder, by file name (the report saves them).
 
     Parameters
@@ -796,20 +962,27 @@ def run_figures(traj: Trajectory, verdict=None, *, ambient_p: float | None = Non
         Reference pressures for the chamber figure, Pa absolute.
     ambient_T : float, optional
         Ambient temperature for the chamber figure, K.
+    budget : RunBudget, optional
+        Its energy budgets (:func:`amplifier.budget.of_trajectory`, with the series of
+        ``traj``'s samples): adds ``budget.png`` and the ports to the margin panel.
 
     Returns
     -------
     dict of str to Figure
-        ``tracking.png``, ``chamber.png``, ``storage.png``, ``exergy_balance.png``.
+        ``tracking.png``, ``chamber.png``, ``storage.png``, ``exergy_balance.png``, and
+        ``budget.png`` with a budget.
     """
     verdict = _verdict(traj, verdict)
-    return {
+    figures = {
         "tracking.png": plot_tracking(traj, verdict),
         "chamber.png": plot_chamber(traj, ambient_p=ambient_p, supply_p=supply_p,
                                     ambient_T=ambient_T),
-        "storage.png": plot_storage(traj, verdict),
+        "storage.png": plot_storage(traj, verdict, budget=budget),
         "exergy_balance.png": plot_exergy_balance(traj, verdict),
     }
+    if budget is not None and budget.whole is not None:
+        figures["budget.png"] = plot_budget(budget, title=_name(traj))
+    return figures
 
 
 # ---------------------------------------------------------------- comparison

@@ -21,12 +21,14 @@ from typing import IO, Any, Callable, Mapping
 import numpy as np
 
 from amplifier import output, recording
+from amplifier.budget import RunBudget, cause, dominant
 from amplifier.passivity import Verdict, resolved
 from amplifier.trajectory import COLUMNS, Trajectory, units
 
 REPORT_KEYS = ("scenario", "controller", "status", "reason", "t_reached", "stop_state",
                "passive", "trusted", "trust_reason", "storage", "tolerance",
-               "c2", "min_supplied", "min_margin", "violations", "max_generation", "storages",
+               "c2", "min_supplied", "min_margin", "violations", "max_generation", "budget",
+               "storages",
                "energy_balance", "tracking", "air", "solver", "rho", "diagnostics", "units")
 """The keys of ``report.json``, in the order written."""
 
@@ -44,10 +46,17 @@ CAPTIONS = {
     "storage.png": ("Storage functions and the passivity margin",
                     "Top: the chamber's storage functions W_ex, W_adb, W_iso and the monitor's S "
                     "(J). Middle: the supply-rate integral against -c2; red bands are the "
-                    "violation intervals. Bottom: the margin supplied + c2 (J)."),
+                    "violation intervals. Bottom: the margin supplied + c2 (J) with the ports' "
+                    "cumulative contributions to it, the human's (rho + 1) integral of Fh v and "
+                    "the environment's integral of Fe v, and the valve's flow exergy."),
     "exergy_balance.png": ("Exergy books",
                            "W_ex - W_ex(0) against the sum of the integrated mechanical, fluid "
                            "and thermal ports (J), each port, and the closure error below."),
+    "budget.png": ("Energy budget",
+                   "Waterfalls of each violation's budget from its start to its worst point, and "
+                   "of the whole run (J): the margin's change as the human's scaled and real work "
+                   "and the environment's, then what paid for the work the human and the "
+                   "environment took out (docs/physics.md §8a)."),
     "comparison.png": ("Controllers compared",
                        "One panel per quantity: position, human force Fh, actuator force Fa, "
                        "pressure (both chambers where double-acting) and passivity margin "
@@ -203,7 +212,7 @@ def write_json_atomic(path: Path, obj: Any) -> Path:
 # ---------------------------------------------------------------- report contents
 
 
-def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
+def report_dict(traj: Trajectory, verdict: Verdict, budget: RunBudget | None = None) -> dict:
     """The contents of ``report.json`` (docs/reference.md), JSON-safe.
 
     Parameters
@@ -212,6 +221,10 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
         The run.
     verdict : Verdict
         Its verdict from :func:`amplifier.passivity.judge`.
+    budget : RunBudget, optional
+        Its energy budgets (:func:`amplifier.budget.of_trajectory`): each violation gains
+        ``t_worst`` s, ``budget`` J and ``cause``, and the top level ``budget`` (the whole
+        run's); None: ``budget`` is null and the violations have only their interval.
 
     Returns
     -------
@@ -237,13 +250,31 @@ def report_dict(traj: Trajectory, verdict: Verdict) -> dict:
         "reason": (traj.reason or "unknown failure") if failed else None,
         "t_reached": t_reached,
         "stop_state": stop_state,
-        **verdict.to_dict(),
+        **_with_budget(verdict.to_dict(), budget),
         "solver": traj.solver,
         "rho": traj.rho,
         "diagnostics": traj.diagnostics,
         "units": units(timeseries_columns(traj, verdict)),
     }
     return to_jsonable(out)
+
+
+def _with_budget(verdict: dict, budget: RunBudget | None) -> dict:
+    """The verdict's keys of ``report.json`` (:meth:`amplifier.passivity.Verdict.to_dict`)
+    with the budget's: each violation's budget keys (:meth:`~amplifier.budget.
+    ViolationBudget.to_dict`) where the budget has it (the same interval:
+    :class:`amplifier.budget.Scan` finds the monitor's), and the whole run's ``budget``
+    after ``max_generation`` (None without one)."""
+    by_start = {vb.t_start: vb for vb in (budget.violations if budget is not None else [])}
+    out = {}
+    for key, value in verdict.items():
+        if key == "violations":
+            value = [dict(v, **by_start[v["t_start"]].to_dict()) if v["t_start"] in by_start
+                     else v for v in value]
+        out[key] = value
+        if key == "max_generation":
+            out["budget"] = None if budget is None else budget.whole
+    return out
 
 
 def timeseries_columns(traj: Trajectory, verdict: Verdict) -> dict[str, np.ndarray]:
@@ -463,7 +494,65 @@ def _derated_rows(traj) -> list[tuple[str, str]]:
                                  f"gated by the tank)")]
 
 
-def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str:
+BUDGET_ROWS = {
+    "margin": "change of the margin supplied + c2",
+    "human_scaled": "the human's scaled work rho * integral of Fh v (the supply rate's share)",
+    "human": "the human's real work, integral of Fh v (< 0: the human absorbed it)",
+    "environment": "the environment's work, integral of Fe v (< 0: it absorbed it)",
+    "end_stop": "the end stops' work, integral of Fstop v",
+    "kinetic": "change of the load's kinetic energy Mp v^2 / 2",
+    "exergy": "change of the chamber exergy W_ex = mech + flow + heat",
+    "mech": "mechanical port, integral of -Fa v (< 0: the air pushed the piston)",
+    "flow": "fluid port, integral of Pi_flow (> 0: the valve let exergy in; < 0: vented)",
+    "heat": "thermal port, integral of Q (1 - T0/T) (<= 0: destroyed)",
+    "mech2": "the rod side's share of mech, integral of p2 A2 v",
+    "flow2": "the rod side's share of flow",
+    "heat2": "the rod side's share of heat",
+    "friction": "dissipated by friction, integral of -Ff v (>= 0)",
+    "kinetic_virtual": "change of the virtual mass's Mv v^2 / 2 in S",
+    "chamber": "change of the chamber term of the monitor's storage",
+    "controller": "change of the controller's own storage",
+    "generation": "S's change less the margin's: what the amplifier created",
+    "residual": "what the machine's books leave unexplained",
+}
+"""The rows of ``report.md``'s budget table: term -> meaning (J; docs/physics.md §8a)."""
+
+
+def _budget_lines(verdict: Verdict, budget: RunBudget) -> list[str]:
+    """``report.md``'s energy-budget section: the worst violation's and the whole run's
+    budgets side by side, and how well they add up."""
+    worst = budget.worst()
+    columns = ([("worst violation", worst.budget)] if worst is not None else [])
+    if budget.whole is not None:
+        columns.append(("whole run", budget.whole))
+    if not columns:
+        return []
+    every = [vb.budget for vb in budget.violations] + [b for _, b in columns]
+    supply = max(abs(b["margin"] - (b["human_scaled"] + b["human"] + b["environment"]))
+                 for b in every)
+    residual = max(abs(b["residual"]) for b in every)
+    lines = ["## Energy budget (docs/physics.md §8a)", "",
+             "Energies in J over each interval (a violation: from its start to its worst "
+             "point). Work of a port is done on the machine (< 0: the port took energy "
+             "out); mech, flow, heat are into the chamber air; changes are end minus start.",
+             "", "| term | " + " | ".join(name for name, _ in columns) + " | meaning |",
+             "|---|" + "---|" * len(columns) + "---|"]
+    for key, meaning in BUDGET_ROWS.items():
+        if all(key in b for _, b in columns):
+            lines.append(f"| {key} | " + " | ".join(_num(b[key]) for _, b in columns)
+                         + f" | {meaning} |")
+    lines += ["", f"The parts add up: margin = human_scaled + human + environment to "
+                  f"round-off (largest difference {_num(supply, 'J', 3)}), and the machine's "
+                  f"books, human + environment + end_stop + flow + heat = kinetic + exergy + "
+                  f"friction, close within {_num(residual, 'J', 3)} (the largest residual of "
+                  f"these budgets).", ""]
+    if budget.whole is not None:
+        lines += [f"**Whole run.** {cause(budget.whole, budget.rho)}", ""]
+    return lines
+
+
+def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str],
+                    budget: RunBudget | None = None) -> str:
     """``report.md``: the verdict in its first line, then tables, a reading guide, figures.
 
     Parameters
@@ -474,6 +563,9 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
         Its verdict.
     plots : list of str
         File names of the figures, relative to the run folder (e.g. ``"storage.png"``).
+    budget : RunBudget, optional
+        Its energy budgets: each violation opens with the sentence naming its dominant
+        drain and source, and a section gives the worst violation's and the whole run's.
 
     Returns
     -------
@@ -546,13 +638,30 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
     lines.append("")
 
     if n_viol:
-        lines += [f"## Violations ({verdict.storage} storage)", "",
-                  "| # | t_start [s] | t_end [s] | worst margin [J] |", "|---|---|---|---|"]
+        by_start = {vb.t_start: vb for vb in (budget.violations if budget else [])}
+        lines += [f"## Violations ({verdict.storage} storage)", ""]
         for i, v in enumerate(main.violations[:MAX_VIOLATION_ROWS], start=1):
-            lines.append(f"| {i} | {_num(v['t_start'])} | {_num(v['t_end'])} | {_num(v['worst'])} |")
+            vb = by_start.get(v["t_start"])
+            if vb is not None:
+                lines.append(f"{i}. {vb.cause}")
+        if by_start:
+            lines.append("")
+        lines += ["| # | t_start [s] | t_end [s] | worst margin [J] | dominant drain [J] |",
+                  "|---|---|---|---|---|"]
+        for i, v in enumerate(main.violations[:MAX_VIOLATION_ROWS], start=1):
+            vb = by_start.get(v["t_start"])
+            drain = "n/a"
+            if vb is not None:
+                dom = dominant(vb.budget)
+                drain = "none" if dom["drain"] is None else f"{dom['drain']} {_num(dom['drain_J'], digits=4)}"
+            lines.append(f"| {i} | {_num(v['t_start'])} | {_num(v['t_end'])} | {_num(v['worst'])} "
+                         f"| {drain} |")
         if n_viol > MAX_VIOLATION_ROWS:
             lines += ["", f"... and {n_viol - MAX_VIOLATION_ROWS} more (all are listed in report.json)."]
         lines.append("")
+
+    if budget is not None:
+        lines += _budget_lines(verdict, budget)
 
     lines += [
         "## How to read this", "",
@@ -588,7 +697,8 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str]) -> str
 def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: str, *,
               overwrite: bool = True, plots: bool = True, ambient_p: float | None = None,
               supply_p: float | None = None, ambient_T: float | None = None,
-              files: Mapping[str, Path] | None = None, timeseries_format: str = "csv") -> Path:
+              files: Mapping[str, Path] | None = None, timeseries_format: str = "csv",
+              budget: RunBudget | None = None) -> Path:
     """Write a complete run folder atomically.
 
     ``timeseries.csv`` (or ``timeseries.parquet``), ``report.json``, ``report.md``, ``scenario.yaml``, the figures and
@@ -630,6 +740,10 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     timeseries_format : {"csv", "parquet"}
         ``timeseries.csv`` (:func:`write_csv`) or ``timeseries.parquet``
         (:func:`write_parquet`, needs pyarrow).
+    budget : RunBudget, optional
+        The run's energy budgets (:func:`amplifier.budget.of_trajectory`, with the series
+        of the plotted samples for the margin figure): written into ``report.json`` and
+        ``report.md``, drawn as ``budget.png``.
 
     Returns
     -------
@@ -656,7 +770,7 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
                     write_parquet(tmp / "timeseries.parquet", series)
                 else:
                     write_csv(tmp / "timeseries.csv", series)
-                (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict)),
+                (tmp / "report.json").write_text(_dumps(report_dict(traj, verdict, budget)),
                                                  encoding="utf-8")
                 (tmp / "scenario.yaml").write_text(scenario_yaml, encoding="utf-8")
                 for rel, src in (files or {}).items():  # the tables the scenario reads
@@ -667,9 +781,9 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
                     thin_traj, thin_verdict = recording.for_plotting(traj, verdict)
                     figures = plots_module().run_figures(thin_traj, thin_verdict,
                                                          ambient_p=ambient_p, supply_p=supply_p,
-                                                         ambient_T=ambient_T)
+                                                         ambient_T=ambient_T, budget=budget)
                     names = [save_figure(fig, tmp / name).name for name, fig in figures.items()]
-                (tmp / "report.md").write_text(report_markdown(traj, verdict, names),
+                (tmp / "report.md").write_text(report_markdown(traj, verdict, names, budget),
                                                encoding="utf-8")
                 output.write_marker(tmp, "run")
                 output.fsync_tree(tmp)              # on disk before it gets its name

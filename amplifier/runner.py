@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from amplifier import passivity, report, scenario, workers
+from amplifier import budget, passivity, recording, report, scenario, workers
 from amplifier.simulation import simulate
 from amplifier.trajectory import Trajectory
 
@@ -20,11 +20,13 @@ EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 
 @dataclass
 class RunResult:
-    """What one run produced: the trajectory, the verdict and where it was written."""
+    """What one run produced: the trajectory, the verdict, its energy budgets
+    (:mod:`amplifier.budget`) and where it was written."""
 
     trajectory: Trajectory
     verdict: passivity.Verdict
     folder: Path | None
+    budget: budget.RunBudget | None = None
 
     @property
     def exit_code(self) -> int:
@@ -48,7 +50,9 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
         progress=None, timeseries_format: str = "csv") -> RunResult:
     """Simulate scenario ``s``, judge it, and write its run folder to ``out`` (if not None).
 
-    A failed simulation is still judged on the part simulated and written with
+    The run's energy budgets (:func:`amplifier.budget.of_trajectory`) go with the verdict
+    into the result and the run folder. A failed simulation is still judged on the part
+    simulated and written with
     ``status: failed``; an interrupted one (Ctrl-C, SIGTERM) likewise with
     ``status: incomplete``. Long runs are judged and written block by block
     (:mod:`amplifier.recording`, :class:`amplifier.passivity.Monitor`), so memory stays bounded.
@@ -58,6 +62,9 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
     with workers.finishing():  # in a worker process, a signal now no longer discards the run
         verdict = passivity.judge(traj, s.monitor.storage, s.monitor.tolerance,
                                   s.monitor.residual_tolerance)
+        books = budget.of_trajectory(traj, s.load.mass, s.monitor.storage, s.monitor.tolerance,
+                                     plot_points=recording.PLOT_POINTS if out is not None
+                                     and plots else None)
         folder = None
         if out is not None:
             folder = report.write_run(Path(out), traj, verdict,
@@ -65,5 +72,5 @@ def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
                                       overwrite=overwrite, plots=plots, ambient_p=s.ambient.p,
                                       supply_p=s.supply.p, ambient_T=s.ambient.T,
                                       files=scenario.table_files(s, "tables"),
-                                      timeseries_format=timeseries_format)
-    return RunResult(traj, verdict, folder)
+                                      timeseries_format=timeseries_format, budget=books)
+    return RunResult(traj, verdict, folder, books)

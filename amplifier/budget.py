@@ -1,7 +1,7 @@
 """The energy budget of a run: where the margin's change went, port by port (docs/physics.md §8a).
 
-Over an interval ``[t_a, t_b]`` (a violation from its start to its worst point, or the
-whole run) the budget gives, in J:
+Over an interval ``[t_a, t_b]`` (a violation from the last sample before it to its worst
+point, or the whole run) the budget gives, in J:
 
 - the margin's change ``margin`` and the three terms of the supply rate that make it up
   (docs/physics.md §6), ``margin = human_scaled + human + environment``: the human's real
@@ -34,7 +34,7 @@ error on ``end_stop``.
 
 :class:`Scan` walks a run block by block (bounded memory on long runs, the same blocks
 as :class:`amplifier.passivity.Monitor`) and keeps the samples the budgets need: the
-first and last, and each violation's start and worst point. :func:`of_trajectory` scans a
+first and last, and for each violation the sample before it and its worst point. :func:`of_trajectory` scans a
 simulated run; :func:`cause` turns a budget into the sentence ``report.md`` opens each
 violation with.
 """
@@ -224,11 +224,12 @@ SIGNIFICANT = 0.1
 of the larger of the two."""
 
 
-def cause(budget: Mapping, rho: float, t_start: float | None = None,
+def cause(budget: Mapping, rho: float, t_from: float | None = None,
           t_worst: float | None = None) -> str:
     """One sentence naming the dominant drain and source of ``budget`` (:func:`dominant`).
 
-    It opens with the margin's change (over ``t_start`` to ``t_worst`` s where given),
+    It opens with the margin's change (over a violation's ``t_from`` to ``t_worst`` s,
+    :class:`ViolationBudget`, where given),
     names (for a fall; for a rise the source comes first, and the drains only when at
     least :data:`SIGNIFICANT` of it) the dominant drain, any other drain of :data:`DRAINS` of at least
     :data:`SIGNIFICANT` of it, then the dominant source, with their J, and the largest
@@ -238,7 +239,8 @@ def cause(budget: Mapping, rho: float, t_start: float | None = None,
     Returns
     -------
     str
-        E.g. ``"From t = 1.2 s to its worst point at t = 1.35 s the margin fell by 112 J:
+        E.g. ``"From t = 1.2 s, just before the violation, to its worst point at t = 1.35 s
+        the margin fell by 112 J:
         the human's scaled port drained 137 J (the human absorbed 10.7 J of real work,
         counted rho = 12.8 times), the environment returned 19 J, and the valve vented
         23 J of flow exergy."``
@@ -248,8 +250,9 @@ def cause(budget: Mapping, rho: float, t_start: float | None = None,
     margin = float(budget["margin"])
     change = (f"the margin fell by {_j(margin)}" if margin < 0 else
               f"the margin rose by {_j(margin)}")
-    if t_start is not None and t_worst is not None:
-        head = f"From t = {t_start:.4g} s to its worst point at t = {t_worst:.4g} s {change}"
+    if t_from is not None and t_worst is not None:
+        head = (f"From t = {t_from:.4g} s, just before the violation, to its worst point at "
+                f"t = {t_worst:.4g} s {change}")
     else:
         head = change[0].upper() + change[1:]
     floor = SIGNIFICANT * max(dom["drain_J"] or 0.0, dom["source_J"] or 0.0)
@@ -284,6 +287,8 @@ def cause(budget: Mapping, rho: float, t_start: float | None = None,
     if rest:
         key = max(rest, key=lambda k: abs(value[k]))
         clauses.append(phrase(key, value[key], rho, budget))
+    if not clauses:
+        clauses = ["no port moved a measurable energy"]
     body = (", ".join(clauses[:-1]) + ", and " + clauses[-1]) if len(clauses) > 1 else clauses[0]
     return f"{head}: {body}."
 
@@ -293,17 +298,36 @@ def cause(budget: Mapping, rho: float, t_start: float | None = None,
 
 @dataclass
 class ViolationBudget:
-    """The budget of one violation, from its start to its worst point (energies J, times s)."""
+    """The budget of one violation, from its start to its worst point (energies J, times s).
+
+    Attributes
+    ----------
+    t_start : float
+        The violation's first sample (the monitor's ``t_start``).
+    t_from : float
+        Where the budget starts: the last sample before ``t_start`` (the margin still
+        ``>= -tolerance``), or ``t_start`` for a run violating from its first sample.
+    t_worst : float
+        The violation's worst point, where the budget ends.
+    worst : float
+        The margin there.
+    budget : dict
+        :func:`between` the two samples.
+    cause : str
+        :func:`cause` of the budget.
+    """
 
     t_start: float
+    t_from: float
     t_worst: float
     worst: float
     budget: dict
     cause: str
 
     def to_dict(self) -> dict:
-        """``{"t_worst", "budget", "cause"}`` as ``report.json``'s violation keys."""
-        return {"t_worst": self.t_worst, "budget": self.budget, "cause": self.cause}
+        """``{"t_from", "t_worst", "budget", "cause"}`` as ``report.json``'s violation keys."""
+        return {"t_from": self.t_from, "t_worst": self.t_worst, "budget": self.budget,
+                "cause": self.cause}
 
 
 @dataclass
@@ -429,6 +453,8 @@ class Scan:
         if row is None:
             names = [k for k in SNAPSHOT_COLUMNS + ROD_TERMS if k in block]
             row = lambda i: {k: float(block[k][i]) for k in names}  # noqa: E731
+        read, seen = row, {}
+        row = lambda i: seen[i] if i in seen else seen.setdefault(i, read(i))  # noqa: E731
         supplied = np.asarray(block["supplied"], dtype=float)
         if self.n == 0:
             first = row(0)
@@ -464,8 +490,12 @@ class Scan:
                     self._open.update(worst=float(margin[w]), at_worst=snap(w))
             else:
                 self._close()
+                # the budget starts at the last sample before the violation (margin still
+                # >= -tolerance): the fall through zero is in it, even for one sample
+                before = (snap(start - 1) if start > 0 else
+                          self._last if self._last is not None else snap(start))
                 self._open = {"t_start": float(t[start]), "worst": float(margin[w]),
-                              "at_start": snap(start), "at_worst": snap(w)}
+                              "at_start": before, "at_worst": snap(w)}
             if stop < len(bad):
                 self._close()
 
@@ -497,10 +527,10 @@ class Scan:
         out = RunBudget(storage=self.storage, rho=self.rho)
         for v in self._done:
             b = between(v["at_start"], v["at_worst"], self.rho, self.load_mass, self.storage)
-            t_worst = v["at_worst"]["t"]
+            t_from, t_worst = v["at_start"]["t"], v["at_worst"]["t"]
             out.violations.append(ViolationBudget(
-                t_start=v["t_start"], t_worst=t_worst, worst=v["worst"], budget=b,
-                cause=cause(b, self.rho, v["t_start"], t_worst)))
+                t_start=v["t_start"], t_from=t_from, t_worst=t_worst, worst=v["worst"],
+                budget=b, cause=cause(b, self.rho, t_from, t_worst)))
         if self._first is not None:
             out.whole = between(self._first, self._last, self.rho, self.load_mass, self.storage)
             if self.plot_step:

@@ -58,8 +58,19 @@ def comparison_row(label: str, result: runner.RunResult, s=None) -> dict:
         "energy_resolution": v.energy_resolution,
         **amplification.of_trajectory(tr, s).row(),
         "derated_fraction": (tr.diagnostics or {}).get("derated_fraction"),
+        **drain_columns(result.budget),
         "diagnostics": tr.diagnostics,
     }
+
+
+def drain_columns(books) -> dict:
+    """``dominant_drain`` (the budget's key, None when passive) and ``dominant_drain_J`` (J
+    it took, > 0) of the worst violation, and its ``cause`` sentence (docs/physics.md §8a;
+    ``books``: a :class:`amplifier.budget.RunBudget`, or None: all None)."""
+    drain, joules = (None, None) if books is None else books.dominant_drain()
+    worst = None if books is None else books.worst()
+    return {"dominant_drain": drain, "dominant_drain_J": joules,
+            "worst_violation_cause": None if worst is None else worst.cause}
 
 
 _SHARES = None
@@ -109,7 +120,8 @@ def not_run_row(label: str, cfg, why: str) -> dict:
     row = dict.fromkeys(["passive", "c2", "min_margin", "first_violation", "energy_extracted",
                          "max_generation", "force_rms_error", "position_rms_error",
                          "air_mass_used", "heat_destroyed", "exergy_residual",
-                         "energy_resolution"])
+                         "energy_resolution", "dominant_drain", "dominant_drain_J",
+                         "worst_violation_cause"])
     row.update(controller=label, type=cfg.type, status="incomplete", reason=why,
                storages={k: {"passive": None} for k in passivity.STORAGES}, diagnostics={})
     return row
@@ -330,6 +342,19 @@ def _frequency_lines(rows: list[dict]) -> list[str]:
             + "."]
 
 
+def _drain_lines(rows: list[dict]) -> list[str]:
+    """Where each violating controller's worst violation lost its energy (the sentence of
+    its ``report.md``, docs/physics.md §8a)."""
+    told = [r for r in rows if r.get("worst_violation_cause")]
+    if not told:
+        return []
+    return ["", "Where the energy went in each controller's worst violation (its dominant "
+                "drain, from the budget of its `report.json`):", ""] + [
+        f"- `{r['controller']}` (`{r['dominant_drain']}`, {r['dominant_drain_J']:.4g} J): "
+        f"{r['worst_violation_cause']}" if r.get("dominant_drain") else
+        f"- `{r['controller']}`: {r['worst_violation_cause']}" for r in told]
+
+
 def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
     """The comparison as a Markdown table, every column defined under it, then the plots.
 
@@ -375,6 +400,7 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
                       "amplification law (`derated_fraction`): " + ", ".join(
                           f"`{r['controller']}` {r['derated_fraction']:.1%}" for r in derated)
                   + "."]
+    lines += _drain_lines(rows)
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
         lines += ["", f"- `{r['controller']}` {r['status']}: {r['reason']}"]

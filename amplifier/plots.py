@@ -812,8 +812,8 @@ def plot_budget(budget, fig=None, *, title: str = "") -> Figure:
 
     shown = sorted(sorted(budget.violations, key=lambda v: v.worst)[:BUDGET_PANELS],
                    key=lambda v: v.t_start)
-    panels = [(f"Violation from t = {v.t_start:.4g} s to its worst point at "
-               f"{v.t_worst:.4g} s (margin {v.worst:.3g} J)", v.budget) for v in shown]
+    panels = [(f"Violation at t = {v.t_start:.4g} s: from t = {v.t_from:.4g} s to its worst "
+               f"point at {v.t_worst:.4g} s (margin {v.worst:.3g} J)", v.budget) for v in shown]
     if budget.whole is not None:
         panels.append(("Whole run", budget.whole))
     rows = max(1, len(panels))

@@ -53,7 +53,8 @@ CAPTIONS = {
                            "W_ex - W_ex(0) against the sum of the integrated mechanical, fluid "
                            "and thermal ports (J), each port, and the closure error below."),
     "budget.png": ("Energy budget",
-                   "Waterfalls of each violation's budget from its start to its worst point, and "
+                   "Waterfalls of each violation's budget from the sample before it to its worst "
+                   "point, and "
                    "of the whole run (J): the margin's change as the human's scaled and real work "
                    "and the environment's, then what paid for the work the human and the "
                    "environment took out (docs/physics.md §8a)."),
@@ -223,7 +224,7 @@ def report_dict(traj: Trajectory, verdict: Verdict, budget: RunBudget | None = N
         Its verdict from :func:`amplifier.passivity.judge`.
     budget : RunBudget, optional
         Its energy budgets (:func:`amplifier.budget.of_trajectory`): each violation gains
-        ``t_worst`` s, ``budget`` J and ``cause``, and the top level ``budget`` (the whole
+        ``t_from`` and ``t_worst`` s, ``budget`` J and ``cause``, and the top level ``budget`` (the whole
         run's); None: ``budget`` is null and the violations have only their interval.
 
     Returns
@@ -532,8 +533,8 @@ def _budget_lines(verdict: Verdict, budget: RunBudget) -> list[str]:
                  for b in every)
     residual = max(abs(b["residual"]) for b in every)
     lines = ["## Energy budget (docs/physics.md §8a)", "",
-             "Energies in J over each interval (a violation: from its start to its worst "
-             "point). Work of a port is done on the machine (< 0: the port took energy "
+             "Energies in J over each interval (a violation: from the last sample before it "
+             "to its worst point). Work of a port is done on the machine (< 0: the port took energy "
              "out); mech, flow, heat are into the chamber air; changes are end minus start.",
              "", "| term | " + " | ".join(name for name, _ in columns) + " | meaning |",
              "|---|" + "---|" * len(columns) + "---|"]

@@ -110,7 +110,8 @@ def test_simulate_and_judge_equal_hpa_run(cli_run, api_run):
     assert verdict.min_margin == report["min_margin"]
     assert verdict.max_generation == report["max_generation"]
     assert verdict.min_supplied == report["min_supplied"]
-    assert verdict.violations == report["violations"] and verdict.violations
+    intervals = [{k: v[k] for k in ("t_start", "t_end", "worst")} for v in report["violations"]]
+    assert verdict.violations == intervals and verdict.violations  # report.json adds the budget
     for name, sv in verdict.storages.items():
         assert sv.summary() == report["storages"][name]
     assert verdict.tracking == report["tracking"]

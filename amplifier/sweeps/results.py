@@ -20,14 +20,17 @@ INDEX_COLUMN = "variant"
 """The first column: the variant's index (0, 1, ...), the same for each controller."""
 
 RESULT_COLUMNS = ("controller", "status", "passive", "c2", "min_margin", "max_generation",
-                  "force_rms_error", "position_rms_error", "air_mass_used", "exergy_residual",
-                  "passive_exergy", "passive_adiabatic", "passive_isothermal", "reason")
+                  "dominant_drain", "dominant_drain_J", "force_rms_error", "position_rms_error",
+                  "air_mass_used", "exergy_residual", "passive_exergy", "passive_adiabatic",
+                  "passive_isothermal", "reason")
 """The columns after the varied paths, in order (docs/reference.md, "The sweep folder"):
 the numbers of a ``comparison.json`` row of the same names, energies J, forces N,
-positions m, masses kg."""
+positions m, masses kg. ``dominant_drain`` is the budget's key of the worst violation's
+largest drain and ``dominant_drain_J`` the J it took (both empty when passive;
+docs/physics.md §8a, :mod:`amplifier.budget`)."""
 
-FLOAT_COLUMNS = ("c2", "min_margin", "max_generation", "force_rms_error", "position_rms_error",
-                 "air_mass_used", "exergy_residual")
+FLOAT_COLUMNS = ("c2", "min_margin", "max_generation", "dominant_drain_J", "force_rms_error",
+                 "position_rms_error", "air_mass_used", "exergy_residual")
 BOOL_COLUMNS = ("passive", "passive_exergy", "passive_adiabatic", "passive_isothermal")
 STATUSES = ("ok", "failed", "invalid", "error")
 
@@ -162,7 +165,7 @@ def write_parquet(csv_path: Path, paths: Sequence[str]) -> Path | None:
     types.update({p: pa.float64() for p in paths})
     types.update({c: pa.float64() for c in FLOAT_COLUMNS})
     types.update({c: pa.bool_() for c in BOOL_COLUMNS})
-    types.update({c: pa.string() for c in ("controller", "status", "reason")})
+    types.update({c: pa.string() for c in ("controller", "status", "dominant_drain", "reason")})
     out = Path(csv_path).with_suffix(".parquet")
     tmp = out.with_suffix(".parquet.tmp")
     reader = pacsv.open_csv(csv_path, convert_options=pacsv.ConvertOptions(

@@ -158,24 +158,28 @@ def summarize(s, accumulate) -> tuple:
     """Simulate scenario ``s`` keeping only the sweep's summary: ``(trajectory, numbers)``.
 
     The trajectory has no columns (:func:`amplifier.simulation.simulate` with ``derive``);
-    ``numbers`` are :func:`amplifier.summary.result`'s (those of :func:`verdict_numbers`),
-    computed block by block
+    ``numbers`` are :func:`amplifier.summary.result`'s (those of :func:`verdict_numbers`)
+    and the worst violation's ``dominant_drain`` and ``dominant_drain_J`` J
+    (:class:`amplifier.budget.Scan`, which reads the columns of only the samples at a
+    budget's ends), computed block by block
     by ``accumulate`` (the compiled :func:`amplifier.summary.accumulate`) from the raw
     record, equal to the monitor's verdict on the full trajectory (docs/physics.md §6-7).
     """
     import numpy as np
 
-    from amplifier import summary
-    from amplifier.simulation import simulate
-
-    from amplifier import passivity
+    from amplifier import budget, passivity, plant, summary
     from amplifier import simulation as sim_mod
+    from amplifier.simulation import simulate
 
     acc = summary.new()
     monitor: list = []  # the Python monitor, for what the summary does not cover
+    scans: list = []  # the worst violation's budget (docs/physics.md §8a)
 
     def derive(s, model, controller, fast):
         p = model.named
+        scan = budget.Scan(controller.rho, p.Mp, s.monitor.storage, s.monitor.tolerance,
+                           keep="worst")
+        scans.append(scan)
         if getattr(p, "actuator", 0.0) != 0.0:
             # a double-acting cylinder: its joint storages (docs/physics.md §10) are not in
             # the compiled summary; the columns block by block into the streaming monitor
@@ -185,8 +189,10 @@ def summarize(s, accumulate) -> tuple:
             monitor.append(mon)
 
             def fed(t, states, outputs, u, ref, ctrl):
-                mon.feed(sim_mod.columns(s, model, controller, t, states, outputs, u, ref,
-                                         ctrl, fast=fast))
+                cols = sim_mod.columns(s, model, controller, t, states, outputs, u, ref, ctrl,
+                                       fast=fast)
+                mon.feed(cols)
+                scan.feed(cols)
                 return {}
 
             return fed
@@ -202,20 +208,34 @@ def summarize(s, accumulate) -> tuple:
             accumulate(acc, np.ascontiguousarray(states), np.ascontiguousarray(outputs),
                        np.ascontiguousarray(ref), np.ascontiguousarray(xref, dtype=float),
                        np.ascontiguousarray(ctrl), *consts)
+
+            def row(i):  # the columns of one sample, for the budget's ends only
+                one = sim_mod.columns(s, model, controller, t[i:i + 1], states[i:i + 1],
+                                      outputs[i:i + 1], u[i:i + 1], ref[i:i + 1],
+                                      ctrl[i:i + 1], fast=fast)
+                return {k: float(one[k][0]) for k in budget.SNAPSHOT_COLUMNS}
+
+            scan.feed({"t": t, "supplied": states[:, plant.SUPPLIED], "v": states[:, plant.V],
+                       "Fh": outputs[:, plant.O_FH], "Fstop": outputs[:, plant.O_FSTOP]}, row)
             return {}
 
         return block
 
     tr = simulate(s, derive=derive)
+    drain, joules = scans[0].result().dominant_drain() if scans else (None, None)
     if not monitor:
-        return tr, summary.result(acc, s.monitor.storage, s.monitor.tolerance,
-                                  tr.has_force_reference, tr.has_position_reference)
+        numbers = summary.result(acc, s.monitor.storage, s.monitor.tolerance,
+                                 tr.has_force_reference, tr.has_position_reference)
+        numbers.update(dominant_drain=drain, dominant_drain_J=joules)
+        return tr, numbers
     v = monitor[0].verdict()
     if not tr.has_force_reference:
         v.tracking["force_rms_error"] = None
     if not tr.has_position_reference:
         v.tracking["position_rms_error"] = None
-    return tr, verdict_numbers(v)
+    numbers = verdict_numbers(v)
+    numbers.update(dominant_drain=drain, dominant_drain_J=joules)
+    return tr, numbers
 
 
 def verdict_numbers(v) -> dict:
@@ -278,6 +298,7 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
     row["status"] = tr.status
     row["reason"] = tr.reason
     row.update(verdict_numbers(v))
+    row["dominant_drain"], row["dominant_drain_J"] = result.budget.dominant_drain()
     return row
 
 

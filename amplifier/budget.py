@@ -23,20 +23,21 @@ Sign convention: ``human``, ``human_scaled``, ``environment``, ``end_stop`` are 
 into the chamber air, as the ``timeseries.csv`` columns of the same names; ``friction`` is
 what friction dissipated; the rest are changes (negative: the store gave energy up).
 
-Every term but two comes from the plant's quadratures and states at the interval's ends,
-so the books close to the integrator's accuracy: ``human + environment = kinetic + mech
-+ friction - end_stop`` (§5) gives the human's share from ``supplied`` when ``rho > 0``.
-The two taken from the output samples (trapezoid rule) are ``end_stop``, 0 unless the
-piston reaches an end stop, and with ``rho = 0`` the split of ``supplied`` between the
-human and the environment. ``residual`` is what the machine's books leave unexplained:
-the exergy books' closure over the interval (§8) and, with ``rho = 0``, the trapezoid's
-error on ``end_stop``.
+Every term is a difference of the plant's quadratures and states (``supplied``,
+``human_work``, ``stop_work``, ``mech``, ``flow``, ``heat``, ``friction``, ``v``, the
+storages) between the interval's two samples, integrated with the same steps as the
+physics (docs/physics.md §8), so the parts add up to the integrator's accuracy:
+``margin = human_scaled + human + environment`` to round-off (``environment`` is
+``supplied``'s change less the human's ``(rho + 1)`` share), and ``residual`` is the
+closure of the machine's books over the interval, the mechanical (§5: ``human +
+environment + end_stop = kinetic + mech + friction``) and the exergy one (§8: ``exergy =
+mech + flow + heat``) together.
 
 :class:`Scan` walks a run block by block (bounded memory on long runs, the same blocks
 as :class:`amplifier.passivity.Monitor`) and keeps the samples the budgets need: the
-first and last, and for each violation the sample before it and its worst point. :func:`of_trajectory` scans a
-simulated run; :func:`cause` turns a budget into the sentence ``report.md`` opens each
-violation with.
+first and last, and for each violation the sample before it and its worst point.
+:func:`of_trajectory` scans a simulated run; :func:`cause` turns a budget into the
+sentence ``report.md`` opens each violation with.
 """
 
 from __future__ import annotations
@@ -66,12 +67,12 @@ STORAGE_COLUMNS = {"exergy": "W_ex", "adiabatic": "W_adb", "isothermal": "W_iso"
 """The column of each storage function's chamber term (:data:`amplifier.passivity.STORAGES`)."""
 
 SNAPSHOT_COLUMNS = ("t", "supplied", "v", "S_kinetic", "S_controller", "W_ex", "W_adb",
-                    "W_iso", "mech", "flow", "heat", "friction")
+                    "W_iso", "mech", "flow", "heat", "friction", "human_work", "stop_work")
 """The columns a budget reads at the ends of its interval (and ``mech2``, ``flow2``,
 ``heat2`` where the run has them)."""
 
-SCAN_COLUMNS = ("t", "supplied", "v", "Fh", "Fstop")
-"""The columns :meth:`Scan.feed` reads from every sample."""
+SCAN_COLUMNS = ("t", "supplied")
+"""The columns :meth:`Scan.feed` reads from every sample (the margin, for the violations)."""
 
 
 def between(a: Mapping, b: Mapping, rho: float, load_mass: float, storage: str = "exergy"
@@ -81,9 +82,8 @@ def between(a: Mapping, b: Mapping, rho: float, load_mass: float, storage: str =
     Parameters
     ----------
     a, b : mapping
-        The columns of :data:`SNAPSHOT_COLUMNS` at the two samples, with ``margin`` J and
-        the running trapezoid integrals ``work_human`` J (of ``Fh v``) and ``work_stop``
-        J (of ``Fstop v``); ``b``'s values may be arrays (a budget per sample).
+        The columns of :data:`SNAPSHOT_COLUMNS` at the two samples, and ``margin`` J;
+        ``b``'s values may be arrays (a budget per sample).
     rho : float
         The supply rate's gain (docs/physics.md §6).
     load_mass : float
@@ -100,17 +100,12 @@ def between(a: Mapping, b: Mapping, rho: float, load_mass: float, storage: str =
         return b[name] - a[name]
 
     margin = d("margin")
+    human = d("human_work")
+    human_scaled = rho * human
+    environment = margin - human_scaled - human  # supplied = (rho + 1) human + environment, §6
+    end_stop = d("stop_work")
     kinetic = 0.5 * load_mass * (b["v"] * b["v"] - a["v"] * a["v"])
     mech, flow, heat, friction = d("mech"), d("flow"), d("heat"), d("friction")
-    end_stop = d("work_stop")
-    real = kinetic + mech + friction - end_stop  # human + environment, §5
-    if rho > 0.0:  # supplied = (rho + 1) human + environment, §6
-        human_scaled = margin - real
-        human = human_scaled / rho
-    else:
-        human = d("work_human")
-        human_scaled = 0.0 * human
-    environment = margin - human_scaled - human
     exergy = d("W_ex")
     chamber = d(STORAGE_COLUMNS[storage])
     controller = d("S_controller")
@@ -409,25 +404,11 @@ class Scan:
         self.tolerance, self.keep, self.plot_step = float(tolerance), keep, plot_step
         self.n = 0
         self.c2 = math.nan
-        self._carry = None  # (t, Fh v, Fstop v, work_human, work_stop) of the last sample
         self._first: dict | None = None
         self._last: dict | None = None
         self._open: dict | None = None  # the violation still open at the block's end
         self._done: list[dict] = []
         self._series: dict[str, list] = {}
-
-    def _works(self, t, p_human, p_stop):
-        """Running trapezoid integrals J of ``Fh v`` and ``Fstop v`` W over the block."""
-        if self._carry is None:
-            t0, h0, s0, wh, ws = t[0], p_human[0], p_stop[0], 0.0, 0.0
-        else:
-            t0, h0, s0, wh, ws = self._carry
-        tt = np.concatenate([[t0], t])
-        dt = np.diff(tt)
-        work_human = wh + np.cumsum(0.5 * dt * (np.concatenate([[h0], p_human[:-1]]) + p_human))
-        work_stop = ws + np.cumsum(0.5 * dt * (np.concatenate([[s0], p_stop[:-1]]) + p_stop))
-        self._carry = (t[-1], p_human[-1], p_stop[-1], work_human[-1], work_stop[-1])
-        return work_human, work_stop
 
     def feed(self, block: Mapping[str, np.ndarray],
              row: Callable[[int], Mapping[str, float]] | None = None) -> None:
@@ -447,9 +428,6 @@ class Scan:
         rows = len(t)
         if rows == 0:
             return
-        v = np.asarray(block["v"], dtype=float)
-        work_human, work_stop = self._works(t, np.asarray(block["Fh"], dtype=float) * v,
-                                            np.asarray(block["Fstop"], dtype=float) * v)
         if row is None:
             names = [k for k in SNAPSHOT_COLUMNS + ROD_TERMS if k in block]
             row = lambda i: {k: float(block[k][i]) for k in names}  # noqa: E731
@@ -463,16 +441,13 @@ class Scan:
         margin = supplied + self.c2
 
         def snap(i: int) -> dict:
-            out = dict(row(i))
-            out.update(work_human=float(work_human[i]), work_stop=float(work_stop[i]),
-                       margin=float(margin[i]))
-            return out
+            return dict(row(i), margin=float(margin[i]))
 
         if self.n == 0:
             self._first = snap(0)
         self._violations(t, margin, snap)
         if self.plot_step:
-            self._plot(block, margin, work_human, work_stop)
+            self._plot(block, margin)
         self._last = snap(rows - 1)
         self.n += rows
 
@@ -508,14 +483,14 @@ class Scan:
             self._done[0] = self._open
         self._open = None
 
-    def _plot(self, block, margin, work_human, work_stop) -> None:
+    def _plot(self, block, margin) -> None:
         """The whole-run budget at the plotted samples of the block."""
         step = self.plot_step
         a, n = self.n, len(margin)
         idx = np.arange(-a % step, n, step)
         cols = {k: np.asarray(block[k], dtype=float)[idx]
                 for k in SNAPSHOT_COLUMNS + ROD_TERMS if k in block}
-        cols.update(work_human=work_human[idx], work_stop=work_stop[idx], margin=margin[idx])
+        cols["margin"] = margin[idx]
         terms = between(self._first, cols, self.rho, self.load_mass, self.storage)
         terms["t"] = cols["t"]
         for k, values in terms.items():

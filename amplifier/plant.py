@@ -6,8 +6,10 @@ that the books are kept by the integrator, not by differencing samples (docs/phy
 ``supplied`` J (integral of the supply rate ``s``, §6), ``mech`` J (integral of ``-Fa v``),
 ``flow`` J (integral of ``Pi_flow``), ``heat`` J (integral of ``Q (1 - T0/T)``, <= 0),
 ``air_in`` kg (integral of ``mdot_in``), ``friction`` J (integral of ``-Ff v``, >= 0) and
-``heat_in`` J (integral of ``Q``). A double-acting actuator adds the rod side's states and
-its share of the books, ``mech2``, ``flow2``, ``heat2`` J (docs/physics.md §10, §8a).
+``heat_in`` J (integral of ``Q``), ``human_work`` J (integral of ``Fh v``) and ``stop_work``
+J (integral of ``Fstop v``), the last two for the energy budget (docs/physics.md §8a). A
+double-acting actuator adds the rod side's states and its share of the books, ``mech2``,
+``flow2``, ``heat2`` J (§10, §8a).
 
 The physics lives in :mod:`amplifier.physics`; :func:`evaluate` only couples the kernels.
 Everything it reads is a flat float array, so a compiled path can reuse it unchanged.
@@ -71,6 +73,8 @@ HEAT = STATES.add("heat", "J", "integral of Q (1 - T0/T): heat exergy, <= 0 (§8
 AIR_IN = STATES.add("air_in", "kg", "integral of mdot_in: air taken from the supply")
 FRICTION = STATES.add("friction", "J", "integral of -Ff v: friction dissipation, >= 0 (§5)")
 HEAT_IN = STATES.add("heat_in", "J", "integral of Q: heat into the gas (§4)")
+HUMAN_WORK = STATES.add("human_work", "J", "integral of Fh v: the human's work on the machine (§5)")
+STOP_WORK = STATES.add("stop_work", "J", "integral of Fstop v: the end stops' work on the machine (§5)")
 N_STATES_SINGLE = STATES.count
 """States a single-acting run integrates: the rows above (its numbers do not depend on the
 rod-side rows below, which it neither integrates nor weighs in the error norm)."""
@@ -336,6 +340,8 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     dy[AIR_IN] = mdot_in + mdot_in2
     dy[FRICTION] = -Ff * v
     dy[HEAT_IN] = Q + Q2
+    dy[HUMAN_WORK] = Fh * v
+    dy[STOP_WORK] = Fstop * v
     if double:
         dy[M2] = dm2
         dy[TEMP2] = dT2

@@ -299,6 +299,6 @@ def columns(s, model: plant.PlantModel, controller: Controller, t, states, outpu
         **storages,
         "S_kinetic": 0.5 * ML * v * v, "S_controller": ctrl,
         "mech": st.mech, "flow": st.flow, "heat": st.heat, "air_in": st.air_in,
-        "friction": st.friction, **rod,
+        "friction": st.friction, "human_work": st.human_work, "stop_work": st.stop_work, **rod,
     }
 

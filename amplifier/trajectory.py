@@ -39,6 +39,8 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "heat": ("J", "integral of Q (1 - T0/T) (thermal exergy port, <= 0)"),
     "air_in": ("kg", "integral of mdot_in"),
     "friction": ("J", "integral of -Ff v, energy dissipated by friction"),
+    "human_work": ("J", "integral of Fh v, the human's work on the machine"),
+    "stop_work": ("J", "integral of Fstop v, the end stops' work on the machine"),
     # the rod side of a double-acting actuator (docs/physics.md §10): only on such a run,
     # whose W_ex, W_adb, W_iso are the joint storages and flow, heat, air_in both chambers'
     "p2": ("Pa", "rod-side chamber pressure (absolute)"),

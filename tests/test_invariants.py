@@ -66,19 +66,19 @@ def W_ex(model, Y):
                           L0=p.L0)
 
 
-# extra quadratures kept by the test itself, as rows added to the plant's state table
-AUG = plant.STATES.extended([Row("fh_work", "J", "integral of Fh v"),
-                             Row("fe_work", "J", "integral of Fe v"),
-                             Row("stop_work", "J", "integral of Fstop v")])
-FH_WORK, FE_WORK, STOP_WORK = (AUG.index(n) for n in ("fh_work", "fe_work", "stop_work"))
+# an extra quadrature kept by the test itself, as a row added to the plant's state table
+# (the plant keeps the human's and the end stops' work, human_work and stop_work)
+AUG = plant.STATES.extended([Row("fe_work", "J", "integral of Fe v")])
+FE_WORK = AUG.index("fe_work")
+FH_WORK, STOP_WORK = plant.HUMAN_WORK, plant.STOP_WORK
 N_AUG = AUG.count
 
 
 def run(model, y0, commands, rtol=RTOL, dt=DT):
     """Integrate over ``len(commands)`` hold intervals of ``dt`` s; states at every sample.
 
-    Returns an array ``(n + 1, N_AUG)``: the plant state followed by the test's own work
-    quadratures of the human, the environment and the end stops.
+    Returns an array ``(n + 1, N_AUG)``: the plant state (with the work quadratures of the
+    human and the end stops) followed by the test's own of the environment.
     """
     P, hp, env = model.params, model.human_profile, model.environment
     out = np.empty(plant.N_OUTPUTS)
@@ -88,10 +88,7 @@ def run(model, y0, commands, rtol=RTOL, dt=DT):
         d[:plant.N_STATES] = 0.0  # the rows a single chamber does not write (§10) stay put
         plant.evaluate(t, y[:plant.N_STATES], u_box[0], P, hp, env, 0.0, 0.0,
                        d[:plant.N_STATES], out)
-        v = y[plant.V]
-        d[FH_WORK] = out[plant.O_FH] * v
-        d[FE_WORK] = out[plant.O_FE] * v
-        d[STOP_WORK] = out[plant.O_FSTOP] * v
+        d[FE_WORK] = out[plant.O_FE] * y[plant.V]
 
     m_ref = PS * A1 * (model.p("L0") + STROKE) / (model.p("R") * T0)
     e_ref = PS * A1 * STROKE

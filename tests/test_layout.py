@@ -67,7 +67,8 @@ def test_state_constants_name_their_rows():
     pairs = {"x": plant.X, "v": plant.V, "m": plant.M, "T": plant.TEMP, "a": plant.SPOOL,
              "supplied": plant.SUPPLIED, "mech": plant.MECH, "flow": plant.FLOW,
              "heat": plant.HEAT, "air_in": plant.AIR_IN, "friction": plant.FRICTION,
-             "heat_in": plant.HEAT_IN}
+             "heat_in": plant.HEAT_IN, "human_work": plant.HUMAN_WORK,
+             "stop_work": plant.STOP_WORK}
     assert {n: plant.STATES.index(n) for n in pairs} == pairs
     assert sorted(pairs.values()) == list(range(plant.N_STATES_SINGLE))
     rod = {"m2": plant.M2, "T2": plant.TEMP2, "a2": plant.SPOOL2,  # appended (§10)

@@ -215,8 +215,7 @@ def summarize(s, accumulate) -> tuple:
                                       ctrl[i:i + 1], fast=fast)
                 return {k: float(one[k][0]) for k in budget.SNAPSHOT_COLUMNS}
 
-            scan.feed({"t": t, "supplied": states[:, plant.SUPPLIED], "v": states[:, plant.V],
-                       "Fh": outputs[:, plant.O_FH], "Fstop": outputs[:, plant.O_FSTOP]}, row)
+            scan.feed({"t": t, "supplied": states[:, plant.SUPPLIED]}, row)
             return {}
 
         return block

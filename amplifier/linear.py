@@ -47,7 +47,12 @@ What is reported
 - :func:`check_nonlinear`: small-amplitude sine force responses of the nonlinear sampled
   closed loop (:func:`amplifier.simulation.simulate` with ``human: {model: force}``) about
   the operating point, fitted at the forcing frequency and compared with the linear
-  prediction in gain and phase.
+  prediction in gain and phase. The amplitude stays small-signal at the operating point
+  (:func:`small_signal_limits`: inside a wall contact, clear of the end stops, below valve
+  saturation and between ``Patm`` and ``Ps``); a check that still disagrees beyond
+  :func:`check_tolerances` marks the result not trusted (``trusted``, ``trust_reason`` in
+  ``linear.json``, a warning atop ``linear.md``, the command's last line; the exit code
+  stays 0).
 
 Measured on ``scenarios/paper-sinusoid.yaml`` (rho = 4, Mv = 1 kg, 10 kg load, 1 kHz
 control), about ``x = 0.0902 m`` with ``Fh = 19.62 N``:
@@ -56,12 +61,13 @@ control), about ``x = 0.0902 m`` with ``Fh = 19.62 N``:
   the ideal law) and one neutral pole (position at constant force).
 - ``Y_h`` within 1.8 % in magnitude and 0.5 deg in phase of the ideal law over 0.1-10 Hz:
   the human feels ``(ML + Me)/(rho+1) = 2.6 kg``.
-- Sine checks (2 mm position amplitude) at 0.2, 1 and 5 Hz: gain errors below 1e-4 and
-  phase errors below 0.03 deg.
+- Sine checks at 0.2, 1 and 5 Hz (2 mm position amplitude, at 5 Hz 1.43 N, a tenth of the
+  way to valve saturation): gain errors below 1e-4 and phase errors below 0.03 deg.
 - ``Re Y(jw) >= 0`` holds up to 10.4 Hz; above, the sampling (hold plus
   backward-difference feed-forward) makes it slightly negative, min -8.0e-5 m/(N s) at
   60 Hz (6e-4 of ``max |Y|``). With a 1e-6 s period the same law is positive real on the
-  whole grid (min +1.8e-7 at 100 Hz).
+  whole grid (min +1.8e-7 at 100 Hz), not beyond it: ``Re Y`` crosses zero near 180 Hz and
+  stays near -8.3e-8 m/(N s) from 1 to 10 kHz.
 - With cvxopt installed (not a dependency): ``ispassive`` False, input feed-forward index
   -8.0e-5 (equal to ``min Re Y`` above, as it must be for a stable SISO port), output
   feedback index about -1.7e5 (meaningless here: ``Y`` is strictly proper). The closed
@@ -584,6 +590,13 @@ class LinearResult:
         Filled by :func:`check_nonlinear`.
     caveats : list of str
         Where the linear model is known not to represent the nonlinear one.
+    period : float
+        The control period s of the model's sampling approximations.
+    u_op : float
+        The valve command at the operating point (-1..1).
+    trust_reason : str or None
+        Why the result is not trusted (set by :func:`check_nonlinear` when its sine check
+        disagrees beyond its tolerance), None when it is or was not checked.
     """
 
     scenario: str
@@ -607,6 +620,14 @@ class LinearResult:
     continuous_limit: dict | None = None
     nonlinear: list = field(default_factory=list)
     caveats: list = field(default_factory=list)
+    period: float = 0.0
+    u_op: float = 0.0
+    trust_reason: str | None = None
+
+    @property
+    def trusted(self) -> bool:
+        """False when the nonlinear sine check disagreed beyond its tolerance."""
+        return self.trust_reason is None
 
     def admittance(self, f_hz) -> np.ndarray:
         """``Y_h(j 2 pi f)`` m/(N s) at frequencies ``f_hz`` Hz."""
@@ -631,6 +652,8 @@ class LinearResult:
                            "Yh_phase_deg": np.degrees(np.angle(self.Yh_jw)).tolist(),
                            "Y_re": np.real(self.Y_jw).tolist()},
             "nonlinear_check": self.nonlinear, "caveats": self.caveats,
+            "checked": bool(self.nonlinear), "trusted": self.trusted,
+            "trust_reason": self.trust_reason,
         }
 
 
@@ -816,7 +839,8 @@ def analyse(s, x_op: float | None = None, freqs=None, indices: bool = True,
                         M_env=ideal["M_env"], op=op, ss=ss, Y_h=Y_h, Y=Y, freqs=f, Yh_jw=Yh_jw,
                         Y_jw=Y_jw, ideal_jw=ideal_jw, poles=np.linalg.eigvals(A),
                         positive_real=pr, passivity=pas, ideal_deviation=deviation,
-                        ideal_params=ideal, continuous_limit=cont)
+                        ideal_params=ideal, continuous_limit=cont, period=loop.period,
+                        u_op=float(loop.sys.output(0.0, op.state, op.inputs)[6]))
 
 
 def _freqresp(A, b, c, d, w) -> np.ndarray:
@@ -876,42 +900,151 @@ def fit_sine(t: np.ndarray, y: np.ndarray, f_hz: float) -> complex:
     return complex(a, b)
 
 
+SMALL_SIGNAL = 0.1
+"""The sine check's excursions at most this fraction of the distance from the operating
+point to the nearest kink or bound of the nonlinear loop (:func:`small_signal_limits`)."""
+
+CHECK_GAIN_TOLERANCE = 0.05
+"""Relative gain error of the sine check above which the linear result is not trusted, at
+low frequency; :func:`check_tolerances` adds the sampling approximation's own error."""
+
+CHECK_PHASE_TOLERANCE_DEG = 3.0
+"""Phase error deg of the sine check above which the linear result is not trusted, at low
+frequency (plus the sampling approximation's error, :func:`check_tolerances`)."""
+
+
+def _response(res: LinearResult, f_hz: float) -> dict:
+    """The linear loop's response per N of human force at ``f_hz`` Hz: ``x`` m/N, ``v``
+    m/(N s), ``p`` Pa/N and ``u`` 1/N (magnitudes; the ``ss`` outputs of :func:`analyse`)."""
+    A, B, C, D = res.ss.A, res.ss.B, res.ss.C, res.ss.D
+    w = np.array([2.0 * math.pi * f_hz])
+    rows = {"v": 0, "x": 1, "p": 2, "u": 6}
+    return {k: float(abs(_freqresp(A, B[:, 0], C[i], D[i, 0], w)[0])) for k, i in rows.items()}
+
+
+def small_signal_limits(s, res: LinearResult, f_hz: float) -> dict:
+    """The largest force amplitude N per nonlinearity that keeps the sine check linear.
+
+    Each limit is :data:`SMALL_SIGNAL` times the distance from the operating point to a kink
+    or bound, divided by the linear response per N at ``f_hz`` Hz (:func:`_response`):
+
+    - ``wall``: the position's distance to each wall's edge (inside a contact: its depth),
+      and inside a damped contact the velocity at which the wall would pull (``k d / c``),
+      where it lets go (docs/physics.md §5);
+    - ``end_stop``: the distance to the end stops at ``0`` and ``stroke``;
+    - ``valve``: the command's distance to saturation, ``1 - |u|`` (§3);
+    - ``pressure``: the cap-side pressure's distance to ``Patm`` and ``Ps``, where the
+      valve's flow vanishes (§3).
+
+    Returns
+    -------
+    dict
+        ``name -> N`` (``inf`` where a nonlinearity is out of reach); 0 when the operating
+        point sits on a kink.
+    """
+    from amplifier import assemble, environment
+
+    op = res.op
+    model = assemble.plant_model(s)
+    named = model.named
+    r = _response(res, f_hz)
+    limits: dict[str, float] = {}
+
+    def limit(name: str, distance: float, per_newton: float) -> None:
+        value = math.inf if per_newton <= 0.0 else SMALL_SIGNAL * max(distance, 0.0) / per_newton
+        limits[name] = min(limits.get(name, math.inf), value)
+
+    for row in model.environment:
+        if int(row[0]) == environment.WALL:
+            position, k, c = float(row[1]), float(row[2]), float(row[3])
+            limit("wall", abs(op.x - position), r["x"])
+            if op.x > position and c > 0.0:
+                limit("wall", k * (op.x - position) / c, r["v"])
+    limit("end_stop", min(op.x, named.stroke - op.x), r["x"])
+    limit("valve", 1.0 - abs(res.u_op), r["u"])
+    limit("pressure", min(op.p - named.patm, named.ps - op.p), r["p"])
+    return limits
+
+
+def check_tolerances(f_hz: float, period: float) -> tuple[float, float]:
+    """``(relative gain, phase deg)`` the sine check may disagree by at ``f_hz`` Hz.
+
+    :data:`CHECK_GAIN_TOLERANCE` and :data:`CHECK_PHASE_TOLERANCE_DEG`, plus the error of
+    the model's first-order stand-in ``1/(1 + s Ts/2)`` for the half-period delay of the
+    sample-and-hold (module docstring): with ``phi = w Ts/2``, ``phi^2/2`` in gain and
+    ``phi^3/3`` rad in phase, each counted twice (the hold and the backward difference).
+    """
+    phi = math.pi * f_hz * period
+    return (CHECK_GAIN_TOLERANCE + phi * phi,
+            CHECK_PHASE_TOLERANCE_DEG + math.degrees(2.0 * phi ** 3 / 3.0))
+
+
 def check_nonlinear(s, res: LinearResult, frequencies=(0.2, 1.0, 5.0),
                     x_amplitude: float = 2.0e-3, settle_periods: float = 1.0,
                     fit_periods: float = 2.0) -> list[dict]:
     """Compare small sine responses of the nonlinear sampled loop with the linear one.
 
-    At each frequency the force amplitude is chosen for a position amplitude of
-    ``x_amplitude`` m by the linear model; the simulation starts on the linear steady
-    state, runs ``settle_periods + fit_periods`` periods, and the velocity over the last
-    ``fit_periods`` is fitted at the forcing frequency.
+    At each frequency the force amplitude is the one the linear model predicts for a
+    position amplitude of ``x_amplitude`` m, or less where that would leave the small-signal
+    region at the operating point (:func:`small_signal_limits`: a wall's edge, an end stop,
+    valve saturation, the supply or ambient pressure); the simulation starts on the linear
+    steady state, runs ``settle_periods + fit_periods`` periods, and the velocity over the
+    last ``fit_periods`` is fitted at the forcing frequency. A row whose gain or phase error
+    exceeds :func:`check_tolerances`, or whose simulation did not end ``ok``, marks the
+    result as not trusted (``res.trusted``, ``res.trust_reason``).
 
     Returns
     -------
     list of dict
-        Per frequency: ``f`` Hz, ``amplitude`` N, ``linear`` and ``nonlinear`` gain
-        m/(N s) and phase deg of ``v/Fh``, ``gain_error`` (relative), ``phase_error_deg``,
-        ``status`` of the simulation. Also stored in ``res.nonlinear``.
+        Per frequency: ``f`` Hz, ``amplitude`` N, ``limited_by`` (what set it:
+        ``position`` for ``x_amplitude``, else a key of :func:`small_signal_limits`),
+        ``linear`` and ``nonlinear`` gain m/(N s) and phase deg of ``v/Fh``,
+        ``gain_error`` (relative), ``phase_error_deg``, ``tolerance_gain``,
+        ``tolerance_phase_deg``, ``within_tolerance``, ``status`` of the simulation. Also
+        stored in ``res.nonlinear``.
     """
     from amplifier import simulation
 
     rows = []
+    problems = []
     for f in frequencies:
         Yl = complex(res.admittance(f)[0])
         w = 2.0 * math.pi * f
-        amp = x_amplitude * w / abs(Yl)
+        limits = {"position": x_amplitude * w / abs(Yl), **small_signal_limits(s, res, f)}
+        by = min(limits, key=limits.get)
+        amp = limits[by]
+        tol_gain, tol_phase = check_tolerances(f, res.period)
+        row = {"f": float(f), "amplitude": float(amp), "limited_by": by,
+               "tolerance_gain": tol_gain, "tolerance_phase_deg": tol_phase}
+        if not amp > 0.0:
+            row.update(status="skipped", within_tolerance=False)
+            rows.append(row)
+            problems.append(f"{f:g} Hz: the operating point sits on a kink ({by}), no "
+                            f"small-signal amplitude")
+            continue
         sc = sine_scenario(s, res, f, amp, settle_periods + fit_periods)
         tr = simulation.simulate(sc)
         t, v = tr.columns["t"], tr.columns["v"]
         sel = t >= settle_periods / f - 1e-12
         Yn = fit_sine(t[sel], v[sel], f) / amp
-        rows.append({"f": float(f), "amplitude": float(amp), "status": tr.status,
-                     "linear_gain": abs(Yl), "linear_phase_deg": math.degrees(np.angle(Yl)),
-                     "nonlinear_gain": abs(Yn), "nonlinear_phase_deg": math.degrees(np.angle(Yn)),
-                     "gain_error": abs(Yn) / abs(Yl) - 1.0,
-                     "phase_error_deg": math.degrees(np.angle(Yn / Yl)),
-                     "wall_time": tr.solver.get("wall_time")})
+        gain_error = abs(Yn) / abs(Yl) - 1.0
+        phase_error = math.degrees(np.angle(Yn / Yl))
+        ok = tr.status == "ok" and abs(gain_error) <= tol_gain and abs(phase_error) <= tol_phase
+        row.update(status=tr.status, linear_gain=abs(Yl),
+                   linear_phase_deg=math.degrees(np.angle(Yl)), nonlinear_gain=abs(Yn),
+                   nonlinear_phase_deg=math.degrees(np.angle(Yn)), gain_error=gain_error,
+                   phase_error_deg=phase_error, within_tolerance=bool(ok),
+                   wall_time=tr.solver.get("wall_time"))
+        rows.append(row)
+        if not ok:
+            problems.append(f"{f:g} Hz: gain error {100 * gain_error:+.3g} % (tolerance "
+                            f"{100 * tol_gain:.3g} %), phase error {phase_error:+.3g} deg "
+                            f"(tolerance {tol_phase:.3g} deg)"
+                            + ("" if tr.status == "ok" else f", simulation {tr.status}"))
     res.nonlinear = rows
+    res.trust_reason = (None if not problems else
+                        "the nonlinear sine check does not bear the linear model out at "
+                        + "; ".join(problems))
     return rows
 
 
@@ -933,10 +1066,14 @@ def plot_admittance(res: LinearResult, path: Path) -> Path:
     ax1.loglog(f, 1.0 / (2 * math.pi * f * Me), ":", color="grey",
                label=f"1/(M s), M = (ML+Me)/(rho+1) = {Me:.3g} kg")
     for row in res.nonlinear:
-        ax1.loglog(row["f"], row["nonlinear_gain"], "ko")
-        ax2.semilogx(row["f"], row["nonlinear_phase_deg"], "ko")
+        if "nonlinear_gain" in row:
+            ax1.loglog(row["f"], row["nonlinear_gain"], "ko" if row["within_tolerance"] else "rx")
+            ax2.semilogx(row["f"], row["nonlinear_phase_deg"],
+                         "ko" if row["within_tolerance"] else "rx")
     if res.nonlinear:
         ax1.plot([], [], "ko", label="nonlinear sampled loop (sine fits)")
+        if not res.trusted:
+            ax1.plot([], [], "rx", label="sine fit beyond tolerance: NOT TRUSTED")
     ax1.set_ylabel("|v/Fh|  [m/(N s)]")
     ax1.legend(fontsize=8)
     ax1.grid(True, which="both", alpha=0.3)
@@ -966,6 +1103,10 @@ def markdown(res: LinearResult) -> str:
     pr, pas, op = res.positive_real, res.passivity, res.op
     ps = pole_summary(res.poles)
     lines = [f"# Linear passivity analysis: {res.scenario} / {res.controller}", ""]
+    if not res.trusted:
+        lines += [f"> **Not trusted:** {res.trust_reason}. The small-signal model does not "
+                  f"represent the nonlinear loop at this operating point; the verdicts below "
+                  f"are the linear model's only.", ""]
     lines += [f"> Caveat: {c}." for c in res.caveats] + ([""] if res.caveats else [])
     lines.append(f"- Positive real scaled port (Re Y(jw) >= 0, Y = v/((rho+1) Fh), "
                  f"{res.freqs[0]:g}-{res.freqs[-1]:g} Hz): **{'yes' if pr['passes'] else 'NO'}**, "
@@ -1000,14 +1141,25 @@ def markdown(res: LinearResult) -> str:
               ""]
     if res.nonlinear:
         lines += ["## Nonlinear check (sampled simulation vs linear model)", "",
-                  "| f Hz | force amplitude N | linear gain m/(N s) | nonlinear gain | gain error | "
-                  "linear phase deg | nonlinear phase deg | phase error deg |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  f"The force amplitude keeps the response small-signal: at most "
+                  f"{SMALL_SIGNAL:g} of the way to the nearest kink or bound (a wall's edge, "
+                  f"an end stop, valve saturation, Patm or Ps), and at most the amplitude of "
+                  f"a 2 mm motion (`limited by`).", "",
+                  "| f Hz | force amplitude N | limited by | linear gain m/(N s) | "
+                  "nonlinear gain | gain error | linear phase deg | nonlinear phase deg | "
+                  "phase error deg | within tolerance |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for r in res.nonlinear:
-            lines.append(f"| {r['f']:g} | {r['amplitude']:.4g} | {r['linear_gain']:.5g} | "
+            if r["status"] == "skipped":
+                lines.append(f"| {r['f']:g} | 0 | {r['limited_by']} | | | | | | | **no** |")
+                continue
+            lines.append(f"| {r['f']:g} | {r['amplitude']:.4g} | {r['limited_by']} | "
+                         f"{r['linear_gain']:.5g} | "
                          f"{r['nonlinear_gain']:.5g} | {100 * r['gain_error']:+.2f} % | "
                          f"{r['linear_phase_deg']:.2f} | {r['nonlinear_phase_deg']:.2f} | "
-                         f"{r['phase_error_deg']:+.2f} |")
+                         f"{r['phase_error_deg']:+.2f} | "
+                         f"{'yes' if r['within_tolerance'] else '**no**'} "
+                         f"({100 * r['tolerance_gain']:.3g} %, {r['tolerance_phase_deg']:.3g} deg) |")
         lines.append("")
     lines += ["![admittance](admittance.png)", ""]
     return "\n".join(lines)

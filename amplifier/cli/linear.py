@@ -90,7 +90,24 @@ def run(args) -> int:
           f"{pr['f_min']:.4g} Hz); ispassive: "
           f"{res.passivity['ispassive'] if res.passivity.get('available') else 'skipped (no cvxopt)'}")
     for r in res.nonlinear:
-        print(f"  {r['f']:g} Hz: gain error {100 * r['gain_error']:+.2f} %, "
-              f"phase error {r['phase_error_deg']:+.2f} deg")
+        if r["status"] == "skipped":
+            print(f"  {r['f']:g} Hz: skipped, the operating point sits on a kink "
+                  f"({r['limited_by']})")
+            continue
+        print(f"  {r['f']:g} Hz ({r['amplitude']:.3g} N, limited by {r['limited_by']}): gain "
+              f"error {100 * r['gain_error']:+.2f} %, phase error {r['phase_error_deg']:+.2f} deg"
+              + ("" if r["within_tolerance"] else " (beyond tolerance)"))
     print(f"linear folder: {paths[0].parent}")
+    print(trust_line(res))
     return 0
+
+
+def trust_line(res) -> str:
+    """The command's last line: whether the nonlinear check bears the linear result out."""
+    if not res.nonlinear:
+        return "result: not checked against the nonlinear loop (--no-check)"
+    if res.trusted:
+        freqs = ", ".join(f"{r['f']:g}" for r in res.nonlinear)
+        return (f"result: trusted (the nonlinear sine check agrees within its tolerance at "
+                f"{freqs} Hz)")
+    return f"result: NOT TRUSTED: {res.trust_reason}"

@@ -21,7 +21,7 @@ from amplifier.simulation import simulate
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 ROW_KEYS = {"controller", "status", "passive", "storages", "min_margin", "first_violation",
             "energy_extracted", "force_rms_error", "position_rms_error", "air_mass_used",
-            "heat_destroyed"}
+            "heat_destroyed", "dominant_drain", "dominant_drain_J", "worst_violation_cause"}
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +54,12 @@ def test_compare_rows_follow_the_contract(lets_go):
     assert by["energy_tank"]["diagnostics"]["tank_filled"] > 0.0
     assert by["passive_force_scaling"]["passive"] is True
     assert by["force_scaling"]["passive"] is False and by["force_scaling"]["first_violation"]
+    for r in data["controllers"]:  # the worst violation's dominant drain, none when passive
+        assert (r["dominant_drain"] is None) == r["passive"]
+        assert (r["dominant_drain_J"] or 0.0) >= 0.0
+    fs = by["force_scaling"]
+    assert fs["dominant_drain"] in ("human_scaled", "human", "environment")
+    assert fs["worst_violation_cause"] in (folder / "comparison.md").read_text()
     table = (folder / "comparison.md").read_text()
     assert "| energy_tank (force_scaling) | ok |" in table
     assert "| passive_force_scaling | ok | yes |" in table

@@ -128,3 +128,50 @@ def test_passivity_indices_agree_with_the_frequency_response(paper):
     # the valve is shut: a gas spring with friction and heat loss is passive
     assert closed.passivity["ispassive"] is True
     assert closed.positive_real["passes"]
+
+
+# ------------------------------------------------------------- the check's trust
+
+WALL = dict(name="wall-contact", x=0.1303)  # 0.3 mm into the bundled wall at 0.13 m
+
+
+@pytest.fixture(scope="module")
+def in_contact():
+    s = scenario.load(WALL["name"])
+    return s, linear.analyse(s, x_op=WALL["x"], indices=False, continuous_limit=False)
+
+
+def test_the_check_stays_inside_the_contact_and_agrees(in_contact):
+    s, res = in_contact
+    rows = linear.check_nonlinear(s, res, frequencies=(1.0,))
+    (row,) = rows
+    depth = WALL["x"] - 0.13
+    x_per_newton = linear._response(res, 1.0)["x"]
+    assert row["amplitude"] * x_per_newton <= linear.SMALL_SIGNAL * depth * (1 + 1e-12)
+    assert row["limited_by"] != "position"  # the 2 mm default would leave the wall
+    assert row["within_tolerance"] and res.trusted and res.to_json()["trusted"] is True
+
+
+def test_a_check_beyond_its_tolerance_is_not_trusted(tmp_path, monkeypatch, capsys):
+    """With the small-signal limits lifted, the 2 mm check leaves the wall: the result is
+    marked not trusted in linear.json, linear.md and the command's last line (exit 0)."""
+    from amplifier import cli
+
+    monkeypatch.setattr(linear, "SMALL_SIGNAL", math.inf)
+    code = cli.main(["linear", WALL["name"], "--x", str(WALL["x"]), "--frequencies", "1",
+                     "--out", str(tmp_path), "--no-progress"])
+    assert code == 0
+    data = json.loads((tmp_path / "linear.json").read_text())
+    assert data["trusted"] is False and "1 Hz" in data["trust_reason"]
+    assert data["nonlinear_check"][0]["within_tolerance"] is False
+    assert "**Not trusted:**" in (tmp_path / "linear.md").read_text()
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("result: NOT TRUSTED")
+
+
+def test_an_operating_point_on_a_wall_edge_has_no_small_signal(in_contact):
+    s = scenario.load(WALL["name"])
+    res = linear.analyse(s, x_op=0.13, indices=False, continuous_limit=False)
+    rows = linear.check_nonlinear(s, res, frequencies=(1.0,))
+    assert rows[0]["status"] == "skipped" and rows[0]["limited_by"] == "wall"
+    assert not res.trusted

@@ -123,6 +123,7 @@ def test_sweep_rows_equal_single_runs(tmp_path):
         for name in ("c2", "max_generation", "position_rms_error"):
             assert _close(r[name], row[name], 1e-9), name
         assert abs(r["exergy_residual"] - row["exergy_residual"]) <= RESIDUAL_ROUND_OFF
+        assert (r["dominant_drain"], r["dominant_drain_J"]) == one.budget.dominant_drain()
     assert (tmp_path / "sw" / "sweep.md").read_text().startswith("# Sweep of paper-sinusoid")
     for png in ("verdict.png", "margin.png"):
         assert (tmp_path / "sw" / png).stat().st_size > 1000

@@ -235,8 +235,9 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
     -------
     amplifier.runner.RunResult
         ``.trajectory`` (as from :func:`simulate`), ``.verdict`` (under the scenario's
-        ``monitor.storage``), ``.folder`` (or None) and ``.exit_code`` (what ``hpa run``
-        would return: 0 passive, 1 violated, 3 failed).
+        ``monitor.storage``), ``.budget`` (its energy budgets,
+        :class:`amplifier.budget.RunBudget`), ``.folder`` (or None) and ``.exit_code``
+        (what ``hpa run`` would return: 0 passive, 1 violated, 3 failed).
 
     Raises
     ------

@@ -351,6 +351,12 @@ class RunBudget:
     whole: dict | None = None
     series: dict | None = None
 
+    def __repr__(self) -> str:
+        drain, joules = self.dominant_drain()
+        told = "" if drain is None else f", dominant_drain={drain!r} ({joules:.4g} J)"
+        return (f"RunBudget(storage={self.storage!r}, violations={len(self.violations)}"
+                f"{told})")
+
     def worst(self) -> ViolationBudget | None:
         """The violation with the lowest margin (the first of equals), None when passive."""
         if not self.violations:

@@ -534,13 +534,16 @@ def _budget_lines(verdict: Verdict, budget: RunBudget) -> list[str]:
     residual = max(abs(b["residual"]) for b in every)
     lines = ["## Energy budget (docs/physics.md §8a)", "",
              "Energies in J over each interval (a violation: from the last sample before it "
-             "to its worst point). Work of a port is done on the machine (< 0: the port took energy "
+             "to its worst point), 0 below the run's energy resolution but for the residual. "
+             "Work of a port is done on the machine (< 0: the port took energy "
              "out); mech, flow, heat are into the chamber air; changes are end minus start.",
              "", "| term | " + " | ".join(name for name, _ in columns) + " | meaning |",
              "|---|" + "---|" * len(columns) + "---|"]
     for key, meaning in BUDGET_ROWS.items():
         if all(key in b for _, b in columns):
-            lines.append(f"| {key} | " + " | ".join(_num(b[key]) for _, b in columns)
+            shown = (lambda x: x) if key == "residual" else (  # noqa: E731
+                lambda x: resolved(x, verdict.energy_resolution))
+            lines.append(f"| {key} | " + " | ".join(_num(shown(b[key])) for _, b in columns)
                          + f" | {meaning} |")
     lines += ["", f"The parts add up: margin = human_scaled + human + environment to "
                   f"round-off (largest difference {_num(supply, 'J', 3)}), and the machine's "

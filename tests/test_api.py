@@ -347,7 +347,9 @@ def test_verdict_to_dict_is_report_json_and_round_trips(cli_run, api_run):
     _, _, verdict = api_run
     d = verdict.to_dict()
     assert json.loads(json.dumps(d, allow_nan=False)) == d
-    assert {k: report[k] for k in d} == d
+    # report.json's violations add their energy budget (amplifier.budget) to the interval
+    interval = [{k: v[k] for k in ("t_start", "t_end", "worst")} for v in report["violations"]]
+    assert {k: (interval if k == "violations" else report[k]) for k in d} == d
     assert list(d) == [k for k in report if k in d]  # in report.json's order
 
 

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from amplifier import bundled, budget, runner, scenario
-from amplifier.sweep import variant
+from amplifier.sweeps import variant
 
 CI_EXAMPLES = 20
 _SLOW = settings().max_examples >= 1000
@@ -206,7 +206,7 @@ def test_the_sweep_row_names_the_drain_hpa_run_does(wall):
 def test_sweep_rows_carry_the_dominant_drain(tmp_path):
     """results.csv's dominant_drain and dominant_drain_J are the budget's of the variant's
     worst violation, as a single run gives them (empty when passive)."""
-    from amplifier import sweep
+    from amplifier import sweeps as sweep
 
     ctx, axes = sweep.prepare("wall-contact", ["controller.rho=2,10"], (), 0.6)
     sweep.run_sweep(ctx, axes, tmp_path / "sw", controllers=["force_scaling", "pi_force"],

@@ -393,28 +393,23 @@ class Scan:
         J: a margin below ``-tolerance`` is a violation.
     keep : {"all", "worst"}
         Every violation's budget, or only the worst one's (a sweep's row).
-    plot_step : int, optional
-        Keep the whole-run budget at every ``plot_step``-th sample and the last
-        (:attr:`RunBudget.series`, the samples :func:`amplifier.recording.for_plotting`
-        keeps); None: no series.
     """
 
     def __init__(self, rho: float, load_mass: float, storage: str = "exergy",
-                 tolerance: float = 1e-6, keep: str = "all", plot_step: int | None = None):
+                 tolerance: float = 1e-6, keep: str = "all"):
         if keep not in ("all", "worst"):
             raise ValueError(f"keep: expected 'all' or 'worst', got {keep!r}")
         if storage not in STORAGE_COLUMNS:
             raise ValueError(f"storage: expected one of {', '.join(STORAGE_COLUMNS)}, "
                              f"got {storage!r}")
         self.rho, self.load_mass, self.storage = float(rho), float(load_mass), storage
-        self.tolerance, self.keep, self.plot_step = float(tolerance), keep, plot_step
+        self.tolerance, self.keep = float(tolerance), keep
         self.n = 0
         self.c2 = math.nan
         self._first: dict | None = None
         self._last: dict | None = None
         self._open: dict | None = None  # the violation still open at the block's end
         self._done: list[dict] = []
-        self._series: dict[str, list] = {}
 
     def feed(self, block: Mapping[str, np.ndarray],
              row: Callable[[int], Mapping[str, float]] | None = None) -> None:
@@ -452,8 +447,6 @@ class Scan:
         if self.n == 0:
             self._first = snap(0)
         self._violations(t, margin, snap)
-        if self.plot_step:
-            self._plot(block, margin)
         self._last = snap(rows - 1)
         self.n += rows
 
@@ -489,19 +482,6 @@ class Scan:
             self._done[0] = self._open
         self._open = None
 
-    def _plot(self, block, margin) -> None:
-        """The whole-run budget at the plotted samples of the block."""
-        step = self.plot_step
-        a, n = self.n, len(margin)
-        idx = np.arange(-a % step, n, step)
-        cols = {k: np.asarray(block[k], dtype=float)[idx]
-                for k in SNAPSHOT_COLUMNS + ROD_TERMS if k in block}
-        cols["margin"] = margin[idx]
-        terms = between(self._first, cols, self.rho, self.load_mass, self.storage)
-        terms["t"] = cols["t"]
-        for k, values in terms.items():
-            self._series.setdefault(k, []).append(np.broadcast_to(values, idx.shape))
-
     def result(self) -> RunBudget:
         """The budgets of the samples fed so far (no budget without samples)."""
         self._close()
@@ -514,13 +494,17 @@ class Scan:
                 budget=b, cause=cause(b, self.rho, t_from, t_worst)))
         if self._first is not None:
             out.whole = between(self._first, self._last, self.rho, self.load_mass, self.storage)
-            if self.plot_step:
-                series = {k: np.concatenate(parts) for k, parts in self._series.items()}
-                if (self.n - 1) % self.plot_step:  # the last sample, as for_plotting keeps it
-                    last = dict(out.whole, t=self._last["t"])
-                    series = {k: np.append(series[k], last[k]) for k in series}
-                out.series = series
         return out
+
+    def series(self, columns: Mapping[str, np.ndarray]) -> dict:
+        """The whole-run budget from the first sample to each sample of ``columns`` (the
+        :data:`SNAPSHOT_COLUMNS` at any samples of the run fed, e.g. the thinned copy of
+        :func:`amplifier.recording.for_plotting`): ``"t"`` s and the :data:`TERMS`, J."""
+        cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+        cols["margin"] = cols["supplied"] + self.c2
+        out = between(self._first, cols, self.rho, self.load_mass, self.storage)
+        out["t"] = cols["t"]
+        return {k: np.broadcast_to(v, cols["t"].shape) for k, v in out.items()}
 
 
 def of_trajectory(traj, load_mass: float, storage: str = "exergy", tolerance: float = 1e-6,
@@ -540,17 +524,21 @@ def of_trajectory(traj, load_mass: float, storage: str = "exergy", tolerance: fl
         As :class:`Scan`.
     plot_points : int, optional
         Also keep the whole-run budget at the samples the figures draw
-        (:func:`amplifier.recording.for_plotting` with this many points).
+        (:func:`amplifier.recording.for_plotting` with this many points): every term is a
+        difference of columns, so a thinned copy of them gives it exactly.
     """
     from amplifier import recording
 
     n = traj.n
-    step = None
-    if plot_points is not None:
-        step = 1 if n <= plot_points else int(math.ceil(n / plot_points))
-    scan = Scan(traj.rho, load_mass, storage, tolerance, keep=keep, plot_step=step)
-    names = [k for k in dict.fromkeys(SCAN_COLUMNS + SNAPSHOT_COLUMNS + ROD_TERMS)
-             if k in traj.columns]
+    scan = Scan(traj.rho, load_mass, storage, tolerance, keep=keep)
+    names = [k for k in SNAPSHOT_COLUMNS + ROD_TERMS if k in traj.columns]
     for a, b in recording.blocks(n):
-        scan.feed({k: recording.read_block(traj.columns[k], a, b) for k in names})
-    return scan.result()
+        def row(i, a=a):  # a budget's end: one sample of the columns, read where it lies
+            return {k: float(recording.read_block(traj.columns[k], a + i, a + i + 1)[0])
+                    for k in names}
+        scan.feed({k: recording.read_block(traj.columns[k], a, b) for k in SCAN_COLUMNS}, row)
+    out = scan.result()
+    if plot_points is not None and n:
+        step = 1 if n <= plot_points else int(math.ceil(n / plot_points))
+        out.series = scan.series({k: recording.every(traj.columns[k], step, n) for k in names})
+    return out

@@ -451,7 +451,7 @@ def _read_all(f, offset: int, view: memoryview) -> None:
 # ---------------------------------------------------------------- figures
 
 
-def _every(arr, step: int, n: int) -> np.ndarray:
+def every(arr, step: int, n: int) -> np.ndarray:
     """Samples ``0, step, 2 step, ...`` and the last one, read block by block."""
     parts = []
     for a, b in blocks(n, max(CHUNK_ROWS, step)):
@@ -474,8 +474,8 @@ def for_plotting(traj: Trajectory, verdict: passivity.Verdict, points: int = PLO
     if n <= points:
         return traj, verdict
     step = int(math.ceil(n / points))
-    cols = {name: _every(values, step, n) for name, values in traj.columns.items()}
-    storages = {k: dataclasses.replace(sv, S=_every(sv.S, step, n), margin=_every(sv.margin, step, n))
+    cols = {name: every(values, step, n) for name, values in traj.columns.items()}
+    storages = {k: dataclasses.replace(sv, S=every(sv.S, step, n), margin=every(sv.margin, step, n))
                 for k, sv in verdict.storages.items()}
     thin = dataclasses.replace(verdict, storages=storages, main=storages[verdict.storage])
     return dataclasses.replace(traj, columns=cols), thin

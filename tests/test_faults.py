@@ -523,9 +523,11 @@ FULL_FRACTION = 1 / 3
 
 
 def _full_kib(n: int) -> float:
-    """What holding ``n`` samples costs, KiB: about 45 floats each (the recorded states and
-    outputs, the derived columns and the monitor's arrays; a 600 s run measured 47)."""
-    return n * 45 * 8 / 1024
+    """What holding ``n`` samples costs, KiB: about 50 floats each (the recorded states and
+    outputs, the derived columns and the monitor's arrays; a 600 s run measured 47 before
+    the energy budget's two quadratures and three columns, which a 60 s run held in memory
+    measures at 10 % more)."""
+    return n * 50 * 8 / 1024
 
 
 def _memory_growth(tmp_path, duration: float, mode: str) -> dict:

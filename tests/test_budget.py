@@ -188,6 +188,26 @@ def test_block_split_changes_nothing(wall, cuts):
     assert [v.budget for v in split.violations] == [v.budget for v in result.budget.violations]
 
 
+@pytest.mark.parametrize("points", [50, 10 ** 6])
+def test_the_margin_figure_s_series_is_the_budget_from_the_start(wall, points):
+    """At every plotted sample (thinned or all), the series is the whole-run budget up to
+    there: its margin is the monitor's less c2, its last sample the whole run's budget."""
+    s, result = wall
+    tr = result.trajectory
+    rb = budget.of_trajectory(tr, s.load.mass, s.monitor.storage, s.monitor.tolerance,
+                              plot_points=points)
+    step = 1 if tr.n <= points else math.ceil(tr.n / points)
+    t = np.asarray(tr.columns["t"])
+    idx = np.searchsorted(t, rb.series["t"])
+    assert np.array_equal(t[idx], rb.series["t"]) and idx[-1] == tr.n - 1
+    assert len(idx) == len(range(0, tr.n, step)) + (1 if (tr.n - 1) % step else 0)
+    margin = np.asarray(result.verdict.main.margin)
+    assert np.allclose(rb.series["margin"], margin[idx] - margin[0], rtol=0, atol=1e-12)
+    parts = rb.series["human_scaled"] + rb.series["human"] + rb.series["environment"]
+    assert np.allclose(parts, rb.series["margin"], rtol=0, atol=1e-12)
+    assert {k: float(v[-1]) for k, v in rb.series.items() if k != "t"} == rb.whole
+
+
 def test_the_sweep_row_names_the_drain_hpa_run_does(wall):
     """The compiled sweep reads the columns of only the samples a budget needs; its row's
     dominant drain is the run's."""

@@ -212,3 +212,56 @@ def of_trajectory(traj, s=None) -> Amplification:
         return NONE
     frequency, source = task_frequency(s)
     return measure(cols["t"], cols["Fa"], cols["Fh"], float(traj.rho or 0.0), frequency, source)
+
+
+# ------------------------------------------------------------------ where the user feels it
+
+SETTLED = 1.0
+"""s: the amplification after the start-up (:func:`felt`) is measured from this time on."""
+STARTUP = 0.5
+"""s: the start-up's peak human force (:func:`felt`) is taken over the first this many s."""
+SLOPE_BAND = 5.0
+"""Hz: ``Fa`` and ``Fh`` are low-passed below this before :func:`felt` fits their slope: the
+tasks move at a few Hz at most, and above this are the sensors' noise and the servo's
+ripple, which the human resists, so they enter the two forces with opposite signs."""
+
+
+def low_pass(t: np.ndarray, y: np.ndarray, band: float) -> np.ndarray:
+    """``y`` without its content above ``band`` Hz: zero-phase (its FFT cut at ``band``,
+    the mean and the linear trend kept out of the cut, so the ends do not ring)."""
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
+    n = len(y)
+    if n < 4 or not t[-1] > t[0]:
+        return y.copy()
+    trend = y[0] + (y[-1] - y[0]) * (t - t[0]) / (t[-1] - t[0])
+    spec = np.fft.rfft(y - trend)
+    freq = np.fft.rfftfreq(n, d=(t[-1] - t[0]) / (n - 1))
+    spec[freq > band] = 0.0
+    return np.fft.irfft(spec, n) + trend
+
+
+def felt(t: np.ndarray, Fh: np.ndarray, Fa: np.ndarray, rho: float) -> dict:
+    """The amplification where the user feels it, from one run's forces (SI units).
+
+    Returns ``fh_std_settled`` N (std of ``Fh`` after :data:`SETTLED` s), ``slope`` (the
+    least-squares slope of ``Fa`` on ``Fh`` over the same samples, both low-passed below
+    :data:`SLOPE_BAND` Hz, divided by ``rho``: 1 is ``Fa = rho Fh``; None where ``rho`` is 0
+    or ``Fh`` does not vary) and ``startup_peak_Fh`` N (the largest ``|Fh|`` over the first
+    :data:`STARTUP` s), each None where the record is too short.
+    """
+    t, Fh, Fa = (np.asarray(a, dtype=float) for a in (t, Fh, Fa))
+    out = {"fh_std_settled": None, "slope": None, "startup_peak_Fh": None}
+    if len(t) < 2:
+        return out
+    early = t < t[0] + STARTUP
+    if np.any(early):
+        out["startup_peak_Fh"] = float(np.max(np.abs(Fh[early])))
+    late = t >= t[0] + SETTLED
+    if np.count_nonzero(late) > 2:
+        out["fh_std_settled"] = float(np.std(Fh[late]))
+        f = low_pass(t[late], Fh[late], SLOPE_BAND)
+        a = low_pass(t[late], Fa[late], SLOPE_BAND)
+        var = float(np.var(f))
+        if rho > 0.0 and var > (1e-3 * float(np.max(np.abs(Fh)))) ** 2:
+            out["slope"] = float(np.mean((f - f.mean()) * (a - a.mean())) / var / rho)
+    return out

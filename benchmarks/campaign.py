@@ -122,19 +122,33 @@ BOXES: dict[str, dict[str, Range]] = {
                 "arm": Range(500.0, 5000.0), "frequency": Range(0.1, 1.5)},
     "release": {**COMMON, "lag": Range(0.0, 10e-3), "load": Range(1.0, 30.0),
                 "spring": Range(500.0, 5000.0), "push": Range(5.0, 40.0)},
+    "push_pull": {**COMMON, "lag": Range(0.0, 10e-3), "load": Range(1.0, 30.0),
+                  "arm": Range(500.0, 5000.0), "frequency": Range(0.1, 1.5)},
 }
 """Parameter ranges per box (SI: rho 1, control_rate Hz, lag s, wall/arm/spring N/m, load
 kg, frequency Hz, push N)."""
+
+SENSORS: dict[str, Range] = {"noise_v": Range(0.0, 2e-3), "noise_F": Range(0.0, 2.0),
+                             "noise_p": Range(0.0, 500.0), "delay": Range(0.0, 4e-3)}
+"""The sensor axes of ``--sensors`` (SI: velocity noise std m/s, force noise std N on both
+force sensors, pressure noise std Pa, delay s), drawn uniform from a stream of their own so
+the other parameters of variant ``i`` stay those drawn without them."""
+
+DOUBLE_ONLY = ("push_pull",)
+"""Boxes whose base is double-acting: a single chamber cannot amplify a force that changes
+sign (docs/physics.md §9)."""
 
 X_REST = 0.08
 """Equilibrium piston position m of the contact and lifting boxes (the wall is 3 cm above)."""
 
 
 def draw(box: str, seed: int, i: int,
-         ranges: dict[str, tuple[float, float]] | None = None) -> dict[str, float]:
+         ranges: dict[str, tuple[float, float]] | None = None,
+         sensors: bool = False) -> dict[str, float]:
     """Variant ``i`` of ``box``: one value per parameter of :data:`BOXES` (reproducible).
     ``ranges`` (``--range``) replaces a parameter's ``(lo, hi)``, its scale (log or
-    uniform) kept; the draws are the same numbers in ``[0, 1)``."""
+    uniform) kept; the draws are the same numbers in ``[0, 1)``. ``sensors`` adds the
+    :data:`SENSORS` axes."""
     b = list(BOXES).index(box)
     rng = np.random.default_rng([seed, b, i])
     out = {}
@@ -142,6 +156,10 @@ def draw(box: str, seed: int, i: int,
         if ranges and k in ranges and r.lo != r.hi:
             r = Range(ranges[k][0], ranges[k][1], log=r.log)
         out[k] = r.draw(float(rng.random()))
+    if sensors:
+        rng = np.random.default_rng([seed, b, i, 1])
+        for k, r in SENSORS.items():
+            out[k] = r.draw(float(rng.random()))
     return out
 
 
@@ -184,6 +202,15 @@ def overrides(box: str, p: dict[str, float], base) -> list[str]:
     A1, Ap, patm = a.A1, a.Ap, base.ambient.p
     out = [f"simulation.control_rate={_fmt(p['control_rate'])}",
            f"valve.time_constant={_fmt(p['lag'])}"]
+    if "noise_v" in p:
+        out += [f"sensors.noise.v={_fmt(p['noise_v'])}", f"sensors.noise.Fh={_fmt(p['noise_F'])}",
+                f"sensors.noise.Fe={_fmt(p['noise_F'])}", f"sensors.noise.p={_fmt(p['noise_p'])}",
+                f"sensors.delay={_fmt(p['delay'])}"]
+    if box == "push_pull":
+        out += [f"environment.0.mass={_fmt(p['load'])}",
+                f"human.stiffness={_fmt(p['arm'])}",
+                f"human.motion.frequency={_fmt(p['frequency'])}"]
+        return out
     if box == "release":
         out += [f"environment.0.mass={_fmt(p['load'])}",
                 f"environment.1.stiffness={_fmt(p['spring'])}",
@@ -235,7 +262,7 @@ def build(box: str, p: dict[str, float], controller: str, duration: float | None
     source = str(BOXES_DIR / f"{box}.yaml")
     base = scenario.loads(text, source=source, base_dir=BOXES_DIR)
     sets = overrides(box, p, base)
-    if actuator == "double_acting":
+    if actuator == "double_acting" and box not in DOUBLE_ONLY:
         sets.insert(0, "actuator.type=double_acting")
     if duration is not None:
         sets.append(f"simulation.duration={_fmt(duration)}")
@@ -248,6 +275,7 @@ def build(box: str, p: dict[str, float], controller: str, duration: float | None
 def run_one(task: tuple) -> dict:
     """Simulate and judge one ``(box, i, params, controller, duration)``; its row."""
     from amplifier import runner
+    from amplifier.amplification import felt
 
     box, i, p, name, duration, *rest = task
     settings = rest[0] if rest and name == "passive_force_scaling" else None
@@ -267,6 +295,7 @@ def run_one(task: tuple) -> dict:
     row.update(status=tr.status, passive=bool(v.passive), min_margin=float(v.main.min_margin),
                c2=float(v.main.c2), pos_rms=v.tracking.get("position_rms_error"),
                fa_mean=float(np.mean(fa)), fh_std=float(np.std(fh)),
+               **felt(np.asarray(tr["t"]), fh, fa, p["rho"]),
                derated=tr.diagnostics.get("derated_fraction"),
                wall_time=time.perf_counter() - t0, overrides=" ".join(sets))
     return row
@@ -299,6 +328,16 @@ def summarise(rows: list[dict], controllers, boxes) -> list[dict]:
                     "derated": _median([r.get("derated") for r in ok]),
                     "fa_ratio": None, "fa_ratio_worst": None,
                     "fh_std_ratio": None, "fh_std_ratio_worst": None}
+            # where the user feels it, on the variants where force_scaling is passive
+            pas = [(r, ref[(box, r["variant"])]) for r in ok if (box, r["variant"]) in ref
+                   and ref[(box, r["variant"])].get("passive")]
+            for key, col in (("settled_std_ratio", "fh_std_settled"),
+                             ("startup_ratio", "startup_peak_Fh")):
+                xs = [a[col] / b[col] for a, b in pas if a.get(col) and b.get(col)]
+                summ[key] = statistics.median(xs) if xs else None
+            sl = [a["slope"] for a, b in pas if a.get("slope") is not None]
+            summ["slope"] = statistics.median(sl) if sl else None
+            summ["n_fs_passive"] = len(pas)
             if box == "lifting":
                 fa = [r["fa_mean"] / ref[(box, r["variant"])]["fa_mean"] for r in ok
                       if (box, r["variant"]) in ref]
@@ -325,13 +364,15 @@ def markdown(summary: list[dict], args, elapsed: float) -> str:
     extra += "".join(f" --set {x}" for x in getattr(args, "sets", []))
     on = f" on the {actuator.replace('_', '-')} actuator" if extra else ""
     extra += "".join(f" --range {x}" for x in getattr(args, "ranges", []))
+    extra += " --sensors" if getattr(args, "sensors", False) else ""
     lines = [f"Campaign{on}: {args.n} variants per box, seed {args.seed}, "
              f"{args.duration:g} s per run, {elapsed / 60:.1f} min "
              f"(`python benchmarks/campaign.py --n {args.n} --seed {args.seed} "
              f"--duration {args.duration:g}{extra}`).", "",
              "| box | controller | violating | worst margin J | median violation J | "
-             "median pos RMS mm | failed | Fa mean / fs (worst) | std Fh / fs (worst) | derated |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "median pos RMS mm | failed | Fa mean / fs (worst) | std Fh / fs (worst) | derated | "
+             "std Fh after 1 s / fs | slope / rho | start-up peak / fs | fs passive |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in summary:
         fa = (f"{r['fa_ratio']:.3f} ({r['fa_ratio_worst']:.3f})"
               if r["fa_ratio"] is not None else "")
@@ -341,7 +382,9 @@ def markdown(summary: list[dict], args, elapsed: float) -> str:
         lines.append(f"| {r['box']} | {r['controller']} | {viol} | "
                      f"{_num(r['worst_margin_J'], '.3g')} | {_num(r['median_violation_J'], '.3g')} | "
                      f"{_num(r['median_pos_rms_mm'], '.2f')} | {r['failed']} | {fa} | {fh} | "
-                     f"{_num(r['derated'], '.2f')} |")
+                     f"{_num(r['derated'], '.2f')} | {_num(r['settled_std_ratio'], '.2f')} | "
+                     f"{_num(r['slope'], '.3f')} | {_num(r['startup_ratio'], '.2f')} | "
+                     f"{r['n_fs_passive']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -402,6 +445,9 @@ def main(argv=None) -> int:
                     help="draw parameter NAME over LO-HI instead of its box's range, scale "
                          "kept (repeatable; e.g. the low control rates' stress: "
                          "--range control_rate=100:160 --range load=1:6 --range rho=5:20)")
+    ap.add_argument("--sensors", action="store_true",
+                    help="draw the sensors too: velocity noise 0-2 mm/s, force noise 0-2 N, "
+                         "pressure noise 0-500 Pa, delay 0-4 ms (SENSORS)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
                     help="a further override of every box's base, applied last (repeatable; "
                          "e.g. valve.configuration=dual_three_way)")
@@ -430,7 +476,8 @@ def main(argv=None) -> int:
         settings[key.strip()] = yaml.safe_load(value)
     if settings:
         try:
-            build(boxes[0], draw(boxes[0], args.seed, 0, ranges), "passive_force_scaling", None, settings)
+            build(boxes[0], draw(boxes[0], args.seed, 0, ranges, args.sensors),
+                  "passive_force_scaling", None, settings)
         except Exception as exc:  # the scenario machinery names the bad key and value
             print(f"campaign.py: --pfs-set: {exc}", file=sys.stderr)
             return 2
@@ -441,14 +488,14 @@ def main(argv=None) -> int:
 
         try:
             for box in boxes:
-                build(box, draw(box, args.seed, 0, ranges), needed[0], args.duration,
+                build(box, draw(box, args.seed, 0, ranges, args.sensors), needed[0], args.duration,
                       actuator=args.actuator, extra=args.sets)
         except ScenarioError as exc:
             for line in exc.problems:
                 print(f"campaign.py: --set: {line}", file=sys.stderr)
             return 2
-    tasks = [(box, i, draw(box, args.seed, i, ranges), name, args.duration, settings, args.actuator,
-              args.sets)
+    tasks = [(box, i, draw(box, args.seed, i, ranges, args.sensors), name, args.duration, settings,
+              args.actuator, args.sets)
              for box in boxes for i in range(args.n) for name in needed]
     t0 = time.perf_counter()
     rows = []

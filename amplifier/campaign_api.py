@@ -233,7 +233,7 @@ def worst(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
           budget: int = 60, seed: int = 0, duration: float | None = None,
           overrides: Mapping[str, Any] | Sequence[str] | None = None,
           out: str | Path | None = None, overwrite: bool = False, jobs: int = 1,
-          progress: bool = False) -> WorstResult:
+          progress: bool = False, objective: str = "margin") -> WorstResult:
     """Search a box of parameters for the smallest passivity margin, as ``hpa worst`` does.
 
     Parameters
@@ -263,6 +263,9 @@ def worst(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
         Processes for differential evolution (1: this process; 0: one per core).
     progress : bool
         Progress on standard error (:mod:`amplifier.progress`).
+    objective : {"margin", "fraction", "generation"}
+        What to minimise (:data:`amplifier.worst_case.OBJECTIVES`): ``min_margin`` J, its
+        share of ``c2``, or ``-max_generation`` J.
 
     Returns
     -------
@@ -287,6 +290,9 @@ def worst(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
     if method not in worst_case.METHODS:
         problems.append(f"{source}: method: expected one of {', '.join(worst_case.METHODS)}, "
                         f"got {method!r}")
+    if objective not in worst_case.OBJECTIVES:
+        problems.append(f"{source}: objective: expected one of "
+                        f"{', '.join(worst_case.OBJECTIVES)}, got {objective!r}")
     if not 1 <= budget <= MAX_VARIANTS:
         problems.append(f"{source}: budget: must be >= 1 and <= {MAX_VARIANTS}, got {budget}")
     if problems:
@@ -307,7 +313,7 @@ def worst(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
     t0 = time.perf_counter()
     best, history, summary = worst_case.search(ctx, axes, controller=controller, method=method,
                                                budget=budget, seed=seed, jobs=jobs,
-                                               progress=progress)
+                                               progress=progress, objective=objective)
     wall = time.perf_counter() - t0
 
     def written(folder: Path) -> WorstResult:

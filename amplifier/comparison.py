@@ -57,6 +57,7 @@ def comparison_row(label: str, result: runner.RunResult, s=None) -> dict:
         "exergy_residual": v.energy_balance["exergy_residual"],
         "energy_resolution": v.energy_resolution,
         **amplification.of_trajectory(tr, s).row(),
+        **_felt(tr),
         "derated_fraction": (tr.diagnostics or {}).get("derated_fraction"),
         **drain_columns(result.budget),
         "diagnostics": tr.diagnostics,
@@ -71,6 +72,16 @@ def drain_columns(books) -> dict:
     worst = None if books is None else books.worst()
     return {"dominant_drain": drain, "dominant_drain_J": joules,
             "worst_violation_cause": None if worst is None else worst.cause}
+
+
+def _felt(tr) -> dict:
+    """The comparison row's ``startup_peak_Fh`` N and ``slope`` (``Fa`` on ``Fh`` over
+    ``rho``): :func:`amplifier.amplification.felt` of the run (None without the forces)."""
+    cols = tr.columns
+    if any(c not in cols for c in ("t", "Fa", "Fh")):
+        return {"startup_peak_Fh": None, "slope": None}
+    f = amplification.felt(cols["t"], cols["Fh"], cols["Fa"], float(tr.rho or 0.0))
+    return {"startup_peak_Fh": f["startup_peak_Fh"], "slope": f["slope"]}
 
 
 _SHARES = None
@@ -320,6 +331,10 @@ COLUMN_DEFINITIONS: tuple[tuple[str, str], ...] = (
      "docs/physics.md §6 exactly (– for rho 0 or `Fh` ~0)"),
     ("phase deg", "the phase of `Fa` against `rho Fh` at that frequency, degrees; negative "
      "when `Fa` lags"),
+    ("slope", "the least-squares slope of `Fa` on `Fh` after the first second, both "
+     "low-passed below 5 Hz, over `rho`: 1 is `Fa = rho Fh` (– for rho 0 or a constant `Fh`)"),
+    ("start-up peak N", "the largest `|Fh|` over the first 0.5 s: what the human pushes with "
+     "while the machine starts"),
 )
 """The columns of the table in ``comparison.md`` and what each means (written under it)."""
 
@@ -377,8 +392,8 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
              "falls below `-tolerance`); energies in J, forces in N, air in g.", "",
              "| controller | status | exergy | adiabatic | isothermal | min margin J | first violation s "
              "| extracted J | force RMS N | position RMS mm | air g | heat destroyed J | gain "
-             "| phase deg |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| phase deg | slope | start-up peak N |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         st = r["storages"]
         pos = None if r["position_rms_error"] is None else 1e3 * r["position_rms_error"]
@@ -391,7 +406,8 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
             _fmt(r["force_rms_error"]), _fmt(pos),
             _fmt(None if r["air_mass_used"] is None else 1e3 * r["air_mass_used"]),
             energy("heat_destroyed"), _fmt(r.get("amplification_gain"), ".3g"),
-            _fmt(r.get("amplification_phase_deg"), ".3g") + " |"]))
+            _fmt(r.get("amplification_phase_deg"), ".3g"), _fmt(r.get("slope"), ".3g"),
+            _fmt(r.get("startup_peak_Fh"), ".3g") + " |"]))
     lines += [""] + [f"- **{name}**: {meaning}" for name, meaning in COLUMN_DEFINITIONS]
     lines += _frequency_lines(rows)
     derated = [r for r in rows if r.get("derated_fraction") is not None]

@@ -6,11 +6,13 @@ searched for the smallest passivity margin.
     hpa worst SCENARIO.yaml --vary environment.1.stiffness=1e3:1e7:log \\
         --vary actuator.heat_transfer.K=0:5 [--controller NAME] [--budget 60] \\
         [--method differential_evolution|dual_annealing|direct] [--seed S] \\
+        [--objective margin|fraction|generation] \\
         [--duration D] [--set PATH=VALUE ...] [--jobs N] --out DIR
 
 Each ``--vary`` is a range ``LO:HI[:lin|log]`` (a count, as in ``hpa sweep``, is ignored).
 The search runs in the unit box (log axes in their logarithm) with one of scipy's global
-optimisers, minimising ``min_margin`` J of :func:`amplifier.sweeps.run_variant` (simulate
+optimisers, minimising ``min_margin`` J (or another :data:`OBJECTIVES`, ``--objective``) of
+:func:`amplifier.sweeps.run_variant` (simulate
 and judge, no run folder); a variant that does not run (invalid values, a failed
 simulation) scores :data:`PENALTY` and is kept in the history. The budget is the number
 of simulations: differential evolution (the default) gets a population and a number of
@@ -44,7 +46,26 @@ from amplifier import sweeps, workers
 from amplifier import progress as progress_cli
 
 PENALTY = 1.0e12
-"""Objective of a variant that did not run, J (larger than any margin)."""
+"""Objective of a variant that did not run (larger than any other)."""
+
+OBJECTIVES = ("margin", "fraction", "generation")
+"""What the search minimises (``--objective``):
+
+- ``margin``: ``min_margin`` J, the default: below 0 a violation, the deeper the worse; over
+  variants that are all passive it is flat at their ``c2`` and favours light loads, where
+  ``c2`` is small;
+- ``fraction``: ``min_margin / c2``, the share of the bound left at the worst point (1:
+  the margin never fell; 0: it touched zero; below 0 a violation, in units of ``c2``):
+  ranks passive variants by how close they came, whatever their ``c2``. A ``c2`` below
+  :data:`FRACTION_FLOOR` counts as it (a run that starts empty, ``c2 = 0``, scores
+  ``min_margin / FRACTION_FLOOR``);
+- ``generation``: ``-max_generation`` J, the largest energy the amplifier created in one
+  episode (docs/reference.md), violated or not.
+"""
+
+FRACTION_FLOOR = 1.0e-6
+"""J: the smallest ``c2`` the ``fraction`` objective divides by (the monitor's default
+tolerance, ``monitor.tolerance``)."""
 
 METHODS = ("differential_evolution", "dual_annealing", "direct")
 
@@ -77,7 +98,11 @@ class Search:
     """The objective over the unit box, its history and the pool it runs on."""
 
     def __init__(self, ctx: sweeps.Context, axes: Sequence[sweeps.Axis], controller: str | None,
-                 jobs: int, budget: int, progress: bool = True):
+                 jobs: int, budget: int, progress: bool = True, objective: str = "margin"):
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective: expected one of {', '.join(OBJECTIVES)}, got "
+                             f"{objective!r}")
+        self.objective = objective
         self.ctx, self.axes, self.controller = ctx, list(axes), controller
         self.history: list[dict] = []
         self.budget = budget
@@ -98,20 +123,20 @@ class Search:
         return tuple(a.at(min(max(float(u), 0.0), 1.0)) for a, u in zip(self.axes, z))
 
     def _score(self, values: Sequence[float], row: dict) -> float:
-        """Record one run in the history; its objective, J."""
+        """Record one run in the history; its objective (:data:`OBJECTIVES`)."""
         i = len(self.history)
         entry = {"i": i, "values": {a.path: float(v) for a, v in zip(self.axes, values)},
                  "status": row["status"], "passive": row.get("passive"),
-                 "min_margin": row.get("min_margin"), "reason": row.get("reason")}
+                 "min_margin": row.get("min_margin"), "c2": row.get("c2"),
+                 "max_generation": row.get("max_generation"), "reason": row.get("reason")}
+        entry["objective"] = objective_value(self.objective, row)
         self.history.append(entry)
         if self.printer is not None:
             best = self.best()
             self.printer.note("worst margin " + (f"{best['min_margin']:.6g} J" if best
                                                  else "none yet"))
             self.printer.set(len(self.history))
-        if row["status"] != "ok" or row.get("min_margin") is None:
-            return PENALTY
-        return float(row["min_margin"])
+        return entry["objective"]
 
     def __call__(self, z) -> float:
         """The objective at one point (serial optimisers); stops the search at the budget."""
@@ -148,8 +173,9 @@ class Search:
                 + [PENALTY] * (len(points) - len(tasks)))
 
     def best(self) -> dict | None:
-        ok = [h for h in self.history if h["status"] == "ok" and h["min_margin"] is not None]
-        return min(ok, key=lambda h: h["min_margin"]) if ok else None
+        """The entry of the history with the smallest objective (None: no variant ran)."""
+        ok = [h for h in self.history if h["objective"] < PENALTY]
+        return min(ok, key=lambda h: h["objective"]) if ok else None
 
     def interrupt(self, signal_name: str) -> None:
         """Stop the workers on a signal (running variants end as interrupted)."""
@@ -167,6 +193,20 @@ class Search:
             self.printer.done(f"{len(self.history)} runs in {self.printer.elapsed():.1f} s, "
                               f"worst margin {text}")
             self.printer = None
+
+
+def objective_value(objective: str, row: dict) -> float:
+    """The search's objective of a ``results.csv`` row (:data:`OBJECTIVES`), or
+    :data:`PENALTY` for a variant that did not run."""
+    margin = row.get("min_margin")
+    if row.get("status") != "ok" or margin is None or not math.isfinite(margin):
+        return PENALTY
+    if objective == "fraction":
+        return float(margin) / max(float(row.get("c2") or 0.0), FRACTION_FLOOR)
+    if objective == "generation":
+        gen = row.get("max_generation")
+        return PENALTY if gen is None or not math.isfinite(gen) else -float(gen)
+    return float(margin)
 
 
 def _only(rows: list[dict]) -> dict:
@@ -195,8 +235,10 @@ def _seed_kw(func, seed: int) -> dict:
 
 def search(ctx: sweeps.Context, axes: Sequence[sweeps.Axis], *, controller: str | None = None,
            method: str = "differential_evolution", budget: int = 60, seed: int = 0,
-           jobs: int = 0, progress: bool = True) -> tuple[dict | None, list[dict], dict]:
-    """Run the search; ``(worst entry or None, history, optimiser summary)``."""
+           jobs: int = 0, progress: bool = True, objective: str = "margin"
+           ) -> tuple[dict | None, list[dict], dict]:
+    """Run the search minimising ``objective`` (:data:`OBJECTIVES`); ``(worst entry or
+    None, history, optimiser summary)``."""
     import os
 
     from scipy import optimize
@@ -205,8 +247,8 @@ def search(ctx: sweeps.Context, axes: Sequence[sweeps.Axis], *, controller: str 
     bounds = [(0.0, 1.0)] * dims
     jobs = jobs or os.cpu_count() or 1
     obj = Search(ctx, axes, controller, 1 if method != "differential_evolution" else jobs,
-                 budget, progress)
-    summary: dict = {"method": method}
+                 budget, progress, objective)
+    summary: dict = {"method": method, "objective": objective}
     try:
         if method == "differential_evolution":
             mult, maxiter = de_settings(budget, dims)

@@ -5,7 +5,7 @@
                                   [--controllers passive_force_scaling,force_scaling,...]
                                   [--out runs/campaign] [--pfs-set KEY=VALUE ...]
                                   [--actuator double_acting] [--set PATH=VALUE ...]
-                                  [--range NAME=LO:HI ...]
+                                  [--range NAME=LO:HI ...] [--sensors]
 
 Each *box* is a base scenario (``benchmarks/boxes/<box>.yaml``) and ranges for its
 parameters; a *variant* is one draw of every parameter (log-uniform where the range spans
@@ -27,7 +27,14 @@ The boxes (docs/controllers.md has the measured table):
   0-10 ms;
 - ``release``: a prescribed push (5-40 N) on a cart (1-30 kg) on a return spring
   (500-5000 N/m), let go mid-stroke; spool lag 0-10 ms; the chamber starts at
-  atmospheric pressure (``c2 = 0``).
+  atmospheric pressure (``c2 = 0``);
+- ``push_pull``: an impedance human (arm 500-5000 N/m) moves a cart (1-30 kg, no gravity)
+  back and forth at 0.1-1.5 Hz through a double-acting amplifier (one 5/3 valve, spool
+  lag 0-10 ms): the human's force changes sign. Always double-acting.
+
+``--sensors`` draws the sensors too (:data:`SENSORS`: velocity noise 0-2 mm/s, noise 0-2 N
+on both force sensors, pressure noise 0-500 Pa, a delay of 0-4 ms), from a stream of
+their own, so variant ``i`` keeps the other parameters it has without them.
 
 ``--actuator double_acting`` runs every box on the double-acting actuator (docs/physics.md
 §10): ``actuator.type=double_acting`` is the first override of each base, with the rod
@@ -62,7 +69,13 @@ Columns of the table, per box and controller:
 - lifting only: ``Fa mean / fs``, the median over the variants of mean(Fa) divided by
   force_scaling's on the same variant (issue 10 item 3: within 5 %), and ``std Fh / fs``,
   std(Fh) divided by force_scaling's (at most 1.5), each with its worst value;
-- ``derated``: median of the controller's ``derated_fraction`` diagnostic, where it has one.
+- ``derated``: median of the controller's ``derated_fraction`` diagnostic, where it has one;
+- where the user feels the amplification (:func:`amplifier.amplification.felt`), medians
+  over the variants where ``force_scaling`` is passive (their number: ``fs passive``): ``std
+  Fh after 1 s / fs`` (the human force's spread after the start-up, against
+  force_scaling's on the same variant), ``slope / rho`` (of ``Fa`` on ``Fh``, low-passed
+  below 5 Hz: 1 is ``Fa = rho Fh``) and ``start-up peak / fs`` (the largest ``|Fh|`` over
+  the first 0.5 s, against force_scaling's).
 """
 
 from __future__ import annotations

@@ -142,11 +142,13 @@ def test_rho_zero_is_null_and_the_table_shows_the_columns(sinusoid):
     assert closed["amplification_gain"] is None and closed["amplification_phase_deg"] is None
     assert closed["derated_fraction"] is None
     header = next(line for line in md.splitlines() if line.startswith("| controller |"))
-    assert header.rstrip().endswith("| gain | phase deg |")
+    assert header.rstrip().endswith("| gain | phase deg | slope | start-up peak N |")
     assert "- **gain**:" in md and "- **phase deg**:" in md
+    assert "- **slope**:" in md and "- **start-up peak N**:" in md
     assert "measured at 0.5 Hz, the frequency of the scenario's `human.motion sine`" in md
     line = next(x for x in md.splitlines() if x.startswith("| closed |"))
-    assert line.rstrip().endswith("| – | – |")
+    assert line.rstrip().split(" | ")[-4:-2] == ["–", "–"]  # gain and phase
+    assert closed["slope"] is None and closed["startup_peak_Fh"] > 0.0
 
 
 def test_derated_fraction_in_row_and_report(sinusoid):
@@ -207,3 +209,51 @@ def test_old_layer1_gains_lose_the_dynamic_gain(tmp_path):
             json.loads((out / "comparison.json").read_text())["controllers"]}
     assert (rows["passive_force_scaling"]["amplification_gain"]
             < 0.5 * rows["force_scaling"]["amplification_gain"])
+
+
+# ---------------------------------------------------------------- where the user feels it
+
+
+@given(rho=st.floats(0.5, 20.0), frequency=st.floats(0.2, 3.0), amplitude=st.floats(0.5, 50.0),
+       bias=st.floats(-50.0, 50.0), lag=st.floats(0.0, 0.002), noise=st.floats(0.0, 5.0),
+       seed=st.integers(0, 2**31 - 1))
+def test_felt_slope_is_rho_for_the_law_through_noise(rho, frequency, amplitude, bias, lag, noise,
+                                                     seed):
+    """``Fa = rho Fh`` (a small lag allowed) gives a slope of 1 whatever the bias, however
+    much white noise above the band rides on ``Fa``: the 5 Hz low-pass takes it out. The
+    tolerance is the lag's first-order cos term plus the residual of the noise inside the
+    band (``noise sqrt(band/(fs/2))`` against the signal's amplitude, 4 sigma)."""
+    t = np.arange(0.0, 4.0, 1e-3)
+    Fh = bias + amplitude * np.sin(2 * np.pi * frequency * t)
+    rng = np.random.default_rng(seed)
+    Fa = rho * (bias + amplitude * np.sin(2 * np.pi * frequency * (t - lag)))
+    Fa = Fa + rho * noise * rng.standard_normal(len(t))
+    got = amplification.felt(t, Fh, Fa, rho)
+    in_band = noise * math.sqrt(amplification.SLOPE_BAND / 500.0) / (amplitude / math.sqrt(2))
+    tol = (1.0 - math.cos(2 * np.pi * frequency * lag)) + 4.0 * in_band + 1e-6
+    assert got["slope"] == pytest.approx(1.0, abs=tol + 0.02)
+    assert got["startup_peak_Fh"] == pytest.approx(np.max(np.abs(Fh[t < 0.5])))
+    assert got["fh_std_settled"] == pytest.approx(np.std(Fh[t >= 1.0]))
+
+
+def test_felt_is_none_where_it_is_undefined():
+    """rho 0 or a constant human force has no slope; a record shorter than a second has no
+    settled part."""
+    t = np.arange(0.0, 3.0, 1e-3)
+    assert amplification.felt(t, np.full(len(t), 5.0), 3.0 * t, 4.0)["slope"] is None
+    assert amplification.felt(t, np.sin(t), np.sin(t), 0.0)["slope"] is None
+    short = amplification.felt(t[:500], np.sin(t[:500]), np.sin(t[:500]), 4.0)
+    assert short["slope"] is None and short["fh_std_settled"] is None
+    assert short["startup_peak_Fh"] == pytest.approx(np.max(np.abs(np.sin(t[:500]))))
+
+
+@given(signal=st.lists(st.floats(-1e3, 1e3), min_size=8, max_size=200),
+       band=st.floats(1.0, 100.0))
+def test_low_pass_keeps_ends_and_never_adds_energy_above_its_input(signal, band):
+    """The zero-phase cut keeps the linear trend through the ends and removes energy: the
+    filtered residual about the trend is no larger (in L2) than the input's."""
+    y = np.asarray(signal)
+    t = np.arange(len(y)) * 1e-3
+    out = amplification.low_pass(t, y, band)
+    trend = y[0] + (y[-1] - y[0]) * (t - t[0]) / (t[-1] - t[0])
+    assert np.linalg.norm(out - trend) <= np.linalg.norm(y - trend) * (1 + 1e-9) + 1e-9

@@ -10,7 +10,7 @@ from pathlib import Path
 from amplifier import output, sweeps, workers
 from amplifier import progress as progress_cli
 from amplifier.cli.common import SCENARIO_HELP, base_scenario_args
-from amplifier.worst_case import METHODS, SearchStopped, search, write
+from amplifier.worst_case import METHODS, OBJECTIVES, SearchStopped, search, write
 
 HELP = "search a box of parameters for the worst passivity margin (worst.yaml, worst.json)"
 
@@ -25,6 +25,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=METHODS, default="differential_evolution",
                    help="scipy global optimiser (default differential_evolution)")
     p.add_argument("--seed", type=int, default=0, help="seed of the optimiser (default 0)")
+    p.add_argument("--objective", choices=OBJECTIVES, default="margin",
+                   help="what to minimise: margin (min_margin J, default), fraction (min_margin"
+                        " / c2: ranks passive variants by how close they came) or generation "
+                        "(-max_generation J)")
     base_scenario_args(p)
     p.add_argument("--jobs", type=int, default=0,
                    help="processes for differential evolution (default: one per core)")
@@ -71,7 +75,8 @@ def run(args) -> int:
     try:
         best, history, summary = search(ctx, axes, controller=args.controller,
                                         method=args.method, budget=args.budget, seed=args.seed,
-                                        jobs=args.jobs, progress=progress_cli.wanted(args))
+                                        jobs=args.jobs, progress=progress_cli.wanted(args),
+                                        objective=args.objective)
     except SearchStopped as exc:  # what ran is written, without the replay
         best, history, summary = exc.partial
         stopped_by = exc.signal_name

@@ -1,44 +1,37 @@
-"""The compiled core: numba applied to the project's own physics, plant and integrator.
+"""The compiled core: numba applied to the project's own physics, plant, loop and laws.
 
 There is one source of truth. This module does not restate any physics: :func:`kernels`
 takes the functions of :mod:`amplifier.physics`, :mod:`amplifier.profiles`,
-:mod:`amplifier.environment`, :mod:`amplifier.human`, :mod:`amplifier.plant` and
-:mod:`amplifier.integrate` as they are, and compiles copies of them (same code objects,
-same defaults) whose module globals point at each other's compiled copies instead of the
-Python modules. The Python modules are left untouched, so the pure-Python path is the
-same code, run by the interpreter.
+:mod:`amplifier.environment`, :mod:`amplifier.human`, :mod:`amplifier.plant`,
+:mod:`amplifier.integrate` and :mod:`amplifier.loop` as they are, and compiles copies of
+them (same code objects, same defaults) whose module globals point at each other's
+compiled copies instead of the Python modules. The Python modules are left untouched, so
+the pure-Python path is the same code, run by the interpreter.
 
 numba is a dependency of the project, but the pure path never needs it. Without it, or
 with the environment variable ``AMPLIFIER_COMPILED=0``, :func:`kernels` returns ``None``
 and :func:`amplifier.simulation.simulate` runs the same loop interpreted.
 
-The one simulation loop is :func:`_batch`, driven by :class:`Batch` from
-:func:`amplifier.simulation.simulate`: compiled here with the compiled plant and integrator,
-or run as it is by the interpreter on the pure path. It runs the controller in one of two
-ways:
-
-- a compiled law (``LAW_*``, dispatched by :func:`_apply_law` through
-  :func:`amplifier.controllers.laws.apply_law`): every bundled controller, exactly those classes,
-  which keep their laws as functions over flat arrays that their Python classes call too,
-  compiled here unchanged (a wrapper around a wrapper is not), with ideal sensors; the
-  kernel runs many control periods per call, the controller's own storage
-  (:func:`amplifier.controllers.laws.law_storage`) included;
-- any other controller (``LAW_PYTHON``: other classes, subclasses, a wrapper around a
-  wrapper, sensors other than ideal, a double-acting actuator): the kernel returns ``NEED_COMMAND`` at each control sample, and
-  :meth:`Batch.run` builds the measurement, applies the sensor model, samples the
-  controller in Python and calls the kernel again from the same point.
-
-With ``control_rate: null`` a law of :data:`CONTINUOUS_LAWS` (a function of time alone) is
-evaluated inside the right-hand side (:func:`_law_rhs`) and the integrator steps freely
-between output samples (docs/physics.md §9).
+The one simulation loop is :func:`amplifier.loop._batch`, driven by :class:`Batch`. It is
+written against a controller law module (:mod:`amplifier.controllers.protocol`) through
+its module global ``law``: :func:`loop_for` makes a copy of the loop module for each law it
+is handed (the law module's own copy bound to ``law``; a wrapper's copy has the inner
+law's copy bound to its ``inner``, so compositions nest), compiled on first use, or run
+as it is by the interpreter on the pure path. A controller whose class declares no flat
+law (:func:`amplifier.controllers.protocol.find`) runs in the copy with ``PYTHON`` set:
+the kernel returns ``NEED_COMMAND`` at each control sample and :meth:`Batch.run` samples
+the controller in Python. Nothing here names a controller.
 
 Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
 ``$NUMBA_CACHE_DIR/amplifier``, or the user's cache folder when the package folder is not
 writable). numba keys its cache on one source file per function, which would keep stale
 machine code after an edit of a callee in another file; the locator below stamps every
-cached function with the hash of *all* the source files compiled here, so any edit
-recompiles everything. :func:`warmup` compiles (or loads) every signature used and
-returns the seconds it took, so a caller can report compile time separately.
+cached function with the hash of *all* the source files its copy was compiled from (the
+core's and its law's modules), so any edit recompiles what depends on it, and tells each
+copy's functions apart by the copy's name. :func:`warmup` compiles (or loads) the core and
+the loop of the commonest law and returns the seconds it took, so a caller can report
+compile time separately; each other law's loop is compiled (or loaded) when first used,
+and :attr:`Batch.compile_seconds` says how long that took.
 """
 
 from __future__ import annotations
@@ -53,15 +46,11 @@ from pathlib import Path
 
 import numpy as np
 
-from amplifier import environment, human, integrate, layout, plant, profiles
-from amplifier.layout import Layout
+from amplifier import environment, human, integrate, layout, loop, plant, profiles, summary
 from amplifier.physics import chamber, gas, joint_storage, mechanics, storage, valve
 from amplifier.controllers import base as controller_base
-from amplifier import summary
-from amplifier.controllers import books, energy_tank, force_scaling, laws, passive_force_scaling
-from amplifier.controllers import passivity_observer, pi_force
-from amplifier.controllers.closed import Closed
-from amplifier.controllers.open_loop import OpenLoop
+from amplifier.controllers import protocol, signals
+from amplifier.sensors import SensorModel, measurement
 
 ENV_SWITCH = "AMPLIFIER_COMPILED"
 """Set to ``0`` (or ``false``, ``no``, ``off``) to force the pure-Python path, to
@@ -71,21 +60,17 @@ PREFIX = "amplifier._compiled."
 """Module-name prefix of the compiled copies (what the cache locator recognises)."""
 
 SOURCE_MODULES = (gas, chamber, mechanics, storage, joint_storage, valve, profiles, environment,
-                  human, plant, integrate, controller_base, force_scaling, pi_force, books,
-                  passive_force_scaling, energy_tank, passivity_observer, laws, summary)
-"""Modules whose functions are compiled, callees first."""
+                  human, plant, integrate, controller_base, protocol, summary)
+"""Modules whose functions are compiled, callees first (a law's modules are copied with
+it, :func:`law_copy`)."""
 
-STAMPED = (layout,)
+STAMPED = (layout, signals)
 """Modules not compiled here whose code decides constants that the kernels fold in (the
-layout tables number the plant's ``X``, ``P_*``, ``O_*``): part of the cache stamp."""
-
-KERNELS = ("_plant_rhs", "_law_rhs", "_plant_adaptive", "_law_adaptive", "_plant_interval",
-           "_law_interval", "_plant_step",
-           "_continuous_command", "_apply_law", "_law_storage", "_batch", "_profile_series")
-"""The coupling kernels of this module that are compiled alongside."""
+layout tables number the plant's ``X``, ``P_*``, ``O_*`` and the law's measurement and
+command): part of the cache stamp."""
 
 INLINE = frozenset({"interval", "dopri_interval", "_plant_rhs", "_law_rhs", "_error_norm",
-                    "_plant_interval", "_copy", "evaluate", "_apply_law"})
+                    "_plant_interval", "_copy", "evaluate"})
 """Functions inlined into their compiled callers (numba IR inlining). The integrator takes
 the right-hand side as an argument, and a compiled function passed as a value to a
 function that is not inlined makes numba embed its address, which disables caching. The
@@ -96,7 +81,7 @@ so the integrator and the batch loop call it from one place each. The plant's ho
 (``_plant_interval``) is inlined into the loop: 5 % of the paper task's kernel for about
 10 % more compile time."""
 
-OVERRIDES = {"amplifier.integrate": {"LOOPS": True}, "amplifier.compiled": {"TRACE": False}}
+OVERRIDES = {"amplifier.integrate": {"LOOPS": True}, "amplifier.loop": {"TRACE": False}}
 """Module constants that differ in the compiled copies (numba folds them at compile time)."""
 
 JIT_OPTIONS = {"error_model": "numpy", "nogil": True, "_nrt": False}
@@ -108,261 +93,15 @@ atomic operation on a function call that the optimiser cannot see through (it mu
 every array element after it). Measured on the paper task: the kernel from 9.7 ms to
 4.7 ms. A kernel that allocated an array would not compile ("NRT required")."""
 
-H_MIN, MAX_STEPS = 1e-12, 100000
-"""The defaults of :func:`amplifier.integrate.hold_interval`."""
-
-# batch status codes (0 is integrate.OK; 1, 2 are the integrator's)
-NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND = 10, 11, 12
-"""Why :func:`_batch` returned before its last grid point: the law's command is not finite;
-the state left the physical region; a control sample of a controller sampled in Python
-(``LAW_PYTHON``): Python sets the command in ``st[S_U]`` and ``st[S_GIVEN]`` and calls
-again from the same grid index."""
-# compiled controller laws (amplifier.controllers.laws numbers them and dispatches on the number;
-# ``LAW_PYTHON``: the controller is sampled in Python)
-LAW_PYTHON = -1
-LAW_CLOSED, LAW_OPEN_LOOP, LAW_FORCE_SCALING, LAW_PI_FORCE = (
-    laws.LAW_CLOSED, laws.LAW_OPEN_LOOP, laws.LAW_FORCE_SCALING, laws.LAW_PI_FORCE)
-LAW_PASSIVE, LAW_ENERGY_TANK, LAW_OBSERVER = (laws.LAW_PASSIVE, laws.LAW_ENERGY_TANK,
-                                              laws.LAW_OBSERVER)
-TRACE = True
-"""The loop writes the grid time and the row count into its state at every point, for an
-exception's message (only the interpreter raises one); the compiled copy sets it False."""
-CONTINUOUS_LAWS = (LAW_CLOSED, LAW_OPEN_LOOP)
-"""Laws that are functions of time alone (:func:`_continuous_command`): with
-``control_rate: null`` they run inside the right-hand side (docs/physics.md §9). The laws
-with a state of their own (the derivative filter of ``force_scaling``, the integrator of
-``pi_force``) and the Python controllers are sampled every
-:data:`amplifier.simulation.CONTINUOUS_PERIOD` s instead."""
-# batch state layout (in/out between calls), a table as the plant's (amplifier.layout)
-BSTATE = Layout("batch state")
-S_U = BSTATE.add("u", "1", "valve command held now")
-S_FREF = BSTATE.add("F_ref", "N", "the law's force reference at the last control sample")
-S_H = BSTATE.add("h", "s", "next trial step of the integrator")
-S_K = BSTATE.add("k", "1", "samples recorded so far")
-S_EVALS = BSTATE.add("evals", "1", "right-hand-side evaluations so far")
-S_STEPS = BSTATE.add("steps", "1", "integrator steps so far")
-S_FAIL_T = BSTATE.add("fail_t", "s", "where the integrator gave up")
-S_FRESH = BSTATE.add("fresh", "1", "1: scratch holds the outputs at the current (t, y)")
-S_GIVEN = BSTATE.add("given", "1", "1: st[S_U] is the command at the first grid point, "
-                     "set by Python (a controller sampled in Python)")
-S_CONTINUOUS = BSTATE.add("continuous", "1", "1: the law runs inside the right-hand side "
-                          "(a law of CONTINUOUS_LAWS with control_rate null)")
-S_T = BSTATE.add("t", "s", "the grid time of the point in progress (a failure's time)")
-BSTATE.freeze()
-N_BSTATE = BSTATE.count
-
-
-# ----------------------------------------------------------------------- kernels
-# Plain Python over flat arrays: they run as they are without numba (the tests use that)
-# and are compiled by :func:`kernels` with the compiled plant and integrator.
-
-
-def _plant_rhs(t, y, dy, args):
-    """``dy/dt`` of the plant in the ``f(t, y, dy, args)`` form of the integrator, ``args``
-    being ``(u, P, hp, env, scratch)``: the command ``u`` held."""
-    u, P, hp, env, scratch = args
-    plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
-
-
-def _law_rhs(t, y, dy, args):
-    """:func:`_plant_rhs` with the command of the law ``law`` (one of
-    :data:`CONTINUOUS_LAWS`) at ``t`` (:func:`_continuous_command` over the open-loop
-    profile ``cprof``), ``args`` being ``(law, cprof, P, hp, env, scratch)``."""
-    law, cprof, P, hp, env, scratch = args
-    plant.evaluate(t, y, _continuous_command(law, cprof, t), P, hp, env, 0.0, 0.0, dy,
-                   scratch)
-
-
-def _plant_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
-    """:func:`integrate.dopri_interval` of the plant: the fallback of the RK4 step, compiled
-    as a function of its own (see :func:`integrate.interval`)."""
-    return integrate.dopri_interval(_plant_rhs, t0, t1, y, h, rtol, atol, h_min, max_steps,
-                                    args, work)
-
-
-def _law_adaptive(t0, t1, y, h, rtol, atol, h_min, max_steps, args, work):
-    """:func:`_plant_adaptive` over :func:`_law_rhs`."""
-    return integrate.dopri_interval(_law_rhs, t0, t1, y, h, rtol, atol, h_min, max_steps,
-                                    args, work)
-
-
-def _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
-    """One hold interval of the plant with command ``u`` (:func:`integrate.interval`;
-    ``work[0]`` holds ``f(t0, y)``, ``scratch`` ends with the outputs at ``(t1, y1)``)."""
-    return integrate.interval(_plant_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS, method,
-                              (u, P, hp, env, scratch), work, _plant_adaptive)
-
-
-def _law_interval(t0, t1, y, h, rtol, atol, law, cprof, P, hp, env, scratch, method, work):
-    """:func:`_plant_interval` with the law ``law`` of :data:`CONTINUOUS_LAWS` inside the
-    right-hand side (:func:`_law_rhs`). A copy of the integrator of its own: a branch on
-    the law in one shared right-hand side costs the held case 8 % (measured)."""
-    return integrate.interval(_law_rhs, t0, t1, y, h, rtol, atol, H_MIN, MAX_STEPS, method,
-                              (law, cprof, P, hp, env, scratch), work, _law_adaptive)
-
-
-def _plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work):
-    """:func:`_plant_interval` (``y`` becomes ``y(t1)``, left as it is on failure);
-    returns ``(h, evals, steps, status, t)``: scalars only, cheap to hand back to Python."""
-    return _plant_interval(t0, t1, y, h, rtol, atol, u, P, hp, env, scratch, method, work)
-
-
-def _continuous_command(law, cprof, t):
-    """The command of a law of :data:`CONTINUOUS_LAWS` at ``t`` s: shut (``closed``) or the
-    open-loop profile ``cprof`` clamped to -1..1."""
-    if law == LAW_OPEN_LOOP:
-        c = profiles.evaluate(cprof, t)[0]
-        return min(max(c, -1.0), 1.0)
-    return 0.0
-
-
-def _apply_law(law, cp, cst, cprof, t, y, scratch, st):
-    """The compiled law ``law`` (``LAW_*``) sampled at ``t`` s: the command.
-
-    The measurement is ``y`` and the outputs at ``(t, y)`` in ``scratch``; ``cp`` holds the
-    law's numbers, ``cprof`` the open-loop profile, ``cst`` the state of a law that keeps
-    one (updated in place); the force reference N goes to ``st[S_FREF]``. The one place
-    where laws are dispatched: a new compiled law is a branch here, its storage (if it keeps
-    energy of its own) a branch in :func:`_law_storage`, and a case in :meth:`Batch.build`.
-    """
-    if law == LAW_FORCE_SCALING:  # the common law without the dispatch's two calls (-8 %)
-        u = force_scaling.force_scaling_law(cp, cst, t, y[plant.X], y[plant.V],
-                                            scratch[plant.O_P], y[plant.TEMP],
-                                            scratch[plant.O_FH], scratch[plant.O_FE])
-        st[S_FREF] = cst[force_scaling.S_REF]
-        return u
-    u = laws.apply_law(law, cp, cst, cprof, t, y[plant.X], y[plant.V], scratch[plant.O_P],
-                       y[plant.TEMP], scratch[plant.O_FH], scratch[plant.O_FE])
-    st[S_FREF] = laws.law_reference(law, cp, cst)
-    return u
-
-
-def _profile_series(code, t, out):
-    """``out[i] = f(t[i])`` of an encoded profile (:func:`amplifier.profiles.evaluate`)."""
-    for i in range(t.shape[0]):
-        out[i] = profiles.evaluate(code, t[i])[0]
-
-
-def _law_storage(law, cp, cst, cprof, t, y, out):
-    """The storage J of the compiled law ``law`` at an output sample (``t`` s, the state
-    ``y`` and the outputs ``out`` there; docs/physics.md §8):
-    :func:`amplifier.controllers.laws.law_storage` (0 for a law without energy of its own)."""
-    if law <= LAW_PI_FORCE:  # closed, open_loop, force_scaling, pi_force: no storage
-        return 0.0
-    return laws.law_storage(law, cp, cst, t, y[plant.X], y[plant.V], out[plant.O_P],
-                            y[plant.TEMP], out[plant.O_FH], out[plant.O_FE])
-
-
-def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, law, cp, cprof,
-           cst, st, rec_t, rec_states, rec_outputs, rec_u, rec_ref, rec_ctrl, work, out,
-           scratch):
-    """Grid points ``i0 .. i1-1`` of the simulation loop: the one integrator loop.
-
-    Per grid point: at a control sample, measure (the outputs at ``(t, y)`` in ``scratch``,
-    left there by the interval before, or by :meth:`Batch.run` before the first sample:
-    ``st[S_FRESH]`` says they are there) and sample the controller: the compiled law
-    ``law`` (:func:`_apply_law`), or for ``LAW_PYTHON`` return ``NEED_COMMAND`` and let
-    Python sample it (it calls again from the same point with the command in ``st[S_U]``
-    and ``st[S_GIVEN]`` set); without a spool lag the spool is the clamped command. Then
-    evaluate ``f(t, y)`` with the new command into ``work[0]`` and ``out`` (between control
-    samples the last stage's, first-same-as-last); at an output sample, record (the
-    controller's storage by :func:`_law_storage`; :meth:`Batch.store` overwrites it for a
-    controller sampled in Python); integrate the interval to the next grid point and check
-    the state is physical.
-
-    With ``st[S_CONTINUOUS]`` set (a law of :data:`CONTINUOUS_LAWS`, ``control_rate:
-    null``) the grid holds the output samples only, the law runs inside the right-hand side
-    and the integrator steps freely between them; the command is recorded at each sample.
-
-    ``y``, ``st`` (``S_*``), ``cst`` and ``scratch`` are updated in place. Returns
-    ``(status, i)``: 0 and ``i1`` when done, else the code and the grid index where the run
-    stopped (``y`` is then the last good state).
-    """
-    n = times.shape[0]
-    u = st[S_U]
-    h = st[S_H]
-    k = int(st[S_K])
-    fresh = st[S_FRESH] != 0.0
-    continuous = st[S_CONTINUOUS] != 0.0
-    given = st[S_GIVEN] != 0.0  # Python sampled the controller at the first point
-    st[S_GIVEN] = 0.0
-    for i in range(i0, i1):
-        t = times[i]
-        if TRACE:
-            st[S_T] = t
-        sample = is_ctl[i] or continuous
-        if given:
-            given = False
-            u = st[S_U]
-        elif is_ctl[i] and law == LAW_PYTHON:
-            st[S_H] = h
-            st[S_K] = k
-            st[S_FRESH] = 1.0 if fresh else 0.0
-            return NEED_COMMAND, i
-        elif sample:
-            u = _apply_law(law, cp, cst, cprof, t, y, scratch, st)
-        if sample:
-            st[S_U] = u
-            if not math.isfinite(u):
-                st[S_H] = h
-                st[S_K] = k
-                return NONFINITE_COMMAND, i
-            if P[plant.P_TAU] <= 0.0:
-                y[plant.SPOOL] = min(max(u, -1.0), 1.0)
-        if fresh and not is_ctl[i]:  # same command: f(t, y) is the last stage's
-            for j in range(y.shape[0]):
-                work[0, j] = work[integrate.FSAL, j]
-            for j in range(out.shape[0]):
-                out[j] = scratch[j]
-        else:
-            plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, work[0], out)
-            st[S_EVALS] += 1
-        if is_out[i]:
-            for j in range(y.shape[0]):  # element loops: no overlap check, no temporary
-                rec_states[k, j] = y[j]
-            for j in range(out.shape[0]):
-                rec_outputs[k, j] = out[j]
-            rec_u[k] = u
-            rec_ref[k] = st[S_FREF]
-            rec_ctrl[k] = _law_storage(law, cp, cst, cprof, t, y, out)
-            rec_t[k] = t  # last: a row counts once its time is written
-            k += 1
-            if TRACE:
-                st[S_K] = k
-        if i + 1 == n:
-            break
-        if continuous:
-            h, n_eval, n_step, status, t_stop = _law_interval(
-                t, times[i + 1], y, h, rtol, atol, law, cprof, P, hp, env, scratch, method, work)
-        else:
-            h, n_eval, n_step, status, t_stop = _plant_interval(
-                t, times[i + 1], y, h, rtol, atol, u, P, hp, env, scratch, method, work)
-        if status != 0:
-            st[S_H] = h
-            st[S_K] = k
-            st[S_FAIL_T] = t_stop
-            st[S_FRESH] = 0.0
-            return status, i
-        fresh = True
-        st[S_EVALS] += n_eval
-        st[S_STEPS] += n_step
-        bad = False
-        for j in range(y.shape[0]):
-            if not math.isfinite(y[j]):
-                bad = True
-        if y.shape[0] > plant.N_STATES_SINGLE and (  # the rod side (§10)
-                y[plant.M2] <= 0.0 or y[plant.TEMP2] <= 0.0
-                or P[plant.P_L2] + P[plant.P_STROKE] - y[plant.X] <= 0.0):
-            bad = True
-        if bad or y[plant.M] <= 0.0 or y[plant.TEMP] <= 0.0 or P[plant.P_L0] + y[plant.X] <= 0.0:
-            st[S_H] = h
-            st[S_K] = k
-            st[S_FRESH] = 0.0
-            return UNPHYSICAL, i + 1
-    st[S_H] = h
-    st[S_K] = k
-    st[S_FRESH] = 1.0 if fresh else 0.0
-    return 0, i1
+H_MIN, MAX_STEPS = loop.H_MIN, loop.MAX_STEPS
+NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND = (loop.NONFINITE_COMMAND, loop.UNPHYSICAL,
+                                               loop.NEED_COMMAND)
+BSTATE, N_BSTATE = loop.BSTATE, loop.N_BSTATE
+S_U, S_FREF, S_H, S_K, S_EVALS, S_STEPS = (loop.S_U, loop.S_FREF, loop.S_H, loop.S_K,
+                                           loop.S_EVALS, loop.S_STEPS)
+S_FAIL_T, S_FRESH, S_GIVEN, S_CONTINUOUS, S_T = (loop.S_FAIL_T, loop.S_FRESH, loop.S_GIVEN,
+                                                loop.S_CONTINUOUS, loop.S_T)
+S_RING, S_NOISE = loop.S_RING, loop.S_NOISE
 
 
 # ----------------------------------------------------------------------- building
@@ -380,19 +119,29 @@ def available() -> bool:
 
 
 def _source_files() -> list[Path]:
-    return [Path(m.__file__) for m in SOURCE_MODULES + STAMPED] + [Path(__file__)]
+    return ([Path(m.__file__) for m in SOURCE_MODULES + STAMPED]
+            + [Path(loop.__file__), Path(__file__)])
 
 
-def source_stamp() -> str:
-    """Hash of every source file compiled here and the numba, numpy and Python versions."""
+def _stamp(paths) -> str:
     import numba
 
     digest = hashlib.sha256()
-    for path in _source_files():
+    for path in paths:
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     digest.update(f"numba {numba.__version__} numpy {np.__version__} python {sys.version}".encode())
     return digest.hexdigest()
+
+
+def source_stamp() -> str:
+    """Hash of every source file of the core compiled here and the numba, numpy and Python
+    versions (a law's copies add their modules' files, :func:`law_copy`)."""
+    return _stamp(_source_files())
+
+
+_STAMPS: dict[str, str] = {}
+"""The stamp of each compiled copy, by its module name (the core's: :func:`source_stamp`)."""
 
 
 def cache_dir() -> Path:
@@ -420,20 +169,23 @@ def _install_locator(stamp: str, folder: Path) -> None:
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")
 
     class Locator(caching._CacheLocator):
-        """Cache of the compiled copies: one folder, stamped with all their sources."""
+        """Cache of the compiled copies: one folder, each copy stamped with its sources."""
 
         def __init__(self, py_func, py_file):
             self._py_file = py_file
             self._lineno = py_func.__code__.co_firstlineno
+            self._module = py_func.__module__
 
         def get_cache_path(self):
             return str(folder)
 
         def get_source_stamp(self):
-            return stamp
+            return _STAMPS.get(self._module, stamp)
 
         def get_disambiguator(self):
-            return str(self._lineno)
+            # copies of one module (a wrapper around two laws) share its line numbers
+            copy = hashlib.sha1(self._module.encode()).hexdigest()[:12]
+            return f"{self._lineno}-{copy}"
 
         @classmethod
         def from_function(cls, py_func, py_file):
@@ -466,29 +218,159 @@ def _positional(func) -> types.CodeType:
                         co_kwonlyargcount=0)
 
 
-def _compile_module(source, names, copies: dict, njit) -> types.ModuleType:
-    """A module whose functions are compiled copies of ``source``'s (``names``: which)."""
-    mod = types.ModuleType(PREFIX + source.__name__.removeprefix("amplifier."))
+def _copy_module(source, names, copies: dict, wrap, name: str | None = None,
+                 bind: dict | None = None, follow: bool = False) -> types.ModuleType:
+    """A module whose functions are copies of ``source``'s (``names``: which; all when
+    None), each passed through ``wrap`` (numba's ``njit``, or unchanged for the
+    interpreter), with globals that point at the copies in ``copies`` (modules by their
+    name; a function imported by name from a copied module becomes that copy's) and at
+    ``bind``. ``follow``: the project's modules it imports are copied too (a law's
+    helpers). The copy is registered in ``copies`` under ``source``'s name unless ``name``
+    (another copy of it, e.g. a wrapper around another law) is given."""
+    mod = types.ModuleType(PREFIX + (name or source.__name__.removeprefix("amplifier.")))
     sys.modules[mod.__name__] = mod  # numba's disk cache re-imports a function's module
+    if name is None:
+        copies[source.__name__] = mod
     ns = mod.__dict__
     for key, value in vars(source).items():
         if key.startswith("__") and key not in ("__file__",):
             continue
-        if isinstance(value, types.ModuleType) and value.__name__ in copies:
-            ns[key] = copies[value.__name__]
-        elif (isinstance(value, types.FunctionType) and value.__module__ == source.__name__
-              and (names is None or key in names)):
+        if isinstance(value, types.ModuleType):
+            if value.__name__ not in copies and follow and _followed(source, value):
+                _copy_module(value, None, copies, wrap, follow=True)
+            ns[key] = copies.get(value.__name__, value)
+        elif isinstance(value, types.FunctionType) and value.__module__ == source.__name__:
+            if names is not None and key not in names:
+                ns[key] = value
+                continue
             clone = types.FunctionType(_positional(value), ns, value.__name__,
                                        value.__defaults__, value.__closure__)
             clone.__qualname__ = value.__qualname__
             clone.__module__ = mod.__name__
             clone.__doc__ = value.__doc__
-            ns[key] = njit(clone, inline="always") if key in INLINE else njit(clone)
+            ns[key] = wrap(clone, key in INLINE)
+        elif (isinstance(value, types.FunctionType) and value.__module__ in copies
+              and value.__name__ in vars(copies[value.__module__])):
+            ns[key] = vars(copies[value.__module__])[value.__name__]
         else:
             ns[key] = value
     ns.update(OVERRIDES.get(source.__name__, {}))
-    copies[source.__name__] = mod
+    ns.update(bind or {})
     return mod
+
+
+def _followed(source, module) -> bool:
+    """Whether a law module's import ``module`` is copied with it: the project's modules and
+    those of the law's own top-level package (never a third-party library)."""
+    top = source.__name__.split(".")[0]
+    return module.__name__.startswith(("amplifier.", top + ".")) and hasattr(module, "__file__")
+
+
+def _module_files(mod, seen: set) -> None:
+    """The source files of ``mod`` and of the project modules it imports (a law's stamp)."""
+    if mod.__name__ in seen or not getattr(mod, "__file__", None):
+        return
+    seen.add(mod.__name__)
+    for value in vars(mod).values():
+        if isinstance(value, types.ModuleType) and _followed(mod, value):
+            _module_files(value, seen)
+
+
+def _paths(names) -> list[Path]:
+    return sorted(Path(sys.modules[n].__file__) for n in names if n in sys.modules)
+
+
+class Copies:
+    """The copies of one path (compiled, or interpreted): the core's modules, the shared
+    loop, each law's module and each law's loop, made on first use and kept.
+
+    Parameters
+    ----------
+    wrap : callable
+        ``wrap(func, inline)`` makes the copy of a function: numba's ``njit`` (with
+        ``inline="always"`` where ``inline``), or the function itself for the interpreter.
+    compiled : bool
+        Whether ``wrap`` compiles (the copies are then numba dispatchers, cached on disk).
+    """
+
+    def __init__(self, wrap, compiled: bool):
+        self.wrap = wrap
+        self.compiled = compiled
+        self.modules: dict = {}
+        if compiled:
+            for mod in SOURCE_MODULES:
+                _copy_module(mod, None, self.modules, wrap)
+            for mod in self.modules.values():
+                _STAMPS[mod.__name__] = source_stamp()
+            self.protocol = self.modules[protocol.__name__]
+        else:
+            self.protocol = protocol
+        self.shared = self._copy(loop, loop.SHARED, "loop")
+        self.laws: dict = {}
+        self.loops: dict = {}
+
+    def _copy(self, source, names, name, bind=None, follow=False):
+        if not self.compiled:  # the interpreter: the Python modules themselves, rebound
+            mod = types.ModuleType(source.__name__ + f"[{name}]")
+            ns = mod.__dict__
+            ns.update({k: v for k, v in vars(source).items() if not k.startswith("__")})
+            ns["__file__"] = getattr(source, "__file__", None)
+            for key in names or [k for k, v in vars(source).items()
+                                 if isinstance(v, types.FunctionType)]:
+                f = vars(source)[key]
+                if f.__module__ != source.__name__:  # imported, or replaced (a test's)
+                    continue
+                ns[key] = types.FunctionType(f.__code__, ns, f.__name__, f.__defaults__,
+                                             f.__closure__)
+            ns.update(bind or {})
+            return mod
+        return _copy_module(source, names, self.modules, self.wrap, name=name, bind=bind,
+                            follow=follow)
+
+    def law(self, flat: protocol.FlatLaw | None) -> types.ModuleType:
+        """The copy of ``flat``'s law module (the protocol's placeholder for ``None``):
+        protocol defaults for the functions it leaves out, a wrapper's ``inner`` bound to
+        the inner law's copy."""
+        if flat is None:
+            return self.protocol
+        key = flat.key
+        if key in self.laws:
+            return self.laws[key]
+        source = flat.module
+        bind = {name: getattr(self.protocol, name) for name in protocol.FUNCTIONS
+                if not callable(vars(source).get(name))}
+        if flat.inner is not None:
+            bind["inner"] = self.law(flat.inner)
+        mod = self._copy(source, None, f"law[{key}]", bind=bind, follow=True)
+        if self.compiled:  # each copy stamped with its own and its imports' sources
+            files: set = set()
+            for m in flat.modules:
+                _module_files(m, files)
+            _STAMPS[mod.__name__] = _stamp(_source_files() + _paths(files))
+            for name, copy in self.modules.items():
+                if copy.__name__ not in _STAMPS:
+                    own: set = set()
+                    _module_files(sys.modules[name], own)
+                    _STAMPS[copy.__name__] = _stamp(_source_files() + _paths(own))
+        self.laws[key] = mod
+        return mod
+
+    def loop(self, flat: protocol.FlatLaw | None):
+        """The ``_batch`` kernel of the loop's copy for ``flat`` (``None``: a controller
+        sampled in Python)."""
+        key = "python" if flat is None else flat.key
+        if key in self.loops:
+            return self.loops[key]
+        law = self.law(flat)
+        bind = {name: getattr(self.shared, name) for name in loop.SHARED}
+        bind.update(law=law, PYTHON=flat is None,
+                    CONTINUOUS=flat is not None and flat.continuous)
+        mod = self._copy(loop, loop.SPECIALISED, f"loop[{key}]", bind=bind)
+        if self.compiled:
+            _STAMPS[mod.__name__] = (_STAMPS[law.__name__] if flat is not None
+                                     else source_stamp())
+        self.loops[key] = mod._batch
+        return mod._batch
 
 
 class Kernels:
@@ -499,24 +381,30 @@ class Kernels:
     evaluate : dispatcher
         :func:`amplifier.plant.evaluate`, compiled; same signature.
     plant_step : dispatcher
-        :func:`_plant_step`: one hold interval of the plant by :func:`amplifier.integrate.interval`.
+        :func:`amplifier.loop._plant_step`: one hold interval of the plant by
+        :func:`amplifier.integrate.interval`.
     modules : dict
         The compiled copy of each source module, by the source module's name.
     """
 
-    def __init__(self, modules: dict, own: types.ModuleType):
-        self.modules = modules
-        self.own = own
-        self.evaluate = modules[plant.__name__].evaluate
-        self.plant_step = own._plant_step
-        self.batch_kernel = own._batch
-        self.summary = modules[summary.__name__].accumulate
+    def __init__(self, copies: Copies):
+        self.copies = copies
+        self.modules = copies.modules
+        self.own = copies.shared
+        self.evaluate = self.modules[plant.__name__].evaluate
+        self.plant_step = copies.shared._plant_step
+        self.summary = self.modules[summary.__name__].accumulate
         """:func:`amplifier.summary.accumulate`, compiled; same signature."""
         self._scratch = np.empty(plant.N_OUTPUTS)
 
+    def loop_for(self, flat: protocol.FlatLaw | None):
+        """The compiled ``_batch`` for the law ``flat`` (``None``: sampled in Python)."""
+        return self.copies.loop(flat)
+
     def hold_interval(self, t0, t1, y, h, rtol, atol, u, P, hp, env,
                       method=integrate.DOPRI5):
-        """:func:`amplifier.integrate.hold_interval` of the plant with command ``u``.
+        """:func:`amplifier.integrate.hold_interval` of the plant with the valve command
+        ``u`` (the inputs of :func:`amplifier.plant.inputs`).
 
         Returns ``(y(t1), next step, evaluations, steps)``; raises
         :class:`amplifier.integrate.IntegrationError` as the Python version does. ``y``
@@ -524,8 +412,9 @@ class Kernels:
         when the integration fails.
         """
         work = integrate.workspace(y.shape[0])
-        self.evaluate(t0, y, u, P, hp, env, 0.0, 0.0, work[0], self._scratch)
-        h, evals, steps, status, t = self.plant_step(t0, t1, y, h, rtol, atol, u, P, hp, env,
+        w = plant.inputs(u, -u)
+        self.evaluate(t0, y, w, P, hp, env, work[0], self._scratch)
+        h, evals, steps, status, t = self.plant_step(t0, t1, y, h, rtol, atol, w, P, hp, env,
                                                      self._scratch, method, work)
         evals += 1
         if status != 0:
@@ -546,7 +435,17 @@ class Kernels:
 
 
 _KERNELS: Kernels | None = None
+_INTERPRETED: Copies | None = None
 _BUILD_SECONDS = 0.0
+
+
+def _njit(func, inline):
+    import numba
+
+    if func is None:
+        return None
+    extra = {"inline": "always"} if inline else {}
+    return numba.njit(func, cache=True, **JIT_OPTIONS, **extra)
 
 
 def kernels(use: bool | None = None) -> Kernels | None:
@@ -564,24 +463,38 @@ def kernels(use: bool | None = None) -> Kernels | None:
                               f" (and {ENV_SWITCH} not 0)")
         return None
     if _KERNELS is None:
-        import numba
-
         t0 = time.perf_counter()
         _install_locator(source_stamp(), cache_dir())
-        def njit(func, **extra):
-            return numba.njit(func, cache=True, **JIT_OPTIONS, **extra)
-
-        copies: dict = {}
-        for mod in SOURCE_MODULES:
-            _compile_module(mod, None, copies, njit)
-        own = _compile_module(sys.modules[__name__], KERNELS, copies, njit)
-        _KERNELS = Kernels(copies, own)
+        _KERNELS = Kernels(Copies(_njit, compiled=True))
         _BUILD_SECONDS = time.perf_counter() - t0
     return _KERNELS
 
 
+def interpreted() -> Copies:
+    """The interpreter's copies of the loop and the laws (no numba)."""
+    global _INTERPRETED
+    if _INTERPRETED is None:
+        _INTERPRETED = Copies(lambda func, inline: func, compiled=False)
+    return _INTERPRETED
+
+
+def loop_for(fast: Kernels | None, flat: protocol.FlatLaw | None):
+    """The loop's ``_batch`` for the law ``flat`` (``None``: a controller sampled in
+    Python): compiled with the kernels ``fast``, interpreted when ``fast`` is ``None``."""
+    return interpreted().loop(flat) if fast is None else fast.loop_for(flat)
+
+
+def law_module(fast: Kernels | None, flat: protocol.FlatLaw):
+    """The copy of ``flat``'s law module the loop runs: compiled with the kernels ``fast``,
+    interpreted when ``fast`` is ``None`` (protocol defaults filled in, a wrapper's
+    ``inner`` bound)."""
+    return (interpreted() if fast is None else fast.copies).law(flat)
+
+
 def warmup() -> float:
-    """Compile (or load from the disk cache) every signature the simulation uses.
+    """Compile (or load from the disk cache) the core and the loop of the commonest law
+    (``force_scaling`` on the single chamber); each other law's loop is compiled when first
+    used (:attr:`Batch.compile_seconds`).
 
     Returns the seconds it took: the compile time on a cold cache, the load time on a warm
     one. Idempotent and cheap once done in a process.
@@ -590,6 +503,9 @@ def warmup() -> float:
     if k is None:
         return 0.0
     t0 = time.perf_counter()
+    from amplifier.controllers.base import PlantInfo
+    from amplifier.controllers.force_scaling import ForceScaling, ForceScalingConfig
+
     # a small cylinder (1e-3 m^2 piston), any numbers: only the signatures matter here
     P = plant.make_params(R=287.05, gamma=1.4, T0=293.15, patm=1e5, ps=6e5, Ts=293.15,
                           A1=1e-3, Ap=1e-3, bore=0.0357, L0=0.01, stroke=0.2,
@@ -600,21 +516,19 @@ def warmup() -> float:
     y = plant.initial_state(0.05, 0.0, 2e5, 293.15, 0.0, P)
     n = y.shape[0]  # the single chamber's states: every array below as long as y
     dy, out = np.empty(n), np.empty(plant.N_OUTPUTS)
-    k.evaluate(0.0, y, 0.0, P, hp, env, 0.0, 0.0, dy, out)
+    k.evaluate(0.0, y, plant.inputs(), P, hp, env, dy, out)
     atol = np.full(n, 1e-8)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env)
     k.hold_interval(0.0, 1e-3, y, 1e-4, 1e-8, atol, 0.0, P, hp, env, integrate.RK4)
     times = np.array([0.0, 1e-3])
-    flags = np.ones(2, dtype=bool)
-    st = np.zeros(N_BSTATE)
-    st[S_H] = 1e-4
-    rec = np.empty((2, n)), np.empty((2, plant.N_OUTPUTS))
     k.profile_series(hp, times)
-    k.batch_kernel(0, 2, times, flags, flags, y.copy(), 1e-8, atol, integrate.RK4, P, hp, env,
-                   LAW_FORCE_SCALING, np.ones(force_scaling.N_K), hp, np.zeros(force_scaling.N_S), st,
-                   np.empty(2), rec[0], rec[1],
-                   np.empty(2), np.empty(2), np.empty(2), integrate.workspace(n), out,
-                   np.empty(plant.N_OUTPUTS))
+    info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=1e5, ps=6e5, Ts=293.15, A1=1e-3,
+                     Ap=1e-3, L0=0.01, stroke=0.2, Mp=1.0, valve_model=0, valve_c1=0.8,
+                     valve_c2=1e-6, pcr=0.5, period=1e-3)
+    ctl = ForceScaling(ForceScalingConfig(type="force_scaling"), info)
+    batch = Batch(k, ctl, protocol.find(ctl), k.evaluate)
+    batch.prepare(plant.PlantModel(P, hp, env), y, times, np.ones(2, dtype=bool))
+    rec = np.empty((2, n)), np.empty((2, plant.N_OUTPUTS))
     k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), np.zeros(2), 1.0,
               287.05, 1.4, 293.15, 100.0, 0.01)
     return time.perf_counter() - t0
@@ -623,42 +537,36 @@ def warmup() -> float:
 # ----------------------------------------------------------------------- the batch path
 
 
-def _ideal_measurement(s) -> bool:
-    """True unless the scenario configures sensors other than their defaults."""
-    sensors = getattr(s, "sensors", None)
-    if sensors is None:
-        return True
-    try:
-        return bool(sensors == type(sensors)())
-    except Exception:  # no default to compare with: not ideal as far as we know
-        return False
-
-
 def batch_for(fast: Kernels | None, s, controller, model, sense=None) -> Batch:
     """The :class:`Batch` that runs ``controller`` on scenario ``s``: compiled with the
-    kernels ``fast``, or :func:`_batch` interpreted when ``fast`` is ``None``.
+    kernels ``fast``, or the loop interpreted when ``fast`` is ``None``.
 
-    ``sense`` (:class:`amplifier.simulation.SensorModel`) is what a controller sampled in
-    Python sees; ``AMPLIFIER_COMPILED=interval`` samples every controller in Python."""
+    ``sense`` (:class:`amplifier.sensors.SensorModel`) is the controller's sensor model
+    (``None``: ideal); ``AMPLIFIER_COMPILED=interval`` samples every controller in Python."""
     python = os.environ.get(ENV_SWITCH, "").strip().lower() == "interval"
-    if fast is None:
-        return Batch.build(_batch, s, controller, model, plant.evaluate, sense=sense,
-                           python=python)
-    return Batch.build(fast.batch_kernel, s, controller, model, fast.evaluate, sense=sense,
-                       python=python)
+    flat = None if python else protocol.find(controller)
+    evaluate = plant.evaluate if fast is None else fast.evaluate
+    sim = getattr(s, "simulation", None)
+    continuous = (flat is not None and flat.continuous and sim is not None
+                  and getattr(sim, "control_rate", 0.0) is None)
+    return Batch(fast, controller, flat, evaluate, sense, continuous)
 
 
 class Batch:
-    """The simulation loop of one run: :func:`_batch` called chunk by chunk, and the
-    controller sampled in Python at each control sample when its law is not compiled.
+    """The simulation loop of one run: the loop's ``_batch`` for the controller's law
+    called chunk by chunk, and the controller sampled in Python at each control sample
+    when it has no flat law.
 
     Attributes
     ----------
-    law : int
-        ``LAW_*``; ``LAW_PYTHON`` for a controller sampled in Python.
+    law : FlatLaw or None
+        The controller's flat law (:func:`amplifier.controllers.protocol.find`); ``None``
+        for a controller sampled in Python.
     continuous : bool
-        The law runs inside the right-hand side (``control_rate: null`` and a law of
-        :data:`CONTINUOUS_LAWS`): the grid is the output samples only.
+        The law runs inside the right-hand side (``control_rate: null`` and a
+        ``CONTINUOUS`` law): the grid is the output samples only.
+    compile_seconds : float
+        Seconds spent compiling (or loading) this law's loop (:meth:`prepare`).
     """
 
     CHUNK = 20000
@@ -668,51 +576,59 @@ class Batch:
     """Grid points per compiled call when the record gives its pages back after each call
     (``release``, a spilled record): its resident set stays about this many rows."""
 
-    def __init__(self, kernel, controller, law: int, cp: np.ndarray, cprof: np.ndarray,
-                 evaluate=plant.evaluate, cst: np.ndarray | None = None, sense=None,
+    def __init__(self, fast: Kernels | None, controller, law: protocol.FlatLaw | None,
+                 evaluate=plant.evaluate, sense: SensorModel | None = None,
                  continuous: bool = False):
-        self.kernel = kernel
+        t0 = time.perf_counter()
+        self.kernel = loop_for(fast, law)
+        self.compile_seconds = time.perf_counter() - t0
+        self.compiled = fast is not None
         self.evaluate = evaluate
-        self.cst = np.zeros(1) if cst is None else cst
         self.controller = controller
         self.law = law
-        self.cp = cp
-        self.cprof = cprof
         self.sense = sense
         self.continuous = continuous
         self._stored = 0  # rows whose controller storage is recorded
         self._meas = None  # the measurement of the last control sample (Python controllers)
         self.st = np.zeros(N_BSTATE)  # the kernel's state of the last run (S_*)
 
+    @property
+    def python(self) -> bool:
+        """The controller is sampled in Python."""
+        return self.law is None
+
     def counts(self) -> tuple[int, int]:
         """Right-hand-side evaluations and integrator steps of the run so far."""
         return int(self.st[S_EVALS]), int(self.st[S_STEPS])
 
-    @classmethod
-    def build(cls, kernel, s, controller, model, evaluate=plant.evaluate, *, sense=None,
-              python: bool = False) -> Batch:
-        """The batch for ``controller`` on scenario ``s``.
+    def _arrays(self, y):
+        law = self.law
+        k = np.zeros(1) if law is None else law.k
+        lst = np.zeros(1) if law is None else law.st
+        sense = self.sense
+        if sense is None:
+            sense = SensorModel(None, 0.0)
+        return k, lst, sense
 
-        The law is compiled (``LAW_*``, :func:`amplifier.controllers.laws.flat_law`) for exactly the
-        classes that keep it as a flat function, with ideal sensors on a single-acting
-        actuator; any other controller (or ``python``) is sampled in Python
-        (``LAW_PYTHON``). ``evaluate`` is
-        the plant's right-hand side for the first measurement (the compiled one with the
-        compiled kernel, :func:`amplifier.plant.evaluate` interpreted)."""
-        kind = type(controller)
-        cp, cst = np.zeros(1), None
-        cprof = profiles.encode("constant", {"value": 0.0})
-        law = LAW_PYTHON
-        own = _OWN_SAMPLE.get(kind, kind.sample)
-        double = s.actuator.type == "double_acting"  # docs/physics.md §10: sampled in Python
-        if not (python or double or not _ideal_measurement(s) or kind.sample is not own):
-            found = laws.flat_law(controller)  # exactly the bundled classes (a subclass: None)
-            if found is not None:
-                law, cp, cst, cprof = found
-        sim = getattr(s, "simulation", None)
-        continuous = (law in CONTINUOUS_LAWS and sim is not None
-                      and getattr(sim, "control_rate", 0.0) is None)
-        return cls(kernel, controller, law, cp, cprof, evaluate, cst, sense, continuous)
+    def prepare(self, model, y, times, flags) -> float:
+        """Compile (or load) this law's loop now, by a call over no grid point; returns the
+        seconds it took (added to :attr:`compile_seconds`)."""
+        t0 = time.perf_counter()
+        y = np.ascontiguousarray(y, dtype=float).copy()
+        n = y.shape[0]
+        k, lst, sense = self._arrays(y)
+        st = np.zeros(N_BSTATE)
+        self.kernel(0, 0, np.ascontiguousarray(times, dtype=float), flags, flags, y, 1e-8,
+                    np.ones(n), integrate.RK4, model.params, model.human_profile,
+                    model.environment, k, lst, st, np.zeros(signals.N_COMMAND),
+                    np.zeros(plant.N_INPUTS), np.zeros(signals.N_MEASUREMENT),
+                    np.zeros(signals.N_MEASUREMENT), sense.numbers, sense.ring, sense.draw(1),
+                    np.empty(1), np.empty((1, n)), np.empty((1, plant.N_OUTPUTS)), np.empty(1),
+                    np.empty(1), np.empty(1), integrate.workspace(n), np.empty(plant.N_OUTPUTS),
+                    np.empty(plant.N_OUTPUTS))
+        seconds = time.perf_counter() - t0
+        self.compile_seconds += seconds
+        return seconds
 
     def store(self, k: int, rec_t, rec_states, rec_outputs, rec_ctrl) -> None:
         """Record the controller's storage J of rows ``.. k-1`` not recorded yet.
@@ -721,15 +637,13 @@ class Batch:
         recorded before the next one (or at the end): with the measurement of that sample
         on a row at the sample, else the measurement of the row's state and outputs, as
         at the row's own time (docs/physics.md §8). Zero for the base class's storage; a
-        compiled law's rows are the kernel's (:func:`_law_storage`)."""
+        flat law's rows are the kernel's (``law.storage``)."""
         ctl = self.controller
-        if self.law != LAW_PYTHON:  # the kernel recorded them (_law_storage)
+        if not self.python:  # the kernel recorded them
             pass
         elif type(ctl).storage is _base_storage():
             rec_ctrl[self._stored:k] = 0.0
         else:
-            from amplifier.simulation import measurement
-
             meas = self._meas
             for r in range(self._stored, k):
                 t = float(rec_t[r])
@@ -752,19 +666,22 @@ class Batch:
         or ``failed`` with the reason, the integrator's counts, whether a force reference
         was recorded, the last state.
         """
-        from amplifier import simulation as sim_mod
-
         P, hp, env = model.params, model.human_profile, model.environment
         y = np.ascontiguousarray(y, dtype=float).copy()
         ctl = self.controller
-        python = self.law == LAW_PYTHON
+        python = self.python
         dual = P[plant.P_VALVE_CONFIG] == 2.0  # dual_three_way: a second command
-        sense = self.sense if self.sense is not None else (lambda m: m)
+        k_law, lst, sense = self._arrays(y)
+        sense.reset()
         self.st = st = np.zeros(N_BSTATE)
         st[S_U], st[S_H] = 0.0, h
         st[S_FREF] = float(ctl.force_reference) if python else math.nan
         st[S_CONTINUOUS] = 1.0 if self.continuous else 0.0
         self._stored, self._meas = 0, None
+        cmd = np.zeros(signals.N_COMMAND)
+        w = plant.inputs()
+        m = np.full(signals.N_MEASUREMENT, math.nan)
+        mo = np.full(signals.N_MEASUREMENT, math.nan)
         work = integrate.workspace(y.shape[0])
         out, scratch = np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
         n = len(times)
@@ -773,30 +690,39 @@ class Batch:
         times = np.ascontiguousarray(times, dtype=float)
         status, reason = "ok", None
         if n and is_ctl[0]:  # the first measurement (later ones are the last stages')
-            self.evaluate(float(times[0]), y, 0.0, P, hp, env, 0.0, 0.0, work[0], scratch)
+            self.evaluate(float(times[0]), y, w, P, hp, env, work[0], scratch)
             st[S_EVALS], st[S_FRESH] = 1.0, 1.0
         last = time.perf_counter()
         i = 0
         chunk = self.CHUNK if release is None else self.RELEASE_CHUNK
+
+        def noise_for(i0, i1):  # one row per sample the chunk takes
+            st[S_NOISE] = 0.0
+            count = i1 - i0 if self.continuous else int(np.count_nonzero(is_ctl[i0:i1]))
+            return sense.draw(count)
+
         end = min(n, chunk)
+        noise = noise_for(0, end)
         while i < n:
             try:
                 code, i_stop = self.kernel(i, end, times, is_out, is_ctl, y, rtol, atol, method,
-                                           P, hp, env, self.law, self.cp, self.cprof, self.cst,
-                                           st, rec_t, rec_states, rec_outputs, rec_u, rec_ref,
-                                           rec_ctrl, work, out, scratch)
+                                           P, hp, env, k_law, lst, st, cmd, w, m, mo,
+                                           sense.numbers, sense.ring, noise, rec_t, rec_states,
+                                           rec_outputs, rec_u, rec_ref, rec_ctrl, work, out,
+                                           scratch)
             except (ArithmeticError, ValueError) as exc:  # interpreted: a math domain error
                 status, reason = "failed", (
                     f"solver: {type(exc).__name__}: {exc} in the step from t = {st[S_T]:.6g} s;"
-                    f" state {sim_mod.state_text(y)}")
+                    f" state {loop.state_text(y)}")
                 break
             if code == NEED_COMMAND:  # a control sample of a controller in Python
                 t = float(times[i_stop])
                 self.store(int(st[S_K]), rec_t, rec_states, rec_outputs, rec_ctrl)
-                self._meas = meas = sim_mod.measurement(t, y, scratch)
-                st[S_U] = float(ctl.sample(sense(meas)))
-                if dual:  # the rod-side valve's own command, held as u is (§10)
-                    P[plant.P_U2] = float(ctl.rod_command(st[S_U]))
+                self._meas = measurement(t, y, scratch)
+                u = float(ctl.sample(self._meas if sense.ideal else protocol.measurement(m)))
+                cmd[signals.C_U] = u
+                # the rod-side valve's own command, held as u is (§10)
+                cmd[signals.C_U2] = float(ctl.rod_command(u)) if dual else -u
                 st[S_FREF] = float(ctl.force_reference)
                 st[S_GIVEN] = 1.0
                 i = i_stop
@@ -809,15 +735,16 @@ class Batch:
                 if code == NONFINITE_COMMAND:
                     reason = f"controller returned a non-finite command at t = {times[i_stop]:.6g} s"
                 elif code == UNPHYSICAL:
-                    bad = sim_mod.unphysical(y, P)
+                    bad = loop.unphysical(y, P)
                     reason = (f"non-physical state at t = {times[i_stop]:.6g} s: {bad}; "
-                              f"state {sim_mod.state_text(y)}")
+                              f"state {loop.state_text(y)}")
                 else:
                     msg = integrate.failure_message(int(code), st[S_FAIL_T], H_MIN, MAX_STEPS)
-                    reason = f"solver: {msg}; state {sim_mod.state_text(y)}"
+                    reason = f"solver: {msg}; state {loop.state_text(y)}"
                 break
             i = end
             end = min(n, i + chunk)
+            noise = noise_for(i, end)
             if release is not None:
                 release()
             if progress is not None and i < n and time.perf_counter() - last > 0.5:
@@ -829,14 +756,6 @@ class Batch:
             ctl.force_reference = float(st[S_FREF])
         return (k, status, reason, int(st[S_EVALS]), int(st[S_STEPS]),
                 bool(np.any(np.isfinite(rec_ref[:k]))), y)
-
-
-_OWN_SAMPLE = {cls: cls.__dict__["sample"] for cls in (
-    Closed, OpenLoop, force_scaling.ForceScaling, pi_force.PIForce,
-    passive_force_scaling.PassiveForceScaling, energy_tank.EnergyTank,
-    passivity_observer.PassivityObserver)}
-"""The ``sample`` of each class with a compiled law, as defined: a class whose ``sample``
-was replaced since is sampled in Python."""
 
 
 def _base_storage():

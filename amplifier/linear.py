@@ -278,7 +278,7 @@ def _fe_sensor(model: plant.PlantModel):
             y[plant.M2] = u[6] * par.A2 * max(par.L2 + par.stroke - x, 1e-9) / (R * par.T0)
         dy = np.empty(plant.N_STATES)
         out = np.empty(plant.N_OUTPUTS)
-        plant.evaluate(t, y, 0.0, P, hp, env, Fh, Fe_ext, dy, out)
+        plant.evaluate(t, y, plant.inputs(Fh=Fh, Fe=Fe_ext), P, hp, env, dy, out)
         return np.array([out[plant.O_FE]])
 
     return control.nlsys(None, output, inputs=["x", "v", "p", "T", "Fh", "Fe_ext"]

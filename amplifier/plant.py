@@ -140,12 +140,31 @@ P_ROD = PARAMS.add("rod", "m", "rod diameter (the rod side's wall heat-transfer 
 P_VALVE_CONFIG = PARAMS.add("valve_config", "1",
                             "valve configuration: 0 three_way, 1 five_three, 2 dual_three_way (§10)",
                             0.0)
-P_U2 = PARAMS.add("u2", "1", "rod-side valve command of dual_three_way, held over the control "
-                  "period (written by the loop at each control sample, §10)", 0.0)
 PARAMS.freeze()
 N_PARAMS = PARAMS.count
 PARAM_NAMES = PARAMS.names
 PARAM_UNITS = PARAMS.units
+
+INPUTS = Layout("input")
+I_U = INPUTS.add("u", "1", "valve command -1..1: the 3-way valve of a single chamber, the 5/3 "
+                 "spool, or the cap side's 3-way valve of dual_three_way (§3, §10)")
+I_U2 = INPUTS.add("u2", "1", "rod-side 3-way valve command -1..1 of dual_three_way (§10); "
+                  "ignored by the other valves")
+I_FH = INPUTS.add("Fh", "N", "external force added to the human's (the python-control export "
+                  "and the linearisation feed it; 0 in a simulation, §5)")
+I_FE = INPUTS.add("Fe", "N", "external force added to the environment's (as Fh, §5)")
+INPUTS.freeze()
+N_INPUTS = INPUTS.count
+INPUT_NAMES = INPUTS.names
+
+
+def inputs(u: float = 0.0, u2: float = 0.0, Fh: float = 0.0, Fe: float = 0.0) -> np.ndarray:
+    """The plant's input array (:data:`INPUTS`): valve commands ``u``, ``u2`` (-1..1) and
+    the external forces ``Fh``, ``Fe`` N."""
+    w = np.empty(N_INPUTS)
+    w[I_U], w[I_U2], w[I_FH], w[I_FE] = u, u2, Fh, Fe
+    return w
+
 
 OUTPUTS = Layout("output")
 O_P = OUTPUTS.add("p", "Pa", "chamber pressure (§2)")
@@ -231,23 +250,24 @@ class PlantModel:
         return PARAMS.view(self.params)
 
 
-def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
-             env: np.ndarray, fh_ext: float, fe_ext: float, dy: np.ndarray,
-             out: np.ndarray) -> None:
-    """Right-hand side and outputs of the plant at time ``t`` s, state ``y``, command ``u``.
+def evaluate(t: float, y: np.ndarray, w: np.ndarray, P: np.ndarray, hp: np.ndarray,
+             env: np.ndarray, dy: np.ndarray, out: np.ndarray) -> None:
+    """Right-hand side and outputs of the plant at time ``t`` s, state ``y``, inputs ``w``.
 
-    Fills ``dy`` (state derivatives) and ``out`` (the ``O_*`` outputs). ``fh_ext`` and
-    ``fe_ext`` N are forces added to the human's and environment's (used by the
-    python-control export). Stays finite at unphysical trial states (``m, T <= 0``,
+    Fills ``dy`` (state derivatives) and ``out`` (the ``O_*`` outputs). ``w`` holds the
+    inputs by name (:data:`INPUTS`, built by :func:`inputs`): the valve commands ``u`` and
+    ``u2`` and the forces ``Fh``, ``Fe`` N added to the human's and environment's (the
+    python-control export feeds them; a simulation holds them at 0). Stays finite at unphysical trial states (``m, T <= 0``,
     ``L0 + x <= 0``) so a solver rejects the step instead of raising (docs/physics.md §9).
 
     A single-acting actuator (``P[P_ACTUATOR] == 0``) reads and writes only the first
     :data:`N_STATES_SINGLE` rows of ``y`` and ``dy``. A double-acting one (docs/physics.md
     §10) adds the rod-side chamber: its own valve port (``five_three``: the opening ``-a`` of
-    the one spool; ``dual_three_way``: the command ``P[P_U2]``), §4 balance and heat, the
+    the one spool; ``dual_three_way``: the input ``u2``), §4 balance and heat, the
     force ``p A1 - p2 A2 - patm Ar`` (``Ap`` holds ``Ar``), and the books summed over both
     chambers with each chamber's ``e_m`` taken at the joint dead state ``xbar``.
     """
+    u, u2, fh_ext, fe_ext = w[I_U], w[I_U2], w[I_FH], w[I_FE]
     R, gamma, T0 = P[P_R], P[P_GAMMA], P[P_T0]
     A1, L0 = P[P_A1], P[P_L0]
     x, v = y[X], y[V]
@@ -283,7 +303,7 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
         length2 = max(L2 + stroke - x, 1e-9)
         p2 = m2 * R * T2 / (A2 * length2)
         if P[P_VALVE_CONFIG] == 2.0:  # dual_three_way: a command of its own
-            a2 = y[SPOOL2] if tau > 0.0 else P[P_U2]
+            a2 = y[SPOOL2] if tau > 0.0 else u2
             a2 = min(max(a2, -1.0), 1.0)
         else:  # five_three: one spool, the rod side opens the other way
             a2 = -a
@@ -345,7 +365,7 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     if double:
         dy[M2] = dm2
         dy[TEMP2] = dT2
-        dy[SPOOL2] = (P[P_U2] - y[SPOOL2]) / tau if (tau > 0.0 and P[P_VALVE_CONFIG] == 2.0) else 0.0
+        dy[SPOOL2] = (u2 - y[SPOOL2]) / tau if (tau > 0.0 and P[P_VALVE_CONFIG] == 2.0) else 0.0
         dy[MECH2] = p2 * P[P_A2] * v
         dy[FLOW2] = pi_flow2
         dy[HEAT2] = heat_ex2
@@ -375,7 +395,7 @@ def evaluate(t: float, y: np.ndarray, u: float, P: np.ndarray, hp: np.ndarray,
     out[O_HEAT_EX2] = heat_ex2
     out[O_A2] = a2
     out[O_KH2] = Kh2 if math.isfinite(Kh2) else -1.0
-    out[O_U2] = P[P_U2]
+    out[O_U2] = u2
 
 
 def initial_state(x: float, v: float, p: float, T: float, spool: float, P: np.ndarray,
@@ -403,32 +423,40 @@ def to_nlsys(model: PlantModel, name: str = "amplifier_plant"):
 
     States ``x, v, m, T`` (and ``a`` with a spool lag; a double-acting actuator adds
     ``m2, T2``, and ``a2`` for dual_three_way with a lag, and the output ``p2``, §10);
-    inputs ``u`` (valve command),
-    ``Fh`` N and ``Fe`` N (external forces, added to the scenario's human and environment;
-    the returned system has the human model switched to ``external``); outputs ``x, v, p,
-    T, Fa``. Linearise with ``control.linearize(sys, xeq, ueq)``.
+    inputs by name, the rows of :data:`INPUTS`: ``u`` (valve command), ``u2`` (the rod-side
+    valve's, dual_three_way only; elsewhere the rod side follows ``u``), ``Fh`` N and ``Fe``
+    N (external forces, added to the scenario's human and environment; the returned system
+    has the human model switched to ``external``); outputs ``x, v, p, T, Fa``. Linearise
+    with ``control.linearize(sys, xeq, ueq)``.
     """
     import control
 
     P = model.params.copy()
     PARAMS.view(P).human_model = human.EXTERNAL
     lag = model.p("tau") > 0.0
+    dual = model.p("actuator") != 0.0 and model.p("valve_config") == 2.0
     idx = [X, V, M, TEMP] + ([SPOOL] if lag else [])
     if model.p("actuator") != 0.0:  # the rod side (docs/physics.md §10)
-        idx += [M2, TEMP2] + ([SPOOL2] if lag and model.p("valve_config") == 2.0 else [])
+        idx += [M2, TEMP2] + ([SPOOL2] if lag and dual else [])
     names = [STATE_NAMES[i] for i in idx]
     env = model.environment
     hp = model.human_profile
+    fed = [I_U] + ([I_U2] if dual else []) + [I_FH, I_FE]  # the inputs the system takes
 
     def full(xs):
         y = np.zeros(N_STATES)
         y[idx] = xs
         return y
 
+    def given(us):
+        w = np.zeros(N_INPUTS)
+        w[fed] = us[:len(fed)]
+        return w
+
     def update(t, xs, us, params):
         dy = np.empty(N_STATES)
         out = np.empty(N_OUTPUTS)
-        evaluate(t, full(xs), us[0], P, hp, env, us[1], us[2], dy, out)
+        evaluate(t, full(xs), given(us), P, hp, env, dy, out)
         return dy[idx]
 
     double = model.p("actuator") != 0.0
@@ -437,11 +465,11 @@ def to_nlsys(model: PlantModel, name: str = "amplifier_plant"):
         dy = np.empty(N_STATES)
         out = np.empty(N_OUTPUTS)
         y = full(xs)
-        evaluate(t, y, us[0], P, hp, env, us[1], us[2], dy, out)
+        evaluate(t, y, given(us), P, hp, env, dy, out)
         if double:
             return np.array([y[X], y[V], out[O_P], y[TEMP], out[O_FA], out[O_P2]])
         return np.array([y[X], y[V], out[O_P], y[TEMP], out[O_FA]])
 
-    return control.nlsys(update, output, states=names, inputs=["u", "Fh", "Fe"],
+    return control.nlsys(update, output, states=names, inputs=[INPUT_NAMES[i] for i in fed],
                          outputs=["x", "v", "p", "T", "Fa"] + (["p2"] if double else []),
                          name=name)

@@ -2,18 +2,20 @@
 
 This module prepares a run (the controller, the sensor model, the plant model, the grid of
 sample times, the record) and hands it to the one integrator loop, the kernel
-:func:`amplifier.compiled._batch` driven by :class:`amplifier.compiled.Batch` (compiled by
-numba, or the same source interpreted: ``AMPLIFIER_COMPILED=0`` or numba missing). There
-the controller is sampled with sample-and-hold at ``simulation.control_rate``, as a
-compiled law or, for any other controller, in Python at each control sample (the kernel
-returns to :class:`~amplifier.compiled.Batch`, which builds the :func:`measurement`,
-applies the :class:`SensorModel` and calls the controller), and the plant is integrated
-one hold interval at a time by :func:`amplifier.integrate.interval` (one RK4 step checked
-by its embedded estimate, or adaptive Dormand-Prince: ``simulation.method``), so every step
-ends on a control or output sample (docs/physics.md §9).
+:func:`amplifier.loop._batch` driven by :class:`amplifier.compiled.Batch` (compiled by
+numba for the controller's law, or the same source interpreted: ``AMPLIFIER_COMPILED=0``
+or numba missing). There the controller is sampled with sample-and-hold at
+``simulation.control_rate`` through the scenario's sensor model
+(:class:`amplifier.sensors.SensorModel`), as its flat law inside the loop
+(:mod:`amplifier.controllers.protocol`) or, for a controller without one, in Python at
+each control sample (the kernel returns to :class:`~amplifier.compiled.Batch`, which calls
+the controller), and the plant is integrated one hold interval at a time by
+:func:`amplifier.integrate.interval` (one RK4 step checked by its embedded estimate, or
+adaptive Dormand-Prince: ``simulation.method``), so every step ends on a control or output
+sample (docs/physics.md §9).
 
 ``control_rate: null`` is continuous control: a law that is a function of time alone
-(``closed``, ``open_loop``) is evaluated inside the right-hand side and the integrator
+(``CONTINUOUS``: ``closed``, ``open_loop``) is evaluated inside the right-hand side and the integrator
 steps freely between output samples; any other controller (a law with a state of its own,
 a Python controller) is sampled every :data:`CONTINUOUS_PERIOD` s, continuous for the
 plant's bandwidth. The exergy books and the supply-rate integral are quadrature states of
@@ -24,55 +26,20 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 
 import numpy as np
 
 from amplifier import assemble, integrate, plant, profiles, recording
 from amplifier import compiled as _compiled
+from amplifier.loop import state_text, unphysical  # noqa: F401 (re-exported)
 from amplifier.physics import joint_storage, storage
+from amplifier.sensors import SensorModel, measurement  # noqa: F401 (re-exported)
 from amplifier.trajectory import Trajectory
 from amplifier.controllers import registry
-from amplifier.controllers.base import Controller, Measurement
+from amplifier.controllers.base import Controller
 
 CONTINUOUS_PERIOD = 1.0e-4
 """Hold interval s used when ``simulation.control_rate`` is null."""
-
-
-class SensorModel:
-    """The controller's view of the true measurements (the scenario's ``sensors`` section).
-
-    Delay: the controller gets the measurement taken ``round(delay / period)`` control
-    periods earlier (the first one until there is such a sample). Noise: seeded Gaussian,
-    one draw per channel per sample, whatever the standard deviations, so the same seed
-    gives the same run. Without a temperature sensor the controller gets ``T = nan``.
-    Ideal sensors (the default) return the measurement itself. The monitor never sees this.
-    """
-
-    CHANNELS = ("x", "v", "p", "T", "Fh", "Fe")
-
-    def __init__(self, cfg, period: float):
-        self.ideal = cfg is None or cfg == type(cfg)()
-        if self.ideal:
-            return
-        self.n_delay = max(0, int(round(cfg.delay / period))) if period > 0.0 else 0
-        self.std = np.array([getattr(cfg.noise, c) for c in self.CHANNELS], dtype=float)
-        self.rng = np.random.default_rng(cfg.seed)
-        self.temperature = cfg.temperature_measured
-        self.buffer: deque = deque(maxlen=self.n_delay + 1)
-
-    def __call__(self, m: Measurement) -> Measurement:
-        if self.ideal:
-            return m
-        self.buffer.append(m)
-        src = self.buffer[0]
-        n = self.rng.standard_normal(len(self.CHANNELS)) * self.std
-        return Measurement(t=m.t, x=src.x + n[0], v=src.v + n[1], p=src.p + n[2],
-                           T=src.T + n[3] if self.temperature else math.nan,
-                           Fh=src.Fh + n[4], Fe=src.Fe + n[5],
-                           # the rod side (§10): a draw of its own, the pressure channel's std
-                           p2=(src.p2 + self.rng.standard_normal() * self.std[2]
-                               if math.isfinite(src.p2) else src.p2))
 
 
 def sample_times(duration: float, output_rate: float, control_rate: float | None):
@@ -140,8 +107,9 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
         probe = assemble.plant_model(s)
         controller = registry.build(s.controller, assemble.plant_info(probe, period), s.base_dir)
     controller.reset()
-    sense = SensorModel(getattr(s, "sensors", None), period or CONTINUOUS_PERIOD)
     model = assemble.plant_model(s, rho=controller.rho)
+    sense = SensorModel(getattr(s, "sensors", None), period or CONTINUOUS_PERIOD,
+                        rod=model.p("actuator") != 0.0)
     y = assemble.initial_state(s, model)
     atol = tolerances(model, y, sim.rtol)
     fast = _compiled.kernels(compiled)  # None: the pure-Python path
@@ -151,6 +119,8 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
         is_ctl[1:] = False
     else:
         times, is_out, is_ctl = sample_times(sim.duration, sim.output_rate, sim.control_rate)
+    if fast is not None:  # this law's loop compiled (or loaded) now, not counted as its run
+        batch.prepare(model, y, times[:1], is_ctl[:1])
 
     # the samples: arrays, or memory-mapped temporary files for long runs (bounded memory)
     raw = recording.RawRecord(int(np.count_nonzero(is_out)),
@@ -180,7 +150,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     raw.close()
     solver = {"method": _method_text(sim.method, fast is not None, batch), "rtol": sim.rtol,
               "rhs_evaluations": evals, "steps": steps,
-              "wall_time": time.perf_counter() - wall0}
+              "wall_time": time.perf_counter() - wall0 - batch.compile_seconds}
     if interrupted_by is not None:
         solver["interrupted_by"] = interrupted_by
     return Trajectory(scenario=s.name, controller=controller.name, columns=cols,
@@ -198,58 +168,10 @@ def _method_text(method: str, fast: bool, batch) -> str:
         text = f"{method} per hold interval"
     if fast:
         text += ", compiled"
-        if batch.law != _compiled.LAW_PYTHON:
+        if not batch.python:
             text += " with the controller law"
-    return text
-
-
-def measurement(t: float, y: np.ndarray, out: np.ndarray) -> Measurement:
-    """What ideal sensors read at ``t`` s from the state ``y`` and the plant outputs ``out``.
-
-    These outputs (``p``, ``Fh``, ``Fe``) do not depend on the valve command (the tests hold
-    :func:`amplifier.plant.evaluate` to that), so any evaluation at ``(t, y)`` serves.
-    Called at every control sample: the plant's index constants, not named views.
-    """
-    return Measurement(t=t, x=y[plant.X], v=y[plant.V], p=out[plant.O_P], T=y[plant.TEMP],
-                       Fh=out[plant.O_FH], Fe=out[plant.O_FE],
-                       p2=out[plant.O_P2] if y.shape[0] > plant.N_STATES_SINGLE else math.nan)
-
-
-def unphysical(y: np.ndarray, P: np.ndarray) -> str:
-    """Why state ``y`` is not physical ('' if it is): non-finite, ``m, T <= 0``, ``L0 + x <= 0``
-    (and on a double-acting actuator ``m2, T2 <= 0``, ``L2 + stroke - x <= 0``, §10).
-
-    Called after every hold interval: the plant's index constants, not named views."""
-    vals = y.tolist()  # the common case, cheaply: a finite sum has no nan or inf in it
-    double = len(vals) > plant.N_STATES_SINGLE
-    if (math.isfinite(sum(vals)) and vals[plant.M] > 0.0 and vals[plant.TEMP] > 0.0
-            and P[plant.P_L0] + vals[plant.X] > 0.0
-            and (not double or (vals[plant.M2] > 0.0 and vals[plant.TEMP2] > 0.0
-                                and P[plant.P_L2] + P[plant.P_STROKE] - vals[plant.X] > 0.0))):
-        return ""
-    if not np.all(np.isfinite(y)):
-        return "non-finite state"
-    if y[plant.M] <= 0.0:
-        return "chamber mass <= 0"
-    if y[plant.TEMP] <= 0.0:
-        return "temperature <= 0 K"
-    if P[plant.P_L0] + y[plant.X] <= 0.0:
-        return "chamber volume <= 0 (piston through the dead volume)"
-    if double and y[plant.M2] <= 0.0:
-        return "rod-side chamber mass <= 0"
-    if double and y[plant.TEMP2] <= 0.0:
-        return "rod-side temperature <= 0 K"
-    if double and P[plant.P_L2] + P[plant.P_STROKE] - y[plant.X] <= 0.0:
-        return "rod-side chamber volume <= 0 (piston through the rod-side dead volume)"
-    return ""
-
-
-def state_text(y: np.ndarray) -> str:
-    """The physical states as ``x=... m, v=... m/s, m=... kg, T=... K`` (and ``m2``, ``T2``)."""
-    text = (f"x={y[plant.X]:.6g} m, v={y[plant.V]:.6g} m/s, m={y[plant.M]:.6g} kg, "
-            f"T={y[plant.TEMP]:.6g} K")
-    if len(y) > plant.N_STATES_SINGLE:
-        text += f", m2={y[plant.M2]:.6g} kg, T2={y[plant.TEMP2]:.6g} K"
+    elif not batch.python:
+        text += ", the controller law interpreted"
     return text
 
 

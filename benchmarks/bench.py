@@ -89,7 +89,7 @@ def _controller(s):
 def _measurement(t, y, u, P, hp, env, dy, out):
     from amplifier import plant, simulation
 
-    plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, out)
+    plant.evaluate(t, y, plant.inputs(u), P, hp, env, dy, out)
     return simulation.measurement(t, y, out)
 
 
@@ -116,7 +116,7 @@ def baseline_b1(s, duration: float, rtol: float = 1e-6, atol_factor: float = 1.0
 
     def f(t, yy):
         d = np.empty(len(yy))
-        plant.evaluate(t, yy, u[0], P, hp, env, 0.0, 0.0, d, scratch)
+        plant.evaluate(t, yy, plant.inputs(u[0]), P, hp, env, d, scratch)
         return d
 
     lag = model.p("tau") > 0.0  # s: a spool lag makes the spool a state
@@ -128,7 +128,7 @@ def baseline_b1(s, duration: float, rtol: float = 1e-6, atol_factor: float = 1.0
             if not lag:
                 y[plant.SPOOL] = min(max(u[0], -1.0), 1.0)
         if is_out[i]:
-            plant.evaluate(t, y, u[0], P, hp, env, 0.0, 0.0, dy, out)
+            plant.evaluate(t, y, plant.inputs(u[0]), P, hp, env, dy, out)
             rec.append((t, y[plant.X], y[plant.V], out[plant.O_P], y[plant.TEMP], y[plant.M]))
         if i + 1 == len(times):
             break
@@ -167,7 +167,7 @@ def baseline_continuous(s, rtol: float | None = None) -> dict:
     def f(t, y):
         dy = np.empty(len(y))
         u = min(max(profiles.evaluate(code, t)[0], -1.0), 1.0)
-        plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
+        plant.evaluate(t, y, plant.inputs(u), P, hp, env, dy, scratch)
         return dy
 
     D = s.simulation.duration
@@ -262,7 +262,7 @@ def baseline_b2(s, duration: float) -> dict:
             if not lag:
                 full[plant.SPOOL] = min(max(u, -1.0), 1.0)
         if is_out[i]:
-            plant.evaluate(t, full, u, P, hp, env, 0.0, 0.0, dy, out)
+            plant.evaluate(t, full, plant.inputs(u), P, hp, env, dy, out)
             rec.append((t, full[plant.X], full[plant.V], out[plant.O_P], full[plant.TEMP],
                         full[plant.M]))
         if i + 1 == len(times):

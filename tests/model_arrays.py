@@ -42,13 +42,14 @@ ROD = 0.016
 """Rod diameter m of the double-acting variant (docs/physics.md §10)."""
 
 
-def double_acting(P, config=1, u2=0.0):
+def double_acting(P, config=1):
     """``P`` made double-acting in place: a 16 mm rod, rod-side dead length 12 mm, the
-    ``config`` valve (1 five_three, 2 dual_three_way, rod-side command ``u2``); ``Ap = Ar``."""
+    ``config`` valve (1 five_three, 2 dual_three_way: the rod side's command is the input
+    ``u2``); ``Ap = Ar``."""
     named = plant.PARAMS.view(P)
     Ar = math.pi * ROD ** 2 / 4.0
     named.actuator, named.A2, named.L2, named.rod = 1.0, A1 - Ar, 0.012, ROD
-    named.Ap, named.valve_config, named.u2 = Ar, float(config), u2
+    named.Ap, named.valve_config = Ar, float(config)
     return P
 
 

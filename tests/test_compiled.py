@@ -76,7 +76,7 @@ def test_compiled_rhs_equals_reference(heat, valve_model, tau, human_model, prof
     k = compiled.kernels()
     P, hp, env = model_arrays(heat, valve_model, tau, human_model, profile, envs, coulomb)
     if config:  # the double-acting actuator (docs/physics.md §10)
-        double_acting(P, config, u2)
+        double_acting(P, config)
     y = np.zeros(plant.N_STATES)
     y[plant.X], y[plant.V], y[plant.TEMP], y[plant.SPOOL] = x, v, T, spool
     y[plant.M] = p * A1 * (0.01 + x) / (287.05 * max(T, 1.0))  # <= 0 through the dead volume
@@ -89,8 +89,8 @@ def test_compiled_rhs_equals_reference(heat, valve_model, tau, human_model, prof
     dy_ref, out_ref = np.full(len(y), -7.0), np.full(plant.N_OUTPUTS, -7.0)
     dy, out = np.full(len(y), 7.0), np.full(plant.N_OUTPUTS, 7.0)
     with np.errstate(all="ignore"):
-        plant.evaluate(t, y, u, P, hp, env, fh, fe, dy_ref, out_ref)
-    k.evaluate(t, y, u, P, hp, env, fh, fe, dy, out)
+        plant.evaluate(t, y, plant.inputs(u, u2, fh, fe), P, hp, env, dy_ref, out_ref)
+    k.evaluate(t, y, plant.inputs(u, u2, fh, fe), P, hp, env, dy, out)
     bad_dy = ~_agree(dy_ref, dy)
     bad_out = ~_agree(out_ref, out)
     assert not bad_dy.any(), [(plant.STATE_NAMES[i], dy_ref[i], dy[i]) for i in np.flatnonzero(bad_dy)]
@@ -112,7 +112,7 @@ def test_compiled_hold_interval_equals_reference(x, v, p, T, u, t0):
     scratch = np.empty(plant.N_OUTPUTS)
 
     def f(tt, yy, d):
-        plant.evaluate(tt, yy, u, P, hp, env, 0.0, 0.0, d, scratch)
+        plant.evaluate(tt, yy, plant.inputs(u), P, hp, env, d, scratch)
 
     with np.errstate(all="ignore"):
         ref = integrate.hold_interval(f, t0, t0 + 1e-3, y.copy(), 1e-4, 1e-8, atol)
@@ -141,9 +141,9 @@ def test_compiled_hold_interval_equals_reference(x, v, p, T, u, t0):
 def test_compiled_laws_equal_the_controllers(rho, mv, gain, ff, offset, valve_model, kp, ki, ms):
     """The laws of ``force_scaling`` and ``pi_force``, compiled (when numba is there), give
     the controllers' commands, references and states on the same samples."""
-    from amplifier.controllers import force_scaling, pi_force
+    from amplifier.controllers import force_scaling, pi_force, protocol, signals
     from amplifier.controllers.base import Measurement, PlantInfo
-    from amplifier.controllers.force_scaling import ForceScalingConfig, force_scaling_law
+    from amplifier.controllers.force_scaling import ForceScalingConfig
     from amplifier.controllers.pi_force import PIForce, PIForceConfig
 
     c1, c2, pcr = (0.8, 2e-6, valve.critical_ratio(1.4)) if valve_model == 0 else (3e-9, 0.3, 0.3)
@@ -154,22 +154,23 @@ def test_compiled_laws_equal_the_controllers(rho, mv, gain, ff, offset, valve_mo
     fs = ForceScaling(ForceScalingConfig(type="force_scaling", rho=rho, virtual_mass=mv,
                                          pressure_gain=gain, feedforward=ff), info)
     pi = PIForce(PIForceConfig(type="pi_force", rho=rho, virtual_mass=mv, kp=kp, ki=ki), info)
-    laws = [(fs, force_scaling.S_REF, force_scaling_law if k is None
-             else k.modules["amplifier.controllers.force_scaling"].force_scaling_law),
-            (pi, pi_force.S_REF,
-             pi_force.pi_law if k is None else k.modules["amplifier.controllers.pi_force"].pi_law)]
-    for ctl, ref_index, law in laws:
+    for ctl, ref_index in ((fs, force_scaling.S_REF), (pi, pi_force.S_REF)):
         ctl.reset()
         ctl.force_offset = offset
-        batch = compiled.Batch.build(compiled._batch, _load("paper-sinusoid.yaml"), ctl, None)
-        numbers, state = batch.cp.copy(), batch.cst.copy()
+        flat = protocol.find(ctl)
+        law = compiled.law_module(k, flat)
+        numbers, state = flat.k.copy(), flat.st.copy()
+        numbers[force_scaling.K_OFFSET if ctl is fs else pi_force.K_OFFSET] = offset
+        cmd = np.zeros(signals.N_COMMAND)
         for i, (x, v, p, T, Fh, Fe) in enumerate(ms):
             t = 1e-3 * i
-            u_ref = ctl.sample(Measurement(t=t, x=x, v=v, p=p, T=T, Fh=Fh, Fe=Fe))
-            u = law(numbers, state, t, x, v, p, T, Fh, Fe)
-            assert u == pytest.approx(u_ref, rel=1e-12, abs=1e-15), ctl.name
+            m = Measurement(t=t, x=x, v=v, p=p, T=T, Fh=Fh, Fe=Fe)
+            u_ref = ctl.sample(m)
+            law.sample(numbers, state, protocol.measured(m), cmd)
+            assert cmd[signals.C_U] == pytest.approx(u_ref, rel=1e-12, abs=1e-15), ctl.name
             np.testing.assert_allclose(state, ctl.law_state, rtol=1e-12, atol=1e-12)
-            assert ctl.force_reference == pytest.approx(state[ref_index], rel=1e-12, abs=1e-12)
+            assert ctl.force_reference == pytest.approx(law.reference(numbers, state),
+                                                        rel=1e-12, abs=1e-12)
 
 
 # ------------------------------------------------------------------ whole simulations
@@ -280,7 +281,7 @@ def test_profile_series_equals_reference(kernels):
                                              ("wall-contact.yaml", "force_scaling"),
                                              ("wall-contact.yaml", "pi_force")])
 def test_batch_kernel_in_python_reproduces_the_loop(name, controller, method):
-    """``compiled._batch`` interpreted (no numba) gives the Python loop's numbers exactly."""
+    """The loop's ``_batch`` interpreted (no numba) gives the Python loop's numbers exactly."""
     from amplifier import assemble, integrate
     from amplifier.controllers import registry
 
@@ -290,8 +291,8 @@ def test_batch_kernel_in_python_reproduces_the_loop(name, controller, method):
     period = 1.0 / s.simulation.control_rate
     ctl = registry.build(s.controller, assemble.plant_info(assemble.plant_model(s), period))
     model = assemble.plant_model(s, rho=ctl.rho)
-    batch = compiled.Batch.build(compiled._batch, s, ctl, model)
-    assert batch is not None
+    batch = compiled.batch_for(None, s, ctl, model)
+    assert not batch.python
     y = assemble.initial_state(s, model)
     atol = simulation.tolerances(model, y, s.simulation.rtol)
     times, is_out, is_ctl = simulation.sample_times(s.simulation.duration, s.simulation.output_rate,
@@ -325,29 +326,12 @@ def test_switched_off_runs_the_pure_path(monkeypatch):
     assert tr.status == "ok" and "compiled" not in tr.solver["method"]
 
 
-def test_sensors_other_than_ideal_disable_the_batch():
-    class Sensors:
-        def __init__(self, noise=0.0):
-            self.noise = noise
-
-        def __eq__(self, other):
-            return isinstance(other, Sensors) and other.noise == self.noise
-
-    class S:
-        sensors = Sensors(0.1)
-
-    assert compiled._ideal_measurement(object())
-    assert not compiled._ideal_measurement(S())
-    S.sensors = Sensors()
-    assert compiled._ideal_measurement(S())
-
-
 @needs_numba
 def test_source_stamp_covers_every_compiled_module():
     names = {p.name for p in compiled._source_files()}
     for mod in ("plant.py", "integrate.py", "valve.py", "storage.py", "chamber.py",
                 "mechanics.py", "profiles.py", "environment.py", "human.py", "compiled.py",
-                "layout.py"):
+                "layout.py", "loop.py", "signals.py", "protocol.py"):
         assert mod in names
     assert len(compiled.source_stamp()) == 64
 
@@ -393,27 +377,32 @@ def test_python_controller_storage_is_recorded_per_row(use_numba):
 
 
 @needs_numba
-@pytest.mark.parametrize("name,controller,overrides", [
-    ("paper-sinusoid.yaml", "passive_force_scaling", ("actuator.type=double_acting",)),
-    ("wall-contact.yaml", "energy_tank", ("actuator.type=double_acting",)),
-    ("paper-sinusoid.yaml", None, ("sensors.delay=0.002", "sensors.noise.p=100.0")),
+@pytest.mark.parametrize("name,controller,overrides,law", [
+    ("paper-sinusoid.yaml", "passive_force_scaling", ("actuator.type=double_acting",), False),
+    ("wall-contact.yaml", "energy_tank", ("actuator.type=double_acting",), True),
+    ("paper-sinusoid.yaml", None, ("sensors.delay=0.002", "sensors.noise.p=100.0"), True),
+    ("paper-sinusoid.yaml", None, ("actuator.type=double_acting", "sensors.noise.p=100.0",
+                                   "sensors.temperature_measured=false"), True),
 ])
-def test_python_controllers_compiled_equal_pure(kernels, name, controller, overrides):
-    """Controllers sampled in Python (on a double-acting actuator, or with sensors other
-    than ideal): the compiled loop and the interpreted one give the same numbers to 1e-8."""
+def test_double_acting_and_sensors_compiled_equal_pure(kernels, name, controller, overrides,
+                                                      law):
+    """The double-acting actuator and sensors other than ideal, the law compiled (or the
+    double-acting passive_force_scaling sampled in Python): the compiled loop and the
+    interpreted one give the same numbers to 1e-8, the seeded noise drawn alike."""
     s = _load(name, controller, duration=0.3, overrides=list(overrides))
     ref = simulation.simulate(s, compiled=False)
     got = simulation.simulate(s, compiled=True)
-    assert got.solver["method"].endswith(", compiled")
+    assert got.solver["method"].endswith(", compiled with the controller law" if law
+                                         else ", compiled")
     # 1e-8: the double-acting wall contact's supply rate differs by 1.04e-9 (the compiled
-    # plant's floating-point contractions, accumulated by a controller in Python)
+    # plant's floating-point contractions)
     assert_same_trajectory(ref, got, rel=1e-8)
     assert got.solver["rhs_evaluations"] == ref.solver["rhs_evaluations"]
 
 
 @needs_numba
 def test_continuous_law_compiled_equals_pure(kernels):
-    """``control_rate: null`` with a law of ``CONTINUOUS_LAWS``: the law in the right-hand
+    """``control_rate: null`` with a ``CONTINUOUS`` law: the law in the right-hand
     side, compiled and interpreted alike; a law with a state of its own keeps sampling."""
     s = _load("gas-spring.yaml", duration=0.5, overrides=["simulation.control_rate=null",
                                                           "simulation.output_rate=100"])

@@ -3,7 +3,8 @@ Python class (docs/reference.md, ``AMPLIFIER_COMPILED``).
 
 ``AMPLIFIER_COMPILED=interval`` keeps the controller in Python (its class calls the flat
 law through the interpreter, one compiled call per hold interval); the default runs the
-law inside the compiled batch loop (:func:`amplifier.controllers.laws.apply_law`). Both must give the
+law inside the compiled batch loop (the law module, :mod:`amplifier.controllers.protocol`).
+Both must give the
 same trajectory, the same controller storage per output row (``S_controller``), the same
 margin and the same diagnostics.
 """
@@ -106,14 +107,14 @@ def test_compiled_laws_on_drawn_variants(monkeypatch, scenario_name, wrapper, in
 
 
 @needs_numba
-def test_wrapper_around_a_wrapper_stays_in_python(monkeypatch):
-    """No compiled law for a wrapper of a wrapper: the class runs it (same results)."""
-    monkeypatch.delenv(compiled.ENV_SWITCH, raising=False)
-    s = api.load("wall-contact", ["simulation.duration=0.1"])
-    tr = api.simulate(s, {"type": "energy_tank",
-                          "inner": {"type": "passivity_observer", "inner": FS}})
-    assert "with the controller law" not in tr.solver["method"]
-    assert tr.status == "ok"
+@pytest.mark.parametrize("controller", [
+    {"type": "energy_tank", "inner": {"type": "passivity_observer", "inner": FS}},
+    {"type": "passivity_observer", "inner": {"type": "energy_tank", "inner": PI}},
+])
+def test_wrapper_around_a_wrapper_compiles(monkeypatch, controller):
+    """A wrapper of a wrapper composes by the same substitution (its ``inner`` the inner
+    wrapper's compiled copy): compiled, and the same run as its classes in Python."""
+    assert_same_run(monkeypatch, "wall-contact", controller, ["simulation.duration=0.2"])
 
 
 # ------------------------------------------------------------------ the laws on samples
@@ -135,42 +136,81 @@ LAW_CONFIGS = [
 ]
 
 
-@needs_numba
-@settings(max_examples=25, deadline=None)
-@given(index=st.integers(0, len(LAW_CONFIGS) - 1), ms=MEASUREMENTS, lag=st.sampled_from([0.0, 2e-3]),
-       period=st.sampled_from([0.0, 1e-3, 1e-2]))
-def test_compiled_law_on_drawn_samples(index, ms, lag, period):
-    """On arbitrary measurements (every gate branch: throttled, empty, pushed back), the
-    compiled :func:`amplifier.controllers.laws.apply_law` gives the class's command, state, force
-    reference and storage (between samples too)."""
-    from amplifier.controllers import laws, registry
-    from amplifier.controllers.base import Measurement, PlantInfo
+LAW_PLANTS = {"single": {}, "five_three": {"double": True, "valve_config": 1},
+              "dual_three_way": {"double": True, "valve_config": 2}}
+"""The actuators a law is drawn on (docs/physics.md §10): a 16 mm rod on the double-acting
+ones, ``Ap = Ar``."""
+DOUBLE_CONFIGS = [FS, dict(PI, rho=8.0), OPEN, {"type": "closed"},
+                  {"type": "energy_tank", "inner": dict(FS, rho=8.0)},
+                  {"type": "energy_tank", "inner": PI},
+                  {"type": "energy_tank", "books": "mechanical", "inner": PI},
+                  {"type": "passivity_observer", "inner": dict(FS, rho=8.0)},
+                  {"type": "passivity_observer", "inner": {"type": "closed"}},
+                  {"type": "passivity_observer", "inner": {"type": "energy_tank", "inner": FS}}]
 
-    info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=101325.0, ps=6e5, Ts=300.0,
-                     A1=1.26e-3, Ap=1.26e-3, L0=0.01, stroke=0.2, Mp=2.0, valve_model=0,
-                     valve_c1=0.8, valve_c2=2e-6, pcr=0.528, period=period, spool_lag=lag)
-    cfg = registry.config_model(LAW_CONFIGS[index]["type"]).model_validate(LAW_CONFIGS[index])
+
+def _info(actuator, lag, period):
+    from amplifier.controllers.base import PlantInfo
+
+    A1, Ar = 1.26e-3, math.pi * 0.016 ** 2 / 4.0
+    extra = LAW_PLANTS[actuator]
+    double = bool(extra)
+    return PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=101325.0, ps=6e5, Ts=300.0,
+                     A1=A1, Ap=Ar if double else A1, L0=0.01, stroke=0.2, Mp=2.0,
+                     valve_model=0, valve_c1=0.8, valve_c2=2e-6, pcr=0.528, period=period,
+                     spool_lag=lag, A2=A1 - Ar if double else 0.0, L2=0.012 if double else 0.0,
+                     **extra)
+
+
+@needs_numba
+@settings(max_examples=40, deadline=None)
+@given(case=st.one_of(st.tuples(st.just("single"), st.sampled_from(LAW_CONFIGS + DOUBLE_CONFIGS)),
+                      st.tuples(st.sampled_from(["five_three", "dual_three_way"]),
+                                st.sampled_from(DOUBLE_CONFIGS))),
+       ms=MEASUREMENTS, p2s=st.lists(st.floats(0.9e5, 6e5), min_size=30, max_size=30),
+       lag=st.sampled_from([0.0, 2e-3]), period=st.sampled_from([0.0, 1e-3, 1e-2]))
+def test_compiled_law_on_drawn_samples(case, ms, p2s, lag, period):
+    """On arbitrary measurements (every gate branch: throttled, empty, pushed back), on
+    each actuator, the compiled law module gives the class's commands (both valves), state,
+    force reference and storage (between samples too)."""
+    from amplifier.controllers import protocol, registry, signals
+    from amplifier.controllers.base import Measurement
+
+    actuator, config = case
+    info = _info(actuator, lag, period)
+    cfg = registry.config_model(config["type"]).model_validate(config)
     ref, twin = registry.build(cfg, info), registry.build(cfg, info)
-    law, k, state, prof = laws.flat_law(twin)
-    fn = compiled.kernels().modules["amplifier.controllers.laws"]
+    flat = protocol.find(twin)
+    assert flat is not None, config
+    fn = compiled.law_module(compiled.kernels(), flat)
+    k, state = flat.k, flat.st
+    cmd = np.zeros(signals.N_COMMAND)
+    double = info.double
     h = period or 1e-4
     for i, (x, v, p, T, Fh, Fe) in enumerate(ms):
         t = h * i
-        u_ref = ref.sample(Measurement(t=t, x=x, v=v, p=p, T=T, Fh=Fh, Fe=Fe))
-        u = fn.apply_law(law, k, state, prof, t, x, v, p, T, Fh, Fe)
-        assert u == pytest.approx(u_ref, rel=1e-12, abs=1e-15)
-        parts = [ref.law_state] + ([ref.inner.law_state] if hasattr(getattr(ref, "inner", None),
-                                                                      "law_state") else [])
-        np.testing.assert_allclose(state[:sum(len(a) for a in parts)], np.concatenate(parts),
-                                   rtol=1e-12, atol=1e-12)
-        ref_f = fn.law_reference(law, k, state)
+        p2 = p2s[i] if double else math.nan
+        m = Measurement(t=t, x=x, v=v, p=p, T=T, Fh=Fh, Fe=Fe, p2=p2)
+        u_ref = ref.sample(m)
+        protocol.preset(cmd)
+        fn.sample(k, state, protocol.measured(m), cmd)
+        assert cmd[signals.C_U] == pytest.approx(u_ref, rel=1e-12, abs=1e-15)
+        if info.valve_config == 2:
+            assert protocol.rod_side(cmd) == pytest.approx(ref.rod_command(u_ref), rel=1e-12,
+                                                           abs=1e-15)
+        parts = [ref]
+        while hasattr(parts[-1], "inner"):
+            parts.append(parts[-1].inner)
+        own = np.concatenate([c.law_state for c in parts])
+        np.testing.assert_allclose(state[:len(own)], own, rtol=1e-12, atol=1e-12)
+        ref_f = fn.reference(k, state)
         assert (math.isnan(ref_f) and math.isnan(ref.force_reference)) or ref_f == pytest.approx(
             ref.force_reference, rel=1e-12, abs=1e-12)
         # the storage at the sample and half a period later (another state)
         for dt, (xs, vs) in ((0.0, (x, v)), (0.5 * h, (x + 0.001, 0.9 * v))):
-            m = Measurement(t=t + dt, x=xs, v=vs, p=p, T=T, Fh=Fh, Fe=Fe)
+            m = Measurement(t=t + dt, x=xs, v=vs, p=p, T=T, Fh=Fh, Fe=Fe, p2=p2)
             s_ref = ref.storage(m)
-            s_got = fn.law_storage(law, k, state, t + dt, xs, vs, p, T, Fh, Fe)
+            s_got = fn.storage(k, state, protocol.measured(m))
             assert s_got == pytest.approx(s_ref, rel=1e-12, abs=1e-12)
     d_ref, d_twin = ref.diagnostics(), twin.diagnostics()  # the twin's views of the arrays
     assert d_twin.keys() == d_ref.keys()

@@ -53,10 +53,10 @@ def test_book_rate_is_the_derivative_of_the_joint_exergy(heat, valve_model, conf
                                                          T1, p2, T2, u, u2):
     """``dW_ex2/dt = -Fa v + Pi_flow1 + Pi_flow2 + Q1 (1 - T0/T1) + Q2 (1 - T0/T2)``."""
     P, hp, env = model_arrays(heat, valve_model, 0.0, 1, "sine", ["spring"], 0.0)
-    double_acting(P, config, u2)
+    double_acting(P, config)
     y = _state(P, x, v, p1, T1, p2, T2)
     dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
-    plant.evaluate(0.3, y, u, P, hp, env, 0.0, 0.0, dy, out)
+    plant.evaluate(0.3, y, plant.inputs(u, u2), P, hp, env, dy, out)
     books = dy[plant.MECH] + dy[plant.FLOW] + dy[plant.HEAT]
     # central difference of W_ex2 along the plant's own state derivative
     idx = [plant.X, plant.M, plant.TEMP, plant.M2, plant.TEMP2]
@@ -230,7 +230,7 @@ def test_rod_side_stays_finite_at_unphysical_trial_states():
         y[plant.M2], y[plant.TEMP2], y[plant.X] = m2, T2, x
         dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
         with np.errstate(all="raise"):
-            plant.evaluate(0.0, y, 0.5, P, hp, env, 0.0, 0.0, dy, out)
+            plant.evaluate(0.0, y, plant.inputs(0.5), P, hp, env, dy, out)
         assert np.all(np.isfinite(dy)) and np.all(np.isfinite(out))
         assert simulation.unphysical(y, P) != ""
 

@@ -156,8 +156,7 @@ def test_the_resolved_start_is_at_rest_in_force_balance(mass, gravity, arm, damp
     model = assemble.plant_model(s, rho=rho)
     y = assemble.initial_state(s, model)
     dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
-    plant.evaluate(0.0, y, 0.0, model.params, model.human_profile, model.environment, 0.0, 0.0,
-                   dy, out)
+    plant.evaluate(0.0, y, plant.inputs(0.0), model.params, model.human_profile, model.environment, dy, out)
     vd0 = profiles.evaluate(model.human_profile, 0.0)[1]
     total = s.load.mass + mass
     scale = mass * gravity + spring * abs(x0 - rest) + s.ambient.p * s.actuator.A1

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplifier import cli, compiled, integrate, output, passivity, recording, report, scenario
+from amplifier import cli, compiled, integrate, loop, output, passivity, recording, report, scenario
 from amplifier import simulation as simulate_mod
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -194,7 +194,7 @@ def test_interrupt_in_process_marks_incomplete(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("AMPLIFIER_COMPILED", "0")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.yaml").write_text(SHORT)
-    real, calls = compiled._plant_interval, [0]  # the loop's interval, interpreted
+    real, calls = loop._plant_interval, [0]  # the loop's interval, interpreted
 
     def interrupting(*args, **kw):
         calls[0] += 1
@@ -202,7 +202,8 @@ def test_interrupt_in_process_marks_incomplete(tmp_path, monkeypatch, capsys):
             raise KeyboardInterrupt
         return real(*args, **kw)
 
-    monkeypatch.setattr(compiled, "_plant_interval", interrupting)
+    monkeypatch.setattr(loop, "_plant_interval", interrupting)
+    monkeypatch.setattr(compiled, "_INTERPRETED", None)  # the loop's copies see it
     assert cli.main(["run", "s.yaml", "--out", "out", "--no-plots"]) == 130
     err = capsys.readouterr().err
     assert "interrupted by SIGINT" in err and "Traceback" not in err
@@ -329,7 +330,7 @@ def test_failing_integrator(tmp_path, monkeypatch, capsys, error, expect):
     monkeypatch.setenv("AMPLIFIER_COMPILED", "0")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.yaml").write_text(SHORT)
-    real = compiled._plant_interval  # the loop's interval, interpreted
+    real = loop._plant_interval  # the loop's interval, interpreted
 
     def failing(t0, t1, *args):
         if t0 >= 0.03 - 1e-12:
@@ -338,7 +339,8 @@ def test_failing_integrator(tmp_path, monkeypatch, capsys, error, expect):
             raise error
         return real(t0, t1, *args)
 
-    monkeypatch.setattr(compiled, "_plant_interval", failing)
+    monkeypatch.setattr(loop, "_plant_interval", failing)
+    monkeypatch.setattr(compiled, "_INTERPRETED", None)  # the loop's copies see it
     assert cli.main(["run", "s.yaml", "--out", "out", "--no-plots"]) == 3
     out, err = capsys.readouterr()
     assert "Traceback" not in err and "simulation failed" in err
@@ -353,7 +355,7 @@ def test_non_physical_state(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("AMPLIFIER_COMPILED", "0")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.yaml").write_text(SHORT)
-    real = compiled._plant_interval  # the loop's interval, interpreted: y is its third argument
+    real = loop._plant_interval  # the loop's interval, interpreted: y is its third argument
 
     def leaking(t0, t1, y, *args):
         result = real(t0, t1, y, *args)

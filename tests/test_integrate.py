@@ -133,8 +133,8 @@ def test_measured_outputs_do_not_depend_on_the_command(x, v, p, T, u1, u2, t):
     P, hp, env = _plant_model()
     y = plant.initial_state(x, v, p, T, 0.0, P)
     dy, o1, o2 = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS), np.empty(plant.N_OUTPUTS)
-    plant.evaluate(t, y, u1, P, hp, env, 0.0, 0.0, dy, o1)
-    plant.evaluate(t, y, u2, P, hp, env, 0.0, 0.0, dy, o2)
+    plant.evaluate(t, y, plant.inputs(u1), P, hp, env, dy, o1)
+    plant.evaluate(t, y, plant.inputs(u2), P, hp, env, dy, o2)
     for i in (plant.O_P, plant.O_FH, plant.O_FE, plant.O_FA, plant.O_ACC):
         assert o1[i] == o2[i], plant.OUTPUT_NAMES[i]
 
@@ -212,7 +212,7 @@ def _solve_ivp_reference(s, rtol: float):
     def f(t, y):
         dy = np.empty(len(y))  # a single-acting run's states (plant.N_STATES_SINGLE)
         u = min(max(profiles.evaluate(ctl._code, t)[0], -1.0), 1.0)
-        plant.evaluate(t, y, u, P, hp, env, 0.0, 0.0, dy, scratch)
+        plant.evaluate(t, y, plant.inputs(u), P, hp, env, dy, scratch)
         return dy
 
     t_out = simulation.sample_times(s.simulation.duration, s.simulation.output_rate,

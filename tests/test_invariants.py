@@ -86,7 +86,7 @@ def run(model, y0, commands, rtol=RTOL, dt=DT):
 
     def f(t, y, d):
         d[:plant.N_STATES] = 0.0  # the rows a single chamber does not write (§10) stay put
-        plant.evaluate(t, y[:plant.N_STATES], u_box[0], P, hp, env, 0.0, 0.0,
+        plant.evaluate(t, y[:plant.N_STATES], plant.inputs(u_box[0]), P, hp, env,
                        d[:plant.N_STATES], out)
         d[FE_WORK] = out[plant.O_FE] * y[plant.V]
 
@@ -115,7 +115,7 @@ def outputs(model, Y, commands):
     dy = np.empty(plant.N_STATES)
     cmds = np.append(commands, commands[-1] if len(commands) else 0.0)
     for i, y in enumerate(Y):
-        plant.evaluate(i * DT, y[:plant.N_STATES], float(cmds[i]), P, hp, env, 0.0, 0.0, dy,
+        plant.evaluate(i * DT, y[:plant.N_STATES], plant.inputs(float(cmds[i])), P, hp, env, dy,
                        O[i])
     return O
 
@@ -326,7 +326,7 @@ def test_nlsys_matches_evaluate(nl_models, lag, x, v, p, T, a, u, fh, fe, t):
     y = plant.initial_state(x, v, p, T, a, P)
     idx = [plant.X, plant.V, plant.M, plant.TEMP] + ([plant.SPOOL] if lag else [])
     dy, out = np.empty(plant.N_STATES), np.empty(plant.N_OUTPUTS)
-    plant.evaluate(t, y, u, P, model.human_profile, model.environment, fh, fe, dy, out)
+    plant.evaluate(t, y, plant.inputs(u, Fh=fh, Fe=fe), P, model.human_profile, model.environment, dy, out)
     xs, us = y[idx], np.array([u, fh, fe])
     assert sys.nstates == len(idx) and sys.ninputs == 3 and sys.noutputs == 5
     np.testing.assert_array_equal(np.asarray(sys.updfcn(t, xs, us, {})), dy[idx])
@@ -387,8 +387,7 @@ def _evaluate_at(x, m, T, u, v=0.3):
     dy, out = np.full(plant.N_STATES_SINGLE, np.nan), np.full(plant.N_OUTPUTS, np.nan)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a numpy warning here is a raise under -W error
-        plant.evaluate(0.0, y, u, model.params, model.human_profile, model.environment, 0.0,
-                       0.0, dy, out)
+        plant.evaluate(0.0, y, plant.inputs(u), model.params, model.human_profile, model.environment, dy, out)
     return dy, out
 
 

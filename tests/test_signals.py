@@ -35,18 +35,19 @@ name: long-gas-spring
 description: valve shut, a sinusoidal push; long enough to be interrupted
 human: {model: force, force: {type: sine, amplitude: 20.0, frequency: 1.0, offset: -40.0}}
 controller: {type: closed}
-controllers:  # kept in Python by COMPARED's sensors: each takes minutes over its duration
+controllers:  # sampled in Python (PYTHON_SAMPLED): each takes minutes over its duration
   - {type: passive_force_scaling, rho: 5.0, virtual_mass: 0.0}
   - {type: passivity_observer, inner: {type: force_scaling, rho: 5.0, virtual_mass: 0.0}}
   - {type: energy_tank, inner: {type: force_scaling, rho: 5.0, virtual_mass: 0.0}}
 simulation: {duration: 600.0, output_rate: 1000.0, control_rate: 1000.0}
 """
-COMPARED = ["--set", "simulation.duration=3000", "--set", "simulation.output_rate=100",
-            "--set", "sensors.seed=1"]
-"""Each controller of the comparison simulates for minutes, its record stays small. Every
+COMPARED = ["--set", "simulation.duration=3000", "--set", "simulation.output_rate=100"]
+"""Each controller of the comparison simulates for minutes, its record stays small: every
 bundled controller has a compiled law, which would finish (or record) far more in the same
-time; a ``sensors`` section other than the default (here only the seed of a noise that is
-zero) keeps each in Python (:class:`amplifier.compiled.Batch` is bypassed)."""
+time, so the comparison runs with :data:`PYTHON_SAMPLED`."""
+PYTHON_SAMPLED = {**os.environ, "AMPLIFIER_COMPILED": "interval"}
+"""The environment that samples every controller in Python (one compiled call per control
+period: :data:`amplifier.compiled.ENV_SWITCH`)."""
 
 linux_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
                                 reason="finds worker processes through Linux's /proc")
@@ -315,7 +316,8 @@ def test_remove_stale_keeps_live_young_and_foreign_files(tmp_path):
 def test_compare_stops_promptly_and_writes_what_ran(tmp_path, name, group):
     sig, code = SIGNALS[name]
     _write(tmp_path)
-    proc = _start(tmp_path, ["compare", "long.yaml", "--out", "cmp", "--jobs", "2", *COMPARED])
+    proc = _start(tmp_path, ["compare", "long.yaml", "--out", "cmp", "--jobs", "2", *COMPARED],
+                  env=PYTHON_SAMPLED)
     kids = _wait_workers(proc, 2)
     _wait_cpu(kids, 4.0)  # most likely both simulating; the third waits for a free worker
     _signal(proc, sig, group)

@@ -36,34 +36,46 @@ own storage. ``diagnostics()`` reports the energy filled into and spent from the
 minimum and final level, and the fraction of samples the gate overrode the inner command.
 
 The wrapper's own part is the flat law :func:`tank_law` (books and gate on the inner
-command) with :func:`tank_storage`; its numbers are the plant and tank numbers of
-:mod:`amplifier.controllers.books` followed by ``K_BOOKS``, ``K_INITIAL``, ``K_INNER`` (``N_K`` in
-all), its state the tank's ``T_*`` followed by ``S_FIRST``, ``S_LEVEL`` (``N_S``). Where
-the inner controller has a compiled law too, :func:`amplifier.controllers.laws.flat_law` puts the
-inner law's numbers and state right after the wrapper's (``k[N_K:]``, ``st[N_S:]``) and
-the compiled loop runs both (:func:`amplifier.controllers.laws.apply_law`).
+command) with :func:`tank_storage`, and on the double-acting actuator the joint-exergy
+tank of :func:`amplifier.controllers.passive_double.tank_gate`; its numbers are the plant
+and tank numbers of :mod:`amplifier.controllers.books` followed by ``K_BOOKS``,
+``K_INITIAL``, ``K_DOUBLE``, ``K_OFFSET`` and the double-acting numbers (``K2``: the
+``D_*`` of :mod:`amplifier.controllers.passive_double`; ``N_K`` in all), its state the
+tank's ``T_*`` followed by ``S_FIRST``, ``S_LEVEL`` and the double-acting state (``ST2``:
+the ``E_*``; ``N_S``). As a law module (:mod:`amplifier.controllers.protocol`) it runs the
+inner law through the module global ``inner``, whose numbers and state follow the
+wrapper's (``k[N_K:]``, ``st[N_S:]``): :func:`sample`, :func:`storage`.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from typing import Literal
 
 import numpy as np
 
 from amplifier.schema import unit
-from amplifier.controllers import books
+from amplifier.controllers import books, passive_double, protocol
 from amplifier.controllers.base import Measurement, PlantInfo
+from amplifier.controllers.signals import C_U, C_U2, M_FE, M_FH, M_P, M_P2, M_T, M_TEMP, M_V, M_X
 from amplifier.controllers.wrapper import Wrapper, WrapperConfig
 
 # numbers: books.N_TANK_K plant and tank numbers (K_RHO, K_MV the inner controller's), then
-# the books (0 exergy, 1 mechanical), the initial level J, the inner law (amplifier.controllers.laws
-# LAW_*, -1: none)
-K_BOOKS, K_INITIAL, K_INNER = range(books.N_TANK_K, books.N_TANK_K + 3)
-N_K = books.N_TANK_K + 3
-# state: the tank's (books.T_*), then 1 before the first sample, the level J reported
+# the books (0 exergy, 1 mechanical), the initial level J, 1 for the joint-exergy tank of a
+# double-acting actuator, the force offset N an outer wrapper sets, the double-acting numbers
+K_BOOKS, K_INITIAL, K_DOUBLE, K_OFFSET = range(books.N_TANK_K, books.N_TANK_K + 4)
+K2 = books.N_TANK_K + 4
+N_K = K2 + passive_double.N_D
+# state: the tank's (books.T_*), then 1 before the first sample, the level J reported, the
+# double-acting state
 S_FIRST, S_LEVEL = range(books.N_TANK_S, books.N_TANK_S + 2)
-N_S = books.N_TANK_S + 2
+ST2 = books.N_TANK_S + 2
+N_S = ST2 + passive_double.N_E
+
+inner = protocol
+"""The inner law module (:mod:`amplifier.controllers.protocol`): each compiled
+composition binds its own."""
 
 
 def tank_reset(k, st) -> None:
@@ -96,6 +108,28 @@ def tank_law(k, st, t, x, v, p, T, Fh, Fe, u) -> float:
     return u
 
 
+def double_gate(k, st, t, x, v, p, T, p2, Fh, Fe, u, u2):
+    """The joint-exergy tank on the double-acting actuator (docs/physics.md §10): books the
+    sample and gates the inner command ``(u, u2)`` with
+    :func:`amplifier.controllers.passive_double.tank_gate`; returns the gated ``u`` (the
+    rod side's is ``st[ST2 + E_U2]``)."""
+    k2, st2 = k[K2:K2 + passive_double.N_D], st[ST2:ST2 + passive_double.N_E]
+    if st[S_FIRST] != 0.0:
+        st[books.T_INITIAL] = k[K_INITIAL] + 0.5 * k[books.K_MV] * v * v
+    st[S_FIRST] = 0.0
+    u, _ = passive_double.tank_gate(k, k2, st, st2, t, x, v, p, T, p2, Fh, Fe, u, u2)
+    return u
+
+
+def double_level(k, st, t, x, v, p, T, p2) -> float:
+    """The joint-exergy tank's level J at the state (``G - Mv v^2/2``, extrapolated between
+    samples), without the inner controller's storage."""
+    if st[S_FIRST] != 0.0:
+        return st[S_LEVEL]
+    k2, st2 = k[K2:K2 + passive_double.N_D], st[ST2:ST2 + passive_double.N_E]
+    return passive_double.tank_level(k, k2, st, st2, t, x, v, p, T, p2)
+
+
 def tank_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
     """The tank level J at the state ``(t, x, v, p, T, Fh, Fe)`` (``G - Mv v^2/2`` for
     exergy books, extrapolated between samples), without the inner controller's storage."""
@@ -105,6 +139,59 @@ def tank_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
         G, vv = books.exergy_level_at(k, st, t, x, v, p, T)
         level = G - 0.5 * k[books.K_MV] * vv * vv
     return level
+
+
+# ------------------------------------------------------------------ the law protocol
+
+
+def sample(k, st, m, cmd) -> None:
+    """The control sample (:mod:`amplifier.controllers.protocol`): the inner law's command,
+    clipped, then gated by the tank; the inner law is told what was applied."""
+    ki, si = k[N_K:], st[N_S:]
+    inner.set_offset(ki, k[K_OFFSET])
+    protocol.preset(cmd)
+    inner.sample(ki, si, m, cmd)
+    u = protocol.clip(cmd[C_U])
+    t, x, v, p, T, Fh, Fe = m[M_T], m[M_X], m[M_V], m[M_P], m[M_TEMP], m[M_FH], m[M_FE]
+    if k[K_DOUBLE] != 0.0:
+        cmd[C_U2] = -u if not math.isfinite(cmd[C_U2]) else cmd[C_U2]
+        T1 = T if math.isfinite(T) else k[books.K_T0]
+        u = double_gate(k, st, t, x, v, p, T1, m[M_P2], Fh, Fe, u, cmd[C_U2])
+        cmd[C_U] = u
+        if k[K2 + passive_double.D_CONFIG] == 2.0:
+            cmd[C_U2] = st[ST2 + passive_double.E_U2]
+        else:
+            cmd[C_U2] = -u
+    else:
+        u = tank_law(k, st, t, x, v, p, T, Fh, Fe, u)
+        cmd[C_U] = u
+        cmd[C_U2] = -u
+    inner.applied(ki, si, cmd)
+
+
+def storage(k, st, m) -> float:
+    """The tank level J plus the inner law's storage."""
+    t, x, v, p, T = m[M_T], m[M_X], m[M_V], m[M_P], m[M_TEMP]
+    if k[K_DOUBLE] != 0.0:
+        level = double_level(k, st, t, x, v, p, T, m[M_P2])
+    else:
+        level = tank_storage(k, st, t, x, v, p, T, m[M_FH], m[M_FE])
+    return level + inner.storage(k[N_K:], st[N_S:], m)
+
+
+def reference(k, st) -> float:
+    """The inner law's force reference N."""
+    return inner.reference(k[N_K:], st[N_S:])
+
+
+def applied(k, st, cmd) -> None:
+    """An outer wrapper's applied command, passed on to the inner law."""
+    inner.applied(k[N_K:], st[N_S:], cmd)
+
+
+def set_offset(k, force) -> None:
+    """The force N an outer wrapper adds, passed on to the inner law at each sample."""
+    k[K_OFFSET] = force
 
 
 class EnergyTankConfig(WrapperConfig):
@@ -134,45 +221,52 @@ class EnergyTank(Wrapper):
                    "spends only what the tank holds")
     Config = EnergyTankConfig
 
+    law = sys.modules[__name__]
+
     def __init__(self, config: EnergyTankConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
         k = books.plant_numbers(N_K, plant, self.rho, self.virtual_mass)
         k[books.K_RESERVE], k[books.K_SAFETY] = config.reserve, config.safety
         k[books.K_PUSHED_BACK] = 1.0
         k[K_BOOKS] = 0.0 if config.books == "exergy" else 1.0
-        k[K_INITIAL], k[K_INNER] = config.initial, -1.0
+        k[K_INITIAL] = config.initial
+        # the joint exergy, docs/physics.md §10
+        k[K_DOUBLE] = 1.0 if plant.double and config.books == "exergy" else 0.0
+        if plant.double:
+            k[K2:K2 + passive_double.N_D] = passive_double.double_numbers(plant, 0.0)
         self.law_numbers = k
-        """What :func:`tank_law` reads (``K_*``)."""
+        """What the tank reads (``K_*``)."""
         self.law_state = np.zeros(N_S)
-        """The state of :func:`tank_law` (``S_*``, the tank's ``T_*``)."""
-        self._double = None
-        if plant.double and config.books == "exergy":  # the joint exergy, docs/physics.md §10
-            from amplifier.controllers import passive_double
-            self._double = (passive_double, passive_double.double_numbers(plant, 0.0),
-                            np.zeros(passive_double.N_E))
+        """The tank's state (``S_*``, the tank's ``T_*``, the double-acting ``E_*``)."""
+        self._rod = math.nan
         self.reset()
+
+    @property
+    def _double(self) -> bool:
+        return self.law_numbers[K_DOUBLE] != 0.0
 
     def reset(self) -> None:
         super().reset()
         tank_reset(self.law_numbers, self.law_state)
-        if self._double is not None:
-            self._double[0].double_reset(self._double[2])
+        if self._double:
+            passive_double.double_reset(self.law_state[ST2:])
+        self._rod = math.nan
+
+    def flat_law(self) -> protocol.FlatLaw | None:
+        """The tank around the inner controller's flat law (None where it has none)."""
+        found = protocol.find(self.inner)
+        return None if found is None else protocol.FlatLaw.wrapping(self, self.law, found)
 
     def sample(self, m: Measurement) -> float:
         u = self.run_inner(m)
-        if self._double is not None:
-            # the joint-exergy tank gates both ports (amplifier.controllers.passive_double.tank_gate)
-            mod, k2, st2 = self._double
-            k, st = self.law_numbers, self.law_state
-            if st[S_FIRST] != 0.0:
-                st[books.T_INITIAL] = k[K_INITIAL] + 0.5 * k[books.K_MV] * m.v * m.v
-            st[S_FIRST] = 0.0
-            u, _ = mod.tank_gate(k, k2, st, st2, m.t, m.x, m.v, m.p, m.T, m.p2, m.Fh, m.Fe,
-                                 u, self.inner.rod_command(u))
+        k, st = self.law_numbers, self.law_state
+        if self._double:  # the joint-exergy tank gates both ports
+            u = float(double_gate(k, st, m.t, m.x, m.v, m.p, self.temperature(m), m.p2, m.Fh,
+                                  m.Fe, u, self.inner.rod_command(u)))
+            self._rod = float(st[ST2 + passive_double.E_U2])
             self.inner.applied(u)
-            return float(u)
-        u = float(tank_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh,
-                           m.Fe, u))
+            return u
+        u = float(tank_law(k, st, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe, u))
         self.inner.applied(u)
         return u
 
@@ -180,21 +274,17 @@ class EnergyTank(Wrapper):
         """Tank level J (``G - Mv v^2/2`` for exergy books, extrapolated between samples)
         plus the inner controller's storage; the joint-exergy tank's on the double-acting
         actuator."""
-        if self._double is not None:
-            mod, k2, st2 = self._double
-            level = (float(mod.tank_level(self.law_numbers, k2, self.law_state, st2, m.t, m.x,
-                                          m.v, m.p, m.T, m.p2))
-                     if self.law_state[S_FIRST] == 0.0 else float(self.law_state[S_LEVEL]))
-            return level + self.inner.storage(m)
-        level = float(tank_storage(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T,
-                                   m.Fh, m.Fe))
+        k, st = self.law_numbers, self.law_state
+        if self._double:
+            level = float(double_level(k, st, m.t, m.x, m.v, m.p, self.temperature(m), m.p2))
+        else:
+            level = float(tank_storage(k, st, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe))
         return level + self.inner.storage(m)
 
     def rod_command(self, u: float) -> float:
         """The rod side's gated command on dual_three_way; ``-u`` otherwise."""
-        if self._double is not None and self.plant.valve_config == 2:
-            mod, _, st2 = self._double
-            return float(st2[mod.E_U2])
+        if self._double and self.plant.valve_config == 2:
+            return self._rod
         return -u
 
     def diagnostics(self) -> dict[str, float]:

@@ -1,14 +1,43 @@
-"""``open_loop``: the valve command follows a profile (valve characterisation, identification)."""
+"""``open_loop``: the valve command follows a profile (valve characterisation, identification).
+
+Its law (:mod:`amplifier.controllers.protocol`) is a function of time alone
+(``CONTINUOUS``): with ``control_rate: null`` it runs inside the right-hand side. Its
+numbers ``k`` are the length of the encoded ``command`` profile (:mod:`amplifier.profiles`),
+1 if a ``command_rod`` profile follows, then the encoded profiles.
+"""
 
 from __future__ import annotations
 
 import math
+import sys
 from typing import Literal, Optional
 
+import numpy as np
 
 from amplifier import profiles
 from amplifier.schema import Profile, Strict, unit
+from amplifier.controllers import protocol
 from amplifier.controllers.base import Controller, Measurement, PlantInfo
+from amplifier.controllers.signals import C_U, C_U2, M_T
+
+K_LENGTH, K_ROD, K_CODE = 0, 1, 2
+"""``k``: the command profile's code length, 1 with a rod-side profile, the codes from here."""
+CONTINUOUS = True
+"""The command is a function of time alone."""
+
+
+def command(k, t, cmd) -> None:
+    """The profiles at ``t`` s, each clamped to ``[-1, 1]``: ``u``, and ``u2`` where a
+    ``command_rod`` profile is given (else the rod side follows, ``-u``)."""
+    n = int(k[K_LENGTH])
+    cmd[C_U] = protocol.clip(profiles.evaluate(k[K_CODE:K_CODE + n], t)[0])
+    if k[K_ROD] != 0.0:
+        cmd[C_U2] = protocol.clip(profiles.evaluate(k[K_CODE + n:], t)[0])
+
+
+def sample(k, st, m, cmd) -> None:
+    """The control sample: :func:`command` at the sample's time."""
+    command(k, m[M_T], cmd)
 
 
 class OpenLoopConfig(Strict):
@@ -33,6 +62,7 @@ class OpenLoop(Controller):
     name = "open_loop"
     description = "the valve command follows a profile; rho = 0"
     Config = OpenLoopConfig
+    law = sys.modules[__name__]
 
     def __init__(self, config: OpenLoopConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
@@ -42,6 +72,15 @@ class OpenLoop(Controller):
         self._code_rod = (None if config.command_rod is None
                           else encode_profile(config.command_rod, base_dir))
         self._t = math.nan
+        codes = [self._code] + ([] if self._code_rod is None else [self._code_rod])
+        self.law_numbers = np.concatenate([[len(self._code), float(len(codes) > 1)], *codes])
+        """The law's numbers (``K_*``)."""
+        self.law_state = np.zeros(1)
+        """The law keeps no state."""
+
+    def flat_law(self) -> protocol.FlatLaw:
+        """This module's law over :attr:`law_numbers`."""
+        return protocol.FlatLaw.of(self, self.law)
 
     def sample(self, m: Measurement) -> float:
         self._t = m.t

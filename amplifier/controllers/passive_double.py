@@ -342,9 +342,9 @@ def masses(k, k2, x, p1, T1, p2, T2):
 def exergy2(k, k2, m1, T1, m2, T2, x) -> float:
     """Joint exergy ``W_ex2`` J (docs/physics.md §10) of masses ``m1, m2`` kg at ``T1, T2`` K
     and position ``x`` m."""
-    return float(joint_storage.exergy(m1, T1, m2, T2, x, R=k[books.K_R], gamma=k[books.K_GAMMA],
-                                      T0=k[books.K_T0], patm=k[books.K_PATM], Ar=k[books.K_AP],
-                                      L1=k[books.K_L0], L2=k2[D_L2], stroke=k2[D_STROKE]))
+    return float(joint_storage.exergy_at(m1, T1, m2, T2, x, k[books.K_R], k[books.K_GAMMA],
+                                         k[books.K_T0], k[books.K_PATM], k[books.K_AP],
+                                         k[books.K_L0], k2[D_L2], k2[D_STROKE]))
 
 
 def books2(k, k2, x, v, p1, T1, p2, T2) -> float:

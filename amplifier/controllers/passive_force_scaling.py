@@ -187,14 +187,16 @@ without storage (``force_scaling``). With ``tank: false`` the gate is off and
 from __future__ import annotations
 
 import math
+import sys
 from typing import Literal
 
 import numpy as np
 
 from amplifier.physics import mechanics, valve
 from amplifier.schema import Strict, unit
-from amplifier.controllers import base, books
+from amplifier.controllers import base, books, protocol
 from amplifier.controllers.base import Controller, Measurement, PlantInfo
+from amplifier.controllers.signals import C_U, M_FE, M_FH, M_P, M_T, M_TEMP, M_V, M_X
 
 # The law's numbers: the plant and tank numbers of amplifier.controllers.books (K_RHO is rho, K_MV
 # Mv kg, K_RESERVE tank_reserve J, K_SAFETY the gate's factor 1.5, K_PUSHED_BACK on), then
@@ -745,6 +747,31 @@ def passive_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
     return st[S_STORAGE]
 
 
+# ------------------------------------------------------------------ the law protocol
+# (the single chamber's; the double-acting law of amplifier.controllers.passive_double runs
+# in Python)
+
+
+def sample(k, st, m, cmd) -> None:
+    """The control sample (:mod:`amplifier.controllers.protocol`): :func:`passive_law`."""
+    cmd[C_U] = passive_law(k, st, m[M_T], m[M_X], m[M_V], m[M_P], m[M_TEMP], m[M_FH], m[M_FE])
+
+
+def storage(k, st, m) -> float:
+    """:func:`passive_storage` J at the state ``m``."""
+    return passive_storage(k, st, m[M_T], m[M_X], m[M_V], m[M_P], m[M_TEMP], m[M_FH], m[M_FE])
+
+
+def reference(k, st) -> float:
+    """The force reference N of the last sample."""
+    return st[S_REF]
+
+
+def set_offset(k, force) -> None:
+    """The force N a wrapper adds to the reference."""
+    k[K_OFFSET] = force
+
+
 class PassiveForceScaling(Controller):
     """Force scaling whose force-error energy is booked, gated by an exergy tank.
 
@@ -757,6 +784,7 @@ class PassiveForceScaling(Controller):
                    "damper against the loop's lag, its valve gated by an exergy tank (§6a)")
     Config = PassiveForceScalingConfig
     tracks_force = True
+    law = sys.modules[__name__]
 
     def __init__(self, config: PassiveForceScalingConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
@@ -792,6 +820,11 @@ class PassiveForceScaling(Controller):
         passive_reset(self.law_numbers, self.law_state)
         if self._double is not None:
             self._double[0].double_reset(self._double[2])
+
+    def flat_law(self) -> protocol.FlatLaw | None:
+        """This module's law on the single chamber; ``None`` on the double-acting actuator
+        (sampled in Python)."""
+        return None if self._double is not None else protocol.FlatLaw.of(self, self.law)
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N (docs/physics.md §6) plus any wrapper's offset, clipped to

@@ -22,28 +22,35 @@ sampling and the valve's limits; ``ki = 0.4 /(N s)`` puts the integral corner a 
 lower (``Ti = kp/ki = 50 ms``), enough to remove the static error the gas spring and the
 load's weight leave behind. Neither gain is scheduled with volume or pressure.
 
-The law is :func:`pi_law`, a function over two flat arrays (the numbers it reads, ``K_*``;
-its state, ``S_*``) that :class:`PIForce` calls and that :mod:`amplifier.compiled` compiles
-unchanged, so the compiled loop runs the very same code.
+The law is a law module (:mod:`amplifier.controllers.protocol`): :func:`sample` over the
+numbers it reads (``K_*``), its state (``S_*``), the measurement and the command arrays
+(:func:`pi_law` on the single chamber; on the double-acting actuator the same PI step on
+the force of both chambers, docs/physics.md §10). :class:`PIForce` calls it and
+:mod:`amplifier.compiled` compiles it unchanged, so the compiled loop runs the very same
+code.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from typing import Literal
 
 import numpy as np
 
 from amplifier.physics import mechanics
 from amplifier.schema import Strict, unit
-from amplifier.controllers import base
+from amplifier.controllers import base, protocol
 from amplifier.controllers.base import Controller, Measurement, PlantInfo
+from amplifier.controllers.signals import C_U, M_FE, M_FH, M_P, M_P2, M_T, M_TEMP, M_V, M_X
 
 # what pi_law reads (K_*: the common numbers of amplifier.controllers.base, then its own) and its state
 K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO, base.K_PATM,
                                                base.K_AP, base.K_A1, base.K_PS)
-K_KP, K_KI, K_OFFSET = range(base.N_COMMON, base.N_COMMON + 3)
-N_K = base.N_COMMON + 3
+K_KP, K_KI, K_OFFSET, K_DOUBLE, K_A2 = range(base.N_COMMON, base.N_COMMON + 5)
+"""... kp 1/N, ki 1/(N s), the wrapper's force offset N, 1 on a double-acting actuator,
+the rod-side annulus m^2 (docs/physics.md §10)."""
+N_K = base.N_COMMON + 5
 (S_INTEGRAL, S_T_PREV, S_ERR_PREV, S_N, S_N_SAT, S_N_HOLD, S_U, S_REF,
  S_N_OVERRIDE) = range(9)
 N_S = 9
@@ -107,6 +114,43 @@ def pi_applied(k, st, u) -> None:
         st[S_INTEGRAL] = min(max((u - kp * err) / ki, -lim), lim)
 
 
+def double_pi_law(k, st, t, p, p2, Fh, Fe):
+    """:func:`pi_law` on the double-acting actuator (docs/physics.md §10): the reference
+    clipped to :func:`amplifier.controllers.base.force_range_double`, the error against
+    ``Fa = p A1 - Patm Ar - p2 A2`` (``Ap`` holds ``Ar``)."""
+    lo, hi = base.force_range_double(k[K_PATM], k[K_A1], k[K_A2], k[K_PS])
+    ref = min(max(base.amplified_force(k[K_MP], k[K_MV], k[K_RHO], Fh, Fe) + k[K_OFFSET], lo),
+              hi)
+    st[S_REF] = ref
+    return pi_update(k, st, t, ref - (p * k[K_A1] - k[K_PATM] * k[K_AP] - p2 * k[K_A2]))
+
+
+# ------------------------------------------------------------------ the law protocol
+
+
+def sample(k, st, m, cmd) -> None:
+    """The control sample (:mod:`amplifier.controllers.protocol`)."""
+    if k[K_DOUBLE] != 0.0:
+        cmd[C_U] = double_pi_law(k, st, m[M_T], m[M_P], m[M_P2], m[M_FH], m[M_FE])
+    else:
+        cmd[C_U] = pi_law(k, st, m[M_T], m[M_X], m[M_V], m[M_P], m[M_TEMP], m[M_FH], m[M_FE])
+
+
+def applied(k, st, cmd) -> None:
+    """The command a wrapper applied: :func:`pi_applied`."""
+    pi_applied(k, st, cmd[C_U])
+
+
+def reference(k, st) -> float:
+    """The force reference N of the last sample."""
+    return st[S_REF]
+
+
+def set_offset(k, force) -> None:
+    """The force N a wrapper adds to the reference."""
+    k[K_OFFSET] = force
+
+
 class PIForceConfig(Strict):
     """Keys of the ``pi_force`` controller."""
 
@@ -121,13 +165,14 @@ class PIForceConfig(Strict):
                      default=0.4, ge=0.0, allow_inf_nan=False)
 
 
-class PIForce(Controller):
+class PIForce(protocol.FlatController, Controller):
     """PI control of the actuator force measured from the chamber pressure."""
 
     name = "pi_force"
     description = "PI loop on the measured actuator force error with anti-windup (no model)"
     Config = PIForceConfig
     tracks_force = True
+    law = sys.modules[__name__]
 
     def __init__(self, config: PIForceConfig, plant: PlantInfo, base_dir=None):
         super().__init__(config, plant, base_dir)
@@ -136,6 +181,7 @@ class PIForce(Controller):
         self.law_numbers = base.law_numbers(N_K, plant, config.rho, config.virtual_mass)
         """What :func:`pi_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_numbers[K_KP], self.law_numbers[K_KI] = config.kp, config.ki
+        self.law_numbers[K_DOUBLE], self.law_numbers[K_A2] = float(plant.double), plant.A2
         self.law_state = np.zeros(N_S)
         """The state of :func:`pi_law` (``S_*``)."""
         self.reset()
@@ -150,17 +196,15 @@ class PIForce(Controller):
         lo, hi = self.force_range()
         return min(max(self.amplified_force(m) + self.force_offset, lo), hi)
 
+    def flat_law(self) -> protocol.FlatLaw:
+        """This module's law over :attr:`law_numbers` and :attr:`law_state`."""
+        return protocol.FlatLaw.of(self, self.law)
+
     def sample(self, m: Measurement) -> float:
-        if self.plant.double:  # docs/physics.md §10: the force of both chambers, both ways
-            ref = self.desired_force(m)
-            self.law_state[S_REF] = ref
-            self.force_reference = ref
-            return float(pi_update(self.law_numbers, self.law_state, m.t,
-                                   ref - self.actuator_force(m)))
         self.law_numbers[K_OFFSET] = self.force_offset
-        u = pi_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe)
+        u = self.run_law(m)
         self.force_reference = float(self.law_state[S_REF])
-        return float(u)
+        return u
 
     def applied(self, u: float) -> None:
         """Back-calculation against windup when a wrapper overrode the command

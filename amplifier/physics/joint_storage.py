@@ -54,15 +54,21 @@ def exergy(m1, T1, m2, T2, x, *, R, gamma, T0, patm, Ar, L1, L2, stroke):
     xbar`` cancel at the balance. With chamber 2 replaced by the atmosphere it is §7's
     ``W_ex``.
     """
+    return _scalar_or_array(exergy_at(m1, T1, m2, T2, x, R, gamma, T0, patm, Ar, L1, L2,
+                                      stroke))
+
+
+def exergy_at(m1, T1, m2, T2, x, R, gamma, T0, patm, Ar, L1, L2, stroke):
+    """:func:`exergy` J as the arithmetic gives it (a float for floats, an array for arrays),
+    positional arguments in the same units: what compiled code calls."""
     cv = R / (gamma - 1.0)
     total = L1 + L2 + stroke
     c1, c2 = m1 * R * T0, m2 * R * T0
     a = balance_length(c1, c2, patm * Ar, total)
     r1 = (L1 + x) / a
     r2 = (L2 + stroke - x) / (total - a)
-    w = (m1 * cv * T0 * excess(T1 / T0) + m2 * cv * T0 * excess(T2 / T0)
-         + c1 * excess(r1) + c2 * excess(r2))
-    return _scalar_or_array(w)
+    return (m1 * cv * T0 * excess(T1 / T0) + m2 * cv * T0 * excess(T2 / T0)
+            + c1 * excess(r1) + c2 * excess(r2))
 
 
 def exergy_parts(m1, T1, m2, T2, x, *, R, gamma, T0, patm, Ar, L1, L2, stroke):

@@ -14,6 +14,7 @@ from amplifier import environment, equilibrium, human, plant
 from amplifier.physics import chamber, valve
 from amplifier.schema import encode_profile
 from amplifier.controllers.base import PlantInfo
+from amplifier.environment import encode as environment_rows  # noqa: F401 (re-exported)
 
 VALVE_MODELS = {"orifice": 0, "iso6358": 1}
 VALVE_CONFIGURATIONS = {"three_way": 0, "five_three": 1, "dual_three_way": 2}
@@ -58,21 +59,6 @@ def plant_model(s, rho: float = 0.0) -> plant.PlantModel:
         **rod)
     hp = encode_profile(h.motion if h.model == "impedance" else h.force, s.base_dir)
     return plant.PlantModel(params=P, human_profile=hp, environment=environment_rows(s.environment))
-
-
-def environment_rows(models) -> np.ndarray:
-    """Encode a list of environment models as rows ``[kind, a, b, c]`` (:mod:`amplifier.environment`)."""
-    rows = []
-    for e in models:
-        if e.model == "wall":
-            rows.append([environment.WALL, e.position, e.stiffness, e.damping])
-        elif e.model == "spring":
-            rows.append([environment.SPRING, e.stiffness, e.damping, e.rest])
-        elif e.model == "mass":
-            rows.append([environment.MASS, e.mass, e.gravity, 0.0])
-        else:
-            rows.append([environment.FREE, 0.0, 0.0, 0.0])
-    return np.array(rows or [[environment.FREE, 0.0, 0.0, 0.0]], dtype=float)
 
 
 def plant_info(model: plant.PlantModel, control_period: float) -> PlantInfo:

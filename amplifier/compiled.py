@@ -337,21 +337,28 @@ class Copies:
         if key in self.laws:
             return self.laws[key]
         source = flat.module
-        bind = {name: getattr(self.protocol, name) for name in protocol.FUNCTIONS
-                if not callable(vars(source).get(name))}
-        if flat.inner is not None:
-            bind["inner"] = self.law(flat.inner)
-        mod = self._copy(source, None, f"law[{key}]", bind=bind, follow=True)
+        defaults = {name: getattr(self.protocol, name) for name in protocol.FUNCTIONS
+                    if not callable(vars(source).get(name))}
+        if flat.inner is None and self.compiled:  # one copy, shared with the laws that import it
+            mod = self.modules.get(source.__name__) or self._copy(source, None, None,
+                                                                  follow=True)
+            vars(mod).update(defaults)
+        elif flat.inner is None:
+            mod = self._copy(source, None, f"law[{key}]", bind=defaults)
+        else:  # a copy per composition: its inner bound to the inner law's copy
+            mod = self._copy(source, None, f"law[{key}]",
+                             bind={**defaults, "inner": self.law(flat.inner)}, follow=True)
         if self.compiled:  # each copy stamped with its own and its imports' sources
-            files: set = set()
-            for m in flat.modules:
-                _module_files(m, files)
-            _STAMPS[mod.__name__] = _stamp(_source_files() + _paths(files))
             for name, copy in self.modules.items():
                 if copy.__name__ not in _STAMPS:
                     own: set = set()
                     _module_files(sys.modules[name], own)
                     _STAMPS[copy.__name__] = _stamp(_source_files() + _paths(own))
+            if flat.inner is not None:
+                files: set = set()
+                for m in flat.modules:
+                    _module_files(m, files)
+                _STAMPS[mod.__name__] = _stamp(_source_files() + _paths(files))
         self.laws[key] = mod
         return mod
 
@@ -367,8 +374,7 @@ class Copies:
                     CONTINUOUS=flat is not None and flat.continuous)
         mod = self._copy(loop, loop.SPECIALISED, f"loop[{key}]", bind=bind)
         if self.compiled:
-            _STAMPS[mod.__name__] = (_STAMPS[law.__name__] if flat is not None
-                                     else source_stamp())
+            _STAMPS[mod.__name__] = _STAMPS.get(law.__name__, source_stamp())
         self.loops[key] = mod._batch
         return mod._batch
 
@@ -492,9 +498,9 @@ def law_module(fast: Kernels | None, flat: protocol.FlatLaw):
 
 
 def warmup() -> float:
-    """Compile (or load from the disk cache) the core and the loop of the commonest law
-    (``force_scaling`` on the single chamber); each other law's loop is compiled when first
-    used (:attr:`Batch.compile_seconds`).
+    """Compile (or load from the disk cache) the core and the loop of the first registered
+    controller's law (:func:`amplifier.controllers.registry.names`, the commonest); each
+    other law's loop is compiled when first used (:attr:`Batch.compile_seconds`).
 
     Returns the seconds it took: the compile time on a cold cache, the load time on a warm
     one. Idempotent and cheap once done in a process.
@@ -503,8 +509,8 @@ def warmup() -> float:
     if k is None:
         return 0.0
     t0 = time.perf_counter()
+    from amplifier.controllers import registry
     from amplifier.controllers.base import PlantInfo
-    from amplifier.controllers.force_scaling import ForceScaling, ForceScalingConfig
 
     # a small cylinder (1e-3 m^2 piston), any numbers: only the signatures matter here
     P = plant.make_params(R=287.05, gamma=1.4, T0=293.15, patm=1e5, ps=6e5, Ts=293.15,
@@ -525,9 +531,10 @@ def warmup() -> float:
     info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=1e5, ps=6e5, Ts=293.15, A1=1e-3,
                      Ap=1e-3, L0=0.01, stroke=0.2, Mp=1.0, valve_model=0, valve_c1=0.8,
                      valve_c2=1e-6, pcr=0.5, period=1e-3)
-    ctl = ForceScaling(ForceScalingConfig(type="force_scaling"), info)
-    batch = Batch(k, ctl, protocol.find(ctl), k.evaluate)
-    batch.prepare(plant.PlantModel(P, hp, env), y, times, np.ones(2, dtype=bool))
+    first = registry.names()[0]
+    ctl = registry.build(registry.config_model(first).model_validate({"type": first}), info)
+    Batch(k, ctl, protocol.find(ctl), k.evaluate).prepare(plant.PlantModel(P, hp, env), y,
+                                                          times, np.ones(2, dtype=bool))
     rec = np.empty((2, n)), np.empty((2, plant.N_OUTPUTS))
     k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), np.zeros(2), 1.0,
               287.05, 1.4, 293.15, 100.0, 0.01)

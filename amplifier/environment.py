@@ -27,6 +27,22 @@ DESCRIPTIONS = {
 }
 
 
+def encode(models) -> np.ndarray:
+    """The rows ``[kind, a, b, c]`` of a list of validated environment models (the scenario's
+    ``environment``; at least one row, ``free`` for an empty list)."""
+    rows = []
+    for e in models:
+        if e.model == "wall":
+            rows.append([WALL, e.position, e.stiffness, e.damping])
+        elif e.model == "spring":
+            rows.append([SPRING, e.stiffness, e.damping, e.rest])
+        elif e.model == "mass":
+            rows.append([MASS, e.mass, e.gravity, 0.0])
+        else:
+            rows.append([FREE, 0.0, 0.0, 0.0])
+    return np.array(rows or [[FREE, 0.0, 0.0, 0.0]], dtype=float)
+
+
 def forces(rows: np.ndarray, x: float, v: float):
     """``(F N, M kg, M g N)``: the acceleration-free force, the carried mass and its weight.
 

@@ -95,7 +95,7 @@ def equilibrium_start(s: Any) -> Start | None:
 
     Operation order: ``benchmarks/campaign.py`` computes the same floats.
     """
-    from amplifier import assemble, environment, profiles
+    from amplifier import environment, profiles
     from amplifier.physics import mechanics
 
     rho = force_ratio(s.controller)
@@ -103,7 +103,7 @@ def equilibrium_start(s: Any) -> Start | None:
         return None
     act, patm = s.actuator, s.ambient.p
     x0 = act.initial.x
-    f, _, weight = environment.forces(assemble.environment_rows(s.environment), x0, 0.0)
+    f, _, weight = environment.forces(environment.encode(s.environment), x0, 0.0)
     stop = mechanics.end_stop(x0, 0.0, act.stroke, act.end_stop.stiffness,
                               act.end_stop.damping)
     load = float(weight - f - stop)

@@ -122,6 +122,13 @@ def _plant_step(t0, t1, y, h, rtol, atol, w, P, hp, env, scratch, method, work):
     return _plant_interval(t0, t1, y, h, rtol, atol, w, P, hp, env, scratch, method, work)
 
 
+def _evaluate(t, y, w, P, hp, env, dy, out):
+    """:func:`amplifier.plant.evaluate` compiled once for every copy of the loop (the
+    loop calls it once per control sample; between them the integrator's last stage
+    serves)."""
+    plant.evaluate(t, y, w, P, hp, env, dy, out)
+
+
 def _profile_series(code, t, out):
     """``out[i] = f(t[i])`` of an encoded profile (:func:`amplifier.profiles.evaluate`)."""
     for i in range(t.shape[0]):
@@ -287,7 +294,7 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, k, 
             for j in range(out.shape[0]):
                 out[j] = scratch[j]
         else:
-            plant.evaluate(t, y, w, P, hp, env, work[0], out)
+            _evaluate(t, y, w, P, hp, env, work[0], out)
             st[S_EVALS] += 1
         if is_out[i]:
             for j in range(y.shape[0]):  # element loops: no overlap check, no temporary
@@ -313,10 +320,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, k, 
                     t, times[i + 1], y, h, rtol, atol, k, cmd, w, P, hp, env, scratch, method,
                     work)
             else:
-                h, n_eval, n_step, status, t_stop = _plant_interval(
+                h, n_eval, n_step, status, t_stop = _plant_step(
                     t, times[i + 1], y, h, rtol, atol, w, P, hp, env, scratch, method, work)
         else:
-            h, n_eval, n_step, status, t_stop = _plant_interval(
+            h, n_eval, n_step, status, t_stop = _plant_step(
                 t, times[i + 1], y, h, rtol, atol, w, P, hp, env, scratch, method, work)
         if status != 0:
             st[S_H] = h
@@ -386,8 +393,10 @@ def state_text(y) -> str:
     return text
 
 
-SHARED = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step",
+SHARED = ("_plant_rhs", "_plant_adaptive", "_plant_interval", "_plant_step", "_evaluate",
           "_profile_series", "_true_measurement", "_measure", "_hold")
-"""The kernels every copy shares (compiled once)."""
+"""The kernels every copy shares, compiled once: a law's copy of :func:`_batch` calls the
+plant's hold interval (:func:`_plant_step`) and right-hand side (:func:`_evaluate`)
+without compiling them again."""
 SPECIALISED = ("_law_rhs", "_law_adaptive", "_law_interval", "_batch")
 """The kernels each copy compiles for its own ``law``."""

@@ -212,9 +212,10 @@ def _name(traj: Trajectory) -> str:
 def _verdict(traj: Trajectory, verdict):
     if verdict is not None:
         return verdict
-    from amplifier.api import judge
+    from amplifier import passivity  # not amplifier.api, which imports the report and this
 
-    return judge(traj)
+    return passivity.judge(traj, **({} if traj.tolerance is None else
+                                    {"tolerance": traj.tolerance}))
 
 
 def _violation_spans(violations: Sequence[dict], dt: float, span: float

@@ -442,6 +442,134 @@ def controller_timings(tasks, repeat: int = 7, sweep_n: int = 0,
     return rows
 
 
+ACTUATORS = {
+    "single": ("paper-sinusoid", []),
+    "five_three": ("push-pull", []),
+    "dual_three_way": ("push-pull", ["valve.configuration=dual_three_way"]),
+}
+"""The actuators of :func:`actuator_timings`: the paper task (one chamber) and the
+double-acting push-pull task (docs/physics.md §10) with a 5/3 valve and with two 3-way
+valves, each controlled and recorded at 1 kHz."""
+ACTUATOR_CONTROLLERS = {
+    "force_scaling": {"type": "force_scaling", "rho": 4.0},
+    "pi_force": {"type": "pi_force", "rho": 4.0},
+    "passive_force_scaling": {"type": "passive_force_scaling", "rho": 4.0},
+    "energy_tank": {"type": "energy_tank", "inner": {"type": "force_scaling", "rho": 4.0}},
+    "passivity_observer": {"type": "passivity_observer",
+                           "inner": {"type": "force_scaling", "rho": 4.0}},
+    "open_loop": {"type": "open_loop", "command": {"type": "sine", "amplitude": 0.3,
+                                                   "frequency": 1.0}},
+    "closed": {"type": "closed"},
+}
+"""Every bundled controller, as :func:`actuator_timings` runs it."""
+PLUGIN = "bench_plugin_force_scaling"
+"""The module name of :func:`plugin_force_scaling`'s copy."""
+
+
+def plugin_force_scaling():
+    """A controller from outside the bundled set with the arithmetic of ``force_scaling``:
+    the module's source loaded again as a module of its own (:data:`PLUGIN`, outside the
+    package), whose class declares its own copy of the law. Returns the class."""
+    import importlib.util
+
+    from amplifier.controllers import force_scaling
+
+    mod = sys.modules.get(PLUGIN)
+    if mod is None:
+        spec = importlib.util.spec_from_file_location(PLUGIN, force_scaling.__file__)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[PLUGIN] = mod
+        spec.loader.exec_module(mod)
+    return mod.ForceScaling
+
+
+def actuator_timings(duration: float = 20.0, repeat: int = 5, sweep_n: int = 0) -> list[dict]:
+    """Per-control-sample time of every bundled controller on both actuators, in one run
+    (issue 21, item 5; issue 23, item 3): the least ``solver.wall_time`` of ``repeat``
+    compiled simulations of ``duration`` s at 1 kHz (the repetitions go round the rows, so
+    a shared machine's load falls on all of them alike), divided by the control samples.
+
+    Each row has ``ratio_fs``: against ``force_scaling`` on the same actuator;
+    ``ratio_single``: against ``force_scaling`` on the single chamber. A ``plugin`` row per
+    actuator runs :func:`plugin_force_scaling` (a law outside the bundled set) against the
+    bundled ``force_scaling`` (``ratio_fs``). With ``sweep_n``, each actuator's
+    ``force_scaling`` row gains ``variant``: the cost per variant s of a sweep of
+    ``sweep_n`` variants run as a worker runs them (:func:`amplifier.sweep.run_variant`,
+    one process), and ``variant_ratio`` against one run's simulation.
+    """
+    from amplifier import api, assemble, compiled
+
+    compiled.warmup()
+    Plugin = plugin_force_scaling()
+    runs = []
+    for actuator, (name, overrides) in ACTUATORS.items():
+        s0 = api.load(name, overrides + [f"simulation.duration={duration}",
+                                         "simulation.control_rate=1000",
+                                         "simulation.output_rate=1000"])
+        for cname, spec in ACTUATOR_CONTROLLERS.items():
+            runs.append((actuator, cname, api.load(s0, {"controller": spec}), None))
+        fs = api.load(s0, {"controller": ACTUATOR_CONTROLLERS["force_scaling"]})
+        info = assemble.plant_info(assemble.plant_model(fs), 1.0 / 1000.0)
+        runs.append((actuator, "plugin", fs, lambda fs=fs, info=info: Plugin(fs.controller,
+                                                                             info)))
+    walls, methods = {}, {}
+    for actuator, cname, s, make in runs:  # compile (or load) every law's loop first
+        tr = api.simulate(s, None if make is None else make())
+        methods[(actuator, cname)] = tr.solver["method"]
+        walls[(actuator, cname)] = math.inf
+    for _ in range(repeat):
+        for actuator, cname, s, make in runs:
+            tr = api.simulate(s, None if make is None else make())
+            walls[(actuator, cname)] = min(walls[(actuator, cname)], tr.solver["wall_time"])
+    samples = int(round(duration * 1000.0))
+    single = walls[("single", "force_scaling")]
+    rows = []
+    for (actuator, cname), wall in walls.items():
+        fs = walls[(actuator, "force_scaling")]
+        rows.append({"actuator": actuator, "controller": cname, "wall": wall,
+                     "per_sample": wall / samples, "ratio_fs": wall / fs,
+                     "ratio_single": wall / single, "method": methods[(actuator, cname)]})
+    if sweep_n:
+        for actuator, (name, overrides) in ACTUATORS.items():
+            row = next(r for r in rows if r["actuator"] == actuator
+                       and r["controller"] == "force_scaling")
+            row["variant"] = sweep_variant_cost(name, overrides, duration, sweep_n)
+            row["variant_ratio"] = row["variant"] / row["wall"]
+    return rows
+
+
+def sweep_variant_cost(name: str, overrides, duration: float, n: int) -> float:
+    """Seconds per variant of ``n`` variants of ``controller.rho`` (1..7) on scenario
+    ``name`` run as a sweep's worker runs them (build, simulate, judge, the row; one
+    process, the pool's round trip apart), the best of two passes."""
+    from amplifier import sweep
+
+    ctx, axes = sweep.prepare(name, ["controller.rho=1:7:lin:%d" % n],
+                              overrides=list(overrides) + [f"simulation.duration={duration}"])
+    sweep._warm(ctx)
+    values = list(sweep.variants(axes, None, 0))
+    sweep.run_variant(ctx, values[0], None)
+    best = math.inf
+    for _ in range(2):
+        t0 = time.perf_counter()
+        rows = [sweep.run_variant(ctx, v, None) for v in values]
+        best = min(best, (time.perf_counter() - t0) / len(values))
+        assert all(r["status"] == "ok" for r in rows), rows[:1]
+    return best
+
+
+def print_actuator_timings(rows: list[dict]) -> None:
+    """The table of :func:`actuator_timings`."""
+    print(f"{'actuator':15} {'controller':22} {'per sample':>11} {'x fs':>6} {'x single fs':>11}"
+          f" {'sweep/variant':>14}  path")
+    for r in rows:
+        sweep = (f"{r['variant'] * 1e3:8.1f} ms {r['variant_ratio']:4.2f}x" if "variant" in r
+                 else "")
+        print(f"{r['actuator']:15} {r['controller']:22} {r['per_sample'] * 1e6:8.2f} us "
+              f"{r['ratio_fs']:6.2f} {r['ratio_single']:11.2f} {sweep:>14}  "
+              + ("compiled law" if "controller law" in r["method"] else "Python"))
+
+
 def print_controller_timings(rows: list[dict]) -> None:
     """The table of :func:`controller_timings`."""
     sweep = "sweep_wall" in rows[0] if rows else False
@@ -523,29 +651,35 @@ def floor_runner(s):
 
     k = compiled.kernels(True)
     ev = k.modules[plant.__name__].evaluate  # inline="always" (amplifier.compiled.INLINE)
-    law = k.modules[force_scaling.__name__].force_scaling_law
+    from amplifier.controllers import protocol
+
+    law = compiled.law_module(k, protocol.find(_controller(s))).force_scaling_law
     X, V, TEMP, SPOOL = plant.X, plant.V, plant.TEMP, plant.SPOOL
     O_P, O_FH, O_FE, P_TAU = plant.O_P, plant.O_FH, plant.O_FE, plant.P_TAU
 
+    I_U = plant.I_U
+
     @numba.njit(**compiled.JIT_OPTIONS)  # compiled as the kernels are
-    def loop(n, dt, y, P, hp, env, cp, cst, k1, k2, k3, k4, z, meas, out):
+    def loop(n, dt, y, P, hp, env, cp, cst, w, k1, k2, k3, k4, z, meas, out):
         m = y.shape[0]
         for i in range(n):
             t = i * dt
-            ev(t, y, 0.0, P, hp, env, 0.0, 0.0, k4, meas)  # the measurement at (t, y)
+            w[I_U] = 0.0
+            ev(t, y, w, P, hp, env, k4, meas)  # the measurement at (t, y)
             u = law(cp, cst, t, y[X], y[V], meas[O_P], y[TEMP], meas[O_FH], meas[O_FE])
+            w[I_U] = u
             if P[P_TAU] <= 0.0:
                 y[SPOOL] = min(max(u, -1.0), 1.0)
-            ev(t, y, u, P, hp, env, 0.0, 0.0, k1, out)
+            ev(t, y, w, P, hp, env, k1, out)
             for q in range(m):
                 z[q] = y[q] + 0.5 * dt * k1[q]
-            ev(t + 0.5 * dt, z, u, P, hp, env, 0.0, 0.0, k2, out)
+            ev(t + 0.5 * dt, z, w, P, hp, env, k2, out)
             for q in range(m):
                 z[q] = y[q] + 0.5 * dt * k2[q]
-            ev(t + 0.5 * dt, z, u, P, hp, env, 0.0, 0.0, k3, out)
+            ev(t + 0.5 * dt, z, w, P, hp, env, k3, out)
             for q in range(m):
                 z[q] = y[q] + dt * k3[q]
-            ev(t + dt, z, u, P, hp, env, 0.0, 0.0, k4, out)
+            ev(t + dt, z, w, P, hp, env, k4, out)
             for q in range(m):
                 y[q] = y[q] + (dt / 6.0) * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
         return 5 * n
@@ -566,7 +700,7 @@ def floor_runner(s):
                                                                for _ in range(2)]
         c0, t0 = time.thread_time(), time.perf_counter()
         e = loop(n, dt, yy, model.params, model.human_profile, model.environment, cp, cst,
-                 *arrs)
+                 plant.inputs(), *arrs)
         once.cpu = time.thread_time() - c0
         return time.perf_counter() - t0, e, yy
 
@@ -745,6 +879,13 @@ def main(argv=None) -> int:
     ap.add_argument("--timing-sweep-duration", type=float, default=None, metavar="S",
                     help="simulated seconds of each variant of the timing table's sweeps "
                          "(default: the task's own duration)")
+    ap.add_argument("--actuators-only", action="store_true",
+                    help="only the per-sample table of every controller on both actuators "
+                         "(actuator_timings), with the out-of-package copy of force_scaling")
+    ap.add_argument("--actuator-duration", type=float, default=20.0, metavar="S",
+                    help="simulated seconds of each run of the actuator table")
+    ap.add_argument("--actuator-sweep", type=int, default=50, metavar="N",
+                    help="variants of the actuator table's sweep rows (0: none)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--sweep-targets", action="store_true",
                     help="only issue 12's sweep speed targets (sweep_targets): the floor "
@@ -770,6 +911,12 @@ def main(argv=None) -> int:
         print_continuous(c)
         if args.json:
             args.json.write_text(json.dumps({"continuous": c}, indent=2, default=str) + "\n")
+        return 0
+    actuators = actuator_timings(args.actuator_duration, sweep_n=args.actuator_sweep)
+    print_actuator_timings(actuators)
+    if args.json and args.actuators_only:
+        args.json.write_text(json.dumps({"actuators": actuators}, indent=2, default=str) + "\n")
+    if args.actuators_only:
         return 0
     tasks = [(args.scenario, scenario.load(args.scenario).simulation.duration),
              (str(ROOT / "scenarios" / "hot-supply.yaml"), 20.0)]

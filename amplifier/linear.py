@@ -144,7 +144,7 @@ def _force_scaling_double_block(ctrl, period: float) -> ControllerBlock:
     """``force_scaling`` on a double-acting actuator in continuous form (docs/physics.md §10).
 
     The sampled law tracks ``Fa*`` as a force (``dFa/dt = dFa*/dt - lambda (Fa - Fa*)``)
-    through both chambers' flows (:func:`amplifier.controllers.force_scaling.double_acting_command`).
+    through both chambers' flows (:func:`amplifier.controllers.force_scaling.five_three_command`).
     States: ``Fa_ref_filtered`` N (the filtered derivative of ``Fa*``, as ``p_ref_filtered``
     of the single chamber) and ``rate_held`` N/s, the desired force rate after the hold
     lag; the output is the command that gives ``rate_held`` at the current state, so the
@@ -152,7 +152,7 @@ def _force_scaling_double_block(ctrl, period: float) -> ControllerBlock:
     """
     import control
 
-    from amplifier.controllers.force_scaling import double_acting_command
+    from amplifier.controllers.force_scaling import five_three_command
 
     tau = 0.5 * period
     ff = bool(ctrl.config.feedforward)
@@ -174,8 +174,8 @@ def _force_scaling_double_block(ctrl, period: float) -> ControllerBlock:
         meas = _meas(t, u)
         if not (meas.T > 0.0 and meas.p > 0.0 and meas.p2 > 0.0):  # the first static pass
             return np.array([0.0])
-        return np.array([double_acting_command(pl, 0.0, xs[1], meas.x, meas.v, meas.p,
-                                               ctrl.temperature(meas), meas.p2, pl.T0)])
+        return np.array([five_three_command(ctrl.law_numbers, xs[1], meas.x, meas.v, meas.p,
+                                            ctrl.temperature(meas), meas.p2, pl.T0)])
 
     sys = control.nlsys(update, output, states=["Fa_ref_filtered", "rate_held"],
                         inputs=_inputs(ctrl), outputs=["u"], name="controller")

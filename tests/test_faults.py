@@ -363,7 +363,8 @@ def test_non_physical_state(tmp_path, monkeypatch, capsys):
             y[2] = -1e-9  # chamber mass
         return result
 
-    monkeypatch.setattr(compiled, "_plant_interval", leaking)
+    monkeypatch.setattr(loop, "_plant_interval", leaking)
+    monkeypatch.setattr(compiled, "_INTERPRETED", None)  # the loop's copies see it
     assert cli.main(["run", "s.yaml", "--out", "out", "--no-plots"]) == 3
     rep = check_run_folder(tmp_path / "out", "failed")
     assert rep["reason"].startswith("non-physical state at t = 0.02 s: chamber mass <= 0")

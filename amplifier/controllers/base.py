@@ -153,6 +153,13 @@ class Controller:
     description: ClassVar[str] = ""
     Config: ClassVar[type[BaseModel]]
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls._as_defined = {k: v for k, v in vars(cls).items() if callable(v)}
+        """The class's methods as its body defined them: a method replaced since (a patch)
+        is not the one a declared flat law stands for
+        (:func:`amplifier.controllers.protocol.find`)."""
+
     rho: float = 0.0
     """Supply-rate gain: ``s = ((rho+1) Fh + Fe) v`` (docs/physics.md §6)."""
     virtual_mass: float = 0.0

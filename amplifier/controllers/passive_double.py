@@ -23,7 +23,7 @@ Layers
    *five_three* (one spool, ``u > 0`` fills 1 and vents 2): ``dFa/dt`` is affine in
    ``|u|`` for each sign of ``u``; the command is that affine map inverted
    (:func:`command_five_three`, the same inversion as
-   :func:`amplifier.controllers.force_scaling.double_acting_command`).
+   :func:`amplifier.controllers.force_scaling.five_three_command`).
    *dual_three_way* (two 3-way valves): the second degree of freedom is the **pressure
    sum** ``P1 + P2``. It is held at its value at the first sample, ``Sigma0`` Pa, or moved
    the least it must be for both pressures of the force reference to lie in ``[Patm,
@@ -698,7 +698,7 @@ def pressure_rate_gain(k, u, p, T, V):
 
 def command_five_three(k, k2, rate, x, v, p1, T1, p2, T2) -> float:
     """The 5/3 command ``u`` whose flows change ``Fa`` at ``rate`` N/s, or as near as the
-    valve allows (the inversion of :func:`amplifier.controllers.force_scaling.double_acting_command`,
+    valve allows (the inversion of :func:`amplifier.controllers.force_scaling.five_three_command`,
     over the law's numbers)."""
     A1, A2, g = k[books.K_A1], k2[D_A2], k[books.K_GAMMA]
     a1, a2 = lengths(k, k2, x)

@@ -219,16 +219,21 @@ def _definer(kind: type, name: str) -> type | None:
 def find(controller) -> FlatLaw | None:
     """The flat law ``controller`` declares (:meth:`flat_law`), or ``None``: it declares
     none, or a class below the one that declares it overrides a method the law stands in
-    for (:data:`REPLACED`), or its ``flat_law()`` returns ``None`` (the law does not cover
-    this plant)."""
+    for (:data:`REPLACED`), or one of them was replaced on its class since the class was
+    defined (a patch), or its ``flat_law()`` returns ``None`` (the law does not cover this
+    plant)."""
     kind = type(controller)
     owner = _definer(kind, "flat_law")
     if owner is None or getattr(controller, "flat_law", None) is None:
         return None
     above = owner.__mro__
-    for name in REPLACED:
+    for name in REPLACED + ("flat_law",):
         definer = _definer(kind, name)
-        if definer is not None and definer not in above:
+        if definer is None:
+            continue
+        as_defined = definer.__dict__.get("_as_defined")
+        if definer not in above or (as_defined is not None
+                                    and as_defined.get(name) is not definer.__dict__[name]):
             return None
     return controller.flat_law()
 

@@ -14,11 +14,14 @@ double-acting actuator adds the rod side's states and its share of the books, ``
 The physics lives in :mod:`amplifier.physics`; :func:`evaluate` only couples the kernels.
 Everything it reads is a flat float array, so a compiled path can reuse it unchanged.
 
-The three arrays (states, parameters, outputs) are each declared once below, as a table of
-rows of :class:`amplifier.layout.Layout` (name, SI unit, meaning); every index constant,
+The four arrays (states, parameters, inputs, outputs) are each declared once below, as a
+table of rows of :class:`amplifier.layout.Layout` (name, SI unit, meaning); every index constant,
 count and name/unit tuple derives from its table, and :func:`make_params` is the one way to
 build a parameter array. High-level code reads the arrays by name (``model.named.A1``,
 ``STATES.view(states).x``); the hot loops keep the index constants, which numba folds in.
+The inputs (:data:`INPUTS`: the valve commands ``u``, ``u2`` and the external forces
+``Fh``, ``Fe``) are what the loop, the linearisation and the python-control export feed the
+right-hand side by name; nothing travels as a parameter row.
 
 Adding the rod-side chamber of a double-acting actuator (docs/physics.md §10) is a matter of
 rows: ``m_rod`` kg and ``T_rod`` K (and the books' quadratures of that chamber) in

@@ -485,17 +485,20 @@ def plugin_force_scaling():
 
 def actuator_timings(duration: float = 20.0, repeat: int = 5, sweep_n: int = 0) -> list[dict]:
     """Per-control-sample time of every bundled controller on both actuators, in one run
-    (issue 21, item 5; issue 23, item 3): the least ``solver.wall_time`` of ``repeat``
-    compiled simulations of ``duration`` s at 1 kHz (the repetitions go round the rows, so
-    a shared machine's load falls on all of them alike), divided by the control samples.
+    (issue 21, item 5; issue 23, item 3): the least CPU seconds of the loop
+    (:meth:`amplifier.compiled.Batch.run`, :func:`kernel_times` on the thread's clock: what
+    a shared machine's load does not inflate) over ``repeat`` compiled simulations of
+    ``duration`` s at 1 kHz (the repetitions go round the rows, so the load falls on all of
+    them alike), divided by the control samples; ``wall`` the least ``solver.wall_time``.
 
     Each row has ``ratio_fs``: against ``force_scaling`` on the same actuator;
     ``ratio_single``: against ``force_scaling`` on the single chamber. A ``plugin`` row per
     actuator runs :func:`plugin_force_scaling` (a law outside the bundled set) against the
     bundled ``force_scaling`` (``ratio_fs``). With ``sweep_n``, each actuator's
-    ``force_scaling`` row gains ``variant``: the cost per variant s of a sweep of
-    ``sweep_n`` variants run as a worker runs them (:func:`amplifier.sweep.run_variant`,
-    one process), and ``variant_ratio`` against one run's simulation.
+    ``force_scaling`` row gains ``variant``: the CPU seconds per variant of a sweep of
+    ``sweep_n`` variants run as a worker runs them (:func:`sweep_variant_cost`), ``run``:
+    the CPU seconds of one run simulated and judged as ``hpa run`` does it, and
+    ``variant_ratio``, the first over the second.
     """
     from amplifier import api, assemble, compiled
 
@@ -503,43 +506,56 @@ def actuator_timings(duration: float = 20.0, repeat: int = 5, sweep_n: int = 0) 
     Plugin = plugin_force_scaling()
     runs = []
     for actuator, (name, overrides) in ACTUATORS.items():
-        s0 = api.load(name, overrides + [f"simulation.duration={duration}",
-                                         "simulation.control_rate=1000",
-                                         "simulation.output_rate=1000"])
+        common = overrides + [f"simulation.duration={duration}", "simulation.control_rate=1000",
+                              "simulation.output_rate=1000"]
+
+        def load(spec, common=common, name=name):
+            return api.load(name, common + ["controller=" + json.dumps(spec)])
+
         for cname, spec in ACTUATOR_CONTROLLERS.items():
-            runs.append((actuator, cname, api.load(s0, {"controller": spec}), None))
-        fs = api.load(s0, {"controller": ACTUATOR_CONTROLLERS["force_scaling"]})
+            runs.append((actuator, cname, load(spec), None))
+        fs = load(ACTUATOR_CONTROLLERS["force_scaling"])
         info = assemble.plant_info(assemble.plant_model(fs), 1.0 / 1000.0)
         runs.append((actuator, "plugin", fs, lambda fs=fs, info=info: Plugin(fs.controller,
                                                                              info)))
-    walls, methods = {}, {}
+    walls, cpus, methods = {}, {}, {}
     for actuator, cname, s, make in runs:  # compile (or load) every law's loop first
         tr = api.simulate(s, None if make is None else make())
         methods[(actuator, cname)] = tr.solver["method"]
-        walls[(actuator, cname)] = math.inf
+        walls[(actuator, cname)] = cpus[(actuator, cname)] = math.inf
     for _ in range(repeat):
         for actuator, cname, s, make in runs:
-            tr = api.simulate(s, None if make is None else make())
+            tr, kernel = kernel_times(lambda: api.simulate(s, None if make is None else make()),
+                                      time.thread_time)
             walls[(actuator, cname)] = min(walls[(actuator, cname)], tr.solver["wall_time"])
+            cpus[(actuator, cname)] = min(cpus[(actuator, cname)], sum(kernel))
     samples = int(round(duration * 1000.0))
-    single = walls[("single", "force_scaling")]
+    single = cpus[("single", "force_scaling")]
     rows = []
-    for (actuator, cname), wall in walls.items():
-        fs = walls[(actuator, "force_scaling")]
-        rows.append({"actuator": actuator, "controller": cname, "wall": wall,
-                     "per_sample": wall / samples, "ratio_fs": wall / fs,
-                     "ratio_single": wall / single, "method": methods[(actuator, cname)]})
+    for (actuator, cname), cpu in cpus.items():
+        fs = cpus[(actuator, "force_scaling")]
+        rows.append({"actuator": actuator, "controller": cname,
+                     "wall": walls[(actuator, cname)], "cpu": cpu, "per_sample": cpu / samples,
+                     "ratio_fs": cpu / fs, "ratio_single": cpu / single,
+                     "method": methods[(actuator, cname)]})
     if sweep_n:
         for actuator, (name, overrides) in ACTUATORS.items():
             row = next(r for r in rows if r["actuator"] == actuator
                        and r["controller"] == "force_scaling")
+            s = api.load(name, overrides + [f"simulation.duration={duration}"])
+            run = math.inf
+            for _ in range(3):  # one run as hpa run judges it: simulate, then the verdict
+                t0 = time.thread_time()
+                api.judge(api.simulate(s))
+                run = min(run, time.thread_time() - t0)
+            row["run"] = run
             row["variant"] = sweep_variant_cost(name, overrides, duration, sweep_n)
-            row["variant_ratio"] = row["variant"] / row["wall"]
+            row["variant_ratio"] = row["variant"] / run
     return rows
 
 
 def sweep_variant_cost(name: str, overrides, duration: float, n: int) -> float:
-    """Seconds per variant of ``n`` variants of ``controller.rho`` (1..7) on scenario
+    """CPU seconds per variant of ``n`` variants of ``controller.rho`` (1..7) on scenario
     ``name`` run as a sweep's worker runs them (build, simulate, judge, the row; one
     process, the pool's round trip apart), the best of two passes."""
     from amplifier import sweep
@@ -551,22 +567,22 @@ def sweep_variant_cost(name: str, overrides, duration: float, n: int) -> float:
     sweep.run_variant(ctx, values[0], None)
     best = math.inf
     for _ in range(2):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         rows = [sweep.run_variant(ctx, v, None) for v in values]
-        best = min(best, (time.perf_counter() - t0) / len(values))
+        best = min(best, (time.thread_time() - t0) / len(values))
         assert all(r["status"] == "ok" for r in rows), rows[:1]
     return best
 
 
 def print_actuator_timings(rows: list[dict]) -> None:
     """The table of :func:`actuator_timings`."""
-    print(f"{'actuator':15} {'controller':22} {'per sample':>11} {'x fs':>6} {'x single fs':>11}"
-          f" {'sweep/variant':>14}  path")
+    print(f"{'actuator':15} {'controller':22} {'CPU/sample':>11} {'x fs':>6} {'x single fs':>11}"
+          f" {'sweep CPU/variant':>18}  path")
     for r in rows:
-        sweep = (f"{r['variant'] * 1e3:8.1f} ms {r['variant_ratio']:4.2f}x" if "variant" in r
+        sweep = (f"{r['variant'] * 1e3:7.1f} ms {r['variant_ratio']:4.2f}x run" if "variant" in r
                  else "")
         print(f"{r['actuator']:15} {r['controller']:22} {r['per_sample'] * 1e6:8.2f} us "
-              f"{r['ratio_fs']:6.2f} {r['ratio_single']:11.2f} {sweep:>14}  "
+              f"{r['ratio_fs']:6.2f} {r['ratio_single']:11.2f} {sweep:>18}  "
               + ("compiled law" if "controller law" in r["method"] else "Python"))
 
 

@@ -558,7 +558,7 @@ def sweep_variant_cost(name: str, overrides, duration: float, n: int) -> float:
     """CPU seconds per variant of ``n`` variants of ``controller.rho`` (1..7) on scenario
     ``name`` run as a sweep's worker runs them (build, simulate, judge, the row; one
     process, the pool's round trip apart), the best of two passes."""
-    from amplifier import sweep
+    from amplifier import sweeps as sweep
 
     ctx, axes = sweep.prepare(name, ["controller.rho=1:7:lin:%d" % n],
                               overrides=list(overrides) + [f"simulation.duration={duration}"])

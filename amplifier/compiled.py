@@ -300,8 +300,9 @@ class Copies:
         if compiled:
             for mod in SOURCE_MODULES:
                 _copy_module(mod, None, self.modules, wrap)
+            core = source_stamp()
             for mod in self.modules.values():
-                _STAMPS[mod.__name__] = source_stamp()
+                _STAMPS[mod.__name__] = core
             self.protocol = self.modules[protocol.__name__]
         else:
             self.protocol = protocol

@@ -24,8 +24,8 @@ Every number is the one :class:`amplifier.passivity.Monitor` computes from the c
 :func:`amplifier.simulation.columns` (same formulas, same order of operations; the storage
 functions are the same code, compiled by :mod:`amplifier.compiled`); the tests hold the two
 to 1e-9 J and 1e-12 relative. Plain Python over flat arrays: it runs as it is, and
-:mod:`amplifier.compiled` compiles it (``accumulate`` in :data:`amplifier.compiled.KERNELS`
-terms: a source module).
+:mod:`amplifier.compiled` compiles it (one of its
+:data:`amplifier.compiled.SOURCE_MODULES`).
 """
 
 from __future__ import annotations

@@ -4,7 +4,8 @@
                                [--repeat 3] [--sweep 16] [--sweep-duration S] [--dask N]
                                [--continuous benchmarks/valve-spring.yaml]
                                [--json results.json] [--quick] [--only-continuous]
-                               [--sweep-targets]
+                               [--sweep-targets] [--actuators-only]
+                               [--actuator-duration S] [--actuator-sweep N]
 
 Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz):
 
@@ -28,6 +29,11 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
 - ``hpa run`` wall time in a fresh process (with and without the figures);
 - sweep rate: ``hpa sweep`` variants per second on all cores; with ``--dask N``, the same
   sweep on a Dask ``LocalCluster`` of N workers against a local pool of N processes;
+- both actuators (:func:`actuator_timings`; ``--actuators-only`` prints only it): every
+  bundled controller's loop CPU time per control sample on the single chamber, a 5/3
+  valve and two 3-way valves, against ``force_scaling`` on the same actuator and on the
+  single chamber; a copy of ``force_scaling`` from outside the package against the bundled
+  law; a sweep's variant against one judged run on each actuator;
 - controller timing (:func:`controller_timings`; ``--timings-only`` prints only it): every
   bundled controller's simulation time and sweep time (``--timing-sweep`` variants) on the
   paper task and on a 20 s lift (``hot-supply``), as ratios against ``force_scaling``'s.

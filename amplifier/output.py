@@ -33,7 +33,7 @@ import threading
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Iterator, Mapping, Sequence
 
 from amplifier import __version__
 
@@ -137,8 +137,9 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
     ------
     OutputError
         One line: ``out`` is a link, a file, a device, a protected folder, lies inside
-        another output folder, holds files ``hpa`` did not write, or exists without
-        ``overwrite``.
+        another output folder, holds files ``hpa`` did not write, exists without
+        ``overwrite``, or holds an entry that is a link, a FIFO, a socket or a device
+        (:class:`amplifier.safe_files.NotRegularFile`).
     """
     out = Path(out)
     head = f"{out}: {option}:"
@@ -192,13 +193,18 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
     if not overwrite:
         raise OutputExists(f"{head} {what} exists (a {marker.get('kind', 'output')} folder hpa "
                           f"wrote); {hint}")
+    from amplifier.safe_files import check_entries
+
+    check_entries(out, option)  # a link, FIFO or device planted inside: refused, untouched
     return "marked"
 
 
 # ---------------------------------------------------------------- temporaries
 
 
-def _stem(name: str) -> str:
+def name_stem(name: str) -> str:
+    """``name`` cut to :data:`NAME_BYTES` bytes (a whole character at the end), for the
+    hidden siblings of a target (temporaries, lock files)."""
     data = name.encode("utf-8", "surrogateescape")[:NAME_BYTES]
     return data.decode("utf-8", "ignore")
 
@@ -207,7 +213,18 @@ def temporary_name(target: Path, tag: str = "tmp") -> Path:
     """A fresh hidden sibling of ``target``: ``.<name>.<tag>-<pid>-<8 hex>``, the name cut
     to :data:`NAME_BYTES` bytes so the whole stays within NAME_MAX (255 bytes)."""
     target = Path(target)
-    return target.parent / f".{_stem(target.name)}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    return target.parent / f".{name_stem(target.name)}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
+def identity(path: Path) -> tuple | None:
+    """``(device, inode)`` of ``path`` (not following a link), None if it is missing: a
+    folder being built is the published one when they are equal (it was renamed), and a
+    folder written in place is still the one claimed while they stay equal."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
 
 
 def alive(pid: int) -> bool:
@@ -233,7 +250,7 @@ def remove_stale(target: Path) -> list[Path]:
         What was removed.
     """
     target = Path(target)
-    stem = _stem(target.name)
+    stem = name_stem(target.name)
     removed = []
     try:
         entries = list(os.scandir(target.parent))
@@ -367,11 +384,15 @@ def finish(tmp: Path, target: Path, kind: str, *, overwrite: bool = False) -> No
     publish(tmp, target, overwrite=overwrite)
 
 
-def replace_with_empty(target: Path, kind: str, *, overwrite: bool = False) -> Path:
-    """Make ``target`` an empty marked ``kind`` folder now (a sweep fills it as it goes):
-    a missing or empty one is claimed, a marked one replaced with ``overwrite``."""
+def replace_with_empty(target: Path, kind: str, *, overwrite: bool = False,
+                       files: Mapping[str, str] | None = None) -> Path:
+    """Make ``target`` a marked ``kind`` folder now, empty but for ``files`` (``{name:
+    text}``; a sweep fills it as it goes): a missing or empty one is claimed, a marked one
+    replaced with ``overwrite``."""
     tmp = new_temporary(target)
     try:
+        for name, text in (files or {}).items():
+            (tmp / name).write_text(text, encoding="utf-8")  # a fresh folder of ours
         write_marker(tmp, kind)
         publish(tmp, target, overwrite=overwrite)
     except BaseException:

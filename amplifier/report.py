@@ -20,7 +20,7 @@ from typing import IO, Any, Callable, Mapping
 
 import numpy as np
 
-from amplifier import output, recording
+from amplifier import output, recording, safe_files
 from amplifier.budget import RunBudget, cause, dominant
 from amplifier.passivity import Verdict, resolved
 from amplifier.trajectory import COLUMNS, Trajectory, units
@@ -171,7 +171,7 @@ def _write_atomic(path: Path, write: Callable[[IO], None], binary: bool = False)
     path.parent.mkdir(parents=True, exist_ok=True)
     output.remove_stale(path)
     tmp = output.temporary_name(path)
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # 0666 & ~umask
+    fd = safe_files.create_new(tmp)  # exclusive, never through a link; 0666 & ~umask
     try:
         with (os.fdopen(fd, "wb") if binary else
               os.fdopen(fd, "w", encoding="utf-8", newline="")) as f:

@@ -28,9 +28,14 @@ def _init_args(p: argparse.ArgumentParser) -> None:
 def cmd_init(args: argparse.Namespace) -> int:
     """``hpa init NAME [DIR]``: copy bundled scenario NAME to ``DIR/NAME.yaml``.
 
-    Refuses (exit 2) an unknown name and an existing ``DIR/NAME.yaml``; the copy is
-    written whole or not at all (a temporary beside it, then linked into place).
+    Refuses (exit 2) an unknown name and an existing ``DIR/NAME.yaml`` (a file or a link,
+    dangling or not); the copy is written whole or not at all: into a hidden temporary
+    beside it, created exclusively under a random name (:func:`amplifier.safe_files.create_new`,
+    never through a link), then hard-linked into place, which never replaces a name.
     """
+    from amplifier import output
+    from amplifier.safe_files import create_new
+
     src = resolve(args.name)
     if src is None:
         raise UsageError(unknown(args.name))
@@ -42,32 +47,43 @@ def cmd_init(args: argparse.Namespace) -> int:
         raise UsageError(f"{dest}: exists; hpa init never replaces a file (remove it or "
                          f"choose another folder)")
     text = src.read_bytes()
-    tmp = folder_ / f".{args.name}{SUFFIX}.tmp-{os.getpid()}"
+    tmp = None
     try:
         folder_.mkdir(parents=True, exist_ok=True)
-        tmp.write_bytes(text)
+        output.remove_stale(dest)
+        name = output.temporary_name(dest)
+        fd = create_new(name)
+        tmp = name  # ours from here: removed at the end
+        with os.fdopen(fd, "wb") as f:
+            f.write(text)
         try:
-            os.link(tmp, dest)  # fails if dest appeared meanwhile: never replaces a file
+            os.link(tmp, dest, follow_symlinks=False)  # fails if dest appeared: never replaces
         except FileExistsError:
             raise UsageError(f"{dest}: exists; hpa init never replaces a file") from None
         except OSError:  # no hard links on this filesystem: an exclusive create instead
             _create_exclusive(dest, text)
     except OSError as exc:
-        raise UsageError(f"{exc.filename or folder_}: cannot write: {exc.strerror or exc}") from None
+        raise UsageError(f"{dest}: cannot write: {exc.strerror or exc}") from None
     finally:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
     print(dest)
     return 0
 
 
 def _create_exclusive(dest: Path, data: bytes) -> None:
-    """Write ``dest`` whole or not at all, refusing an existing file."""
+    """Write ``dest`` whole or not at all, refusing an existing file or link."""
+    from amplifier.safe_files import create_new
+
     try:
-        f = open(dest, "xb")
+        fd = create_new(dest)
     except FileExistsError:
         raise UsageError(f"{dest}: exists; hpa init never replaces a file") from None
     try:
-        with f:
+        with os.fdopen(fd, "wb") as f:
             f.write(data)
     except BaseException:
         dest.unlink(missing_ok=True)

@@ -81,9 +81,9 @@ def write_report(out: Path, ctx: Context, axes: Sequence[Axis], samples: int | N
         lines.append("")
     lines += ["Data: `results.csv`" + (", `results.parquet`" if (out / "results.parquet").exists()
                                        else "") + "."]
-    path = out / "sweep.md"
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    from amplifier import report
+
+    return report.write_text_atomic(out / "sweep.md", "\n".join(lines) + "\n")
 
 
 def _plots(out: Path, rows: list[dict], axes: Sequence[Axis], controllers: list[str],

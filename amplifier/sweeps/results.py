@@ -77,17 +77,56 @@ def parse_row(cells: dict, paths: Sequence[str]) -> dict:
     return out
 
 
+class ResultsError(ValueError):
+    """A ``results.csv`` that is not one a sweep wrote (exit code 2, one line naming it)."""
+
+
+MAX_FIELD_CHARS = 100_000
+"""Longest cell read back from ``results.csv``: a row is numbers, names and one reason of a
+line, far shorter; a longer cell means the file is not one a sweep wrote."""
+
+
 def read_results(path: Path) -> tuple[list[str], list[dict]]:
-    """``(header, rows)`` of a ``results.csv`` (a torn last line is ignored)."""
-    text = Path(path).read_text(encoding="utf-8")
+    """``(header, rows)`` of a ``results.csv`` (a torn last line is ignored).
+
+    Opened without following links (:func:`amplifier.safe_files.open_regular`).
+
+    Raises
+    ------
+    amplifier.safe_files.NotRegularFile
+        ``path`` is a link, a FIFO, a socket or a device.
+    ResultsError
+        ``path`` is not UTF-8 text, not CSV, or holds a cell longer than
+        :data:`MAX_FIELD_CHARS`.
+    """
+    from amplifier.safe_files import open_regular
+
+    try:
+        with open_regular(path, "rb") as f:
+            data = f.read()
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ResultsError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                           f"not a results file hpa wrote") from None
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     reader = csv.reader(io.StringIO(text))
-    head = next(reader, None)
-    if head is None:
-        return [], []
-    paths = varied_paths(head)
-    rows = [parse_row(dict(zip(head, r)), paths) for r in reader if len(r) == len(head)]
+    limit = csv.field_size_limit()
+    try:
+        csv.field_size_limit(MAX_FIELD_CHARS)
+        head = next(reader, None)
+        if head is None:
+            return [], []
+        paths = varied_paths(head)
+        rows = [parse_row(dict(zip(head, r)), paths) for r in reader if len(r) == len(head)]
+    except csv.Error as exc:
+        raise ResultsError(f"{path}:{reader.line_num}: {exc}; not a results file hpa "
+                           f"wrote") from None
+    except ValueError as exc:  # a number column that does not hold a number
+        raise ResultsError(f"{path}:{reader.line_num}: {exc}; not a results file hpa "
+                           f"wrote") from None
+    finally:
+        csv.field_size_limit(limit)
     return head, rows
 
 
@@ -96,9 +135,11 @@ def sort_results(path: Path, controllers: Sequence[str]) -> None:
     ``controllers`` (others after them, by name), atomically; the rows themselves are kept
     as written (byte for byte), a torn last line is dropped."""
     from amplifier import report
+    from amplifier.safe_files import open_regular
 
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
+    with open_regular(path, "rb") as f:  # never through a link, never a FIFO
+        text = f.read().decode("utf-8")
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     lines = text.splitlines(keepends=True)
@@ -125,20 +166,30 @@ def key_of(values: Sequence[float], controller: str) -> tuple:
 
 
 class ResultWriter:
-    """``results.csv`` opened for appending rows one at a time, flushed after each."""
+    """``results.csv`` opened for appending rows one at a time, flushed after each.
+
+    A new file is created exclusively (:func:`amplifier.safe_files.create_new`), an existing
+    one (``append``) opened without following links
+    (:func:`amplifier.safe_files.open_regular`): a link, FIFO or device in its place is
+    refused before anything is written.
+    """
 
     def __init__(self, path: Path, columns: Sequence[str], append: bool):
+        from amplifier.safe_files import create_new, open_regular
+
         self.path = Path(path)
         self.columns = list(columns)
-        if append and self.path.exists():
-            data = self.path.read_bytes()
-            if data and not data.endswith(b"\n"):  # a row torn by a kill: drop it
-                with open(self.path, "r+b") as fh:
+        if append and os.path.lexists(self.path):
+            with open_regular(self.path, "r+b") as fh:
+                data = fh.read()
+                if data and not data.endswith(b"\n"):  # a row torn by a kill: drop it
                     fh.truncate(data.rfind(b"\n") + 1)
-            self._fh = open(self.path, "a", newline="", encoding="utf-8")
-            self._new = self.path.stat().st_size == 0
+            self._fh = open_regular(self.path, "a", newline="")
+            self._new = os.fstat(self._fh.fileno()).st_size == 0
         else:
-            self._fh = open(self.path, "w", newline="", encoding="utf-8")
+            if os.path.lexists(self.path):
+                os.unlink(self.path)  # the name itself (a link is removed, not followed)
+            self._fh = os.fdopen(create_new(self.path), "w", newline="", encoding="utf-8")
             self._new = True
         self._csv = csv.writer(self._fh, lineterminator="\n")
         if self._new:
@@ -166,13 +217,26 @@ def write_parquet(csv_path: Path, paths: Sequence[str]) -> Path | None:
     types.update({c: pa.float64() for c in FLOAT_COLUMNS})
     types.update({c: pa.bool_() for c in BOOL_COLUMNS})
     types.update({c: pa.string() for c in ("controller", "status", "dominant_drain", "reason")})
+    from amplifier import output
+    from amplifier.safe_files import create_new, open_regular
+
     out = Path(csv_path).with_suffix(".parquet")
-    tmp = out.with_suffix(".parquet.tmp")
-    reader = pacsv.open_csv(csv_path, convert_options=pacsv.ConvertOptions(
-        column_types=types, strings_can_be_null=True, true_values=["True"],
-        false_values=["False"]))
-    with pq.ParquetWriter(tmp, reader.schema) as writer:
-        for batch in reader:
-            writer.write_batch(batch)
-    os.replace(tmp, out)
+    output.remove_stale(out)
+    tmp = output.temporary_name(out)
+    fd = create_new(tmp)  # exclusive, never through a link
+    try:
+        with open_regular(csv_path, "rb") as source, os.fdopen(fd, "wb") as sink:
+            reader = pacsv.open_csv(source, convert_options=pacsv.ConvertOptions(
+                column_types=types, strings_can_be_null=True, true_values=["True"],
+                false_values=["False"]))
+            with pq.ParquetWriter(sink, reader.schema) as writer:
+                for batch in reader:
+                    writer.write_batch(batch)
+        os.replace(tmp, out)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
     return out

@@ -20,9 +20,10 @@ folder :mod:`amplifier.comparison`; these functions are the API over them.
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping, Sequence
 
 if TYPE_CHECKING:  # the real imports are in the functions (import amplifier stays light)
     from amplifier.passivity import Verdict
@@ -205,6 +206,23 @@ def _check_out(out: Path, overwrite: bool, s, what: str) -> None:
                  hint="pass overwrite=True to replace it")
 
 
+@contextmanager
+def _claimed(out: str | Path | None, overwrite: bool, s, what: str) -> Iterator[None]:
+    """Hold the lock of ``out`` for the block and check it (:func:`_check_out`) before
+    and after taking it (:func:`amplifier.folder_lock.holding`): a thread or process
+    already writing ``out`` makes this one raise
+    :class:`amplifier.folder_lock.FolderInUse`; nothing to hold when ``out`` is None."""
+    if out is None:
+        yield
+        return
+    from amplifier import folder_lock
+
+    _check_out(Path(out), overwrite, s, what)
+    with folder_lock.holding(Path(out), "out", what):
+        _check_out(Path(out), overwrite, s, what)
+        yield
+
+
 def run(scenario: Scenario | str | Path, controller: Any = None, *,
         out: str | Path | None = None, overwrite: bool = False, plots: bool = True,
         progress: Callable[[float], None] | None = None,
@@ -254,10 +272,9 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
 
     report.check_timeseries_format(timeseries_format)
     s = _with_controller(_scenario(scenario), controller)
-    if out is not None:
-        _check_out(Path(out), overwrite, s, "run folder")
-    result = runner.run(s, None if out is None else Path(out), overwrite=overwrite,
-                        plots=plots, progress=progress, timeseries_format=timeseries_format)
+    with _claimed(out, overwrite, s, "run folder"):
+        result = runner.run(s, None if out is None else Path(out), overwrite=overwrite,
+                            plots=plots, progress=progress, timeseries_format=timeseries_format)
     traj = result.trajectory
     traj.tolerance = s.monitor.tolerance
     traj.columns = report.timeseries_columns(traj, result.verdict)
@@ -384,10 +401,10 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
 
         report.check_timeseries_format(timeseries_format)
         out = Path(out)
-        _check_out(out, overwrite, s, "comparison folder")
         runs: dict = {}
-        rows, folder = _compare.compare(s, configs, out, jobs=jobs, overwrite=overwrite,
-                                        timeseries_format=timeseries_format, runs=runs)
+        with _claimed(out, overwrite, s, "comparison folder"):
+            rows, folder = _compare.compare(s, configs, out, jobs=jobs, overwrite=overwrite,
+                                            timeseries_format=timeseries_format, runs=runs)
         return Comparison(s.name, rows, runs, folder)
     names = _compare.folder_names(configs)
     runs = {}

@@ -153,6 +153,16 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.setdefault("MPLBACKEND", "Agg")
     _load_command_modules()
     args = _parser().parse_args(argv)
+    from amplifier import folder_lock
+
+    try:
+        return _run_command(args)
+    finally:
+        folder_lock.release_claimed()  # the output folders this command claimed
+
+
+def _run_command(args: argparse.Namespace) -> int:
+    """Run the parsed command; its exit code, every error mapped to one (docs/reference.md)."""
     from amplifier.output import OutputError
     from amplifier.scenario import ScenarioError
 

@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Callable, TypeVar
 
 from amplifier.cli import UsageError
+
+T = TypeVar("T")
 
 
 SCENARIO_HELP = "scenario YAML file, or the name of a bundled scenario (hpa scenarios)"
@@ -74,14 +77,29 @@ def end_progress(progress, t_end: float | None = None, written: bool = True) -> 
         progress.finish(t_end, written)
 
 
+def claim_out(out: Path, check: Callable[[], T], option: str, what: str) -> T:
+    """Check ``out`` with ``check()`` (touching nothing), take its lock for the rest of the
+    command (:func:`amplifier.folder_lock.claim`: a second writer is refused, exit 2) and
+    check it again now that no other ``hpa`` writes it; returns the second check's result."""
+    from amplifier import folder_lock
+
+    check()
+    folder_lock.claim(out, option, what)
+    return check()
+
+
 def check_out(out: Path, args, s, what: str) -> None:
-    """Refuse an ``--out`` (or default) folder that must not be written (exit 2)."""
+    """Refuse an ``--out`` (or default) folder that must not be written (exit 2), and hold
+    its lock for the rest of the command (:func:`claim_out`)."""
     from amplifier import output
 
-    try:
+    def check() -> None:
         output.check(out, overwrite=bool(getattr(args, "overwrite", False)),
                      protect=[output.scenario_file(getattr(s, "source", None),
                                                    getattr(args, "scenario", None))],
                      what=what, option=output.option_name(args))
+
+    try:
+        claim_out(out, check, output.option_name(args), what)
     except output.OutputError as exc:
         raise UsageError(str(exc)) from None

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from amplifier.cli import UsageError
-from amplifier.cli.common import SCENARIO_HELP
+from amplifier.cli.common import SCENARIO_HELP, claim_out
 from amplifier.linear import LinearisationError, analyse, check_nonlinear, write
 
 HELP = "linearise the closed loop about an equilibrium and check the passivity of the human's port"
@@ -69,8 +69,10 @@ def run(args) -> int:
     s = scenario.load(args.scenario, getattr(args, "overrides", []) or [])
     out = getattr(args, "out", None) or Path("runs") / s.name / "linear"
     overwrite = bool(getattr(args, "overwrite", False))
-    output.check(out, overwrite=overwrite, what="linear folder", option=output.option_name(args),
-                 protect=[output.scenario_file(s.source, args.scenario)])
+    claim_out(out, lambda: output.check(
+        out, overwrite=overwrite, what="linear folder", option=output.option_name(args),
+        protect=[output.scenario_file(s.source, args.scenario)]),
+        output.option_name(args), "linear folder")
     printer = progress.Progress("hpa linear") if progress.wanted(args) else None
     with progress.Heartbeat(printer, "linearising") as beat:
         try:

@@ -41,6 +41,7 @@ def run(args) -> int:
     """Write the figures, the table and ``index.md``; 0 on success (errors raise)."""
     from amplifier import bundled, output, progress, workers
     from amplifier.cli import UsageError
+    from amplifier.cli.common import claim_out
     from amplifier.paper import figures
 
     jobs = int(getattr(args, "jobs", 0) or 0)
@@ -49,8 +50,9 @@ def run(args) -> int:
     out = Path(args.out) if args.out is not None else Path("runs") / "paper"
     overwrite = bool(getattr(args, "overwrite", False))
     scenario_path = getattr(args, "scenario", None) or bundled.resolve(DEFAULT_SCENARIO)
-    output.check(out, overwrite=overwrite, what="paper folder", option=output.option_name(args),
-                 protect=[output.scenario_file(scenario_path)])
+    claim_out(out, lambda: output.check(
+        out, overwrite=overwrite, what="paper folder", option=output.option_name(args),
+        protect=[output.scenario_file(scenario_path)]), output.option_name(args), "paper folder")
     printer = progress.Progress("hpa paper") if progress.wanted(args) else None
     try:
         with progress.Heartbeat(printer, "starting") as beat:

@@ -4,15 +4,17 @@ does the work)."""
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 
 from amplifier import output
 from amplifier import progress as progress_cli
-from amplifier.cli.common import SCENARIO_HELP, base_scenario_args
+from amplifier.cli.common import SCENARIO_HELP, base_scenario_args, claim_out
 from amplifier import workers
 from amplifier.sweeps.engine import check_plan, check_samples, claim, prepare, run_sweep
 from amplifier.sweeps.variant import Context
+from amplifier.sweeps import fingerprint
 
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_ALL_FAILED = 0, 2, 3
@@ -68,7 +70,10 @@ def run(args) -> int:
         raise ScenarioError([f"{args.scenario}: --controllers: give at least one name"])
     check_plan(ctx, axes, args.samples, controllers)
     out = args.out or Path("runs") / ctx.data["name"] / "sweep"
-    claim_folder(out, args, ctx)
+    claim_folder(out, args, ctx, fingerprint.of(
+        ctx, axes, overrides=args.overrides, duration=args.duration, samples=args.samples,
+        seed=args.seed, controllers=controllers))
+    claimed = output.identity(out)
     try:
         res = run_sweep(ctx, axes, out, controllers=controllers, samples=args.samples,
                         seed=args.seed, executor=args.executor, scheduler=args.scheduler,
@@ -80,6 +85,7 @@ def run(args) -> int:
         raise workers.Stopped(workers.interrupt_name(exc),
                               f"the finished variants are in {Path(out) / 'results.csv'}; "
                               f"rerun with --resume to finish") from None
+    kept(out, claimed)
     c = res.counts
     ran = res.skipped + res.computed
     print(f"sweep: {ran}/{res.total} runs ({res.skipped} from an earlier run), "
@@ -91,19 +97,58 @@ def run(args) -> int:
     return EXIT_OK
 
 
-def claim_folder(out: Path, args, ctx: Context) -> None:
+def claim_folder(out: Path, args, ctx: Context, fp: dict | None = None) -> None:
     """Check the sweep folder ``out`` (:func:`amplifier.output.check`) and make it ready:
-    a missing or empty one, or a marked one with ``--overwrite``, becomes an empty marked
-    sweep folder now; with ``--resume`` a marked sweep folder is continued as it is.
+    a missing or empty one, or a marked one with ``--overwrite``, becomes a marked sweep
+    folder now, holding only the sweep's fingerprint ``fp``
+    (:mod:`amplifier.sweeps.fingerprint`); with ``--resume`` a marked sweep folder is
+    continued as it is, if its fingerprint is ``fp`` (the same sweep).
+
+    The folder's lock is held for the rest of the command
+    (:func:`amplifier.cli.common.claim_out`): a second ``--overwrite``, ``--resume`` or
+    sweep into it is refused while this one runs.
 
     Raises
     ------
     amplifier.output.OutputError
-        A refused folder (exit code 2), nothing touched.
+        A refused folder (exit code 2), nothing touched;
+        :class:`amplifier.folder_lock.FolderInUse` when another process writes it.
+    amplifier.sweeps.fingerprint.NotTheSameSweep
+        ``--resume`` of a folder that holds another sweep (exit code 2), one line per
+        difference.
     """
-    claim(out, resume=bool(getattr(args, "resume", False)), overwrite=bool(args.overwrite),
-          protect=[output.scenario_file(ctx.source, args.scenario)],
-          option=output.option_name(args))
+    resume = bool(getattr(args, "resume", False))
+    option = output.option_name(args)
+    protect = [output.scenario_file(ctx.source, args.scenario)]
+    claim_out(out, lambda: output.check(
+        out, overwrite=bool(args.overwrite) or resume, protect=protect, what="sweep folder",
+        option=option, hint="pass --resume to continue it or --overwrite to start again"),
+        option, "sweep folder")
+    claim(out, resume=resume, overwrite=bool(args.overwrite), protect=protect, option=option,
+          fingerprint=fp)
+
+
+def kept(out: Path, claimed: tuple | None) -> None:
+    """Refuse to report success for rows that are gone: the sweep folder must still be the
+    one claimed (no other program replaced or removed it) and hold a regular
+    ``results.csv``.
+
+    Raises
+    ------
+    amplifier.cli.CommandFailed
+        Exit code 3, naming the folder.
+    """
+    import stat
+
+    from amplifier.cli import CommandFailed
+
+    try:
+        csv_ok = stat.S_ISREG(os.lstat(Path(out) / "results.csv").st_mode)
+    except OSError:
+        csv_ok = False
+    if output.identity(out) != claimed or not csv_ok:
+        raise CommandFailed(f"{out}: the sweep folder was removed or replaced by another "
+                            f"program while the sweep ran; its results are lost")
 
 
 def register_commands(register) -> None:

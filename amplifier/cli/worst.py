@@ -9,7 +9,7 @@ from pathlib import Path
 
 from amplifier import output, sweeps, workers
 from amplifier import progress as progress_cli
-from amplifier.cli.common import SCENARIO_HELP, base_scenario_args
+from amplifier.cli.common import SCENARIO_HELP, base_scenario_args, claim_out
 from amplifier.worst_case import METHODS, OBJECTIVES, SearchStopped, search, write
 
 HELP = "search a box of parameters for the worst passivity margin (worst.yaml, worst.json)"
@@ -68,8 +68,10 @@ def run(args) -> int:
         sweeps._check_controllers(ctx, [args.controller])
         sweeps.check_controller_keys(ctx, [args.controller], axes, "--controller")
     out = args.out or Path("runs") / ctx.data["name"] / "worst"
-    output.check(out, overwrite=args.overwrite, what="worst folder", option=output.option_name(args),
-                 protect=[output.scenario_file(ctx.source, args.scenario)])
+    claim_out(out, lambda: output.check(
+        out, overwrite=args.overwrite, what="worst folder", option=output.option_name(args),
+        protect=[output.scenario_file(ctx.source, args.scenario)]),
+        output.option_name(args), "worst folder")
     t0 = time.perf_counter()
     stopped_by = None
     try:
@@ -84,13 +86,13 @@ def run(args) -> int:
         tmp_id: list = []
         try:
             with output.building(out, "worst", overwrite=args.overwrite) as tmp:  # whole or nothing
-                tmp_id.append(_identity(tmp))
+                tmp_id.append(output.identity(tmp))
                 doc = write(tmp, ctx, axes, args.controller, best, history, summary,
                             args.budget, args.seed, time.perf_counter() - t0)
         except KeyboardInterrupt as exc:
             # a signal during the final flush and rename waits for them (output.building):
             # then the folder is published whole, with the replay
-            if tmp_id and _identity(out) == tmp_id[0]:
+            if tmp_id and output.identity(out) == tmp_id[0]:
                 raise output.signal_after_write(exc, Path(out) / "worst.json",
                                                 "finished search") from None
             # the search is over, the replay of its worst case was interrupted: the runs
@@ -116,16 +118,6 @@ def run(args) -> int:
               file=sys.stderr)
     print(f"worst case: {Path(out) / 'worst.yaml'} (hpa run replays it)")
     return 0  # it ran: the verdict is in the line above and worst.json (docs/reference.md)
-
-
-def _identity(path: Path) -> tuple | None:
-    """``(device, inode)`` of a folder, None if it is missing: the temporary being built is
-    the published folder when they are equal (it was renamed)."""
-    try:
-        st = Path(path).stat()
-    except OSError:
-        return None
-    return st.st_dev, st.st_ino
 
 
 def _same(a: float, b: float) -> bool:

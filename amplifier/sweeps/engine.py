@@ -129,16 +129,25 @@ def check_plan(ctx: Context, axes: Sequence[Axis], samples: int | None,
 
 
 def claim(out: Path, *, resume: bool, overwrite: bool, protect: Sequence = (),
-          option: str = "--out") -> None:
+          option: str = "--out", fingerprint: dict | None = None) -> None:
     """Check the sweep folder ``out`` (:func:`amplifier.output.check`) and make it ready:
-    a missing or empty one, or a marked one with ``overwrite``, becomes an empty marked
-    sweep folder now; with ``resume`` a marked sweep folder is continued as it is.
+    a missing or empty one, or a marked one with ``overwrite``, becomes a marked sweep
+    folder now, holding only the sweep's ``fingerprint`` (``sweep.json``,
+    :mod:`amplifier.sweeps.fingerprint`); with ``resume`` a marked sweep folder is
+    continued as it is, if it holds that same sweep.
+
+    The caller holds the folder's lock (:mod:`amplifier.folder_lock`) from before this
+    call until the sweep is done.
 
     Raises
     ------
     amplifier.output.OutputError
         A refused folder (exit code 2), nothing touched.
+    amplifier.sweeps.fingerprint.NotTheSameSweep
+        ``resume`` of a folder that holds another sweep, one line per difference.
     """
+    from amplifier.sweeps import fingerprint as fp
+
     state = output.check(out, overwrite=overwrite or resume, protect=list(protect),
                          what="sweep folder", option=option,
                          hint="pass --resume to continue it or --overwrite to start again")
@@ -147,8 +156,12 @@ def claim(out: Path, *, resume: bool, overwrite: bool, protect: Sequence = (),
         if kind != "sweep":
             raise output.OutputError(f"{out}: --resume: is a {kind} folder, not a sweep "
                                      f"folder; give the sweep's --out")
+        if fingerprint is not None:
+            fp.check(out, fingerprint)
         return
-    output.replace_with_empty(out, "sweep", overwrite=state == "marked")
+    output.replace_with_empty(out, "sweep", overwrite=state == "marked",
+                              files=None if fingerprint is None else {fp.FILE:
+                                                                      fp.to_text(fingerprint)})
 
 
 def _field_value(data, path: str):

@@ -46,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from amplifier import environment, human, integrate, layout, loop, plant, profiles, summary
+from amplifier import (environment, human, integrate, kernel_cache, layout, loop, plant, profiles,
+                       summary)
 from amplifier.physics import chamber, gas, joint_storage, mechanics, storage, valve
 from amplifier.controllers import base as controller_base
 from amplifier.controllers import protocol, signals
@@ -112,10 +113,26 @@ def available() -> bool:
     if os.environ.get(ENV_SWITCH, "1").strip().lower() in ("0", "false", "no", "off"):
         return False
     try:
-        import numba  # noqa: F401
+        _import_numba()
     except ImportError:
         return False
     return True
+
+
+def _import_numba():
+    """``import numba``, whole or not at all: SIGINT and SIGTERM wait until it is done
+    (:class:`amplifier.output.deferred_signals`). An import cut short by Ctrl-C leaves
+    numba's submodules half-registered, and every later compile in the process (the next
+    ``amplifier.simulate`` of a notebook) would fail."""
+    if "numba" in sys.modules:
+        import numba
+        return numba
+    from amplifier.output import deferred_signals
+
+    with deferred_signals():
+        import numba
+        import numba.core.caching  # noqa: F401  (what the cache locator uses)
+    return numba
 
 
 def _source_files() -> list[Path]:
@@ -451,8 +468,8 @@ def _njit(func, inline):
 
     if func is None:
         return None
-    extra = {"inline": "always"} if inline else {}
-    return numba.njit(func, cache=True, **JIT_OPTIONS, **extra)
+    extra = {"inline": "always"} if inline else {}  # a damaged cache file: a miss, not an error
+    return kernel_cache.tolerant(numba.njit(func, cache=True, **JIT_OPTIONS, **extra))
 
 
 def kernels(use: bool | None = None) -> Kernels | None:
@@ -470,9 +487,13 @@ def kernels(use: bool | None = None) -> Kernels | None:
                               f" (and {ENV_SWITCH} not 0)")
         return None
     if _KERNELS is None:
+        from amplifier.output import deferred_signals
+
+        _import_numba()
         t0 = time.perf_counter()
-        _install_locator(source_stamp(), cache_dir())
-        _KERNELS = Kernels(Copies(_njit, compiled=True))
+        with deferred_signals():  # the dispatchers are made whole (compiled later, on use)
+            _install_locator(source_stamp(), cache_dir())
+            _KERNELS = Kernels(Copies(_njit, compiled=True))
         _BUILD_SECONDS = time.perf_counter() - t0
     return _KERNELS
 

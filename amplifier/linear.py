@@ -981,7 +981,7 @@ def check_tolerances(f_hz: float, period: float) -> tuple[float, float]:
 
 def check_nonlinear(s, res: LinearResult, frequencies=(0.2, 1.0, 5.0),
                     x_amplitude: float = 2.0e-3, settle_periods: float = 1.0,
-                    fit_periods: float = 2.0) -> list[dict]:
+                    fit_periods: float = 2.0, option: str = "frequencies") -> list[dict]:
     """Compare small sine responses of the nonlinear sampled loop with the linear one.
 
     At each frequency the force amplitude is the one the linear model predicts for a
@@ -1002,8 +1002,18 @@ def check_nonlinear(s, res: LinearResult, frequencies=(0.2, 1.0, 5.0),
         ``gain_error`` (relative), ``phase_error_deg``, ``tolerance_gain``,
         ``tolerance_phase_deg``, ``within_tolerance``, ``status`` of the simulation. Also
         stored in ``res.nonlinear``.
+
+    Raises
+    ------
+    amplifier.scenario.ScenarioError
+        A frequency whose sine scenario cannot run (too slow or too fast for the limits on
+        samples), one line naming ``option`` (``--frequencies`` under ``hpa linear``) and
+        the frequency, not the derived scenario's fields.
+    KeyboardInterrupt
+        Ctrl-C or SIGTERM during a simulation: the check has no result.
     """
     from amplifier import simulation
+    from amplifier.scenario import ScenarioError
 
     rows = []
     problems = []
@@ -1022,7 +1032,14 @@ def check_nonlinear(s, res: LinearResult, frequencies=(0.2, 1.0, 5.0),
             problems.append(f"{f:g} Hz: the operating point sits on a kink ({by}), no "
                             f"small-signal amplitude")
             continue
-        sc = sine_scenario(s, res, f, amp, settle_periods + fit_periods)
+        periods = settle_periods + fit_periods
+        try:
+            sc = sine_scenario(s, res, f, amp, periods)
+        except ScenarioError as exc:  # what the derived run asks for, not its fields
+            why = exc.problems[0].split(": ", 2)[-1].split("; ")[0].split(" (from ")[0]
+            raise ScenarioError([f"{s.source}: {option} {f:g}: a sine check at {f:g} Hz "
+                                 f"({periods:g} periods, {periods / f:.3g} s) cannot run: "
+                                 f"{why}; choose other frequencies"]) from None
         tr = simulation.simulate(sc)
         t, v = tr.columns["t"], tr.columns["v"]
         sel = t >= settle_periods / f - 1e-12

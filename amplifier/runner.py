@@ -47,18 +47,21 @@ def default_out(s, controller: str | None = None) -> Path:
 
 
 def run(s, out: Path | None, *, overwrite: bool = False, plots: bool = True,
-        progress=None, timeseries_format: str = "csv") -> RunResult:
+        progress=None, timeseries_format: str = "csv", keep_interrupted: bool = True
+        ) -> RunResult:
     """Simulate scenario ``s``, judge it, and write its run folder to ``out`` (if not None).
 
     The run's energy budgets (:func:`amplifier.budget.of_trajectory`) go with the verdict
     into the result and the run folder. A failed simulation is still judged on the part
     simulated and written with
     ``status: failed``; an interrupted one (Ctrl-C, SIGTERM) likewise with
-    ``status: incomplete``. Long runs are judged and written block by block
-    (:mod:`amplifier.recording`, :class:`amplifier.passivity.Monitor`), so memory stays bounded.
+    ``status: incomplete`` (``hpa run``'s documented behaviour), or, with
+    ``keep_interrupted`` False, not at all: the interrupt propagates. Long runs are judged
+    and written block by block (:mod:`amplifier.recording`,
+    :class:`amplifier.passivity.Monitor`), so memory stays bounded.
     ``timeseries_format`` is ``csv`` or ``parquet`` (:func:`amplifier.report.write_run`).
     """
-    traj = simulate(s, progress=progress)
+    traj = simulate(s, progress=progress, keep_interrupted=keep_interrupted)
     with workers.finishing():  # in a worker process, a signal now no longer discards the run
         verdict = passivity.judge(traj, s.monitor.storage, s.monitor.tolerance,
                                   s.monitor.residual_tolerance)

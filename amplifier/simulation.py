@@ -86,13 +86,17 @@ def tolerances(model: plant.PlantModel, y0: np.ndarray, rtol: float) -> np.ndarr
 
 
 def simulate(s, controller: Controller | None = None, progress=None, *,
-             compiled: bool | None = None, derive=None) -> Trajectory:
+             compiled: bool | None = None, derive=None,
+             keep_interrupted: bool = False) -> Trajectory:
     """Simulate scenario ``s`` (a validated :class:`amplifier.scenario.Scenario`).
 
     ``controller`` defaults to the scenario's. ``progress``, if given, is called with the
     simulated time s now and then. A solver failure or a non-physical state ends the run
-    with ``status = "failed"`` and what was simulated up to then; an interrupt (Ctrl-C, or
-    SIGTERM turned into one) with ``"incomplete"`` and the rows complete up to then.
+    with ``status = "failed"`` and what was simulated up to then. An interrupt (Ctrl-C, or
+    SIGTERM turned into one) frees the recording and propagates, so that no caller takes
+    the part simulated for a result; with ``keep_interrupted`` (``hpa run``, which writes
+    it as an incomplete run folder) it ends the run with ``"incomplete"`` and the rows
+    complete up to then instead.
     ``compiled``: use the numba kernels of :mod:`amplifier.compiled` (None: when numba is
     installed; False: never, the same loop interpreted).
     ``derive``: instead of :func:`columns`, ``derive(s, model, controller, fast)`` makes the
@@ -134,6 +138,9 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
             model, y, h, atol, sim.rtol, integrate.METHODS[sim.method], times, is_out, is_ctl,
             *rec, raw.ticker(progress), raw.release if raw.spilled else None)
     except KeyboardInterrupt as exc:  # rows are complete once their time is written
+        if not keep_interrupted:
+            raw.close()
+            raise
         k = raw.recorded()
         batch.store(k, *rec[:3], rec[5])
         has_ref = bool(np.any(np.isfinite(rec[4][:k])))

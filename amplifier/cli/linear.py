@@ -81,7 +81,7 @@ def run(args) -> int:
             raise UsageError(str(exc)) from None
         if not getattr(args, "no_check", False):
             beat.stage("nonlinear sine check (simulations)")
-            check_nonlinear(s, res, freqs)
+            check_nonlinear(s, res, freqs, option="--frequencies")
         beat.stage("writing")
         with output.building(out, "linear", overwrite=overwrite) as tmp:  # whole or nothing
             write(res, tmp)

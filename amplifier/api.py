@@ -19,7 +19,6 @@ folder :mod:`amplifier.comparison`; these functions are the API over them.
 
 from __future__ import annotations
 
-import json
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,18 +36,6 @@ __all__ = ["load", "simulate", "judge", "run", "compare", "Comparison", "plant_m
 # ---------------------------------------------------------------- scenarios
 
 
-def _override_lines(overrides: Mapping[str, Any] | Sequence[str] | None) -> list[str]:
-    """``PATH=VALUE`` lines (``--set``) from a mapping ``{path: value}`` or a sequence of lines."""
-    if overrides is None:
-        return []
-    if isinstance(overrides, str):
-        return [overrides]
-    if isinstance(overrides, Mapping):
-        # JSON is YAML 1.2: numbers round-trip exactly and strings stay strings
-        return [f"{path}={json.dumps(value)}" for path, value in overrides.items()]
-    return list(overrides)
-
-
 def load(path_or_name: str | Path, overrides: Mapping[str, Any] | Sequence[str] | None = None
          ) -> Scenario:
     """Read and validate a scenario, like ``hpa run SCENARIO --set ...`` does.
@@ -59,8 +46,9 @@ def load(path_or_name: str | Path, overrides: Mapping[str, Any] | Sequence[str] 
         A scenario YAML file, or the name of a bundled scenario (``hpa scenarios``) where no
         such file exists.
     overrides : mapping or sequence of str, optional
-        Fields to override by dotted path: ``{"actuator.heat_transfer.K": 2.0}``, or
-        ``--set`` lines ``["actuator.heat_transfer.K=2.0"]`` (the value parsed as YAML).
+        Fields to override by dotted path: ``{"actuator.heat_transfer.K": 2.0}`` (numbers,
+        numpy's too, strings, booleans, None, lists and mappings of them), or ``--set``
+        lines ``["actuator.heat_transfer.K=2.0"]`` (the value parsed as YAML).
 
     Returns
     -------
@@ -71,16 +59,27 @@ def load(path_or_name: str | Path, overrides: Mapping[str, Any] | Sequence[str] 
     ------
     amplifier.scenario.ScenarioError
         With every problem found; ``str(error)`` is the lines ``hpa`` prints (file, line,
-        field path, what was expected) and ``error.problems`` the list of them.
+        field path, what was expected) and ``error.problems`` the list of them; a problem an
+        override caused ends with ``(from overrides PATH=VALUE)``.
+    TypeError
+        An argument of the wrong type, naming it (:mod:`amplifier.arguments`).
     """
-    from amplifier import scenario
+    from amplifier import arguments, scenario
 
-    return scenario.load(path_or_name, _override_lines(overrides))
+    if not arguments.is_path(path_or_name):
+        raise TypeError(f"path_or_name: expected a scenario file path (str or pathlib.Path) "
+                        f"or the name of a bundled scenario, got "
+                        f"{arguments.kind(path_or_name)}")
+    return scenario.load(path_or_name, arguments.override_lines(overrides), origin="overrides")
 
 
 def _scenario(s: Scenario | str | Path) -> Scenario:
-    """``s`` itself, or the scenario loaded from a path or bundled name."""
-    if isinstance(s, (str, Path)):
+    """``s`` itself, or the scenario loaded from a path or bundled name (a ``TypeError``
+    naming the ``scenario`` argument for anything else)."""
+    from amplifier import arguments
+
+    arguments.scenario_source(s)
+    if arguments.is_path(s):
         return load(s)
     return s
 
@@ -92,7 +91,8 @@ def _with_controller(s: Scenario, controller: Any) -> Scenario:
     if controller is None:
         return s
     if isinstance(controller, str):
-        return scenario.with_controller(s, scenario.controller_by_name(s, controller))
+        return scenario.with_controller(s, scenario.controller_by_name(s, controller,
+                                                                       option="controller"))
     return scenario.with_controller(s, controller)
 
 
@@ -134,10 +134,17 @@ def simulate(scenario: Scenario | str | Path, controller: Any = None, *,
     ------
     amplifier.scenario.ScenarioError
         If the scenario or the controller is not valid.
+    TypeError
+        An argument of the wrong type, naming it (:mod:`amplifier.arguments`).
+    KeyboardInterrupt
+        Ctrl-C (or SIGTERM) during the simulation, once its recording is freed: a loop over
+        runs stops.
     """
-    from amplifier import passivity, report
+    from amplifier import arguments, passivity, report
     from amplifier import simulation as _simulate
 
+    arguments.controller(controller)
+    arguments.callback(progress)
     s = _scenario(scenario)
     if _is_controller_object(controller):
         traj = _simulate.simulate(s, controller, progress=progress)
@@ -177,11 +184,14 @@ def judge(trajectory: Trajectory, storage: str = "exergy", tolerance: float | No
     ------
     ValueError
         For an unknown storage function or a negative or non-finite tolerance.
+    TypeError
+        An argument of the wrong type, naming it (:mod:`amplifier.arguments`).
     """
-    import math
+    from amplifier import arguments, passivity
 
-    from amplifier import passivity
-
+    arguments.trajectory(trajectory)
+    arguments.text(storage, "storage")
+    tolerance = arguments.tolerance(tolerance)
     if storage not in passivity.STORAGES:
         raise ValueError(f"storage: unknown storage function {storage!r}; expected one of "
                          + ", ".join(repr(k) for k in passivity.STORAGES))
@@ -191,8 +201,6 @@ def judge(trajectory: Trajectory, storage: str = "exergy", tolerance: float | No
         from amplifier.scenario import Monitor
 
         tolerance = Monitor().tolerance
-    if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0):
-        raise ValueError(f"tolerance: must be a number >= 0 J, got {tolerance!r}")
     return passivity.judge(trajectory, storage, float(tolerance))
 
 
@@ -266,19 +274,47 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
     amplifier.output.OutputError
         If ``out`` may not be written (a ``ValueError``; :class:`~amplifier.output.OutputExists`,
         also a ``FileExistsError``, when it exists and ``overwrite`` is False or it holds files
-        ``hpa`` did not write).
+        ``hpa`` did not write; :class:`~amplifier.folder_lock.FolderInUse` while another
+        thread or process writes it).
+    TypeError
+        An argument of the wrong type, naming it (:mod:`amplifier.arguments`).
+    KeyboardInterrupt
+        Ctrl-C (or SIGTERM) during the simulation, once the part simulated is written to
+        ``out`` (``"status": "incomplete"``): ``.result`` is that run, ``.written`` its
+        folder (None without ``out``).
     """
-    from amplifier import report, runner
+    from amplifier import arguments, report, runner
 
+    arguments.controller(controller, built=False)
+    out = arguments.folder(out)
+    overwrite, plots = arguments.flag(overwrite, "overwrite"), arguments.flag(plots, "plots")
+    arguments.callback(progress)
     report.check_timeseries_format(timeseries_format)
     s = _with_controller(_scenario(scenario), controller)
     with _claimed(out, overwrite, s, "run folder"):
-        result = runner.run(s, None if out is None else Path(out), overwrite=overwrite,
-                            plots=plots, progress=progress, timeseries_format=timeseries_format)
+        result = runner.run(s, out, overwrite=overwrite, plots=plots, progress=progress,
+                            timeseries_format=timeseries_format)
+    _raise_if_interrupted(result)
     traj = result.trajectory
     traj.tolerance = s.monitor.tolerance
     traj.columns = report.timeseries_columns(traj, result.verdict)
     return result
+
+
+def _raise_if_interrupted(result: RunResult) -> None:
+    """Ctrl-C (or SIGTERM) during :func:`run`: raise ``KeyboardInterrupt`` once the part
+    simulated is written (``out``), so that a loop over runs stops; the exception's
+    ``result`` is the incomplete run and ``written`` its folder (or None)."""
+    tr = result.trajectory
+    if tr.status != "incomplete":
+        return
+    by = (tr.solver or {}).get("interrupted_by", "SIGINT")
+    where = (f"; the part simulated was written to {result.folder} (status: incomplete)"
+             if result.folder is not None else "")
+    exc = KeyboardInterrupt(f"interrupted by {by} at t = "
+                            f"{tr.columns['t'][-1] if tr.n else 0.0:.6g} s{where}")
+    exc.signal_name, exc.result, exc.written = by, result, result.folder
+    raise exc
 
 
 # ---------------------------------------------------------------- several controllers
@@ -381,17 +417,24 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
         If the scenario or a controller is not valid, or the list is empty.
     amplifier.output.OutputError
         If ``out`` may not be written, as for :func:`run` (nothing is run).
+    TypeError
+        An argument of the wrong type, naming it (:mod:`amplifier.arguments`).
+    KeyboardInterrupt
+        Ctrl-C (or SIGTERM): in memory, at once; with ``out``, once the comparison of what
+        ran is written (:class:`amplifier.workers.Stopped`).
     """
+    from amplifier import arguments, runner
     from amplifier import comparison as _compare
-    from amplifier import runner
     from amplifier import scenario as _scenario_module
 
+    controllers = arguments.controllers(controllers)
+    out = arguments.folder(out)
+    overwrite = arguments.flag(overwrite, "overwrite")
+    jobs = arguments.jobs(jobs)
     s = _scenario(scenario)
     if controllers is None:
         configs = _scenario_module.controller_configs(s)
     else:
-        if isinstance(controllers, (str, Mapping)):
-            controllers = [controllers]
         configs = [_with_controller(s, c).controller for c in controllers]
     if not configs:
         raise _scenario_module.ScenarioError([f"{s.source}: controllers: expected at least "
@@ -400,7 +443,6 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
         from amplifier import report
 
         report.check_timeseries_format(timeseries_format)
-        out = Path(out)
         runs: dict = {}
         with _claimed(out, overwrite, s, "comparison folder"):
             rows, folder = _compare.compare(s, configs, out, jobs=jobs, overwrite=overwrite,
@@ -410,7 +452,8 @@ def compare(scenario: Scenario | str | Path, controllers: Sequence[Any] | None =
     runs = {}
     rows = []
     for name, cfg in zip(names, configs):
-        result = runner.run(_scenario_module.with_controller(s, cfg), None, plots=False)
+        result = runner.run(_scenario_module.with_controller(s, cfg), None, plots=False,
+                            keep_interrupted=False)  # Ctrl-C: KeyboardInterrupt, no rows
         row = _compare.comparison_row(name, result, s)
         row["inner"] = getattr(getattr(cfg, "inner", None), "type", None)
         runs[name] = result

@@ -42,10 +42,11 @@ def _vary_lines(vary: Mapping[str, Any] | Sequence[str] | str) -> list[str]:
 def _prepare(scenario, vary, overrides, duration):
     """``(ctx, axes)`` of :func:`amplifier.sweeps.prepare` for a path, a bundled name or a
     :class:`~amplifier.scenario.Scenario`, with ``overrides`` (as :func:`amplifier.load`)."""
-    from amplifier.api import _override_lines
+    from amplifier.arguments import override_lines
     from amplifier.sweeps import prepare
 
-    return prepare(scenario, _vary_lines(vary), _override_lines(overrides), duration)
+    return prepare(scenario, _vary_lines(vary), override_lines(overrides), duration,
+                   origin="overrides")
 
 
 @dataclass

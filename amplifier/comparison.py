@@ -224,6 +224,11 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
         run folder).
     """
     out = Path(out)
+    with output.naming(out):  # a full disk names the folder, never its temporary
+        return _compare(s, configs, out, jobs, overwrite, progress)
+
+
+def _compare(s, configs, out: Path, jobs: int, overwrite: bool, progress):
     names = folder_names(configs)
     tmp = output.new_temporary(out)
     published = False

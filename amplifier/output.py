@@ -147,7 +147,10 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
         raise OutputError(f"{head} is a symbolic link (to {os.readlink(out)}); give a folder "
                           f"path that is not a link")
     real = _real(out)
-    cwd = _real(Path.cwd())
+    try:
+        cwd = _real(Path.cwd())
+    except FileNotFoundError:  # the current folder was deleted: it cannot be --out either
+        cwd = None
     if real == Path(real.anchor):
         raise OutputError(f"{head} is the root folder; choose a new or empty folder")
     try:
@@ -156,7 +159,7 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
         home = None
     if real == home:
         raise OutputError(f"{head} is the home folder; choose a new or empty folder")
-    if _inside(cwd, real):
+    if cwd is not None and _inside(cwd, real):
         raise OutputError(f"{head} is the current folder or holds it; choose a new or empty "
                           f"folder")
     for p in protect:
@@ -225,6 +228,41 @@ def identity(path: Path) -> tuple | None:
     except OSError:
         return None
     return st.st_dev, st.st_ino
+
+
+def shown_path(path) -> str:
+    """``path`` as the user knows it: a hidden temporary among its parts
+    (``.<name>.tmp-<pid>-<random>``) is shown as the target it is built for, so that a
+    message names ``runs/r/timeseries.csv``, never ``runs/.r.tmp-15229-c8b40c2f/...``."""
+    text = os.fsdecode(path) if isinstance(path, (bytes, os.PathLike)) else str(path)
+    parts = text.split(os.sep)
+    for i, part in enumerate(parts):
+        m = _TEMP.match(part)
+        if m:
+            parts[i] = m.group("stem")
+    return os.sep.join(parts)
+
+
+@contextmanager
+def naming(folder: Path) -> Iterator[None]:
+    """Inside the block, an ``OSError`` that names no file (a failed ``write``, ``flush`` or
+    ``fsync``: a full disk) is raised again naming ``folder``, and one that names a hidden
+    temporary names the target instead (:func:`shown_path`): an error message never names
+    a temporary or nothing. Errors of this module (refused folders) pass unchanged."""
+    try:
+        yield
+    except (OutputError, FileExistsError):
+        raise
+    except OSError as exc:
+        name = exc.filename
+        shown = shown_path(folder) if name is None else shown_path(name)
+        if name is not None and shown == (name if isinstance(name, str) else os.fsdecode(name)):
+            raise
+        try:
+            new = type(exc)(exc.errno, exc.strerror or str(exc), shown)
+        except TypeError:  # an OSError subclass with another constructor
+            raise exc from None
+        raise new from exc
 
 
 def alive(pid: int) -> bool:
@@ -366,14 +404,15 @@ def building(target: Path, kind: str, *, overwrite: bool = False) -> Iterator[Pa
     an error; on any error (an interrupt too) ``tmp`` is removed and ``out`` untouched.
     SIGINT and SIGTERM are held during the final flush and rename.
     """
-    tmp = new_temporary(target)
-    try:
-        yield tmp
-        with deferred_signals():
-            finish(tmp, target, kind, overwrite=overwrite)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with naming(target):
+        tmp = new_temporary(target)
+        try:
+            yield tmp
+            with deferred_signals():
+                finish(tmp, target, kind, overwrite=overwrite)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
 
 
 def finish(tmp: Path, target: Path, kind: str, *, overwrite: bool = False) -> None:
@@ -389,6 +428,12 @@ def replace_with_empty(target: Path, kind: str, *, overwrite: bool = False,
     """Make ``target`` a marked ``kind`` folder now, empty but for ``files`` (``{name:
     text}``; a sweep fills it as it goes): a missing or empty one is claimed, a marked one
     replaced with ``overwrite``."""
+    with naming(target):
+        return _replace_with_empty(target, kind, overwrite, files)
+
+
+def _replace_with_empty(target: Path, kind: str, overwrite: bool,
+                        files: Mapping[str, str] | None) -> Path:
     tmp = new_temporary(target)
     try:
         for name, text in (files or {}).items():

@@ -28,7 +28,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+from matplotlib.figure import Figure, FigureBase
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
@@ -110,8 +110,33 @@ def _new_figure(width: float, height: float) -> Figure:
     return fig
 
 
+def _given_axes(ax) -> None:
+    """Refuse an ``ax`` argument that is not a matplotlib ``Axes`` (or None), naming it."""
+    from matplotlib.axes import Axes
+
+    if ax is None or isinstance(ax, Axes):
+        return
+    from amplifier.arguments import kind
+
+    hint = ("; a multi-panel function takes it as fig=, a one-panel one wants one of its "
+            "axes (fig.add_subplot())" if isinstance(ax, FigureBase) else "")
+    raise TypeError(f"ax: expected a matplotlib Axes (from fig.add_subplot() or "
+                    f"plt.subplots()) or None, got {kind(ax)}{hint}")
+
+
+def _given_figure(fig) -> None:
+    """Refuse a ``fig`` argument that is not a matplotlib figure or sub-figure (or None)."""
+    if fig is None or isinstance(fig, FigureBase):
+        return
+    from amplifier.arguments import kind
+
+    raise TypeError(f"fig: expected an empty matplotlib Figure or SubFigure (or None), got "
+                    f"{kind(fig)}")
+
+
 def _axes(ax, width: float = 8.0, height: float = 3.2):
     """``(ax, fig)``: the caller's axes, or one new panel with room for its legend."""
+    _given_axes(ax)
     if ax is not None:
         return ax, ax.figure
     fig = _new_figure(width + LEGEND_ROOM, height)
@@ -129,6 +154,7 @@ def _panels(fig, rows: int, title: str, height_per_row: float = 2.6,
 
     Fixed margins in inches: a layout engine would cost about 0.2 s per figure.
     """
+    _given_figure(fig)
     height = 1.0 + height_per_row * rows
     if fig is None:
         fig = _new_figure(WIDTH, height)
@@ -1143,6 +1169,7 @@ def plot_sweep_map(what: str, rows: Sequence[dict], axes: Sequence, controllers:
 
     facts = list(facts) + [FieldFacts()] * (len(axes) - len(facts))
     ncol = max(1, len(controllers))
+    _given_figure(fig)
     if fig is None:
         fig = Figure(figsize=(4.8 * ncol + 1.2, 4.2), dpi=110, layout="constrained")
         FigureCanvasAgg(fig)

@@ -766,7 +766,7 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
         raise FileExistsError(f"{folder}: run folder exists (not overwriting)")
     written = False
     try:
-        with output.deferred_signals():  # a late SIGINT/SIGTERM waits for the finished run
+        with output.naming(folder), output.deferred_signals():  # a late signal waits
             tmp = output.new_temporary(folder)
             try:
                 series = timeseries_columns(traj, verdict)

@@ -200,6 +200,14 @@ class Initial(Strict):
         None, gt=0.0)
 
 
+def _positive_length(value: Any) -> bool:
+    """Whether ``value`` is a valid length to derive a default from (a finite number > 0):
+    a default derived from an invalid field would be reported as an error of its own, on a
+    field the user never wrote."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value) and value > 0.0)
+
+
 ROD_FRACTION = 0.4
 """``rod_diameter`` of a double-acting actuator where it is not given: this times the bore."""
 
@@ -242,12 +250,11 @@ class Actuator(Strict):
             return data
         data = dict(data)
         bore = data.get("bore", 0.04)
-        if (data.get("rod_diameter") is None and isinstance(bore, (int, float))
-                and not isinstance(bore, bool)):
+        if data.get("rod_diameter") is None and _positive_length(bore):
             data["rod_diameter"] = ROD_FRACTION * bore
         if data.get("dead_length_rod") is None:
             dead = data.get("dead_length", 0.01)
-            if isinstance(dead, (int, float)) and not isinstance(dead, bool):
+            if _positive_length(dead):
                 data["dead_length_rod"] = dead
         return data
 
@@ -499,13 +506,15 @@ class Scenario(Strict):
     sensors: Sensors = Field(Sensors(), description="the controller's sensors: noise, delay")
     monitor: Monitor = Field(Monitor(), description="the passivity monitor")
 
-    _base_dir: Path = PrivateAttr(default_factory=lambda: Path(".").absolute())
+    _base_dir: Optional[Path] = PrivateAttr(None)
     _source: str = PrivateAttr("<scenario>")
 
     @property
     def base_dir(self) -> Path:
-        """Folder of the scenario file, for table profiles."""
-        return self._base_dir
+        """Folder of the scenario file, for table profiles (the current folder for a
+        scenario not read from a file, looked up when asked: validating one never needs
+        the current folder to exist)."""
+        return self._base_dir if self._base_dir is not None else Path(".").absolute()
 
     @property
     def source(self) -> str:
@@ -707,15 +716,24 @@ def _actuator_checks(s: Scenario) -> list[tuple[tuple, str, tuple[tuple, ...]]]:
             issues.append((config, "three_way serves one chamber; a double_acting actuator "
                            "takes five_three (the default) or dual_three_way",
                            (config, kind)))
-    entries: list[tuple[tuple, BaseModel]] = [(("controller",), s.controller)]
-    entries += [(("controllers", i), c) for i, c in enumerate(s.controllers or ())]
-    for prefix, cfg in entries:
+    for prefix, cfg in _controller_entries(s):  # wrapped ones too (an energy_tank's inner)
         if (getattr(cfg, "command_rod", None) is not None
                 and s.valve.configuration != "dual_three_way"):
             issues.append((prefix + ("command_rod",), "needs valve.configuration "
                            "dual_three_way (a rod-side valve of its own), got "
                            f"{s.valve.configuration}", (prefix + ("command_rod",), config)))
     return issues
+
+
+def _controller_entries(s: Scenario) -> Iterator[tuple[tuple, BaseModel]]:
+    """``(path, config)`` of every controller config of ``s``: ``controller``, each entry of
+    ``controllers`` and, inside each, the controllers it wraps (``inner``, ``inner.inner``)."""
+    entries: list[tuple[tuple, BaseModel]] = [(("controller",), s.controller)]
+    entries += [(("controllers", i), c) for i, c in enumerate(s.controllers or ())]
+    for prefix, cfg in entries:
+        while isinstance(cfg, BaseModel):
+            yield prefix, cfg
+            prefix, cfg = prefix + ("inner",), getattr(cfg, "inner", None)
 
 
 def _size_checks(s: Scenario) -> list[tuple[tuple, str, tuple[tuple, ...]]]:
@@ -944,32 +962,62 @@ def _set_path(data: dict, parts: Sequence[str], value: Any) -> str | None:
     return None
 
 
-def _apply(data: dict, overrides: Sequence[str], source: str
+class Override(str):
+    """A ``PATH=VALUE`` override that an option other than ``--set`` made (``hpa sweep
+    --duration 2`` is ``simulation.duration=2.0``): a message it causes names that option,
+    ``(from --duration 2.0)``, not a ``--set`` the user never gave.
+
+    Parameters
+    ----------
+    text : str
+        ``PATH=VALUE``.
+    origin : str
+        The option as the user gave it: ``--duration 2.0``.
+    """
+
+    origin: str
+
+    def __new__(cls, text: str, origin: str) -> "Override":
+        obj = super().__new__(cls, text)
+        obj.origin = origin
+        return obj
+
+
+def _from(text: str, origin: str) -> str:
+    """What made override ``text``, for a message: ``--set PATH=VALUE`` or the option of
+    an :class:`Override`."""
+    return text.origin if isinstance(text, Override) else f"{origin} {text}"
+
+
+def _apply(data: dict, overrides: Sequence[str], source: str, origin: str = "--set"
            ) -> tuple[dict, list[tuple[tuple[str, ...], str]], list[str]]:
-    """Apply ``PATH=VALUE`` overrides in place: ``(data, [(path, text)], problems)``."""
+    """Apply ``PATH=VALUE`` overrides in place: ``(data, [(path, text)], problems)``;
+    ``origin`` names where they came from in the messages (``--set``; ``overrides`` for
+    the Python API)."""
     applied: list[tuple[tuple[str, ...], str]] = []
     problems: list[str] = []
     for text in overrides:
         if not isinstance(text, str) or "=" not in text:
-            problems.append(f"{source}: --set {text!r}: expected PATH=VALUE, "
+            problems.append(f"{source}: {origin} {text!r}: expected PATH=VALUE, "
                             f"e.g. actuator.heat_transfer.K=2.0")
             continue
         key, _, raw = text.partition("=")
         if key.count(".") >= MAX_SET_PARTS:
-            problems.append(f"{source}: --set {show(key.strip())}=...: the path has "
+            problems.append(f"{source}: {origin} {show(key.strip())}=...: the path has "
                             f"{key.count('.') + 1} parts, more than the limit of "
                             f"{MAX_SET_PARTS}")
             continue
         parts = key.strip().split(".")
         if not key.strip() or any(not p for p in parts):
-            problems.append(f"{source}: --set {text}: the path {key.strip()!r} has an empty part")
+            problems.append(f"{source}: {origin} {text}: the path {key.strip()!r} has an "
+                            f"empty part")
             continue
         try:
             value = parse_value(raw)
         except (yaml.YAMLError, ValueError) as exc:
             reason = (yaml_problem(exc, raw, "value").split(": ", 1)[-1]
                       if isinstance(exc, yaml.YAMLError) else str(exc))
-            problems.append(f"{source}: --set {text}: {key.strip()}: cannot parse the value: "
+            problems.append(f"{source}: {origin} {text}: {key.strip()}: cannot parse the value: "
                             f"{reason}")
             continue
         if (len(parts) > 1 and parts[0] == "environment" and parts[1].isdigit()
@@ -977,7 +1025,7 @@ def _apply(data: dict, overrides: Sequence[str], source: str
             data["environment"] = [data["environment"]]
         reason = _set_path(data, parts, value)
         if reason:
-            problems.append(f"{source}: --set {text}: {reason}")
+            problems.append(f"{source}: {_from(text, origin)}: {reason}")
         else:
             applied.append((tuple(parts), text))
     return data, applied, problems
@@ -1013,8 +1061,10 @@ def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict:
 
 
 def _format(issues: Sequence[tuple[tuple, str]], source: str, lines: Mapping[tuple, int],
-            applied: Sequence[tuple[tuple[str, ...], str]]) -> list[str]:
-    """Issues as message lines: ``source[:line]: dotted.path: message``."""
+            applied: Sequence[tuple[tuple[str, ...], str]], origin: str = "--set"
+            ) -> list[str]:
+    """Issues as message lines: ``source[:line]: dotted.path: message``, ``(from ORIGIN
+    PATH=VALUE)`` after one an override caused."""
     out = []
     for path, msg in issues:
         path = tuple(path)
@@ -1024,24 +1074,24 @@ def _format(issues: Sequence[tuple[tuple, str]], source: str, lines: Mapping[tup
         line = lines.get(path[:depth], lines.get(strs[:depth])) if depth else None
         spath = tuple(str(p) for p in path)
         # the override that replaced this value, else the one that created its mapping
-        origin = next((t for o, t in reversed(applied) if spath[:len(o)] == o), None)
+        found = next((t for o, t in reversed(applied) if spath[:len(o)] == o), None)
         best = depth
-        for opath, text in reversed(applied) if origin is None else ():
+        for opath, text in reversed(applied) if found is None else ():
             common = next((n for n in range(min(len(opath), len(spath)), 0, -1)
                            if spath[:n] == opath[:n]), 0)
             if common > best:
-                origin, best = text, common
+                found, best = text, common
         head = dotted(path)
         body = f"{head}: {msg}" if head else msg
-        if origin is not None:
-            out.append(f"{source}: {body} (from --set {origin})")
+        if found is not None:
+            out.append(f"{source}: {body} (from {_from(found, origin)})")
         else:
             out.append(f"{source}:{line}: {body}" if line is not None else f"{source}: {body}")
     return out
 
 
 def _build(data: Any, source: str, base_dir: Path | None, lines: Mapping[tuple, int],
-           overrides: Sequence[str]) -> Scenario:
+           overrides: Sequence[str], origin: str = "--set") -> Scenario:
     base = Path(base_dir) if base_dir is not None else Path(".").absolute()
     if data is None:
         raise ScenarioError([f"{source}: the scenario is empty; expected a mapping with at "
@@ -1049,9 +1099,9 @@ def _build(data: Any, source: str, base_dir: Path | None, lines: Mapping[tuple, 
     if not isinstance(data, Mapping):
         raise ScenarioError([f"{source}: expected a mapping at the top level, got {show(data)}"])
     data = _plain(data)
-    data, applied, problems = _apply(data, overrides, source)
+    data, applied, problems = _apply(data, overrides, source, origin)
     scenario, issues = _validate(data, base)
-    problems += _format(issues, source, lines, applied)
+    problems += _format(issues, source, lines, applied, origin)
     if problems or scenario is None:
         raise ScenarioError(problems or [f"{source}: invalid scenario"])
     scenario._source = source
@@ -1060,7 +1110,8 @@ def _build(data: Any, source: str, base_dir: Path | None, lines: Mapping[tuple, 
 
 
 def from_dict(data: Mapping[str, Any], source: str = "<scenario>",
-              base_dir: Path | None = None, overrides: Sequence[str] = ()) -> Scenario:
+              base_dir: Path | None = None, overrides: Sequence[str] = (),
+              origin: str = "--set") -> Scenario:
     """Validate an already-parsed scenario mapping.
 
     Parameters
@@ -1073,6 +1124,8 @@ def from_dict(data: Mapping[str, Any], source: str = "<scenario>",
         Folder that table profiles are relative to; the current folder by default.
     overrides : sequence of str
         ``PATH=VALUE`` overrides applied before validation.
+    origin : str
+        What the messages call the overrides (``--set``; ``overrides`` for the Python API).
 
     Returns
     -------
@@ -1083,19 +1136,19 @@ def from_dict(data: Mapping[str, Any], source: str = "<scenario>",
     ScenarioError
         With every problem found.
     """
-    return _build(data, source, base_dir, {}, overrides)
+    return _build(data, source, base_dir, {}, overrides, origin)
 
 
 def loads(text: str, source: str = "<scenario>", base_dir: Path | None = None,
-          overrides: Sequence[str] = ()) -> Scenario:
+          overrides: Sequence[str] = (), origin: str = "--set") -> Scenario:
     """Parse and validate scenario YAML text (see :func:`load`)."""
     data, lines, problems = parse_yaml(text, source)
     if problems:
         raise ScenarioError(problems)
-    return _build(data, source, base_dir, lines, overrides)
+    return _build(data, source, base_dir, lines, overrides, origin)
 
 
-def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+def load(path: str | Path, overrides: Sequence[str] = (), origin: str = "--set") -> Scenario:
     """Read, override and validate a scenario file.
 
     Parameters
@@ -1106,6 +1159,9 @@ def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     overrides : sequence of str
         ``a.b.c=VALUE`` overrides (``--set``), the value parsed as a YAML scalar; list
         entries by integer index (``environment.1.stiffness=1e6``).
+    origin : str
+        What the messages call the overrides: ``--set`` (the command line), ``overrides``
+        (the Python API), ``--duration``.
 
     Returns
     -------
@@ -1136,7 +1192,8 @@ def load(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
         raise ScenarioError([f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})"]) from None
     except OSError as exc:
         raise ScenarioError([f"{source}: cannot read: {exc.strerror or exc}"]) from None
-    return loads(text, source=source, base_dir=p.absolute().parent, overrides=overrides)
+    return loads(text, source=source, base_dir=p.absolute().parent, overrides=overrides,
+                 origin=origin)
 
 
 def to_dict(s: Scenario) -> dict:

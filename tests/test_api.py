@@ -88,7 +88,10 @@ def test_override_mapping_equals_set_lines(tmp_path, capsys):
     with pytest.raises(amplifier.ScenarioError) as info:
         amplifier.load(WALL, {"actuator.bore": -1.0})
     assert cli.main(["validate", str(WALL), "--set", "actuator.bore=-1.0"]) == 2
-    assert str(info.value).splitlines() == capsys.readouterr().err.strip().splitlines()
+    api_lines = str(info.value).splitlines()
+    assert "--set" not in str(info.value)  # the API's words: the override is `overrides`
+    assert ([line.replace("(from overrides ", "(from --set ") for line in api_lines]
+            == capsys.readouterr().err.strip().splitlines())
 
 
 def test_unknown_controller_raises_scenario_error():

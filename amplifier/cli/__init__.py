@@ -148,17 +148,53 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``hpa``; returns the exit code of docs/reference.md."""
-    if "matplotlib" not in sys.modules:  # headless figures; a backend chosen by the user stays
-        os.environ.setdefault("MPLBACKEND", "Agg")
-    _load_command_modules()
-    args = _parser().parse_args(argv)
-    from amplifier import folder_lock
+    """Entry point of ``hpa``; returns the exit code of docs/reference.md.
 
+    The exit code is the command's whatever becomes of its standard output and error (a
+    reader that left, a closed descriptor: :mod:`amplifier.cli.streams`). The figures are
+    drawn with Agg whatever ``MPLBACKEND`` says (the command line shows no window; an
+    invalid name there would otherwise fail once the simulation is done).
+    """
+    from amplifier.cli.streams import forgiving_streams
+
+    if "matplotlib" not in sys.modules:
+        os.environ["MPLBACKEND"] = "Agg"
+    with forgiving_streams():
+        _load_command_modules()
+        args = _parser().parse_args(argv)
+        from amplifier import folder_lock
+
+        try:
+            return _run_command(args)
+        finally:
+            folder_lock.release_claimed()  # the output folders this command claimed
+
+
+def _say(command: str | None, text: str) -> None:
+    """One error line on standard error, ``hpa COMMAND: text`` (just ``text`` when
+    ``command`` is None), each line of it escaped (:func:`amplifier.cli.streams.escape`):
+    what came from the user never splits the line or reaches the terminal as control
+    characters."""
+    from amplifier.cli.streams import escape
+
+    for line in str(text).split("\n") if command is None else [str(text)]:
+        print(escape(line if command is None else f"hpa {command}: {line}"), file=sys.stderr)
+
+
+def _os_error_text(exc: OSError) -> str:
+    """An ``OSError`` in the user's terms: the file it names (a hidden temporary shown as
+    its target), or what to fix when it names none."""
+    from amplifier.output import shown_path
+
+    reason = exc.strerror or str(exc)
+    if exc.filename is not None:
+        return f"{shown_path(exc.filename)}: {reason}"
     try:
-        return _run_command(args)
-    finally:
-        folder_lock.release_claimed()  # the output folders this command claimed
+        os.getcwd()
+    except OSError:
+        return (f"the current folder no longer exists (deleted or moved: {reason}); cd into "
+                f"an existing folder and run the command again")
+    return f"{reason} (no file named by the system)"
 
 
 def _run_command(args: argparse.Namespace) -> int:
@@ -171,20 +207,18 @@ def _run_command(args: argparse.Namespace) -> int:
         # run that goes wrong says so in its status and reason
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            code = COMMANDS[args.command].run(args)
-            sys.stdout.flush()  # a reader that left (a closed pipe) is met here, not at exit
-            return code
+            return COMMANDS[args.command].run(args)
         except ScenarioError as exc:
             for line in exc.problems:
-                print(line, file=sys.stderr)
+                _say(None, line)
             return EXIT_BAD_INPUT
         except (UsageError, OutputError) as exc:  # OutputError: a refused --out (exit 2)
-            print(f"hpa {args.command}: {exc}", file=sys.stderr)
+            _say(args.command, str(exc))
             return EXIT_BAD_INPUT
         except CommandFailed as exc:
             if args.debug:
                 traceback.print_exc()
-            print(f"hpa {args.command}: {exc}", file=sys.stderr)
+            _say(args.command, str(exc))
             return EXIT_FAILED
         except KeyboardInterrupt as exc:
             by = getattr(exc, "signal_name", "SIGINT")
@@ -197,30 +231,23 @@ def _run_command(args: argparse.Namespace) -> int:
                 what = f"; {detail}"
             else:
                 what = "; no run folder was written" if args.command == "run" else ""
-            print(f"hpa {args.command}: interrupted by {by}{what}", file=sys.stderr)
+            _say(args.command, f"interrupted by {by}{what}")
             return getattr(exc, "exit_code", EXIT_SIGTERM if by == "SIGTERM" else EXIT_SIGINT)
-        except BrokenPipeError:  # `hpa scenarios | head`: the reader left; nothing to say
-            try:
-                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-            except (OSError, ValueError):
-                pass
-            return 0
         except OSError as exc:
             if args.debug:
                 traceback.print_exc()
             from amplifier.recording import SpillError
 
             if isinstance(exc, SpillError):  # e.g. a full $TMPDIR: one line, exit 3
-                print(f"hpa {args.command}: {exc}", file=sys.stderr)
+                _say(args.command, str(exc))
             else:
-                print(f"hpa {args.command}: {exc.filename or ''}: {exc.strerror or exc}",
-                      file=sys.stderr)
+                _say(args.command, _os_error_text(exc))
             return EXIT_FAILED
         except Exception as exc:  # an internal error: one line, traceback on request
             if args.debug:
                 traceback.print_exc()
-            print(f"hpa {args.command}: internal error: {type(exc).__name__}: {exc} (rerun with --debug)",
-                  file=sys.stderr)
+            _say(args.command, f"internal error: {type(exc).__name__}: {exc} (rerun with "
+                               f"--debug)")
             return EXIT_FAILED
 
 

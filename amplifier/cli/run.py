@@ -49,7 +49,8 @@ def cmd_run(args) -> int:
         raise
     except OSError as exc:
         end_progress(progress, written=False)
-        where = f" ({exc.filename})" if exc.filename else ""
+        shown = output.shown_path(exc.filename) if exc.filename else ""
+        where = f" ({shown})" if shown and shown != str(out) else ""
         raise CommandFailed(f"{out}: cannot write the run folder: {exc.strerror or exc}{where}; "
                             f"nothing was written there (a previous run folder is unchanged)"
                             ) from exc

@@ -4,6 +4,7 @@ does the work)."""
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
@@ -62,8 +63,9 @@ def run(args) -> int:
                              f"got {args.jobs}"])
     if args.scheduler and args.executor != "dask":
         raise ScenarioError([f"{args.scenario}: --scheduler: needs --executor dask"])
-    if args.duration is not None and not args.duration > 0:
-        raise ScenarioError([f"{args.scenario}: --duration: must be > 0 s, got {args.duration}"])
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ScenarioError([f"{args.scenario}: --duration: must be a finite number > 0 s, "
+                             f"got {args.duration}"])
     ctx, axes = prepare(args.scenario, args.vary, args.overrides, args.duration)
     controllers = [c.strip() for c in (args.controllers or "").split(",") if c.strip()]
     if args.controllers is not None and not controllers:
@@ -75,10 +77,11 @@ def run(args) -> int:
         seed=args.seed, controllers=controllers))
     claimed = output.identity(out)
     try:
-        res = run_sweep(ctx, axes, out, controllers=controllers, samples=args.samples,
-                        seed=args.seed, executor=args.executor, scheduler=args.scheduler,
-                        jobs=args.jobs, resume=args.resume, overwrite=args.overwrite,
-                        progress=progress_cli.wanted(args))
+        with output.naming(out):  # a full disk names the folder or the file
+            res = run_sweep(ctx, axes, out, controllers=controllers, samples=args.samples,
+                            seed=args.seed, executor=args.executor, scheduler=args.scheduler,
+                            jobs=args.jobs, resume=args.resume, overwrite=args.overwrite,
+                            progress=progress_cli.wanted(args))
     except (FileExistsError, ValueError, ImportError) as exc:
         raise ScenarioError([f"hpa sweep: {exc}"]) from None
     except KeyboardInterrupt as exc:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -55,8 +56,9 @@ def run(args) -> int:
     if args.jobs < 0:
         problems.append(f"{args.scenario}: --jobs: must be >= 0 (0: one per core), got "
                         f"{args.jobs}")
-    if args.duration is not None and not args.duration > 0:
-        problems.append(f"{args.scenario}: --duration: must be > 0 s, got {args.duration}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        problems.append(f"{args.scenario}: --duration: must be a finite number > 0 s, got "
+                        f"{args.duration}")
     if problems:
         raise ScenarioError(problems)
     ctx, axes = sweeps.prepare(args.scenario, args.vary, args.overrides, args.duration)

@@ -43,26 +43,29 @@ class SweepResult:
 
 
 def prepare(scenario_path, vary: Sequence[str], overrides: Sequence[str] = (),
-            duration: float | None = None, compiled: bool | None = None):
+            duration: float | None = None, compiled: bool | None = None,
+            origin: str = "--set"):
     """``(ctx, axes)`` for a sweep: the scenario loaded and every ``--vary`` checked.
 
     ``scenario_path`` is a file, a bundled name, or a :class:`~amplifier.scenario.Scenario`
-    (its fields validated again with the overrides applied). Raises ``ScenarioError`` (one
+    (its fields validated again with the overrides applied); ``origin`` names the overrides
+    in messages (``--set``; ``overrides`` for the Python API). Raises ``ScenarioError`` (one
     line per problem) for bad input.
     """
     from amplifier import scenario
     from amplifier.scenario import Scenario, ScenarioError
 
     overrides = list(overrides)
-    if duration is not None:
-        overrides.append(f"simulation.duration={_fmt(duration)}")
+    if duration is not None:  # its messages name --duration, not a --set never given
+        overrides.append(scenario.Override(f"simulation.duration={_fmt(duration)}",
+                                           f"--duration {_fmt(duration)}"))
     if isinstance(scenario_path, Scenario):
         base = scenario_path
         scenario_path = base.source
         s = scenario.from_dict(scenario.to_dict(base), source=str(base.source),
-                               base_dir=base.base_dir, overrides=overrides)
+                               base_dir=base.base_dir, overrides=overrides, origin=origin)
     else:
-        s = scenario.load(scenario_path, overrides)
+        s = scenario.load(scenario_path, overrides, origin=origin)
     problems, axes = [], []
     for text in vary:
         try:

@@ -197,8 +197,11 @@ class ResultWriter:
             self._fh.flush()
 
     def write(self, row: dict) -> None:
-        self._csv.writerow(format_row(row, self.columns))
-        self._fh.flush()
+        from amplifier.output import naming
+
+        with naming(self.path):  # a full disk names results.csv
+            self._csv.writerow(format_row(row, self.columns))
+            self._fh.flush()
 
     def close(self) -> None:
         self._fh.close()

@@ -10,7 +10,6 @@ is raised (``hpa``: exit 143 / 130, one line).
 
 from __future__ import annotations
 
-import os
 import shutil
 from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
@@ -235,7 +234,7 @@ def _compare(s, configs, out: Path, jobs: int, overwrite: bool, progress):
     try:
         tasks = [(s, cfg, tmp / name, timeseries_format, i)
                  for i, (cfg, name) in enumerate(zip(configs, names))]
-        jobs = jobs or min(len(tasks), os.cpu_count() or 1)
+        jobs = workers.count(jobs, len(tasks))  # no more than the controllers and the cores
         import multiprocessing
 
         shares = multiprocessing.get_context().Array("d", len(tasks), lock=False)

@@ -162,6 +162,29 @@ def acquire(target: Path, option: str = "--out", what: str = "output folder") ->
                       f"being replaced); wait for the other process to finish")
 
 
+def refuse_if_held(target: Path, option: str = "--out", what: str = "output folder") -> None:
+    """Raise :class:`FolderInUse` if another process or thread holds ``target``'s lock;
+    touch nothing (no file is created). For a command refused for another reason, so that
+    it says the folder is in use, the more useful of the two."""
+    if fcntl is None:
+        return
+    try:
+        fd = os.open(lock_path(target), os.O_RDONLY | (_FLAGS & ~(os.O_RDWR | os.O_CREAT)))
+    except OSError:
+        return
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FolderInUse(f"{target}: {option}: the {what} is in use by another hpa "
+                              f"process ({_holder(fd)}); wait for it to finish or choose "
+                              f"another folder") from None
+    finally:
+        os.close(fd)
+
+
 def release(lock: Lock) -> None:
     """Remove the lock file and drop the lock (in that order: see the module docstring)."""
     if lock.fd is None:

@@ -863,8 +863,57 @@ def _cross_checks_around(data: Mapping[str, Any], issues: Sequence[tuple[tuple, 
         n = min(len(a), len(b))
         return a[:n] == b[:n]
 
-    return [(path, msg) for path, msg, fields in _cross_checks_with_fields(s, base_dir, tables=True)
-            if not any(related(f, d) for f in fields for d in dropped)]
+    return _attributed([(path, msg, fields) for path, msg, fields
+                        in _cross_checks_with_fields(s, base_dir, tables=True)
+                        if not any(related(f, d) for f in fields for d in dropped)], data)
+
+
+_ABSENT = object()
+
+
+def _given(data: Any, path: Sequence) -> bool:
+    """Whether the user's raw scenario ``data`` (overrides applied) gives ``path`` itself,
+    rather than leaving it to its default; a controller already validated counts the keys
+    it was given (``model_fields_set``)."""
+    node = data
+    for i, key in enumerate(path):
+        if isinstance(node, BaseModel):
+            if key not in node.model_fields_set:
+                return False
+            node = getattr(node, key)
+        elif isinstance(node, Mapping):
+            if key == 0 and i == 1 and path[0] == "environment":
+                continue  # one environment mapping, indexed as a list of one
+            node = node.get(key, _ABSENT)
+        elif isinstance(node, (list, tuple)) and isinstance(key, int) and 0 <= key < len(node):
+            node = node[key]
+        else:
+            return False
+        if node is _ABSENT:
+            return False
+    return True
+
+
+def _attributed(issues: Sequence[tuple[tuple, str, tuple[tuple, ...]]], data: Any
+                ) -> list[tuple[tuple, str]]:
+    """Cross-field problems, each on a field the user wrote.
+
+    A problem found on a field left to its default (``actuator.initial.x`` against a
+    ``stroke`` the user shortened) is reported on the field it depends on that the user
+    did write, saying which default it conflicts with: no message names only a field the
+    user never set.
+    """
+    out = []
+    for path, msg, fields in issues:
+        written = None
+        if not _given(data, path):
+            written = next((f for f in fields if tuple(f) != tuple(path) and _given(data, f)),
+                           None)
+        if written is None:
+            out.append((path, msg))
+        else:
+            out.append((tuple(written), f"{dotted(path)} (not given: its default) {msg}"))
+    return out
 
 
 def _validate(data: Mapping[str, Any], base_dir: Path | None
@@ -916,7 +965,7 @@ def _validate(data: Mapping[str, Any], base_dir: Path | None
                 continue
             issues += converted_one(e, Scenario)
     if scenario is not None and not issues:
-        issues += _cross_checks(scenario, base_dir, tables=True)
+        issues += _attributed(_cross_checks_with_fields(scenario, base_dir, tables=True), data)
     elif issues and not failed:
         issues += _cross_checks_around(data, issues, base_dir)
     if isinstance(data.get("environment"), Mapping):  # written as one mapping: no index

@@ -77,6 +77,62 @@ def interrupt_name(exc: BaseException) -> str:
     return getattr(exc, "signal_name", "SIGINT")
 
 
+# ---------------------------------------------------------------- how many, how started
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where the OS says, else all)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def count(requested: int, work: int) -> int:
+    """Worker processes for ``work`` independent tasks when ``requested`` (0: one per
+    core): never more than the tasks nor than the cores (``--jobs 500`` on a 2-core
+    machine for 2 variants starts 2), at least 1."""
+    n = int(requested) or cores()
+    return max(1, min(n, cores(), max(1, int(work))))
+
+
+def _other_threads() -> list:
+    """The threads besides this one that could hold a lock when this one forks: all but
+    the management threads of earlier process pools (``concurrent.futures``, which stay a
+    moment after a pool's shutdown and never touch what a worker uses)."""
+    from concurrent.futures import process
+
+    manager = getattr(process, "_ExecutorManagerThread", ())
+    me = threading.current_thread()
+    return [t for t in threading.enumerate()
+            if t is not me and t.is_alive() and not isinstance(t, manager)]
+
+
+def context():
+    """The ``multiprocessing`` context a :class:`Pool` starts its workers with.
+
+    The platform's default, unless that is ``fork`` and this process runs other threads
+    (:func:`_other_threads`):
+    a thread may hold a lock at the moment of the fork (numba's import or compiler lock, a
+    stream's), which the child would inherit held by a thread it does not have, and wait
+    for forever (``amplifier.run`` in one thread while another calls
+    ``amplifier.compare(..., jobs=2)``). The workers then start from a fresh
+    single-threaded server instead (``forkserver``, ``spawn`` where there is none), which
+    imports the package once; as with any non-fork start, what a task refers to must be
+    importable (a script's own controller class lives in its ``__main__``, guarded by
+    ``if __name__ == "__main__":``).
+    """
+    default = multiprocessing.get_start_method(allow_none=True) or \
+        multiprocessing.get_context().get_start_method()
+    if default != "fork" or not _other_threads():
+        return multiprocessing.get_context()
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if ctx.get_start_method() == "forkserver":
+        ctx.set_forkserver_preload(["amplifier.workers", "amplifier.runner"])
+    return ctx
+
+
 # ---------------------------------------------------------------- in the worker
 
 
@@ -253,7 +309,7 @@ class Pool(ProcessPoolExecutor):
     """
 
     def __init__(self, jobs: int, initializer: Callable | None = None, initargs: tuple = ()):
-        ctx = multiprocessing.get_context()
+        ctx = context()
         self.jobs = int(jobs)
         self.stop_event = ctx.Event()
         super().__init__(max_workers=jobs, mp_context=ctx, initializer=_initializer,

@@ -239,13 +239,11 @@ def search(ctx: sweeps.Context, axes: Sequence[sweeps.Axis], *, controller: str 
            ) -> tuple[dict | None, list[dict], dict]:
     """Run the search minimising ``objective`` (:data:`OBJECTIVES`); ``(worst entry or
     None, history, optimiser summary)``."""
-    import os
-
     from scipy import optimize
 
     dims = len(axes)
     bounds = [(0.0, 1.0)] * dims
-    jobs = jobs or os.cpu_count() or 1
+    jobs = workers.count(jobs, budget)  # no more than the simulations and the cores
     obj = Search(ctx, axes, controller, 1 if method != "differential_evolution" else jobs,
                  budget, progress, objective)
     summary: dict = {"method": method, "objective": objective}

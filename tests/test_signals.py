@@ -572,29 +572,69 @@ def test_paper_pool_keeps_the_order_of_the_states():
     assert parallel.map_ordered(_nap, items, jobs=1) == [0, 1, 2, 3]
 
 
+def _descendants(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        for kid in _children(todo.pop()):
+            if kid not in found:
+                found.add(kid)
+                todo.append(kid)
+    return found
+
+
+def _pool_workers(me: int, before: set[int]) -> list[int]:
+    """The worker processes started since ``before``: the leaves among this process's new
+    descendants (a forkserver is their parent, not a worker; nor is the resource tracker)."""
+    new = _descendants(me) - before
+    parents = set()
+    for p in new:
+        try:
+            parents.add(int((Path("/proc") / str(p) / "stat").read_text().rsplit(")", 1)[1]
+                            .split()[1]))
+        except OSError:
+            pass
+    workers_ = []
+    for p in new - parents:
+        try:
+            cmd = (Path("/proc") / str(p) / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"resource_tracker" not in cmd:
+            workers_.append(p)
+    return workers_
+
+
 @linux_proc
-def test_paper_pool_stops_its_workers_on_sigterm():
+@pytest.mark.parametrize("start", ["fork", "forkserver"])
+def test_paper_pool_stops_its_workers_on_sigterm(start, monkeypatch):
     """SIGTERM to the process solving the start states (as ``hpa paper`` turns it into an
-    interrupt): the interrupt is raised within seconds and no worker is left."""
+    interrupt): the interrupt is raised within seconds and no worker is left, whichever
+    way the workers started (:func:`amplifier.workers.context`: fork from the command
+    line, a forkserver where other threads run)."""
+    import multiprocessing
     import threading
 
+    from amplifier import workers
     from amplifier.paper import parallel
 
+    if workers.count(2, 4) < 2:
+        pytest.skip("one core: the start states are solved in this process")
+    monkeypatch.setattr(workers, "context", lambda: multiprocessing.get_context(start))
     me = os.getpid()
-    before = set(_children(me))  # other tests may have left processes of their own
+    before = _descendants(me)  # other tests may have left processes of their own
     pool: list = []
 
     def signal_me():
-        pool.extend(set(_children(me)) - before)  # the pool's workers
+        pool.extend(_pool_workers(me, before))  # the pool's workers
         os.kill(me, signal.SIGTERM)
 
-    timer = threading.Timer(1.0, signal_me)
+    timer = threading.Timer(1.0 if start == "fork" else 5.0, signal_me)
     t0 = time.monotonic()
     with cli._SigtermAsInterrupt(), pytest.raises(KeyboardInterrupt) as caught:
         timer.start()
         parallel.map_ordered(_nap, [(60.0, k) for k in range(4)], jobs=2)
     timer.join()
     assert getattr(caught.value, "signal_name", None) == "SIGTERM"
-    assert time.monotonic() - t0 < 10.0
+    assert time.monotonic() - t0 < timer.interval + 10.0
     assert len(pool) == 2
     _all_gone(pool, timeout=5.0)

@@ -81,9 +81,13 @@ def claim_out(out: Path, check: Callable[[], T], option: str, what: str) -> T:
     """Check ``out`` with ``check()`` (touching nothing), take its lock for the rest of the
     command (:func:`amplifier.folder_lock.claim`: a second writer is refused, exit 2) and
     check it again now that no other ``hpa`` writes it; returns the second check's result."""
-    from amplifier import folder_lock
+    from amplifier import folder_lock, output
 
-    check()
+    try:
+        check()
+    except output.OutputError:
+        folder_lock.refuse_if_held(out, option, what)  # in use: say that first
+        raise
     folder_lock.claim(out, option, what)
     return check()
 

@@ -15,16 +15,15 @@ table). ``hpa paper`` writes its folder whole or not at all, so nothing is writt
 
 from __future__ import annotations
 
-import os
 from typing import Callable, Sequence
 
 from amplifier import workers
 
 
 def resolve_jobs(jobs: int, items: int) -> int:
-    """Processes to use: ``jobs`` (0: one per core), at most one per item, at least 1."""
-    n = jobs or os.cpu_count() or 1
-    return max(1, min(int(n), max(1, items)))
+    """Processes to use: ``jobs`` (0: one per core), at most one per item and per core,
+    at least 1 (:func:`amplifier.workers.count`)."""
+    return workers.count(jobs, items)
 
 
 def _call(func: Callable, item) -> object:

@@ -265,11 +265,11 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
 
     if executor == "dask":
         ex = DaskExecutor(ctx, scheduler, jobs)
-    elif (jobs or os.cpu_count() or 1) == 1:
+    elif workers.count(jobs, total - skipped) == 1:
         ex = InlineExecutor(ctx)
     else:
         _warm(ctx)  # compile or load once here: forked workers inherit it, others load the cache
-        ex = LocalExecutor(ctx, jobs or os.cpu_count() or 1)
+        ex = LocalExecutor(ctx, workers.count(jobs, total - skipped))  # capped: work, cores
     show = sys.stderr.isatty() if progress is None else bool(progress)
     bar = None
     if show:
@@ -361,11 +361,15 @@ def run_sweep(ctx: Context, axes: Sequence[Axis], out: Path, *, controllers: Seq
             sort_results(csv_path, labels)  # finished: in variant order (--resume too)
         if report:
             try:
-                write_parquet(csv_path, ctx.paths)
-                write_report(out, ctx, axes, samples, seed, interrupted=interrupted)
+                with output.naming(out):
+                    write_parquet(csv_path, ctx.paths)
+                    write_report(out, ctx, axes, samples, seed, interrupted=interrupted)
             except Exception as exc:  # the CSV is the result; the report is a view of it
-                print(f"hpa sweep: could not write the report: {type(exc).__name__}: {exc}",
-                      file=sys.stderr)
+                why = (f"{output.shown_path(exc.filename)}: {exc.strerror}"
+                       if isinstance(exc, OSError) and exc.filename else
+                       f"{type(exc).__name__}: {exc}")
+                print(f"hpa sweep: warning: could not write the report ({why}); the results "
+                      f"are in {csv_path}", file=sys.stderr)
     return SweepResult(out, total, skipped, computed, counts, interrupted)
 
 

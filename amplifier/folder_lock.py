@@ -82,6 +82,12 @@ def _holder(fd: int) -> str:
     return text
 
 
+def _in_use(target: Path, option: str, what: str, fd: int) -> FolderInUse:
+    """The refusal of a held folder: one line naming it and its holder (read from ``fd``)."""
+    return FolderInUse(f"{target}: {option}: the {what} is in use by another hpa process "
+                       f"({_holder(fd)}); wait for it to finish or choose another folder")
+
+
 def _command() -> str:
     argv = [os.path.basename(sys.argv[0] or "python")] + sys.argv[1:2]
     return " ".join(a for a in argv if a.isprintable() and len(a) < 60)[:80]
@@ -135,9 +141,7 @@ def acquire(target: Path, option: str = "--out", what: str = "output folder") ->
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                raise FolderInUse(f"{target}: {option}: the {what} is in use by another hpa "
-                                  f"process ({_holder(fd)}); wait for it to finish or choose "
-                                  f"another folder") from None
+                raise _in_use(target, option, what, fd) from None
             try:
                 now = os.stat(path, follow_symlinks=False)
             except FileNotFoundError:
@@ -178,9 +182,7 @@ def refuse_if_held(target: Path, option: str = "--out", what: str = "output fold
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise FolderInUse(f"{target}: {option}: the {what} is in use by another hpa "
-                              f"process ({_holder(fd)}); wait for it to finish or choose "
-                              f"another folder") from None
+            raise _in_use(target, option, what, fd) from None
     finally:
         os.close(fd)
 

@@ -150,7 +150,7 @@ def save_figure(fig, path: Path, dpi: int = FIGURE_DPI) -> Path:
     Path
         ``path``.
     """
-    _write_atomic(path, lambda f: fig.savefig(f, format="png", dpi=dpi), binary=True)
+    write_atomic(path, lambda f: fig.savefig(f, format="png", dpi=dpi), binary=True)
     fig.clear()
     return path
 
@@ -162,7 +162,7 @@ def _dumps(obj: Any) -> str:
 # ---------------------------------------------------------------- atomic files
 
 
-def _write_atomic(path: Path, write: Callable[[IO], None], binary: bool = False) -> Path:
+def write_atomic(path: Path, write: Callable[[IO], None], binary: bool = False) -> Path:
     """Write ``path`` atomically: ``write(f)`` fills a hidden temporary sibling
     (:func:`amplifier.output.temporary_name`, created with the user's umask), which is
     flushed to disk, then :func:`os.replace` gives it its name. Parent directories are
@@ -189,14 +189,14 @@ def _write_atomic(path: Path, write: Callable[[IO], None], binary: bool = False)
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`_write_atomic`).
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`write_atomic`).
 
     Returns
     -------
     Path
         ``path``.
     """
-    return _write_atomic(path, lambda f: f.write(text))
+    return write_atomic(path, lambda f: f.write(text))
 
 
 def write_json_atomic(path: Path, obj: Any) -> Path:

@@ -912,7 +912,7 @@ def _attributed(issues: Sequence[tuple[tuple, str, tuple[tuple, ...]]], data: An
         if written is None:
             out.append((path, msg))
         else:
-            out.append((tuple(written), f"{dotted(path)} (not given: its default) {msg}"))
+            out.append((tuple(written), f"{dotted(path)} (left at its default): {msg}"))
     return out
 
 

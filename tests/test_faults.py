@@ -21,6 +21,7 @@ import csv
 import errno
 import json
 import math
+import multiprocessing
 import os
 import select
 import signal
@@ -33,7 +34,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplifier import cli, compiled, integrate, loop, output, passivity, recording, report, scenario
+from amplifier import (cli, compiled, integrate, loop, output, passivity, recording, report,
+                       scenario, workers)
 from amplifier import simulation as simulate_mod
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -562,6 +564,8 @@ def test_long_run_memory_in_memory_mode_for_reference(tmp_path):
 def test_compare_with_spilled_runs_in_worker_processes(tmp_path, monkeypatch, capsys):
     """Spilled trajectories come back from ``hpa compare``'s worker processes intact."""
     _chunked(monkeypatch, rows=300, chunk=128)  # forked workers inherit the thresholds
+    # forked, whatever threads earlier tests left (amplifier.workers.context)
+    monkeypatch.setattr(workers, "context", lambda: multiprocessing.get_context("fork"))
     plots = report.plots_module()  # figures are not the point here, and cost seconds
     monkeypatch.setattr(plots, "run_figures", lambda *a, **kw: {})
     monkeypatch.setattr(plots, "plot_comparison", lambda *a, **kw: plots._new_figure(1.0, 1.0))

@@ -327,7 +327,10 @@ def test_a_huge_environment_list_is_refused_fast_and_small(folder, capsys):
 
 @pytest.mark.parametrize("override, field", [
     ("simulation.duration=1e9", "simulation.duration: duration * output_rate"),
-    ("simulation.output_rate=1e9", "simulation.duration: duration * output_rate"),
+    # output_rate is what the user set (duration is the scenario's default): the line
+    # names it
+    ("simulation.output_rate=1e9", "simulation.output_rate: simulation.duration (left at its "
+                                   "default): duration * output_rate"),
     ("sensors.delay=1e300", "sensors.delay: a delay of"),
     ("gas.gamma=1e6", "gas.gamma: must be <= 2"),
     ("name=" + "n" * (limits.MAX_NAME_LENGTH + 1), "name: must be at most 100 characters"),

@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import multiprocessing
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amplifier import comparison, runner, scenario
+from amplifier import comparison, runner, scenario, workers
 from amplifier import sweeps as sweep
 from amplifier import worst_case as worst
 
@@ -164,6 +165,9 @@ def test_a_crashing_worker_is_replaced_and_its_variants_retried(tmp_path, monkey
         return real(ctx, values, controller)
 
     monkeypatch.setattr(sweep, "run_variant", deadly)  # forked workers inherit it
+    # forked, whatever threads earlier tests left (Dask's offload thread would make the
+    # pool start from a forkserver, amplifier.workers.context, without the replacement)
+    monkeypatch.setattr(workers, "context", lambda: multiprocessing.get_context("fork"))
     ctx, axes = _ctx(["environment.0.mass=5:15:lin:5"], ["simulation.duration=0.05"])
     res = sweep.run_sweep(ctx, axes, tmp_path / "sw", jobs=2, progress=False, report=False)
     rows = {r["environment.0.mass"]: r for r in _rows(tmp_path / "sw")}

@@ -220,26 +220,17 @@ def write_parquet(csv_path: Path, paths: Sequence[str]) -> Path | None:
     types.update({c: pa.float64() for c in FLOAT_COLUMNS})
     types.update({c: pa.bool_() for c in BOOL_COLUMNS})
     types.update({c: pa.string() for c in ("controller", "status", "dominant_drain", "reason")})
-    from amplifier import output
-    from amplifier.safe_files import create_new, open_regular
+    from amplifier.report import write_atomic
+    from amplifier.safe_files import open_regular
 
-    out = Path(csv_path).with_suffix(".parquet")
-    output.remove_stale(out)
-    tmp = output.temporary_name(out)
-    fd = create_new(tmp)  # exclusive, never through a link
-    try:
-        with open_regular(csv_path, "rb") as source, os.fdopen(fd, "wb") as sink:
+    def write(sink) -> None:
+        with open_regular(csv_path, "rb") as source:
             reader = pacsv.open_csv(source, convert_options=pacsv.ConvertOptions(
                 column_types=types, strings_can_be_null=True, true_values=["True"],
                 false_values=["False"]))
             with pq.ParquetWriter(sink, reader.schema) as writer:
                 for batch in reader:
                     writer.write_batch(batch)
-        os.replace(tmp, out)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return out
+
+    # a temporary created exclusively, never through a link, then renamed into place
+    return write_atomic(Path(csv_path).with_suffix(".parquet"), write, binary=True)

@@ -150,13 +150,24 @@ def sweep(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
     Raises
     ------
     amplifier.scenario.ScenarioError
-        For a bad scenario, field, spec or controller (the lines of ``hpa sweep``).
+        For a bad scenario, field, spec or controller (the lines of ``hpa sweep``), or
+        ``resume`` of a folder that holds another sweep
+        (:class:`amplifier.sweeps.fingerprint.NotTheSameSweep`).
     amplifier.output.OutputError
-        If ``out`` may not be written.
+        If ``out`` may not be written (:class:`amplifier.folder_lock.FolderInUse` while
+        another thread or process writes it).
+    TypeError
+        An argument of the wrong type, naming it (:mod:`amplifier.arguments`).
     """
-    from amplifier import output
+    from amplifier import arguments, folder_lock, output
     from amplifier.sweeps import check_plan, check_samples, claim, read_results, run_sweep
+    from amplifier.sweeps import fingerprint
 
+    _check_common(scenario, jobs=jobs, seed=seed, duration=duration, out=out,
+                  flags={"overwrite": overwrite, "resume": resume, "progress": progress})
+    if samples is not None and not arguments.is_integer(samples):
+        raise TypeError(f"samples: expected an integer >= 1 or None, got "
+                        f"{arguments.kind(samples)}")
     check_samples(getattr(scenario, "source", scenario), samples)
     ctx, axes = _prepare(scenario, vary, overrides, duration)
     names = list(controllers or [])
@@ -170,11 +181,31 @@ def sweep(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
         return SweepResults(rows, head, None, res.total, res.computed, res.skipped,
                             dict(res.counts))
     out = Path(out)
-    claim(out, resume=resume, overwrite=overwrite, option="out",
-          protect=[output.scenario_file(ctx.source)])
-    res = run_sweep(ctx, axes, out, resume=resume, overwrite=overwrite, **kw)
-    head, rows = read_results(out / "results.csv")
+    fp = fingerprint.of(ctx, axes, overrides=arguments.override_lines(overrides),
+                        duration=duration, samples=samples, seed=seed, controllers=names)
+    with folder_lock.holding(out, "out", "sweep folder"):  # one writer (docs/reference.md)
+        claim(out, resume=resume, overwrite=overwrite, option="out",
+              protect=[output.scenario_file(ctx.source)], fingerprint=fp)
+        res = run_sweep(ctx, axes, out, resume=resume, overwrite=overwrite, **kw)
+        head, rows = read_results(out / "results.csv")
     return SweepResults(rows, head, out, res.total, res.computed, res.skipped, dict(res.counts))
+
+
+def _check_common(scenario, *, jobs, seed, duration, out, flags: Mapping[str, Any]) -> None:
+    """The argument types :func:`sweep` and :func:`worst` share (:mod:`amplifier.arguments`):
+    ``TypeError``/``ValueError`` naming the argument."""
+    from amplifier import arguments
+
+    arguments.scenario_source(scenario)
+    arguments.jobs(jobs)
+    if not arguments.is_integer(seed):
+        raise TypeError(f"seed: expected an integer >= 0, got {arguments.kind(seed)}")
+    if duration is not None and not arguments.is_number(duration):
+        raise TypeError(f"duration: expected a number > 0 s or None, got "
+                        f"{arguments.kind(duration)}")
+    arguments.folder(out)
+    for name, value in flags.items():
+        arguments.flag(value, name)
 
 
 @dataclass
@@ -279,13 +310,20 @@ def worst(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
     amplifier.scenario.ScenarioError
         For a bad scenario, field, range, controller, method or budget.
     amplifier.output.OutputError
-        If ``out`` may not be written.
+        If ``out`` may not be written (:class:`amplifier.folder_lock.FolderInUse` while
+        another thread or process writes it).
+    TypeError
+        An argument of the wrong type, naming it (:mod:`amplifier.arguments`).
     """
-    from amplifier import output, worst_case
+    from amplifier import arguments, folder_lock, output, worst_case
     from amplifier.limits import MAX_VARIANTS
     from amplifier.scenario import ScenarioError
     from amplifier.sweeps.variant import _check_controllers, check_controller_keys
 
+    _check_common(scenario, jobs=jobs, seed=seed, duration=duration, out=out,
+                  flags={"overwrite": overwrite, "progress": progress})
+    if not arguments.is_integer(budget):
+        raise TypeError(f"budget: expected an integer >= 1, got {arguments.kind(budget)}")
     source = getattr(scenario, "source", scenario)
     problems = []
     if method not in worst_case.METHODS:
@@ -306,11 +344,22 @@ def worst(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
     if controller:
         _check_controllers(ctx, [controller])
         check_controller_keys(ctx, [controller], axes, "controller")
-    if out is not None:
-        out = Path(out)
+    if out is None:
+        return _search(ctx, axes, controller, method, budget, seed, jobs, progress, None)
+    out = Path(out)
+    with folder_lock.holding(out, "out", "worst folder"):  # one writer (docs/reference.md)
         output.check(out, overwrite=overwrite, what="worst folder", option="out",
                      protect=[output.scenario_file(ctx.source)],
                      hint="pass overwrite=True to replace it")
+        return _search(ctx, axes, controller, method, budget, seed, jobs, progress, out,
+                       overwrite)
+
+
+def _search(ctx, axes, controller, method, budget, seed, jobs, progress, out,
+            overwrite=False) -> WorstResult:
+    """The search of :func:`worst` and its folder (``out``), or in memory (None)."""
+    from amplifier import output, worst_case
+
     t0 = time.perf_counter()
     best, history, summary = worst_case.search(ctx, axes, controller=controller, method=method,
                                                budget=budget, seed=seed, jobs=jobs,

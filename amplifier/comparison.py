@@ -224,10 +224,11 @@ def compare(s, configs, out: Path, jobs: int = 0, *, overwrite: bool = False, pr
     """
     out = Path(out)
     with output.naming(out):  # a full disk names the folder, never its temporary
-        return _compare(s, configs, out, jobs, overwrite, progress)
+        return _compare(s, configs, out, jobs, overwrite, progress, timeseries_format, runs)
 
 
-def _compare(s, configs, out: Path, jobs: int, overwrite: bool, progress):
+def _compare(s, configs, out: Path, jobs: int, overwrite: bool, progress,
+             timeseries_format: str, runs: dict | None):
     names = folder_names(configs)
     tmp = output.new_temporary(out)
     published = False

@@ -401,9 +401,9 @@ def test_resume_of_the_same_sweep_continues_and_of_an_unmarked_one_refuses(tmp_p
 @given(seed_a=st.integers(0, 2 ** 31), seed_b=st.integers(0, 2 ** 31),
        samples=st.one_of(st.none(), st.integers(1, 50)))
 def test_fingerprints_differ_exactly_where_the_sweeps_do(seed_a, seed_b, samples):
-    from amplifier.sweep import fingerprint
-    from amplifier.sweep.axes import Axis
-    from amplifier.sweep.variant import Context
+    from amplifier.sweeps import fingerprint
+    from amplifier.sweeps.axes import Axis
+    from amplifier.sweeps.variant import Context
 
     ctx = Context(data={"name": "x", "a": 1.0}, base_dir=Path("."), source="x.yaml",
                   paths=("a",), default_controller="closed")

@@ -298,11 +298,7 @@ def test_a_disk_fault_names_the_folder_or_the_file(tmp_path, monkeypatch, capsys
     code = cli.main(WRITERS[command](path, out))
     monkeypatch.undo()
     err = capsys.readouterr().err
-    if command == "sweep" and "fsync" in fault:  # results.csv is written, sweep.md is not
-        assert code == 0, err
-        err = "\n".join(line for line in err.splitlines() if "report" in line)
-    else:
-        assert code == 3, err
+    assert code == 3, err
     line = _one_line(err)
     assert ".tmp-" not in line and ": :" not in line, line
     assert str(out) in line, line

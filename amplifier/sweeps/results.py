@@ -96,8 +96,9 @@ def read_results(path: Path) -> tuple[list[str], list[dict]]:
     amplifier.safe_files.NotRegularFile
         ``path`` is a link, a FIFO, a socket or a device.
     ResultsError
-        ``path`` is not UTF-8 text, not CSV, or holds a cell longer than
-        :data:`MAX_FIELD_CHARS`.
+        ``path`` is not UTF-8 text, not CSV, holds a cell longer than
+        :data:`MAX_FIELD_CHARS`, a row of another length than the header, or a number
+        column that holds no number.
     """
     from amplifier.safe_files import open_regular
 
@@ -118,7 +119,12 @@ def read_results(path: Path) -> tuple[list[str], list[dict]]:
         if head is None:
             return [], []
         paths = varied_paths(head)
-        rows = [parse_row(dict(zip(head, r)), paths) for r in reader if len(r) == len(head)]
+        rows = []
+        for r in reader:
+            if len(r) != len(head):  # a sweep writes whole rows (a torn last one is cut)
+                raise ResultsError(f"{path}:{reader.line_num}: a row of {len(r)} cells under "
+                                   f"a header of {len(head)}; not a results file hpa wrote")
+            rows.append(parse_row(dict(zip(head, r)), paths))
     except csv.Error as exc:
         raise ResultsError(f"{path}:{reader.line_num}: {exc}; not a results file hpa "
                            f"wrote") from None
@@ -154,7 +160,11 @@ def sort_results(path: Path, controllers: Sequence[str]) -> None:
     def key(line: str):
         cells = next(csv.reader([line]))
         name = cells[at] if len(cells) > at else ""
-        return int(cells[0]), rank.get(name, len(rank)), name
+        try:
+            return int(cells[0]), rank.get(name, len(rank)), name
+        except (ValueError, IndexError):
+            raise ResultsError(f"{path}: a row without a variant index ({line.strip()[:40]!r}); "
+                               f"not a results file hpa wrote") from None
 
     body = sorted(lines[1:], key=key)  # stable: a repeated (variant, controller) keeps its order
     report.write_text_atomic(path, lines[0] + "".join(body))

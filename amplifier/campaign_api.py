@@ -27,15 +27,24 @@ __all__ = ["sweep", "worst", "SweepResults", "WorstResult"]
 def _vary_lines(vary: Mapping[str, Any] | Sequence[str] | str) -> list[str]:
     """``--vary`` lines from ``{path: spec}`` (a spec text ``"LO:HI:lin:N"``, or a sequence
     of values: a list axis) or from ``PATH=SPEC`` lines."""
+    from amplifier.arguments import is_number, kind
+
     if isinstance(vary, str):
         return [vary]
     if isinstance(vary, Mapping):
         lines = []
         for path, spec in vary.items():
             if not isinstance(spec, str):
+                if not (isinstance(spec, Sequence) or hasattr(spec, "tolist")) or \
+                        not all(is_number(v) for v in list(spec)):
+                    raise TypeError(f"vary[{path!r}]: expected a spec 'LO:HI:lin:N' or a list "
+                                    f"of numbers, got {kind(spec)}")
                 spec = ",".join(repr(float(v)) for v in spec)
             lines.append(f"{path}={spec}")
         return lines
+    if not isinstance(vary, Sequence) or not all(isinstance(v, str) for v in vary):
+        raise TypeError(f"vary: expected a mapping {{path: spec}} or a list of 'PATH=SPEC' "
+                        f"strings, got {kind(vary)}")
     return list(vary)
 
 

@@ -414,3 +414,22 @@ def test_fingerprints_differ_exactly_where_the_sweeps_do(seed_a, seed_b, samples
     # the seed matters to random samples only
     assert bool(diffs) == (samples is not None and seed_a != seed_b)
     assert all("--seed" in d for d in diffs)
+
+
+def test_the_python_api_resumes_only_the_same_sweep_and_holds_its_folder(tmp_path):
+    from amplifier.sweeps.fingerprint import NotTheSameSweep
+
+    s = amplifier.load(_scenario(tmp_path))
+    out = tmp_path / "sw"
+    first = amplifier.sweep(s, ["load.mass=1,2"], duration=0.05, out=out)
+    again = amplifier.sweep(s, ["load.mass=1,2"], duration=0.05, out=out, resume=True)
+    assert again.skipped == first.total and again.rows == first.rows
+    with pytest.raises(NotTheSameSweep, match="duration differs") as info:
+        amplifier.sweep(s, ["load.mass=1,2"], duration=0.06, out=out, resume=True)
+    assert "--" not in str(info.value)  # the API's words
+    with folder_lock.holding(out):
+        with pytest.raises(folder_lock.FolderInUse):
+            amplifier.sweep(s, ["load.mass=1,2"], duration=0.05, out=out, overwrite=True)
+        with pytest.raises(folder_lock.FolderInUse):
+            amplifier.worst(s, ["load.mass=1:2"], budget=2, duration=0.05, out=out,
+                            overwrite=True)

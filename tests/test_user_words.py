@@ -170,6 +170,17 @@ WRONG = {
                                  "overrides[0]"),
     "load(overrides={'a': object()})": (lambda s, t: amplifier.load(
         WALL, overrides={"load.mass": object()}), "overrides['load.mass']"),
+    "sweep(vary=5)": (lambda s, t: amplifier.sweep(s, 5), "vary"),
+    "sweep(vary={'load.mass': 3})": (lambda s, t: amplifier.sweep(s, {"load.mass": 3}),
+                                     "vary['load.mass']"),
+    "sweep(jobs='2')": (lambda s, t: amplifier.sweep(s, ["load.mass=1,2"], jobs="2"), "jobs"),
+    "sweep(samples=2.5)": (lambda s, t: amplifier.sweep(s, ["load.mass=1:2"], samples=2.5),
+                           "samples"),
+    "sweep(resume='yes')": (lambda s, t: amplifier.sweep(s, ["load.mass=1,2"], resume="yes"),
+                            "resume"),
+    "worst(budget='3')": (lambda s, t: amplifier.worst(s, ["load.mass=1:2"], budget="3"),
+                          "budget"),
+    "worst(seed=None)": (lambda s, t: amplifier.worst(s, ["load.mass=1:2"], seed=None), "seed"),
     "plot_forces(ax=fig)": (lambda s, t: amplifier.plots.plot_forces(t, ax=_figure()), "ax"),
     "plot_chamber(fig=ax)": (lambda s, t: amplifier.plots.plot_chamber(
         t, fig=_figure().add_subplot()), "fig"),

@@ -159,8 +159,8 @@ def claim(out: Path, *, resume: bool, overwrite: bool, protect: Sequence = (),
         if kind != "sweep":
             raise output.OutputError(f"{out}: --resume: is a {kind} folder, not a sweep "
                                      f"folder; give the sweep's --out")
-        if fingerprint is not None:
-            fp.check(out, fingerprint)
+        if fingerprint is not None:  # option "out": the Python API's words
+            fp.check(out, fingerprint, api=option == "out")
         return
     output.replace_with_empty(out, "sweep", overwrite=state == "marked",
                               files=None if fingerprint is None else {fp.FILE:

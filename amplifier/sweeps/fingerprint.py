@@ -149,16 +149,30 @@ def differences(stored: dict, now: dict) -> list[str]:
     return out
 
 
-def check(folder: Path, now: dict, option: str = "--resume") -> None:
+API_WORDS = {"--resume": "resume", "--overwrite": "overwrite=True", "--set": "overrides",
+             "--duration": "duration", "--vary": "vary", "--samples": "samples",
+             "--seed": "seed", "--controllers": "controllers"}
+"""The command line's options as :func:`amplifier.sweep` names them, for its messages."""
+
+
+def check(folder: Path, now: dict, option: str = "--resume", api: bool = False) -> None:
     """Refuse to resume ``folder`` with fingerprint ``now`` unless it is the same sweep.
+
+    ``api``: the messages name :func:`amplifier.sweep`'s arguments instead of the options.
 
     Raises
     ------
     NotTheSameSweep
         One line per difference, each naming the folder and the option.
     """
-    diffs = differences(read(folder, option), now)
-    if diffs:
-        raise NotTheSameSweep([f"{folder}: {option}: not the same sweep: {d}; rerun with the "
-                               f"sweep's own arguments, or --overwrite to start again"
-                               for d in diffs])
+    try:
+        lines = [f"{folder}: {option}: not the same sweep: {d}; rerun with the sweep's own "
+                 f"arguments, or --overwrite to start again"
+                 for d in differences(read(folder, option), now)]
+    except NotTheSameSweep as exc:
+        lines = exc.problems
+    if lines and api:
+        for cli, word in API_WORDS.items():
+            lines = [line.replace(cli, word) for line in lines]
+    if lines:
+        raise NotTheSameSweep(lines)

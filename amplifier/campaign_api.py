@@ -354,17 +354,18 @@ def worst(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
         _check_controllers(ctx, [controller])
         check_controller_keys(ctx, [controller], axes, "controller")
     if out is None:
-        return _search(ctx, axes, controller, method, budget, seed, jobs, progress, None)
+        return _search(ctx, axes, controller, method, objective, budget, seed, jobs, progress,
+                       None)
     out = Path(out)
     with folder_lock.holding(out, "out", "worst folder"):  # one writer (docs/reference.md)
         output.check(out, overwrite=overwrite, what="worst folder", option="out",
                      protect=[output.scenario_file(ctx.source)],
                      hint="pass overwrite=True to replace it")
-        return _search(ctx, axes, controller, method, budget, seed, jobs, progress, out,
-                       overwrite)
+        return _search(ctx, axes, controller, method, objective, budget, seed, jobs, progress,
+                       out, overwrite)
 
 
-def _search(ctx, axes, controller, method, budget, seed, jobs, progress, out,
+def _search(ctx, axes, controller, method, objective, budget, seed, jobs, progress, out,
             overwrite=False) -> WorstResult:
     """The search of :func:`worst` and its folder (``out``), or in memory (None)."""
     from amplifier import output, worst_case

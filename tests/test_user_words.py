@@ -190,7 +190,7 @@ WRONG = {
 @pytest.mark.parametrize("case", list(WRONG))
 def test_wrong_types_raise_type_or_value_errors_naming_the_argument(short, traj, case):
     call, name = WRONG[case]
-    import amplifier.plots  # noqa: F401  (plots is a submodule, imported on use)
+    import amplifier.plots  # noqa: F401  (a submodule, imported on use: the lambdas use it)
 
     with pytest.raises((TypeError, ValueError)) as info:
         call(short, traj)

@@ -175,7 +175,25 @@ def _unraisable(unraisable) -> None:
         # _thread: threading.Thread.start would wait here for the thread
         _thread.start_new_thread(_signal_main, (_SIGNUMS.get(name, signal.SIGINT),))
         return
+    where = str(getattr(unraisable.object, "__module__", "") or "")
+    if _QUIET and where.startswith(_HALF_BUILT):
+        return
     (_previous_unraisable or sys.__unraisablehook__)(unraisable)
+
+
+_HALF_BUILT = ("llvmlite.", "numba.")
+"""Modules whose objects an interrupted compile leaves half built (:func:`quiet_half_built`)."""
+_QUIET = False
+
+
+def quiet_half_built() -> None:
+    """After an interrupt: a numba compile cut short leaves half-built llvmlite objects
+    whose finalizers fail as the interpreter exits ("Exception ignored in ... __del__");
+    from now on :func:`_unraisable` says nothing of those (the command has already said
+    it was interrupted, in one line)."""
+    global _QUIET
+    _QUIET = True
+    redeliver_lost_signals()
 
 
 def _signal_main(signum: int) -> None:

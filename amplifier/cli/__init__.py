@@ -221,6 +221,9 @@ def _run_command(args: argparse.Namespace) -> int:
             _say(args.command, str(exc))
             return EXIT_FAILED
         except KeyboardInterrupt as exc:
+            from amplifier import workers
+
+            workers.quiet_half_built()  # an interrupted compile: no noise at exit
             by = getattr(exc, "signal_name", "SIGINT")
             written = getattr(exc, "written", None)
             detail = getattr(exc, "detail", None)  # what the command wrote (workers.Stopped)

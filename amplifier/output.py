@@ -205,6 +205,17 @@ def check(out: Path, *, overwrite: bool = False, protect: Sequence[Path] = (),
 # ---------------------------------------------------------------- temporaries
 
 
+def folder_path(target: Path) -> Path:
+    """``target`` as a folder with a name of its own: a path whose last part is ``..`` or
+    that is ``.`` (``Path`` drops inner ``.`` parts) names the folder the OS resolves it to,
+    so its temporaries are siblings of that folder and the final rename has a real name
+    to claim (renaming onto ``..`` would fail)."""
+    target = Path(target)
+    if target.name in ("", ".."):
+        return Path(os.path.realpath(target))
+    return target
+
+
 def name_stem(name: str) -> str:
     """``name`` cut to :data:`NAME_BYTES` bytes (a whole character at the end), for the
     hidden siblings of a target (temporaries, lock files)."""
@@ -215,7 +226,7 @@ def name_stem(name: str) -> str:
 def temporary_name(target: Path, tag: str = "tmp") -> Path:
     """A fresh hidden sibling of ``target``: ``.<name>.<tag>-<pid>-<8 hex>``, the name cut
     to :data:`NAME_BYTES` bytes so the whole stays within NAME_MAX (255 bytes)."""
-    target = Path(target)
+    target = folder_path(target)
     return target.parent / f".{name_stem(target.name)}.{tag}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
 
 
@@ -287,7 +298,7 @@ def remove_stale(target: Path) -> list[Path]:
     list of Path
         What was removed.
     """
-    target = Path(target)
+    target = folder_path(target)
     stem = name_stem(target.name)
     removed = []
     try:
@@ -312,7 +323,7 @@ def remove_stale(target: Path) -> list[Path]:
 def new_temporary(target: Path) -> Path:
     """Create the empty hidden sibling folder a result is built in (parents created, stale
     temporaries of ``target`` removed, permissions from the umask)."""
-    target = Path(target)
+    target = folder_path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale(target)
     tmp = temporary_name(target)
@@ -364,7 +375,7 @@ def publish(tmp: Path, target: Path, *, overwrite: bool = False) -> None:
         ``target`` holds something else (another process wrote it meanwhile, or it is not
         replaceable); ``tmp`` is left for the caller to remove.
     """
-    tmp, target = Path(tmp), Path(target)
+    tmp, target = Path(tmp), folder_path(target)
     try:
         os.rename(tmp, target)
         fsync_dir(target.parent)

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from amplifier import cli, output, report
@@ -259,13 +259,28 @@ def test_stale_temporaries_are_removed_live_ones_kept(work):
 
 @given(st.text(st.characters(blacklist_characters="/\0", blacklist_categories=("Cs",)),
                min_size=1, max_size=255))
+@example(".")
+@example("..")
 def test_temporary_names_fit_name_max(name):
+    # any last path part, "." and ".." too: the temporary is a hidden sibling of the folder
+    # the path names, within NAME_MAX, and recognised as that folder's by its stem
     if len(name.encode("utf-8")) > 255:
         name = name.encode("utf-8")[:255].decode("utf-8", "ignore") or "x"
+    target = Path("/x/y") / name
+    folder = Path(os.path.realpath(target))
     for tag in ("tmp", "old"):
-        tmp = output.temporary_name(Path("/x") / name, tag)
+        tmp = output.temporary_name(target, tag)
         assert len(tmp.name.encode("utf-8")) <= 255
-        assert tmp.parent == Path("/x") and tmp.name.startswith(".")
+        assert tmp.parent == folder.parent and tmp.name.startswith(".")
+        assert tmp.name not in (".", "..")
+        m = output._TEMP.match(tmp.name)
+        assert m is not None and m.group("stem") == output._stem(folder.name)
+
+
+def test_out_ending_in_dot_dot_writes_the_folder_it_names(work):
+    assert cli.main(argv("run", "new/sub/..")) == 0
+    assert output.marker_of(work / "new")["kind"] == "run"
+    assert [p.name for p in (work / "new").iterdir() if p.name.startswith(".")] == [output.MARKER]
 
 
 def test_a_long_scenario_name_runs(work):

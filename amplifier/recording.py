@@ -362,11 +362,16 @@ class RawRecord:
         if not self.spilled:
             return progress
         if self._releaser is None:
-            self._stop = threading.Event()
-            self._releaser = threading.Thread(target=_release_loop,
-                                              args=(weakref.ref(self), self._stop),
-                                              daemon=True, name="hpa-record-release")
-            self._releaser.start()
+            # the event first and the thread published only once started: an interrupt
+            # (SIGINT, SIGTERM) between any two of these lines leaves close() either no
+            # thread or a started one to join, and the event that stops an unpublished one
+            if self._stop is None:
+                self._stop = threading.Event()
+            releaser = threading.Thread(target=_release_loop,
+                                        args=(weakref.ref(self), self._stop),
+                                        daemon=True, name="hpa-record-release")
+            releaser.start()
+            self._releaser = releaser
 
         def tick(t: float) -> None:
             self.release()
@@ -409,9 +414,10 @@ class RawRecord:
         return out
 
     def close(self) -> None:
-        """Drop the maps and the files of a spilled record."""
-        if self._releaser is not None:
+        """Drop the maps and the files of a spilled record (stopping the releasing thread)."""
+        if self._stop is not None:
             self._stop.set()
+        if self._releaser is not None:
             self._releaser.join()
             self._releaser = None
         if self.spilled:

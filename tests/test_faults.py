@@ -408,6 +408,33 @@ def _verdict_numbers(v) -> dict:
     return out
 
 
+@pytest.mark.parametrize("started", [False, True])
+def test_interrupt_while_the_releaser_starts_leaves_a_record_close_can_close(
+        tmp_path, monkeypatch, started):
+    """A signal landing inside ``ticker`` (before or after the releasing thread starts) is
+    an exception there; the ``close`` that follows neither fails nor leaves the thread."""
+    record = recording.RawRecord(64, {"t": 1, "y": 2}, directory=tmp_path, in_memory_rows=8)
+    assert record.spilled
+    threads = []
+    real_start = recording.threading.Thread.start
+
+    def interrupted_start(thread):
+        threads.append(thread)
+        if started:
+            real_start(thread)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(recording.threading.Thread, "start", interrupted_start)
+    with pytest.raises(KeyboardInterrupt):
+        record.ticker(None)
+    monkeypatch.undo()
+    record.close()
+    assert len(threads) == 1
+    if started:
+        threads[0].join(timeout=60)
+    assert not threads[0].is_alive()
+
+
 def test_chunked_recording_is_identical(tmp_path, monkeypatch):
     """A run spilled to disk in chunks writes the same bytes and numbers as in memory."""
     s = scenario.load(ROOT / "scenarios" / "wall-contact.yaml", ["simulation.duration=3.0"])

@@ -36,15 +36,16 @@ __all__ = ["load", "simulate", "judge", "run", "compare", "Comparison", "plant_m
 # ---------------------------------------------------------------- scenarios
 
 
-def load(path_or_name: str | Path, overrides: Mapping[str, Any] | Sequence[str] | None = None
-         ) -> Scenario:
+def load(path_or_name: str | Path | Scenario,
+         overrides: Mapping[str, Any] | Sequence[str] | None = None) -> Scenario:
     """Read and validate a scenario, like ``hpa run SCENARIO --set ...`` does.
 
     Parameters
     ----------
-    path_or_name : str or Path
+    path_or_name : str, Path or Scenario
         A scenario YAML file, or the name of a bundled scenario (``hpa scenarios``) where no
-        such file exists.
+        such file exists; or a scenario already in memory, to vary it with ``overrides``
+        (the same as :meth:`amplifier.scenario.Scenario.with_overrides`).
     overrides : mapping or sequence of str, optional
         Fields to override by dotted path: ``{"actuator.heat_transfer.K": 2.0}`` (numbers,
         numpy's too, strings, booleans, None, lists and mappings of them), or ``--set``
@@ -66,22 +67,26 @@ def load(path_or_name: str | Path, overrides: Mapping[str, Any] | Sequence[str] 
     """
     from amplifier import arguments, scenario
 
+    if isinstance(path_or_name, scenario.Scenario):
+        return path_or_name.with_overrides(arguments.override_lines(overrides),
+                                           origin="overrides")
     if not arguments.is_path(path_or_name):
-        raise TypeError(f"path_or_name: expected a scenario file path (str or pathlib.Path) "
-                        f"or the name of a bundled scenario, got "
+        raise TypeError(f"path_or_name: expected a scenario file path (str or pathlib.Path), "
+                        f"the name of a bundled scenario or a Scenario, got "
                         f"{arguments.kind(path_or_name)}")
     return scenario.load(path_or_name, arguments.override_lines(overrides), origin="overrides")
 
 
 def _scenario(s: Scenario | str | Path) -> Scenario:
-    """``s`` itself, or the scenario loaded from a path or bundled name (a ``TypeError``
-    naming the ``scenario`` argument for anything else)."""
-    from amplifier import arguments
+    """The validated scenario: ``s`` itself (validated again if it was copied around
+    validation), or the scenario loaded from a path or bundled name (a ``TypeError`` naming
+    the ``scenario`` argument for anything else)."""
+    from amplifier import arguments, scenario
 
     arguments.scenario_source(s)
     if arguments.is_path(s):
         return load(s)
-    return s
+    return scenario.validated(s)
 
 
 def _with_controller(s: Scenario, controller: Any) -> Scenario:

@@ -21,6 +21,7 @@ files stay inside the scenario's folder.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -46,7 +47,7 @@ from amplifier.schema import (Profile, Strict, Table, number_or_equilibrium, rea
 __all__ = [
     "ScenarioError", "Scenario", "load", "loads", "from_dict", "dump", "to_dict",
     "apply_overrides", "table_files", "controller_configs", "with_controller", "controller_by_name",
-    "with_named_controller", "load_with_controller",
+    "with_named_controller", "load_with_controller", "validated", "override_lines",
     "Ambient", "Supply", "Gas", "ConductiveHeat", "AdiabaticHeat", "IsothermalHeat",
     "WallHeat", "Friction", "EndStop", "Initial", "Actuator", "OrificeValve",
     "Iso6358Valve", "Load", "ImpedanceHuman", "ForceHuman", "FreeEnvironment",
@@ -508,6 +509,9 @@ class Scenario(Strict):
 
     _base_dir: Optional[Path] = PrivateAttr(None)
     _source: str = PrivateAttr("<scenario>")
+    _validated: Optional[dict] = PrivateAttr(None)
+    """The field values as validation left them (:func:`validated`): a copy made around
+    validation (``model_copy(update=...)``, ``model_construct``) no longer holds them."""
 
     @property
     def base_dir(self) -> Path:
@@ -578,6 +582,34 @@ class Scenario(Strict):
         if issues:
             raise ValueError("; ".join(f"{dotted(p)}: {m}" for p, m in issues))
         return self
+
+    def with_overrides(self, overrides: Mapping[str, Any] | Sequence[str] | str,
+                       origin: str = "--set") -> "Scenario":
+        """A validated copy with fields overridden by dotted path, as ``--set`` does.
+
+        Parameters
+        ----------
+        overrides : mapping or sequence of str
+            ``{"actuator.heat_transfer.K": 2.0}``, or ``--set`` lines
+            ``["actuator.heat_transfer.K=2.0"]`` (the value parsed as YAML); list entries by
+            integer index (``environment.0.stiffness``).
+        origin : str
+            What the messages call the overrides: ``--set``, or ``overrides`` for the Python
+            API (:func:`amplifier.load`).
+
+        Returns
+        -------
+        Scenario
+            Same ``source`` and ``base_dir``; every field and cross-field check run again.
+
+        Raises
+        ------
+        ScenarioError
+            With every problem, in the words ``--set`` uses (``source: actuator.bore: must
+            be > 0 m, got -0.04 (from --set actuator.bore=-0.04)``).
+        """
+        return from_dict(to_dict(self), source=self.source, base_dir=self.base_dir,
+                         overrides=override_lines(overrides), origin=origin)
 
     def __eq__(self, other: object) -> bool:
         """Equal fields (``base_dir`` and ``source`` are not compared)."""
@@ -1155,7 +1187,63 @@ def _build(data: Any, source: str, base_dir: Path | None, lines: Mapping[tuple, 
         raise ScenarioError(problems or [f"{source}: invalid scenario"])
     scenario._source = source
     scenario._base_dir = base
-    return scenario
+    return mark_validated(scenario)
+
+
+def mark_validated(s: Scenario) -> Scenario:
+    """Record that ``s``'s fields are what validation produced (for :func:`validated`); only
+    for a scenario that was just validated, or copied with values known to be valid."""
+    s._validated = dict(s.__dict__)
+    return s
+
+
+def validated(s: Scenario) -> Scenario:
+    """``s`` where its fields are those validation produced, else ``s`` validated again.
+
+    A :class:`Scenario` is frozen, but pydantic's ``model_copy(update=...)`` and
+    ``model_construct`` make one without validating; what simulates calls this first, so no
+    such copy runs unchecked. The check of a validated scenario compares the field
+    objects by identity (microseconds); validating again costs a full :func:`from_dict`.
+
+    Returns
+    -------
+    Scenario
+        ``s``, or its validated equal (same ``source`` and ``base_dir``).
+
+    Raises
+    ------
+    TypeError
+        If ``s`` is not a :class:`Scenario`.
+    ScenarioError
+        With every problem, in the words of :func:`load`.
+    """
+    if not isinstance(s, Scenario):
+        raise TypeError(f"scenario: expected a Scenario (amplifier.load), got "
+                        f"{type(s).__name__}")
+    seen = s._validated
+    now = s.__dict__
+    if (seen is not None and seen.keys() == now.keys()
+            and all(seen[k] is v for k, v in now.items())):
+        return s
+    try:
+        data = to_dict(s)
+    except Exception as exc:  # a field holding something that is not scenario data at all
+        raise ScenarioError([f"{s.source}: cannot be validated: {exc}"]) from None
+    data.update({k: _plain(v) for k, v in now.items() if k not in type(s).model_fields})
+    return from_dict(data, source=s.source, base_dir=s.base_dir)
+
+
+def override_lines(overrides: Mapping[str, Any] | Sequence[str] | str | None) -> list[str]:
+    """``PATH=VALUE`` lines (``--set``) from a mapping ``{path: value}`` or a sequence of
+    lines (one line alone may be a string)."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str):
+        return [overrides]
+    if isinstance(overrides, Mapping):
+        # JSON is YAML 1.2: numbers round-trip exactly and strings stay strings
+        return [f"{path}={json.dumps(_plain(value))}" for path, value in overrides.items()]
+    return list(overrides)
 
 
 def from_dict(data: Mapping[str, Any], source: str = "<scenario>",
@@ -1247,7 +1335,7 @@ def load(path: str | Path, overrides: Sequence[str] = (), origin: str = "--set")
 
 def to_dict(s: Scenario) -> dict:
     """The scenario as plain data with every default filled in (what :func:`dump` writes)."""
-    data = s.model_dump(mode="json")
+    data = s.model_dump(mode="json", warnings=False)
     if len(data["environment"]) == 1:
         data["environment"] = data["environment"][0]
     return data
@@ -1333,11 +1421,11 @@ def with_controller(s: Scenario, config: BaseModel | Mapping[str, Any]) -> Scena
         cfg, issues = _validate_controller(config, ("controller",))
         if cfg is None:
             raise ScenarioError(_format(issues, s.source, {}, ()))
-    new = s.model_copy(update={"controller": cfg})
+    new = validated(s).model_copy(update={"controller": cfg})
     issues = _cross_checks(new, s.base_dir, tables=True)
     if issues:
         raise ScenarioError(_format(issues, s.source, {}, ()))
-    return new
+    return mark_validated(new)
 
 
 SHARED_CONTROLLER_KEYS = ("rho", "virtual_mass")

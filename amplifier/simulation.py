@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from amplifier import assemble, integrate, plant, profiles, recording
+from amplifier import assemble, integrate, plant, profiles, recording, scenario
 from amplifier import compiled as _compiled
 from amplifier.loop import state_text, unphysical  # noqa: F401 (re-exported)
 from amplifier.physics import joint_storage, storage
@@ -103,8 +103,11 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     function of the raw record's fields (``t, states, outputs, u, ref, ctrl``) whose mapping
     becomes the trajectory's columns, called once, or block by block for a long run (a
     sweep's compiled summary, :mod:`amplifier.summary`, returns none).
+    Raises :class:`amplifier.scenario.ScenarioError` for a scenario copied around validation
+    (``model_copy(update=...)``) into one that is not valid (:func:`amplifier.scenario.validated`).
     """
     wall0 = time.perf_counter()
+    s = scenario.validated(s)
     sim = s.simulation
     period = 0.0 if sim.control_rate is None else 1.0 / sim.control_rate
     if controller is None:

@@ -42,7 +42,7 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from amplifier import sweeps, workers
+from amplifier import scenario, sweeps, workers
 from amplifier import progress as progress_cli
 
 PENALTY = 1.0e12
@@ -286,7 +286,7 @@ def worst_scenario(ctx: sweeps.Context, values: Sequence[float], controller: str
     note = ("worst case found by hpa worst: "
             + ", ".join(f"{p}={sweeps._fmt(v)}" for p, v in zip(ctx.paths, values)))
     desc = f"{s.description.strip()} ({note})" if s.description.strip() else note
-    return s.model_copy(update={"description": desc})
+    return scenario.mark_validated(s.model_copy(update={"description": desc}))
 
 
 def write(out: Path, ctx: sweeps.Context, axes: Sequence[sweeps.Axis], controller: str | None,

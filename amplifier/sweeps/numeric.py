@@ -55,6 +55,8 @@ class NumericVariants:
                 raw[head] = [raw[head]]  # one mapping indexed as a list (as --set does)
             if not _set(raw, [head] + rest, value):
                 return None
+        from amplifier import scenario
+
         s = self.base.model_copy()
         validator = type(s).__pydantic_validator__
         try:
@@ -62,7 +64,7 @@ class NumericVariants:
                 validator.validate_assignment(s, name, raw[name])
         except (ValidationError, ValueError):
             return None
-        return s
+        return scenario.mark_validated(s)
 
 
 def _copy(node: Any) -> Any:

@@ -3,8 +3,9 @@
 A wheel carries them, so they work outside a clone of the repository (a clone also has
 the top-level ``scenarios`` link to the same folder). This module lists them
 (:func:`names`, :func:`describe`), resolves a bundled name to its file
-(:func:`resolve`, used by :func:`amplifier.scenario.load` when no file of that name
-exists), and brings the commands ``hpa scenarios`` and ``hpa init NAME [DIR]``.
+(:func:`resolve`), finds the file a command's scenario argument names (:func:`locate`:
+a file, else ``./NAME.yaml``, else the bundled one; :func:`note` says which), and brings the
+commands ``hpa scenarios`` and ``hpa init NAME [DIR]``.
 """
 
 from __future__ import annotations
@@ -55,6 +56,46 @@ def resolve(name: str | os.PathLike) -> Path | None:
     if not _NAME.fullmatch(text) or text not in names():
         return None
     return folder() / f"{text}{SUFFIX}"
+
+
+def locate(path_or_name: str | os.PathLike) -> tuple[Path, str | None]:
+    """The file a command's ``SCENARIO`` argument names, and the bundled name it was chosen
+    by (None when it was not a bundled one).
+
+    In this order (docs/reference.md): an existing file of that path; for a bare name
+    (``paper-sinusoid``), ``./NAME.yaml`` in the current folder (a copy from ``hpa init``,
+    perhaps edited, wins over the original); the bundled scenario of that name. Otherwise
+    the path itself (whose reading then fails with "no such file").
+    """
+    path = Path(path_or_name)
+    if path.exists() or path.is_symlink():
+        return path, None
+    text = os.fspath(path_or_name)
+    if _NAME.fullmatch(text):
+        here = Path(f"{text}{SUFFIX}")
+        if here.exists() or here.is_symlink():
+            return here, None
+        found = resolve(text)
+        if found is not None:
+            return found, text
+    return path, None
+
+
+def note(path_or_name: str | os.PathLike) -> str | None:
+    """The line that says which scenario a bare name ran: this folder's ``NAME.yaml`` or
+    the bundled one (None for a path, or a name that names nothing)."""
+    text = os.fspath(path_or_name)
+    path = Path(text)
+    if not _NAME.fullmatch(text) or path.exists() or path.is_symlink():
+        return None
+    found, bundled = locate(text)
+    if bundled is not None:
+        return f"scenario {text}: the bundled one ({found})"
+    if found != path:
+        shadowed = (" (this folder's file, not the bundled scenario of that name)"
+                    if resolve(text) is not None else "")
+        return f"scenario {text}: ./{found}{shadowed}"
+    return None
 
 
 def describe(name: str) -> str:

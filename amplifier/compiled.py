@@ -43,6 +43,7 @@ import sys
 import time
 import types
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -461,6 +462,14 @@ class Kernels:
 _KERNELS: Kernels | None = None
 _INTERPRETED: Copies | None = None
 _BUILD_SECONDS = 0.0
+_STAMP = ""
+"""The :func:`source_stamp` the kernels were built with."""
+_WARMED: Kernels | None = None
+"""The kernels :func:`warmup` has called every signature of, in this process."""
+
+COMPILE_NOTICE = ("compiling the simulator's core (first run, about 20-40 s; cached "
+                  "afterwards in {folder})")
+"""What :func:`announce` says before a compile that the disk cache will not spare."""
 
 
 def _njit(func, inline):
@@ -478,7 +487,7 @@ def kernels(use: bool | None = None) -> Kernels | None:
     ``use``: ``None`` means compiled when :func:`available`, ``False`` never, ``True``
     always (``ImportError`` without numba).
     """
-    global _KERNELS, _BUILD_SECONDS
+    global _KERNELS, _BUILD_SECONDS, _STAMP
     if use is False:
         return None
     if not available():
@@ -492,7 +501,8 @@ def kernels(use: bool | None = None) -> Kernels | None:
         _import_numba()
         t0 = time.perf_counter()
         with deferred_signals():  # the dispatchers are made whole (compiled later, on use)
-            _install_locator(source_stamp(), cache_dir())
+            _STAMP = source_stamp()
+            _install_locator(_STAMP, cache_dir())
             _KERNELS = Kernels(Copies(_njit, compiled=True))
         _BUILD_SECONDS = time.perf_counter() - t0
     return _KERNELS
@@ -519,17 +529,50 @@ def law_module(fast: Kernels | None, flat: protocol.FlatLaw):
     return (interpreted() if fast is None else fast.copies).law(flat)
 
 
-def warmup() -> float:
+def _ready_marker() -> Path:
+    """The file that says the disk cache holds every signature of these sources for this
+    CPU: named by the source stamp and numba's machine key (the target triple, CPU name
+    and features its cache index is keyed on), so another CPU or an edit makes a new one."""
+    try:
+        from numba.core.registry import cpu_target
+
+        machine = repr(cpu_target.target_context.codegen().magic_tuple())
+    except Exception:  # another numba's internals: the stamp alone
+        machine = ""
+    key = hashlib.sha256(f"{_STAMP} {machine}".encode()).hexdigest()[:16]
+    return cache_dir() / f"ready-{key}"
+
+
+def announce(line: str) -> None:
+    """Say ``line`` on standard error (the terminal), before a long compile starts."""
+    print(f"hpa: {line}", file=sys.stderr, flush=True)
+
+
+def warmup(notify: Callable[[str], None] | None = None) -> float:
     """Compile (or load from the disk cache) the core and the loop of the first registered
     controller's law (:func:`amplifier.controllers.registry.names`, the commonest); each
     other law's loop is compiled when first used (:attr:`Batch.compile_seconds`).
 
-    Returns the seconds it took: the compile time on a cold cache, the load time on a warm
-    one. Idempotent and cheap once done in a process.
+    Parameters
+    ----------
+    notify : callable, optional
+        Called with :data:`COMPILE_NOTICE` before a compile, when the disk cache does not
+        hold these kernels for this CPU yet (:func:`announce` prints it), so that 20-40 s
+        of silence is explained.
+
+    Returns
+    -------
+    float
+        The seconds it took: the compile time on a cold cache, the load time on a warm
+        one, 0 once done in this process.
     """
+    global _WARMED
     k = kernels()
-    if k is None:
+    if k is None or _WARMED is k:
         return 0.0
+    marker = _ready_marker()
+    if notify is not None and not marker.exists():
+        notify(COMPILE_NOTICE.format(folder=cache_dir()))
     t0 = time.perf_counter()
     from amplifier.controllers import registry
     from amplifier.controllers.base import PlantInfo
@@ -560,7 +603,13 @@ def warmup() -> float:
     rec = np.empty((2, n)), np.empty((2, plant.N_OUTPUTS))
     k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), np.zeros(2), 1.0,
               287.05, 1.4, 293.15, 100.0, 0.01)
-    return time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    _WARMED = k
+    try:
+        marker.touch()
+    except OSError:  # a read-only cache folder: the notice may repeat, nothing else
+        pass
+    return seconds
 
 
 # ----------------------------------------------------------------------- the batch path

@@ -20,7 +20,7 @@ from typing import IO, Any, Callable, Mapping
 
 import numpy as np
 
-from amplifier import output, recording, safe_files
+from amplifier import output, provenance, recording, safe_files
 from amplifier.budget import RunBudget, cause, dominant
 from amplifier.passivity import Verdict, resolved
 from amplifier.trajectory import COLUMNS, Trajectory, units
@@ -28,8 +28,8 @@ from amplifier.trajectory import COLUMNS, Trajectory, units
 REPORT_KEYS = ("scenario", "controller", "status", "reason", "t_reached", "stop_state",
                "passive", "trusted", "trust_reason", "storage", "tolerance",
                "c2", "min_supplied", "min_margin", "violations", "max_generation", "budget",
-               "storages",
-               "energy_balance", "tracking", "air", "solver", "rho", "diagnostics", "units")
+               "storages", "energy_balance", "tracking", "air", "solver", "source", "rho",
+               "diagnostics", "units")
 """The keys of ``report.json``, in the order written."""
 
 MAX_VIOLATION_ROWS = 20
@@ -253,6 +253,7 @@ def report_dict(traj: Trajectory, verdict: Verdict, budget: RunBudget | None = N
         "stop_state": stop_state,
         **_with_budget(verdict.to_dict(), budget),
         "solver": traj.solver,
+        "source": traj.source,
         "rho": traj.rho,
         "diagnostics": traj.diagnostics,
         "units": units(timeseries_columns(traj, verdict)),
@@ -555,6 +556,17 @@ def _budget_lines(verdict: Verdict, budget: RunBudget) -> list[str]:
     return lines
 
 
+def _source_text(source: Mapping[str, Any] | None) -> str:
+    """``report.md``'s source row: the scenario file (and bundled name) and the versions."""
+    source = source or {}
+    where = f"`{source.get('scenario', 'n/a')}`"
+    if source.get("bundled"):
+        where += f" (bundled {source['bundled']})"
+    names = ("amplifier", *provenance.LIBRARIES, "python")
+    versions = ", ".join(f"{n} {source[n]}" for n in names if source.get(n))
+    return f"{where}; {versions}" if versions else where
+
+
 def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str],
                     budget: RunBudget | None = None) -> str:
     """``report.md``: the verdict in its first line, then tables, a reading guide, figures.
@@ -636,6 +648,7 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str],
         ("solver", f"{solver.get('method', 'n/a')}, "
                    f"{_num(solver.get('rhs_evaluations'))} right-hand-side evaluations, "
                    f"wall time {_num(solver.get('wall_time'), 's', 3)}"),
+        ("source", _source_text(traj.source)),
     ]
     lines += ["## Key numbers", "", "| quantity | value |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in rows]

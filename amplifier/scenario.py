@@ -509,6 +509,7 @@ class Scenario(Strict):
 
     _base_dir: Optional[Path] = PrivateAttr(None)
     _source: str = PrivateAttr("<scenario>")
+    _bundled: Optional[str] = PrivateAttr(None)
     _validated: Optional[dict] = PrivateAttr(None)
     """The field values as validation left them (:func:`validated`): a copy made around
     validation (``model_copy(update=...)``, ``model_construct``) no longer holds them."""
@@ -524,6 +525,12 @@ class Scenario(Strict):
     def source(self) -> str:
         """The file name used in messages."""
         return self._source
+
+    @property
+    def bundled(self) -> str | None:
+        """The bundled scenario's name when this one was loaded by it (``hpa run
+        paper-sinusoid``), else None."""
+        return self._bundled
 
     @property
     def initial_temperature(self) -> float:
@@ -608,8 +615,10 @@ class Scenario(Strict):
             With every problem, in the words ``--set`` uses (``source: actuator.bore: must
             be > 0 m, got -0.04 (from --set actuator.bore=-0.04)``).
         """
-        return from_dict(to_dict(self), source=self.source, base_dir=self.base_dir,
-                         overrides=override_lines(overrides), origin=origin)
+        new = from_dict(to_dict(self), source=self.source, base_dir=self.base_dir,
+                        overrides=override_lines(overrides), origin=origin)
+        new._bundled = self._bundled
+        return new
 
     def __eq__(self, other: object) -> bool:
         """Equal fields (``base_dir`` and ``source`` are not compared)."""
@@ -1230,7 +1239,9 @@ def validated(s: Scenario) -> Scenario:
     except Exception as exc:  # a field holding something that is not scenario data at all
         raise ScenarioError([f"{s.source}: cannot be validated: {exc}"]) from None
     data.update({k: _plain(v) for k, v in now.items() if k not in type(s).model_fields})
-    return from_dict(data, source=s.source, base_dir=s.base_dir)
+    new = from_dict(data, source=s.source, base_dir=s.base_dir)
+    new._bundled = s._bundled
+    return new
 
 
 def override_lines(overrides: Mapping[str, Any] | Sequence[str] | str | None) -> list[str]:
@@ -1310,15 +1321,11 @@ def load(path: str | Path, overrides: Sequence[str] = (), origin: str = "--set")
         With every problem found (unreadable file, YAML syntax, python tags, duplicate
         keys, unknown keys, bad values, cross-field checks, missing table files).
     """
-    source = str(path)
-    p = Path(path)
-    hint = ""
-    if not (p.exists() or p.is_symlink()):  # a bundled name (docs/reference.md)
-        from amplifier import bundled
+    from amplifier import bundled
 
-        found = bundled.resolve(path)
-        p, source = (found, str(found)) if found is not None else (p, source)
-        hint = bundled.not_found_hint(path)
+    p, name = bundled.locate(path)  # a file, else ./NAME.yaml, else a bundled name
+    source = str(p) if p != Path(path) else str(path)
+    hint = bundled.not_found_hint(path) if not (p.exists() or p.is_symlink()) else ""
     try:
         text = read_limited(p, MAX_SCENARIO_BYTES, "scenario file").decode("utf-8")
     except FileNotFoundError:
@@ -1329,8 +1336,10 @@ def load(path: str | Path, overrides: Sequence[str] = (), origin: str = "--set")
         raise ScenarioError([f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})"]) from None
     except OSError as exc:
         raise ScenarioError([f"{source}: cannot read: {exc.strerror or exc}"]) from None
-    return loads(text, source=source, base_dir=p.absolute().parent, overrides=overrides,
-                 origin=origin)
+    s = loads(text, source=source, base_dir=p.absolute().parent, overrides=overrides,
+              origin=origin)
+    s._bundled = name
+    return s
 
 
 def to_dict(s: Scenario) -> dict:

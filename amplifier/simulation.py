@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from amplifier import assemble, integrate, plant, profiles, recording, scenario
+from amplifier import assemble, integrate, plant, profiles, provenance, recording, scenario
 from amplifier import compiled as _compiled
 from amplifier.loop import state_text, unphysical  # noqa: F401 (re-exported)
 from amplifier.physics import joint_storage, storage
@@ -106,8 +106,11 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     Raises :class:`amplifier.scenario.ScenarioError` for a scenario copied around validation
     (``model_copy(update=...)``) into one that is not valid (:func:`amplifier.scenario.validated`).
     """
-    wall0 = time.perf_counter()
     s = scenario.validated(s)
+    fast = _compiled.kernels(compiled)  # None: the pure-Python path
+    if fast is not None:  # compiled or loaded now, so that wall_time is the simulation alone
+        _compiled.warmup(notify=_compiled.announce)
+    wall0 = time.perf_counter()
     sim = s.simulation
     period = 0.0 if sim.control_rate is None else 1.0 / sim.control_rate
     if controller is None:
@@ -119,7 +122,6 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
                         rod=model.p("actuator") != 0.0)
     y = assemble.initial_state(s, model)
     atol = tolerances(model, y, sim.rtol)
-    fast = _compiled.kernels(compiled)  # None: the pure-Python path
     batch = _compiled.batch_for(fast, s, controller, model, None if sense.ideal else sense)
     if batch.continuous:  # the law in the right-hand side: the grid is the output samples
         times, is_out, is_ctl = sample_times(sim.duration, sim.output_rate, sim.output_rate)
@@ -167,7 +169,8 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
                       rho=controller.rho, status=status, reason=reason,
                       has_force_reference=has_ref,
                       has_position_reference=s.human.model == "impedance",
-                      solver=solver, diagnostics=controller.diagnostics())
+                      solver=solver, diagnostics=controller.diagnostics(),
+                      source=provenance.source(s))
 
 
 def _method_text(method: str, fast: bool, batch) -> str:

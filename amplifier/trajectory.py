@@ -113,6 +113,9 @@ class Trajectory:
     tolerance : float or None
         The scenario's ``monitor.tolerance`` J where known: the default of
         :func:`amplifier.judge`.
+    source : dict
+        Where the scenario came from and the versions that computed the run
+        (:func:`amplifier.provenance.source`; ``report.json``'s ``source``).
     """
 
     scenario: str
@@ -126,6 +129,7 @@ class Trajectory:
     solver: dict = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
     tolerance: float | None = None
+    source: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]

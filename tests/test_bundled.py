@@ -5,7 +5,9 @@
 - ``hpa scenarios`` lists each one with its description, one line each;
 - ``hpa init NAME [DIR]`` copies one byte for byte, never replaces a file, and refuses an
   unknown name naming the available ones (exit 2, nothing written);
-- a bundled name works wherever a scenario file does, a real file of that name wins.
+- a bundled name works wherever a scenario file does; a real file of that name wins, and
+  so does ``./NAME.yaml`` (a copy from ``hpa init``); a command given a bare name says on
+  stderr which file it ran.
 """
 
 from __future__ import annotations
@@ -140,6 +142,57 @@ def test_commands_take_a_bundled_name(tmp_path, monkeypatch, capsys):
                      "--out", str(tmp_path / "r")])
     assert code in (0, 1)
     assert (tmp_path / "r" / "report.json").is_file()
+
+
+@pytest.mark.parametrize("command", ["run", "validate", "compare", "sweep", "worst", "linear"])
+def test_a_name_prefers_this_folders_file_and_says_which_ran(command, tmp_path, monkeypatch,
+                                                              capsys):
+    """``hpa init NAME`` then an edit then ``hpa CMD NAME`` runs the edited copy, says so on
+    stderr, and records it in report.json's source; without the copy, the bundled one."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(cli, "COMMANDS", {})  # nothing runs: only which file was chosen
+    seen = []
+
+    def record(args):
+        seen.append(scenario.load(args.scenario))
+        return 0
+
+    cli._load_command_modules()
+    real = cli.COMMANDS[command]
+    cli.register(command, record, real.help, real.configure)
+    monkeypatch.setattr(cli, "_load_command_modules", lambda: None)
+    extra = {"sweep": ["--vary", "load.mass=1,2"], "worst": ["--vary", "load.mass=1:2"]}
+    assert cli.main([command, "gas-spring", *extra.get(command, [])]) == 0
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith(f"hpa {command}: scenario gas-spring: the bundled one (")
+    assert seen[-1].bundled == "gas-spring"
+    assert cli.main(["init", "gas-spring"]) == 0
+    edited = (tmp_path / "gas-spring.yaml").read_text().replace("name: gas-spring",
+                                                                  "name: my-gas-spring")
+    (tmp_path / "gas-spring.yaml").write_text(edited)
+    capsys.readouterr()
+    assert cli.main([command, "gas-spring", *extra.get(command, [])]) == 0
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line == (f"hpa {command}: scenario gas-spring: ./gas-spring.yaml (this folder's "
+                    f"file, not the bundled scenario of that name)")
+    assert seen[-1].name == "my-gas-spring" and seen[-1].bundled is None
+    # a path is what it says: no line
+    assert cli.main([command, "gas-spring.yaml", *extra.get(command, [])]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_the_locate_order(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert bundled.locate("wall-contact") == (PACKAGE_FOLDER / "wall-contact.yaml",
+                                              "wall-contact")
+    (tmp_path / "wall-contact.yaml").write_text("x")
+    assert bundled.locate("wall-contact") == (Path("wall-contact.yaml"), None)
+    (tmp_path / "wall-contact").write_text("x")  # a file of exactly that name wins
+    assert bundled.locate("wall-contact") == (Path("wall-contact"), None)
+    assert bundled.note("wall-contact") is None
+    assert bundled.locate("no-such") == (Path("no-such"), None)
+    (tmp_path / "mine.yaml").write_text("x")  # a name that is only this folder's
+    assert bundled.note("mine") == "scenario mine: ./mine.yaml"
 
 
 @pytest.mark.parametrize("name", bundled.names())

@@ -1,7 +1,7 @@
 """The ``hpa`` command line (docs/reference.md): argument parsing, signals and exit codes only.
 
 One module per command (:mod:`amplifier.cli.run`, ``compare``, ``validate``, ``listing``
-(``hpa list``), ``bundled`` (``hpa scenarios``, ``hpa init``), ``sweep``, ``worst``,
+(``hpa list``), ``bundled`` (``hpa scenarios``, ``hpa init``), ``schema``, ``sweep``, ``worst``,
 ``linear``, ``paper``) holds its ``argparse`` wiring and the function that runs it; this
 package holds what they share: the exit codes, the errors, the signals and the registry.
 Subcommands are registered in one place, :data:`COMMANDS`, with :func:`register`: a name,
@@ -100,7 +100,8 @@ COMMANDS: dict[str, Command] = {}
 """The subcommands, in the order ``hpa --help`` lists them."""
 
 COMMAND_MODULES: tuple[str, ...] = tuple(f"amplifier.cli.{m}" for m in (
-    "run", "compare", "validate", "listing", "bundled", "sweep", "worst", "linear", "paper"))
+    "run", "compare", "validate", "listing", "bundled", "schema", "sweep", "worst", "linear",
+    "paper"))
 """Modules that add subcommands through ``register_commands(register)``, in the order
 ``hpa --help`` lists them: one module per command (its arguments, and the function that
 runs it and maps the outcome to an exit code)."""
@@ -145,6 +146,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 # ---------------------------------------------------------------- entry point
+
+
+def _say_which_scenario(args: argparse.Namespace) -> None:
+    """One line on stderr when the ``SCENARIO`` argument is a bare name: whether it ran
+    ``./NAME.yaml`` or the bundled scenario (:func:`amplifier.bundled.note`)."""
+    name = getattr(args, "scenario", None)
+    if isinstance(name, str):
+        from amplifier import bundled
+
+        line = bundled.note(name)
+        if line:
+            print(f"hpa {args.command}: {line}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -207,6 +220,7 @@ def _run_command(args: argparse.Namespace) -> int:
         # run that goes wrong says so in its status and reason
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
+            _say_which_scenario(args)
             return COMMANDS[args.command].run(args)
         except ScenarioError as exc:
             for line in exc.problems:

@@ -17,7 +17,7 @@ LIBRARY = PACKAGE.parent
 def test_every_command_comes_from_its_module_of_the_cli_package():
     cli._load_command_modules()
     assert list(cli.COMMANDS) == ["run", "compare", "validate", "list", "scenarios", "init",
-                                  "sweep", "worst", "linear", "paper"]
+                                  "schema", "sweep", "worst", "linear", "paper"]
     for name, cmd in cli.COMMANDS.items():
         assert cmd.run.__module__.startswith("amplifier.cli."), (name, cmd.run.__module__)
         assert cmd.run.__module__ in cli.COMMAND_MODULES, name

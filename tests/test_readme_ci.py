@@ -68,3 +68,49 @@ def test_readme_scenario_table_lists_the_bundle(capsys):
     names = [row[0].strip("`") for row in rows]
     assert sorted(names) == listed
     assert all(len(row) == 2 and row[1] for row in rows)
+
+
+def _lower_bounds() -> dict[str, str]:
+    """``{distribution: lowest version}`` of every dependency and test dependency in
+    pyproject.toml (``name[extra]>=X``; an extra's own distributions are listed in
+    :data:`EXTRA_DISTRIBUTIONS`)."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    out = {}
+    for req in project["dependencies"] + project["optional-dependencies"]["test"]:
+        m = re.fullmatch(r"([A-Za-z0-9_.-]+)(?:\[([a-z,]+)\])?>=([0-9][0-9a-z.]*)", req)
+        assert m, f"pyproject.toml: {req!r}: every dependency needs a lower bound name>=X"
+        name, extras, version = m.groups()
+        out[name.lower()] = version
+        for extra in (extras or "").split(","):
+            for dist in EXTRA_DISTRIBUTIONS.get((name.lower(), extra), ()):
+                out[dist] = version
+    return out
+
+
+EXTRA_DISTRIBUTIONS = {("dask", "distributed"): ("distributed",)}
+"""Distributions an extra brings that are released in step with their package."""
+
+
+def test_ci_tests_the_lower_bounds():
+    """``.ci/oldest.txt`` pins every dependency at the lower bound pyproject.toml claims,
+    and ``.ci/run`` installs exactly that into a venv of its own and runs the suite there."""
+    pins = {}
+    for line in (ROOT / ".ci" / "oldest.txt").read_text(encoding="utf-8").splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, _, version = line.partition("==")
+            pins[name.strip().lower()] = version.strip()
+    bounds = _lower_bounds()
+    assert {k: pins.get(k) for k in bounds} == bounds
+    text = "\n".join(CI)
+    assert "-c .ci/oldest.txt" in text and ".venv-oldest" in text
+    assert re.search(r"\.venv-oldest/bin/python -m pytest", text)
+
+
+def test_ci_runs_the_suite_in_a_random_order_and_prints_the_seed():
+    text = "\n".join(CI)
+    assert re.search(r"pytest .*-p randomly .*--randomly-seed=\"?\$seed\"? "
+                     r".*--hypothesis-seed=\"?\$seed", text)
+    assert re.search(r"echo .*\$seed", text)

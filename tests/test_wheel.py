@@ -41,11 +41,12 @@ class Venv:
         self.env["VIRTUAL_ENV"] = str(root)
         self.env["PATH"] = f"{self.bin}{os.pathsep}{self.env.get('PATH', '')}"
 
-    def __call__(self, program: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    def __call__(self, program: str, *args: str, cwd: Path, **env: str
+                 ) -> subprocess.CompletedProcess:
         exe = shutil.which(program, path=str(self.bin))
         assert exe is not None and Path(exe).parent == self.bin, f"no {program} in {self.bin}"
-        return subprocess.run([exe, *args], cwd=cwd, env=self.env, capture_output=True,
-                              text=True, timeout=TIMEOUT)
+        return subprocess.run([exe, *args], cwd=cwd, env={**self.env, **env},
+                              capture_output=True, text=True, timeout=TIMEOUT)
 
 
 def _check(proc: subprocess.CompletedProcess, *codes: int) -> subprocess.CompletedProcess:
@@ -67,6 +68,7 @@ def venv(tmp_path_factory) -> Venv:
     (wheel,) = dist.glob("amplifier-*.whl")
     subprocess.run([sys.executable, "-m", "venv", str(work / "venv")], check=True, timeout=TIMEOUT)
     v = Venv(work / "venv")
+    v.wheel = wheel
     _check(v("python", "-m", "pip", "install", "-q", "--upgrade", "pip", cwd=work))
     _check(v("python", "-m", "pip", "install", "-q", str(wheel), cwd=work))
     return v
@@ -166,3 +168,38 @@ def test_linear(venv, empty):
     _check(venv("hpa", "linear", "paper-sinusoid", "--frequencies", "1",
                 "--set", "simulation.duration=0.5", "--out", "l", cwd=empty))
     assert any((empty / "l").iterdir())
+
+
+def test_the_wheel_installs_one_top_level_package(venv):
+    import zipfile
+
+    names = zipfile.ZipFile(venv.wheel).namelist()
+    tops = {n.split("/", 1)[0] for n in names if not n.split("/", 1)[0].endswith(".dist-info")}
+    assert tops == {"amplifier"}, tops
+    assert any(n.startswith("amplifier/controllers/") for n in names)
+
+
+NOTEBOOK = """
+import amplifier
+s = amplifier.load("paper-sinusoid", {"simulation.duration": 0.05})
+traj = amplifier.simulate(s)
+verdict = amplifier.judge(traj)
+print(traj.status, verdict.passive, traj.solver["wall_time"])
+"""
+
+
+def test_simulate_beside_a_foreign_controllers_package(venv, empty, tmp_path):
+    """A folder with a ``controllers`` package of its own (a distribution of that name
+    exists on the package index) does not shadow the amplifier's; the first run on an
+    empty compile cache says it compiles, the next does not."""
+    own = empty / "controllers"
+    own.mkdir()
+    (own / "__init__.py").write_text("raise ImportError('the folder\'s own controllers package')\n")
+    (own / "base.py").write_text("raise ImportError('the folder\'s own controllers.base')\n")
+    (empty / "notebook.py").write_text(NOTEBOOK)
+    cache = tmp_path / "numba-cache"
+    first = _check(venv("python", "notebook.py", cwd=empty, NUMBA_CACHE_DIR=str(cache)))
+    assert first.stdout.split()[:2] == ["ok", "True"]
+    assert "compiling the simulator's core" in first.stderr
+    again = _check(venv("python", "notebook.py", cwd=empty, NUMBA_CACHE_DIR=str(cache)))
+    assert again.stdout.split()[:2] == ["ok", "True"] and "compiling" not in again.stderr

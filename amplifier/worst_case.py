@@ -145,6 +145,15 @@ class Search:
         values = self.values(z)
         return self._score(values, _result(sweeps.run_variant(self.ctx, values, self.controller)))
 
+    def capped(self, z) -> float:
+        """The objective for an optimiser written in C (DIRECT): past the budget it scores
+        :data:`PENALTY` without running instead of raising, because scipy's DIRECT turns an
+        exception raised in its callback into a ``SystemError`` (scipy <= 1.15 calls a few
+        more points than ``maxfun``)."""
+        if len(self.history) >= self.budget:
+            return PENALTY
+        return self(z)
+
     def map(self, func, points) -> list[float]:
         """``workers=`` of differential evolution: a generation in parallel.
 
@@ -258,7 +267,7 @@ def search(ctx: sweeps.Context, axes: Sequence[sweeps.Axis], *, controller: str 
             res = optimize.dual_annealing(obj, bounds, maxfun=budget, no_local_search=True,
                                           **_seed_kw(optimize.dual_annealing, seed))
         elif method == "direct":
-            res = optimize.direct(obj, bounds, maxfun=budget)
+            res = optimize.direct(obj.capped, bounds, maxfun=budget)
         else:
             raise ValueError(f"unknown method {method!r} (one of {', '.join(METHODS)})")
         summary.update(message=str(getattr(res, "message", "")), nfev=int(getattr(res, "nfev", 0)))

@@ -91,6 +91,26 @@ def test_bad_paths_are_bad_input():
 # ------------------------------------------------------------------ sweeps
 
 
+def books_roundoff(s, result) -> float:
+    """J by which two implementations of one run's books may differ: a sweep's row (the
+    compiled summary, :mod:`amplifier.summary`) and :func:`amplifier.runner.run` (the monitor
+    over the columns).
+
+    ``min_margin = c2 + min_t supplied(t)``. ``c2 = S(0)`` holds the exergy ``W_ex(0)``, whose
+    terms (``m cv T``, ``p V``, ``m cv T0 ln(T/T0)``, ...) are each at most ``pV
+    gamma/(gamma-1)`` and come from ``log``/``pow`` evaluated by numba in one path and by
+    numpy (SIMD code on some CPUs and numpy versions) in the other, each within a few ulp:
+    ``32 eps`` of that scale bounds it. ``supplied`` is the same sum of the same products in
+    both, to at most ``4 n eps max|supplied|`` if an order differs.
+    """
+    cols = result.trajectory.columns
+    pv = abs(float(cols["m"][0]) * s.gas.R * float(cols["T"][0]))
+    scale = pv * s.gas.gamma / (s.gas.gamma - 1.0) + abs(result.verdict.main.c2)
+    n = len(cols["t"])
+    eps = np.finfo(float).eps
+    return 32 * eps * scale + 4 * n * eps * float(np.max(np.abs(cols["supplied"])))
+
+
 def test_sweep_rows_equal_single_runs(tmp_path):
     ctx, axes = _ctx()
     res = sweep.run_sweep(ctx, axes, tmp_path / "sw", controllers=["force_scaling", "closed"],
@@ -113,7 +133,8 @@ def test_sweep_rows_equal_single_runs(tmp_path):
         one = runner.run(s, None, plots=False)
         v = one.verdict
         assert r["status"] == one.trajectory.status == "ok"
-        assert r["min_margin"] == v.main.min_margin
+        assert r["min_margin"] == pytest.approx(v.main.min_margin, rel=0,
+                                                abs=books_roundoff(s, one))
         assert r["passive"] == v.passive
         for name in ("exergy", "adiabatic", "isothermal"):
             assert r[f"passive_{name}"] == v.storages[name].passive
@@ -268,12 +289,14 @@ def test_worst_case_replays_exactly(tmp_path, method):
     assert best["min_margin"] == min(h["min_margin"] for h in history if h["status"] == "ok")
     doc = worst.write(tmp_path, ctx, axes, None, best, history, summary, 10, 1, 0.0)
     assert json.loads((tmp_path / "worst.json").read_text())["worst"]["values"] == best["values"]
-    assert doc["worst"]["replay_min_margin"] == best["min_margin"]
     s = scenario.load(tmp_path / "worst.yaml")
     assert s.controller.rho == best["values"]["controller.rho"]
     assert s.human.damping == best["values"]["human.damping"]
     again = runner.run(s, None, plots=False)
-    assert again.verdict.main.min_margin == best["min_margin"]
+    # the search scored by the compiled summary, the replay by the monitor: the same run
+    assert again.verdict.main.min_margin == doc["worst"]["replay_min_margin"]
+    assert doc["worst"]["replay_min_margin"] == pytest.approx(best["min_margin"], rel=0,
+                                                              abs=books_roundoff(s, again))
 
 
 def test_cli_worst(tmp_path, capsys):

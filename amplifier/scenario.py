@@ -1212,7 +1212,8 @@ def validated(s: Scenario) -> Scenario:
     A :class:`Scenario` is frozen, but pydantic's ``model_copy(update=...)`` and
     ``model_construct`` make one without validating; what simulates calls this first, so no
     such copy runs unchecked. The check of a validated scenario compares the field
-    objects by identity (microseconds); validating again costs a full :func:`from_dict`.
+    objects by identity, or by equality where a deep copy made new ones (microseconds);
+    validating again costs a full :func:`from_dict`.
 
     Returns
     -------
@@ -1229,19 +1230,33 @@ def validated(s: Scenario) -> Scenario:
     if not isinstance(s, Scenario):
         raise TypeError(f"scenario: expected a Scenario (amplifier.load), got "
                         f"{type(s).__name__}")
-    seen = s._validated
-    now = s.__dict__
-    if (seen is not None and seen.keys() == now.keys()
-            and all(seen[k] is v for k, v in now.items())):
+    if _unchanged(s._validated, s.__dict__):
         return s
     try:
         data = to_dict(s)
     except Exception as exc:  # a field holding something that is not scenario data at all
         raise ScenarioError([f"{s.source}: cannot be validated: {exc}"]) from None
-    data.update({k: _plain(v) for k, v in now.items() if k not in type(s).model_fields})
+    data.update({k: _plain(v) for k, v in s.__dict__.items() if k not in type(s).model_fields})
     new = from_dict(data, source=s.source, base_dir=s.base_dir)
     new._bundled = s._bundled
     return new
+
+
+def _unchanged(seen: dict | None, now: dict) -> bool:
+    """Whether the fields ``now`` are those validation left (``seen``): the same objects
+    (a copy, a pickle), or equal ones (a deep copy whose record was copied apart)."""
+    if seen is None or seen.keys() != now.keys():
+        return False
+    for key, value in now.items():
+        old = seen[key]
+        if old is value:
+            continue
+        try:
+            if not (type(old) is type(value) and old == value):
+                return False
+        except Exception:  # not comparable: not what validation left
+            return False
+    return True
 
 
 def override_lines(overrides: Mapping[str, Any] | Sequence[str] | str | None) -> list[str]:

@@ -50,7 +50,7 @@ def _warm(ctx: Context) -> None:
     from amplifier import compiled
 
     if compiled.kernels(ctx.compiled) is not None:
-        compiled.warmup()
+        compiled.warmup(notify=compiled.announce)  # a cold compile says so (once: the parent)
 
 
 _NUMERIC: tuple = (None, None)

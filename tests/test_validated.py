@@ -166,7 +166,7 @@ def test_a_validated_scenario_is_not_validated_again(base, monkeypatch):
 
 
 def test_sweep_variants_are_validated_once(base):
-    from amplifier.sweep.numeric import NumericVariants
+    from amplifier.sweeps.numeric import NumericVariants
 
     variants = NumericVariants(scenario.to_dict(base), ["actuator.heat_transfer.K"],
                                base.source, base.base_dir)

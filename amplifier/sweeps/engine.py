@@ -62,8 +62,7 @@ def prepare(scenario_path, vary: Sequence[str], overrides: Sequence[str] = (),
     if isinstance(scenario_path, Scenario):
         base = scenario_path
         scenario_path = base.source
-        s = scenario.from_dict(scenario.to_dict(base), source=str(base.source),
-                               base_dir=base.base_dir, overrides=overrides, origin=origin)
+        s = base.with_overrides(overrides, origin=origin)
     else:
         s = scenario.load(scenario_path, overrides, origin=origin)
     problems, axes = [], []

@@ -3,8 +3,8 @@
 A :class:`~amplifier.scenario.Scenario` is frozen, but pydantic's ``model_copy(update=...)``
 and ``model_construct`` make one without validating. The invariants:
 
-- every entry that simulates (``amplifier.simulate``, ``run``, ``compare``, the loop
-  :func:`amplifier.simulation.simulate` itself) refuses such a copy when it is not valid,
+- every entry that simulates (``amplifier.simulate``, ``run``, ``compare``, ``sweep``,
+  ``worst``, the loop :func:`amplifier.simulation.simulate` itself) refuses such a copy when it is not valid,
   with the lines ``--set`` gives for the same change, and runs it when it is;
 - the in-memory way to vary a scenario, ``amplifier.load(scenario, overrides)`` (=
   ``Scenario.with_overrides``), gives exactly ``--set``'s lines;
@@ -82,6 +82,8 @@ def test_every_entry_refuses_an_invalid_copy_with_the_set_lines(base, case, tmp_
         "amplifier.run": lambda: amplifier.run(bad, out=tmp_path / "run"),
         "amplifier.compare": lambda: amplifier.compare(bad, ["closed"], out=tmp_path / "cmp"),
         "amplifier.compare in memory": lambda: amplifier.compare(bad, ["closed"]),
+        "amplifier.sweep": lambda: amplifier.sweep(bad, {"load.mass": "1,2"}),
+        "amplifier.worst": lambda: amplifier.worst(bad, {"load.mass": "1:2"}, budget=2),
         "simulation.simulate": lambda: simulation.simulate(bad),
         "amplifier.load": lambda: amplifier.load(bad),
     }

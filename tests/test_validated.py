@@ -4,8 +4,9 @@ A :class:`~amplifier.scenario.Scenario` is frozen, but pydantic's ``model_copy(u
 and ``model_construct`` make one without validating. The invariants:
 
 - every entry that simulates (``amplifier.simulate``, ``run``, ``compare``, ``sweep``,
-  ``worst``, the loop :func:`amplifier.simulation.simulate` itself) refuses such a copy when it is not valid,
-  with the lines ``--set`` gives for the same change, and runs it when it is;
+  ``worst``, the loop :func:`amplifier.simulation.simulate` itself) refuses such a copy
+  when it is not valid, with the lines ``--set`` gives for the same change, and runs it
+  when it is;
 - the in-memory way to vary a scenario, ``amplifier.load(scenario, overrides)`` (=
   ``Scenario.with_overrides``), gives exactly ``--set``'s lines;
 - a scenario validation produced is not validated again (the sweep's thousands of

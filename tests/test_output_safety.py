@@ -274,7 +274,7 @@ def test_temporary_names_fit_name_max(name):
         assert tmp.parent == folder.parent and tmp.name.startswith(".")
         assert tmp.name not in (".", "..")
         m = output._TEMP.match(tmp.name)
-        assert m is not None and m.group("stem") == output._stem(folder.name)
+        assert m is not None and m.group("stem") == output.name_stem(folder.name)
 
 
 def test_out_ending_in_dot_dot_writes_the_folder_it_names(work):

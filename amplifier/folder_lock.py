@@ -62,7 +62,7 @@ class Lock:
 
 def lock_path(target: Path) -> Path:
     """The lock file of output folder ``target``: ``.<name>.lock`` beside it."""
-    target = Path(target)
+    target = output.folder_path(Path(target))  # 'new/sub/..' locks 'new', not inside it
     return target.parent / f".{output.name_stem(target.name)}.lock"
 
 

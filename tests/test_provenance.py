@@ -96,7 +96,9 @@ def test_wall_time_is_the_simulation_alone(fresh_process, monkeypatch):
         return clock["t"]
 
     monkeypatch.setattr(compiled, "warmup", slow_warmup)
-    monkeypatch.setattr(simulation, "time", types.SimpleNamespace(perf_counter=perf_counter))
+    fake = types.SimpleNamespace(perf_counter=perf_counter)
+    monkeypatch.setattr(simulation, "time", fake)
+    monkeypatch.setattr(compiled, "time", fake)  # the law's loop times its first use too
     traj = simulation.simulate(amplifier.load("gas-spring", {"simulation.duration": 0.02}))
     assert len(calls) == 1
     assert 0.0 < traj.solver["wall_time"] < 1000.0

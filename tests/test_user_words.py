@@ -118,8 +118,11 @@ def test_frequencies_that_cannot_run_name_the_option(tmp_path, capsys):
     for f in ("1e-9",):
         assert cli.main(["linear", "paper-sinusoid", "--frequencies", f, "--out",
                          str(tmp_path / "o")]) == 2
-        err = capsys.readouterr().err
-        assert len(err.strip().splitlines()) == 1, err
+        lines = capsys.readouterr().err.strip().splitlines()
+        # the first says which scenario the bundled name ran (docs/reference.md)
+        assert lines[0].startswith("hpa linear: scenario paper-sinusoid: the bundled one")
+        err = "\n".join(lines[1:])
+        assert len(lines) == 2, lines
         assert "--frequencies" in err and "simulation.duration:" not in err, err
 
 

@@ -102,7 +102,10 @@ def test_load_of_a_scenario_speaks_like_set(base, capsys):
     argv = ["validate", str(PAPER), "--set", "simulation.duration=0.02",
             "--set", "actuator.dead_length=-0.005"]
     assert cli.main(argv) == 2
-    assert info.value.problems == capsys.readouterr().err.strip().splitlines()
+    # the same lines, the override named in the API's words (docs/reference.md)
+    cli_lines = capsys.readouterr().err.strip().splitlines()
+    assert info.value.problems == [line.replace("(from --set ", "(from overrides ")
+                                   for line in cli_lines]
     good = {"actuator.dead_length": 0.02, "supply.p": 5.0e5}
     assert amplifier.load(base, good) == amplifier.load(PAPER, {**SHORT, **good})
     assert base.with_overrides(good) == amplifier.load(base, good)

@@ -16,21 +16,23 @@ API (``docs/reference.md``, "The Python API")::
     found = amplifier.worst(s, {"load.mass": "5:15"}, budget=20)         # worst.json
 
 Functions: :func:`load`, :func:`simulate`, :func:`judge`, :func:`run`, :func:`compare`,
-:func:`plant_model` (in :mod:`amplifier.api`), :func:`sweep`, :func:`worst` (in
-:mod:`amplifier.campaign_api`); bad input raises :class:`ScenarioError`. Importing the
-package loads neither numba nor matplotlib; the figures are in :mod:`amplifier.plots`.
+:func:`plant_model`, :func:`register_controller` (in :mod:`amplifier.api`), :func:`sweep`,
+:func:`worst` (in :mod:`amplifier.campaign_api`); bad input raises :class:`ScenarioError`.
+Importing the package loads neither numba nor matplotlib; the figures are in
+:mod:`amplifier.plots`.
 """
 
 from __future__ import annotations
 
 import importlib
 
-from amplifier.api import compare, judge, load, plant_model, run, simulate
+from amplifier.api import compare, judge, load, plant_model, register_controller, run, simulate
 from amplifier.campaign_api import sweep, worst
 
 __version__ = "0.1.0"
 
 __all__ = ["load", "simulate", "judge", "run", "compare", "sweep", "worst", "plant_model",
+           "register_controller",
            "ScenarioError", "Trajectory", "Verdict", "RunResult", "Comparison",
            "SweepResults", "WorstResult", "__version__"]
 

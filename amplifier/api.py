@@ -30,7 +30,8 @@ if TYPE_CHECKING:  # the real imports are in the functions (import amplifier sta
     from amplifier.scenario import Scenario
     from amplifier.trajectory import Trajectory
 
-__all__ = ["load", "simulate", "judge", "run", "compare", "Comparison", "plant_model"]
+__all__ = ["load", "simulate", "judge", "run", "compare", "Comparison", "plant_model",
+           "register_controller"]
 
 
 # ---------------------------------------------------------------- scenarios
@@ -503,3 +504,40 @@ def plant_model(scenario: Scenario | str | Path, controller: Any = None):
     probe = assemble.plant_model(s)
     built = registry.build(s.controller, assemble.plant_info(probe, period), s.base_dir)
     return assemble.plant_model(s, rho=built.rho)
+
+
+# ---------------------------------------------------------------- controllers
+
+
+def register_controller(cls: type) -> type:
+    """Make controller class ``cls`` available by its ``name`` in this process, as an
+    installed plug-in is everywhere (docs/writing-controllers.md): in scenarios
+    (``controller: {type: NAME}``, a wrapper's ``inner:``), :func:`simulate`,
+    :func:`compare`, :func:`amplifier.sweep` and :func:`amplifier.worst`.
+
+    Worker processes see it where they are forked from this one (Linux); elsewhere pass
+    ``jobs=1`` or install the controller as a plug-in. Registering a class again under
+    the name it registered before replaces it (a notebook cell run again).
+
+    Parameters
+    ----------
+    cls : type
+        A subclass of :class:`amplifier.controllers.base.Controller` with a ``name``, a
+        ``description``, a ``sample`` and a ``Config`` (every field with its unit).
+
+    Returns
+    -------
+    type
+        ``cls`` itself, so that the function also serves as a class decorator.
+
+    Raises
+    ------
+    TypeError
+        If ``cls`` is not a controller class.
+    ValueError
+        If it breaks the interface (one sentence per problem), or its name is already a
+        bundled controller's or an installed plug-in's.
+    """
+    from amplifier.controllers import registry
+
+    return registry.register(cls)

@@ -96,8 +96,8 @@ every array element after it). Measured on the paper task: the kernel from 9.7 m
 4.7 ms. A kernel that allocated an array would not compile ("NRT required")."""
 
 H_MIN, MAX_STEPS = loop.H_MIN, loop.MAX_STEPS
-NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND = (loop.NONFINITE_COMMAND, loop.UNPHYSICAL,
-                                               loop.NEED_COMMAND)
+NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND, COMMAND_RANGE = (
+    loop.NONFINITE_COMMAND, loop.UNPHYSICAL, loop.NEED_COMMAND, loop.COMMAND_RANGE)
 BSTATE, N_BSTATE = loop.BSTATE, loop.N_BSTATE
 S_U, S_FREF, S_H, S_K, S_EVALS, S_STEPS = (loop.S_U, loop.S_FREF, loop.S_H, loop.S_K,
                                            loop.S_EVALS, loop.S_STEPS)
@@ -237,16 +237,23 @@ def _positional(func) -> types.CodeType:
 
 
 def _copy_module(source, names, copies: dict, wrap, name: str | None = None,
-                 bind: dict | None = None, follow: bool = False) -> types.ModuleType:
+                 bind: dict | None = None, follow: bool = False,
+                 stamp: str | None = None) -> types.ModuleType:
     """A module whose functions are copies of ``source``'s (``names``: which; all when
     None), each passed through ``wrap`` (numba's ``njit``, or unchanged for the
     interpreter), with globals that point at the copies in ``copies`` (modules by their
     name; a function imported by name from a copied module becomes that copy's) and at
     ``bind``. ``follow``: the project's modules it imports are copied too (a law's
-    helpers). The copy is registered in ``copies`` under ``source``'s name unless ``name``
-    (another copy of it, e.g. a wrapper around another law) is given."""
+    helpers, each stamped with its own sources). The copy is registered in ``copies`` under
+    ``source``'s name unless ``name`` (another copy of it, e.g. a wrapper around another
+    law) is given. ``stamp`` is the cache stamp of its functions (:func:`source_stamp`
+    when None), set before they are made: numba reads it when a function is wrapped."""
     mod = types.ModuleType(PREFIX + (name or source.__name__.removeprefix("amplifier.")))
     sys.modules[mod.__name__] = mod  # numba's disk cache re-imports a function's module
+    if stamp is None:
+        _STAMPS.pop(mod.__name__, None)
+    else:
+        _STAMPS[mod.__name__] = stamp
     if name is None:
         copies[source.__name__] = mod
     ns = mod.__dict__
@@ -254,8 +261,9 @@ def _copy_module(source, names, copies: dict, wrap, name: str | None = None,
         if key.startswith("__") and key not in ("__file__",):
             continue
         if isinstance(value, types.ModuleType):
-            if value.__name__ not in copies and follow and _followed(source, value):
-                _copy_module(value, None, copies, wrap, follow=True)
+            if not _current(copies, value) and follow and _followed(source, value):
+                _copy_module(value, None, copies, wrap, follow=True,
+                             stamp=law_stamp([value]) if stamp is not None else None)
             ns[key] = copies.get(value.__name__, value)
         elif isinstance(value, types.FunctionType) and value.__module__ == source.__name__:
             if names is not None and key not in names:
@@ -274,7 +282,15 @@ def _copy_module(source, names, copies: dict, wrap, name: str | None = None,
             ns[key] = value
     ns.update(OVERRIDES.get(source.__name__, {}))
     ns.update(bind or {})
+    mod.__source__ = source
     return mod
+
+
+def _current(copies: dict, source) -> bool:
+    """Whether ``copies`` holds a copy of the module object ``source`` itself (not of an
+    earlier module of its name: a law edited and reloaded in a notebook)."""
+    copy = copies.get(source.__name__)
+    return copy is not None and getattr(copy, "__source__", source) is source
 
 
 def _followed(source, module) -> bool:
@@ -296,6 +312,15 @@ def _module_files(mod, seen: set) -> None:
 
 def _paths(names) -> list[Path]:
     return sorted(Path(sys.modules[n].__file__) for n in names if n in sys.modules)
+
+
+def law_stamp(modules) -> str:
+    """The cache stamp of a law's copies: the core's sources and those of ``modules`` and
+    the project and package modules they import (:func:`_module_files`)."""
+    files: set = set()
+    for m in modules:
+        _module_files(m, files)
+    return _stamp(_source_files() + _paths(files))
 
 
 class Copies:
@@ -328,7 +353,7 @@ class Copies:
         self.laws: dict = {}
         self.loops: dict = {}
 
-    def _copy(self, source, names, name, bind=None, follow=False):
+    def _copy(self, source, names, name, bind=None, follow=False, stamp=None):
         if not self.compiled:  # the interpreter: the Python modules themselves, rebound
             mod = types.ModuleType(source.__name__ + f"[{name}]")
             ns = mod.__dict__
@@ -344,7 +369,7 @@ class Copies:
             ns.update(bind or {})
             return mod
         return _copy_module(source, names, self.modules, self.wrap, name=name, bind=bind,
-                            follow=follow)
+                            follow=follow, stamp=stamp)
 
     def law(self, flat: protocol.FlatLaw | None) -> types.ModuleType:
         """The copy of ``flat``'s law module (the protocol's placeholder for ``None``):
@@ -352,49 +377,45 @@ class Copies:
         the inner law's copy."""
         if flat is None:
             return self.protocol
-        key = flat.key
-        if key in self.laws:
-            return self.laws[key]
+        key, ident = flat.key, tuple(id(m) for m in flat.modules)
+        held = self.laws.get(key)
+        if held is not None and held[0] == ident:
+            return held[1]
         source = flat.module
         defaults = {name: getattr(self.protocol, name) for name in protocol.FUNCTIONS
                     if not callable(vars(source).get(name))}
+        # each compiled copy stamped with its own and its imports' sources (an edit of a
+        # law recompiles it), a composition's with all of its laws'
         if flat.inner is None and self.compiled:  # one copy, shared with the laws that import it
-            mod = self.modules.get(source.__name__) or self._copy(source, None, None,
-                                                                  follow=True)
+            mod = (self.modules[source.__name__] if _current(self.modules, source)
+                   else self._copy(source, None, None, follow=True,
+                                   stamp=law_stamp([source])))
             vars(mod).update(defaults)
         elif flat.inner is None:
             mod = self._copy(source, None, f"law[{key}]", bind=defaults)
         else:  # a copy per composition: its inner bound to the inner law's copy
-            mod = self._copy(source, None, f"law[{key}]",
-                             bind={**defaults, "inner": self.law(flat.inner)}, follow=True)
-        if self.compiled:  # each copy stamped with its own and its imports' sources
-            for name, copy in self.modules.items():
-                if copy.__name__ not in _STAMPS:
-                    own: set = set()
-                    _module_files(sys.modules[name], own)
-                    _STAMPS[copy.__name__] = _stamp(_source_files() + _paths(own))
-            if flat.inner is not None:
-                files: set = set()
-                for m in flat.modules:
-                    _module_files(m, files)
-                _STAMPS[mod.__name__] = _stamp(_source_files() + _paths(files))
-        self.laws[key] = mod
+            inner = self.law(flat.inner)
+            mod = self._copy(source, None, f"law[{key}]", bind={**defaults, "inner": inner},
+                             follow=True, stamp=law_stamp(flat.modules) if self.compiled
+                             else None)
+        self.laws[key] = (ident, mod)
         return mod
 
     def loop(self, flat: protocol.FlatLaw | None):
         """The ``_batch`` kernel of the loop's copy for ``flat`` (``None``: a controller
         sampled in Python)."""
         key = "python" if flat is None else flat.key
-        if key in self.loops:
-            return self.loops[key]
         law = self.law(flat)
+        held = self.loops.get(key)
+        if held is not None and held[0] is law:
+            return held[1]
         bind = {name: getattr(self.shared, name) for name in loop.SHARED}
         bind.update(law=law, PYTHON=flat is None,
                     CONTINUOUS=flat is not None and flat.continuous)
-        mod = self._copy(loop, loop.SPECIALISED, f"loop[{key}]", bind=bind)
-        if self.compiled:
-            _STAMPS[mod.__name__] = _STAMPS.get(law.__name__, source_stamp())
-        self.loops[key] = mod._batch
+        mod = self._copy(loop, loop.SPECIALISED, f"loop[{key}]", bind=bind,
+                         stamp=_STAMPS.get(law.__name__, source_stamp()) if self.compiled
+                         else None)
+        self.loops[key] = (law, mod._batch)
         return mod._batch
 
 
@@ -668,6 +689,8 @@ class Batch:
         self.continuous = continuous
         self._stored = 0  # rows whose controller storage is recorded
         self._meas = None  # the measurement of the last control sample (Python controllers)
+        self.error: str | None = None
+        """Why the run failed in the controller's own Python code (it raised), or None."""
         self.st = np.zeros(N_BSTATE)  # the kernel's state of the last run (S_*)
 
     @property
@@ -696,14 +719,20 @@ class Batch:
         n = y.shape[0]
         k, lst, sense = self._arrays(y)
         st = np.zeros(N_BSTATE)
-        self.kernel(0, 0, np.ascontiguousarray(times, dtype=float), flags, flags, y, 1e-8,
-                    np.ones(n), integrate.RK4, model.params, model.human_profile,
-                    model.environment, k, lst, st, np.zeros(signals.N_COMMAND),
-                    np.zeros(plant.N_INPUTS), np.zeros(signals.N_MEASUREMENT),
-                    np.zeros(signals.N_MEASUREMENT), sense.numbers, sense.ring, sense.draw(1),
-                    np.empty(1), np.empty((1, n)), np.empty((1, plant.N_OUTPUTS)), np.empty(1),
-                    np.empty(1), np.empty(1), integrate.workspace(n), np.empty(plant.N_OUTPUTS),
-                    np.empty(plant.N_OUTPUTS))
+        try:
+            self.kernel(0, 0, np.ascontiguousarray(times, dtype=float), flags, flags, y, 1e-8,
+                        np.ones(n), integrate.RK4, model.params, model.human_profile,
+                        model.environment, k, lst, st, np.zeros(signals.N_COMMAND),
+                        np.zeros(plant.N_INPUTS), np.zeros(signals.N_MEASUREMENT),
+                        np.zeros(signals.N_MEASUREMENT), sense.numbers, sense.ring,
+                        sense.draw(1), np.empty(1), np.empty((1, n)),
+                        np.empty((1, plant.N_OUTPUTS)), np.empty(1), np.empty(1), np.empty(1),
+                        integrate.workspace(n), np.empty(plant.N_OUTPUTS),
+                        np.empty(plant.N_OUTPUTS))
+        except Exception as exc:
+            if self.law is None or not _numba_error(exc):
+                raise
+            raise _uncompiled(self.controller, self.law, exc) from None
         seconds = time.perf_counter() - t0
         self.compile_seconds += seconds
         return seconds
@@ -727,7 +756,12 @@ class Batch:
                 t = float(rec_t[r])
                 m = (meas if meas is not None and t == meas.t
                      else measurement(t, rec_states[r], rec_outputs[r]))
-                rec_ctrl[r] = ctl.storage(m)
+                try:
+                    rec_ctrl[r] = float(ctl.storage(m))
+                except Exception as exc:  # the controller's own code: the run fails with it
+                    rec_ctrl[r:k] = math.nan
+                    self.error = self.error or _raised(ctl, "storage", t, exc)
+                    break
         self._stored = max(self._stored, k)
 
     def run(self, model, y, h, atol, rtol, method, times, is_out, is_ctl, rec_t, rec_states,
@@ -755,7 +789,7 @@ class Batch:
         st[S_U], st[S_H] = 0.0, h
         st[S_FREF] = float(ctl.force_reference) if python else math.nan
         st[S_CONTINUOUS] = 1.0 if self.continuous else 0.0
-        self._stored, self._meas = 0, None
+        self._stored, self._meas, self.error = 0, None, None
         cmd = np.zeros(signals.N_COMMAND)
         w = plant.inputs()
         m = np.full(signals.N_MEASUREMENT, math.nan)
@@ -797,11 +831,18 @@ class Batch:
                 t = float(times[i_stop])
                 self.store(int(st[S_K]), rec_t, rec_states, rec_outputs, rec_ctrl)
                 self._meas = measurement(t, y, scratch)
-                u = float(ctl.sample(self._meas if sense.ideal else protocol.measurement(m)))
-                cmd[signals.C_U] = u
-                # the rod-side valve's own command, held as u is (§10)
-                cmd[signals.C_U2] = float(ctl.rod_command(u)) if dual else -u
-                st[S_FREF] = float(ctl.force_reference)
+                try:
+                    u = float(ctl.sample(self._meas if sense.ideal else protocol.measurement(m)))
+                    # the rod-side valve's own command, held as u is (§10)
+                    u2 = float(ctl.rod_command(u)) if dual else -u
+                    ref = float(ctl.force_reference)
+                except Exception as exc:  # the controller's own code: the run fails with it
+                    self.error = self.error or _raised(ctl, "sample", t, exc)
+                if self.error:
+                    status, reason = "failed", self.error
+                    break
+                cmd[signals.C_U], cmd[signals.C_U2] = u, u2
+                st[S_FREF] = ref
                 st[S_GIVEN] = 1.0
                 i = i_stop
                 if progress is not None and time.perf_counter() - last > 0.5:
@@ -812,6 +853,11 @@ class Batch:
                 status = "failed"
                 if code == NONFINITE_COMMAND:
                     reason = f"controller returned a non-finite command at t = {times[i_stop]:.6g} s"
+                elif code == COMMAND_RANGE:
+                    reason = (f"controller returned the valve command(s) u = {w[plant.I_U]:.6g}"
+                              + (f", u2 = {w[plant.I_U2]:.6g}" if dual else "")
+                              + f" at t = {times[i_stop]:.6g} s, outside the valve's [-1, 1]: "
+                              f"a controller saturates its own command (the loop clamps none)")
                 elif code == UNPHYSICAL:
                     bad = loop.unphysical(y, P)
                     reason = (f"non-physical state at t = {times[i_stop]:.6g} s: {bad}; "
@@ -830,10 +876,44 @@ class Batch:
                 last = time.perf_counter()
         k = int(st[S_K])
         self.store(k, rec_t, rec_states, rec_outputs, rec_ctrl)
+        if self.error and status == "ok":
+            status, reason = "failed", self.error
         if not python:
             ctl.force_reference = float(st[S_FREF])
         return (k, status, reason, int(st[S_EVALS]), int(st[S_STEPS]),
                 bool(np.any(np.isfinite(rec_ref[:k]))), y)
+
+
+def _numba_error(exc: Exception) -> bool:
+    """Whether ``exc`` is numba's refusal to compile (its typing or lowering errors)."""
+    try:
+        from numba.core.errors import NumbaError
+    except ImportError:
+        return False
+    return isinstance(exc, NumbaError)
+
+
+def _uncompiled(ctl, law: protocol.FlatLaw, exc: Exception):
+    """The :class:`~amplifier.controllers.registry.PluginError` of a law numba refused:
+    the controller, its law module and numba's first lines that say why."""
+    import re
+
+    from amplifier.controllers import registry
+
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+    lines = [line.strip() for line in text.splitlines() if line.strip()
+             and not line.startswith(("Failed in ", "During: ", "- Resolution failure"))]
+    why = " ".join(lines[:2]) or type(exc).__name__
+    return registry.PluginError(
+        f"controller {registry.label(ctl.name)}: its flat law ({law.key}) does not compile "
+        f"with numba: {why}; fix the law, or sample it in Python (AMPLIFIER_COMPILED=interval)")
+
+
+def _raised(ctl, method: str, t: float, exc: Exception) -> str:
+    """The failed run's reason when controller ``ctl``'s ``method`` raised ``exc`` at ``t`` s."""
+    text = str(exc).strip().splitlines()
+    return (f"controller {getattr(ctl, 'name', '?')!r} raised {type(exc).__name__} in its "
+            f"{method} at t = {t:.6g} s: {text[0] if text else '(no message)'}")
 
 
 def _base_storage():

@@ -47,11 +47,12 @@ H_MIN, MAX_STEPS = 1e-12, 100000
 """The defaults of :func:`amplifier.integrate.hold_interval`."""
 
 # batch status codes (0 is integrate.OK; 1, 2 are the integrator's)
-NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND = 10, 11, 12
+NONFINITE_COMMAND, UNPHYSICAL, NEED_COMMAND, COMMAND_RANGE = 10, 11, 12, 13
 """Why :func:`_batch` returned before its last grid point: the law's command is not finite;
 the state left the physical region; a control sample of a controller sampled in Python
 (``PYTHON``): Python sets the command in ``cmd`` and ``st[S_GIVEN]`` and calls again from
-the same grid index."""
+the same grid index; a command outside the valve's ``[-1, 1]`` (a law saturates its own
+command: the loop never clamps one)."""
 
 # batch state layout (in/out between calls), a table as the plant's (amplifier.layout)
 BSTATE = Layout("batch state")
@@ -236,8 +237,9 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, k, 
     (``law.sample`` over its numbers ``k`` and state ``lst``, into ``cmd``; its force
     reference ``law.reference``), or with ``PYTHON`` return ``NEED_COMMAND`` and let Python
     sample the controller (it calls again from the same point with ``cmd`` set and
-    ``st[S_GIVEN]``); the commands become the plant's inputs ``w``; without a spool lag
-    the spool is the clamped command. Then evaluate ``f(t, y)`` into ``work[0]`` and ``out``
+    ``st[S_GIVEN]``); the commands become the plant's inputs ``w``, a command that is not
+    finite or lies outside ``[-1, 1]`` ends the batch (``NONFINITE_COMMAND``,
+    ``COMMAND_RANGE``); without a spool lag the spool is the command. Then evaluate ``f(t, y)`` into ``work[0]`` and ``out``
     (between control samples the last stage's, first-same-as-last); at an output sample,
     record (the law's storage ``law.storage`` at the true state ``mo``; :meth:`Batch.store`
     records it for a controller sampled in Python); integrate the interval to the next grid
@@ -286,6 +288,10 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, k, 
                 st[S_H] = h
                 st[S_K] = kk
                 return NONFINITE_COMMAND, i
+            if not (-1.0 <= u <= 1.0 and -1.0 <= w[plant.I_U2] <= 1.0):
+                st[S_H] = h
+                st[S_K] = kk
+                return COMMAND_RANGE, i
             if P[plant.P_TAU] <= 0.0:
                 y[plant.SPOOL] = min(max(u, -1.0), 1.0)
         if fresh and not is_ctl[i]:  # same command: f(t, y) is the last stage's

@@ -70,6 +70,10 @@ class Verdict:
     residual_tolerance: float = 1.0e-6
     """Largest relative exergy residual (``monitor.residual_tolerance``) a trusted verdict
     may have (docs/physics.md §8)."""
+    controller_storage: tuple[float, float] = (0.0, math.nan)
+    """``(least value J, its time s)`` of ``S_controller``, the controller's own storage
+    (nan value: not a finite number at that time): a storage function is ``>= 0``
+    (docs/physics.md §6), so a value below ``-tolerance`` voids the verdict."""
 
     def __repr__(self) -> str:
         trust = "" if self.trusted else ", trusted=False"
@@ -120,6 +124,13 @@ class Verdict:
         residual (docs/physics.md §8) is above :attr:`residual_tolerance`, the integration
         was not accurate enough to tell a small violation from round-off.
         """
+        low, when = self.controller_storage
+        if not math.isfinite(low) or low < -self.tolerance:
+            what = (f"went negative ({low:.6g} J)" if math.isfinite(low)
+                    else "is not a finite number")
+            return (f"the controller's own storage S_controller {what} at t = {when:.6g} s: "
+                    f"a storage function is >= 0 (docs/physics.md §6), so the margin it "
+                    f"enters proves nothing")
         r = (self.energy_balance or {}).get("exergy_residual")
         if r is None or not np.isfinite(r):
             return "the exergy residual is not a finite number: the books did not close"
@@ -338,6 +349,7 @@ class Monitor:
         self._max_abs = dict.fromkeys(("W_ex", "mech", "flow", "heat"), 0.0)
         self._max_closure = 0.0
         self._sq_force = self._sq_pos = 0.0
+        self._controller = (0.0, math.nan)
 
     def feed(self, block: Mapping[str, np.ndarray]) -> None:
         """Take the next consecutive samples of the run (``block[name]``: 1-D arrays of one
@@ -348,7 +360,9 @@ class Monitor:
         if rows == 0:
             return
         a = self.n
-        base = col("S_kinetic") + col("S_controller")
+        own = col("S_controller")
+        self._controller = _least(self._controller, t, own)
+        base = col("S_kinetic") + own
         self._min_supplied = _nanmin(self._min_supplied, np.min(supplied))
         for k, (column, _) in STORAGES.items():
             S = base + col(column)
@@ -409,7 +423,21 @@ class Monitor:
                        storages=verdicts, min_supplied=self._min_supplied,
                        energy_balance=energy_balance, tracking=tracking,
                        air={"mass_used": last["air_in"] - self._first["air_in"]},
-                       residual_tolerance=self.residual_tolerance)
+                       residual_tolerance=self.residual_tolerance,
+                       controller_storage=self._controller)
+
+
+def _least(held: tuple[float, float], t: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+    """``(value, time)`` of the least of ``held`` and ``values`` at times ``t``; the first
+    non-finite value wins over any number (it cannot be judged)."""
+    if not math.isfinite(held[0]):
+        return held
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i = int(np.argmax(bad))
+        return math.nan, float(t[i])
+    i = int(np.argmin(values))
+    return (float(values[i]), float(t[i])) if values[i] < held[0] else held
 
 
 def empty_verdict(storage: str = "exergy", tolerance: float = 1e-6,

@@ -463,7 +463,8 @@ def _as_controller_config(value: Any) -> BaseModel:
     if isinstance(value, BaseModel):
         name = getattr(value, "type", None)
         reg = _registry()
-        if name in reg.names() and isinstance(value, reg.config_model(name)):
+        if name in reg.names() and reg.problem(name) is None and isinstance(
+                value, reg.config_model(name)):
             return value
         raise ValueError(f"not the config of a registered controller: {type(value).__name__}")
     config, issues = _validate_controller(value, ())
@@ -682,6 +683,7 @@ def _cross_checks_with_fields(s: Scenario, base_dir: Path | None, tables: bool =
     entries: list[tuple[tuple, BaseModel]] = [(("controller",), s.controller)]
     entries += [(("controllers", i), c) for i, c in enumerate(s.controllers or ())]
     for prefix, cfg in entries:
+        issues += _rho_checks(cfg, prefix)
         mv = getattr(cfg, "virtual_mass", None)
         if isinstance(mv, (int, float)) and not s.load.mass + mv > 0.0:
             issues.append((prefix + ("virtual_mass",),
@@ -810,6 +812,20 @@ def _size_checks(s: Scenario) -> list[tuple[tuple, str, tuple[tuple, ...]]]:
     return issues
 
 
+def _rho_checks(cfg: BaseModel, prefix: tuple) -> list[tuple[tuple, str, tuple[tuple, ...]]]:
+    """A controller's ``rho`` field (and its ``inner``'s) is a supply-rate gain, ``>= 0``
+    (docs/physics.md §6), whether or not its ``Config`` bounds it: a plug-in's is held to
+    the bundled controllers' message."""
+    issues = []
+    rho = getattr(cfg, "rho", None) if "rho" in type(cfg).model_fields else None
+    if isinstance(rho, (int, float)) and not rho >= 0.0:
+        issues.append((prefix + ("rho",), f"must be >= 0, got {fmt(rho)}", (prefix + ("rho",),)))
+    inner = getattr(cfg, "inner", None)
+    if isinstance(inner, BaseModel):
+        issues += _rho_checks(inner, prefix + ("inner",))
+    return issues
+
+
 def _controller_depth(raw: Any) -> int:
     """How many controllers are nested in ``raw`` through ``inner`` (1 for a plain one)."""
     depth = 0
@@ -843,7 +859,10 @@ def _validate_controller(raw: Any, prefix: tuple) -> tuple[BaseModel | None, lis
     if _controller_depth(raw) > MAX_CONTROLLER_DEPTH:
         return None, [(prefix, f"controllers wrapped more than {MAX_CONTROLLER_DEPTH} deep "
                                f"through 'inner' (at most {MAX_CONTROLLER_DEPTH})")]
-    model = reg.config_model(name)
+    try:
+        model = reg.config_model(name)
+    except reg.PluginError as exc:  # a plug-in that fails to load or clashes: its one line
+        return None, [(prefix + ("type",), str(exc))]
     try:
         return model.model_validate(dict(raw)), []
     except ValidationError as exc:
@@ -1478,10 +1497,13 @@ def controller_by_name(s: Scenario, name: str, option: str = "--controller") -> 
         raise ScenarioError([f"{s.source}: {option}: unknown controller {name!r}"
                              f"{hint + '?' if hint else ''} (registered: "
                              + ", ".join(repr(n) for n in names) + ")"])
+    try:
+        model = reg.config_model(name)
+    except reg.PluginError as exc:
+        raise ScenarioError([f"{s.source}: {option}: {exc}"]) from None
     for cfg in controller_configs(s) + [s.controller]:
         if cfg.type == name:
             return cfg
-    model = reg.config_model(name)
     raw: dict[str, Any] = {"type": name}
     for key in SHARED_CONTROLLER_KEYS:  # the task's amplification, not the defaults'
         if key in model.model_fields and hasattr(s.controller, key):

@@ -212,6 +212,7 @@ def _os_error_text(exc: OSError) -> str:
 
 def _run_command(args: argparse.Namespace) -> int:
     """Run the parsed command; its exit code, every error mapped to one (docs/reference.md)."""
+    from amplifier.controllers.registry import PluginError
     from amplifier.output import OutputError
     from amplifier.scenario import ScenarioError
 
@@ -226,7 +227,8 @@ def _run_command(args: argparse.Namespace) -> int:
             for line in exc.problems:
                 _say(None, line)
             return EXIT_BAD_INPUT
-        except (UsageError, OutputError) as exc:  # OutputError: a refused --out (exit 2)
+        except (UsageError, OutputError, PluginError) as exc:
+            # OutputError: a refused --out; PluginError: a controller that cannot be used
             _say(args.command, str(exc))
             return EXIT_BAD_INPUT
         except CommandFailed as exc:

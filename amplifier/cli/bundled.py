@@ -20,19 +20,34 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _init_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("name", metavar="NAME", help="a bundled scenario (hpa scenarios lists them)")
-    p.add_argument("dir", metavar="DIR", nargs="?", type=Path, default=Path("."),
+    p.add_argument("name", metavar="NAME", nargs="?",
+                   help="a bundled scenario (hpa scenarios lists them)")
+    p.add_argument("dir", metavar="DIR", nargs="?", type=Path, default=None,
                    help="folder to copy it to (default: the current folder; created if missing)")
+    p.add_argument("--controller", metavar="NAME", default=None,
+                   help="instead, write a controller plug-in package named NAME into the folder "
+                        "DIR (hpa init --controller NAME DIR; default DIR: amplifier-NAME; "
+                        "docs/writing-controllers.md)")
 
 
 def cmd_init(args: argparse.Namespace) -> int:
-    """``hpa init NAME [DIR]``: copy bundled scenario NAME to ``DIR/NAME.yaml``.
+    """``hpa init NAME [DIR]``: copy bundled scenario NAME to ``DIR/NAME.yaml``;
+    ``hpa init --controller NAME [DIR]``: write a controller package skeleton
+    (:func:`init_controller`).
 
     Refuses (exit 2) an unknown name and an existing ``DIR/NAME.yaml`` (a file or a link,
     dangling or not); the copy is written whole or not at all: into a hidden temporary
     beside it, created exclusively under a random name (:func:`amplifier.safe_files.create_new`,
     never through a link), then hard-linked into place, which never replaces a name.
     """
+    if args.controller is not None:
+        if args.dir is not None:
+            raise UsageError("--controller NAME takes one folder: hpa init --controller NAME DIR")
+        return init_controller(args.controller, None if args.name is None else Path(args.name))
+    if args.name is None:
+        raise UsageError("NAME: give a bundled scenario (hpa scenarios lists them), or "
+                         "--controller NAME DIR")
+    args.dir = Path(".") if args.dir is None else args.dir
     from amplifier import output
     from amplifier.safe_files import create_new
 
@@ -74,6 +89,46 @@ def cmd_init(args: argparse.Namespace) -> int:
     return 0
 
 
+def init_controller(name: str, folder: Path | None) -> int:
+    """``hpa init --controller NAME [DIR]``: the package of :mod:`amplifier.skeleton` for
+    controller ``NAME`` in ``DIR`` (default ``amplifier-NAME``), a missing or empty folder,
+    written whole or not at all (built in a hidden sibling and renamed into place).
+
+    Refuses (exit 2) a name that is not a lower-case identifier or that a registered
+    controller has, and a folder that exists and is not empty."""
+    from amplifier import output, skeleton
+    from amplifier.controllers import registry
+
+    bad = skeleton.name_problem(name)
+    if bad is not None:
+        raise UsageError(f"--controller: {bad}")
+    if name in registry.names():
+        raise UsageError(f"--controller: {name!r} is already a controller's name "
+                         f"({registry.origin(name)}; hpa list): choose another")
+    folder = Path(f"amplifier-{name.replace('_', '-')}") if folder is None else folder
+    if folder.is_symlink() or (folder.exists() and (not folder.is_dir() or any(folder.iterdir()))):
+        raise UsageError(f"{folder}: exists and is not an empty folder; hpa init never "
+                         f"replaces files (remove it or choose another folder)")
+    try:
+        tmp = output.new_temporary(folder)
+        try:
+            skeleton.write(tmp, name)
+            output.fsync_tree(tmp)
+            output.publish(tmp, folder)
+        except BaseException:
+            import shutil
+
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    except output.OutputTaken:
+        raise UsageError(f"{folder}: a folder appeared there meanwhile; it was left as it "
+                         f"is") from None
+    except OSError as exc:
+        raise UsageError(f"{exc.filename or folder}: cannot write: {exc.strerror or exc}") from None
+    print(folder)
+    return 0
+
+
 def _create_exclusive(dest: Path, data: bytes) -> None:
     """Write ``dest`` whole or not at all, refusing an existing file or link."""
     from amplifier.safe_files import create_new
@@ -94,5 +149,5 @@ def register_commands(register) -> None:
     """Hook of :mod:`amplifier.cli` (``COMMAND_MODULES``): adds ``hpa scenarios`` and
     ``hpa init``."""
     register("scenarios", cmd_scenarios, "list the bundled scenarios, one line each")
-    register("init", cmd_init, "copy a bundled scenario to DIR/NAME.yaml (never replaces a file)",
-             _init_args)
+    register("init", cmd_init, "copy a bundled scenario to DIR/NAME.yaml (never replaces a "
+             "file), or with --controller NAME write a controller plug-in package", _init_args)

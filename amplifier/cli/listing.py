@@ -5,9 +5,26 @@ from __future__ import annotations
 HELP = "list controllers, human and environment models, storage functions"
 
 
+def controller_lines() -> dict[str, str]:
+    """One line per controller (:mod:`amplifier.controllers.registry`): its description,
+    the plug-in or registration it comes from, or why it cannot be used."""
+    from amplifier.controllers import registry
+
+    lines = {}
+    for e in registry.entries():
+        if e.problem is not None:
+            lines[e.name] = f"not usable: {e.problem}"
+        elif e.origin == "bundled":
+            lines[e.name] = e.cls.description
+        else:
+            lines[e.name] = f"{e.cls.description} [{e.origin}]"
+    if not registry.bundled():
+        lines["(none bundled)"] = registry.source()
+    return lines
+
+
 def cmd_list(args) -> int:
     from amplifier import environment, human, passivity
-    from amplifier.controllers import registry
 
     def block(title, items):
         print(title)
@@ -15,7 +32,7 @@ def cmd_list(args) -> int:
         for k, text in items.items():
             print(f"  {k:<{width}}  {text}")
 
-    block("controllers:", {n: registry.get(n).description for n in registry.names()})
+    block("controllers:", controller_lines())
     block("human models:", human.DESCRIPTIONS)
     block("environment models:", environment.DESCRIPTIONS)
     block("storage functions:", {k: v[1] for k, v in passivity.STORAGES.items()})

@@ -32,7 +32,8 @@ def validate_inner(value: Any) -> BaseModel:
     listed = ", ".join(repr(n) for n in names)
     if isinstance(value, BaseModel):
         name = getattr(value, "type", None)
-        if name in names and isinstance(value, registry.config_model(name)):
+        if name in names and registry.problem(name) is None and isinstance(
+                value, registry.config_model(name)):
             return value
         raise ValueError(f"not the config of a registered controller: {type(value).__name__}")
     if not isinstance(value, Mapping):

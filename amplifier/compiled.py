@@ -570,8 +570,8 @@ def announce(line: str) -> None:
 
 
 def warmup(notify: Callable[[str], None] | None = None) -> float:
-    """Compile (or load from the disk cache) the core and the loop of the first registered
-    controller's law (:func:`amplifier.controllers.registry.names`, the commonest); each
+    """Compile (or load from the disk cache) the core and the loop of the first bundled
+    controller's law (:func:`amplifier.controllers.registry.bundled`, in name order); each
     other law's loop is compiled when first used (:attr:`Batch.compile_seconds`).
 
     Parameters
@@ -617,10 +617,13 @@ def warmup(notify: Callable[[str], None] | None = None) -> float:
     info = PlantInfo(R=287.05, gamma=1.4, T0=293.15, patm=1e5, ps=6e5, Ts=293.15, A1=1e-3,
                      Ap=1e-3, L0=0.01, stroke=0.2, Mp=1.0, valve_model=0, valve_c1=0.8,
                      valve_c2=1e-6, pcr=0.5, period=1e-3)
-    first = registry.names()[0]
-    ctl = registry.build(registry.config_model(first).model_validate({"type": first}), info)
-    Batch(k, ctl, protocol.find(ctl), k.evaluate).prepare(plant.PlantModel(P, hp, env), y,
-                                                          times, np.ones(2, dtype=bool))
+    bundled = registry.bundled()
+    ctl = None
+    if bundled:
+        first = bundled[0]
+        ctl = registry.build(registry.config_model(first).model_validate({"type": first}), info)
+    Batch(k, ctl, None if ctl is None else protocol.find(ctl), k.evaluate).prepare(
+        plant.PlantModel(P, hp, env), y, times, np.ones(2, dtype=bool))
     rec = np.empty((2, n)), np.empty((2, plant.N_OUTPUTS))
     k.summary(summary.new(), rec[0], rec[1], np.zeros(2), np.zeros(2), np.zeros(2), 1.0,
               287.05, 1.4, 293.15, 100.0, 0.01)

@@ -236,7 +236,7 @@ def controllers_block() -> str:
     from amplifier.controllers import registry
 
     out: list[str] = []
-    for name in registry.names():
+    for name in registry.bundled():
         cls = registry.get(name)
         out += [f"#### `{name}`", "", _cell(cls.description.strip()), ""]
         out += table(rows(cls.Config))

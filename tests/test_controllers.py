@@ -83,7 +83,7 @@ def passive_config(s) -> dict:
 # ----------------------------------------------------------------------------- configs
 
 
-@pytest.mark.parametrize("name", registry.names())
+@pytest.mark.parametrize("name", registry.bundled())
 def test_every_controller_has_a_strict_config_with_units(name):
     cls = registry.get(name)
     assert cls.name == name and cls.description

@@ -295,7 +295,7 @@ def test_every_controller_key_is_in_its_section():
 
     text = _text(REFERENCE)
     missing = []
-    for name in registry.names():
+    for name in registry.bundled():
         body = _section(text, f"#### `{name}`")
         if not body:
             missing.append(f"{name} (no section)")

@@ -51,7 +51,7 @@ def _build(name, plant):
 
 
 def test_every_bundled_controller_is_listed():
-    assert sorted(CONFIGS) == sorted(registry.names())
+    assert sorted(CONFIGS) == sorted(registry.bundled())
 
 
 @pytest.mark.parametrize("name", sorted(CONFIGS))
@@ -167,7 +167,7 @@ def test_the_core_names_no_controller(path):
     code = re.sub(r'"""[\s\S]*?"""', "", text)  # docstrings may give examples
     code = "\n".join(line.split("#")[0] for line in code.splitlines())
     assert "LAW_" not in code
-    for name in registry.names():
+    for name in registry.bundled():
         cls = registry.get(name)
         assert not re.search(rf"\b{name}\b", code), (path, name)
         assert not re.search(rf"\b{cls.__name__}\b", code), (path, cls.__name__)

@@ -2,7 +2,7 @@
 
 - ``.ci/run`` runs the README's first two ``bash`` blocks (install and run the paper's
   task; install and run the tests) as literal lines, in the README's order, then the
-  wheel test;
+  example plug-in and the wheel test;
 - the README's scenario table lists exactly the scenarios ``hpa scenarios`` shows.
 """
 
@@ -59,6 +59,18 @@ def test_ci_runs_the_wheel_test_after_the_readme():
     assert wheel and (ROOT / "tests" / "test_wheel.py").is_file()
     last_readme_line = max(CI.index(line) for b in bash_blocks(README)[:2] for line in b)
     assert wheel[0] > last_readme_line
+
+
+def test_ci_installs_and_exercises_the_example_plugin_after_the_readme():
+    """``.ci/run`` installs ``examples/admittance``, checks ``hpa list`` shows it, runs its
+    tests and compares it beside bundled controllers, after the README's test command."""
+    last_readme_line = max(CI.index(line) for b in bash_blocks(README)[:2] for line in b)
+    steps = ["pip install ./examples/admittance", "hpa list | grep",
+             "pytest -q examples/admittance/tests", "hpa compare paper-sinusoid --controllers"]
+    at = [next(i for i, line in enumerate(CI) if line.startswith(step)) for step in steps]
+    assert at == sorted(at) and at[0] > last_readme_line
+    assert "admittance" in CI[at[3]]
+    assert (ROOT / "examples" / "admittance" / "pyproject.toml").is_file()
 
 
 def test_readme_scenario_table_lists_the_bundle(capsys):

@@ -91,6 +91,36 @@ def test_the_package_comes_from_the_venv(venv, empty):
     assert sorted(p.stem for p in folder.glob("*.yaml")) == BUNDLED
 
 
+def test_the_bundled_controllers_come_from_the_wheels_metadata(venv, empty):
+    """Outside a source tree the bundled controllers are the installed distribution's entry
+    points: the checkout's pyproject.toml declaration, name for name."""
+    import tomllib
+
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["entry-points"][
+        "amplifier.controllers"]
+    out = _check(venv("python", "-c", "from amplifier.controllers import registry as r; "
+                      "print(r.source()); print(' '.join(r.bundled()))", cwd=empty)).stdout
+    source, names = out.splitlines()
+    assert source.startswith("the installed distribution amplifier ")
+    assert names.split() == sorted(declared)
+    listed = _check(venv("hpa", "list", cwd=empty)).stdout
+    assert all(f"  {name} " in listed for name in declared) and "not usable" not in listed
+
+
+def test_the_example_plugin_installs_beside_the_wheel(venv, empty):
+    """``pip install ./examples/admittance`` into the wheel's venv: listed by ``hpa list``,
+    compiled in ``hpa compare`` beside a bundled controller."""
+    _check(venv("python", "-m", "pip", "install", "-q", str(ROOT / "examples" / "admittance"),
+                cwd=empty))
+    listed = _check(venv("hpa", "list", cwd=empty)).stdout
+    assert "[plug-in amplifier-admittance 0.1.0]" in listed
+    _check(venv("hpa", "compare", "paper-sinusoid", "--controllers", "force_scaling,admittance",
+                "--set", "simulation.duration=0.3", "--no-progress", "--out", "c", cwd=empty))
+    report = json.loads((empty / "c" / "admittance" / "report.json").read_text())
+    assert report["status"] == "ok"
+    assert report["solver"]["method"].endswith("compiled with the controller law")
+
+
 def test_pip_show_names_the_license(venv, empty):
     out = _check(venv("python", "-m", "pip", "show", "amplifier", cwd=empty)).stdout
     assert any(line.startswith("License") and "BSD-3-Clause" in line for line in out.splitlines())

@@ -489,6 +489,25 @@ def plugin_force_scaling():
     return mod.ForceScaling
 
 
+EXAMPLE = ROOT / "examples" / "admittance" / "src"
+"""Where the example plug-in's package lives in the repository."""
+
+
+def example_plugin() -> str:
+    """The example plug-in's controller name (``examples/admittance``): its entry point
+    where it is installed, else its package imported from the repository and registered
+    (:func:`amplifier.register_controller`)."""
+    import amplifier
+    from amplifier.controllers import registry
+
+    if "admittance" not in registry.names():
+        sys.path.insert(0, str(EXAMPLE))
+        from amplifier_admittance import Admittance
+
+        amplifier.register_controller(Admittance)
+    return "admittance"
+
+
 def actuator_timings(duration: float = 20.0, repeat: int = 5, sweep_n: int = 0) -> list[dict]:
     """Per-control-sample time of every bundled controller on both actuators, in one run
     (issue 21, item 5; issue 23, item 3): the least CPU seconds of the loop
@@ -500,7 +519,8 @@ def actuator_timings(duration: float = 20.0, repeat: int = 5, sweep_n: int = 0) 
     Each row has ``ratio_fs``: against ``force_scaling`` on the same actuator;
     ``ratio_single``: against ``force_scaling`` on the single chamber. A ``plugin`` row per
     actuator runs :func:`plugin_force_scaling` (a law outside the bundled set) against the
-    bundled ``force_scaling`` (``ratio_fs``). With ``sweep_n``, each actuator's
+    bundled ``force_scaling`` (``ratio_fs``), and an ``admittance`` row the example plug-in
+    (:func:`example_plugin`: its admittance law around ``force_scaling`` as its servo). With ``sweep_n``, each actuator's
     ``force_scaling`` row gains ``variant``: the CPU seconds per variant of a sweep of
     ``sweep_n`` variants run as a worker runs them (:func:`sweep_variant_cost`), ``run``:
     the CPU seconds of one run simulated and judged as ``hpa run`` does it, and
@@ -510,6 +530,7 @@ def actuator_timings(duration: float = 20.0, repeat: int = 5, sweep_n: int = 0) 
 
     compiled.warmup()
     Plugin = plugin_force_scaling()
+    example = example_plugin()
     runs = []
     for actuator, (name, overrides) in ACTUATORS.items():
         common = overrides + [f"simulation.duration={duration}", "simulation.control_rate=1000",
@@ -524,6 +545,7 @@ def actuator_timings(duration: float = 20.0, repeat: int = 5, sweep_n: int = 0) 
         info = assemble.plant_info(assemble.plant_model(fs), 1.0 / 1000.0)
         runs.append((actuator, "plugin", fs, lambda fs=fs, info=info: Plugin(fs.controller,
                                                                              info)))
+        runs.append((actuator, example, load({"type": example, "rho": 4.0}), None))
     walls, cpus, methods = {}, {}, {}
     for actuator, cname, s, make in runs:  # compile (or load) every law's loop first
         tr = api.simulate(s, None if make is None else make())

@@ -124,13 +124,9 @@ class Verdict:
         residual (docs/physics.md §8) is above :attr:`residual_tolerance`, the integration
         was not accurate enough to tell a small violation from round-off.
         """
-        low, when = self.controller_storage
-        if not math.isfinite(low) or low < -self.tolerance:
-            what = (f"went negative ({low:.6g} J)" if math.isfinite(low)
-                    else "is not a finite number")
-            return (f"the controller's own storage S_controller {what} at t = {when:.6g} s: "
-                    f"a storage function is >= 0 (docs/physics.md §6), so the margin it "
-                    f"enters proves nothing")
+        bad = storage_problem(self.controller_storage, self.tolerance)
+        if bad is not None:
+            return bad
         r = (self.energy_balance or {}).get("exergy_residual")
         if r is None or not np.isfinite(r):
             return "the exergy residual is not a finite number: the books did not close"
@@ -361,7 +357,7 @@ class Monitor:
             return
         a = self.n
         own = col("S_controller")
-        self._controller = _least(self._controller, t, own)
+        self._controller = least(self._controller, t, own)
         base = col("S_kinetic") + own
         self._min_supplied = _nanmin(self._min_supplied, np.min(supplied))
         for k, (column, _) in STORAGES.items():
@@ -427,7 +423,20 @@ class Monitor:
                        controller_storage=self._controller)
 
 
-def _least(held: tuple[float, float], t: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+def storage_problem(least: tuple[float, float], tolerance: float) -> str | None:
+    """Why a controller's own storage voids a verdict, or None: its least value J and the
+    time s of it (:func:`least`) below ``-tolerance`` J, or not a finite number. A storage
+    function is ``>= 0`` (docs/physics.md §6), so a margin it enters proves nothing."""
+    low, when = least
+    if math.isfinite(low) and low >= -tolerance:
+        return None
+    what = f"went negative ({low:.6g} J)" if math.isfinite(low) else "is not a finite number"
+    return (f"the controller's own storage S_controller {what} at t = {when:.6g} s: a "
+            f"storage function is >= 0 (docs/physics.md §6), so the margin it enters "
+            f"proves nothing")
+
+
+def least(held: tuple[float, float], t: np.ndarray, values: np.ndarray) -> tuple[float, float]:
     """``(value, time)`` of the least of ``held`` and ``values`` at times ``t``; the first
     non-finite value wins over any number (it cannot be judged)."""
     if not math.isfinite(held[0]):

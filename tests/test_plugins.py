@@ -47,8 +47,7 @@ class PyConfig(Strict):
     type: Literal["py_test"]
     rho: float = unit("1", "amplification, unbounded here", default=1.0)
     command: float = unit("1", "the valve command it returns", default=0.0)
-    raise_at: float = unit("s", "raise in sample from this time on", default=math.inf,
-                           allow_inf_nan=True)
+    raise_at: float = unit("s", "raise in sample from this time on", default=1e9)
     storage_value: float = unit("J", "what storage() returns", default=0.0)
 
 class Py(Controller):
@@ -77,8 +76,8 @@ def _run(args, capsys):
     return code, out.out, out.err
 
 
-def _scenario(tmp_path, controller: str, extra: str = "") -> Path:
-    path = tmp_path / "s.yaml"
+def _scenario(tmp_path, controller: str, extra: str = "", name: str = "s") -> Path:
+    path = tmp_path / f"{name}.yaml"
     path.write_text("name: s\nhuman: {model: impedance, motion: {type: sine, amplitude: 0.02, "
                     f"frequency: 1.0, offset: 0.1}}}}\ncontroller: {controller}\n{extra}")
     return path
@@ -283,6 +282,9 @@ NO_UNIT = _replaced(GOOD, 'gain: float = unit("1/N", "valve command per N of for
                        'default=0.01, gt=0.0,\n                       allow_inf_nan=False)',
                     "gain: float = 0.01")
 BAD_DEFAULT = _replaced(GOOD, "default=0.01, gt=0.0", "default=-0.01, gt=0.0")
+FOREVER = _replaced(GOOD, 'default=0.01, gt=0.0,\n                       allow_inf_nan=False)',
+                   'default=float("inf"), gt=0.0, allow_inf_nan=True)')
+"""A default that validates but not after the run folder's dump (inf is written null)."""
 LOOSE = _replaced(_replaced(GOOD, "(Strict)", "(BaseModel)"),
                   "from amplifier.schema import Strict, unit",
                   "from amplifier.schema import unit\nfrom pydantic import BaseModel")
@@ -294,8 +296,9 @@ LOOSE = _replaced(_replaced(GOOD, "(Strict)", "(BaseModel)"),
     (NO_UNIT, "its Config field 'gain' declares no unit"),
     (BAD_DEFAULT, "its Config's defaults do not validate: gain: must be > 0 1/N, got -0.01"),
     (LOOSE, "its Config accepts unknown keys"),
+    (FOREVER, "its Config's defaults do not validate: gain: expected a number, got null"),
     (_replaced(GOOD, 'name = "plug_test"', 'name = "other"'), "its class's name is 'other'"),
-], ids=["import", "unit", "default", "extra-keys", "name"])
+], ids=["import", "unit", "default", "extra-keys", "infinite-default", "name"])
 def test_a_broken_plugin_is_one_line_and_exit_2(site, tmp_path, capsys, source, problem):
     site.add("amplifier-plug-test", GOOD_EP, {"plug_test_law": source})
     code, out, _ = _run(["list"], capsys)
@@ -395,9 +398,12 @@ def test_a_negative_storage_voids_the_verdict(site, tmp_path, capsys):
     assert report["status"] == "ok" and report["trusted"] is False
     assert "S_controller went negative (-5 J)" in report["trust_reason"]
     assert "not trusted" in (tmp_path / "r" / "report.md").read_text()
-    ok = _scenario(tmp_path, "{type: py_test, storage_value: 3.0}")
+    ok = _scenario(tmp_path, "{type: py_test, storage_value: 3.0}", name="ok")
     _run(["run", str(ok), "--out", str(tmp_path / "r2"), *SHORT], capsys)
     assert json.loads((tmp_path / "r2" / "report.json").read_text())["trust_reason"] is None
+    table = amplifier.sweep(path, {"controller.command": [0.0, 0.1]}, duration=0.05)
+    assert [r["status"] for r in table.rows] == ["ok", "ok"]
+    assert all("S_controller went negative (-5 J)" in r["reason"] for r in table.rows)
 
 
 def test_a_built_controller_with_a_bad_rho_is_refused(site, tmp_path, capsys):

@@ -9,6 +9,7 @@ first, a scenario that names it is refused with it, exit 2).
 
 from __future__ import annotations
 
+import json
 import math
 import types
 import typing
@@ -70,12 +71,14 @@ def config_problems(config: type[BaseModel], name: str) -> list[str]:
 
 
 def _default_problems(config: type[BaseModel], name: str) -> list[str]:
-    """The defaults that break the model's own bounds (missing keys are not a problem
-    here: a key without a default is given by the scenario)."""
+    """The defaults that break the model's own bounds, or that do not survive the dump a
+    run folder's ``scenario.yaml`` holds (a non-finite number is written ``null``); missing
+    keys are not a problem here: a key without a default is given by the scenario."""
     from amplifier.scenario_errors import converted_one, dotted
 
     try:
-        config.model_validate({"type": name})
+        made = config.model_validate({"type": name})
+        config.model_validate(json.loads(made.model_dump_json()))
     except ValidationError as exc:
         shown = "; ".join(f"{dotted(path)}: {msg}" for err in exc.errors(include_url=False)
                           if err.get("type") != "missing"

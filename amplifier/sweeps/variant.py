@@ -174,6 +174,7 @@ def summarize(s, accumulate) -> tuple:
     acc = summary.new()
     monitor: list = []  # the Python monitor, for what the summary does not cover
     scans: list = []  # the worst violation's budget (docs/physics.md §8a)
+    own = [(0.0, float("nan"))]  # the least controller storage J and its time s
 
     def derive(s, model, controller, fast):
         p = model.named
@@ -202,6 +203,7 @@ def summarize(s, accumulate) -> tuple:
 
         def block(t, states, outputs, u, ref, ctrl):
             t = np.ascontiguousarray(t, dtype=float)
+            own[0] = passivity.least(own[0], t, ctrl)  # the controller's storage, J
             # the human's motion target m (NaN: a force human, no position error)
             xref = (fast.profile_series(model.human_profile, t) if tracks_motion
                     else np.full(len(t), np.nan))
@@ -225,7 +227,9 @@ def summarize(s, accumulate) -> tuple:
     if not monitor:
         numbers = summary.result(acc, s.monitor.storage, s.monitor.tolerance,
                                  tr.has_force_reference, tr.has_position_reference)
-        numbers.update(dominant_drain=drain, dominant_drain_J=joules)
+        numbers.update(dominant_drain=drain, dominant_drain_J=joules,
+                       reason=_reason(tr, passivity.storage_problem(own[0],
+                                                                    s.monitor.tolerance)))
         return tr, numbers
     v = monitor[0].verdict()
     if not tr.has_force_reference:
@@ -233,8 +237,16 @@ def summarize(s, accumulate) -> tuple:
     if not tr.has_position_reference:
         v.tracking["position_rms_error"] = None
     numbers = verdict_numbers(v)
-    numbers.update(dominant_drain=drain, dominant_drain_J=joules)
+    numbers.update(dominant_drain=drain, dominant_drain_J=joules,
+                   reason=_reason(tr, passivity.storage_problem(v.controller_storage,
+                                                                v.tolerance)))
     return tr, numbers
+
+
+def _reason(tr, flag: str | None) -> str | None:
+    """A row's ``reason``: why the run failed or stopped, and why its verdict proves
+    nothing (a controller's storage below zero, :func:`amplifier.passivity.storage_problem`)."""
+    return "; ".join(text for text in (tr.reason, flag) if text) or None
 
 
 def verdict_numbers(v) -> dict:
@@ -265,7 +277,8 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
     (:func:`summarize`), without the time series; otherwise by :func:`amplifier.runner.run`
     (no run folder). The rows are the same.
     """
-    from amplifier import runner
+    from amplifier import passivity, runner
+    from amplifier.controllers.registry import PluginError
     from amplifier.scenario import ScenarioError
 
     row: dict = {p: float(v) for p, v in zip(ctx.paths, values)}
@@ -279,12 +292,15 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
             if tr.status == "incomplete":
                 return {"status": "incomplete",
                         "interrupted_by": tr.solver.get("interrupted_by", "SIGINT")}
-            row["status"], row["reason"] = tr.status, tr.reason
+            row["status"] = tr.status
             row.update({c: numbers[c] for c in RESULT_COLUMNS if c in numbers})
             return row
         result = runner.run(s, None, plots=False)
     except ScenarioError as exc:
         row["status"], row["reason"] = "invalid", " / ".join(exc.problems)
+        return row
+    except PluginError as exc:  # a controller that cannot be used: bad input
+        row["status"], row["reason"] = "invalid", str(exc)
         return row
     except KeyboardInterrupt:
         raise
@@ -295,7 +311,7 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
     if tr.status == "incomplete":  # interrupted (Ctrl-C, SIGTERM): not a result
         return {"status": "incomplete", "interrupted_by": tr.solver.get("interrupted_by", "SIGINT")}
     row["status"] = tr.status
-    row["reason"] = tr.reason
+    row["reason"] = _reason(tr, passivity.storage_problem(v.controller_storage, v.tolerance))
     row.update(verdict_numbers(v))
     row["dominant_drain"], row["dominant_drain_J"] = result.budget.dominant_drain()
     return row

@@ -499,7 +499,7 @@ class Scan:
     def series(self, columns: Mapping[str, np.ndarray]) -> dict:
         """The whole-run budget from the first sample to each sample of ``columns`` (the
         :data:`SNAPSHOT_COLUMNS` at any samples of the run fed, e.g. the thinned copy of
-        :func:`amplifier.recording.for_plotting`): ``"t"`` s and the :data:`TERMS`, J."""
+        :func:`amplifier.recording.thinned`): ``"t"`` s and the :data:`TERMS`, J."""
         cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
         cols["margin"] = cols["supplied"] + self.c2
         out = between(self._first, cols, self.rho, self.load_mass, self.storage)
@@ -524,7 +524,7 @@ def of_trajectory(traj, load_mass: float, storage: str = "exergy", tolerance: fl
         As :class:`Scan`.
     plot_points : int, optional
         Also keep the whole-run budget at the samples the figures draw
-        (:func:`amplifier.recording.for_plotting` with this many points): every term is a
+        (:func:`amplifier.recording.plot_step` with this many points): every term is a
         difference of columns, so a thinned copy of them gives it exactly.
     """
     from amplifier import recording
@@ -539,6 +539,6 @@ def of_trajectory(traj, load_mass: float, storage: str = "exergy", tolerance: fl
         scan.feed({k: recording.read_block(traj.columns[k], a, b) for k in SCAN_COLUMNS}, row)
     out = scan.result()
     if plot_points is not None and n:
-        step = 1 if n <= plot_points else int(math.ceil(n / plot_points))
+        step = recording.plot_step(n, plot_points)
         out.series = scan.series({k: recording.every(traj.columns[k], step, n) for k in names})
     return out

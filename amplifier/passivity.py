@@ -15,6 +15,7 @@ chamber's available work (``W_ex``, ``W_adb`` or ``W_iso``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -95,7 +96,7 @@ class Verdict:
             ``energy_balance``, ``tracking``, ``air``; :func:`json.dumps` takes it as it is
             (``allow_nan=False``).
         """
-        from amplifier.report import to_jsonable
+        from amplifier.jsonable import to_jsonable
 
         main = self.main
         return to_jsonable({
@@ -115,6 +116,20 @@ class Verdict:
             "tracking": self.tracking,
             "air": self.air,
         })
+
+    def thinned(self, step: int, n: int) -> Verdict:
+        """A copy whose ``S`` and ``margin`` arrays keep every ``step``-th of the ``n``
+        samples and the last one (:func:`amplifier.recording.every`), for figures drawn
+        from a thinned run (:func:`amplifier.recording.thinned`); the numbers (violation
+        intervals, minima) are kept."""
+        if step == 1:
+            return self
+        from amplifier import recording
+
+        storages = {k: dataclasses.replace(sv, S=recording.every(sv.S, step, n),
+                                           margin=recording.every(sv.margin, step, n))
+                    for k, sv in self.storages.items()}
+        return dataclasses.replace(self, storages=storages, main=storages[self.storage])
 
     @property
     def trust_reason(self) -> str | None:

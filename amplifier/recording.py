@@ -27,7 +27,8 @@ not pull the whole file into the process's resident set:
   feed the :class:`~amplifier.passivity.Monitor` chunk by chunk (each storage's ``S``
   and ``margin`` go to the same store, :meth:`ColumnStore.write`) and by
   :func:`amplifier.report.write_csv` to stream ``timeseries.csv``;
-- :func:`for_plotting`, a thinned copy of a long run for the figures.
+- :func:`plot_step` and :func:`thinned`, a thinned copy of a long run for the figures
+  (:meth:`amplifier.passivity.Verdict.thinned` thins its verdict alike).
 """
 
 from __future__ import annotations
@@ -43,15 +44,12 @@ import threading
 import time
 import weakref
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 
 from amplifier.output import alive
 from amplifier.trajectory import Trajectory
-
-if TYPE_CHECKING:
-    from amplifier import passivity
 
 IN_MEMORY_ROWS = 20_000
 """Runs with at most this many output samples are recorded in memory (about 7 MB)."""
@@ -470,18 +468,16 @@ def every(arr, step: int, n: int) -> np.ndarray:
     return out
 
 
-def for_plotting(traj: Trajectory, verdict: passivity.Verdict, points: int = PLOT_POINTS):
-    """``(traj, verdict)`` thinned to about ``points`` evenly spaced samples for figures.
+def plot_step(n: int, points: int = PLOT_POINTS) -> int:
+    """Every how many samples a run of ``n`` is drawn with about ``points`` of them (1: all)."""
+    return 1 if n <= points else int(math.ceil(n / points))
 
-    Short runs come back unchanged. Numbers of the verdict (violation intervals, minima)
-    are kept; only the arrays are thinned.
-    """
+
+def thinned(traj: Trajectory, step: int) -> Trajectory:
+    """A copy of ``traj`` with every ``step``-th sample of its columns and the last one
+    (:func:`every`), for figures; ``traj`` itself for ``step`` 1."""
+    if step == 1:
+        return traj
     n = traj.n
-    if n <= points:
-        return traj, verdict
-    step = int(math.ceil(n / points))
-    cols = {name: every(values, step, n) for name, values in traj.columns.items()}
-    storages = {k: dataclasses.replace(sv, S=every(sv.S, step, n), margin=every(sv.margin, step, n))
-                for k, sv in verdict.storages.items()}
-    thin = dataclasses.replace(verdict, storages=storages, main=storages[verdict.storage])
-    return dataclasses.replace(traj, columns=cols), thin
+    return dataclasses.replace(traj, columns={name: every(values, step, n)
+                                              for name, values in traj.columns.items()})

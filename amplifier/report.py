@@ -14,7 +14,6 @@ import json
 import math
 import os
 import shutil
-from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import IO, Any, Callable, Mapping
 
@@ -22,6 +21,7 @@ import numpy as np
 
 from amplifier import output, provenance, recording, safe_files
 from amplifier.budget import RunBudget, cause, dominant
+from amplifier.jsonable import to_jsonable
 from amplifier.passivity import Verdict, resolved
 from amplifier.trajectory import COLUMNS, Trajectory, units
 
@@ -68,48 +68,8 @@ CAPTIONS = {
 
 # ---------------------------------------------------------------- JSON
 
-
-def to_jsonable(obj: Any) -> Any:
-    """A copy of ``obj`` made of JSON types only.
-
-    numpy scalars and arrays become Python numbers and lists, NaN and infinities become
-    ``None``, tuples and sets become lists, paths become strings, dataclasses become dicts,
-    mapping keys become strings; anything else is written as ``str(obj)``.
-
-    Parameters
-    ----------
-    obj : Any
-        Nested dicts, lists, numbers, arrays, ...
-
-    Returns
-    -------
-    Any
-        Something :func:`json.dumps` accepts with ``allow_nan=False``.
-    """
-    if obj is None or isinstance(obj, (str, bool)):
-        return obj
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        value = float(obj)
-        return value if math.isfinite(value) else None
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, set, frozenset)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, Path):
-        return str(obj)
-    if is_dataclass(obj) and not isinstance(obj, type):
-        return to_jsonable(asdict(obj))
-    return str(obj)
-
-
 jsonable = to_jsonable
-"""Alias of :func:`to_jsonable`."""
+"""Alias of :func:`amplifier.jsonable.to_jsonable` (JSON types only)."""
 
 
 def plots_module():
@@ -730,7 +690,7 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
     (including an interrupt) the temporary directory is removed and the error re-raised.
     A failed or interrupted run (``traj.status`` ``failed`` / ``incomplete``) is written
     the same way; long runs are streamed block by block and drawn from a thinned copy
-    (:func:`amplifier.recording.for_plotting`).
+    (:func:`amplifier.recording.thinned`, :meth:`amplifier.passivity.Verdict.thinned`).
 
     Parameters
     ----------
@@ -795,7 +755,9 @@ def write_run(folder: Path, traj: Trajectory, verdict: Verdict, scenario_yaml: s
                     shutil.copyfile(src, tmp / rel)
                 names: list[str] = []
                 if plots and traj.n >= 2:
-                    thin_traj, thin_verdict = recording.for_plotting(traj, verdict)
+                    step = recording.plot_step(traj.n)
+                    thin_traj = recording.thinned(traj, step)
+                    thin_verdict = verdict.thinned(step, traj.n)
                     figures = plots_module().run_figures(thin_traj, thin_verdict,
                                                          ambient_p=ambient_p, supply_p=supply_p,
                                                          ambient_T=ambient_T, budget=budget)

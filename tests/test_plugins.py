@@ -213,6 +213,12 @@ def test_a_plugin_works_in_every_field_and_option(site, tmp_path, capsys, monkey
     assert code == 0, err
     lines = (tmp_path / "sw" / "results.csv").read_text().splitlines()
     assert len(lines) == 3 and all(",plug_test,ok," in line for line in lines[1:])
+    code, _, err = _run(["worst", str(path), "--vary", "controller.gain=0.01:0.03",
+                         "--budget", "3", "--duration", "0.05", "--no-progress", "--jobs", "1",
+                         "--out", str(tmp_path / "w")], capsys)
+    assert code == 0, err
+    doc = json.loads((tmp_path / "w" / "worst.json").read_text())
+    assert doc["evaluations"] >= 1 and "plug_test" in (tmp_path / "w" / "worst.yaml").read_text()
     traj = amplifier.simulate(amplifier.load(path), {"type": "passivity_observer",
                                                      "inner": {"type": "plug_test"}})
     assert traj.status == "ok"
@@ -409,10 +415,14 @@ def test_a_negative_storage_voids_the_verdict(site, tmp_path, capsys):
 def test_a_built_controller_with_a_bad_rho_is_refused(site, tmp_path, capsys):
     bad = _replaced(PYTHON_ONLY, "self.rho = config.rho", "self.rho = math.nan")
     site.add("amplifier-py", {"py_test": "py_test_mod:Py"}, {"py_test_mod": bad})
-    code, _, err = _run(["run", str(_scenario(tmp_path, "{type: py_test}")), "--out",
-                         str(tmp_path / "r"), *SHORT], capsys)
+    path = _scenario(tmp_path, "{type: py_test}", "controllers: [{type: closed}, {type: py_test}]\n")
+    code, _, err = _run(["run", str(path), "--out", str(tmp_path / "r"), *SHORT], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "its rho is nan: must be a finite number >= 0" in err
+    code, _, err = _run(["compare", str(path), "--out", str(tmp_path / "c"), "--jobs", "2",
+                         "--set", "simulation.duration=0.05", "--no-progress"], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err  # raised in a worker
+    assert "its rho is nan" in err and not (tmp_path / "c").exists()
 
 
 def test_a_plugin_is_imported_only_once_its_name_is_used(site, tmp_path):

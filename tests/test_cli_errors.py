@@ -129,7 +129,8 @@ CASES: list[Case] = [
     C("missing-wall-stiffness", "missing fields", GOOD + "environment: {model: wall, position: 0.1}\n",
       "environment.stiffness: required field missing", "a wall needs a stiffness"),
     C("missing-controller-type", "missing fields", "name: t\n" + HUMAN + "controller: {rho: 4.0}\n",
-      "controller.type: required field missing; must be one of 'force_scaling'",
+      "controller.type: required field missing; must be one of 'closed', 'energy_tank', "
+      "'force_scaling'",
       "a controller is chosen by `type`"),
     # --- non-finite numbers
     C("nonfinite-inf", "non-finite numbers", GOOD + "actuator: {bore: .inf}\n",

@@ -239,7 +239,8 @@ def _batch(i0, i1, times, is_out, is_ctl, y, rtol, atol, method, P, hp, env, k, 
     sample the controller (it calls again from the same point with ``cmd`` set and
     ``st[S_GIVEN]``); the commands become the plant's inputs ``w``, a command that is not
     finite or lies outside ``[-1, 1]`` ends the batch (``NONFINITE_COMMAND``,
-    ``COMMAND_RANGE``); without a spool lag the spool is the command. Then evaluate ``f(t, y)`` into ``work[0]`` and ``out``
+    ``COMMAND_RANGE``); without a spool lag the spool is the command. Then evaluate
+    ``f(t, y)`` into ``work[0]`` and ``out``
     (between control samples the last stage's, first-same-as-last); at an output sample,
     record (the law's storage ``law.storage`` at the true state ``mo``; :meth:`Batch.store`
     records it for a controller sampled in Python); integrate the interval to the next grid

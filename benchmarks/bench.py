@@ -32,8 +32,9 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
 - both actuators (:func:`actuator_timings`; ``--actuators-only`` prints only it): every
   bundled controller's loop CPU time per control sample on the single chamber, a 5/3
   valve and two 3-way valves, against ``force_scaling`` on the same actuator and on the
-  single chamber; a copy of ``force_scaling`` from outside the package against the bundled
-  law; a sweep's variant against one judged run on each actuator;
+  single chamber; a copy of ``force_scaling`` from outside the package and the example
+  plug-in (``examples/admittance``) against the bundled law; a sweep's variant against one
+  judged run on each actuator;
 - controller timing (:func:`controller_timings`; ``--timings-only`` prints only it): every
   bundled controller's simulation time and sweep time (``--timing-sweep`` variants) on the
   paper task and on a 20 s lift (``hot-supply``), as ratios against ``force_scaling``'s.
@@ -520,8 +521,8 @@ def actuator_timings(duration: float = 20.0, repeat: int = 5, sweep_n: int = 0) 
     ``ratio_single``: against ``force_scaling`` on the single chamber. A ``plugin`` row per
     actuator runs :func:`plugin_force_scaling` (a law outside the bundled set) against the
     bundled ``force_scaling`` (``ratio_fs``), and an ``admittance`` row the example plug-in
-    (:func:`example_plugin`: its admittance law around ``force_scaling`` as its servo). With ``sweep_n``, each actuator's
-    ``force_scaling`` row gains ``variant``: the CPU seconds per variant of a sweep of
+    (:func:`example_plugin`: its admittance law around ``force_scaling`` as its servo).
+    With ``sweep_n``, each actuator's ``force_scaling`` row gains ``variant``: the CPU seconds per variant of a sweep of
     ``sweep_n`` variants run as a worker runs them (:func:`sweep_variant_cost`), ``run``:
     the CPU seconds of one run simulated and judged as ``hpa run`` does it, and
     ``variant_ratio``, the first over the second.

@@ -126,7 +126,8 @@ def test_an_installed_copy_reads_its_own_metadata(tmp_path):
     package = tmp_path / "site" / "amplifier"
     package.mkdir(parents=True)
     (package / "__init__.py").write_text("")
-    mine = _Dist(tmp_path / "site", "[amplifier.controllers]\nb = amplifier.b:B\na = amplifier.a:A\n")
+    mine = _Dist(tmp_path / "site",
+                 "[amplifier.controllers]\nb = amplifier.b:B\na = amplifier.a:A\n")
     other = _Dist(tmp_path / "elsewhere", "[amplifier.controllers]\nz = amplifier.z:Z\n")
     found, where = declared.bundled(package, [other, mine])
     assert sorted(d.name for d in found) == ["a", "b"] and where.endswith("amplifier 9")
@@ -415,7 +416,8 @@ def test_a_negative_storage_voids_the_verdict(site, tmp_path, capsys):
 def test_a_built_controller_with_a_bad_rho_is_refused(site, tmp_path, capsys):
     bad = _replaced(PYTHON_ONLY, "self.rho = config.rho", "self.rho = math.nan")
     site.add("amplifier-py", {"py_test": "py_test_mod:Py"}, {"py_test_mod": bad})
-    path = _scenario(tmp_path, "{type: py_test}", "controllers: [{type: closed}, {type: py_test}]\n")
+    path = _scenario(tmp_path, "{type: py_test}",
+                     "controllers: [{type: closed}, {type: py_test}]\n")
     code, _, err = _run(["run", str(path), "--out", str(tmp_path / "r"), *SHORT], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "its rho is nan: must be a finite number >= 0" in err

@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+import re
+
 import json
 import math
 import tomllib
@@ -70,10 +72,14 @@ class Py(Controller):
 
 
 def _run(args, capsys):
+    """``(exit code, stdout, stderr)`` of ``hpa ARGS``; stderr without the line that says
+    which scenario a bare name ran (docs/reference.md), so the problems are what is left."""
     code = cli.main(list(args))
     out = capsys.readouterr()
     assert "Traceback" not in out.err
-    return code, out.out, out.err
+    err = "".join(line for line in out.err.splitlines(keepends=True)
+                  if not re.match(r"hpa \w+: scenario \S+: the (bundled one|file) ", line))
+    return code, out.out, err
 
 
 def _scenario(tmp_path, controller: str, extra: str = "", name: str = "s") -> Path:

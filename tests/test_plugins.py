@@ -78,7 +78,7 @@ def _run(args, capsys):
     out = capsys.readouterr()
     assert "Traceback" not in out.err
     err = "".join(line for line in out.err.splitlines(keepends=True)
-                  if not re.match(r"hpa \w+: scenario \S+: the (bundled one|file) ", line))
+                  if not re.match(r"hpa \w+: scenario \S+: (the bundled one |\./)", line))
     return code, out.out, err
 
 

@@ -74,7 +74,7 @@ chamber, :func:`amplifier.controllers.books.hold_cost`) and throttles the fillin
 above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error); a
 command whose cost bound (:func:`amplifier.controllers.books.hold_cost_bound`, the supply air's flow
 exergy times the choked flow of the opening) the tank affords passes without the
-prediction, which could not have refused it (docs/controllers.md, "Seventh pass"). It never
+prediction, which could not have refused it (benchmarks/results/campaign-history.md, "Seventh pass"). It never
 vents more than the servo asks unless the books are sure the tank is empty (venting with
 ``Ap = A1`` always credits it), and it lets the servo fill while the machine is pushed back
 against the human (``v < 0``, ``Fh > 0``): there throttling would let the load come back
@@ -129,7 +129,7 @@ held where the fit says less (:data:`INERTIA_HOLD`); reported as
 level ``G`` below zero) but the margin ``G + Mp v^2/2 + W_ex`` covers the reserve, it
 does not: the level is low because the "pushed back" rule moved exergy into the chamber,
 where it carries the load, and venting it lets the load down onto the human without
-raising the margin (``tank_margin_kept_fraction``, docs/controllers.md "Fourth pass").
+raising the margin (``tank_margin_kept_fraction``, benchmarks/results/campaign-history.md "Fourth pass").
 The braking reserve's own inertia is estimated on line from
 ``dFe = -Me dv`` (:func:`amplifier.controllers.books.slope_update` of ``(v, Fe)``). Reported:
 ``braking_reserve_max`` J, ``braking_reserve_final`` J (over the samples where the reserve
@@ -173,7 +173,7 @@ since the first sample); the tank and the braking reserve keep the nominal ``rho
 the lowered amplification counts as derated. Reported: ``loop_amplification_final`` and
 ``loop_limited_fraction``. Without it the single chamber rang at 100-110 Hz with a lagging
 spool and a stiff arm (the lag damper driving the reference to the supply's limit on every
-downstroke, docs/controllers.md "Sixth pass").
+downstroke, benchmarks/results/campaign-history.md "Sixth pass").
 
 Storage reported to the monitor: ``storage() = G - Mv v^2/2``, which is the tank level
 ``E = G - Ee - Mv v^2/2`` plus the error energy ``Ee``: the monitor's ``S = ML v^2/2 + W_ex +
@@ -218,7 +218,9 @@ K_HOLD_DECAY = books.N_TANK_K + 15
 # appended: X_max, the largest rho K_h tau^2 / M the amplified loop is run at (0: off;
 # loop_amplification)
 K_LOOP_LIMIT = books.N_TANK_K + 16
-N_K = books.N_TANK_K + 17
+# appended: 1 where the law takes the velocity from the measured position (measured_velocity)
+K_VELOCITY_FROM_X = books.N_TANK_K + 17
+N_K = books.N_TANK_K + 18
 # The law's state: the exergy tank of amplifier.controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
@@ -253,7 +255,13 @@ S_RHO_LOOP = S_N_KEPT + 4
 S_N_LOOP = S_N_KEPT + 5
 # appended: the first sample's time s (nan before it)
 S_T0 = S_N_KEPT + 6
-N_S = S_N_KEPT + 7
+# appended: the last two samples' measured positions m and times s (measured_velocity; nan
+# before them)
+S_XV_X = S_N_KEPT + 7
+S_XV_T = S_N_KEPT + 8
+S_XV_X2 = S_N_KEPT + 9
+S_XV_T2 = S_N_KEPT + 10
+N_S = S_N_KEPT + 11
 
 
 INERTIA_HOLD = 10.0
@@ -313,6 +321,10 @@ class PassiveForceScalingConfig(Strict):
                                allow_inf_nan=False)
     stiffness_memory: float = unit("s", "forgetting time of the estimate K_h of the human's "
                                    "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)
+    velocity: Literal["position", "sensor"] = unit(
+        "-", "the velocity the carried inertia is fitted on: the derivative of the measured "
+        "position (position: a velocity sensor's noise does not enter the fit) or the "
+        "velocity sensor", default="position")
 
 
 
@@ -331,6 +343,10 @@ def passive_reset(k, st) -> None:
     st[S_V_LAST] = math.nan
     st[S_T_LAST] = math.nan
     st[S_T0] = math.nan
+    st[S_XV_X] = math.nan
+    st[S_XV_T] = math.nan
+    st[S_XV_X2] = math.nan
+    st[S_XV_T2] = math.nan
 
 
 def error_energy(k, e) -> float:
@@ -561,11 +577,44 @@ def servo(k, x, v, p, T, ref, dref):
     return u, e
 
 
+def measured_velocity(k, st, t, x, v) -> float:
+    """The velocity m/s the law fits the carried inertia on at the sample (``t`` s, ``x`` m,
+    ``v`` m/s the velocity sensor): with ``k[K_VELOCITY_FROM_X]`` set (config ``velocity:
+    position``) the
+    derivative of the measured position by the second-order backward difference over the
+    last three samples (exact for a motion of constant acceleration, whatever the spacing;
+    the first-order difference at the second sample, the sensor's ``v`` at the first), else
+    the sensor's. The fits difference the velocity (``dFe = -Me dv``): a velocity sensor's
+    noise over one control period reads as accelerations that swamp the load's (a 28 kg
+    load read as 0.02 kg), and the loop's amplification limit then derates a loop it should
+    not; the position's derivative is as exact as the position sensor. The books, the
+    servo and the reserve keep the sensor's instantaneous ``v``: across a wall's bounce
+    within a control period the positions' difference reads a velocity the machine never
+    had."""
+    if k[K_VELOCITY_FROM_X] == 0.0:
+        return v
+    t1, x1, t0, x0 = st[S_XV_T], st[S_XV_X], st[S_XV_T2], st[S_XV_X2]
+    if math.isfinite(t1) and t > t1:
+        h2 = t - t1
+        if math.isfinite(t0) and t1 > t0:
+            h1 = t1 - t0
+            v = (x * (2.0 * h2 + h1) / (h2 * (h1 + h2)) - x1 * (h1 + h2) / (h1 * h2)
+                 + x0 * h2 / (h1 * (h1 + h2)))
+        else:
+            v = (x - x1) / h2
+    if not (math.isfinite(t1) and t == t1):  # a repeated sample keeps its history
+        st[S_XV_X2], st[S_XV_T2] = x1, t1
+        st[S_XV_X], st[S_XV_T] = x, t
+    return v
+
+
 def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
     """The valve command at the sample ``(t s, x m, v m/s, p Pa, T K, Fh N, Fe N)``; updates
     the state ``st`` (``S_*``, the tank's ``T_*``) in place. ``T`` nan means no temperature
     sensor: ambient is assumed. The tracking layer, the lag damper, the exergy tank with its
-    gate and braking reserve of the module docstring, in that order."""
+    gate and braking reserve of the module docstring, in that order; the velocity is
+    :func:`measured_velocity` in the carried inertia's fits."""
+    v_fit = measured_velocity(k, st, t, x, v)
     T = T if math.isfinite(T) else k[books.K_T0]
     Mp, Mv, rho = k[books.K_MP], k[books.K_MV], k[books.K_RHO]
     lo, hi = base.force_range(k[books.K_PATM], k[books.K_A1], k[books.K_AP], k[books.K_PS])
@@ -578,7 +627,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
     # (books.inertia_update), and held where the fit says less
     f_e = (f if st[S_ENV + books.IN_T] == t_prev
            else books.forgetting(st[S_ENV + books.IN_T], k[K_MEMORY], t))
-    Mi = max(books.inertia_update_by(st, S_ENV, f_e, t, x, v, Fe),
+    Mi = max(books.inertia_update_by(st, S_ENV, f_e, t, x, v_fit, Fe),
              st[S_MI_HELD] * k[K_HOLD_DECAY])
     st[S_MI_HELD] = Mi
     tau = lag_time(k)
@@ -619,7 +668,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         st[S_V_LAST], st[S_T_LAST] = v, t
         f_i = (f if st[S_INERTIA + books.SL_T] == t_prev
                else books.forgetting(st[S_INERTIA + books.SL_T], k[K_MEMORY], t))
-        Me = books.slope_update_by(st, S_INERTIA, f_i, 1e-12, t, v, Fe)
+        Me = books.slope_update_by(st, S_INERTIA, f_i, 1e-12, t, v_fit, Fe)
         # Mi: the carried inertia the motion's prediction integrates (docs/physics.md §6b),
         # updated above
         pushed_back = k[books.K_PUSHED_BACK]
@@ -667,7 +716,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                 # the human pushes back (venting, or shutting, would leave it to the
                 # human alone); where only the turnover's own prediction says even a
                 # closed valve turns it over, the valve stays shut (no filling, and no
-                # vent beyond it: measured, docs/controllers.md "Fifth pass")
+                # vent beyond it: measured, benchmarks/results/campaign-history.md "Fifth pass")
                 M_t = Mp + max(Mv, 0.0) + Mi
                 hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
                                       M_t, Me_t, dt, margin)
@@ -804,6 +853,7 @@ class PassiveForceScaling(Controller):
         k[K_FILL_RATE], k[K_VENT_RATE] = books.flow_exergy_bounds(k)
         k[K_HOLD_DECAY] = math.exp(-books.hold_period(k) / (INERTIA_HOLD * c.stiffness_memory))
         k[K_LOOP_LIMIT] = LOOP_LIMIT
+        k[K_VELOCITY_FROM_X] = 1.0 if c.velocity == "position" else 0.0
         self.law_numbers = k
         """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
         self.law_state = np.zeros(N_S)

@@ -22,9 +22,8 @@ law (:func:`amplifier.controllers.protocol.find`) runs in the copy with ``PYTHON
 the kernel returns ``NEED_COMMAND`` at each control sample and :meth:`Batch.run` samples
 the controller in Python. Nothing here names a controller.
 
-Compiled code is cached on disk (``cache=True``) in ``amplifier/__pycache__/numba`` (or
-``$NUMBA_CACHE_DIR/amplifier``, or the user's cache folder when the package folder is not
-writable). numba keys its cache on one source file per function, which would keep stale
+Compiled code is cached on disk (``cache=True``) in the user's cache folder
+(:func:`cache_dir`; ``$NUMBA_CACHE_DIR/amplifier`` when that is set). numba keys its cache on one source file per function, which would keep stale
 machine code after an edit of a callee in another file; the locator below stamps every
 cached function with the hash of *all* the source files its copy was compiled from (the
 core's and its law's modules), so any edit recompiles what depends on it, and tells each
@@ -40,6 +39,7 @@ import hashlib
 import math
 import os
 import sys
+import tempfile
 import time
 import types
 from pathlib import Path
@@ -162,22 +162,49 @@ _STAMPS: dict[str, str] = {}
 """The stamp of each compiled copy, by its module name (the core's: :func:`source_stamp`)."""
 
 
+def _user_cache_bases() -> list[Path]:
+    """The user's cache folders of this platform, most preferred first, then a private
+    folder of the temporary directory (a home folder that cannot be written)."""
+    home = Path.home()
+    if sys.platform == "win32":
+        bases = [Path(os.environ["LOCALAPPDATA"])] if os.environ.get("LOCALAPPDATA") else []
+        bases.append(home / "AppData" / "Local")
+    elif sys.platform == "darwin":
+        bases = [home / "Library" / "Caches"]
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        bases = ([Path(xdg)] if xdg and Path(xdg).is_absolute() else []) + [home / ".cache"]
+    user = getattr(os, "getuid", lambda: "user")()
+    return bases + [Path(tempfile.gettempdir()) / f"amplifier-cache-{user}"]
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return True
+    except OSError:
+        return False
+
+
 def cache_dir() -> Path:
-    """Where the compiled code is cached (see the module docstring)."""
+    """Where the compiled code is cached: ``$NUMBA_CACHE_DIR/amplifier`` when that is set,
+    else ``amplifier/numba`` in the user's cache folder (``$XDG_CACHE_HOME`` or
+    ``~/.cache`` on Linux, ``~/Library/Caches`` on macOS, ``%LOCALAPPDATA%`` on Windows).
+
+    Never inside the installed package: a folder left there outlives ``pip uninstall``
+    (pip removes the files it installed, not the ones a run wrote), and a package folder
+    holding nothing but a cache is a namespace package that shadows a later editable
+    install of the same project (``import amplifier`` then finds no ``__init__``).
+    """
     from numba.core import config
 
     if config.CACHE_DIR:
         return Path(config.CACHE_DIR) / "amplifier"
-    here = Path(__file__).parent / "__pycache__" / "numba"
-    try:
-        here.mkdir(parents=True, exist_ok=True)
-        probe = here / f".probe-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-        return here
-    except OSError:
-        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-        return base / "amplifier" / "numba"
+    candidates = [base / "amplifier" / "numba" for base in _user_cache_bases()]
+    return next((c for c in candidates if _writable(c)), candidates[0])
 
 
 def _install_locator(stamp: str, folder: Path) -> None:

@@ -233,3 +233,23 @@ def test_simulate_beside_a_foreign_controllers_package(venv, empty, tmp_path):
     assert "compiling the simulator's core" in first.stderr
     again = _check(venv("python", "notebook.py", cwd=empty, NUMBA_CACHE_DIR=str(cache)))
     assert again.stdout.split()[:2] == ["ok", "True"] and "compiling" not in again.stderr
+
+
+def test_a_run_leaves_nothing_in_the_installed_package(venv, empty, tmp_path):
+    """The compile cache goes to the user's cache folder: after a run, the installed
+    package folder holds exactly the files pip recorded, so ``pip uninstall`` leaves no
+    folder behind (one holding only a cache would be a namespace package shadowing a later
+    editable install: ``import amplifier`` without its ``__init__``)."""
+    cache = tmp_path / "xdg-cache"
+    env = {"XDG_CACHE_HOME": str(cache), "NUMBA_CACHE_DIR": ""}
+    _check(venv("hpa", "run", "paper-sinusoid", "--set", "simulation.duration=0.05",
+                "--out", "r", cwd=empty, **env), 0, 1)
+    assert any((cache / "amplifier" / "numba").iterdir())
+    out = _check(venv("python", "-c", "import amplifier, pathlib; "
+                      "print(pathlib.Path(amplifier.__file__).parent)", cwd=empty)).stdout
+    package = Path(out.strip())
+    (record,) = package.parent.glob("amplifier-*.dist-info/RECORD")
+    recorded = {(package.parent / line.split(",")[0]).resolve()
+                for line in record.read_text().splitlines() if line}
+    present = {p.resolve() for p in package.rglob("*") if p.is_file()}
+    assert present <= recorded, sorted(str(p) for p in present - recorded)[:5]

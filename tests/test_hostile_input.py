@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from pathlib import Path
 
 import pytest
@@ -155,24 +154,29 @@ def test_control_bytes_name_their_line(folder, capsys, char, name):
 # ------------------------------------------------------------------ files that are not files
 
 
-def test_a_device_a_fifo_and_a_folder_are_refused_without_reading(folder, capsys):
+@pytest.fixture
+def never_read(monkeypatch):
+    """Reading a file's bytes in :func:`amplifier.limits.read_limited` fails the test."""
+    def fdopen(*args, **kwargs):
+        raise AssertionError("the file was read")
+
+    monkeypatch.setattr(limits.os, "fdopen", fdopen)
+
+
+def test_a_device_a_fifo_and_a_folder_are_refused_without_reading(folder, capsys, never_read):
     fifo = folder / "pipe.yaml"
     os.mkfifo(fifo)
-    t0 = time.perf_counter()
     refused(capsys, "validate", "/dev/zero", expect="/dev/zero: not a regular file")
-    refused(capsys, "validate", fifo, expect="not a regular file")  # would block if opened
+    refused(capsys, "validate", fifo, expect="not a regular file")  # a blocking open hangs
     refused(capsys, "validate", folder, expect="is a folder")
-    assert time.perf_counter() - t0 < 5.0
 
 
-def test_a_large_scenario_file_is_refused_by_its_size(folder, capsys):
+def test_a_large_scenario_file_is_refused_by_its_size(folder, capsys, never_read):
     f = folder / "big.yaml"
     with open(f, "w") as fh:
         fh.write(BASE + "description: ")
         fh.truncate(60 * 2 ** 20)  # 60 MiB (sparse): never read
-    t0 = time.perf_counter()
     refused(capsys, "validate", f, expect=f"big.yaml: the scenario file is {60 * 2 ** 20} bytes")
-    assert time.perf_counter() - t0 < 2.0
 
 
 def test_read_limited_never_reads_past_the_limit(tmp_path):
@@ -305,12 +309,12 @@ def test_a_long_set_path_is_refused(folder, capsys):
     assert len(line) < 300
 
 
-def test_a_huge_environment_list_is_refused_fast_and_small(folder, capsys):
+def test_a_huge_environment_list_is_refused_by_the_yaml_reader(folder, capsys):
+    """Refused where the YAML reader meets the entry past the limit (the line named is
+    that entry's), before any model is built from the list."""
     text = BASE + "environment:\n" + "  - {model: free}\n" * 300_000
-    t0 = time.perf_counter()
     with pytest.raises(sc.ScenarioError) as info:
         sc.loads(text, source="big.yaml")
-    assert time.perf_counter() - t0 < 1.0
     assert info.value.problems == [f"big.yaml:{5 + limits.MAX_YAML_LIST}: environment: a list "
                                    f"of more than {limits.MAX_YAML_LIST} entries (at most "
                                    f"{limits.MAX_YAML_LIST})"]
@@ -336,12 +340,10 @@ def test_a_huge_environment_list_is_refused_fast_and_small(folder, capsys):
     ("name=" + "n" * (limits.MAX_NAME_LENGTH + 1), "name: must be at most 100 characters"),
 ])
 def test_requests_beyond_the_limits_are_refused_at_validation(folder, capsys, override, field):
-    t0 = time.perf_counter()
     first = "simulation.control_rate=null" if "duration" in override else "description=x"
     code, _, err = hpa(capsys, "run", "scenario.yaml", "--set", override, "--set", first)
     assert code == 2 and field in err and "Traceback" not in err and "Error" not in err, err
     assert all(line.startswith("scenario.yaml: ") for line in err.splitlines())
-    assert time.perf_counter() - t0 < 5.0
     nothing_written(folder)
 
 

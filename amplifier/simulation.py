@@ -107,15 +107,15 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     (``model_copy(update=...)``) into one that is not valid (:func:`amplifier.scenario.validated`).
     """
     s = scenario.validated(s)
+    sim = s.simulation
+    period = 0.0 if sim.control_rate is None else 1.0 / sim.control_rate
+    if controller is None:  # before the compile: a controller refused at build waits for none
+        probe = assemble.plant_model(s)
+        controller = registry.build(s.controller, assemble.plant_info(probe, period), s.base_dir)
     fast = _compiled.kernels(compiled)  # None: the pure-Python path
     if fast is not None:  # compiled or loaded now, so that wall_time is the simulation alone
         _compiled.warmup(notify=_compiled.announce)
     wall0 = time.perf_counter()
-    sim = s.simulation
-    period = 0.0 if sim.control_rate is None else 1.0 / sim.control_rate
-    if controller is None:
-        probe = assemble.plant_model(s)
-        controller = registry.build(s.controller, assemble.plant_info(probe, period), s.base_dir)
     controller.reset()
     model = assemble.plant_model(s, rho=controller.rho)
     sense = SensorModel(getattr(s, "sensors", None), period or CONTINUOUS_PERIOD,

@@ -433,6 +433,22 @@ def test_a_built_controller_with_a_bad_rho_is_refused(site, tmp_path, capsys):
     assert "its rho is nan" in err and not (tmp_path / "c").exists()
 
 
+def test_a_controller_refused_at_build_waits_for_no_compile(site, tmp_path, capsys,
+                                                            monkeypatch):
+    """The controller is built before the kernels are compiled or loaded: on a cold cache
+    its refusal comes at once, without the compile notice or 20-40 s of compiling."""
+    bad = _replaced(PYTHON_ONLY, "self.rho = config.rho", "self.rho = math.nan")
+    site.add("amplifier-py", {"py_test": "py_test_mod:Py"}, {"py_test_mod": bad})
+    path = _scenario(tmp_path, "{type: py_test}")
+
+    def no_compile(*args, **kwargs):
+        raise AssertionError("compiled before the controller was built")
+
+    monkeypatch.setattr(compiled, "warmup", no_compile)
+    code, _, err = _run(["run", str(path), "--out", str(tmp_path / "r"), *SHORT], capsys)
+    assert code == 2 and "its rho is nan" in err and len(err.strip().splitlines()) == 1, err
+
+
 def test_a_plugin_is_imported_only_once_its_name_is_used(site, tmp_path):
     """A scenario never names a module: a plug-in's code runs once its name is used (or
     listed), and a plug-in that exits on import is a problem, not the end of the process."""

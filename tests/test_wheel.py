@@ -69,6 +69,7 @@ def venv(tmp_path_factory) -> Venv:
     subprocess.run([sys.executable, "-m", "venv", str(work / "venv")], check=True, timeout=TIMEOUT)
     v = Venv(work / "venv")
     v.wheel = wheel
+    _check(v("python", "-m", "pip", "install", "-q", "--upgrade", "pip", cwd=work))
     _check(v("python", "-m", "pip", "install", "-q", str(wheel), cwd=work))
     return v
 

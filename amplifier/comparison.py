@@ -145,6 +145,16 @@ def _stopped(result) -> str | None:
     return None
 
 
+def _warm() -> None:
+    """Compile (or load) the simulator's core in this process before the workers start:
+    forked workers inherit it and others load the disk cache it wrote, so a cold cache
+    prints the compile notice once and is compiled once, not once per worker."""
+    from amplifier import compiled
+
+    if compiled.kernels() is not None:
+        compiled.warmup(notify=compiled.announce)
+
+
 def _run_all(tasks, jobs: int, tick=lambda i: None, shares=None) -> tuple[list, str | None]:
     """``(results, signal or None)``: each task's :class:`runner.RunResult`, None (not
     started) or a signal's name (interrupted before its simulation started);
@@ -163,6 +173,10 @@ def _run_all(tasks, jobs: int, tick=lambda i: None, shares=None) -> tuple[list, 
                 return results, by
             tick(i)
         return results, None
+    try:  # the core compiled (or loaded) once, here: a cold cache is one notice, one compile
+        _warm()
+    except KeyboardInterrupt as exc:
+        return results, workers.interrupt_name(exc)
     by = None
     pool = workers.Pool(min(jobs, len(tasks)), initializer=_init_shares, initargs=(shares,))
     pending: dict = {}

@@ -102,3 +102,13 @@ def test_wall_time_is_the_simulation_alone(fresh_process, monkeypatch):
     traj = simulation.simulate(amplifier.load("gas-spring", {"simulation.duration": 0.02}))
     assert len(calls) == 1
     assert 0.0 < traj.solver["wall_time"] < 1000.0
+
+
+def test_a_cold_cache_is_announced_once_by_a_parallel_compare(fresh_process, tmp_path, capfd):
+    """hpa compare compiles (or loads) the core in the parent before its workers start:
+    one notice (and one compile), not one per worker (capfd: the workers' standard error
+    too)."""
+    s = amplifier.load("gas-spring", {"simulation.duration": 0.02})
+    amplifier.compare(s, ["force_scaling", "closed"], out=tmp_path / "c", jobs=2)
+    err = capfd.readouterr().err
+    assert err.count("compiling the simulator's core") == 1, err

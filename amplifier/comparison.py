@@ -145,16 +145,6 @@ def _stopped(result) -> str | None:
     return None
 
 
-def _warm() -> None:
-    """Compile (or load) the simulator's core in this process before the workers start:
-    forked workers inherit it and others load the disk cache it wrote, so a cold cache
-    prints the compile notice once and is compiled once, not once per worker."""
-    from amplifier import compiled
-
-    if compiled.kernels() is not None:
-        compiled.warmup(notify=compiled.announce)
-
-
 def _run_all(tasks, jobs: int, tick=lambda i: None, shares=None) -> tuple[list, str | None]:
     """``(results, signal or None)``: each task's :class:`runner.RunResult`, None (not
     started) or a signal's name (interrupted before its simulation started);
@@ -173,8 +163,10 @@ def _run_all(tasks, jobs: int, tick=lambda i: None, shares=None) -> tuple[list, 
                 return results, by
             tick(i)
         return results, None
-    try:  # the core compiled (or loaded) once, here: a cold cache is one notice, one compile
-        _warm()
+    from amplifier import compiled
+
+    try:  # compiled (or loaded) here, once: forked workers inherit it, others load its cache
+        compiled.prepared()
     except KeyboardInterrupt as exc:
         return results, workers.interrupt_name(exc)
     by = None

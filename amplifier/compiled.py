@@ -23,8 +23,8 @@ the kernel returns ``NEED_COMMAND`` at each control sample and :meth:`Batch.run`
 the controller in Python. Nothing here names a controller.
 
 Compiled code is cached on disk (``cache=True``) in the user's cache folder
-(:func:`cache_dir`; ``$NUMBA_CACHE_DIR/amplifier`` when that is set). numba keys its cache on one source file per function, which would keep stale
-machine code after an edit of a callee in another file; the locator below stamps every
+(:func:`cache_dir`; ``$NUMBA_CACHE_DIR/amplifier`` when that is set). numba keys its cache
+on one source file per function, which would keep stale machine code after an edit of a callee in another file; the locator below stamps every
 cached function with the hash of *all* the source files its copy was compiled from (the
 core's and its law's modules), so any edit recompiles what depends on it, and tells each
 copy's functions apart by the copy's name. :func:`warmup` compiles (or loads) the core and
@@ -594,6 +594,17 @@ def _ready_marker() -> Path:
 def announce(line: str) -> None:
     """Say ``line`` on standard error (the terminal), before a long compile starts."""
     print(f"hpa: {line}", file=sys.stderr, flush=True)
+
+
+def prepared(use: bool | None = None) -> Kernels | None:
+    """The kernels (:func:`kernels`) compiled or loaded in this process now, a cold compile
+    announced on standard error first (:func:`warmup`, :func:`announce`); ``None`` for the
+    pure-Python path. Called before a run's clock starts, or before workers start so that
+    they inherit (or load) one compile."""
+    k = kernels(use)
+    if k is not None:
+        warmup(notify=announce)
+    return k
 
 
 def warmup(notify: Callable[[str], None] | None = None) -> float:

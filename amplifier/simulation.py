@@ -112,9 +112,7 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
     if controller is None:  # before the compile: a controller refused at build waits for none
         probe = assemble.plant_model(s)
         controller = registry.build(s.controller, assemble.plant_info(probe, period), s.base_dir)
-    fast = _compiled.kernels(compiled)  # None: the pure-Python path
-    if fast is not None:  # compiled or loaded now, so that wall_time is the simulation alone
-        _compiled.warmup(notify=_compiled.announce)
+    fast = _compiled.prepared(compiled)  # now, so that wall_time is the simulation alone
     wall0 = time.perf_counter()
     controller.reset()
     model = assemble.plant_model(s, rho=controller.rho)

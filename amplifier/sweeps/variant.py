@@ -49,8 +49,7 @@ def _warm(ctx: Context) -> None:
         return
     from amplifier import compiled
 
-    if compiled.kernels(ctx.compiled) is not None:
-        compiled.warmup(notify=compiled.announce)  # a cold compile says so (once: the parent)
+    compiled.prepared(ctx.compiled)  # a cold compile says so (once: the parent)
 
 
 _NUMERIC: tuple = (None, None)

@@ -378,7 +378,10 @@ def test_python_controller_storage_is_recorded_per_row(use_numba):
 
 @needs_numba
 @pytest.mark.parametrize("name,controller,overrides,law", [
-    ("paper-sinusoid.yaml", "passive_force_scaling", ("actuator.type=double_acting",), False),
+    ("paper-sinusoid.yaml", "passive_force_scaling", ("actuator.type=double_acting",), True),
+    ("paper-sinusoid.yaml", "passive_force_scaling",
+     ("actuator.type=double_acting", "valve.configuration=dual_three_way",
+      "valve.time_constant=0.004", "sensors.noise.v=0.001", "sensors.delay=0.002"), True),
     ("wall-contact.yaml", "energy_tank", ("actuator.type=double_acting",), True),
     ("paper-sinusoid.yaml", None, ("sensors.delay=0.002", "sensors.noise.p=100.0"), True),
     ("paper-sinusoid.yaml", None, ("actuator.type=double_acting", "sensors.noise.p=100.0",
@@ -386,9 +389,9 @@ def test_python_controller_storage_is_recorded_per_row(use_numba):
 ])
 def test_double_acting_and_sensors_compiled_equal_pure(kernels, name, controller, overrides,
                                                       law):
-    """The double-acting actuator and sensors other than ideal, the law compiled (or the
-    double-acting passive_force_scaling sampled in Python): the compiled loop and the
-    interpreted one give the same numbers to 1e-8, the seeded noise drawn alike."""
+    """The double-acting actuator and sensors other than ideal, the law compiled: the
+    compiled loop and the interpreted one give the same numbers to 1e-8, the seeded noise
+    drawn alike."""
     s = _load(name, controller, duration=0.3, overrides=list(overrides))
     ref = simulation.simulate(s, compiled=False)
     got = simulation.simulate(s, compiled=True)

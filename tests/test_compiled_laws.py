@@ -146,7 +146,9 @@ DOUBLE_CONFIGS = [FS, dict(PI, rho=8.0), OPEN, {"type": "closed"},
                   {"type": "energy_tank", "books": "mechanical", "inner": PI},
                   {"type": "passivity_observer", "inner": dict(FS, rho=8.0)},
                   {"type": "passivity_observer", "inner": {"type": "closed"}},
-                  {"type": "passivity_observer", "inner": {"type": "energy_tank", "inner": FS}}]
+                  {"type": "passivity_observer", "inner": {"type": "energy_tank", "inner": FS}},
+                  PFS, dict(PFS, rho=12.0), {"type": "energy_tank", "inner": PFS},
+                  {"type": "passivity_observer", "inner": PFS}]
 
 
 def _info(actuator, lag, period):

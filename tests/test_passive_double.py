@@ -225,63 +225,55 @@ def test_the_start_up_with_an_empty_tank_amplifies():
     assert fh.max() < 1.1 * fh_fs.max()
 
 
-def test_regression_a_loop_too_stiff_for_its_delay(monkeypatch):
+def run_variant_with(box: str, seed: int, i: int, duration: float, **config):
+    """:func:`run_variant` with extra keys of passive_force_scaling's config."""
+    s, _ = campaign.build(box, campaign.draw(box, seed, i), "passive_force_scaling",
+                          duration, config, actuator="double_acting")
+    res = runner.run(s, None, plots=False)
+    assert res.trajectory.status == "ok", res.trajectory.reason
+    return res
+
+
+def test_regression_a_loop_too_stiff_for_its_delay():
     """Seed 0, lifting 123 (rho 17.8, 103 Hz, 3.4 ms spool lag, 2.1 kg, arm 4490 N/m,
-    ``rho K_h tau^2 / M`` about 8): the amplified arm made the load a spring-mass too stiff
-    for the loop's delay, no lag damper could pay for it (its own negative inertia ``b
-    tau`` was 30 times the mass), the loop rang at the valve's limits, a braking command
-    turned into a driving one after the motion reversed, and the human braked the load the
-    machine drove (-1.31 J at 0.39 s; -1.37 J over 3 s). The loop is run at ``rho_loop``
-    (passive_double.loop_amplification): the ring is gone and the lowered amplification is
-    reported as derated (the start-up, before the arm's stiffness is estimated: the test
-    below). The turnover limit (passive_double.turnover_limit) stops the braking command
-    that turned into a driving one, and keeps the ring passive on its own; without both the
-    ring comes back."""
+    ``rho K_h tau^2 / M`` about 8): the amplified arm makes the load a spring-mass too stiff
+    for the loop's delay; no lag damper can pay for it (its own negative inertia ``b tau``
+    is 30 times the mass), and the loop rings at the valve's limits, a braking command
+    turning into a driving one after the motion reverses. The loop is run at ``rho_loop``
+    (passive_force_scaling.loop_amplification) and the lowered amplification is reported as
+    derated; with the limit off (``loop_limit: 0``) the turnover limit
+    (passive_double.turnover_limit) keeps the ring passive on its own."""
     res = run_variant("lifting", 0, 123, 3.0)
     assert res.verdict.passive, res.verdict.main.min_margin
     assert res.trajectory.diagnostics["derated_fraction"] > 0.5
-    monkeypatch.setattr(passive_double, "LOOP_LIMIT", 0.0)
-    assert run_variant("lifting", 0, 123, 3.0).verdict.passive
-    monkeypatch.setattr(passive_double, "TURNOVER_LIMIT", False)
-    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
-    assert run_variant("lifting", 0, 123, 3.0).verdict.main.min_margin < -1.0
+    off = run_variant_with("lifting", 0, 123, 3.0, loop_limit=0.0)
+    assert off.verdict.passive, off.verdict.main.min_margin
+    assert off.trajectory.diagnostics["derated_fraction"] < res.trajectory.diagnostics[
+        "derated_fraction"]
 
 
-def test_regression_the_start_up_of_a_loop_too_stiff_for_its_delay(monkeypatch):
+def test_regression_the_start_up_of_a_loop_too_stiff_for_its_delay():
     """Seed 0, lifting 123 again, its first 0.2 s: before the on-line estimate of the arm's
-    stiffness (and so the loop limit) is there, a braking command turned the motion over
-    and drove the 2 kg load down while the human held it (-0.145 J at 0.11 s; the one
-    violator left of 2000 campaign runs before this pass). Either rule keeps it passive:
-    the turnover limit (passive_double.turnover_limit: a braking command brakes only as far
-    as the margin pays back the motion it turns over) or the braking reserve priced with
-    the fitted carried inertia (passive_double.reserve_inertia; the slope of ``dFe``
-    against ``dv`` read 2000-3000 kg at the first samples); without both it violates."""
-    assert run_variant("lifting", 0, 123, 0.2).verdict.passive
-    monkeypatch.setattr(passive_double, "TURNOVER_LIMIT", False)
-    assert run_variant("lifting", 0, 123, 0.2).verdict.passive
-    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
-    assert not run_variant("lifting", 0, 123, 0.2).verdict.passive
+    stiffness (and so the loop limit) is there, a braking command can turn the motion over
+    and drive the 2 kg load down while the human holds it. The turnover limit
+    (passive_double.turnover_limit: a braking command brakes only as far as the margin
+    pays back the motion it turns over) and the braking reserve priced with the fitted
+    carried inertia (passive_double.reserve_inertia) keep it passive."""
+    v = run_variant("lifting", 0, 123, 0.2).verdict
+    assert v.passive, v.main.min_margin
 
 
-@pytest.mark.parametrize("i, loss", [(125, -0.5), (104, -0.2)])
-def test_regression_the_wall_bounce_is_priced_at_the_turnover(monkeypatch, i, loss):
+@pytest.mark.parametrize("i", [125, 104])
+def test_regression_the_wall_bounce_is_priced_at_the_turnover(i):
     """Seed 7, contact_stiff 125 (rho 16.8, 399 Hz, no spool lag, 10.3 kg on a 6.9e6 N/m
     wall) and 104: the load bounces off the wall on every upstroke, in less than a control
-    period; the actuator brakes the rebound by filling the side the motion closes on, the
-    air it let in turns the motion over and launches the load into the wall again, and the
-    human brakes each rebound while the tank pays ``rho`` times (-0.87 J and -0.38 J by
-    0.5 s with the reserve's guarded inertia, without the limit). With the turnover limit
+    period; the actuator brakes the rebound by filling the side the motion closes on, and
+    the air it lets in turns the motion over and launches the load into the wall again,
+    which the human then brakes while the tank pays ``rho`` times. With the turnover limit
     (passive_double.turnover_limit) a braking command turns the motion over only as far as
-    the margin pays back. Before it, only the slope of ``dFe`` against ``dv``, which
-    inflates the braking reserve at the start-up, kept these two passive (it held the
-    valve shut for the first 0.1 s, so the tank had filled before the first contact)."""
-    assert run_variant("contact_stiff", 7, i, 0.6).verdict.passive
-    monkeypatch.setattr(passive_double, "TURNOVER_LIMIT", False)
-    assert run_variant("contact_stiff", 7, i, 0.6).verdict.main.min_margin < loss
-    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_FITTED)
-    assert not run_variant("contact_stiff", 7, i, 0.6).verdict.passive
-    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
-    assert run_variant("contact_stiff", 7, i, 0.6).verdict.passive
+    the margin pays back, and the run stays passive."""
+    v = run_variant("contact_stiff", 7, i, 0.6).verdict
+    assert v.passive, v.main.min_margin
 
 
 WORST_CONTACT_LAG = dict(rho=14.023175487746649, control_rate=178.28129674025118,
@@ -299,42 +291,28 @@ def _run_point(p, duration):
     return runner.run(s, None, plots=False).verdict
 
 
-def test_regression_the_pushed_back_command_passes_an_empty_level(monkeypatch):
+def test_regression_the_pushed_back_command_passes_an_empty_level():
     """WORST_CONTACT_LAG: the load rattles against the wall within a control period, the
-    tank's books (sampled at 178 Hz) run 1.1 J above the true margin, and the tank empties
-    while the human holds the load as it sinks; the gate shut the valve, the load came down
-    onto the human, and the human's braking took the true margin to -0.97 J at 1.02 s. The
-    gate lets a command that drives along the human's push against the motion through an
-    empty level while the margin holds (passive_double.PUSHED_BACK): it only moves exergy
-    from G into W_ex2, and the run stays passive."""
+    tank's books (sampled at 178 Hz) run above the true margin, and the tank empties while
+    the human holds the load as it sinks. Shutting the valve there would let the load down
+    onto the human, whose braking takes the true margin below zero. The gate lets a command
+    that drives along the human's push against the motion through an empty level while the
+    margin holds (passive_double.gate, ``pushed_back``): it only moves exergy from G into
+    W_ex2, and the run stays passive."""
     v = _run_point(WORST_CONTACT_LAG, 1.1)
     assert v.passive, v.main.min_margin
-    monkeypatch.setattr(passive_double, "PUSHED_BACK", False)
-    assert _run_point(WORST_CONTACT_LAG, 1.1).main.min_margin < -0.5
 
 
-def test_the_slope_reserve_passes_the_stiff_wall_point(monkeypatch):
-    """WORST_CONTACT_LAG with the braking reserve on the slope of ``dFe`` against ``dv``
-    (RESERVE_SLOPE): its start-up hold fills the tank before the first contact, and the run
-    never falls below its c2 (the slope has its own worst point, -9.43 J, docs/controllers.md)."""
-    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
-    v = _run_point(WORST_CONTACT_LAG, 1.1)
-    assert v.passive and v.main.min_margin == pytest.approx(v.main.c2, rel=1e-9)
-
-
-def test_regression_the_guarded_reserve_passes_the_slope_worst_point(monkeypatch):
+def test_regression_the_guarded_reserve_passes_the_slope_worst_point():
     """The worst point ``hpa worst`` found on the double-acting contact_lag box with the
-    braking reserve on the slope of ``dFe`` against ``dv`` (RESERVE_SLOPE, budget 400, seed
-    0): rho 18.7, 157 Hz, 8.3 ms spool lag, arm 3740 N/m, 16.3 kg, 1.16 Hz, a 5.6e6 N/m wall;
-    -9.43 J at 0.42 s (with and without the turnover limit). With the guarded fitted
-    inertia (the default) the run never falls below its c2."""
+    braking reserve priced on the slope of ``dFe`` against ``dv`` alone (rho 18.7, 157 Hz,
+    8.3 ms spool lag, arm 3740 N/m, 16.3 kg, 1.16 Hz, a 5.6e6 N/m wall). With the guarded
+    fitted inertia (passive_double.reserve_inertia) the run never falls below its c2."""
     p = dict(rho=18.732889109693748, control_rate=157.31825184972962,
              arm=3739.3456117917012, load=16.335020082440572, frequency=1.1591857440609181,
              lag=0.00828740084700784, wall=5591085.232971905)
     v = _run_point(p, 0.5)
     assert v.passive and v.main.min_margin == pytest.approx(v.main.c2, rel=1e-9)
-    monkeypatch.setattr(passive_double, "RESERVE_INERTIA", passive_double.RESERVE_SLOPE)
-    assert _run_point(p, 0.5).main.min_margin < -5.0
 
 
 def test_regression_an_empty_tank_does_not_vent_both_sides():

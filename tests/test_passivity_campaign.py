@@ -40,18 +40,11 @@ EXAMPLES = 8 if settings.default.max_examples <= 60 else 100
 def verdict(box: str, params: dict, duration: float, loop_limit: float | None = None,
             **config):
     """``(trajectory, verdict)`` of passive_force_scaling on one variant of ``box``;
-    ``loop_limit``: run with that ``X_max`` instead of
-    :data:`amplifier.controllers.passive_force_scaling.LOOP_LIMIT` (0: the limit off)."""
-    from amplifier.controllers import passive_force_scaling as pfs
-
-    s, _ = campaign.build(box, params, "passive_force_scaling", duration, config)
-    kept = pfs.LOOP_LIMIT
+    ``loop_limit``: the controller's ``loop_limit`` key (``X_max``; 0: the limit off)."""
     if loop_limit is not None:
-        pfs.LOOP_LIMIT = loop_limit  # read when the controller is built
-    try:
-        res = runner.run(s, None, plots=False)
-    finally:
-        pfs.LOOP_LIMIT = kept
+        config["loop_limit"] = loop_limit
+    s, _ = campaign.build(box, params, "passive_force_scaling", duration, config)
+    res = runner.run(s, None, plots=False)
     assert res.trajectory.status == "ok", res.trajectory.reason
     return res.trajectory, res.verdict
 

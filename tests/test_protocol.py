@@ -61,9 +61,6 @@ def test_bundled_controllers_declare_their_laws(name, plant):
     keeps (views of the joined arrays for a wrapper)."""
     ctl = _build(name, plant)
     flat = protocol.find(ctl)
-    if name == "passive_force_scaling" and plant.double:  # sampled in Python (the lead's)
-        assert flat is None
-        return
     assert flat is not None and callable(flat.module.sample)
     assert np.shares_memory(flat.k, ctl.law_numbers) and np.shares_memory(flat.st, ctl.law_state)
     assert flat.continuous == (name in ("open_loop", "closed"))

@@ -16,7 +16,7 @@ call the very same code:
   block of five state entries (``SI_*`` from an offset) and keeps a running bound on the
   quadrature error, the reserve a tank must hold for it;
 - the *tank* (``T_*``, the first :data:`N_TANK_S` entries of a law's state; its numbers
-  ``K_RESERVE``, ``K_SAFETY``, ``K_PUSHED_BACK`` after the plant numbers):
+  ``K_RESERVE``, ``K_SAFETY`` after the plant numbers):
   :func:`exergy_update`, :func:`exergy_level_at` and :func:`exergy_gate` are the exergy
   tank of docs/physics.md §6a, ``G(t) = G(0) + integral of s - [Mp v^2/2 + W_ex](0..t)``,
   with the gate that throttles filling when ``G`` nears empty (venting is the safe action
@@ -50,8 +50,8 @@ K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO,
 (K_TS, K_L0, K_GAMMA, K_R, K_T0, K_VALVE, K_C1, K_C2, K_PCR, K_PERIOD,
  K_LAG) = range(base.N_COMMON, base.N_COMMON + 11)
 N_PLANT = base.N_COMMON + 11
-K_RESERVE, K_SAFETY, K_PUSHED_BACK = range(N_PLANT, N_PLANT + 3)
-N_TANK_K = N_PLANT + 3
+K_RESERVE, K_SAFETY = range(N_PLANT, N_PLANT + 2)
+N_TANK_K = N_PLANT + 2
 
 # ------------------------------------------------------------------ the supply integral
 # five entries from an offset: the integral J, its error bound J, the last sample's time s,
@@ -407,9 +407,8 @@ def exergy_level_at(k, st, t, x, v, p, T):
 
 def exergy_gate(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve) -> float:
     """The valve command nearest ``u`` that keeps the predicted level above the reserve
-    (:func:`exergy_gate_rule` with the "pushed back" rule as ``k[K_PUSHED_BACK]`` says)."""
-    return exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
-                            k[K_PUSHED_BACK])
+    (:func:`exergy_gate_rule` with its "pushed back" rule)."""
+    return exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve, 1.0)
 
 
 def flow_exergy_bounds(k) -> tuple[float, float]:

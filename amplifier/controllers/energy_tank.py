@@ -227,7 +227,6 @@ class EnergyTank(Wrapper):
         super().__init__(config, plant, base_dir)
         k = books.plant_numbers(N_K, plant, self.rho, self.virtual_mass)
         k[books.K_RESERVE], k[books.K_SAFETY] = config.reserve, config.safety
-        k[books.K_PUSHED_BACK] = 1.0
         k[K_BOOKS] = 0.0 if config.books == "exergy" else 1.0
         k[K_INITIAL] = config.initial
         # the joint exergy, docs/physics.md §10

@@ -43,15 +43,16 @@ Layers
    lagging spool, the valve saturated on up to 90 % of the samples, the ring's energy out
    through the human port, ``rho`` times in the tank.
 
-   *The loop's amplification* (:func:`loop_amplification`). The amplified arm makes the load
-   a spring-mass of ``omega^2 ~ rho K_h / M`` closed through the delay ``tau`` by which the
-   force trails its reference; the lag damper pays for the delay's phase but acts through
-   the same delay (a negative inertia ``b tau = s_b rho K_h tau^2``). Where ``rho K_h tau^2 /
-   M`` exceeds ``X_max`` (:data:`LOOP_LIMIT`) the target is built with ``rho_loop = X_max M /
-   (K_h tau^2) < rho`` (``K_h`` estimated on line, ``M = Mp + max(Mv, 0) + Me`` with the
-   carried inertia fitted from ``Fe`` against the acceleration, a wall apart, and held where
-   the fit says less, :data:`HOLD_INERTIA`); the tank and the reserve keep the nominal
-   ``rho``, and the lowered amplification counts as derated.
+   *The loop's amplification*
+   (:func:`amplifier.controllers.passive_force_scaling.loop_amplification`). The amplified
+   arm makes the load a spring-mass of ``omega^2 ~ rho K_h / M`` closed through the delay
+   ``tau`` by which the force trails its reference; the lag damper pays for the delay's
+   phase but acts through the same delay (a negative inertia ``b tau = s_b rho K_h
+   tau^2``). Where ``rho K_h tau^2 / M`` exceeds ``X_max`` (the ``loop_limit`` key) the
+   target is built with ``rho_loop = X_max M / (K_h tau^2) < rho`` (``K_h`` estimated on
+   line, ``M = Mp + max(Mv, 0) + Me`` with the carried inertia fitted from ``Fe`` against
+   the acceleration, a wall apart, and held where the fit says less); the tank and the
+   reserve keep the nominal ``rho``, and the lowered amplification counts as derated.
 
 2. **The joint-exergy tank.** ``G = G(0) + integral of s - [Mp v^2/2 + W_ex2](0..t)``
    (docs/physics.md §10: ``W_ex2`` of the measured ``x, p1, p2`` and the temperatures; the
@@ -106,7 +107,7 @@ Layers
    spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
    chamber. Its carried inertia is the fitted, held one where the fit explains ``Fe``,
    the larger of that and the slope of ``dFe`` against ``dv`` where it does not
-   (:func:`reserve_inertia`, :data:`RESERVE_INERTIA`). Measured, not proved
+   (:func:`reserve_inertia`). Measured, not proved
    (docs/controllers.md).
 
 4. **The turnover of a braked motion** (docs/physics.md §10). A braking command fills the
@@ -116,7 +117,7 @@ Layers
    motion (:func:`peak_velocity`: held for the hold, then every port shut) and, where it
    turns over, brakes only as far as the margin ``G + Mp v^2/2 + W_ex2`` less
    ``tank_reserve`` pays the braking reserve of the turned-over peak
-   (:func:`turnover_limit`, :data:`TURNOVER_LIMIT`). Measured, not proved.
+   (:func:`turnover_limit`). Measured, not proved.
 
 Storage reported to the monitor: ``G - Mv v^2/2``, as for the single chamber; the monitor's
 ``S = ML v^2/2 + W_ex2 + storage()``.
@@ -131,6 +132,8 @@ import numpy as np
 from amplifier.physics import joint_storage, valve
 from amplifier.controllers import base, books
 from amplifier.controllers import passive_force_scaling as pfs
+from amplifier.controllers.signals import (C_U, C_U2, M_FE, M_FH, M_P, M_P2, M_T, M_TEMP,
+                                           M_TEMP2, M_V, M_X)
 
 # the extra numbers: rod-side annulus A2 m^2, rod-side dead length L2 m, stroke m, valve
 # configuration (1 five_three, 2 dual_three_way), the pressure-sum gain 1/s, the share
@@ -144,73 +147,29 @@ STORED_SHARE = 0.3
 # command, the estimated rod-side spool opening; the rod-side temperature observer: the
 # estimated air mass kg, the net inflow kg/s at the start of the running hold, the
 # estimated temperature K, the last sample's time s; the highest tank level G J so far;
-# the amplification the delayed loop is run at (:func:`loop_amplification`)
+# the amplification the delayed loop is run at
+# (:func:`amplifier.controllers.passive_force_scaling.loop_amplification`)
 E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST, E_G_MAX, E_RHO_LOOP = range(9)
 N_E = 9
-LOOP_LIMIT = 0.5
-"""``X_max``: the largest ``rho K_h tau^2 / M`` the amplified loop is run at
-(:func:`loop_amplification`; measured over the campaign, docs/controllers.md); 0 switches
-the limit off."""
-HOLD_INERTIA = True
-"""The carried inertia ``M`` of :func:`loop_amplification` and of the braking reserve is the
-fitted one (:func:`amplifier.controllers.books.inertia_update`) held where the fit says less (a wall
-in contact), decaying over ``INERTIA_HOLD`` memory times as in the single chamber's
-prediction (without the hold, the wall's fit lowered the amplification at contact and four
-``contact_lag`` variants violated, down to -16 J)."""
-RESERVE_SLOPE, RESERVE_FITTED, RESERVE_GUARDED = 0, 1, 2
-RESERVE_INERTIA = RESERVE_GUARDED
-"""The carried inertia of the braking reserve (:func:`reserve_inertia`):
-``RESERVE_SLOPE`` the slope of ``dFe`` against ``dv`` (a damping in N s/m, which reads up to
-thousands of kg while a motion starts, holds the valve shut at the start-up, and which a
-wall in contact inflates); ``RESERVE_FITTED`` the carried inertia of :data:`HOLD_INERTIA`;
-``RESERVE_GUARDED`` (the default) that fitted inertia where the fit explains ``Fe``, the
-larger of the two where it does not. With the turnover limit, the guarded one has std Fh
-1.28-1.39x force_scaling's on lifting against the slope's 1.50-1.57x and 0 violators in the
-campaign's 2800 runs; ``hpa worst`` found -9.43 J with the slope on the contact box with a
-lagging spool, a point the guarded one passes at its ``c2`` (docs/controllers.md)."""
 FIT_AGREEMENT = 0.5
 """The fit explains ``Fe`` while its inertia is at least this share of the held one
 (:func:`reserve_inertia`)."""
-SHARED_RESERVE = True
-"""``tank_reserve`` is shared with the start-up allowance's kept share
-(:func:`kept_reserve`)."""
-
-
-def loop_amplification(k, K_h, M, tau, limit: float | None = None) -> float:
-    r"""The amplification ``rho_loop <= rho`` the target ``Fa*`` is built with: ``rho``
-    lowered where the human closes a loop too stiff for the delay it runs through.
-
-    The human's arm ``K_h`` N/m, amplified ``rho`` times, makes the load ``M`` kg (the
-    machine's and the carried inertia) a spring-mass of ``omega^2 ~ rho K_h / M``, closed
-    through the delay ``tau`` s by which the force trails its reference (spool lag, hold,
-    servo; :func:`amplifier.controllers.passive_force_scaling.lag_time`). The delay's phase ``omega
-    tau`` is what the lag damper ``b = s_b rho K_h tau`` pays for, but the damper acts
-    through the same delay: ``b v(t - tau) ~ b v - b tau dv/dt``, a negative inertia ``b
-    tau = s_b rho K_h tau^2``. Once ``rho K_h tau^2 / M`` is of order one no damper
-    helps: the loop rings at the valve's limits, a braking command turns into a driving one
-    as the motion reverses, and the human brakes what the machine drove (docs/physics.md
-    §6b). So ``rho_loop = min(rho, X_max M / (K_h tau^2))`` (``X_max`` ``limit``, by default
-    :data:`LOOP_LIMIT`;
-    the supply rate, the tank and the braking reserve keep the nominal ``rho``: the
-    human's force is amplified less, which the books credit, docs/physics.md §6a)."""
-    return pfs.delay_limited_rho(k[books.K_RHO], LOOP_LIMIT if limit is None else limit,
-                                 K_h, M, tau)
 
 
 def reserve_inertia(Mi, M_fit, Me) -> float:
     """The carried inertia kg the braking reserve prices the kinetic energy with
-    (:func:`braking_reserve`, :data:`RESERVE_INERTIA`).
+    (:func:`braking_reserve`).
 
-    ``Mi`` kg the held carried inertia, ``M_fit`` kg the fit's own value at the sample
-    (:func:`amplifier.controllers.books.inertia_update`), ``Me`` kg the slope of ``dFe`` against
-    ``dv``. Guarded (the default): ``Mi`` while the fit explains ``Fe`` (``M_fit > 0`` and
-    at least :data:`FIT_AGREEMENT` of ``Mi``: a carried mass), else ``max(Mi, Me)``: the fit
-    says nothing at a run's first samples, and collapses at a wall in contact, where an
-    impact lasts less than a control period and reverses the velocity. Slope: ``Me``.
-    Fitted: ``Mi``."""
-    if RESERVE_INERTIA == RESERVE_SLOPE:
-        return Me
-    if RESERVE_INERTIA == RESERVE_FITTED or (M_fit > 0.0 and M_fit >= FIT_AGREEMENT * Mi):
+    ``Mi`` kg the held carried inertia (the fit of
+    :func:`amplifier.controllers.books.inertia_update` held where it says less, decaying
+    over ``INERTIA_HOLD`` memory times), ``M_fit`` kg the fit's own value at the sample,
+    ``Me`` kg the slope of ``dFe`` against ``dv``: ``Mi`` while the fit explains ``Fe``
+    (``M_fit > 0`` and at least :data:`FIT_AGREEMENT` of ``Mi``: a carried mass), else
+    ``max(Mi, Me)``: the fit says nothing at a run's first samples, and collapses at a wall
+    in contact, where an impact lasts less than a control period and reverses the
+    velocity. The slope alone is a damping in N s/m, which reads thousands of kg while a
+    motion starts and would hold the valve shut at the start-up."""
+    if M_fit > 0.0 and M_fit >= FIT_AGREEMENT * Mi:
         return Mi
     return max(Mi, Me)
 
@@ -250,7 +209,7 @@ def kept_reserve(k, k2, allowance) -> float:
     the valve where the chambers start near ambient (``W_ex2`` of a few tens of mJ)."""
     r = k[books.K_RESERVE]
     a = k2[D_STORED_SHARE]
-    if not SHARED_RESERVE or allowance <= 0.0 or a <= 0.0:
+    if allowance <= 0.0 or a <= 0.0:
         return r
     return max(0.0, r - (1.0 / a - 1.0) * allowance)
 
@@ -437,8 +396,6 @@ TAIL_LAGS = 3.0
 spool (``exp(-3)``: 5 % of the opening left)."""
 TAIL_STEPS = 6
 """Sub-steps of :func:`lagged_cost` over the tail."""
-LAGGED_GATE = True
-"""The gate prices a command through the lagging spools (:func:`lagged_cost`)."""
 
 
 def lagged_cost(k, k2, a1, a2, u1, u2, x, v, p1, T1, p2, T2, dt, lag) -> float:
@@ -490,15 +447,15 @@ def rod_opening(k2, u1, u2) -> float:
     return u2 if k2[D_CONFIG] == 2.0 else -u1
 
 
-def gate_cost(k, k2, w, u1, u2, x, v, p1, T1, p2, T2, dt, spools=None) -> float:
+def gate_cost(k, k2, w, u1, u2, x, v, p1, T1, p2, T2, dt, a1=math.nan, a2=math.nan) -> float:
     """:func:`hold_cost` of the command scaled by ``w`` in [0, 1], charged ``k[K_SAFETY]``
-    times when it costs, credited divided by it (J). With ``spools`` ``(a1, a2)``, the
+    times when it costs, credited divided by it (J). With ``a1, a2`` (finite), the
     estimated openings of lagging spools, :func:`lagged_cost` instead (the hold through
     the lag, and the tail after the command closes)."""
     w1, w2 = w * u1, rod_opening(k2, w * u1, w * u2)
     lag = k[books.K_LAG]
-    if spools is not None and lag > 0.0:
-        c = lagged_cost(k, k2, spools[0], spools[1], w1, w2, x, v, p1, T1, p2, T2, dt, lag)
+    if math.isfinite(a1) and lag > 0.0:
+        c = lagged_cost(k, k2, a1, a2, w1, w2, x, v, p1, T1, p2, T2, dt, lag)
     else:
         c = hold_cost(k, k2, w1, w2, x, v, p1, T1, p2, T2, dt)
     return c * k[books.K_SAFETY] if c > 0.0 else c / k[books.K_SAFETY]
@@ -512,20 +469,20 @@ def drive_direction(k2, u1, u2) -> float:
 
 
 def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowance=0.0,
-         spools=None, pushed_back=False):
+         a1=math.nan, a2=math.nan, pushed_back=False):
     """The command ``(u1, u2)``, scaled towards closed as far as the tank requires.
 
     The level available over the hold is ``G + allowance - tank_reserve - quadrature bound
     + min(rho Fh v, 0) dt`` (as :func:`amplifier.controllers.books.exergy_gate`; ``allowance`` J the
     share of the machine's own storage the gate may spend, :func:`stored_allowance`, 0 for
     the wrappers), less ``reserve`` J (the braking reserve) when the command drives along
-    the motion. ``spools`` ``(a1, a2)``, the estimated openings of lagging spools: every
+    the motion. ``a1, a2`` (finite), the estimated openings of lagging spools: every
     cost is :func:`lagged_cost` (through the lag, and closing after the hold), and if
     closing at once already costs more than the level, the valve shuts. Affordable:
     unchanged. Else the largest scale ``w`` in [0, 1] whose cost fits (bisection; ``w = 0``
     shuts every port and costs nothing without lag).
 
-    *Pushed back* (``pushed_back``, :data:`PUSHED_BACK`; the controller's own gate, not the
+    *Pushed back* (``pushed_back``; the controller's own gate, not the
     wrappers'): where the human pushes against the motion (``Fh v < 0``) and the command
     drives along ``Fh``, an empty level does not throttle it while the margin ``G + Mp
     v^2/2 + W_ex2 - tank_reserve - quadrature bound`` is not negative: the drain ``rho Fh
@@ -552,20 +509,21 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     avail = avail0 - reserve if d * v > 0.0 else avail0
     if avail < avail0 and avail < 0.0 <= avail0:
         st[books.T_HELD] += 1.0
-    if (pushed_back and PUSHED_BACK and d * v < 0.0 and d * Fh > 0.0 and avail0 < 0.0
+    if (pushed_back and d * v < 0.0 and d * Fh > 0.0 and avail0 < 0.0
             and margin_level(k, k2, st, allowance) >= 0.0):
         st[books.T_PUSHED] += 1.0
         return u1, u2
-    if gate_cost(k, k2, 1.0, u1, u2, x, v, p1, T1, p2, T2, dt, spools) <= avail:
+    if gate_cost(k, k2, 1.0, u1, u2, x, v, p1, T1, p2, T2, dt, a1, a2) <= avail:
         return u1, u2
     st[books.T_THROTTLED] += 1.0
-    if avail >= 0.0 and (spools is None
+    lagged = math.isfinite(a1)
+    if avail >= 0.0 and (not lagged
                          or gate_cost(k, k2, 0.0, u1, u2, x, v, p1, T1, p2, T2, dt,
-                                      spools) <= avail):
+                                      a1, a2) <= avail):
         lo, hi = 0.0, 1.0
-        for _ in range(12 if spools is None else 8):
+        for _ in range(8 if lagged else 12):
             mid = 0.5 * (lo + hi)
-            if gate_cost(k, k2, mid, u1, u2, x, v, p1, T1, p2, T2, dt, spools) <= avail:
+            if gate_cost(k, k2, mid, u1, u2, x, v, p1, T1, p2, T2, dt, a1, a2) <= avail:
                 lo = mid
             else:
                 hi = mid
@@ -573,12 +531,6 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     return 0.0, 0.0
 
 
-PUSHED_BACK = True
-"""The controller's gate lets a pushed-back command through an empty level while the margin
-holds (:func:`gate`)."""
-TURNOVER_LIMIT = True
-"""A braking command is limited where the motion it turns over needs more braking reserve
-than the margin holds (:func:`turnover_limit`)."""
 PEAK_HORIZON = 0.3
 """s: how far :func:`peak_velocity` follows the motion after the hold."""
 
@@ -787,11 +739,9 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     # the carried inertia kg, fitted from Fe against the acceleration, a wall apart, and
     # held where the fit says less (a wall in contact), as the single chamber's prediction
     M_fit = books.inertia_update(st, pfs.S_ENV, k[pfs.K_MEMORY], t, x, v, Fe)
-    Mi = M_fit
-    if HOLD_INERTIA:
-        Mi = max(Mi, st[pfs.S_MI_HELD] * k[pfs.K_HOLD_DECAY])
-        st[pfs.S_MI_HELD] = Mi
-    rho_loop = loop_amplification(k, K_h, Mp + max(Mv, 0.0) + Mi, tau)
+    Mi = max(M_fit, st[pfs.S_MI_HELD] * k[pfs.K_HOLD_DECAY])
+    st[pfs.S_MI_HELD] = Mi
+    rho_loop = pfs.loop_amplification(k, K_h, Mp + max(Mv, 0.0) + Mi, tau)
     st2[E_RHO_LOOP] = rho_loop
     target = min(max(base.amplified_force(Mp, Mv, rho_loop, Fh, Fe) + k[pfs.K_OFFSET], lo), hi)
     b = k[pfs.K_LAG_DAMPING] * rho_loop * K_h * tau
@@ -844,7 +794,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
         d = drive_direction(k2, u1, u2)
         v_last, t_last = st[pfs.S_V_LAST], st[pfs.S_T_LAST]
         st[pfs.S_V_LAST], st[pfs.S_T_LAST] = v, t
-        if k[pfs.K_BRAKING] != 0.0 and TURNOVER_LIMIT and d * v < 0.0:
+        if k[pfs.K_BRAKING] != 0.0 and d * v < 0.0:
             # a braking command: the velocity the motion reaches along the command's drive
             # once it turns over, the command held and then every port shut
             # (peak_velocity; the carried inertia's reaction Mi dv/dt taken out of Fe)
@@ -868,10 +818,12 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
              if k[pfs.K_BRAKING] != 0.0 else 0.0)
         st[pfs.S_RESERVE] = R
         st[pfs.S_RESERVE_MAX] = max(st[pfs.S_RESERVE_MAX], R)
-        spools = ((st[pfs.S_SPOOL], st2[E_SPOOL2]) if k[books.K_LAG] > 0.0 and LAGGED_GATE
-                  else None)
+        # the gate prices the command through the lagging spools (lagged_cost)
+        lagged = k[books.K_LAG] > 0.0
+        s1 = st[pfs.S_SPOOL] if lagged else math.nan
+        s2 = st2[E_SPOOL2] if lagged else math.nan
         g1, g2 = gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, R,
-                      allowance, spools, pushed_back=True)
+                      allowance, s1, s2, True)
         derated = derated or g1 != u1 or g2 != u2
         u1, u2 = g1, g2
         st[pfs.S_STORAGE] = G - 0.5 * Mv * v * v
@@ -940,3 +892,35 @@ def tank_level(k, k2, st, st2, t, x, v, p1, T1, p2) -> float:
     T1 = T1 if math.isfinite(T1) else T0
     G, vv = level_at(k, k2, st, t, x, v, p1, T1, p2, rod_temperature_at(k, k2, st2, t, x, p2))
     return G - 0.5 * k[books.K_MV] * vv * vv
+
+
+# ------------------------------------------------------------------ the law module
+# (amplifier.controllers.protocol): what the compiled loop runs on the double-acting
+# actuator. Its numbers are the single chamber's ``K_*`` followed by ``D_*`` (``k[pfs.N_K:]``),
+# its state the single chamber's ``S_*`` followed by ``E_*`` (``st[pfs.N_S:]``).
+
+
+def sample(k, st, m, cmd) -> None:
+    """The control sample: :func:`double_law`; the rod side's command of dual_three_way in
+    ``cmd[C_U2]`` (five_three leaves it to the protocol's ``-u``)."""
+    k2, st2 = k[pfs.N_K:], st[pfs.N_S:]
+    cmd[C_U] = double_law(k, k2, st, st2, m[M_T], m[M_X], m[M_V], m[M_P], m[M_TEMP], m[M_P2],
+                          m[M_TEMP2], m[M_FH], m[M_FE])
+    if k2[D_CONFIG] == 2.0:
+        cmd[C_U2] = st2[E_U2]
+
+
+def storage(k, st, m) -> float:
+    """:func:`double_storage` J at the state ``m``."""
+    return double_storage(k, k[pfs.N_K:], st, st[pfs.N_S:], m[M_T], m[M_X], m[M_V], m[M_P],
+                          m[M_TEMP], m[M_P2], m[M_TEMP2])
+
+
+def reference(k, st) -> float:
+    """The force reference N of the last sample."""
+    return st[pfs.S_REF]
+
+
+def set_offset(k, force) -> None:
+    """The force N a wrapper adds to the reference."""
+    k[pfs.K_OFFSET] = force

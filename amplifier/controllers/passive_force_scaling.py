@@ -165,7 +165,7 @@ The loop's amplification
 ------------------------
 That delayed feedback is a negative inertia ``b tau = s_b rho K_h tau^2``: the amplified
 arm and the load ``M`` make a spring-mass closed through ``tau``, stable only while ``rho
-K_h tau^2 / M`` is small. Where it exceeds ``X_max`` (:data:`LOOP_LIMIT`) the target and
+K_h tau^2 / M`` is small. Where it exceeds ``X_max`` (``loop_limit``) the target and
 the damper are built with ``rho_loop = X_max M / (K_h tau^2) < rho``
 (:func:`loop_amplification`, the double-acting law's rule; ``M`` with the carried inertia
 of the braking reserve's prediction, and not before one ``stiffness_memory`` has passed
@@ -199,7 +199,7 @@ from amplifier.controllers.base import Controller, Measurement, PlantInfo
 from amplifier.controllers.signals import C_U, M_FE, M_FH, M_P, M_T, M_TEMP, M_V, M_X
 
 # The law's numbers: the plant and tank numbers of amplifier.controllers.books (K_RHO is rho, K_MV
-# Mv kg, K_RESERVE tank_reserve J, K_SAFETY the gate's factor 1.5, K_PUSHED_BACK on), then
+# Mv kg, K_RESERVE tank_reserve J, K_SAFETY the gate's factor 1.5), then
 # lambda 1/s, beta N/m, kappa m^2/(K^2 s), kappa_v s/N^2, the feed-forward filter s, tank
 # (1 on), tank_initial J, s_b, braking_reserve (1 on), stiffness_memory s, the wrapper's
 # force offset N.
@@ -268,12 +268,6 @@ INERTIA_HOLD = 10.0
 """The carried-inertia estimate of the prediction is held, decaying over this many
 ``stiffness_memory`` times, where the fit says less (a wall in contact, a motion at rest)."""
 
-LOOP_LIMIT = 0.5
-"""``X_max``: the largest ``rho K_h tau^2 / M`` the single chamber's amplified loop is run
-at (:func:`loop_amplification`; measured over the campaign and the low control rates'
-stress, docs/controllers.md); 0 switches the limit off. The same rule and name as
-:data:`amplifier.controllers.passive_double.LOOP_LIMIT`."""
-
 
 class PassiveForceScalingConfig(Strict):
     """Keys of the ``passive_force_scaling`` controller."""
@@ -321,6 +315,10 @@ class PassiveForceScalingConfig(Strict):
                                allow_inf_nan=False)
     stiffness_memory: float = unit("s", "forgetting time of the estimate K_h of the human's "
                                    "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)
+    loop_limit: float = unit("1", "X_max: the largest rho K_h tau^2 / M (arm stiffness K_h, "
+                             "the loop's delay tau, the moving mass M) the amplified loop is run "
+                             "at; above it the target is built with a lower rho (0: no limit; "
+                             "docs/controllers.md)", default=0.5, ge=0.0, allow_inf_nan=False)
     velocity: Literal["position", "sensor"] = unit(
         "-", "the velocity the carried inertia is fitted on: the derivative of the measured "
         "position (position: a velocity sensor's noise does not enter the fit) or the "
@@ -367,8 +365,7 @@ def lag_time(k) -> float:
 def loop_amplification(k, K_h, M, tau) -> float:
     r"""The amplification ``rho_loop <= rho`` the single chamber's target ``Fa*`` is built
     with: ``rho`` lowered where the human closes a loop too stiff for the delay it runs
-    through (docs/physics.md §6, §6b; the double-acting law's rule,
-    :func:`amplifier.controllers.passive_double.loop_amplification`).
+    through (docs/physics.md §6, §6b; the double-acting law's rule too).
 
     The human's arm ``K_h`` N/m, amplified ``rho`` times, makes the load ``M`` kg (the
     machine's and the carried inertia) a spring-mass of ``omega^2 ~ rho K_h / M`` closed
@@ -378,7 +375,7 @@ def loop_amplification(k, K_h, M, tau) -> float:
     tau^2``. Once ``rho K_h tau^2 / M`` is of order one no damper helps: the loop rings at
     the supply's limit, each downstroke's braking command turns into a driving one as the
     motion reverses, and the human brakes what the machine drove. So ``rho_loop = min(rho,
-    X_max M / (K_h tau^2))`` (``X_max`` ``k[K_LOOP_LIMIT]``, :data:`LOOP_LIMIT`; 0: off). The
+    X_max M / (K_h tau^2))`` (``X_max`` ``k[K_LOOP_LIMIT]``, ``loop_limit``; 0: off). The
     tank's supply rate and the braking reserve keep the nominal ``rho``: the human's force
     is amplified less, which the books credit (docs/physics.md §6a).
     """
@@ -671,7 +668,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         Me = books.slope_update_by(st, S_INERTIA, f_i, 1e-12, t, v_fit, Fe)
         # Mi: the carried inertia the motion's prediction integrates (docs/physics.md §6b),
         # updated above
-        pushed_back = k[books.K_PUSHED_BACK]
+        pushed_back = 1.0
         hold = -1.0
         v_r = v
         # With the prediction, a command that does not fill (u <= 0) leaves the gate's
@@ -797,8 +794,8 @@ def passive_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
 
 
 # ------------------------------------------------------------------ the law protocol
-# (the single chamber's; the double-acting law of amplifier.controllers.passive_double runs
-# in Python)
+# (the single chamber's; that of the double-acting actuator is in
+# amplifier.controllers.passive_double)
 
 
 def sample(k, st, m, cmd) -> None:
@@ -841,7 +838,7 @@ class PassiveForceScaling(Controller):
         self.virtual_mass = config.virtual_mass
         c = config
         k = books.plant_numbers(N_K, plant, c.rho, c.virtual_mass)
-        k[books.K_RESERVE], k[books.K_SAFETY], k[books.K_PUSHED_BACK] = c.tank_reserve, 1.5, 1.0
+        k[books.K_RESERVE], k[books.K_SAFETY] = c.tank_reserve, 1.5
         k[K_FORCE_GAIN], k[K_BETA] = c.force_gain, c.velocity_coupling
         k[K_KAPPA], k[K_KAPPA_V] = c.heat_damping, c.valve_damping
         k[K_FF_FILTER] = c.feedforward_filter
@@ -852,29 +849,35 @@ class PassiveForceScaling(Controller):
         k[K_PEAK] = float(c.peak_prediction)
         k[K_FILL_RATE], k[K_VENT_RATE] = books.flow_exergy_bounds(k)
         k[K_HOLD_DECAY] = math.exp(-books.hold_period(k) / (INERTIA_HOLD * c.stiffness_memory))
-        k[K_LOOP_LIMIT] = LOOP_LIMIT
+        k[K_LOOP_LIMIT] = c.loop_limit
         k[K_VELOCITY_FROM_X] = 1.0 if c.velocity == "position" else 0.0
-        self.law_numbers = k
-        """What :func:`passive_law` reads (``K_*``); the offset is refreshed at every sample."""
-        self.law_state = np.zeros(N_S)
-        """The state of :func:`passive_law` (``S_*``, the tank's ``T_*``)."""
+        st = np.zeros(N_S)
         self._double = None
         if plant.double:  # docs/physics.md §10: the law of amplifier.controllers.passive_double
             from amplifier.controllers import passive_double
-            self._double = (passive_double, passive_double.double_numbers(plant, c.force_gain),
-                            np.zeros(passive_double.N_E))
+            k = np.concatenate([k, passive_double.double_numbers(plant, c.force_gain)])
+            st = np.zeros(N_S + passive_double.N_E)
+            self._double = passive_double
+        self.law_numbers = k
+        """What the law reads (``K_*``, then on the double-acting actuator the ``D_*`` of
+        :mod:`amplifier.controllers.passive_double`); the offset is refreshed at every
+        sample."""
+        self.law_state = st
+        """The law's state (``S_*``, the tank's ``T_*``, then on the double-acting actuator the
+        ``E_*`` of :mod:`amplifier.controllers.passive_double`)."""
         self.reset()
 
     def reset(self) -> None:
         super().reset()
         passive_reset(self.law_numbers, self.law_state)
         if self._double is not None:
-            self._double[0].double_reset(self._double[2])
+            self._double.double_reset(self.law_state[N_S:])
 
     def flat_law(self) -> protocol.FlatLaw | None:
-        """This module's law on the single chamber; ``None`` on the double-acting actuator
-        (sampled in Python)."""
-        return None if self._double is not None else protocol.FlatLaw.of(self, self.law)
+        """This module's law on the single chamber, that of
+        :mod:`amplifier.controllers.passive_double` on the double-acting actuator."""
+        law = self.law if self._double is None else self._double
+        return protocol.FlatLaw.of(self, law)
 
     def desired_force(self, m: Measurement) -> float:
         """``Fa*`` N (docs/physics.md §6) plus any wrapper's offset, clipped to
@@ -893,9 +896,9 @@ class PassiveForceScaling(Controller):
     def sample(self, m: Measurement) -> float:
         self.law_numbers[K_OFFSET] = self.force_offset
         if self._double is not None:  # docs/physics.md §10
-            mod, k2, st2 = self._double
-            u = mod.double_law(self.law_numbers, k2, self.law_state, st2, m.t, m.x, m.v, m.p,
-                               m.T, m.p2, math.nan, m.Fh, m.Fe)
+            k, st = self.law_numbers, self.law_state
+            u = self._double.double_law(k, k[N_K:], st, st[N_S:], m.t, m.x, m.v, m.p, m.T,
+                                        m.p2, math.nan, m.Fh, m.Fe)
             self.force_reference = float(self.law_state[S_REF])
             return float(u)
         u = passive_law(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p, m.T, m.Fh, m.Fe)
@@ -907,9 +910,9 @@ class PassiveForceScaling(Controller):
         (:func:`passive_storage`; :func:`amplifier.controllers.passive_double.double_storage` on the
         double-acting actuator)."""
         if self._double is not None:
-            mod, k2, st2 = self._double
-            return float(mod.double_storage(self.law_numbers, k2, self.law_state, st2, m.t, m.x,
-                                            m.v, m.p, m.T, m.p2, math.nan))
+            k, st = self.law_numbers, self.law_state
+            return float(self._double.double_storage(k, k[N_K:], st, st[N_S:], m.t, m.x, m.v,
+                                                     m.p, m.T, m.p2, math.nan))
         return float(passive_storage(self.law_numbers, self.law_state, m.t, m.x, m.v, m.p,
                                      m.T, m.Fh, m.Fe))
 
@@ -917,8 +920,7 @@ class PassiveForceScaling(Controller):
         """The rod side's command on dual_three_way (the pressure-sum servo of
         :mod:`amplifier.controllers.passive_double`); ``-u`` otherwise."""
         if self._double is not None and self.plant.valve_config == 2:
-            mod, _, st2 = self._double
-            return float(st2[mod.E_U2])
+            return float(self.law_state[N_S + self._double.E_U2])
         return -u
 
     def diagnostics(self) -> dict[str, float]:

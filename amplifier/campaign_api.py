@@ -70,8 +70,8 @@ class SweepResults:
         their dotted paths (SI units), ``controller``, ``status``, ``passive``, ``c2``,
         ``min_margin``, ``max_generation`` J, ``force_rms_error`` N,
         ``position_rms_error`` m, ``air_mass_used`` kg, ``exergy_residual``,
-        ``passive_exergy``, ``passive_adiabatic``, ``passive_isothermal``, ``reason``
-        (None where the CSV cell is empty).
+        ``passive_exergy``, ``passive_adiabatic``, ``passive_isothermal``,
+        ``inside_envelope``, ``reason`` (None where the CSV cell is empty).
     columns : list of str
         The ``results.csv`` header, in order.
     folder : Path or None

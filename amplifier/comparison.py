@@ -58,6 +58,8 @@ def comparison_row(label: str, result: runner.RunResult, s=None) -> dict:
         **amplification.of_trajectory(tr, s).row(),
         **_felt(tr),
         "derated_fraction": (tr.diagnostics or {}).get("derated_fraction"),
+        "inside_envelope": None if tr.envelope is None else tr.envelope["inside"],
+        "envelope": tr.envelope,
         **drain_columns(result.budget),
         "diagnostics": tr.diagnostics,
     }
@@ -131,7 +133,7 @@ def not_run_row(label: str, cfg, why: str) -> dict:
                          "max_generation", "force_rms_error", "position_rms_error",
                          "air_mass_used", "heat_destroyed", "exergy_residual",
                          "energy_resolution", "dominant_drain", "dominant_drain_J",
-                         "worst_violation_cause"])
+                         "worst_violation_cause", "inside_envelope", "envelope"])
     row.update(controller=label, type=cfg.type, status="incomplete", reason=why,
                storages={k: {"passive": None} for k in passivity.STORAGES}, diagnostics={})
     return row
@@ -381,6 +383,19 @@ def _drain_lines(rows: list[dict]) -> list[str]:
         f"- `{r['controller']}`: {r['worst_violation_cause']}" for r in told]
 
 
+def _envelope_lines(rows: list[dict]) -> list[str]:
+    """Each controller that declares an operating envelope: whether the run stayed inside
+    it, and which bounds a run outside it exceeds (:func:`amplifier.envelope.check`)."""
+    told = [r for r in rows if r.get("envelope") is not None]
+    if not told:
+        return []
+    return ["", "Declared operating envelopes (the controller's `envelope` keys: where its "
+                "passivity was measured):", ""] + [
+        f"- `{r['controller']}`: inside" if r["envelope"]["inside"] else
+        f"- `{r['controller']}`: **OUTSIDE**: {'; '.join(r['envelope']['outside'])}"
+        for r in told]
+
+
 def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
     """The comparison as a Markdown table, every column defined under it, then the plots.
 
@@ -428,6 +443,7 @@ def comparison_markdown(name: str, rows: list[dict], plots: list[str]) -> str:
                           f"`{r['controller']}` {r['derated_fraction']:.1%}" for r in derated)
                   + "."]
     lines += _drain_lines(rows)
+    lines += _envelope_lines(rows)
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
         lines += ["", f"- `{r['controller']}` {r['status']}: {r['reason']}"]

@@ -28,7 +28,7 @@ from amplifier.trajectory import COLUMNS, Trajectory, units
 REPORT_KEYS = ("scenario", "controller", "status", "reason", "t_reached", "stop_state",
                "passive", "trusted", "trust_reason", "storage", "tolerance",
                "c2", "min_supplied", "min_margin", "violations", "max_generation", "budget",
-               "storages", "energy_balance", "tracking", "air", "solver", "source", "rho",
+               "storages", "energy_balance", "tracking", "air", "solver", "source", "envelope", "rho",
                "diagnostics", "units")
 """The keys of ``report.json``, in the order written."""
 
@@ -214,6 +214,7 @@ def report_dict(traj: Trajectory, verdict: Verdict, budget: RunBudget | None = N
         **_with_budget(verdict.to_dict(), budget),
         "solver": traj.solver,
         "source": traj.source,
+        "envelope": traj.envelope,
         "rho": traj.rho,
         "diagnostics": traj.diagnostics,
         "units": units(timeseries_columns(traj, verdict)),
@@ -446,6 +447,27 @@ def _headline(traj: Trajectory, verdict: Verdict) -> str:
     return f"# {_verdict_word(main.passive)} {numbers}"
 
 
+def envelope_text(env: dict | None) -> str:
+    """The declared envelope for people: inside, outside (which bounds), or none declared
+    (``env``: a trajectory's ``envelope``, :func:`amplifier.envelope.check`)."""
+    if env is None:
+        return "none declared by the controller"
+    if env["inside"]:
+        return "inside the controller's declared envelope"
+    return "OUTSIDE the controller's declared envelope: " + "; ".join(env["outside"])
+
+
+def _envelope_warning(traj) -> list[str]:
+    """The warning under ``report.md``'s headline for a run outside its controller's
+    declared envelope (its passivity has no measured support there)."""
+    env = traj.envelope
+    if env is None or env["inside"]:
+        return []
+    return [f"> **Outside the controller's declared envelope:** {'; '.join(env['outside'])}. "
+            f"The controller's passivity was not measured there (its `envelope` keys, "
+            f"docs/controllers.md).", ""]
+
+
 def _derated_rows(traj) -> list[tuple[str, str]]:
     """The key-number row of the ``derated_fraction`` diagnostic, for a controller with it."""
     frac = (traj.diagnostics or {}).get("derated_fraction")
@@ -559,6 +581,7 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str],
     lines = [_headline(traj, verdict), ""]
     if not verdict.trusted:
         lines += [f"> **Warning: this verdict is not trusted:** {verdict.trust_reason}.", ""]
+    lines += _envelope_warning(traj)
     lines.append(f"Scenario `{traj.scenario}`, controller `{traj.controller}` (rho = {_num(traj.rho)}), "
                  f"{span}, status **{traj.status}**.")
     if traj.status == "incomplete":
@@ -605,6 +628,7 @@ def report_markdown(traj: Trajectory, verdict: Verdict, plots: list[str],
         ("position RMS error", _num(tracking.get("position_rms_error"), "m")),
         ("air used", _num((verdict.air or {}).get("mass_used"), "kg")),
         *_derated_rows(traj),
+        ("declared envelope", envelope_text(traj.envelope)),
         ("solver", f"{solver.get('method', 'n/a')}, "
                    f"{_num(solver.get('rhs_evaluations'))} right-hand-side evaluations, "
                    f"wall time {_num(solver.get('wall_time'), 's', 3)}"),

@@ -29,7 +29,8 @@ import time
 
 import numpy as np
 
-from amplifier import assemble, integrate, plant, profiles, provenance, recording, scenario
+from amplifier import (assemble, envelope, integrate, plant, profiles, provenance, recording,
+                       scenario)
 from amplifier import compiled as _compiled
 from amplifier.loop import state_text, unphysical  # noqa: F401 (re-exported)
 from amplifier.physics import joint_storage, storage
@@ -168,7 +169,15 @@ def simulate(s, controller: Controller | None = None, progress=None, *,
                       has_force_reference=has_ref,
                       has_position_reference=s.human.model == "impedance",
                       solver=solver, diagnostics=controller.diagnostics(),
-                      source=provenance.source(s))
+                      source=provenance.source(s),
+                      envelope=_envelope(s, controller))
+
+
+def _envelope(s, controller) -> dict | None:
+    """Whether the run of ``s`` stays inside the envelope ``controller``'s config declares
+    (:func:`amplifier.envelope.check`; None without a config or an envelope)."""
+    config = getattr(controller, "config", None)
+    return None if config is None else envelope.check(s, config)
 
 
 def _method_text(method: str, fast: bool, batch) -> str:

@@ -116,6 +116,10 @@ class Trajectory:
     source : dict
         Where the scenario came from and the versions that computed the run
         (:func:`amplifier.provenance.source`; ``report.json``'s ``source``).
+    envelope : dict or None
+        Whether the run stays inside its controller's declared operating envelope
+        (:func:`amplifier.envelope.check`; ``report.json``'s ``envelope``); None where the
+        controller declares none.
     """
 
     scenario: str
@@ -130,6 +134,7 @@ class Trajectory:
     diagnostics: dict = field(default_factory=dict)
     tolerance: float | None = None
     source: dict = field(default_factory=dict)
+    envelope: dict | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]

@@ -59,7 +59,9 @@ def cmd_compare(args) -> int:
                    "passive" if row["passive"] else "NOT passive")
         margin = resolved(row["min_margin"], row.get("energy_resolution"))
         text = "–" if margin is None else f"{margin:.4g}"
-        print(f"{row['controller']:>24}: {verdict:12} min margin {text} J")
+        outside = (" (OUTSIDE its declared envelope)"
+                   if row.get("inside_envelope") is False else "")
+        print(f"{row['controller']:>24}: {verdict:12} min margin {text} J{outside}")
     print(f"comparison folder: {folder}")
     return 3 if any(r["status"] != "ok" for r in rows) else 0
 

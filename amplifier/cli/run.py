@@ -83,6 +83,9 @@ def summary_line(result) -> str:
     from amplifier.passivity import resolved
 
     trust = "" if v.trusted else f" (NOT TRUSTED: {v.trust_reason})"
+    env = tr.envelope
+    if env is not None and not env["inside"]:
+        trust += f" (OUTSIDE the controller's declared envelope: {'; '.join(env['outside'])})"
     c2, margin = (resolved(x, v.energy_resolution) for x in (v.main.c2, v.main.min_margin))
     return (f"{tr.scenario} / {tr.controller}: {head} under {v.storage} storage: "
             f"c2 = {c2:.6g} J, min margin = {margin:.6g} J, "

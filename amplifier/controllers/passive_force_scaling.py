@@ -193,6 +193,9 @@ from typing import Literal
 import numpy as np
 
 from amplifier.physics import mechanics, valve
+from pydantic import Field
+
+from amplifier.envelope import Envelope
 from amplifier.schema import Strict, unit
 from amplifier.controllers import base, books, protocol
 from amplifier.controllers.base import Controller, Measurement, PlantInfo
@@ -319,6 +322,9 @@ class PassiveForceScalingConfig(Strict):
                              "the loop's delay tau, the moving mass M) the amplified loop is run "
                              "at; above it the target is built with a lower rho (0: no limit; "
                              "docs/controllers.md)", default=0.5, ge=0.0, allow_inf_nan=False)
+    envelope: Envelope = Field(Envelope(), description=(
+        "the operating envelope the law's passivity was measured in (amplifier/envelope.py; "
+        "docs/controllers.md): report.json says whether a run stays inside it"))
     velocity: Literal["position", "sensor"] = unit(
         "-", "the velocity the carried inertia is fitted on: the derivative of the measured "
         "position (position: a velocity sensor's noise does not enter the fit) or the "

@@ -33,7 +33,9 @@ The sweep folder (docs/reference.md):
   invalid scenario; ``error`` for anything else), ``passive``, ``c2``, ``min_margin``,
   ``max_generation`` J, ``force_rms_error`` N, ``position_rms_error`` m,
   ``air_mass_used`` kg, ``exergy_residual`` (the numbers of a ``comparison.json`` row),
-  ``passive_exergy``, ``passive_adiabatic``, ``passive_isothermal`` and ``reason``. Floats
+  ``passive_exergy``, ``passive_adiabatic``, ``passive_isothermal``, ``inside_envelope``
+  (the variant inside its controller's declared operating envelope, empty where it
+  declares none: :mod:`amplifier.envelope`) and ``reason``. Floats
   are written with ``repr`` (round-trip exact); an empty cell is a missing value.
 - ``results.parquet``: the same table, when ``pyarrow`` is importable.
 - ``sweep.md`` with ``verdict.png`` and ``margin.png``: maps of the verdict and the

@@ -22,16 +22,19 @@ INDEX_COLUMN = "variant"
 RESULT_COLUMNS = ("controller", "status", "passive", "c2", "min_margin", "max_generation",
                   "dominant_drain", "dominant_drain_J", "force_rms_error", "position_rms_error",
                   "air_mass_used", "exergy_residual", "passive_exergy", "passive_adiabatic",
-                  "passive_isothermal", "reason")
+                  "passive_isothermal", "inside_envelope", "reason")
 """The columns after the varied paths, in order (docs/reference.md, "The sweep folder"):
 the numbers of a ``comparison.json`` row of the same names, energies J, forces N,
 positions m, masses kg. ``dominant_drain`` is the budget's key of the worst violation's
 largest drain and ``dominant_drain_J`` the J it took (both empty when passive;
-docs/physics.md §8a, :mod:`amplifier.budget`)."""
+docs/physics.md §8a, :mod:`amplifier.budget`). ``inside_envelope`` says whether the variant
+stays inside its controller's declared operating envelope (empty where the controller
+declares none; :func:`amplifier.envelope.check`)."""
 
 FLOAT_COLUMNS = ("c2", "min_margin", "max_generation", "dominant_drain_J", "force_rms_error",
                  "position_rms_error", "air_mass_used", "exergy_residual")
-BOOL_COLUMNS = ("passive", "passive_exergy", "passive_adiabatic", "passive_isothermal")
+BOOL_COLUMNS = ("passive", "passive_exergy", "passive_adiabatic", "passive_isothermal",
+                "inside_envelope")
 STATUSES = ("ok", "failed", "invalid", "error")
 
 

@@ -293,6 +293,7 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
                         "interrupted_by": tr.solver.get("interrupted_by", "SIGINT")}
             row["status"] = tr.status
             row.update({c: numbers[c] for c in RESULT_COLUMNS if c in numbers})
+            row["inside_envelope"] = _inside(tr)
             return row
         result = runner.run(s, None, plots=False)
     except ScenarioError as exc:
@@ -313,7 +314,14 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
     row["reason"] = _reason(tr, passivity.storage_problem(v.controller_storage, v.tolerance))
     row.update(verdict_numbers(v))
     row["dominant_drain"], row["dominant_drain_J"] = result.budget.dominant_drain()
+    row["inside_envelope"] = _inside(tr)
     return row
+
+
+def _inside(tr) -> bool | None:
+    """A row's ``inside_envelope``: the run inside its controller's declared envelope (None
+    where the controller declares none; :func:`amplifier.envelope.check`)."""
+    return None if tr.envelope is None else bool(tr.envelope["inside"])
 
 
 def run_batch(ctx: Context, batch) -> list[dict]:

@@ -25,31 +25,27 @@ from typing import Any, Callable
 from amplifier.schema import Strict, unit
 
 
+def _largest(u: str, what: str, default: float):
+    """An upper bound's field: ``default`` in ``u``, never negative."""
+    return unit(u, f"largest {what}", default=default, ge=0.0, allow_inf_nan=False)
+
+
 class Envelope(Strict):
     """The operating envelope a controller declares (every bound inclusive)."""
 
-    rho_max: float = unit("1", "largest amplification rho", default=20.0, ge=0.0,
-                          allow_inf_nan=False)
+    rho_max: float = _largest("1", "amplification rho", 20.0)
     control_rate_min: float = unit("Hz", "lowest control rate (a continuous controller, "
                                    "control_rate null, is sampled every 1e-4 s)",
                                    default=100.0, gt=0.0, allow_inf_nan=False)
-    spool_lag_max: float = unit("s", "largest spool lag, valve.time_constant", default=0.010,
-                                ge=0.0, allow_inf_nan=False)
-    carried_mass_max: float = unit("kg", "largest mass carried rigidly besides the load: the "
-                                   "sum of the environment's mass models", default=30.0,
-                                   ge=0.0, allow_inf_nan=False)
-    sensor_delay_max: float = unit("s", "largest measurement delay, sensors.delay",
-                                   default=0.004, ge=0.0, allow_inf_nan=False)
-    velocity_noise_max: float = unit("m/s", "largest velocity noise, sensors.noise.v",
-                                     default=0.002, ge=0.0, allow_inf_nan=False)
-    force_noise_max: float = unit("N", "largest force noise, sensors.noise.Fh and Fe",
-                                  default=2.0, ge=0.0, allow_inf_nan=False)
-    pressure_noise_max: float = unit("Pa", "largest pressure noise, sensors.noise.p",
-                                     default=500.0, ge=0.0, allow_inf_nan=False)
-    position_noise_max: float = unit("m", "largest position noise, sensors.noise.x",
-                                     default=0.0, ge=0.0, allow_inf_nan=False)
-    temperature_noise_max: float = unit("K", "largest temperature noise, sensors.noise.T",
-                                        default=0.0, ge=0.0, allow_inf_nan=False)
+    spool_lag_max: float = _largest("s", "spool lag, valve.time_constant", 0.010)
+    carried_mass_max: float = _largest("kg", "mass carried rigidly besides the load: the sum "
+                                       "of the environment's mass models", 30.0)
+    sensor_delay_max: float = _largest("s", "measurement delay, sensors.delay", 0.004)
+    velocity_noise_max: float = _largest("m/s", "velocity noise, sensors.noise.v", 0.002)
+    force_noise_max: float = _largest("N", "force noise, sensors.noise.Fh and Fe", 2.0)
+    pressure_noise_max: float = _largest("Pa", "pressure noise, sensors.noise.p", 500.0)
+    position_noise_max: float = _largest("m", "position noise, sensors.noise.x", 0.0)
+    temperature_noise_max: float = _largest("K", "temperature noise, sensors.noise.T", 0.0)
 
 
 CONTINUOUS_RATE = 1.0e4

@@ -89,9 +89,14 @@ def test_every_controller_has_a_strict_config_with_units(name):
     assert cls.name == name and cls.description
     assert issubclass(cls.Config, Strict)
     assert get_args(cls.Config.model_fields["type"].annotation) == (name,)
-    for field, info in cls.Config.model_fields.items():
-        if field in ("type", "inner", "command"):
-            continue
+    def leaves(model, prefix):  # a section's (a Strict model's) own fields, each with its unit
+        for field, info in model.model_fields.items():
+            if isinstance(info.annotation, type) and issubclass(info.annotation, Strict):
+                yield from leaves(info.annotation, f"{prefix}{field}.")
+            elif field not in ("type", "inner", "command"):
+                yield f"{prefix}{field}", info
+
+    for field, info in leaves(cls.Config, ""):
         extra = info.json_schema_extra or {}
         assert "unit" in extra, f"{name}.{field} has no unit"
 

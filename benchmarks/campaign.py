@@ -50,7 +50,7 @@ box uses.
 
 ``--range NAME=LO:HI`` (repeatable) draws a parameter over another range, its scale kept
 (the same numbers in ``[0, 1)``, so variant ``i`` moves within the new range): the low
-control rates' stress of docs/controllers.md is ``--boxes contact_lag,contact_stiff,lifting
+control rates' stress of benchmarks/results/campaign-history.md ("Sixth pass") is ``--boxes contact_lag,contact_stiff,lifting
 --range control_rate=100:160 --range load=1:6 --range rho=5:20``.
 
 ``--pfs-set KEY=VALUE`` (repeatable) sets a key of ``passive_force_scaling``'s config in

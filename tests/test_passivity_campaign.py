@@ -147,7 +147,7 @@ BRAKING_WALL = {"rho": 12.47, "control_rate": 128.7, "lag": 0.0, "wall": 3.683e6
 OLD_GAINS = {"force_gain": 100.0, "velocity_coupling": 1.0e4}
 """The layer-1 gains under which BRAKING_WALL was found (the defaults before issue 10's
 gain work): at the current defaults (150 /s, 2000 N/m) this variant violates by 28 J even
-with the reserve (docs/controllers.md), so the regression pins the gains it is about."""
+with the reserve (benchmarks/results/campaign-history.md), so the regression pins the gains it is about."""
 
 
 @pytest.mark.parametrize(("box", "params"), [("lifting", BRAKING_LIFT),
@@ -261,8 +261,8 @@ def test_braking_reserve_at_the_peak_velocity_keeps_it_passive(box, seed, i):
     assert not off.passive and off.main.min_margin < -5.0
 
 
-# What ``hpa worst`` found over the lifting box (its base scenario, budget 400, docs/
-# controllers.md "Still open"), heavy loads on a soft arm sinking onto the end stop with
+# What ``hpa worst`` found over the lifting box (its base scenario, budget 400,
+# benchmarks/results/campaign-history.md), heavy loads on a soft arm sinking onto the end stop with
 # the human pushing up under them:
 # - 26.6 kg at 111 Hz, -21.5 J: the peak prediction, with the carried inertia from the
 #   (v, Fe) slope (negative there, so 0 kg), saw a turnover in every hold and the valve

@@ -38,10 +38,9 @@ Layers
    out (``-mdot_out e_m`` in ``Pi_flow``). A lower sum saves that air and costs stiffness.
    The decay rate ``Lambda`` keeps the single chamber's **delay budget**: ``Lambda (Ts/2 +
    tau_spool) <= c`` (``delay_budget``), ``beta`` scaled by the same factor while the tank
-   books the error (docs/controllers.md, "Layer 1"). Without it every violator of the
-   campaign on this actuator (spool lags 3.8-10 ms) was the servo ringing against the
-   lagging spool, the valve saturated on up to 90 % of the samples, the ring's energy out
-   through the human port, ``rho`` times in the tank.
+   books the error (docs/controllers.md, "Layer 1"): a servo that decays faster than its
+   delay allows rings against the lagging spool, at the valve's limits, and the ring's
+   energy leaves through the human port, ``rho`` times in the tank.
 
    *The loop's amplification*
    (:func:`amplifier.controllers.passive_force_scaling.loop_amplification`). The amplified
@@ -63,8 +62,8 @@ Layers
    (:func:`hold_cost`, both chambers adiabatic with the velocity held, each ``e_m,i`` at the
    joint dead state ``xbar``) and scales the command towards closed (all ports shut lets
    no exergy in: the safe action on two chambers, where venting one side near the dead
-   state can add exergy) until it is affordable, with no exception while the human pushes
-   back (:func:`gate`).
+   state can add exergy) until it is affordable, but for the pushed-back command of
+   :func:`gate`.
 
    *Through the lagging spools.* With a spool lag ``tau_spool`` the opening is not the
    command: it follows it at first order from the estimated opening (integrated from the
@@ -77,15 +76,15 @@ Layers
 
    *The start-up allowance.* The monitor's margin is ``S = Mp v^2/2 + W_ex2 + G``
    (docs/physics.md §6a, §10: ``dS/dt = s``), not ``G``. The gate keeps ``G >= -alpha
-   (Mp v^2/2 + W_ex2)`` instead of ``G >= 0`` (:func:`stored_allowance`, ``alpha`` =
-   :data:`STORED_SHARE`), so the margin stays at least ``(1 - alpha) (Mp v^2/2 + W_ex2) >=
+   (Mp v^2/2 + W_ex2)`` instead of ``G >= 0`` (:func:`stored_allowance`, ``alpha`` the
+   ``start_allowance`` key, 0.3), so the margin stays at least ``(1 - alpha) (Mp v^2/2 + W_ex2) >=
    0``, by construction against the valve (filling by ``Pi`` changes ``G + alpha W_ex2`` by
    ``-(1 - alpha) Pi``), and ``c2`` is unchanged (the tank starts empty). It lets the
    exergy already in the chambers, in ``c2`` for every controller, pay for the first
    strokes, until the tank has once held as much itself (``G_max``): then the allowance is
-   gone. Without it an empty tank shut the valve for the first few tenths of a second of
-   a lift (the human lifting alone, std Fh up to 10x force_scaling's); with it kept for
-   the whole run a wall contact spent it and then could not brake (docs/controllers.md).
+   gone. An empty tank would shut the valve for the first tenths of a second of a lift
+   (the human lifting alone); an allowance kept for the whole run would be spent at a wall
+   contact, leaving nothing to brake with (docs/controllers.md).
    While the allowance lasts, its kept share ``(1 - alpha)(Mp v^2/2 + W_ex2)`` counts
    towards ``tank_reserve`` (:func:`kept_reserve`): the margin still keeps ``tank_reserve``,
    and the reserve no longer shuts the valve at the start where the chambers start near
@@ -99,9 +98,9 @@ Layers
    actuator's port ``-Fa v``. The tank still pays ``rho Fh v``, i.e. ``rho K/(rho+1)``,
    while the actuator's share goes into ``W_ex2`` (compressing the side the motion closes
    on), which is in the books. So on the ideal loop the factor ``rho`` of §6b would become
-   ``rho/(rho+1)`` on the kinetic energy. Measured on the campaign, that is not enough
-   where the spool lags and the valve saturates (the braking force comes late and the
-   human brakes nearly alone at first): the reserve keeps the factor ``rho``
+   ``rho/(rho+1)`` on the kinetic energy. Where the spool lags and the valve saturates the
+   braking force comes late and the human brakes nearly alone at first, so the reserve
+   keeps the factor ``rho``
    (:func:`braking_reserve`), now held in both directions of motion (before the valve
    drives along ``v``, whatever its sign), with the force error along the motion over the
    spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
@@ -140,9 +139,6 @@ from amplifier.controllers.signals import (C_U, C_U2, M_FE, M_FH, M_P, M_P2, M_T
 # alpha of the machine's storage Mp v^2/2 + W_ex2 the gate may spend (:func:`stored_allowance`)
 D_A2, D_L2, D_STROKE, D_CONFIG, D_SUM_GAIN, D_STORED_SHARE = range(6)
 N_D = 6
-STORED_SHARE = 0.3
-"""``alpha``: the share of ``Mp v^2/2 + W_ex2`` the gate may spend below an empty tank
-(layer 2 of the module docstring; measured over the campaign, docs/controllers.md)."""
 # the extra state: the pressure-sum target Pa (nan before the first sample), the rod-side
 # command, the estimated rod-side spool opening; the rod-side temperature observer: the
 # estimated air mass kg, the net inflow kg/s at the start of the running hold, the
@@ -174,8 +170,10 @@ def reserve_inertia(Mi, M_fit, Me) -> float:
     return max(Mi, Me)
 
 
-def double_numbers(plant, sum_gain: float, stored_share: float = STORED_SHARE) -> np.ndarray:
-    """``k2`` (``D_*``) from the :class:`~amplifier.controllers.base.PlantInfo` ``plant``."""
+def double_numbers(plant, sum_gain: float, stored_share: float = 0.0) -> np.ndarray:
+    """``k2`` (``D_*``) from the :class:`~amplifier.controllers.base.PlantInfo` ``plant``: the
+    pressure-sum gain ``sum_gain`` 1/s and the start-up allowance's share ``stored_share``
+    (``alpha``; passive_force_scaling's ``start_allowance``, 0 for the wrappers' tanks)."""
     k2 = np.zeros(N_D)
     k2[D_A2], k2[D_L2], k2[D_STROKE] = plant.A2, plant.L2, plant.stroke
     k2[D_CONFIG], k2[D_SUM_GAIN] = float(plant.valve_config), sum_gain
@@ -489,17 +487,12 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     v`` is not the valve's, shutting lets the load come back onto the human (whose braking
     then drains the margin ``rho`` times), and the command only moves exergy from ``G``
     into ``W_ex2``, which the margin holds (the single chamber's rule,
-    :func:`amplifier.controllers.books.exergy_gate`). What such a command launches once the motion
-    turns over is priced before the gate (:func:`turnover_limit`); before the turnover
-    limit the rule let the tank fall to -687 J on a lifting variant of the campaign while
-    the loop saturated 69 % of the time. Found by ``hpa worst`` (contact_lag, 178 Hz, a
-    6.2e6 N/m wall: the tank emptied while the human held a sinking load, -0.97 J;
-    docs/controllers.md).
+    :func:`amplifier.controllers.books.exergy_gate`). What such a command launches once the
+    motion turns over is priced before the gate (:func:`turnover_limit`).
 
     *No vent* where the tank is empty: venting both 3-way valves moves exergy from
     ``W_ex2`` into ``G`` without raising the margin ``S`` and lets the load down onto the
-    human, whose braking drains ``S`` (seed 3, ``contact_stiff`` 58 on dual_three_way: a
-    26 kg load dropped onto the human, -103 J; docs/controllers.md).
+    human, whose braking drains ``S``; every port is shut instead.
     """
     st[books.T_SAMPLES] += 1.0
     drain = min(0.0, k[books.K_RHO] * Fh * v) * dt
@@ -616,12 +609,10 @@ def braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Me) -> float:
             + cost(spools, tau_spool)
 
     On the ideal loop the factor on the kinetic energy would be ``rho/(rho+1)`` (the
-    actuator brakes ``rho`` times with the human, module docstring); measured on the
-    campaign's worst variants (spool lag 7-10 ms, the valve saturated 57-95 % of the time)
-    that reserve let the tank fall to -17.5 J, while the single chamber's factor ``rho``
-    kept 4 of 6 passive and the other two within -1.1 J: the braking force arrives
-    through a lagging, saturated spool, so the human brakes nearly alone at first. Held in
-    both directions of motion (the actuator drives both ways).
+    actuator brakes ``rho`` times with the human, module docstring); the braking force
+    arrives through a lagging, saturated spool, so the human brakes nearly alone at first,
+    and the reserve keeps the single chamber's factor ``rho``. Held in both directions of
+    motion (the actuator drives both ways).
 
     ``e`` N the force error, ``Me`` kg the carried inertia (:func:`reserve_inertia`); the last
     term the exergy the lagging spool(s) let in at their estimated openings over

@@ -74,7 +74,7 @@ chamber, :func:`amplifier.controllers.books.hold_cost`) and throttles the fillin
 above a reserve (``tank_reserve`` plus a running bound on the trapezoid's error); a
 command whose cost bound (:func:`amplifier.controllers.books.hold_cost_bound`, the supply air's flow
 exergy times the choked flow of the opening) the tank affords passes without the
-prediction, which could not have refused it (benchmarks/results/campaign-history.md, "Seventh pass"). It never
+prediction, which could not have refused it. It never
 vents more than the servo asks unless the books are sure the tank is empty (venting with
 ``Ap = A1`` always credits it), and it lets the servo fill while the machine is pushed back
 against the human (``v < 0``, ``Fh > 0``): there throttling would let the load come back
@@ -105,10 +105,10 @@ The reserve is evaluated at the velocity the motion *reaches*, not the one measu
 (config ``peak_prediction``, default on; :func:`peak_velocity`): the command held for the
 next hold interval, then a full vent, through the spool's configured lag, along the
 nominal adiabatic chamber and the motion under the held human and environment forces,
-until the chamber no longer drives the motion by itself. At 100-150 Hz, with a heavy load
-or a lagging spool, the air already in the chamber keeps pushing for far longer than a
-hold (the vent takes 50-100 ms at the campaign's violators), and a load the human pushes
-back (``v < 0``) turns over within it. Where that turnover's reserve exceeds the margin
+until the chamber no longer drives the motion by itself. At low control rates, with a
+heavy load or a lagging spool, the air already in the chamber keeps pushing for far longer
+than a hold (a full vent takes tens of milliseconds), and a load the human pushes back
+(``v < 0``) turns over within it. Where that turnover's reserve exceeds the margin
 ``G + Mp v^2/2 + W_ex`` (what the "pushed back" rule relies on), the rule no longer holds:
 the valve fills only as far as the motion does not turn over beyond what the margin pays
 back (:func:`turnover_limit`, bisection), and if even a closed valve turns it over the gate
@@ -129,7 +129,7 @@ held where the fit says less (:data:`INERTIA_HOLD`); reported as
 level ``G`` below zero) but the margin ``G + Mp v^2/2 + W_ex`` covers the reserve, it
 does not: the level is low because the "pushed back" rule moved exergy into the chamber,
 where it carries the load, and venting it lets the load down onto the human without
-raising the margin (``tank_margin_kept_fraction``, benchmarks/results/campaign-history.md "Fourth pass").
+raising the margin (``tank_margin_kept_fraction``).
 The braking reserve's own inertia is estimated on line from
 ``dFe = -Me dv`` (:func:`amplifier.controllers.books.slope_update` of ``(v, Fe)``). Reported:
 ``braking_reserve_max`` J, ``braking_reserve_final`` J (over the samples where the reserve
@@ -171,9 +171,8 @@ the damper are built with ``rho_loop = X_max M / (K_h tau^2) < rho``
 of the braking reserve's prediction, and not before one ``stiffness_memory`` has passed
 since the first sample); the tank and the braking reserve keep the nominal ``rho``, and
 the lowered amplification counts as derated. Reported: ``loop_amplification_final`` and
-``loop_limited_fraction``. Without it the single chamber rang at 100-110 Hz with a lagging
-spool and a stiff arm (the lag damper driving the reference to the supply's limit on every
-downstroke, benchmarks/results/campaign-history.md "Sixth pass").
+``loop_limited_fraction``. Beyond the limit no damper helps: the loop rings at the
+supply's limit, the lag damper driving the reference there on every downstroke.
 
 Storage reported to the monitor: ``storage() = G - Mv v^2/2``, which is the tank level
 ``E = G - Ee - Mv v^2/2`` plus the error energy ``Ee``: the monitor's ``S = ML v^2/2 + W_ex +
@@ -202,7 +201,7 @@ from amplifier.controllers.base import Controller, Measurement, PlantInfo
 from amplifier.controllers.signals import C_U, M_FE, M_FH, M_P, M_T, M_TEMP, M_V, M_X
 
 # The law's numbers: the plant and tank numbers of amplifier.controllers.books (K_RHO is rho, K_MV
-# Mv kg, K_RESERVE tank_reserve J, K_SAFETY the gate's factor 1.5), then
+# Mv kg, K_RESERVE tank_reserve J, K_SAFETY the gate's factor safety), then
 # lambda 1/s, beta N/m, kappa m^2/(K^2 s), kappa_v s/N^2, the feed-forward filter s, tank
 # (1 on), tank_initial J, s_b, braking_reserve (1 on), stiffness_memory s, the wrapper's
 # force offset N.
@@ -318,6 +317,14 @@ class PassiveForceScalingConfig(Strict):
                                allow_inf_nan=False)
     stiffness_memory: float = unit("s", "forgetting time of the estimate K_h of the human's "
                                    "stiffness -dFh/dx", default=0.3, gt=0.0, allow_inf_nan=False)
+    safety: float = unit("1", "factor the exergy gate charges on the predicted cost of a "
+                         "filling (and divides a predicted credit by): the margin for the "
+                         "prediction's model error", default=1.5, ge=1.0, allow_inf_nan=False)
+    start_allowance: float = unit("1", "alpha, double-acting only: the share of the machine's "
+                                  "own storage Mp v^2/2 + W_ex2 the gate may spend below an "
+                                  "empty tank until the tank has held as much itself (0: none; "
+                                  "docs/controllers.md)", default=0.3, ge=0.0, lt=1.0,
+                                  allow_inf_nan=False)
     loop_limit: float = unit("1", "X_max: the largest rho K_h tau^2 / M (arm stiffness K_h, "
                              "the loop's delay tau, the moving mass M) the amplified loop is run "
                              "at; above it the target is built with a lower rho (0: no limit; "
@@ -719,7 +726,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
                 # the human pushes back (venting, or shutting, would leave it to the
                 # human alone); where only the turnover's own prediction says even a
                 # closed valve turns it over, the valve stays shut (no filling, and no
-                # vent beyond it: measured, benchmarks/results/campaign-history.md "Fifth pass")
+                # vent beyond it)
                 M_t = Mp + max(Mv, 0.0) + Mi
                 hold = turnover_limit(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
                                       M_t, Me_t, dt, margin)
@@ -844,7 +851,7 @@ class PassiveForceScaling(Controller):
         self.virtual_mass = config.virtual_mass
         c = config
         k = books.plant_numbers(N_K, plant, c.rho, c.virtual_mass)
-        k[books.K_RESERVE], k[books.K_SAFETY] = c.tank_reserve, 1.5
+        k[books.K_RESERVE], k[books.K_SAFETY] = c.tank_reserve, c.safety
         k[K_FORCE_GAIN], k[K_BETA] = c.force_gain, c.velocity_coupling
         k[K_KAPPA], k[K_KAPPA_V] = c.heat_damping, c.valve_damping
         k[K_FF_FILTER] = c.feedforward_filter
@@ -861,7 +868,8 @@ class PassiveForceScaling(Controller):
         self._double = None
         if plant.double:  # docs/physics.md §10: the law of amplifier.controllers.passive_double
             from amplifier.controllers import passive_double
-            k = np.concatenate([k, passive_double.double_numbers(plant, c.force_gain)])
+            k = np.concatenate([k, passive_double.double_numbers(plant, c.force_gain,
+                                                                 c.start_allowance)])
             st = np.zeros(N_S + passive_double.N_E)
             self._double = passive_double
         self.law_numbers = k

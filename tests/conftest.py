@@ -5,9 +5,18 @@ The default hypothesis profile is ``ci`` (60 examples, no deadline); ``--slow`` 
 ``slow`` profile (1000 examples) and runs the tests marked ``slow``, which are skipped
 otherwise. ``--wheel`` runs the tests marked ``wheel`` (build the wheel, install it in a
 fresh venv, run ``hpa`` there; ``.ci/run`` runs them), skipped otherwise.
+
+Ctrl-C is part of what the suite tests (exit code 130, what is written), so a session
+started with SIGINT ignored, as a background job of a shell without job control or under
+``nohup`` is, gets Python's default SIGINT handler back (:func:`restore_sigint`): its
+in-process tests would see no ``KeyboardInterrupt``, and the commands it starts would
+inherit the ignored signal and finish as if never interrupted. ``hpa`` itself keeps an
+ignored SIGINT ignored, as a command should.
 """
 
 from __future__ import annotations
+
+import signal
 
 import pytest
 from hypothesis import settings
@@ -24,7 +33,15 @@ def pytest_addoption(parser):
                      help="run tests marked wheel (build and install the wheel in a temporary venv)")
 
 
+def restore_sigint() -> None:
+    """Python's default SIGINT handler (``KeyboardInterrupt``) where the session started
+    with SIGINT ignored; the subprocesses the tests start then get the default too."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def pytest_configure(config):
+    restore_sigint()
     config.addinivalue_line(
         "markers", "slow: longer simulations and property budgets (run with --slow)")
     config.addinivalue_line(

@@ -48,10 +48,6 @@ class Envelope(Strict):
     temperature_noise_max: float = _largest("K", "temperature noise, sensors.noise.T", 0.0)
 
 
-CONTINUOUS_RATE = 1.0e4
-"""Hz: the rate a controller with ``control_rate: null`` is held at (docs/physics.md §9)."""
-
-
 @dataclass(frozen=True)
 class Bound:
     """One bound of :class:`Envelope`: its key, the scenario field it reads (``read(s,
@@ -70,8 +66,12 @@ def _carried_mass(s, config) -> float:
 
 
 def _control_rate(s, config) -> float:
+    """The control rate Hz; ``control_rate: null`` is held every
+    :data:`amplifier.simulation.CONTINUOUS_PERIOD` s (docs/physics.md §9)."""
+    from amplifier.simulation import CONTINUOUS_PERIOD  # simulation imports this module
+
     rate = s.simulation.control_rate
-    return CONTINUOUS_RATE if rate is None else float(rate)
+    return 1.0 / CONTINUOUS_PERIOD if rate is None else float(rate)
 
 
 def _noise(channel: str) -> Callable[[Any, Any], float]:

@@ -190,11 +190,10 @@ import sys
 from typing import Literal
 
 import numpy as np
-
-from amplifier.physics import mechanics, valve
 from pydantic import Field
 
 from amplifier.envelope import Envelope
+from amplifier.physics import mechanics, valve
 from amplifier.schema import Strict, unit
 from amplifier.controllers import base, books, protocol
 from amplifier.controllers.base import Controller, Measurement, PlantInfo

@@ -5,7 +5,7 @@ The servo's command is swapped for a sequence held 50 ms a value, and the contro
 in its Python class (the compiled copy would not see the swap). What the gate keeps then
 is its own doing: where the machine drives a motion the human resists, the reserve holds
 ``rho`` times the work the human will absorb until a full vent has stopped the push
-(``absorbed_work``), and the fallback vents; without that term these runs violated (the
+(``motion_prediction``), and the fallback vents; without that term these runs violated (the
 wall-contact sequences below by -6.5 and -6.9 J).
 """
 
@@ -59,7 +59,7 @@ def seeded(seed: int, n: int) -> np.ndarray:
 @pytest.mark.parametrize("seed", [1, 2])
 def test_the_gate_prices_what_the_human_absorbs_of_an_arbitrary_push(monkeypatch, seed):
     """wall-contact at rho 8: arbitrary fillings launch the carried load into the human's
-    resisting arm; the gate keeps the run passive (without absorbed_work: -6.5, -6.9 J)."""
+    resisting arm; the gate keeps the run passive (without that term: -6.5, -6.9 J)."""
     verdict = run_with_commands(monkeypatch, "wall-contact", 8.0, seeded(seed, 42), 2.0)
     assert verdict.passive, verdict.min_margin
 

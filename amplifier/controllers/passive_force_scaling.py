@@ -99,7 +99,7 @@ above the target over ``tau_spool + Ts``), and the exergy the lagging spool stil
 after the command closes (the controller integrates its own command through the
 configured lag). Where the human resists that motion (``Fh < 0``) the human absorbs the
 air's push all along it, not only the kinetic energy at its peak: the reserve is at least
-``rho`` times the predicted absorbed work (:func:`absorbed_work`). The gate holds that
+``rho`` times the predicted absorbed work (:func:`motion_prediction`). The gate holds that
 reserve, :func:`braking_reserve`, on top of ``tank_reserve`` before it lets the valve fill
 while the motion goes along ``+x`` (config ``braking_reserve``, default on).
 
@@ -418,6 +418,59 @@ def reference_rate(k, st, ref, t) -> float:
     return st[S_DREF]
 
 
+def motion_prediction(k, st, u, x, v, p, T, Fh, F_env, M, dt, absorbed, horizon=0.3):
+    r"""``(v_peak m/s, W_h J)``: the motion if the command ``u`` is held for the next hold
+    interval ``dt`` s and the valve then vents fully (docs/physics.md §6b).
+
+    ``v_peak`` as :func:`peak_velocity`. With ``absorbed`` true (else ``W_h`` 0) the
+    prediction goes on past the peak and ``W_h`` is the work the human absorbs from the
+    motion the machine drives: ``integral of max(0, -Fh v) dt`` while ``v > 0``, plus the
+    kinetic energy ``M v^2/2`` left where it ends, which after the hold is where the
+    chamber no longer drives the motion by itself (``Fa + F_env <= 0``), where the motion
+    has stopped without turning over (``v <= 0``, ``dv/dt <= 0``), or at ``horizon`` s. A
+    human who resists harder than the held force stops the motion sooner, over a distance
+    along which the air and the environment did less work: while they drive it, the held
+    force bounds the absorbed work from above. The chamber's force falls along the vent and
+    ``Fh``, ``F_env`` are held, so after the hold the acceleration only falls: going on past
+    the peak leaves ``v_peak`` as it was.
+    """
+    L0, A1, R, gamma = k[books.K_L0], k[books.K_A1], k[books.K_R], k[books.K_GAMMA]
+    lag = k[books.K_LAG]
+    h = min(1.0e-3, dt) if dt > 0.0 else 1.0e-3
+    n_hold = max(1, int(math.ceil(dt / h))) if dt > 0.0 else 0
+    n_max = n_hold + int(math.ceil(horizon / h))
+    mass = p * A1 * max(L0 + x, 1e-9) / (R * T)
+    a = st[S_SPOOL] if lag > 0.0 else u
+    peak = v
+    work = 0.0
+    for i in range(n_max):
+        cmd = u if i < n_hold else -1.0
+        a = cmd if lag <= 0.0 else cmd + (a - cmd) * math.exp(-h / lag)
+        xx = max(x, 1e-9 - L0)
+        length = max(L0 + xx, 1e-9)
+        pp = mass * R * T / (A1 * length)
+        Fa = mechanics.actuator_force(pp, A1, k[books.K_PATM], k[books.K_AP])
+        acc = (Fa + Fh + F_env) / M
+        if i >= n_hold and Fa + F_env <= 0.0:
+            break
+        if i >= n_hold and acc <= 0.0 and (not absorbed or v <= 0.0):
+            break
+        mdot_in, mdot_out, T_in = valve.three_way(a, pp, T, k[books.K_PS], k[books.K_TS],
+                                                  k[books.K_PATM], k[books.K_T0],
+                                                  int(k[books.K_VALVE]), k[books.K_C1],
+                                                  k[books.K_C2], gamma, R, k[books.K_PCR],
+                                                  0.0)
+        mass, T = books.adiabatic_step(mass, T, length, v, mdot_in, mdot_out, T_in, gamma, h)
+        if v > 0.0 and Fh < 0.0:
+            work -= Fh * v * h
+        x = x + v * h
+        v = v + acc * h
+        peak = max(peak, v)
+    if not absorbed:
+        return peak, 0.0
+    return peak, work + 0.5 * M * max(v, 0.0) ** 2
+
+
 def peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt, horizon=0.3) -> float:
     r"""The largest velocity m/s the motion reaches if the command ``u`` is held for the
     next hold interval ``dt`` s and the valve then vents fully (docs/physics.md §6b).
@@ -435,80 +488,7 @@ def peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt, horizon=0.3) -> float:
     long as the vent takes, and at a slow control rate, a heavy load or a small valve that
     is much longer than the hold. Returns ``max(v, v_peak)``.
     """
-    L0, A1, R, gamma = k[books.K_L0], k[books.K_A1], k[books.K_R], k[books.K_GAMMA]
-    lag = k[books.K_LAG]
-    h = min(1.0e-3, dt) if dt > 0.0 else 1.0e-3
-    n_hold = max(1, int(math.ceil(dt / h))) if dt > 0.0 else 0
-    n_max = n_hold + int(math.ceil(horizon / h))
-    mass = p * A1 * max(L0 + x, 1e-9) / (R * T)
-    a = st[S_SPOOL] if lag > 0.0 else u
-    peak = v
-    for i in range(n_max):
-        cmd = u if i < n_hold else -1.0
-        a = cmd if lag <= 0.0 else cmd + (a - cmd) * math.exp(-h / lag)
-        xx = max(x, 1e-9 - L0)
-        length = max(L0 + xx, 1e-9)
-        pp = mass * R * T / (A1 * length)
-        Fa = mechanics.actuator_force(pp, A1, k[books.K_PATM], k[books.K_AP])
-        acc = (Fa + Fh + F_env) / M
-        if i >= n_hold and (acc <= 0.0 or Fa + F_env <= 0.0):
-            break
-        mdot_in, mdot_out, T_in = valve.three_way(a, pp, T, k[books.K_PS], k[books.K_TS],
-                                                  k[books.K_PATM], k[books.K_T0],
-                                                  int(k[books.K_VALVE]), k[books.K_C1],
-                                                  k[books.K_C2], gamma, R, k[books.K_PCR],
-                                                  0.0)
-        mass, T = books.adiabatic_step(mass, T, length, v, mdot_in, mdot_out, T_in, gamma, h)
-        x = x + v * h
-        v = v + acc * h
-        peak = max(peak, v)
-    return peak
-
-
-def absorbed_work(k, st, u, x, v, p, T, Fh, F_env, M, dt, horizon=0.3) -> float:
-    r"""The work J the human absorbs from the motion the machine drives if the command ``u``
-    is held for the next hold interval ``dt`` s and the valve then vents fully
-    (docs/physics.md §6b): ``integral of max(0, -Fh v) dt`` over the predicted motion while
-    ``v > 0``, plus the kinetic energy ``M v^2/2`` left where the prediction ends.
-
-    The prediction is :func:`peak_velocity`'s (the nominal adiabatic chamber and valve, the
-    spool through its lag, ``M dv/dt = Fa + Fh + F_env`` with ``Fh`` and ``F_env`` N held,
-    ``M`` kg), continued past the peak: after the hold it ends where the chamber no longer
-    drives the motion by itself (``Fa + F_env <= 0``), where the motion has stopped without
-    turning over (``v <= 0``, ``dv/dt <= 0``), or at ``horizon`` s. A human who resists
-    harder than the held force stops the motion sooner, over a distance along which the air
-    and the environment did less work: while they drive it, the held force bounds the
-    absorbed work from above.
-    """
-    L0, A1, R, gamma = k[books.K_L0], k[books.K_A1], k[books.K_R], k[books.K_GAMMA]
-    lag = k[books.K_LAG]
-    h = min(1.0e-3, dt) if dt > 0.0 else 1.0e-3
-    n_hold = max(1, int(math.ceil(dt / h))) if dt > 0.0 else 0
-    n_max = n_hold + int(math.ceil(horizon / h))
-    mass = p * A1 * max(L0 + x, 1e-9) / (R * T)
-    a = st[S_SPOOL] if lag > 0.0 else u
-    work = 0.0
-    for i in range(n_max):
-        cmd = u if i < n_hold else -1.0
-        a = cmd if lag <= 0.0 else cmd + (a - cmd) * math.exp(-h / lag)
-        xx = max(x, 1e-9 - L0)
-        length = max(L0 + xx, 1e-9)
-        pp = mass * R * T / (A1 * length)
-        Fa = mechanics.actuator_force(pp, A1, k[books.K_PATM], k[books.K_AP])
-        acc = (Fa + Fh + F_env) / M
-        if i >= n_hold and (Fa + F_env <= 0.0 or (v <= 0.0 and acc <= 0.0)):
-            break
-        mdot_in, mdot_out, T_in = valve.three_way(a, pp, T, k[books.K_PS], k[books.K_TS],
-                                                  k[books.K_PATM], k[books.K_T0],
-                                                  int(k[books.K_VALVE]), k[books.K_C1],
-                                                  k[books.K_C2], gamma, R, k[books.K_PCR],
-                                                  0.0)
-        mass, T = books.adiabatic_step(mass, T, length, v, mdot_in, mdot_out, T_in, gamma, h)
-        if v > 0.0 and Fh < 0.0:
-            work -= Fh * v * h
-        x = x + v * h
-        v = v + acc * h
-    return work + 0.5 * M * max(v, 0.0) ** 2
+    return motion_prediction(k, st, u, x, v, p, T, Fh, F_env, M, dt, False, horizon)[0]
 
 
 def turnover_limit(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt, margin, iters=8) -> float:
@@ -582,13 +562,12 @@ def braking_reserve(k, st, x, v, p, T, e, Me) -> float:
 def lazy_reserve(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt) -> float:
     """:func:`braking_reserve` J at the :func:`peak_velocity` of the command ``u`` (its
     arguments), booked in the peak's diagnostics, and at least ``rho`` times the human's
-    :func:`absorbed_work`: what :func:`passive_law` evaluates for a command that does not
+    absorbed work (:func:`motion_prediction`): what :func:`passive_law` evaluates for a command that does not
     fill only where a rule reads it."""
-    v_r = peak_velocity(k, st, u, x, v, p, T, Fh, F_env, M, dt)
+    v_r, W_h = motion_prediction(k, st, u, x, v, p, T, Fh, F_env, M, dt, True)
     st[S_PEAK] = v_r
     st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
-    return max(braking_reserve(k, st, x, v_r, p, T, e, Me),
-               k[books.K_RHO] * absorbed_work(k, st, u, x, v, p, T, Fh, F_env, M, dt))
+    return max(braking_reserve(k, st, x, v_r, p, T, e, Me), k[books.K_RHO] * W_h)
 
 
 def advance_spool(k, st, u, dt) -> None:
@@ -733,6 +712,7 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
         pushed_back = 1.0
         hold = -1.0
         v_r = v
+        W_h = 0.0
         # With the prediction, a command that does not fill (u <= 0) leaves the gate's
         # decision independent of the reserve: it is evaluated only where a later rule
         # asks for it (R < 0: not yet)
@@ -742,15 +722,14 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             # the reserve at the velocity the motion reaches before the chamber can have
             # vented (docs/physics.md §6b): the carried inertia's force Me dv/dt taken out of
             # the measured Fe, the rest held
-            v_r = peak_velocity(k, st, u, x, v, p, T, Fh, Fe + Mi * acc,
-                                Mp + max(Mv, 0.0) + Mi, dt)
+            # and at least rho times the work the human absorbs from it (motion_prediction)
+            v_r, W_h = motion_prediction(k, st, u, x, v, p, T, Fh, Fe + Mi * acc,
+                                         Mp + max(Mv, 0.0) + Mi, dt, True)
             st[S_PEAK] = v_r
             st[S_PEAK_MAX] = max(st[S_PEAK_MAX], v_r)
         if not lazy:
-            R = braking_reserve(k, st, x, v_r, p, T, e, Me) if k[K_BRAKING] != 0.0 else 0.0
-            if k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0 and u > 0.0:
-                R = max(R, rho * absorbed_work(k, st, u, x, v, p, T, Fh, Fe + Mi * acc,
-                                               Mp + max(Mv, 0.0) + Mi, dt))
+            R = (max(braking_reserve(k, st, x, v_r, p, T, e, Me), rho * W_h)
+                 if k[K_BRAKING] != 0.0 else 0.0)
         v_t, F_t = v_r, Fe + Mi * acc
         if v < 0.0 and u > 0.0 and k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0:
             # the turnover's own prediction (turnover_prediction): the carried inertia's

@@ -304,9 +304,10 @@ def worst(scenario: Scenario | str | Path, vary: Mapping[str, Any] | Sequence[st
         Processes for differential evolution (1: this process; 0: one per core).
     progress : bool
         Progress on standard error (:mod:`amplifier.progress`).
-    objective : {"margin", "fraction", "generation"}
+    objective : {"margin", "fraction", "retained", "generation"}
         What to minimise (:data:`amplifier.worst_case.OBJECTIVES`): ``min_margin`` J, its
-        share of ``c2``, or ``-max_generation`` J.
+        share of ``c2``, the least share of its running maximum the margin kept, or
+        ``-max_generation`` J.
 
     Returns
     -------

@@ -10,6 +10,8 @@ keeps what the row is made of, per sample and without temporaries:
   chamber's exergy, adiabatic or isothermal storage (:mod:`amplifier.physics.storage`,
   docs/physics.md §7), its ``c2 = S(0)`` J and the minimum of ``margin = supplied + c2`` J
   (docs/physics.md §6);
+- the least ratio of the margin to its running maximum (``margin_retained``,
+  :func:`retained`);
 - the largest rise of ``S - supplied`` J over any interval (``max_generation``, the running
   minimum of that gap and the best rise above it, docs/physics.md §6);
 - the exergy books' closure ``(W_ex - W_ex(0)) - (mech + flow + heat)`` J and the largest
@@ -67,8 +69,31 @@ A_ABS_FLOW = ACC.add("max_abs_flow", "J", "largest |flow|")
 A_ABS_HEAT = ACC.add("max_abs_heat", "J", "largest |heat|")
 A_SQ_POS = ACC.add("sq_position", "m^2", "sum of (x - x_ref)^2 over the samples")
 A_SQ_POS_C = ACC.add("sq_position_c", "m^2", "compensation term of that sum (Neumaier)")
+A_MMAX = ACC.add("max_margin_exergy", "J", "running maximum of the margin, exergy storage")
+ACC.add("max_margin_adiabatic", "J", "running maximum of the margin, adiabatic storage")
+ACC.add("max_margin_isothermal", "J", "running maximum of the margin, isothermal storage")
+A_RET = ACC.add("margin_retained_exergy", "1", "least margin / its running maximum, exergy")
+ACC.add("margin_retained_adiabatic", "1", "least margin / its running maximum, adiabatic")
+ACC.add("margin_retained_isothermal", "1", "least margin / its running maximum, isothermal")
 ACC.freeze()
 N_ACC = ACC.count
+
+
+RETAINED_FLOOR = 1.0e-6
+"""J: the smallest running maximum of the margin that ``margin_retained`` divides by (the
+monitor's default tolerance): a run that starts empty (``c2 = 0``) scores its margin over
+it until the margin has grown."""
+
+
+def retained(margin: np.ndarray) -> float:
+    """``margin_retained``: the least ``margin(t) / max(margin(0..t))`` over the run, 1 where
+    the ports never took back what they had supplied, 0 where they took back all of it,
+    below 0 a violation (docs/reference.md, ``hpa worst --objective retained``). The
+    running maximum is at least :data:`RETAINED_FLOOR`."""
+    m = np.asarray(margin, dtype=float)
+    if m.size == 0:
+        return math.nan
+    return float(np.min(m / np.maximum(np.maximum.accumulate(m), RETAINED_FLOOR)))
 
 
 def new() -> np.ndarray:
@@ -77,6 +102,8 @@ def new() -> np.ndarray:
     acc[A_MIN:A_MIN + 3] = math.inf
     acc[A_GAP_MIN:A_GAP_MIN + 3] = math.inf
     acc[A_GEN:A_GEN + 3] = -math.inf
+    acc[A_MMAX:A_MMAX + 3] = -math.inf
+    acc[A_RET:A_RET + 3] = math.inf
     return acc
 
 
@@ -138,6 +165,9 @@ def accumulate(acc, states, outputs, ref, xref, ctrl, ML, R, gamma, T0, F0, L0):
                 acc[A_C2 + k] = S
             margin = supplied + acc[A_C2 + k]
             acc[A_MIN + k] = _min(acc[A_MIN + k], margin)
+            acc[A_MMAX + k] = _max(acc[A_MMAX + k], margin)
+            acc[A_RET + k] = _min(acc[A_RET + k],
+                                  margin / _max(acc[A_MMAX + k], RETAINED_FLOOR))
             gap = S - supplied
             acc[A_GAP_MIN + k] = _min(acc[A_GAP_MIN + k], gap)
             acc[A_GEN + k] = _max(acc[A_GEN + k], gap - acc[A_GAP_MIN + k])
@@ -184,6 +214,7 @@ def result(acc: np.ndarray, storage_name: str, tolerance: float,
     row["min_margin"] = row[f"min_margin_{storage_name}"]
     row["c2"] = float(acc[A_C2 + k]) if n else math.nan
     row["max_generation"] = float(acc[A_GEN + k]) if n else math.nan
+    row["margin_retained"] = float(acc[A_RET + k]) if n else math.nan
     sq = float(acc[A_SQ_FORCE] + acc[A_SQ_FORCE_C])
     row["force_rms_error"] = (math.sqrt(sq / n) if force_reference and n else None)
     sq = float(acc[A_SQ_POS] + acc[A_SQ_POS_C])

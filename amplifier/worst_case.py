@@ -6,7 +6,7 @@ searched for the smallest passivity margin.
     hpa worst SCENARIO.yaml --vary environment.1.stiffness=1e3:1e7:log \\
         --vary actuator.heat_transfer.K=0:5 [--controller NAME] [--budget 60] \\
         [--method differential_evolution|dual_annealing|direct] [--seed S] \\
-        [--objective margin|fraction|generation] \\
+        [--objective margin|fraction|retained|generation] \\
         [--duration D] [--set PATH=VALUE ...] [--jobs N] --out DIR
 
 Each ``--vary`` is a range ``LO:HI[:lin|log]`` (a count, as in ``hpa sweep``, is ignored).
@@ -48,7 +48,7 @@ from amplifier import progress as progress_cli
 PENALTY = 1.0e12
 """Objective of a variant that did not run (larger than any other)."""
 
-OBJECTIVES = ("margin", "fraction", "generation")
+OBJECTIVES = ("margin", "fraction", "retained", "generation")
 """What the search minimises (``--objective``):
 
 - ``margin``: ``min_margin`` J, the default: below 0 a violation, the deeper the worse; over
@@ -58,7 +58,12 @@ OBJECTIVES = ("margin", "fraction", "generation")
   the margin never fell; 0: it touched zero; below 0 a violation, in units of ``c2``):
   ranks passive variants by how close they came, whatever their ``c2``. A ``c2`` below
   :data:`FRACTION_FLOOR` counts as it (a run that starts empty, ``c2 = 0``, scores
-  ``min_margin / FRACTION_FLOOR``);
+  ``min_margin / FRACTION_FLOOR``). Flat at 1 where the margin never falls below ``c2``,
+  which is where an amplifying controller's human supplies energy from the start;
+- ``retained``: ``margin_retained``, the least ratio of the margin to its own running
+  maximum (:func:`amplifier.summary.retained`; 1: the ports never took back what they had
+  supplied, 0: all of it, below 0 a violation): ranks passive variants by the largest share
+  of the accumulated margin the human and the environment took back;
 - ``generation``: ``-max_generation`` J, the largest energy the amplifier created in one
   episode (docs/reference.md), violated or not.
 """
@@ -128,7 +133,8 @@ class Search:
         entry = {"i": i, "values": {a.path: float(v) for a, v in zip(self.axes, values)},
                  "status": row["status"], "passive": row.get("passive"),
                  "min_margin": row.get("min_margin"), "c2": row.get("c2"),
-                 "max_generation": row.get("max_generation"), "reason": row.get("reason")}
+                 "max_generation": row.get("max_generation"),
+                 "margin_retained": row.get("margin_retained"), "reason": row.get("reason")}
         entry["objective"] = objective_value(self.objective, row)
         self.history.append(entry)
         if self.printer is not None:
@@ -212,6 +218,9 @@ def objective_value(objective: str, row: dict) -> float:
         return PENALTY
     if objective == "fraction":
         return float(margin) / max(float(row.get("c2") or 0.0), FRACTION_FLOOR)
+    if objective == "retained":
+        kept = row.get("margin_retained")
+        return PENALTY if kept is None or not math.isfinite(kept) else float(kept)
     if objective == "generation":
         gen = row.get("max_generation")
         return PENALTY if gen is None or not math.isfinite(gen) else -float(gen)

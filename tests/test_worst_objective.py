@@ -57,3 +57,48 @@ def test_the_worst_entry_has_the_smallest_objective(tmp_path, capsys):
     assert doc["worst"]["objective"] == min(scores)
     for h in doc["history"]:
         assert h["objective"] == pytest.approx(h["min_margin"] / max(h["c2"], 1e-6))
+
+
+@given(margin=st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=50))
+def test_retained_is_the_least_share_of_the_running_maximum(margin):
+    """``margin_retained`` is at most 1 (the first sample, where the margin is its own
+    maximum) once the maximum is above the floor, below 0 exactly where the margin is, and
+    equals the brute-force minimum."""
+    from amplifier import summary
+
+    r = summary.retained(margin)
+    brute = min(m / max(max(margin[:i + 1]), summary.RETAINED_FLOOR)
+                for i, m in enumerate(margin))
+    assert r == pytest.approx(brute, rel=1e-12, abs=1e-12)
+    assert (r < 0.0) == (min(margin) < 0.0)
+    if margin[0] >= summary.RETAINED_FLOOR:
+        assert r <= 1.0
+
+
+def test_retained_ranks_passive_variants_where_the_margin_never_fell_below_c2(tmp_path,
+                                                                              capsys):
+    """On an amplifying controller's passive box the ``fraction`` objective is flat at 1 (the
+    human supplies energy from the first sample) and ``retained`` is not: each entry scores
+    its ``margin_retained``, in [0, 1], the compiled summary's number."""
+    out = tmp_path / "w"
+    code = cli.main(["worst", "wall-contact", "--controller", "passive_force_scaling",
+                     "--vary", "controller.rho=2:12", "--vary", "human.stiffness=1000:4000",
+                     "--budget", "6", "--duration", "1.0", "--objective", "retained",
+                     "--jobs", "1", "--no-progress", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    doc = json.loads((out / "worst.json").read_text())
+    scores = [h["objective"] for h in doc["history"]]
+    assert all(h["objective"] == h["margin_retained"] for h in doc["history"])
+    assert all(0.0 <= f <= 1.0 for f in scores)
+    assert len(set(scores)) > 1
+    assert doc["worst"]["objective"] == min(scores)
+    from amplifier import api, scenario, summary
+    for h in doc["history"][:2]:   # the compiled summary's number is the monitor's
+        rho = h["values"]["controller.rho"]
+        s = api.load("wall-contact", ["simulation.duration=1.0",
+                                      f"human.stiffness={h['values']['human.stiffness']!r}"])
+        s = scenario.with_named_controller(s, "passive_force_scaling",
+                                           [f"controller.rho={rho!r}"])
+        traj = api.simulate(s)
+        assert h["margin_retained"] == pytest.approx(
+            summary.retained(api.judge(traj).main.margin), rel=1e-9, abs=1e-12)

@@ -28,8 +28,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the optimiser (default 0)")
     p.add_argument("--objective", choices=OBJECTIVES, default="margin",
                    help="what to minimise: margin (min_margin J, default), fraction (min_margin"
-                        " / c2: ranks passive variants by how close they came) or generation "
-                        "(-max_generation J)")
+                        " / c2), retained (the least margin over its running maximum: ranks "
+                        "passive variants by the largest share of the margin taken back) or "
+                        "generation (-max_generation J)")
     base_scenario_args(p)
     p.add_argument("--jobs", type=int, default=0,
                    help="processes for differential evolution (default: one per core)")

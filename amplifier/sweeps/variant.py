@@ -253,7 +253,7 @@ def verdict_numbers(v) -> dict:
     verdict under each storage function, ``c2``, ``min_margin``, ``max_generation`` J,
     ``force_rms_error`` N, ``position_rms_error`` m (None without their references),
     ``air_mass_used`` kg and ``exergy_residual`` (the names of ``comparison.json``'s rows)."""
-    from amplifier import passivity
+    from amplifier import passivity, summary
 
     def number(value):
         return None if value is None else float(value)
@@ -262,6 +262,7 @@ def verdict_numbers(v) -> dict:
     numbers.update(passive=bool(v.passive), c2=float(v.main.c2),
                    min_margin=float(v.main.min_margin),
                    max_generation=float(v.main.max_generation),
+                   margin_retained=summary.retained(v.main.margin),
                    force_rms_error=number(v.tracking.get("force_rms_error")),
                    position_rms_error=number(v.tracking.get("position_rms_error")),
                    air_mass_used=float(v.air["mass_used"]),
@@ -293,6 +294,7 @@ def run_variant(ctx: Context, values: Sequence[float], controller: str | None) -
                         "interrupted_by": tr.solver.get("interrupted_by", "SIGINT")}
             row["status"] = tr.status
             row.update({c: numbers[c] for c in RESULT_COLUMNS if c in numbers})
+            row["margin_retained"] = numbers["margin_retained"]  # hpa worst's, not a column
             row["inside_envelope"] = _inside(tr)
             return row
         result = runner.run(s, None, plots=False)

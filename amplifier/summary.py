@@ -44,23 +44,27 @@ STORAGE_CODES = {"exergy": 0, "adiabatic": 1, "isothermal": 2}
 """Index of each storage function (:data:`amplifier.passivity.STORAGES`) in the summary."""
 
 ACC = Layout("summary")
+
+
+def _per_storage(name: str, unit: str, what: str) -> int:
+    """Three rows ``<name>_<storage>``, one per storage function in the order of
+    :data:`STORAGE_CODES`; the index of the first."""
+    first = -1
+    for storage in STORAGE_CODES:
+        k = ACC.add(f"{name}_{storage}", unit, f"{what}, {storage} storage")
+        first = k if first < 0 else first
+    return first
+
+
 A_N = ACC.add("n", "1", "samples taken so far")
-A_C2 = ACC.add("c2_exergy", "J", "S(0) under the exergy storage")
-ACC.add("c2_adiabatic", "J", "S(0) under the adiabatic storage")
-ACC.add("c2_isothermal", "J", "S(0) under the isothermal storage")
-A_MIN = ACC.add("min_margin_exergy", "J", "minimum of supplied + c2, exergy storage")
-ACC.add("min_margin_adiabatic", "J", "minimum of supplied + c2, adiabatic storage")
-ACC.add("min_margin_isothermal", "J", "minimum of supplied + c2, isothermal storage")
+A_C2 = _per_storage("c2", "J", "S(0)")
+A_MIN = _per_storage("min_margin", "J", "minimum of supplied + c2")
 A_SQ_FORCE = ACC.add("sq_force", "N^2", "sum of (Fa - Fa_ref)^2 over the samples")
 A_SQ_FORCE_C = ACC.add("sq_force_c", "N^2", "compensation term of that sum (Neumaier)")
 A_AIR_FIRST = ACC.add("air_first", "kg", "air_in at the first sample")
 A_AIR_LAST = ACC.add("air_last", "kg", "air_in at the last sample")
-A_GAP_MIN = ACC.add("gap_min_exergy", "J", "running minimum of S - supplied, exergy storage")
-ACC.add("gap_min_adiabatic", "J", "running minimum of S - supplied, adiabatic storage")
-ACC.add("gap_min_isothermal", "J", "running minimum of S - supplied, isothermal storage")
-A_GEN = ACC.add("max_generation_exergy", "J", "largest rise of S - supplied, exergy storage")
-ACC.add("max_generation_adiabatic", "J", "largest rise of S - supplied, adiabatic storage")
-ACC.add("max_generation_isothermal", "J", "largest rise of S - supplied, isothermal storage")
+A_GAP_MIN = _per_storage("gap_min", "J", "running minimum of S - supplied")
+A_GEN = _per_storage("max_generation", "J", "largest rise of S - supplied")
 A_W0 = ACC.add("w_ex_first", "J", "W_ex at the first sample")
 A_CLOSURE = ACC.add("max_closure", "J", "largest |W_ex - W_ex(0) - (mech + flow + heat)|")
 A_ABS_W = ACC.add("max_abs_w_ex", "J", "largest |W_ex|")
@@ -69,12 +73,8 @@ A_ABS_FLOW = ACC.add("max_abs_flow", "J", "largest |flow|")
 A_ABS_HEAT = ACC.add("max_abs_heat", "J", "largest |heat|")
 A_SQ_POS = ACC.add("sq_position", "m^2", "sum of (x - x_ref)^2 over the samples")
 A_SQ_POS_C = ACC.add("sq_position_c", "m^2", "compensation term of that sum (Neumaier)")
-A_MMAX = ACC.add("max_margin_exergy", "J", "running maximum of the margin, exergy storage")
-ACC.add("max_margin_adiabatic", "J", "running maximum of the margin, adiabatic storage")
-ACC.add("max_margin_isothermal", "J", "running maximum of the margin, isothermal storage")
-A_RET = ACC.add("margin_retained_exergy", "1", "least margin / its running maximum, exergy")
-ACC.add("margin_retained_adiabatic", "1", "least margin / its running maximum, adiabatic")
-ACC.add("margin_retained_isothermal", "1", "least margin / its running maximum, isothermal")
+A_MMAX = _per_storage("max_margin", "J", "running maximum of the margin")
+A_RET = _per_storage("margin_retained", "1", "least margin / its running maximum")
 ACC.freeze()
 N_ACC = ACC.count
 

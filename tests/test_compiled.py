@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from amplifier import compiled, human, plant, profiles, scenario, simulation
@@ -102,6 +102,7 @@ def test_compiled_rhs_equals_reference(heat, valve_model, tau, human_model, prof
 @settings(max_examples=40, deadline=None)
 @given(x=st.floats(0.0, 0.2), v=st.floats(-1.0, 1.0), p=st.floats(1.2e5, 5.5e5),
        T=st.floats(250.0, 350.0), u=st.floats(-1.0, 1.0), t0=st.floats(0.0, 5.0))
+@example(x=0.0, v=-1.0, p=520704.0, T=250.0, u=1.0, t0=0.0)  # into the stop: the arrays differ
 def test_compiled_hold_interval_equals_reference(x, v, p, T, u, t0):
     from amplifier import integrate
 
@@ -114,17 +115,28 @@ def test_compiled_hold_interval_equals_reference(x, v, p, T, u, t0):
     def f(tt, yy, d):
         plant.evaluate(tt, yy, plant.inputs(u), P, hp, env, d, scratch)
 
-    with np.errstate(all="ignore"):
-        ref = integrate.hold_interval(f, t0, t0 + 1e-3, y.copy(), 1e-4, 1e-8, atol)
+    def reference(loops):
+        with pytest.MonkeyPatch.context() as mp, np.errstate(all="ignore"):
+            mp.setattr(integrate, "LOOPS", loops)
+            return integrate.hold_interval(f, t0, t0 + 1e-3, y.copy(), 1e-4, 1e-8, atol)
+
     got = k.hold_interval(t0, t0 + 1e-3, y.copy(), 1e-4, 1e-8, atol, u, P, hp, env)
-    assert ref[2:] == got[2:]  # the same evaluations and steps
-    # equal to round-off: a state is a sum of stage increments summed in another order when
-    # compiled, so its round-off scales with the state's size or 1 (as the solver's atol),
-    # 1000 times below the solver's own tolerance (v = 0.0143 m/s once differed by 4.3e-13)
-    np.testing.assert_allclose(got[0], ref[0], rtol=1e-11, atol=1e-3 * atol.min())
-    # the next step comes from the error estimate, a small difference of large stage sums
-    # whose round-off (summed in another order when compiled) is large relative to itself
-    assert got[1] == pytest.approx(ref[1], rel=1e-6)
+    # the compiled copy runs the element loops (compiled.OVERRIDES): the same IEEE operations
+    # in the same order as the interpreter's loops (no fastmath, so no reassociation or
+    # contraction), hence the same bits, wherever the interval goes
+    loops = reference(True)
+    assert got[2:] == loops[2:]  # the same evaluations and steps
+    np.testing.assert_array_equal(got[0], loops[0])
+    assert got[1] == loops[1]
+    # the interpreter's array expressions sum the error norm in another order, so the
+    # step sizes differ in their last bits and a stiff interval (the end stop, ~1e6 N/m)
+    # amplifies that: measured up to 10 % of the solver's local tolerance on a stop
+    # contact (1-ulp perturbations of the right-hand side move it as much). Both are the
+    # same method, so they agree to that tolerance, the accuracy the run promises.
+    arrays = reference(False)
+    assert arrays[2:] == loops[2:]
+    tolerance = 1e-8 * np.maximum(np.abs(arrays[0]), np.abs(loops[0])) + atol
+    assert np.all(np.abs(arrays[0] - loops[0]) <= tolerance), (arrays[0] - loops[0]) / tolerance
 
 
 # ------------------------------------------------------------------ the compiled law

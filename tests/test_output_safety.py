@@ -20,7 +20,7 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from amplifier import cli, output, report
+from amplifier import cli, compiled, output, report
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["--set", "simulation.duration=0.05"]
@@ -46,10 +46,14 @@ def tree(root: Path) -> dict:
 @pytest.fixture
 def work(tmp_path, tmp_path_factory, monkeypatch):
     """A project folder with ``s.yaml`` (the paper's scenario), as the current folder; the
-    home folder is another temporary one (matplotlib keeps its cache there)."""
+    home folder is another temporary one (matplotlib keeps its cache there). The compile
+    cache stays the session's (``$XDG_CACHE_HOME`` pinned to it where the platform reads
+    it): a new home's empty one would have each subprocess compile cold, a minute each."""
     text = (ROOT / "scenarios" / "paper-sinusoid.yaml").read_text(encoding="utf-8")
     (tmp_path / "s.yaml").write_text(text, encoding="utf-8")
     monkeypatch.chdir(tmp_path)
+    if not os.environ.get("NUMBA_CACHE_DIR") and compiled.cache_dir().parent.name == "amplifier":
+        monkeypatch.setenv("XDG_CACHE_HOME", str(compiled.cache_dir().parents[1]))
     monkeypatch.setenv("HOME", str(tmp_path_factory.mktemp("home")))
     return tmp_path
 

@@ -218,32 +218,40 @@ print(traj.status, verdict.passive, traj.solver["wall_time"])
 """
 
 
-def test_simulate_beside_a_foreign_controllers_package(venv, empty, tmp_path):
-    """A folder with a ``controllers`` package of its own (a distribution of that name
-    exists on the package index) does not shadow the amplifier's; the first run on an
-    empty compile cache says it compiles, the next does not."""
+@pytest.fixture(scope="module")
+def cold_runs(venv, tmp_path_factory):
+    """The notebook run twice from a folder with a ``controllers`` package of its own (a
+    distribution of that name exists on the package index), on an empty user cache folder
+    (``$XDG_CACHE_HOME``, no ``$NUMBA_CACHE_DIR``): the first run compiles, about a minute
+    and a half, so the two tests below share it."""
+    empty = tmp_path_factory.mktemp("notebook")
     own = empty / "controllers"
     own.mkdir()
     (own / "__init__.py").write_text("raise ImportError('the folder\'s own controllers package')\n")
     (own / "base.py").write_text("raise ImportError('the folder\'s own controllers.base')\n")
     (empty / "notebook.py").write_text(NOTEBOOK)
-    cache = tmp_path / "numba-cache"
-    first = _check(venv("python", "notebook.py", cwd=empty, NUMBA_CACHE_DIR=str(cache)))
+    cache = tmp_path_factory.mktemp("xdg-cache")
+    env = {"XDG_CACHE_HOME": str(cache), "NUMBA_CACHE_DIR": ""}
+    first = _check(venv("python", "notebook.py", cwd=empty, **env))
+    again = _check(venv("python", "notebook.py", cwd=empty, **env))
+    return first, again, cache
+
+
+def test_simulate_beside_a_foreign_controllers_package(cold_runs):
+    """The folder's own ``controllers`` package does not shadow the amplifier's; the first
+    run on an empty compile cache says it compiles, the next does not."""
+    first, again, _ = cold_runs
     assert first.stdout.split()[:2] == ["ok", "True"]
     assert "compiling the simulator's core" in first.stderr
-    again = _check(venv("python", "notebook.py", cwd=empty, NUMBA_CACHE_DIR=str(cache)))
     assert again.stdout.split()[:2] == ["ok", "True"] and "compiling" not in again.stderr
 
 
-def test_a_run_leaves_nothing_in_the_installed_package(venv, empty, tmp_path):
-    """The compile cache goes to the user's cache folder: after a run, the installed
+def test_a_run_leaves_nothing_in_the_installed_package(venv, empty, cold_runs):
+    """The compile cache goes to the user's cache folder: after the runs, the installed
     package folder holds exactly the files pip recorded, so ``pip uninstall`` leaves no
     folder behind (one holding only a cache would be a namespace package shadowing a later
     editable install: ``import amplifier`` without its ``__init__``)."""
-    cache = tmp_path / "xdg-cache"
-    env = {"XDG_CACHE_HOME": str(cache), "NUMBA_CACHE_DIR": ""}
-    _check(venv("hpa", "run", "paper-sinusoid", "--set", "simulation.duration=0.05",
-                "--out", "r", cwd=empty, **env), 0, 1)
+    *_, cache = cold_runs
     assert any((cache / "amplifier" / "numba").iterdir())
     out = _check(venv("python", "-c", "import amplifier, pathlib; "
                       "print(pathlib.Path(amplifier.__file__).parent)", cwd=empty)).stdout

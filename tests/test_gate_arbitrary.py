@@ -1,5 +1,5 @@
 """The gate of ``passive_force_scaling`` with the tracking layer's wanted command replaced by
-arbitrary commands (docs/controllers.md, "What is proved, what is measured").
+arbitrary commands (docs/controllers.md, "The invariant, its assumptions and what is proved").
 
 The servo's command is swapped for a sequence held 50 ms a value, and the controller runs
 in its Python class (the compiled copy would not see the swap). What the gate keeps then

@@ -363,7 +363,7 @@ def test_pushed_back_fill_through_the_turnover_is_passive():
     assert tr.diagnostics["braking_inertia_final"] > 0.0  # the reserve sees a carried inertia
 
 
-# The low control rates' stress (docs/controllers.md, "The loop's amplification on the
+# The low control rates' stress (docs/controllers.md, "Layer 3: the lag damper and the
 # single chamber"; `benchmarks/campaign.py --range control_rate=100:160 ...`): at 103 Hz
 # with an 8.3 ms spool lag and a stiff arm (4760 N/m) at rho 18.6, rho K_h tau^2 / M is
 # about 10 and the loop rings at the supply's limit: the lag damper drives the reference

@@ -86,7 +86,8 @@ when the human decelerates a load the machine accelerated, or holds one the mach
 come back): no valve action removes that drain at once, which is why the §6 layer's
 damper (``beta v``, slowing every motion the machine drives) matters as much as the gate.
 The guarantee is therefore by construction against the valve, the heat transfer and the
-environment, and measured, not proved, against the human port (docs/controllers.md).
+environment, and measured, not proved, against the human port (docs/controllers.md, "The
+invariant, its assumptions and what is proved").
 
 The braking reserve
 -------------------

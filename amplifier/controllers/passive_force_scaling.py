@@ -571,6 +571,32 @@ def lazy_reserve(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt) -> float:
     return max(braking_reserve(k, st, x, v_r, p, T, e, Me), k[books.K_RHO] * W_h)
 
 
+def reserve_kept_at(k, st, u, R, x, v, p, T, e, Fh, F_env, M, Me, dt, tries=3):
+    """``(u', R')``: a filling ``u`` the gate shrank, checked against the reserve of its own
+    motion (``R`` J was priced at the servo's larger filling), so that the command let
+    through keeps the invariant at itself (docs/controllers.md, "The invariant").
+
+    The prediction is not monotone in the opening (a larger filling can turn a motion over
+    sooner, and the human absorbs less of it: 10 of 3,000 drawn states, up to 3.5 J), so
+    :func:`lazy_reserve` is evaluated at ``u``; where it exceeds ``R`` the filling is shrunk
+    again to what the level less that reserve affords, at most ``tries`` times, and shut
+    (``u' = 0``, no filling to keep it for) where it still does not hold. The arguments
+    are :func:`lazy_reserve`'s."""
+    drain = min(0.0, k[books.K_RHO] * Fh * v) * dt  # as books.exergy_gate_bounded's
+    for _ in range(tries):
+        R_u = lazy_reserve(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt)
+        if R_u <= R:
+            return u, R
+        R = R_u
+        avail = st[books.T_LEVEL] - k[books.K_RESERVE] - st[books.SI_ERROR] + drain - R
+        if books.gate_cost(k, 0.0, x, v, p, T, dt) > avail:
+            return 0.0, R
+        u = books.largest_affordable(k, 1.0, 0.0, u, avail, x, v, p, T, dt)
+        if u <= 0.0:
+            return 0.0, R
+    return 0.0, R
+
+
 def advance_spool(k, st, u, dt) -> None:
     """Advance the estimated spool opening (first-order lag, docs/physics.md §3) over a
     hold interval ``dt`` s at the applied command ``u``."""
@@ -773,6 +799,9 @@ def passive_law(k, st, t, x, v, p, T, Fh, Fe) -> float:
             u_gated = books.exergy_gate_bounded(
                 k, st, u, t, x, v, p, T, Fh, Fe, dt, R, pushed_back,
                 books.hold_cost_bound(u, dt, k[K_FILL_RATE], k[K_VENT_RATE]))
+            if 0.0 < u_gated < u and k[K_BRAKING] != 0.0 and k[K_PEAK] != 0.0:
+                u_gated, R = reserve_kept_at(k, st, u_gated, R, x, v, p, T, e, Fh,
+                                             Fe + Mi * acc, Mp + max(Mv, 0.0) + Mi, Me, dt)
         if (k[K_PEAK] != 0.0 and u_gated < min(u, 0.0) and R < 0.0):
             R = lazy_reserve(k, st, u, x, v, p, T, e, Fh, Fe + Mi * acc,
                              Mp + max(Mv, 0.0) + Mi, Me, dt)

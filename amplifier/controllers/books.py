@@ -473,6 +473,15 @@ def exergy_gate_rule(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
                                pushed_back, math.inf)
 
 
+def gate_available(k, st, Fh, v, dt) -> float:
+    """What the tank may spend over the next hold ``dt`` s before any braking reserve (J): the
+    level less the fixed reserve, the supply integral's error bound and the human-port drain
+    ``rho Fh v dt`` the valve cannot stop (where negative), at the measured ``Fh`` N and
+    ``v`` m/s (docs/physics.md §6a, §6b)."""
+    drain = min(0.0, k[K_RHO] * Fh * v) * dt
+    return st[T_LEVEL] - k[K_RESERVE] - st[SI_ERROR] + drain
+
+
 def exergy_gate_bounded(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
                         pushed_back, cost_bound) -> float:
     """The valve command nearest ``u`` that keeps the predicted level above the reserve.
@@ -503,8 +512,7 @@ def exergy_gate_bounded(k, st, u, t, x, v, p, T, Fh, Fe, dt, braking_reserve,
     same decision, for a fraction of the cost).
     """
     st[T_SAMPLES] += 1.0
-    drain = min(0.0, k[K_RHO] * Fh * v) * dt  # human-port drain the valve cannot stop
-    avail0 = st[T_LEVEL] - k[K_RESERVE] - st[SI_ERROR] + drain
+    avail0 = gate_available(k, st, Fh, v, dt)
     avail = avail0 - braking_reserve if u > 0.0 else avail0
     if avail < avail0 and avail < 0.0 <= avail0:
         st[T_HELD] += 1.0

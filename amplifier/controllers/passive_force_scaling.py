@@ -582,13 +582,12 @@ def reserve_kept_at(k, st, u, R, x, v, p, T, e, Fh, F_env, M, Me, dt, tries=3):
     again to what the level less that reserve affords, at most ``tries`` times, and shut
     (``u' = 0``, no filling to keep it for) where it still does not hold. The arguments
     are :func:`lazy_reserve`'s."""
-    drain = min(0.0, k[books.K_RHO] * Fh * v) * dt  # as books.exergy_gate_bounded's
     for _ in range(tries):
         R_u = lazy_reserve(k, st, u, x, v, p, T, e, Fh, F_env, M, Me, dt)
         if R_u <= R:
             return u, R
         R = R_u
-        avail = st[books.T_LEVEL] - k[books.K_RESERVE] - st[books.SI_ERROR] + drain - R
+        avail = books.gate_available(k, st, Fh, v, dt) - R
         if books.gate_cost(k, 0.0, x, v, p, T, dt) > avail:
             return 0.0, R
         u = books.largest_affordable(k, 1.0, 0.0, u, avail, x, v, p, T, dt)

@@ -40,10 +40,13 @@ import math
 import shutil
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
-from amplifier import scenario, sweeps, workers
+from amplifier import workers
 from amplifier import progress as progress_cli
+
+if TYPE_CHECKING:
+    from amplifier import sweeps
 
 PENALTY = 1.0e12
 """Objective of a variant that did not run (larger than any other)."""
@@ -104,6 +107,8 @@ class Search:
 
     def __init__(self, ctx: sweeps.Context, axes: Sequence[sweeps.Axis], controller: str | None,
                  jobs: int, budget: int, progress: bool = True, objective: str = "margin"):
+        from amplifier import sweeps
+
         if objective not in OBJECTIVES:
             raise ValueError(f"objective: expected one of {', '.join(OBJECTIVES)}, got "
                              f"{objective!r}")
@@ -146,6 +151,8 @@ class Search:
 
     def __call__(self, z) -> float:
         """The objective at one point (serial optimisers); stops the search at the budget."""
+        from amplifier import sweeps
+
         if len(self.history) >= self.budget:
             raise BudgetSpent()
         values = self.values(z)
@@ -165,6 +172,8 @@ class Search:
 
         Points beyond the budget are not run and score :data:`PENALTY`.
         """
+        from amplifier import sweeps
+
         points = list(points)
         room = max(0, self.budget - len(self.history))
         first = len(self.history)  # a task's index: its place in the history
@@ -237,6 +246,8 @@ def _only(rows: list[dict]) -> dict:
 
 def _result(row: dict) -> dict:
     """``row``, or :class:`KeyboardInterrupt` if the variant was interrupted (not a result)."""
+    from amplifier import sweeps
+
     if row.get("status") == "incomplete":
         raise sweeps.Interrupted(row.get("interrupted_by", "SIGINT"))
     return row
@@ -300,6 +311,8 @@ def search(ctx: sweeps.Context, axes: Sequence[sweeps.Axis], *, controller: str 
 
 def worst_scenario(ctx: sweeps.Context, values: Sequence[float], controller: str | None):
     """The validated scenario of the worst case (its description says how it was found)."""
+    from amplifier import scenario, sweeps
+
     s = sweeps.build_scenario(ctx, values, controller)
     note = ("worst case found by hpa worst: "
             + ", ".join(f"{p}={sweeps._fmt(v)}" for p, v in zip(ctx.paths, values)))
@@ -311,7 +324,7 @@ def write(out: Path, ctx: sweeps.Context, axes: Sequence[sweeps.Axis], controlle
           best: dict | None, history: list[dict], summary: dict, budget: int, seed: int,
           wall: float, replay: bool = True) -> dict:
     """``worst.yaml`` and ``worst.json`` in ``out``; returns the JSON document."""
-    from amplifier import runner, scenario
+    from amplifier import runner, scenario, sweeps
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -335,18 +335,18 @@ def test_a_running_sweep_keeps_its_folder_and_its_rows(tmp_path):
 
 
 def test_a_sweep_whose_folder_vanished_does_not_report_success(tmp_path, monkeypatch, capsys):
-    from amplifier.cli import sweep as sweep_cli
+    from amplifier.sweeps import engine
 
     path = _scenario(tmp_path)
     out = tmp_path / "sw"
-    real = sweep_cli.run_sweep
+    real = engine.run_sweep
 
     def and_then_removed(ctx, axes, folder, **kw):
         res = real(ctx, axes, folder, **kw)
         os.rename(folder, tmp_path / "elsewhere")  # another program, ignoring the lock
         return res
 
-    monkeypatch.setattr(sweep_cli, "run_sweep", and_then_removed)
+    monkeypatch.setattr(engine, "run_sweep", and_then_removed)  # hpa sweep imports it when run
     assert cli.main(_sweep(path, out)) == 3
     err = capsys.readouterr().err
     assert "lost" in err and str(out) in err

@@ -8,7 +8,6 @@ from pathlib import Path
 
 from amplifier.cli import UsageError
 from amplifier.cli.common import SCENARIO_HELP, claim_out
-from amplifier.linear import LinearisationError, analyse, check_nonlinear, write
 
 HELP = "linearise the closed loop about an equilibrium and check the passivity of the human's port"
 
@@ -64,6 +63,7 @@ def run(args) -> int:
     cannot be linearised), which :func:`amplifier.cli.main` turns into exit code 2.
     """
     from amplifier import output, progress, scenario
+    from amplifier.linear import LinearisationError, analyse, check_nonlinear, write
 
     freqs = frequencies(str(getattr(args, "frequencies", "0.2,1,5")))
     s = scenario.load(args.scenario, getattr(args, "overrides", []) or [])

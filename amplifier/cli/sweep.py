@@ -7,15 +7,13 @@ import argparse
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-
-from amplifier import output
 from amplifier import progress as progress_cli
 from amplifier.cli.common import SCENARIO_HELP, base_scenario_args, claim_out
-from amplifier import workers
-from amplifier.sweeps.engine import check_plan, check_samples, claim, prepare, run_sweep
-from amplifier.sweeps.variant import Context
-from amplifier.sweeps import fingerprint
+
+if TYPE_CHECKING:
+    from amplifier.sweeps.variant import Context
 
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_ALL_FAILED = 0, 2, 3
@@ -53,7 +51,10 @@ HELP = "run a scenario over a grid or random sample of its fields (results.csv, 
 
 def run(args) -> int:
     """``hpa sweep``: 0 done (whatever the verdicts), 2 bad input, 3 no variant ran."""
+    from amplifier import output, workers
     from amplifier.scenario import ScenarioError
+    from amplifier.sweeps import fingerprint
+    from amplifier.sweeps.engine import check_plan, check_samples, prepare, run_sweep
 
     check_samples(args.scenario, args.samples)
     if args.seed < 0:
@@ -120,6 +121,9 @@ def claim_folder(out: Path, args, ctx: Context, fp: dict | None = None) -> None:
         ``--resume`` of a folder that holds another sweep (exit code 2), one line per
         difference.
     """
+    from amplifier import output
+    from amplifier.sweeps.engine import claim
+
     resume = bool(getattr(args, "resume", False))
     option = output.option_name(args)
     protect = [output.scenario_file(ctx.source, args.scenario)]
@@ -143,6 +147,7 @@ def kept(out: Path, claimed: tuple | None) -> None:
     """
     import stat
 
+    from amplifier import output
     from amplifier.cli import CommandFailed
 
     try:

@@ -8,10 +8,9 @@ import sys
 import time
 from pathlib import Path
 
-from amplifier import output, sweeps, workers
 from amplifier import progress as progress_cli
 from amplifier.cli.common import SCENARIO_HELP, base_scenario_args, claim_out
-from amplifier.worst_case import METHODS, OBJECTIVES, SearchStopped, search, write
+from amplifier.worst_case import METHODS, OBJECTIVES
 
 HELP = "search a box of parameters for the worst passivity margin (worst.yaml, worst.json)"
 
@@ -43,8 +42,10 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     """``hpa worst``: 0 worst case passive, 1 a violation found, 2 bad input, 3 none ran."""
+    from amplifier import output, sweeps, workers
     from amplifier.limits import MAX_VARIANTS
     from amplifier.scenario import ScenarioError
+    from amplifier.worst_case import SearchStopped, search, write
 
     problems = []
     if args.budget < 1:

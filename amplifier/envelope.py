@@ -10,7 +10,10 @@ bounds a run exceeds. ``report.json`` records it (``envelope``), ``report.md`` a
 ``hpa compare`` flag a run outside it, and a sweep's ``results.csv`` has it per variant
 (``inside_envelope``).
 
-The envelope does not change the law: it says where the law's passivity has support.
+The envelope says where the law's passivity has support. One bound also enters the law:
+``carried_mass_max`` is the inertia the double-acting braking reserve prices the kinetic
+energy with (:mod:`amplifier.controllers.passive_double`), since the on-line fit of the
+carried inertia is no bound.
 For ``passive_force_scaling`` the defaults are the ranges of the measured campaign
 (``benchmarks/campaign.py``; docs/controllers.md, "The declared envelope"); outside them
 nothing was measured, and a bound of 0 (position and temperature noise) means "not

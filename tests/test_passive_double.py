@@ -326,6 +326,50 @@ def test_regression_an_empty_tank_does_not_vent_both_sides():
     assert np.asarray(res.trajectory["x"]).min() > 0.02
 
 
+def run_noisy(box: str, seed: int, i: int, duration: float, **config):
+    """:func:`run_variant_with` drawn with the campaign's sensor axes (``--sensors``: noise
+    and delay), on the 5/3 valve; the result and the scenario's envelope check
+    (:func:`amplifier.envelope.check`)."""
+    from amplifier import envelope
+
+    s, _ = campaign.build(box, campaign.draw(box, seed, i, sensors=True),
+                          "passive_force_scaling", duration, config or None,
+                          actuator="double_acting")
+    res = runner.run(s, None, plots=False)
+    assert res.trajectory.status == "ok", res.trajectory.reason
+    return res, envelope.check(s)
+
+
+def test_regression_the_reserve_prices_the_declared_carried_mass():
+    """Seed 101, contact_lag 56 with noisy sensors (rho 18.7, 908 Hz, 4 ms spool lag, 22.1
+    kg against a 6.4e6 N/m wall, Fh and Fe noise 1.1 N, delay 2.6 ms): the load bounces off
+    the wall within a few control periods and the on-line fit of the carried inertia reads
+    0.7 kg. A braking reserve priced with the fit let the tank fall to -29 J while the human
+    held the rebounding load, and the margin to -22.9 J by 0.49 s. The reserve prices the
+    kinetic energy with the declared ``envelope.carried_mass_max`` (30 kg by default; the
+    fit where it says more), and the run is passive. Declaring an envelope that the scenario
+    leaves (5 kg) brings the violation back, and the report says the run is outside it."""
+    res, inside = run_noisy("contact_lag", 101, 56, 0.6)
+    assert inside["inside"] and res.verdict.passive, res.verdict.main.min_margin
+    light, outside = run_noisy("contact_lag", 101, 56, 0.6, envelope={"carried_mass_max": 5.0})
+    assert not light.verdict.passive and not outside["inside"]
+    assert any("mass" in line for line in outside["outside"]), outside
+
+
+def test_regression_a_braking_command_that_relieves_the_force_error_passes():
+    """Seed 303, lifting 66 with noisy sensors (rho 16.0, 1654 Hz, 5.9 ms spool lag, 29.5
+    kg, velocity noise 1.2 mm/s, Fh noise 1.3 N, delay 2.7 ms): the human eases off while
+    the load rises, the reference falls 240 N below the actuator's force, and the servo
+    vents the cap side (filling the rod side) to brake. Priced as a filling, that command
+    was shut with the tank below zero; the shut chambers pushed the 29.5 kg load on up into
+    the human, who then pulled against it, and the margin fell to -5.4 J by 1.02 s. A
+    command that brakes the motion and brings the force back towards its reference passes
+    an empty level while the margin holds (passive_double.gate, ``pushed_back``): it moves
+    exergy between ``G`` and ``W_ex2``, which the margin holds, and the run is passive."""
+    res, inside = run_noisy("lifting", 303, 66, 1.1)
+    assert inside["inside"] and res.verdict.passive, res.verdict.main.min_margin
+
+
 @settings(max_examples=200, deadline=None)
 @given(Mi=st.floats(0.0, 100.0), M_fit=st.floats(0.0, 100.0), Me=st.floats(0.0, 5000.0))
 def test_the_reserve_inertia_is_the_fit_where_it_explains_the_force(Mi, M_fit, Me):

@@ -104,10 +104,13 @@ Layers
    (:func:`braking_reserve`), now held in both directions of motion (before the valve
    drives along ``v``, whatever its sign), with the force error along the motion over the
    spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
-   chamber. Its carried inertia is the fitted, held one where the fit explains ``Fe``,
-   the larger of that and the slope of ``dFe`` against ``dv`` where it does not
-   (:func:`reserve_inertia`). Measured, not proved
-   (docs/controllers.md).
+   chamber. Its carried inertia is the declared largest one, ``envelope.carried_mass_max``
+   (an assumption of the guarantee, docs/controllers.md), or the on-line estimate where
+   that says more (:func:`reserve_inertia`: the fitted, held one where the fit explains
+   ``Fe``, the larger of that and the slope of ``dFe`` against ``dv`` where it does not).
+   The fit alone is no bound: noise, delay and a wall the load bounces off within a few
+   control periods dilute it (0.7 kg read for a 22 kg load), and the reserve then misses
+   most of the kinetic energy the human will brake.
 
 4. **The turnover of a braked motion** (docs/physics.md §10). A braking command fills the
    side the motion closes on; the air it lets in turns the motion over and launches the
@@ -466,6 +469,12 @@ def drive_direction(k2, u1, u2) -> float:
     return 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
 
 
+def force_error(k, k2, st, p1, p2) -> float:
+    """``e = Fa - Fa_ref`` N at the measured pressures against the law's last reference
+    (``st`` the controller's own state: not a wrapper's)."""
+    return p1 * k[books.K_A1] - p2 * k2[D_A2] - k[books.K_PATM] * k[books.K_AP] - st[pfs.S_REF]
+
+
 def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowance=0.0,
          a1=math.nan, a2=math.nan, pushed_back=False):
     """The command ``(u1, u2)``, scaled towards closed as far as the tank requires.
@@ -481,14 +490,17 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     shuts every port and costs nothing without lag).
 
     *Pushed back* (``pushed_back``; the controller's own gate, not the
-    wrappers'): where the human pushes against the motion (``Fh v < 0``) and the command
-    drives along ``Fh``, an empty level does not throttle it while the margin ``G + Mp
-    v^2/2 + W_ex2 - tank_reserve - quadrature bound`` is not negative: the drain ``rho Fh
-    v`` is not the valve's, shutting lets the load come back onto the human (whose braking
-    then drains the margin ``rho`` times), and the command only moves exergy from ``G``
-    into ``W_ex2``, which the margin holds (the single chamber's rule,
-    :func:`amplifier.controllers.books.exergy_gate`). What such a command launches once the
-    motion turns over is priced before the gate (:func:`turnover_limit`).
+    wrappers'): a command that brakes the motion (it drives against ``v``) where the
+    human pushes against the motion (``Fh v < 0``, the command along ``Fh``) or where the
+    actuator's force ``Fa`` runs ahead of its reference along the motion (the command
+    brings the force error ``e = Fa - Fa_ref`` back towards 0), is not throttled by an
+    empty level while the margin ``G + Mp v^2/2 + W_ex2 - tank_reserve - quadrature
+    bound`` is not negative. Shutting there is not safe: the shut chambers go on pushing
+    the load along the motion, onto a human who then brakes it, and the tank pays ``rho``
+    times; the command only moves exergy between ``G`` and ``W_ex2``, which the margin
+    holds (the single chamber's rule, :func:`amplifier.controllers.books.exergy_gate`).
+    What such a command launches once the motion turns over is priced before the gate
+    (:func:`turnover_limit`).
 
     *No vent* where the tank is empty: venting both 3-way valves moves exergy from
     ``W_ex2`` into ``G`` without raising the margin ``S`` and lets the load down onto the
@@ -502,7 +514,8 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     avail = avail0 - reserve if d * v > 0.0 else avail0
     if avail < avail0 and avail < 0.0 <= avail0:
         st[books.T_HELD] += 1.0
-    if (pushed_back and d * v < 0.0 and d * Fh > 0.0 and avail0 < 0.0
+    if (pushed_back and d * v < 0.0 and avail0 < 0.0
+            and (d * Fh > 0.0 or d * force_error(k, k2, st, p1, p2) < 0.0)
             and margin_level(k, k2, st, allowance) >= 0.0):
         st[books.T_PUSHED] += 1.0
         return u1, u2
@@ -781,7 +794,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
         st2[E_G_MAX] = max(st2[E_G_MAX], G)
         dt = books.hold_period(k)
         allowance = stored_allowance(k2, st, st2)
-        Mr = reserve_inertia(Mi, M_fit, Me)
+        Mr = max(reserve_inertia(Mi, M_fit, Me), k[pfs.K_CARRIED_MAX])
         d = drive_direction(k2, u1, u2)
         v_last, t_last = st[pfs.S_V_LAST], st[pfs.S_T_LAST]
         st[pfs.S_V_LAST], st[pfs.S_T_LAST] = v, t

@@ -224,7 +224,10 @@ K_HOLD_DECAY = books.N_TANK_K + 15
 K_LOOP_LIMIT = books.N_TANK_K + 16
 # appended: 1 where the law takes the velocity from the measured position (measured_velocity)
 K_VELOCITY_FROM_X = books.N_TANK_K + 17
-N_K = books.N_TANK_K + 18
+# appended: the declared largest carried mass kg (envelope.carried_mass_max): the double-acting
+# braking reserve prices the kinetic energy with it (passive_double.braking_reserve)
+K_CARRIED_MAX = books.N_TANK_K + 18
+N_K = books.N_TANK_K + 19
 # The law's state: the exergy tank of amplifier.controllers.books (T_*), then Fa_ref N and its time s
 # at the last sample, dFa_ref/dt N/s, the storage J booked at the last sample, samples,
 # saturated samples, sum e^2 N^2, largest and last Ee J, the lag damper b N s/m, derated
@@ -924,6 +927,7 @@ class PassiveForceScaling(Controller):
         k[K_HOLD_DECAY] = math.exp(-books.hold_period(k) / (INERTIA_HOLD * c.stiffness_memory))
         k[K_LOOP_LIMIT] = c.loop_limit
         k[K_VELOCITY_FROM_X] = 1.0 if c.velocity == "position" else 0.0
+        k[K_CARRIED_MAX] = c.envelope.carried_mass_max
         st = np.zeros(N_S)
         self._double = None
         if plant.double:  # docs/physics.md §10: the law of amplifier.controllers.passive_double

@@ -326,15 +326,17 @@ def test_regression_an_empty_tank_does_not_vent_both_sides():
     assert np.asarray(res.trajectory["x"]).min() > 0.02
 
 
-def run_noisy(box: str, seed: int, i: int, duration: float, **config):
+def run_noisy(box: str, seed: int, i: int, duration: float, valve: str = "five_three",
+              **config):
     """:func:`run_variant_with` drawn with the campaign's sensor axes (``--sensors``: noise
-    and delay), on the 5/3 valve; the result and the scenario's envelope check
+    and delay), ``valve`` the configuration; the result and the scenario's envelope check
     (:func:`amplifier.envelope.check`)."""
     from amplifier import envelope
 
     s, _ = campaign.build(box, campaign.draw(box, seed, i, sensors=True),
                           "passive_force_scaling", duration, config or None,
-                          actuator="double_acting")
+                          actuator="double_acting",
+                          extra=[f"valve.configuration={valve}"] if valve != "five_three" else [])
     res = runner.run(s, None, plots=False)
     assert res.trajectory.status == "ok", res.trajectory.reason
     return res, envelope.check(s)
@@ -367,6 +369,16 @@ def test_regression_a_braking_command_that_relieves_the_force_error_passes():
     an empty level while the margin holds (passive_double.gate, ``pushed_back``): it moves
     exergy between ``G`` and ``W_ex2``, which the margin holds, and the run is passive."""
     res, inside = run_noisy("lifting", 303, 66, 1.1)
+    assert inside["inside"] and res.verdict.passive, res.verdict.main.min_margin
+
+
+def test_regression_two_three_way_valves_keep_the_pushed_back_rule_narrow():
+    """Seed 101, contact_stiff 19 on two 3-way valves with noisy sensors (rho 12.2, 1817 Hz,
+    28.1 kg on a stiff wall): with the force-error case of the pushed-back rule (the 5/3
+    valve's) the braking fillings it let through an empty level took the tank to -14 J and
+    the margin to -10.5 J by 2.47 s. Two 3-way valves can vent the pushing side alone; the
+    rule stays the human's there, and the run is passive."""
+    res, inside = run_noisy("contact_stiff", 101, 19, 2.5, valve="dual_three_way")
     assert inside["inside"] and res.verdict.passive, res.verdict.main.min_margin
 
 

@@ -491,16 +491,20 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
 
     *Pushed back* (``pushed_back``; the controller's own gate, not the
     wrappers'): a command that brakes the motion (it drives against ``v``) where the
-    human pushes against the motion (``Fh v < 0``, the command along ``Fh``) or where the
-    actuator's force ``Fa`` runs ahead of its reference along the motion (the command
-    brings the force error ``e = Fa - Fa_ref`` back towards 0), is not throttled by an
+    human pushes against the motion (``Fh v < 0``, the command along ``Fh``) or, on the 5/3
+    valve, where the actuator's force ``Fa`` runs ahead of its reference along the motion
+    (the command brings the force error ``e = Fa - Fa_ref`` back towards 0), is not
+    throttled by an
     empty level while the margin ``G + Mp v^2/2 + W_ex2 - tank_reserve - quadrature
     bound`` is not negative. Shutting there is not safe: the shut chambers go on pushing
     the load along the motion, onto a human who then brakes it, and the tank pays ``rho``
     times; the command only moves exergy between ``G`` and ``W_ex2``, which the margin
     holds (the single chamber's rule, :func:`amplifier.controllers.books.exergy_gate`).
-    What such a command launches once the motion turns over is priced before the gate
-    (:func:`turnover_limit`).
+    The force-error case is the 5/3 valve's alone: there venting the side that pushes
+    fills the other, so the gate's only other choice is to shut; two 3-way valves can vent
+    one side alone, and there the case measured worse (seed 101, contact_stiff 19: passive
+    without it, -10.5 J with it). What such a command launches once the motion turns over
+    is priced before the gate (:func:`turnover_limit`).
 
     *No vent* where the tank is empty: venting both 3-way valves moves exergy from
     ``W_ex2`` into ``G`` without raising the margin ``S`` and lets the load down onto the
@@ -515,7 +519,8 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     if avail < avail0 and avail < 0.0 <= avail0:
         st[books.T_HELD] += 1.0
     if (pushed_back and d * v < 0.0 and avail0 < 0.0
-            and (d * Fh > 0.0 or d * force_error(k, k2, st, p1, p2) < 0.0)
+            and (d * Fh > 0.0
+                 or (k2[D_CONFIG] != 2.0 and d * force_error(k, k2, st, p1, p2) < 0.0))
             and margin_level(k, k2, st, allowance) >= 0.0):
         st[books.T_PUSHED] += 1.0
         return u1, u2

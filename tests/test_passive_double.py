@@ -372,6 +372,20 @@ def test_regression_a_braking_command_that_relieves_the_force_error_passes():
     assert inside["inside"] and res.verdict.passive, res.verdict.main.min_margin
 
 
+def test_regression_a_driving_command_is_priced_at_its_peak():
+    """Seed 303, push_pull 0 with noisy sensors (rho 18.2, 132 Hz, 3.4 ms spool lag, 5.6 kg
+    on a spring, the machine starting at ambient pressure: ``c2`` = 0): a command that
+    drives along a slow motion held a reserve for the kinetic energy at the measured
+    velocity, a 7.6 ms hold later the load was moving several times faster, and the human
+    braked it while the tank paid ``rho`` times (the margin fell to -2.5 J by 0.68 s).
+    Priced at the peak velocity of the command's own motion (``peak_prediction``, as on
+    one chamber) the run is passive; without the prediction it is not."""
+    res, inside = run_noisy("push_pull", 303, 0, 0.8)
+    assert inside["inside"] and res.verdict.passive, res.verdict.main.min_margin
+    off, _ = run_noisy("push_pull", 303, 0, 0.8, peak_prediction=False)
+    assert not off.verdict.passive
+
+
 def test_regression_two_three_way_valves_keep_the_pushed_back_rule_narrow():
     """Seed 101, contact_stiff 19 on two 3-way valves with noisy sensors (rho 12.2, 1817 Hz,
     28.1 kg on a stiff wall): with the force-error case of the pushed-back rule (the 5/3

@@ -102,7 +102,9 @@ Layers
    braking force comes late and the human brakes nearly alone at first, so the reserve
    keeps the factor ``rho``
    (:func:`braking_reserve`), now held in both directions of motion (before the valve
-   drives along ``v``, whatever its sign), with the force error along the motion over the
+   drives along ``v``, whatever its sign), at the peak velocity the command's own motion
+   reaches (:func:`peak_velocity`: the command held for the hold, then every port shut;
+   ``peak_prediction``, as on one chamber), with the force error along the motion over the
    spool lag and one hold, and the exergy the lagging spool(s) still let in, as on one
    chamber. Its carried inertia is the declared largest one, ``envelope.carried_mass_max``
    (an assumption of the guarantee, docs/controllers.md), or the on-line estimate where
@@ -803,13 +805,14 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
         d = drive_direction(k2, u1, u2)
         v_last, t_last = st[pfs.S_V_LAST], st[pfs.S_T_LAST]
         st[pfs.S_V_LAST], st[pfs.S_T_LAST] = v, t
+        # the motion's prediction (peak_velocity): the carried inertia's reaction Mi dv/dt
+        # taken out of Fe
+        acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
+        F_env = Fe + Mi * acc
+        M_m = Mp + max(Mv, 0.0) + Mi
         if k[pfs.K_BRAKING] != 0.0 and d * v < 0.0:
             # a braking command: the velocity the motion reaches along the command's drive
             # once it turns over, the command held and then every port shut
-            # (peak_velocity; the carried inertia's reaction Mi dv/dt taken out of Fe)
-            acc = (v - v_last) / (t - t_last) if math.isfinite(v_last) and t > t_last else 0.0
-            F_env = Fe + Mi * acc
-            M_m = Mp + max(Mv, 0.0) + Mi
             v_p = peak_velocity(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, Fh, F_env,
                                 M_m, dt)
             st[pfs.S_PEAK_MAX] = max(st[pfs.S_PEAK_MAX], v_p)
@@ -825,6 +828,14 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
                     derated = True
         R = (braking_reserve(k, k2, st, st2, x, v, p1, T1, p2, T2, e, Mr)
              if k[pfs.K_BRAKING] != 0.0 else 0.0)
+        if k[pfs.K_BRAKING] != 0.0 and k[pfs.K_PEAK] != 0.0 and d * v > 0.0:
+            # a command that drives along the motion: the reserve at the peak velocity its
+            # motion reaches, the command held and then every port shut (peak_prediction)
+            v_p = peak_velocity(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, Fh, F_env,
+                                M_m, dt)
+            st[pfs.S_PEAK_MAX] = max(st[pfs.S_PEAK_MAX], v_p)
+            if v_p > abs(v):
+                R = max(R, braking_reserve(k, k2, st, st2, x, d * v_p, p1, T1, p2, T2, e, Mr))
         st[pfs.S_RESERVE] = R
         st[pfs.S_RESERVE_MAX] = max(st[pfs.S_RESERVE_MAX], R)
         # the gate prices the command through the lagging spools (lagged_cost)

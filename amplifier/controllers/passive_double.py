@@ -496,9 +496,8 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     human pushes against the motion (``Fh v < 0``, the command along ``Fh``) or, on the 5/3
     valve, where the actuator's force ``Fa`` runs ahead of its reference along the motion
     (the command brings the force error ``e = Fa - Fa_ref`` back towards 0), is not
-    throttled by an
-    empty level while the margin ``G + Mp v^2/2 + W_ex2 - tank_reserve - quadrature
-    bound`` is not negative. Shutting there is not safe: the shut chambers go on pushing
+    throttled by an empty level while the margin ``G + Mp v^2/2 + W_ex2 - tank_reserve -
+    quadrature bound`` is not negative. Shutting there is not safe: the shut chambers go on pushing
     the load along the motion, onto a human who then brakes it, and the tank pays ``rho``
     times; the command only moves exergy between ``G`` and ``W_ex2``, which the margin
     holds (the single chamber's rule, :func:`amplifier.controllers.books.exergy_gate`).
@@ -766,7 +765,7 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
     st[pfs.S_REF] = ref
     dref = pfs.reference_rate(k, st, ref, t)
     # the force-error dynamics de/dt = dref - Lambda e - beta v (docs/physics.md §6)
-    e = p1 * A1 - p2 * A2 - k[books.K_PATM] * k[books.K_AP] - ref
+    e = force_error(k, k2, st, p1, p2)
     a1, _ = lengths(k, k2, x)
     phi = A1 * (k[books.K_GAMMA] - 1.0) * (T0 - T1) / (A1 * a1)
     lam0 = k[pfs.K_FORCE_GAIN]

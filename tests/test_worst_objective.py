@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from amplifier import cli, worst_case
@@ -59,11 +59,15 @@ def test_the_worst_entry_has_the_smallest_objective(tmp_path, capsys):
         assert h["objective"] == pytest.approx(h["min_margin"] / max(h["c2"], 1e-6))
 
 
-@given(margin=st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=50))
+@given(margin=st.lists(st.floats(-1e3, 1e3, allow_subnormal=False), min_size=1, max_size=50))
+@example(margin=[2.0, -2.2250738585072014e-308])
 def test_retained_is_the_least_share_of_the_running_maximum(margin):
     """``margin_retained`` is at most 1 (the first sample, where the margin is its own
     maximum) once the maximum is above the floor, below 0 exactly where the margin is, and
-    equals the brute-force minimum."""
+    equals the brute-force minimum. Margins are normal floats: a subnormal one (-5e-324)
+    divided by a maximum of 2 J rounds to -0.0, which no float arithmetic keeps below 0;
+    the smallest normal one over the largest maximum drawn (1e3 J) is still a subnormal
+    below 0."""
     from amplifier import summary
 
     r = summary.retained(margin)

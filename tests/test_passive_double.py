@@ -113,6 +113,25 @@ def test_a_shut_valve_lets_no_exergy_in():
     assert passive_double.hold_cost(k, k2, -1.0, 1.0, *args) != 0.0
 
 
+@settings(max_examples=200, deadline=None)
+@given(x=st.floats(0.0, 0.2), v=st.floats(-2.0, 2.0), p1=st.floats(0.6e5, 6e5),
+       p2=st.floats(0.6e5, 6e5), T1=st.floats(240.0, 400.0), T2=st.floats(240.0, 400.0),
+       h=st.floats(1e-5, 1e-3), shut=st.sampled_from([0.0, -0.0]))
+def test_the_shut_step_is_the_adiabatic_step_with_no_flow(x, v, p1, p2, T1, T2, h, shut):
+    """``closed_step`` (what the prediction after the hold runs on shut ports) gives the
+    same numbers, bit for bit, as ``adiabatic_step`` with the flows the nominal valve gives
+    a shut port (§3, §4): it only leaves out terms that are exact zeros."""
+    k = books.plant_numbers(pfs.N_K, PLANT, 4.0, 0.0)
+    k2 = passive_double.double_numbers(PLANT, 100.0)
+    m1, m2 = passive_double.masses(k, k2, x, p1, T1, p2, T2)
+    i1, o1, Ti1 = passive_double.port_flow(k, shut, p1, T1)
+    i2, o2, Ti2 = passive_double.port_flow(k, shut, p2, T2)
+    assert (i1, o1, i2, o2) == (0.0, 0.0, 0.0, 0.0)
+    full = passive_double.adiabatic_step(k, k2, x, v, m1, T1, m2, T2, i1, o1, Ti1, i2, o2,
+                                         Ti2, h)
+    assert passive_double.closed_step(k, k2, x, v, m1, T1, m2, T2, h) == full
+
+
 # ------------------------------------------------------------------ bundled scenarios
 
 

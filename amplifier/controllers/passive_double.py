@@ -367,6 +367,23 @@ def adiabatic_step(k, k2, x, v, m1, T1, m2, T2, i1, o1, Ti1, i2, o2, Ti2, h):
     return x, m1, T1, m2, T2, p1, p2
 
 
+def closed_step(k, k2, x, v, m1, T1, m2, T2, h):
+    """:func:`adiabatic_step` with both ports shut (every flow 0), the same arithmetic
+    without the flow terms, which are exact zeros there: the same numbers, bit for bit,
+    for less work (the predictions after the hold run on shut ports)."""
+    g, R = k[books.K_GAMMA], k[books.K_R]
+    a1, a2 = lengths(k, k2, x)
+    T1 = max(T1 - (g - 1.0) * T1 * v / a1 * h, 1.0)
+    T2 = max(T2 + (g - 1.0) * T2 * v / a2 * h, 1.0)
+    m1 = max(m1, 1e-12)
+    m2 = max(m2, 1e-12)
+    x = x + v * h
+    a1, a2 = lengths(k, k2, x)
+    p1 = m1 * R * T1 / (k[books.K_A1] * a1)
+    p2 = m2 * R * T2 / (k2[D_A2] * a2)
+    return x, m1, T1, m2, T2, p1, p2
+
+
 def hold_cost(k, k2, u1, u2, x, v, p1, T1, p2, T2, dt, max_step=1.0e-3) -> float:
     """Predicted exergy J both ports let in over a hold of ``dt`` s at openings ``u1``
     (cap side) and ``u2`` (rod side): ``Pi_flow1 + Pi_flow2`` integrated (trapezoid on Euler
@@ -584,10 +601,13 @@ def peak_velocity(k, k2, st, st2, u1, u2, x, v, p1, T1, p2, T2, Fh, F_env, M, dt
         acc = (Fa + Fh + F_env) / M
         if i >= n_hold and (sgn * acc <= 0.0 or sgn * (Fa + F_env) <= 0.0):
             break
-        i1, o1, Ti1 = port_flow(k, a1, p1, T1)
-        i2, o2, Ti2 = port_flow(k, a2, p2, T2)
-        x, m1, T1, m2, T2, p1, p2 = adiabatic_step(k, k2, x, v, m1, T1, m2, T2,
-                                                   i1, o1, Ti1, i2, o2, Ti2, h)
+        if a1 == 0.0 and a2 == 0.0:  # every port shut (no lag): no flow to price
+            x, m1, T1, m2, T2, p1, p2 = closed_step(k, k2, x, v, m1, T1, m2, T2, h)
+        else:
+            i1, o1, Ti1 = port_flow(k, a1, p1, T1)
+            i2, o2, Ti2 = port_flow(k, a2, p2, T2)
+            x, m1, T1, m2, T2, p1, p2 = adiabatic_step(k, k2, x, v, m1, T1, m2, T2,
+                                                       i1, o1, Ti1, i2, o2, Ti2, h)
         v = v + acc * h
         peak = max(peak, sgn * v)
     return peak

@@ -43,13 +43,14 @@ from amplifier.controllers.base import PlantInfo
 # ------------------------------------------------------------------ the plant numbers
 # the common numbers of amplifier.controllers.base (Mp kg, Mv kg, rho, Patm Pa, Ap m^2, A1 m^2,
 # Ps Pa), then: Ts K, L0 m, gamma, R J/(kg K), T0 K, valve model, c1, c2, pcr, control
-# period s (0: continuous), spool lag s; then the tank's: reserve J, safety, pushed-back
-# rule (1 on).
+# period s (0: continuous), spool lag s, the choked orifice flow function psi (§3, P5:
+# computed once, a power the flows need at every choked evaluation); then the tank's:
+# reserve J, safety, pushed-back rule (1 on).
 K_MP, K_MV, K_RHO, K_PATM, K_AP, K_A1, K_PS = (base.K_MP, base.K_MV, base.K_RHO, base.K_PATM,
                                                base.K_AP, base.K_A1, base.K_PS)
 (K_TS, K_L0, K_GAMMA, K_R, K_T0, K_VALVE, K_C1, K_C2, K_PCR, K_PERIOD,
- K_LAG) = range(base.N_COMMON, base.N_COMMON + 11)
-N_PLANT = base.N_COMMON + 11
+ K_LAG, K_PSI) = range(base.N_COMMON, base.N_COMMON + 12)
+N_PLANT = base.N_COMMON + 12
 K_RESERVE, K_SAFETY = range(N_PLANT, N_PLANT + 2)
 N_TANK_K = N_PLANT + 2
 
@@ -84,6 +85,7 @@ def plant_numbers(n: int, plant: PlantInfo, rho: float, virtual_mass: float) -> 
     k[K_VALVE], k[K_C1], k[K_C2] = plant.valve_model, plant.valve_c1, plant.valve_c2
     k[K_PCR] = plant.pcr
     k[K_PERIOD], k[K_LAG] = plant.period, plant.spool_lag
+    k[K_PSI] = valve.choked_flow_function(plant.gamma)
     return k
 
 
@@ -301,7 +303,7 @@ def hold_cost(k, u, x, v, p, T, dt, max_step=1.0e-3) -> float:
         xx = max(x, 1e-9 - L0)
         mdot_in, mdot_out, T_in = valve.three_way(u, p, T, k[K_PS], k[K_TS], k[K_PATM],
                                                   k[K_T0], int(k[K_VALVE]), k[K_C1],
-                                                  k[K_C2], gamma, R, k[K_PCR], 0.0)
+                                                  k[K_C2], gamma, R, k[K_PCR], k[K_PSI])
         pi = float(storage.flow_exergy_power(mdot_in, mdot_out, T_in, mass, T, xx, R=R,
                                              gamma=gamma, T0=k[K_T0], F0=F0, L0=L0))
         if i > 0:
@@ -436,13 +438,13 @@ def flow_exergy_bounds(k) -> tuple[float, float]:
         r = Ts / T0 - 1.0
         e_in = cp * T0 * (r - math.log1p(r)) + R * T0 * math.log(A1 * ps / F0)
         q = valve.port_flow(ps, Ts, 0.0, Ts, 1.0, model, k[K_C1], k[K_C2], gamma, R,
-                            k[K_PCR], 0.0)
+                            k[K_PCR], k[K_PSI])
         fill = q * max(e_in, 0.0)
     vent = math.inf
     if A1 >= k[K_AP] and T0 > 0.0:
         e_in = R * T0 * math.log(A1 / k[K_AP])
         q = valve.port_flow(patm, T0, 0.0, T0, 1.0, model, k[K_C1], k[K_C2], gamma, R,
-                            k[K_PCR], 0.0)
+                            k[K_PCR], k[K_PSI])
         vent = q * max(e_in, 0.0)
     return fill, vent
 

@@ -344,7 +344,7 @@ def port_flow(k, u, p, T):
     """``(mdot_in, mdot_out, T_in)`` of one 3-way port at opening ``u`` (§3, nominal valve)."""
     return valve.three_way(u, p, T, k[books.K_PS], k[books.K_TS], k[books.K_PATM],
                            k[books.K_T0], int(k[books.K_VALVE]), k[books.K_C1], k[books.K_C2],
-                           k[books.K_GAMMA], k[books.K_R], k[books.K_PCR], 0.0)
+                           k[books.K_GAMMA], k[books.K_R], k[books.K_PCR], k[books.K_PSI])
 
 
 def adiabatic_step(k, k2, x, v, m1, T1, m2, T2, i1, o1, Ti1, i2, o2, Ti2, h):
@@ -703,7 +703,7 @@ def chamber_opening(k, need, p, T) -> float:
     return valve.opening_for_flow(mdot, p, T, k[books.K_PS], k[books.K_TS], k[books.K_PATM],
                                   k[books.K_T0], int(k[books.K_VALVE]), k[books.K_C1],
                                   k[books.K_C2], k[books.K_GAMMA], k[books.K_R],
-                                  k[books.K_PCR], 0.0)
+                                  k[books.K_PCR], k[books.K_PSI])
 
 
 def sum_target(k, k2, st2, ref, p1, p2) -> float:

@@ -463,7 +463,7 @@ def motion_prediction(k, st, u, x, v, p, T, Fh, F_env, M, dt, absorbed, horizon=
                                                   k[books.K_PATM], k[books.K_T0],
                                                   int(k[books.K_VALVE]), k[books.K_C1],
                                                   k[books.K_C2], gamma, R, k[books.K_PCR],
-                                                  0.0)
+                                                  k[books.K_PSI])
         mass, T = books.adiabatic_step(mass, T, length, v, mdot_in, mdot_out, T_in, gamma, h)
         if v > 0.0 and Fh < 0.0:
             work -= Fh * v * h
@@ -640,7 +640,7 @@ def servo(k, x, v, p, T, ref, dref):
     u = valve.opening_for_flow(mdot, p, T, k[books.K_PS], k[books.K_TS], k[books.K_PATM],
                                k[books.K_T0], int(k[books.K_VALVE]), k[books.K_C1],
                                k[books.K_C2], gamma, k[books.K_R], k[books.K_PCR],
-                               0.0)
+                               k[books.K_PSI])
     return u, e
 
 

@@ -150,8 +150,9 @@ N_D = 6
 # estimated temperature K, the last sample's time s; the highest tank level G J so far;
 # the amplification the delayed loop is run at
 # (:func:`amplifier.controllers.passive_force_scaling.loop_amplification`)
-E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST, E_G_MAX, E_RHO_LOOP = range(9)
-N_E = 9
+E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST, E_G_MAX, E_RHO_LOOP, E_P2_LAST, E_T2_LAST = (
+    range(11))
+N_E = 11
 FIT_AGREEMENT = 0.5
 """The fit explains ``Fe`` while its inertia is at least this share of the held one
 (:func:`reserve_inertia`)."""
@@ -237,6 +238,8 @@ def double_reset(st2) -> None:
     st2[E_T_LAST] = math.nan
     st2[E_G_MAX] = 0.0
     st2[E_RHO_LOOP] = math.nan
+    st2[E_P2_LAST] = math.nan
+    st2[E_T2_LAST] = math.nan
 
 
 def rod_temperature(k, k2, st2, t, x, p2) -> float:
@@ -270,7 +273,8 @@ def rod_temperature_at(k, k2, st2, t, x, p2) -> float:
         return T0
     m2 = max(st2[E_M2] + st2[E_Q2] * max(t - st2[E_T_LAST], 0.0), 1e-12)
     _, a2 = lengths(k, k2, x)
-    return min(max(p2 * k2[D_A2] * a2 / (k[books.K_R] * m2), 0.5 * T0), 2.0 * T0)
+    V2 = k2[D_A2] * a2  # as rod_temperature: at its sample the same number
+    return min(max(p2 * V2 / (k[books.K_R] * m2), 0.5 * T0), 2.0 * T0)
 
 
 def rod_hold_start(k, k2, st2, u1, u2, p2, T2) -> None:
@@ -817,6 +821,8 @@ def double_law(k, k2, st, st2, t, x, v, p1, T1, p2, T2, Fh, Fe) -> float:
         if st[pfs.S_N] == 1.0:
             st[books.T_INITIAL] = k[pfs.K_TANK_INITIAL] + 0.5 * Mv * v * v
         G = tank_update(k, k2, st, t, x, v, p1, T1, p2, T2, Fh, Fe)
+        st[pfs.S_X_LAST], st[pfs.S_P_LAST], st[pfs.S_TT_LAST] = x, p1, T1
+        st2[E_P2_LAST], st2[E_T2_LAST] = p2, T2
         st2[E_G_MAX] = max(st2[E_G_MAX], G)
         dt = books.hold_period(k)
         allowance = stored_allowance(k2, st, st2)
@@ -901,6 +907,15 @@ def double_storage(k, k2, st, st2, t, x, v, p1, T1, p2, T2) -> float:
         T1 = T1 if math.isfinite(T1) else T0
         if not math.isfinite(T2):
             T2 = rod_temperature_at(k, k2, st2, t, x, p2)
+        if (t <= st[books.T_T_LAST] and x == st[pfs.S_X_LAST] and v == st[books.T_V_LAST]
+                and p1 == st[pfs.S_P_LAST] and T1 == st[pfs.S_TT_LAST]
+                and p2 == st2[E_P2_LAST] and T2 == st2[E_T2_LAST]
+                and math.isfinite(st[books.T_LEVEL])):
+            # the state the sample measured: its books are the sample's (level_at at the
+            # sample, without computing them again), as the single chamber's storage
+            st[books.T_REF_BOOKS] = st[books.T_BOOKS_LAST]
+            st[books.T_REF_T] = st[books.T_T_LAST]
+            return st[books.T_LEVEL] - 0.5 * k[books.K_MV] * v * v
         G, vv = level_at(k, k2, st, t, x, v, p1, T1, p2, T2)
         return G - 0.5 * k[books.K_MV] * vv * vv
     return st[pfs.S_STORAGE]

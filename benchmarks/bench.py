@@ -6,6 +6,7 @@
                                [--json results.json] [--quick] [--only-continuous]
                                [--sweep-targets] [--actuators-only]
                                [--actuator-duration S] [--actuator-sweep N]
+                               [--law-replay] [--replay-duration S]
 
 Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz):
 
@@ -35,6 +36,11 @@ Rows (all on the scenario as given: 10 s simulated, control and output at 1 kHz)
   single chamber; a copy of ``force_scaling`` from outside the package and the example
   plug-in (``examples/admittance``) against the bundled law; a sweep's variant against one
   judged run on each actuator;
+- the laws alone (:func:`law_replay_timings`; ``--law-replay`` prints only it): every
+  bundled controller's compiled law and storage, without the plant, per control sample,
+  replayed on the measurements it took in one run of each actuator's task (least of 80
+  replays in one compiled loop): the figure the loop's ratios above sit on, less exposed
+  to a shared machine's drift, since one replay lasts milliseconds;
 - controller timing (:func:`controller_timings`; ``--timings-only`` prints only it): every
   bundled controller's simulation time and sweep time (``--timing-sweep`` variants) on the
   paper task and on a 20 s lift (``hot-supply``), as ratios against ``force_scaling``'s.
@@ -603,6 +609,86 @@ def sweep_variant_cost(name: str, overrides, duration: float, n: int) -> float:
     return best
 
 
+def law_replay_timings(duration: float = 5.0, repeat: int = 80) -> list[dict]:
+    """Per-control-sample CPU seconds of each bundled controller's compiled law and storage
+    alone, on both actuators (:data:`ACTUATORS`, :data:`ACTUATOR_CONTROLLERS`).
+
+    Each controller runs its actuator's task once on the Python path, which records the
+    measurement at every control sample; its compiled law module
+    (:func:`amplifier.compiled.law_module`) then runs ``sample`` and ``storage`` over that
+    sequence in one compiled loop, from the law's initial state, ``repeat`` times, the
+    repetitions going round the rows (a shared machine's slow spells spread over all of
+    them); the least time counts. The law sees what it saw in the run (its commands do not
+    feed back), so the figure is the law's own arithmetic. Rows: ``actuator``,
+    ``controller``, ``per_sample`` s, ``ratio_fs`` (against ``force_scaling``'s law on the
+    same actuator)."""
+    import numba
+
+    from amplifier import api, assemble, compiled, simulation
+    from amplifier.controllers import registry, signals
+
+    fast = compiled.prepared(True)
+    cases = []
+    for actuator, (name, overrides) in ACTUATORS.items():
+        common = overrides + [f"simulation.duration={duration}", "simulation.control_rate=1000",
+                              "simulation.output_rate=1000"]
+        for cname, spec in ACTUATOR_CONTROLLERS.items():
+            s = api.load(name, common + ["controller=" + json.dumps(spec)])
+            c = registry.build(s.controller, assemble.plant_info(
+                assemble.plant_model(s), 1.0 / s.simulation.control_rate), s.base_dir)
+            flat = c.flat_law()
+            k0, st0 = flat.k.copy(), flat.st.copy()
+            seen = []
+            sample_python = c.sample
+
+            def record(m, sample_python=sample_python, seen=seen):
+                seen.append((m.t, m.x, m.v, m.p, m.T, m.p2, m.Fh, m.Fe))
+                return sample_python(m)
+
+            c.sample = record
+            c.flat_law = lambda: None
+            simulation.simulate(s, c)
+            M = np.full((len(seen), signals.N_MEASUREMENT), np.nan)
+            for i, row in enumerate(seen):
+                M[i, [signals.M_T, signals.M_X, signals.M_V, signals.M_P, signals.M_TEMP,
+                      signals.M_P2, signals.M_FH, signals.M_FE]] = row
+            law = compiled.law_module(fast, flat)
+            run = _replay_loop(numba, law.sample, law.storage)
+            cmd = np.zeros(signals.N_COMMAND)
+            run(k0.copy(), st0.copy(), M, cmd)  # compiled before the clock runs
+            cases.append((actuator, cname, run, k0, st0, M, cmd))
+    best = [math.inf] * len(cases)
+    for _ in range(repeat):
+        for j, (_, _, run, k0, st0, M, cmd) in enumerate(cases):
+            k, st = k0.copy(), st0.copy()
+            t0 = time.thread_time()
+            run(k, st, M, cmd)
+            best[j] = min(best[j], (time.thread_time() - t0) / M.shape[0])
+    fs = {a: t for (a, c, *_), t in zip(cases, best) if c == "force_scaling"}
+    return [{"actuator": a, "controller": c, "per_sample": t, "ratio_fs": t / fs[a]}
+            for (a, c, *_), t in zip(cases, best)]
+
+
+def _replay_loop(numba, sample, storage):
+    """A compiled loop over a measurement sequence: ``sample`` then ``storage`` at each."""
+    @numba.njit
+    def run(k, st, M, cmd):
+        acc = 0.0
+        for i in range(M.shape[0]):
+            sample(k, st, M[i], cmd)
+            acc += storage(k, st, M[i])
+        return acc
+    return run
+
+
+def print_law_replay_timings(rows: list[dict]) -> None:
+    """The table of :func:`law_replay_timings`."""
+    print(f"{'actuator':15} {'controller':22} {'law+storage/sample':>19} {'x fs law':>9}")
+    for r in rows:
+        print(f"{r['actuator']:15} {r['controller']:22} {r['per_sample'] * 1e9:15.0f} ns "
+              f"{r['ratio_fs']:9.2f}")
+
+
 def print_actuator_timings(rows: list[dict]) -> None:
     """The table of :func:`actuator_timings`."""
     print(f"{'actuator':15} {'controller':22} {'CPU/sample':>11} {'x fs':>6} {'x single fs':>11}"
@@ -931,6 +1017,10 @@ def main(argv=None) -> int:
                     help="simulated seconds of each run of the actuator table")
     ap.add_argument("--actuator-sweep", type=int, default=50, metavar="N",
                     help="variants of the actuator table's sweep rows (0: none)")
+    ap.add_argument("--law-replay", action="store_true",
+                    help="only the laws alone, replayed without the plant (law_replay_timings)")
+    ap.add_argument("--replay-duration", type=float, default=5.0, metavar="S",
+                    help="simulated seconds of the run each law replays")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--sweep-targets", action="store_true",
                     help="only issue 12's sweep speed targets (sweep_targets): the floor "
@@ -956,6 +1046,12 @@ def main(argv=None) -> int:
         print_continuous(c)
         if args.json:
             args.json.write_text(json.dumps({"continuous": c}, indent=2, default=str) + "\n")
+        return 0
+    if args.law_replay:
+        replay = law_replay_timings(args.replay_duration)
+        print_law_replay_timings(replay)
+        if args.json:
+            args.json.write_text(json.dumps({"law_replay": replay}, indent=2) + "\n")
         return 0
     actuators = actuator_timings(args.actuator_duration, sweep_n=args.actuator_sweep)
     print_actuator_timings(actuators)

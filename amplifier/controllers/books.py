@@ -390,6 +390,15 @@ def exergy_update(k, st, t, x, v, p, T, Fh, Fe) -> float:
     return tank_book(st, b)
 
 
+def level_at_sample(st) -> float:
+    """The level J a reporting call at a control sample returns where it is given the
+    state the sample measured: the sample's books are its reference (what
+    :func:`exergy_level_at` would compute again), taken without computing them."""
+    st[T_REF_BOOKS] = st[T_BOOKS_LAST]
+    st[T_REF_T] = st[T_T_LAST]
+    return st[T_LEVEL]
+
+
 def exergy_level_at(k, st, t, x, v, p, T):
     """``(G J, v m/s)`` for reporting the storage at the (true) state: at a control sample
     the booked level and the velocity the controller measured; between samples the level

@@ -149,7 +149,8 @@ N_D = 6
 # estimated air mass kg, the net inflow kg/s at the start of the running hold, the
 # estimated temperature K, the last sample's time s; the highest tank level G J so far;
 # the amplification the delayed loop is run at
-# (:func:`amplifier.controllers.passive_force_scaling.loop_amplification`)
+# (:func:`amplifier.controllers.passive_force_scaling.loop_amplification`); the rod side's
+# pressure Pa and temperature K the last sample's books were taken at (:func:`double_storage`)
 E_SUM, E_U2, E_SPOOL2, E_M2, E_Q2, E_T2, E_T_LAST, E_G_MAX, E_RHO_LOOP, E_P2_LAST, E_T2_LAST = (
     range(11))
 N_E = 11
@@ -911,11 +912,8 @@ def double_storage(k, k2, st, st2, t, x, v, p1, T1, p2, T2) -> float:
                 and p1 == st[pfs.S_P_LAST] and T1 == st[pfs.S_TT_LAST]
                 and p2 == st2[E_P2_LAST] and T2 == st2[E_T2_LAST]
                 and math.isfinite(st[books.T_LEVEL])):
-            # the state the sample measured: its books are the sample's (level_at at the
-            # sample, without computing them again), as the single chamber's storage
-            st[books.T_REF_BOOKS] = st[books.T_BOOKS_LAST]
-            st[books.T_REF_T] = st[books.T_T_LAST]
-            return st[books.T_LEVEL] - 0.5 * k[books.K_MV] * v * v
+            # the state the sample measured, as the single chamber's storage
+            return books.level_at_sample(st) - 0.5 * k[books.K_MV] * v * v
         G, vv = level_at(k, k2, st, t, x, v, p1, T1, p2, T2)
         return G - 0.5 * k[books.K_MV] * vv * vv
     return st[pfs.S_STORAGE]

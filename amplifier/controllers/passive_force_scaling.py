@@ -859,11 +859,8 @@ def passive_storage(k, st, t, x, v, p, T, Fh, Fe) -> float:
         if (t <= st[books.T_T_LAST] and x == st[S_X_LAST] and v == st[books.T_V_LAST]
                 and p == st[S_P_LAST] and T == st[S_TT_LAST]
                 and math.isfinite(st[books.T_LEVEL])):
-            # the state the sample measured: its books are the sample's
-            # (books.exergy_level_at at the sample, without computing them again)
-            st[books.T_REF_BOOKS] = st[books.T_BOOKS_LAST]
-            st[books.T_REF_T] = st[books.T_T_LAST]
-            return st[books.T_LEVEL] - 0.5 * k[books.K_MV] * v * v
+            # the state the sample measured
+            return books.level_at_sample(st) - 0.5 * k[books.K_MV] * v * v
         G, vv = books.exergy_level_at(k, st, t, x, v, p, T)
         return G - 0.5 * k[books.K_MV] * vv * vv
     return st[S_STORAGE]

@@ -101,7 +101,7 @@ Layers
    ``rho/(rho+1)`` on the kinetic energy. Where the spool lags and the valve saturates the
    braking force comes late and the human brakes nearly alone at first, so the reserve
    keeps the factor ``rho``
-   (:func:`braking_reserve`), now held in both directions of motion (before the valve
+   (:func:`braking_reserve`), held in both directions of motion (before the valve
    drives along ``v``, whatever its sign), at the peak velocity the command's own motion
    reaches (:func:`peak_velocity`: the command held for the hold, then every port shut;
    ``peak_prediction``, as on one chamber), with the force error along the motion over the
@@ -519,8 +519,8 @@ def gate(k, k2, st, u1, u2, t, x, v, p1, T1, p2, T2, Fh, Fe, dt, reserve, allowa
     valve, where the actuator's force ``Fa`` runs ahead of its reference along the motion
     (the command brings the force error ``e = Fa - Fa_ref`` back towards 0), is not
     throttled by an empty level while the margin ``G + Mp v^2/2 + W_ex2 - tank_reserve -
-    quadrature bound`` is not negative. Shutting there is not safe: the shut chambers go on pushing
-    the load along the motion, onto a human who then brakes it, and the tank pays ``rho``
+    quadrature bound`` is not negative. Shutting there is not safe: the shut chambers go on
+    pushing the load along the motion, onto a human who then brakes it, and the tank pays ``rho``
     times; the command only moves exergy between ``G`` and ``W_ex2``, which the margin
     holds (the single chamber's rule, :func:`amplifier.controllers.books.exergy_gate`).
     The force-error case is the 5/3 valve's alone: there venting the side that pushes
